@@ -1,0 +1,84 @@
+"""Modular RL domains: `make`, `reward_settings` and `render` by name.
+
+Each domain lives in its own module (`envs/<name>.py`) and exports:
+
+* `ENV_CLASS`: the environment class (its constructor takes `ENV_KWARGS`);
+* `REWARD_SETTINGS`: the paper's five module-reward settings, as dicts of
+  params field -> value, in the paper's order (setting 1 first);
+* `render(state, params, path)`: draw one state to a PNG.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from types import ModuleType
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from envs.core import ModularEnvironment, Observation
+
+__all__ = ["make", "reward_settings", "render", "names", "Observation", "ModularEnvironment"]
+
+_MODULES = {
+    "bunny_world": "envs.bunny_world",
+    "racetrack": "envs.racetrack",
+    "qbert": "envs.qbert",
+}
+
+
+def names() -> tuple[str, ...]:
+    return tuple(_MODULES)
+
+
+def _domain(name: str) -> ModuleType:
+    if name not in _MODULES:
+        raise ValueError(f"Unknown environment {name!r}; valid names: {', '.join(_MODULES)}.")
+    return importlib.import_module(_MODULES[name])
+
+
+def make(name: str, **overrides: Any) -> tuple[ModularEnvironment, Any]:
+    """Build environment `name` and its default params, with fields overridden.
+
+    Keys of `overrides` are params fields (physical constants, reward values) or
+    the environment's constructor arguments (`ENV_KWARGS`, e.g. Qbert's `num_envs`).
+    """
+    domain = _domain(name)
+    env_kwargs = {k: overrides.pop(k) for k in list(overrides) if k in getattr(domain, "ENV_KWARGS", ())}
+    env = domain.ENV_CLASS(**env_kwargs)
+    return env, replace_params(env.default_params, overrides, name, extra=getattr(domain, "ENV_KWARGS", ()))
+
+
+def replace_params(params: Any, overrides: dict[str, Any], name: str, extra: tuple[str, ...] = ()) -> Any:
+    """`params.replace(**overrides)`, refusing keys that are not params fields."""
+    valid = [f.name for f in dataclasses.fields(params)]
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise ValueError(
+            f"Unknown {name} override(s) {unknown}; valid keys: {', '.join(sorted(valid + list(extra)))}."
+        )
+    return params.replace(**overrides)
+
+
+def reward_settings(name: str, index: int | None = None, **overrides: Any) -> Any:
+    """The paper's module-reward settings for `name` as params.
+
+    With `index` (1-based, as the paper numbers them) one setting; without it all
+    five stacked along a leading axis of 5, ready for `jax.vmap`.
+    """
+    domain = _domain(name)
+    rows = domain.REWARD_SETTINGS
+    env, base = make(name, **overrides)
+    if index is not None:
+        if not 1 <= index <= len(rows):
+            raise ValueError(f"{name} has reward settings 1..{len(rows)}, got {index}.")
+        return replace_params(base, rows[index - 1], name)
+    settings = [replace_params(base, row, name) for row in rows]
+    return jax.tree.map(lambda *leaves: jnp.stack([jnp.asarray(x) for x in leaves]), *settings)
+
+
+def render(name: str, state: Any, params: Any, path: str) -> str:
+    """Draw one (unbatched) state of `name` to a PNG at `path`; returns the path."""
+    return _domain(name).render(state, params, path)

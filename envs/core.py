@@ -1,0 +1,95 @@
+"""The modular-environment API every domain shares.
+
+It is gymnax 1.0's `Environment` (pure `reset`/`step` with auto-reset, frozen
+`EnvParams`/`EnvState` dataclasses) plus what modular RL needs:
+
+* the observation is an `Observation` pytree: the monolithic agent's input, the
+  arbitrator's phi_AR(s) and one phi_i(s) per module;
+* `info["module_rewards"]` (shape `[num_modules]`) carries the local rewards r_i
+  beside the global reward that `step` returns;
+* `module_names` names the modules in the order of those rewards.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from gymnax.environments import environment
+
+
+@struct.dataclass
+class Observation:
+    full: jax.Array  # the monolithic DDQN's input: everything the agent may see
+    arbitrator: jax.Array  # phi_AR(s)
+    modules: tuple[jax.Array, ...]  # phi_i(s), in the order of `module_names`
+
+
+class ModularEnvironment(environment.Environment):
+    """A gymnax environment with N reward modules."""
+
+    module_names: tuple[str, ...] = ()
+    params_class: type = environment.EnvParams
+
+    @property
+    def num_modules(self) -> int:
+        return len(self.module_names)
+
+    def agent_position(self, state: Any) -> jax.Array:
+        """The agent's (x, y) position, for maps of the arbitrator's weights."""
+        raise NotImplementedError
+
+    def check_inputs(self, action: Any, params: Any) -> None:
+        """Trace-time checks of a step's inputs; raises a ValueError naming the problem.
+
+        Only what is known while tracing can be checked: the params' type and
+        shapes, the action's dtype and shape, and the action's value when it is a
+        concrete number (not a tracer inside jit/vmap).
+        """
+        check_params(self, params)
+        if action is None:
+            return
+        action = jnp.asarray(action) if not isinstance(action, jax.core.Tracer) else action
+        if not jnp.issubdtype(action.dtype, jnp.integer):
+            raise ValueError(
+                f"{self.name}: action must be an integer index in [0, {self.num_actions}), "
+                f"got dtype {action.dtype}."
+            )
+        if action.shape != ():
+            raise ValueError(
+                f"{self.name}: step takes one scalar action per environment, got shape "
+                f"{action.shape}; jax.vmap the step over a batch of environments."
+            )
+        if not isinstance(action, jax.core.Tracer):
+            value = int(action)
+            if not 0 <= value < self.num_actions:
+                raise ValueError(
+                    f"{self.name}: action {value} is out of range; valid actions are "
+                    f"0..{self.num_actions - 1}."
+                )
+
+
+def check_params(env: ModularEnvironment, params: Any) -> None:
+    """Raise a ValueError if `params` is not one unbatched setting of this env's params."""
+    if not isinstance(params, env.params_class):
+        raise ValueError(
+            f"{env.name}: params must be {env.params_class.__name__}, got "
+            f"{type(params).__name__}; build them with envs.make(...) or envs.reward_settings(...)."
+        )
+    default = env.default_params
+    for path, leaf in jax.tree_util.tree_leaves_with_path(params):
+        expected = _leaf_at(default, path)
+        if jnp.shape(leaf) != jnp.shape(expected):
+            raise ValueError(
+                f"{env.name}: params field {jax.tree_util.keystr(path)} has shape "
+                f"{jnp.shape(leaf)}, expected {jnp.shape(expected)}. A batch of settings "
+                "(e.g. envs.reward_settings(name)) must be jax.vmap-ped over, not passed whole."
+            )
+
+
+def _leaf_at(tree: Any, path: tuple) -> Any:
+    for key in path:
+        tree = getattr(tree, key.name) if hasattr(key, "name") else tree[key.idx]
+    return tree
