@@ -1,0 +1,204 @@
+"""Learners as pure functions over pytrees: `init(key) -> state`, `update(state, batch) -> state`.
+
+* `QLearner`: K Double-DQN networks with stacked parameters (the modules; with
+  K = 1 also the monolithic DDQN and Arbi-Q's arbitrator over module indices).
+  Adam is elementwise, so one Adam over the stacked parameters is K
+  independent Adams; a module is frozen by zeroing its gradient (Adam's moments
+  then stay zero and its update is exactly 0).
+* `DDPGLearner`: GRACIAS's arbitrator, actor phi_AR(s) -> w in [0, 1]^N and
+  critic Q_AR(phi_AR(s), w), soft target updates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from gracias_jax import losses
+from gracias_jax.networks import MLP, Actor, Critic
+
+Schedule = Callable[[jax.Array], jax.Array]
+
+
+@struct.dataclass
+class QState:
+    params: Any  # stacked: every leaf [K, ...]
+    target_params: Any
+    opt_state: Any
+    updates: jax.Array  # number of gradient steps taken
+
+
+@struct.dataclass
+class QBatch:
+    obs: jax.Array  # [K, B, D]
+    action: jax.Array  # [K, B]
+    reward: jax.Array  # [K, B]
+    discount: jax.Array  # [K, B]: gamma * (1 - terminated)
+    next_obs: jax.Array  # [K, B, D]
+
+
+@dataclass(frozen=True)
+class QLearner:
+    num_nets: int
+    obs_dim: int
+    num_actions: int
+    hidden: Sequence[int]
+    learning_rate: Schedule | float
+    target_update_period: int
+    trainable: tuple[bool, ...] = ()  # per net; empty = all trainable
+
+    @property
+    def net(self) -> MLP:
+        return MLP(tuple(self.hidden), self.num_actions)
+
+    @property
+    def optimizer(self) -> optax.GradientTransformation:
+        return optax.adam(self.learning_rate)
+
+    def init(self, key: jax.Array) -> QState:
+        keys = jax.random.split(key, self.num_nets)
+        dummy = jnp.zeros((self.num_nets, self.obs_dim), jnp.float32)
+        params = jax.vmap(self.net.init)(keys, dummy)
+        return QState(params, params, self.optimizer.init(params), jnp.zeros((), jnp.int32))
+
+    def q_values(self, params: Any, obs: jax.Array) -> jax.Array:
+        """obs [K, ..., D] -> Q [K, ..., A]."""
+        return jax.vmap(self.net.apply)(params, obs)
+
+    def loss(self, params: Any, target_params: Any, batch: QBatch) -> tuple[jax.Array, jax.Array]:
+        batch_size = batch.obs.shape[1]
+        # One online forward over s and s' together: fewer, larger matmuls.
+        q_both = self.q_values(params, jnp.concatenate([batch.obs, batch.next_obs], axis=1))
+        q, q_next_online = q_both[:, :batch_size], jax.lax.stop_gradient(q_both[:, batch_size:])
+        q_next_target = self.q_values(target_params, batch.next_obs)
+        per_example = jax.vmap(jax.vmap(losses.double_q_loss))(
+            q, batch.action, batch.reward, batch.discount, q_next_target, q_next_online
+        )
+        per_net = per_example.mean(axis=1)
+        return per_net.sum(), per_net
+
+    def update(self, state: QState, batch: QBatch) -> tuple[QState, jax.Array]:
+        grads, per_net = jax.grad(self.loss, has_aux=True)(state.params, state.target_params, batch)
+        if self.trainable and not all(self.trainable):
+            mask = jnp.asarray(self.trainable, jnp.float32)
+            grads = jax.tree.map(lambda g: g * mask.reshape((-1,) + (1,) * (g.ndim - 1)), grads)
+        step, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, step)
+        updates = state.updates + 1
+        target = optax.periodic_update(params, state.target_params, updates, self.target_update_period)
+        return QState(params, target, opt_state, updates), per_net
+
+    def with_params(self, state: QState, index: int, params: Any) -> QState:
+        """Replace net `index` (online and target) by one net's `params`, zero-padding inputs."""
+
+        def put(stacked: jax.Array, single: jax.Array) -> jax.Array:
+            single = jnp.asarray(single)
+            if single.shape[0] == 1 and single.ndim == stacked.ndim:
+                single = single[0]  # a saved single-net stack [1, ...]
+            target_shape = stacked.shape[1:]
+            if single.ndim != len(target_shape) or any(s > t for s, t in zip(single.shape, target_shape)):
+                raise ValueError(
+                    f"pre-trained parameters of shape {single.shape} do not fit a module of shape "
+                    f"{target_shape}: the checkpoint was trained with another network size or input."
+                )
+            single = jnp.pad(single, [(0, t - s) for s, t in zip(single.shape, target_shape)])
+            return stacked.at[index].set(single)
+
+        stacked = jax.tree.map(put, state.params, params)
+        return state.replace(params=stacked, target_params=stacked)
+
+
+@struct.dataclass
+class DDPGState:
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+
+
+@struct.dataclass
+class DDPGBatch:
+    obs: jax.Array  # [B, D]
+    weights: jax.Array  # [B, N]: the w that was executed
+    reward: jax.Array  # [B]: global reward
+    discount: jax.Array  # [B]
+    next_obs: jax.Array  # [B, D]
+
+
+@dataclass(frozen=True)
+class DDPGLearner:
+    obs_dim: int
+    num_modules: int
+    hidden: Sequence[int]
+    learning_rate: Schedule | float
+    tau: float
+    normalize: bool = False
+
+    @property
+    def actor(self) -> Actor:
+        return Actor(tuple(self.hidden), self.num_modules, self.normalize)
+
+    @property
+    def critic(self) -> Critic:
+        return Critic(tuple(self.hidden))
+
+    @property
+    def optimizer(self) -> optax.GradientTransformation:
+        return optax.adam(self.learning_rate)
+
+    def init(self, key: jax.Array) -> DDPGState:
+        k_actor, k_critic = jax.random.split(key)
+        obs = jnp.zeros((self.obs_dim,), jnp.float32)
+        actor = self.actor.init(k_actor, obs)
+        critic = self.critic.init(k_critic, obs, jnp.zeros((self.num_modules,), jnp.float32))
+        return DDPGState(actor, critic, actor, critic, self.optimizer.init(actor), self.optimizer.init(critic))
+
+    def weights(self, actor_params: Any, obs: jax.Array) -> jax.Array:
+        return self.actor.apply(actor_params, obs)
+
+    def update(self, state: DDPGState, batch: DDPGBatch) -> tuple[DDPGState, jax.Array]:
+        next_w = self.actor.apply(state.target_actor, batch.next_obs)
+        q_next = self.critic.apply(state.target_critic, batch.next_obs, next_w)
+
+        def critic_loss(critic):
+            q = self.critic.apply(critic, batch.obs, batch.weights)
+            return jax.vmap(losses.ddpg_critic_loss)(q, batch.reward, batch.discount, q_next).mean()
+
+        loss, grads = jax.value_and_grad(critic_loss)(state.critic)
+        step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
+        critic = optax.apply_updates(state.critic, step)
+
+        def actor_loss(actor):
+            q = self.critic.apply(critic, batch.obs, self.actor.apply(actor, batch.obs))
+            return jax.vmap(losses.ddpg_actor_loss)(q).mean()
+
+        grads = jax.grad(actor_loss)(state.actor)
+        step, actor_opt = self.optimizer.update(grads, state.actor_opt, state.actor)
+        actor = optax.apply_updates(state.actor, step)
+        return DDPGState(
+            actor=actor,
+            critic=critic,
+            target_actor=optax.incremental_update(actor, state.target_actor, self.tau),
+            target_critic=optax.incremental_update(critic, state.target_critic, self.tau),
+            actor_opt=actor_opt,
+            critic_opt=critic_opt,
+        ), loss
+
+
+def learning_rate(base: float, schedule: str, decay_steps: int, exponent: float) -> Schedule | float:
+    """Constant, or base / (1 + t / decay_steps) ** exponent (paper Assumption 1)."""
+    if schedule == "constant":
+        return base
+    return lambda t: base / (1.0 + t / decay_steps) ** exponent
+
+
+def count_params(params: Any) -> int:
+    return int(sum(np.prod(x.shape) for x in jax.tree.leaves(params)))

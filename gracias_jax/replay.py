@@ -1,0 +1,55 @@
+"""A uniform replay memory that lives inside jit: a ring buffer of pytrees.
+
+One store per run holds each transition once, with every module's reward
+beside it; each learner draws its own independent minibatch indices from it.
+That is the same distribution as N + 1 separate buffers with identical
+contents (every learner stores every transition, paper Alg. 1), at 1/(N + 1)
+of the memory. Written here rather than taken from flashbax because the whole
+thing is a ring index and a gather, and the trainer needs independent index
+draws per learner from one store.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class Replay:
+    data: Any  # pytree, every leaf [capacity, ...]
+    position: jax.Array  # next slot to write
+    size: jax.Array  # number of valid slots
+
+
+def init(example: Any, capacity: int) -> Replay:
+    """An empty memory for items shaped like `example` (one transition)."""
+    data = jax.tree.map(lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype), example)
+    return Replay(data=data, position=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
+
+
+def add(memory: Replay, item: Any) -> Replay:
+    """Write one transition, overwriting the oldest when full."""
+    capacity = jax.tree.leaves(memory.data)[0].shape[0]
+    data = jax.tree.map(lambda buf, x: buf.at[memory.position].set(x), memory.data, item)
+    return Replay(
+        data=data,
+        position=(memory.position + 1) % capacity,
+        size=jnp.minimum(memory.size + 1, capacity),
+    )
+
+
+def sample_indices(memory: Replay, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+    """Uniform indices of stored transitions (with replacement), one draw for all learners."""
+    return jax.random.randint(key, shape, 0, jnp.maximum(memory.size, 1))
+
+
+def gather(memory: Replay, indices: jax.Array) -> Any:
+    return jax.tree.map(lambda buf: buf[indices], memory.data)
+
+
+def nbytes(memory: Replay) -> int:
+    return sum(x.nbytes for x in jax.tree.leaves(memory.data))

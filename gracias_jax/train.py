@@ -1,0 +1,284 @@
+"""`make_train(config, env)`: the whole run as one pure, jittable function.
+
+    train = make_train(config, env)
+    learners, metrics = jax.jit(train)(key, env_params)
+    grid = jax.jit(jax.vmap(jax.vmap(train, in_axes=(0, None)), in_axes=(None, 0)))
+
+Every agent is N Double-DQN "modules" plus an arbitrator that picks weights w
+over them, and the executed action is argmax_a sum_i w_i Q_i(phi_i(s), a):
+
+| agent   | modules (input, reward)       | arbitrator                                  |
+|---------|-------------------------------|---------------------------------------------|
+| gracias | env modules (phi_i, r_i)      | DDPG, w in [0,1]^N, noise on w w.p. epsilon  |
+| arbiq   | env modules (phi_i, r_i)      | DQN over module indices, w one-hot           |
+| gmq     | env modules (phi_i, r_i)      | none, w = 1, epsilon-greedy on Q_joint       |
+| ddqn    | one net (full obs, global r)  | none, w = 1, epsilon-greedy                  |
+| solo    | module i alone (phi_i, r_i)   | none, w = 1, epsilon-greedy (pre-training)   |
+
+One epoch is `train_steps_per_epoch` env steps, each with one update of every
+learner, then `test_episodes` greedy episodes run side by side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from gracias_jax import replay
+from gracias_jax.config import TrainConfig
+from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner, QState, learning_rate
+from gracias_jax.networks import normalize_weights, stack_module_obs
+
+ARBITRATOR_KIND = {"gracias": "ddpg", "arbiq": "dqn", "gmq": "none", "ddqn": "none", "solo": "none"}
+
+
+@struct.dataclass
+class Learners:
+    modules: QState
+    arbitrator: Any  # DDPGState, QState (Arbi-Q) or None
+
+
+@struct.dataclass
+class Runner:
+    """Everything that changes during a run: the carry of the outer scan."""
+
+    learners: Learners
+    memory: replay.Replay
+    env_state: Any
+    obs: Any
+    episode_return: jax.Array
+    episode_length: jax.Array
+    key: jax.Array
+
+
+@dataclass(frozen=True)
+class Agent:
+    """The static description of an agent on an environment, shared by act, update and test."""
+
+    config: TrainConfig
+    env: Any
+    modules: QLearner
+    arbitrator: DDPGLearner | QLearner | None
+    module_obs: Callable[[Any], jax.Array]  # Observation -> [K, D]
+    module_rewards: Callable[[jax.Array, jax.Array], jax.Array]  # (r, info["module_rewards"]) -> [K]
+
+    @property
+    def kind(self) -> str:
+        return ARBITRATOR_KIND[self.config.agent]
+
+    @property
+    def num_modules(self) -> int:
+        return self.modules.num_nets
+
+    def act(self, learners: Learners, obs: Any, key: jax.Array, epsilon: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(w [K], action) for one state; epsilon = 0 is the greedy test policy."""
+        q = self.modules.q_values(learners.modules.params, self.module_obs(obs))  # [K, A]
+        k = self.num_modules
+        coin, *noise = jax.random.uniform(key, (k + 2,))
+        explore = coin < epsilon
+        if self.kind == "ddpg":
+            w = self.arbitrator.weights(learners.arbitrator.actor, obs.arbitrator)
+            noisy = jnp.clip(w + (2.0 * jnp.stack(noise[:k]) - 1.0) * self.config.weight_noise, 0.0, 1.0)
+            if self.config.normalize_weights:
+                noisy = normalize_weights(noisy)
+            w = jnp.where(explore, noisy, w)
+            return w, jnp.argmax(w @ q)
+        if self.kind == "dqn":
+            q_index = self.arbitrator.q_values(learners.arbitrator.params, obs.arbitrator[None])[0]
+            random_index = jnp.floor(noise[0] * k).astype(jnp.int32)
+            index = jnp.where(explore, random_index, jnp.argmax(q_index))
+            w = jax.nn.one_hot(index, k)
+            return w, jnp.argmax(q[index])
+        w = jnp.ones((k,), jnp.float32)
+        random_action = jnp.floor(noise[0] * q.shape[-1]).astype(jnp.int32)
+        return w, jnp.where(explore, random_action, jnp.argmax(w @ q))
+
+
+def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
+    """Pick the learners and their inputs/rewards for `config.agent` on `env`."""
+    c = config
+    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
+    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    if c.agent == "ddqn":
+        module_obs = lambda obs: obs.full[None]
+        module_rewards = lambda r, rs: r[None]
+    elif c.agent == "solo":
+        if not 0 <= c.solo_module < env.num_modules:
+            raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
+        module_obs = lambda obs: obs.modules[c.solo_module][None]
+        module_rewards = lambda r, rs: rs[c.solo_module][None]
+    else:
+        module_obs = lambda obs: stack_module_obs(obs.modules)
+        module_rewards = lambda r, rs: rs
+    k, obs_dim = module_obs(example_obs).shape
+    if c.frozen_modules and len(c.frozen_modules) != k:
+        raise ValueError(f"frozen_modules has {len(c.frozen_modules)} entries; {env.name} has {k} modules.")
+    modules = QLearner(
+        num_nets=k, obs_dim=obs_dim, num_actions=env.num_actions, hidden=c.module_hidden,
+        learning_rate=module_lr, target_update_period=c.target_update_period,
+        trainable=tuple(not f for f in c.frozen_modules),
+    )
+    arb_dim = example_obs.arbitrator.shape[-1]
+    arbitrator = None
+    if ARBITRATOR_KIND[c.agent] == "ddpg":
+        arbitrator = DDPGLearner(arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights)
+    elif ARBITRATOR_KIND[c.agent] == "dqn":
+        arbitrator = QLearner(1, arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.target_update_period)
+    return Agent(c, env, modules, arbitrator, module_obs, module_rewards)
+
+
+def make_epoch_fns(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+) -> tuple[Agent, Callable, Callable]:
+    """(agent, init(key, params) -> Runner, epoch(runner, params, epoch_index) -> (Runner, metrics)).
+
+    `pretrained` maps module index -> one module's parameters (as saved by
+    `gracias_jax.checkpoint.save_module`); they replace the random initialisation.
+    """
+    pretrained = dict(pretrained or {})
+    frozen = tuple(i for i, f in enumerate(config.frozen_modules) if f)
+    missing = [i for i in frozen if i not in pretrained]
+    if missing:
+        raise ValueError(f"modules {missing} are frozen but no pre-trained parameters were given for them.")
+    c = config
+    example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
+    agent = make_agent(config, env, example_obs)
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+
+    def transition(obs, w, action, r, module_rewards, terminated, next_obs):
+        item = dict(
+            module_obs=agent.module_obs(obs), next_module_obs=agent.module_obs(next_obs),
+            action=action.astype(jnp.int32), module_rewards=agent.module_rewards(r, module_rewards),
+            terminated=terminated.astype(jnp.float32),
+        )
+        if agent.kind != "none":
+            item.update(arb_obs=obs.arbitrator, next_arb_obs=next_obs.arbitrator, reward=r, weights=w)
+        return item
+
+    def init(key: jax.Array, env_params: Any) -> Runner:
+        k_env, k_mod, k_arb, key = jax.random.split(key, 4)
+        obs, env_state = env.reset(k_env, env_params)
+        modules = agent.modules.init(k_mod)
+        for index, params in pretrained.items():
+            modules = agent.modules.with_params(modules, index, params)
+        arbitrator = agent.arbitrator.init(k_arb) if agent.arbitrator is not None else None
+        zero = jnp.zeros((), jnp.float32)
+        example = transition(obs, jnp.zeros((agent.num_modules,)), jnp.zeros((), jnp.int32), zero,
+                             jnp.zeros((env.num_modules,)), jnp.zeros((), bool), obs)
+        return Runner(Learners(modules, arbitrator), replay.init(example, c.buffer_size), env_state, obs,
+                      zero, zero, key)
+
+    def update(learners: Learners, memory: replay.Replay, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
+        k = agent.num_modules
+        index = replay.sample_indices(memory, key, (k + 1, c.batch_size))  # one draw for every learner
+        data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
+        modules_batch = QBatch(  # module i reads its own phi_i and r_i from its own minibatch
+            obs=data["module_obs"][rows, module],
+            action=data["action"][rows],
+            reward=data["module_rewards"][rows, module],
+            discount=c.module_gamma * (1.0 - data["terminated"][rows]),
+            next_obs=data["next_module_obs"][rows, module],
+        )
+        modules, module_loss = agent.modules.update(learners.modules, modules_batch)
+        arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
+        if agent.kind != "none":
+            b = replay.gather(memory, index[k])
+            discount = c.arbitrator_gamma * (1.0 - b["terminated"])
+            if agent.kind == "ddpg":
+                arbitrator, arbitrator_loss = agent.arbitrator.update(
+                    arbitrator, DDPGBatch(b["arb_obs"], b["weights"], b["reward"], discount, b["next_arb_obs"]))
+            else:
+                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
+                    b["arb_obs"][None], jnp.argmax(b["weights"], -1)[None], b["reward"][None], discount[None],
+                    b["next_arb_obs"][None]))
+                arbitrator_loss = loss[0]
+        return Learners(modules, arbitrator), module_loss, arbitrator_loss
+
+    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
+        """`test_episodes` greedy episodes side by side, each run to its end."""
+        n = c.test_episodes
+        k_reset, key = jax.random.split(key)
+        obs, states = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, n), env_params)
+        zeros = jnp.zeros((n,), jnp.float32)
+        carry = (obs, states, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)), key)
+
+        def body(carry):
+            obs, states, alive, ret, length, w_sum, key = carry
+            key, k_env = jax.random.split(key)
+            w, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, key, 0.0)
+            obs, states, r, terminated, truncated, _ = jax.vmap(env.step, (0, 0, 0, None))(
+                jax.random.split(k_env, n), states, action, env_params)
+            live = alive.astype(jnp.float32)
+            return (obs, states, alive & ~(terminated | truncated), ret + r * live, length + live,
+                    w_sum + w * live[:, None], key)
+
+        _, _, _, ret, length, w_sum, _ = jax.lax.while_loop(lambda carry: jnp.any(carry[2]), body, carry)
+        return dict(test_return=ret.mean(), test_length=length.mean(), weights=w_sum.sum(0) / length.sum())
+
+    def epoch(runner: Runner, env_params: Any, epoch_index: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
+        def train_step(carry, t):
+            runner, stats = carry
+            key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
+            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
+            obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
+            memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"], terminated,
+                                                           info["final_observation"]))
+            ready = t >= jnp.maximum(c.learning_starts, c.batch_size)  # t is not batched: a real branch under vmap
+            learners, module_loss, arbitrator_loss = jax.lax.cond(
+                ready, lambda: update(runner.learners, memory, k_update),
+                lambda: (runner.learners, jnp.zeros((agent.num_modules,)), jnp.zeros(())))
+            episode_return = runner.episode_return + r
+            episode_length = runner.episode_length + 1
+            done = jnp.logical_or(terminated, truncated)
+            stats = dict(
+                episodes=stats["episodes"] + done,
+                return_sum=stats["return_sum"] + jnp.where(done, episode_return, 0.0),
+                length_sum=stats["length_sum"] + jnp.where(done, episode_length, 0.0),
+                module_loss=stats["module_loss"] + module_loss,
+                arbitrator_loss=stats["arbitrator_loss"] + arbitrator_loss,
+            )
+            runner = Runner(learners, memory, env_state, obs, jnp.where(done, 0.0, episode_return),
+                            jnp.where(done, 0.0, episode_length), key)
+            return (runner, stats), None
+
+        zero = jnp.zeros((), jnp.float32)
+        stats = dict(episodes=zero, return_sum=zero, length_sum=zero,
+                     module_loss=jnp.zeros((agent.num_modules,)), arbitrator_loss=zero)
+        steps = epoch_index * c.train_steps_per_epoch + jnp.arange(c.train_steps_per_epoch)
+        (runner, stats), _ = jax.lax.scan(train_step, (runner, stats), steps)
+        key, k_test = jax.random.split(runner.key)
+        runner = runner.replace(key=key)
+        updates = jnp.clip(steps[-1] + 1 - jnp.maximum(c.learning_starts, c.batch_size), 1, c.train_steps_per_epoch)
+        episodes = jnp.maximum(stats["episodes"], 1.0)
+        metrics = dict(
+            train_return=jnp.where(stats["episodes"] > 0, stats["return_sum"] / episodes, jnp.nan),
+            train_length=jnp.where(stats["episodes"] > 0, stats["length_sum"] / episodes, jnp.nan),
+            train_episodes=stats["episodes"],
+            module_loss=stats["module_loss"] / updates,
+            arbitrator_loss=stats["arbitrator_loss"] / updates,
+            epsilon=epsilon(steps[-1]),
+            env_steps=(steps[-1] + 1).astype(jnp.float32),
+            **evaluate(runner.learners, env_params, k_test),
+        )
+        return runner, metrics
+
+    return agent, init, epoch
+
+
+def make_train(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
+    """A pure `train(key, env_params) -> (learners, metrics)`; metrics leaves are [num_epochs, ...]."""
+    _, init, epoch = make_epoch_fns(config, env, pretrained)
+
+    def train(key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
+        runner = init(key, env_params)
+        runner, metrics = jax.lax.scan(lambda r, e: epoch(r, env_params, e), runner, jnp.arange(config.num_epochs))
+        return runner.learners, metrics
+
+    return train
