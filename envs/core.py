@@ -37,6 +37,16 @@ class ModularEnvironment(environment.Environment):
     def num_modules(self) -> int:
         return len(self.module_names)
 
+    def step(self, key: jax.Array, state: Any, action: Any, params: Any = None):
+        """gymnax's auto-resetting step, with the input checks run before its jit.
+
+        gymnax's `step` is jitted, so inside it every action is a tracer; checking here
+        first also catches a concrete out-of-range action such as `env.step(key, state, 9)`.
+        """
+        params = self.default_params if params is None else params
+        self.check_inputs(action, params)
+        return super().step(key, state, action, params)
+
     def agent_position(self, state: Any) -> jax.Array:
         """The agent's (x, y) position, for maps of the arbitrator's weights."""
         raise NotImplementedError

@@ -268,18 +268,6 @@ class Racetrack(ModularEnvironment):
     def num_actions(self) -> int:
         return 9
 
-    def step(
-        self, key: jax.Array, state: EnvState, action: Any, params: EnvParams | None = None
-    ) -> tuple[Observation, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-        """gymnax's auto-resetting step, with the input checks run before its jit.
-
-        gymnax's `step` is jitted, so inside it every action is a tracer; checking here first
-        also catches a concrete out-of-range action such as `env.step(key, state, 9)`.
-        """
-        params = self.default_params if params is None else params
-        self.check_inputs(action, params)
-        return super().step(key, state, action, params)
-
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[Observation, EnvState]:
         check_params(self, params)
         y = jax.random.uniform(key, (), jnp.float32, 0.0, params.track_width)

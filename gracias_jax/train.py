@@ -87,16 +87,21 @@ class Agent:
             if self.config.normalize_weights:
                 noisy = normalize_weights(noisy)
             w = jnp.where(explore, noisy, w)
-            return w, jnp.argmax(w @ q)
+            return w, joint_action(w, q)
         if self.kind == "dqn":
             q_index = self.arbitrator.q_values(learners.arbitrator.params, obs.arbitrator[None])[0]
             random_index = jnp.floor(noise[0] * k).astype(jnp.int32)
             index = jnp.where(explore, random_index, jnp.argmax(q_index))
             w = jax.nn.one_hot(index, k)
-            return w, jnp.argmax(q[index])
+            return w, joint_action(w, q)  # = argmax_a Q_index(s, a): paper Proposition 1
         w = jnp.ones((k,), jnp.float32)
         random_action = jnp.floor(noise[0] * q.shape[-1]).astype(jnp.int32)
-        return w, jnp.where(explore, random_action, jnp.argmax(w @ q))
+        return w, jnp.where(explore, random_action, joint_action(w, q))  # w = 1: Proposition 2
+
+
+def joint_action(w: jax.Array, q: jax.Array) -> jax.Array:
+    """a* = argmax_a Q_joint(s, a; w) = argmax_a sum_i w_i Q_i(phi_i(s), a) (paper 4.1)."""
+    return jnp.argmax(w @ q)
 
 
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:

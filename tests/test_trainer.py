@@ -1,0 +1,176 @@
+"""The trainer: losses against hand-computed values, the paper's propositions, and
+the compiled run checked against eager execution, per-run execution and learning."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gracias_jax as gj
+from gracias_jax import losses
+from gracias_jax.checkpoint import load_module, save_module
+from gracias_jax.grid import make_grid, run_keys
+from gracias_jax.train import joint_action
+from tests.chain_env import Chain
+
+TINY = dict(num_epochs=2, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64,
+            test_episodes=2, epsilon_decay_steps=50, target_update_period=10)
+
+
+# --- losses, by hand -------------------------------------------------------------------------
+
+def test_double_q_target_uses_online_argmax_and_target_value():
+    # online net prefers action 2 at s'; the target net values it at 4.0 (its own max is 7.0 at 0).
+    q_next_online = jnp.array([1.0, 0.0, 3.0])
+    q_next_target = jnp.array([7.0, 1.0, 4.0])
+    target = losses.double_q_target(jnp.float32(-1.0), jnp.float32(0.9), q_next_target, q_next_online)
+    assert target == pytest.approx(-1.0 + 0.9 * 4.0)
+    q = jnp.array([0.5, 2.0, -1.0])
+    loss = losses.double_q_loss(q, 1, jnp.float32(-1.0), jnp.float32(0.9), q_next_target, q_next_online)
+    assert loss == pytest.approx(0.5 * (2.6 - 2.0) ** 2)
+    # terminal transition: discount 0, the target is the reward alone
+    assert losses.double_q_target(jnp.float32(3.0), jnp.float32(0.0), q_next_target, q_next_online) == 3.0
+
+
+def test_double_q_loss_gradient_flows_only_through_q_of_s():
+    q_next = jnp.array([1.0, 2.0])
+    grad = jax.grad(losses.double_q_loss, argnums=(0, 4, 5))(
+        jnp.array([0.0, 1.0]), 0, jnp.float32(1.0), jnp.float32(0.5), q_next, q_next)
+    np.testing.assert_allclose(grad[0], [-(1.0 + 0.5 * 2.0), 0.0])  # d/dq0 of 0.5 (2 - q0)^2 at q0 = 0
+    np.testing.assert_allclose(grad[1], [0.0, 0.0])
+    np.testing.assert_allclose(grad[2], [0.0, 0.0])
+
+
+def test_ddpg_losses():
+    # y = 2 + 0.9 * 5 = 6.5; (6.5 - 4)^2 = 6.25
+    assert losses.ddpg_critic_loss(jnp.float32(4.0), jnp.float32(2.0), jnp.float32(0.9), jnp.float32(5.0)) == pytest.approx(6.25)
+    assert jax.grad(losses.ddpg_critic_loss, argnums=3)(4.0, 2.0, 0.9, 5.0) == 0.0  # target held fixed
+    assert losses.ddpg_actor_loss(jnp.float32(3.0)) == -3.0
+
+
+def test_ddpg_actor_step_moves_weights_uphill_on_the_critic():
+    """With a critic that rewards w_0 and penalises w_1, one actor step raises w_0 and lowers w_1."""
+    learner = gj.learners.DDPGLearner(obs_dim=3, num_modules=2, hidden=(8,), learning_rate=1e-2, tau=0.01)
+    state = learner.init(jax.random.PRNGKey(0))
+    obs = jnp.ones((16, 3))
+    before = learner.weights(state.actor, obs).mean(0)
+    # Fit the critic to Q = w0 - w1 for a few hundred steps from random w, then compare the actor.
+    key, update = jax.random.PRNGKey(1), jax.jit(learner.update)
+    for _ in range(200):
+        key, k = jax.random.split(key)
+        w = jax.random.uniform(k, (16, 2))
+        batch = gj.learners.DDPGBatch(obs, w, w[:, 0] - w[:, 1], jnp.zeros(16), obs)
+        state, _ = update(state, batch)
+    after = learner.weights(state.actor, obs).mean(0)
+    assert after[0] > before[0] + 0.05 and after[1] < before[1] - 0.05
+
+
+# --- the paper's propositions ----------------------------------------------------------------
+
+def test_proposition_1_one_hot_weights_select_arbiq_choice():
+    q = jax.random.normal(jax.random.PRNGKey(0), (3, 7))  # 3 modules, 7 actions
+    for i in range(3):
+        assert joint_action(jax.nn.one_hot(i, 3), q) == jnp.argmax(q[i])
+
+
+def test_proposition_2_constant_weights_select_gm_choice():
+    q = jax.random.normal(jax.random.PRNGKey(1), (4, 9))
+    for c in (1.0, 0.25, 3.0):
+        assert joint_action(jnp.full((4,), c), q) == jnp.argmax(q.sum(0))
+
+
+# --- config ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(agent="sarsa"), "agent"),
+    (dict(bogus=1), "Unknown config key"),
+    (dict(module_lr=-1e-3), "module_lr"),
+    (dict(batch_size=128, buffer_size=64), "larger than buffer_size"),
+    (dict(weight_noise=2.0), "weight_noise"),
+    (dict(lr_schedule="two_timescale", module_lr_exponent=1.0, arbitrator_lr_exponent=0.6), "Assumption 1"),
+])
+def test_bad_config_is_refused_before_compiling(bad, message):
+    with pytest.raises(ValueError, match=message):
+        gj.make_config(**bad)
+
+
+def test_frozen_modules_need_parameters():
+    with pytest.raises(ValueError, match="no pre-trained parameters"):
+        gj.make_train(gj.make_config(frozen_modules=(True, False), **TINY), Chain())
+
+
+# --- the compiled run ------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def chain():
+    env = Chain()
+    return env, env.default_params
+
+
+@pytest.mark.parametrize("agent", ["gracias", "arbiq"])
+def test_jit_equals_eager(chain, agent):
+    env, params = chain
+    config = gj.make_config(agent=agent, **{**TINY, "num_epochs": 1, "train_steps_per_epoch": 16})
+    train = gj.make_train(config, env)
+    key = jax.random.PRNGKey(3)
+    jitted = jax.jit(train)(key, params)
+    with jax.disable_jit():
+        eager = train(key, params)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5), jitted, eager)  # float rounding differs between XLA fusions and op-by-op
+
+
+def test_grid_equals_runs_one_by_one(chain):
+    env, params = chain
+    train = gj.make_train(gj.make_config(agent="gracias", **TINY), env)
+    settings = jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]),
+                            params, params.replace(finish_reward=2.0))
+    keys = run_keys(0, 2)
+    _, grid_metrics = make_grid(train)(keys, settings)
+    single = jax.jit(train)
+    for s, setting in enumerate([params, params.replace(finish_reward=2.0)]):
+        for r in range(2):
+            _, metrics = single(keys[r], setting)
+            for name in metrics:
+                np.testing.assert_allclose(grid_metrics[name][s, r], metrics[name], rtol=1e-5, atol=1e-6,
+                                           err_msg=f"{name} of setting {s}, seed {r}")
+    # different seeds and settings are different runs
+    assert not np.allclose(grid_metrics["module_loss"][0, 0], grid_metrics["module_loss"][0, 1])
+
+
+def test_seeds_give_distinct_initial_parameters(chain):
+    env, params = chain
+    config = gj.make_config(agent="gracias", **TINY)
+    _, init, _ = gj.make_epoch_fns(config, env)
+    a, b = (jax.jit(init)(k, params) for k in run_keys(0, 2))
+    for name, x, y in [("modules", a.learners.modules.params, b.learners.modules.params),
+                       ("actor", a.learners.arbitrator.actor, b.learners.arbitrator.actor)]:
+        kernels = [(a, b) for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(x), jax.tree.leaves(y))
+                   if "kernel" in jax.tree_util.keystr(path)]  # biases start at zero
+        assert kernels and all(not np.allclose(a, b) for a, b in kernels), name
+    # and the N stacked modules of one run are not copies of each other
+    kernel = a.learners.modules.params["params"]["Dense_1"]["kernel"]
+    assert not np.allclose(kernel[0], kernel[1])
+
+
+def test_pretrained_frozen_module_is_loaded_and_never_changes(chain, tmp_path):
+    env, params = chain
+    solo = gj.make_config(agent="solo", solo_module=0, **TINY)
+    solo_learners, _ = jax.jit(gj.make_train(solo, env))(jax.random.PRNGKey(0), params)
+    path = save_module(str(tmp_path / "goal"), solo_learners.modules.params, env="chain", module="goal")
+    loaded, meta = load_module(path)
+    assert meta == {"env": "chain", "module": "goal"}
+    config = gj.make_config(agent="gracias", frozen_modules=(True, False), **TINY)
+    learners, _ = jax.jit(gj.make_train(config, env, pretrained={0: loaded}))(jax.random.PRNGKey(1), params)
+    for saved, final in zip(jax.tree.leaves(solo_learners.modules.params), jax.tree.leaves(learners.modules.params)):
+        np.testing.assert_array_equal(final[0], saved[0])  # frozen module: bit-identical
+    untouched = gj.make_epoch_fns(config, env, {0: loaded})[1](jax.random.PRNGKey(1), params)
+    moved = [not np.allclose(a[1], b[1]) for a, b in zip(jax.tree.leaves(learners.modules.params),
+                                                         jax.tree.leaves(untouched.learners.modules.params))]
+    assert any(moved)  # the other module learned
+
+
+def test_missing_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a module checkpoint"):
+        load_module(str(tmp_path / "nothing"))
