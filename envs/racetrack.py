@@ -42,8 +42,10 @@ where the paper is silent or self-contradictory:
   shaping term shaping_scale * (change of progress), i.e. Phi(s) = shaping_scale * progress with
   the undiscounted difference Phi(s') - Phi(s) (Ng et al. 1999 use gamma * Phi(s') - Phi(s); the
   paper only says "proportional to the arc swept"). shaping_scale = 20 / (2*pi), so a full lap of
-  shaping is worth about the finish reward. The modules never see the shaping. FinishRace
-  (Table 1): finish_module_time_penalty every step, + finish_module_finish_reward on finishing.
+  shaping is worth about the finish reward. FinishRace (Table 1): finish_module_time_penalty
+  every step, + finish_module_finish_reward on finishing, + finish_module_shaping_scale * (change
+  of progress): the module gets the same lap shaping (a deviation, see the field's comment;
+  set it to 0 for the paper's Table 1 alone).
   AvoidCollision: collision_module_collision_penalty on a collision, otherwise
   collision_module_time_reward (negative in the paper's Table 1; kept verbatim).
 * Termination on finishing; the 200-step cap is truncation (gymnax's `is_truncated`).
@@ -101,6 +103,10 @@ class EnvParams(environment.EnvParams):
     # Module rewards (paper Table 1, setting 1).
     finish_module_finish_reward: float = 15.0
     finish_module_time_penalty: float = -1.0
+    # The FinishRace module also gets the lap shaping (not in the paper's Table 1): with gamma 0.9
+    # a finish at least 60 steps away is worth 0.9^60 ~ 0.002 today, so without it the module
+    # has no preference between actions and no modular agent ever leaves the start.
+    finish_module_shaping_scale: float = 20.0 / (2.0 * math.pi)
     collision_module_collision_penalty: float = -8.0
     collision_module_time_reward: float = -1.0
 
@@ -305,7 +311,8 @@ class Racetrack(ModularEnvironment):
         module_rewards = jnp.stack(
             [
                 params.finish_module_time_penalty
-                + jnp.where(finished, params.finish_module_finish_reward, 0.0),
+                + jnp.where(finished, params.finish_module_finish_reward, 0.0)
+                + params.finish_module_shaping_scale * delta,
                 jnp.where(
                     collided,
                     params.collision_module_collision_penalty,

@@ -111,7 +111,9 @@ def test_collision_projects_onto_wall_and_slides_along_it():
     assert_state(s, (0.0, 23.0), (-1.0, 2.0))
     assert bool(info["collided"]) and not term
     assert r == pytest.approx(-1.0 - 5.0 + SCALE * swept(p0, (0.0, 23.0)), abs=1e-4)
-    np.testing.assert_array_equal(np.asarray(info["module_rewards"]), [-1.0, -8.0])
+    # FinishRace gets the lap shaping too (finish_module_shaping_scale, a documented deviation).
+    np.testing.assert_allclose(np.asarray(info["module_rewards"]),
+                               [-1.0 + SCALE * swept(p0, (0.0, 23.0)), -8.0], atol=1e-4)
     assert info["module_rewards"].dtype == jnp.float32
     # Not steering away: it collides again and keeps slipping up the wall ...
     _, s, _, _, _, info = step(s, action(0, 0))
@@ -121,7 +123,8 @@ def test_collision_projects_onto_wall_and_slides_along_it():
     _, s, r, _, _, info = step(s, action(0, 0))
     assert_state(s, (0.0, 26.0), (0.0, 1.0))
     assert not bool(info["collided"])
-    np.testing.assert_array_equal(np.asarray(info["module_rewards"]), [-1.0, -1.0])
+    np.testing.assert_allclose(np.asarray(info["module_rewards"]),
+                               [-1.0 + SCALE * swept((0.0, 25.0), (0.0, 26.0)), -1.0], atol=1e-4)
     assert r == pytest.approx(-1.0 + SCALE * swept((0.0, 25.0), (0.0, 26.0)), abs=1e-4)
 
 
@@ -163,13 +166,13 @@ def test_finish_counts_only_after_a_lap():
     assert not term and not trunc
     assert_state(s, q, (2.0, 0.0))
     assert r == pytest.approx(-1.0 + shaping, abs=1e-4)
-    np.testing.assert_array_equal(np.asarray(info["module_rewards"]), [-1.0, -1.0])
+    np.testing.assert_allclose(np.asarray(info["module_rewards"]), [-1.0 + shaping, -1.0], atol=1e-4)
     # The same step after a lap: finish reward in the global and the FinishRace rewards.
     lap = 2 * math.pi - 0.2
     _, s, r, term, trunc, info = step(make_state(p0, (2.0, 0.0), progress=lap, time=90), action(0, 0))
     assert term and not trunc and bool(info["finished"])
     assert r == pytest.approx(-1.0 + 20.0 + shaping, abs=1e-4)
-    np.testing.assert_array_equal(np.asarray(info["module_rewards"]), [-1.0 + 15.0, -1.0])
+    np.testing.assert_allclose(np.asarray(info["module_rewards"]), [-1.0 + 15.0 + shaping, -1.0], atol=1e-4)
     final = np.asarray(info["final_observation"].full)
     np.testing.assert_allclose(final, [24.5 / 50, 0.08, 2 / 3, 0.0], rtol=1e-6)
     # gymnax auto-reset: the returned state is a fresh start.
@@ -251,7 +254,8 @@ def test_reward_settings_are_table_1():
     vstep = jax.jit(jax.vmap(ENV.step, in_axes=(None, None, None, 0)))
     _, _, r, _, _, info = vstep(KEY, crash, action(0, 0), stacked)
     np.testing.assert_array_equal(np.asarray(info["module_rewards"])[:, 1], [row[2] for row in table1])
-    np.testing.assert_array_equal(np.asarray(info["module_rewards"])[:, 0], [-1.0] * 5)
+    # FinishRace: time penalty + the same shaping as the global reward (which also has the -5).
+    np.testing.assert_allclose(np.asarray(info["module_rewards"])[:, 0], np.asarray(r) + 5.0, atol=1e-5)
     assert np.all(np.asarray(r) == np.asarray(r)[0])
 
 
