@@ -42,7 +42,8 @@ def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = Non
 
     if len(devices) > 1:
         mesh = Mesh(np.array(devices), ("runs",))
-        runs = jax.shard_map(runs, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"))
+        # check_vma=False: runs never communicate, and lax.cond inside would otherwise need pcasts.
+        runs = jax.shard_map(runs, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"), check_vma=False)
     runs = jax.jit(runs)
 
     def grid(keys: jax.Array, params: Any) -> Any:

@@ -137,11 +137,14 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     return Agent(c, env, modules, arbitrator, module_obs, module_rewards)
 
 
-def make_epoch_fns(
+def make_train_step(
     config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
 ) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> Runner, epoch(runner, params, epoch_index) -> (Runner, metrics)).
+    """(agent, init(key, params) -> Runner, train_step(runner, params, t) -> (Runner, step_stats)).
 
+    `train_step` is one env step with learning: act, step, store, one update of every
+    learner. `t` is the global step count; it must not be batched (it decides
+    epsilon and whether learning has started, the same for every run of a grid).
     `pretrained` maps module index -> one module's parameters (as saved by
     `gracias_jax.checkpoint.save_module`); they replace the random initialisation.
     """
@@ -204,6 +207,40 @@ def make_epoch_fns(
                 arbitrator_loss = loss[0]
         return Learners(modules, arbitrator), module_loss, arbitrator_loss
 
+    def train_step(runner: Runner, env_params: Any, t: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
+        key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
+        w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
+        obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
+        memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"], terminated,
+                                                       info["final_observation"]))
+        ready = t >= jnp.maximum(c.learning_starts, c.batch_size)  # t is not batched: a real branch under vmap
+        learners, module_loss, arbitrator_loss = jax.lax.cond(
+            ready, lambda: update(runner.learners, memory, k_update),
+            lambda: (runner.learners, jnp.zeros((agent.num_modules,)), jnp.zeros(())))
+        episode_return = runner.episode_return + r
+        episode_length = runner.episode_length + 1
+        done = jnp.logical_or(terminated, truncated)
+        stats = dict(done=done.astype(jnp.float32), episode_return=jnp.where(done, episode_return, 0.0),
+                     episode_length=jnp.where(done, episode_length, 0.0), module_loss=module_loss,
+                     arbitrator_loss=arbitrator_loss)
+        runner = Runner(learners, memory, env_state, obs, jnp.where(done, 0.0, episode_return),
+                        jnp.where(done, 0.0, episode_length), key)
+        return runner, stats
+
+    return agent, init, train_step
+
+
+def make_epoch_fns(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+) -> tuple[Agent, Callable, Callable]:
+    """(agent, init(key, params) -> Runner, epoch(runner, params, epoch_index) -> (Runner, metrics)).
+
+    One epoch: `train_steps_per_epoch` calls of `train_step`, then the test episodes.
+    """
+    c = config
+    agent, init, train_step = make_train_step(config, env, pretrained)
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+
     def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
         """`test_episodes` greedy episodes side by side, each run to its end."""
         n = c.test_episodes
@@ -226,46 +263,25 @@ def make_epoch_fns(
         return dict(test_return=ret.mean(), test_length=length.mean(), weights=w_sum.sum(0) / length.sum())
 
     def epoch(runner: Runner, env_params: Any, epoch_index: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
-        def train_step(carry, t):
-            runner, stats = carry
-            key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
-            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
-            obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
-            memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"], terminated,
-                                                           info["final_observation"]))
-            ready = t >= jnp.maximum(c.learning_starts, c.batch_size)  # t is not batched: a real branch under vmap
-            learners, module_loss, arbitrator_loss = jax.lax.cond(
-                ready, lambda: update(runner.learners, memory, k_update),
-                lambda: (runner.learners, jnp.zeros((agent.num_modules,)), jnp.zeros(())))
-            episode_return = runner.episode_return + r
-            episode_length = runner.episode_length + 1
-            done = jnp.logical_or(terminated, truncated)
-            stats = dict(
-                episodes=stats["episodes"] + done,
-                return_sum=stats["return_sum"] + jnp.where(done, episode_return, 0.0),
-                length_sum=stats["length_sum"] + jnp.where(done, episode_length, 0.0),
-                module_loss=stats["module_loss"] + module_loss,
-                arbitrator_loss=stats["arbitrator_loss"] + arbitrator_loss,
-            )
-            runner = Runner(learners, memory, env_state, obs, jnp.where(done, 0.0, episode_return),
-                            jnp.where(done, 0.0, episode_length), key)
-            return (runner, stats), None
+        def step(carry, t):
+            runner, totals = carry
+            runner, stats = train_step(runner, env_params, t)
+            return (runner, jax.tree.map(jnp.add, totals, stats)), None
 
-        zero = jnp.zeros((), jnp.float32)
-        stats = dict(episodes=zero, return_sum=zero, length_sum=zero,
-                     module_loss=jnp.zeros((agent.num_modules,)), arbitrator_loss=zero)
+        _, example_stats = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
+        totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example_stats)
         steps = epoch_index * c.train_steps_per_epoch + jnp.arange(c.train_steps_per_epoch)
-        (runner, stats), _ = jax.lax.scan(train_step, (runner, stats), steps)
+        (runner, totals), _ = jax.lax.scan(step, (runner, totals), steps)
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         updates = jnp.clip(steps[-1] + 1 - jnp.maximum(c.learning_starts, c.batch_size), 1, c.train_steps_per_epoch)
-        episodes = jnp.maximum(stats["episodes"], 1.0)
+        episodes = jnp.maximum(totals["done"], 1.0)
         metrics = dict(
-            train_return=jnp.where(stats["episodes"] > 0, stats["return_sum"] / episodes, jnp.nan),
-            train_length=jnp.where(stats["episodes"] > 0, stats["length_sum"] / episodes, jnp.nan),
-            train_episodes=stats["episodes"],
-            module_loss=stats["module_loss"] / updates,
-            arbitrator_loss=stats["arbitrator_loss"] / updates,
+            train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
+            train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
+            train_episodes=totals["done"],
+            module_loss=totals["module_loss"] / updates,
+            arbitrator_loss=totals["arbitrator_loss"] / updates,
             epsilon=epsilon(steps[-1]),
             env_steps=(steps[-1] + 1).astype(jnp.float32),
             **evaluate(runner.learners, env_params, k_test),

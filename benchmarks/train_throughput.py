@@ -1,0 +1,120 @@
+"""Env-steps/s of GRACIAS with full learning (one update of every learner per env step, batch 32).
+
+For each domain it times:
+* the fused scan (`make_train_step` under `lax.scan`), jit(vmap) over 1, 5 and 25 runs
+  (25 = 5 seeds x 5 reward settings) on one XLA device, and 25 runs split over one host
+  device per core (a fresh subprocess: the device count is fixed when JAX starts);
+* the baseline: the same `train_step`, jitted, driven one env step at a time from a Python
+  loop (how the authors' code and most PyTorch code run), one run.
+
+Every figure is the median of `--repeats` timed calls after a warm-up (compile) call;
+throughput is summed over the runs of the grid.
+
+    python benchmarks/train_throughput.py                 # both domains, ~10 min on 2 cores
+    python benchmarks/train_throughput.py --envs racetrack --steps 1000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+
+def worker(args: argparse.Namespace) -> list[dict]:
+    from gracias_jax.grid import use_host_devices
+
+    use_host_devices(args.devices)
+    import jax
+    import jax.numpy as jnp
+
+    import envs
+    import gracias_jax as gj
+    from gracias_jax.grid import make_grid, run_keys
+
+    assert len(jax.devices()) == args.devices, jax.devices()
+    rows = []
+    for name in args.envs:
+        env, _ = envs.make(name)
+        settings = envs.reward_settings(name)
+        config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=args.steps)
+        _, init, train_step = gj.make_train_step(config, env)
+
+        def fused(key, params):
+            runner = init(key, params)
+            runner, stats = jax.lax.scan(lambda r, t: train_step(r, params, t), runner, jnp.arange(args.steps))
+            return stats["module_loss"].sum()
+
+        grid = make_grid(fused)
+        for runs in ([1, 5, 25] if args.devices == 1 else [25]):
+            seeds, num_settings = (runs, 1) if runs < 25 else (5, 5)
+            params = jax.tree.map(lambda x: x[:num_settings], settings)
+            keys = run_keys(0, seeds)
+            start = time.perf_counter()
+            jax.block_until_ready(grid(keys, params))
+            compile_s = time.perf_counter() - start
+            times = []
+            for _ in range(args.repeats):
+                start = time.perf_counter()
+                jax.block_until_ready(grid(keys, params))
+                times.append(time.perf_counter() - start)
+            rows.append(dict(env=name, how=f"fused scan, {args.devices} device(s)", runs=runs,
+                             steps_per_s=runs * args.steps / statistics.median(times),
+                             spread=[runs * args.steps / t for t in (max(times), min(times))],
+                             first_call_s=compile_s))
+        if args.devices == 1:  # the Python-loop baseline
+            params = jax.tree.map(lambda x: x[0], settings)
+            step = jax.jit(train_step)
+            runner = jax.jit(init)(jax.random.PRNGKey(0), params)
+            runner, _ = step(runner, params, jnp.int32(0))  # compile
+            jax.block_until_ready(runner)
+            times = []
+            for _ in range(args.repeats):
+                start = time.perf_counter()
+                for t in range(args.loop_steps):
+                    runner, _ = step(runner, params, jnp.int32(t + 40))
+                jax.block_until_ready(runner)
+                times.append(time.perf_counter() - start)
+            rows.append(dict(env=name, how="Python loop, jitted train_step per env step", runs=1,
+                             steps_per_s=args.loop_steps / statistics.median(times),
+                             spread=[args.loop_steps / t for t in (max(times), min(times))], first_call_s=0.0))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["bunny_world", "racetrack"])
+    parser.add_argument("--steps", type=int, default=2000, help="env steps per run per timed call")
+    parser.add_argument("--loop-steps", type=int, default=500, help="env steps per timed call of the Python loop")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--host-devices", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--devices", type=int, default=None, help=argparse.SUPPRESS)  # worker mode
+    args = parser.parse_args()
+    if args.devices is not None:
+        print(json.dumps(worker(args)))
+        return
+    rows = []
+    for devices in sorted({1, args.host_devices}):
+        cmd = [sys.executable, __file__, "--devices", str(devices), "--steps", str(args.steps),
+               "--loop-steps", str(args.loop_steps), "--repeats", str(args.repeats), "--envs", *args.envs]
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+        rows += json.loads(out.strip().splitlines()[-1])
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+          f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; steps per run per call: {args.steps}")
+    print("| env | how | runs | env-steps/s (median, summed over runs) | min - max | vs. Python loop | first call (s) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for name in args.envs:
+        base = next(r["steps_per_s"] for r in rows if r["env"] == name and r["how"].startswith("Python"))
+        for r in (r for r in rows if r["env"] == name):
+            lo, hi = r["spread"]
+            print(f"| {name} | {r['how']} | {r['runs']} | {r['steps_per_s']:,.0f} | {lo:,.0f} - {hi:,.0f} | "
+                  f"{r['steps_per_s'] / base:.1f}x | {r['first_call_s']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
