@@ -35,6 +35,11 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+def _rates(env_steps: int, start: float, cpu: float) -> tuple[float, float]:
+    """(env-steps per wall second, env-steps per CPU second of this process, all its threads)."""
+    return env_steps / (time.perf_counter() - start), env_steps / max(time.process_time() - cpu, 1e-9)
+
+
 def time_raw(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int):
     """A generator: each next() times one repeat of the Python loop, in env-steps/s."""
     from ale_py import AtariVectorEnv
@@ -47,10 +52,10 @@ def time_raw(num_envs: int, steps: int, repeats: int, seed: int, num_threads: in
     rng = np.random.default_rng(seed)
     for _ in range(repeats + 1):  # the first is a warm-up
         actions = table[rng.integers(0, 5, size=(steps, num_envs))]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for a in actions:
             vec.step(a)
-        yield num_envs * steps / (time.perf_counter() - start)
+        yield _rates(num_envs * steps, start, cpu)
     vec.close()
 
 
@@ -77,9 +82,9 @@ def time_jitted(num_envs: int, steps: int, repeats: int, seed: int, num_threads:
     _, state = env.reset(key, params)
     for i in range(repeats + 1):  # the first compiles and warms up
         key, sub = jax.random.split(key)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         state, total = jax.block_until_ready(play(sub, state))
-        yield num_envs * steps / (time.perf_counter() - start)
+        yield _rates(num_envs * steps, start, cpu)
     env.close()
 
 
@@ -95,34 +100,39 @@ def main() -> None:
     import ale_py
 
     sizes = [int(n) for n in args.num_envs.split(",")]
+    load_before = os.getloadavg()[0]
     rows = []
     for n in sizes:
         raw = time_raw(n, args.steps, args.repeats, args.seed, args.num_threads)
         jit = time_jitted(n, args.steps, args.repeats, args.seed, args.num_threads)
         next(raw), next(jit)  # warm-ups (the jitted one includes compilation)
-        raw_sps, jit_sps = [], []
+        raw_runs, jit_runs = [], []
         for _ in range(args.repeats):  # alternate, so load changes hit both sides
-            raw_sps.append(next(raw))
-            jit_sps.append(next(jit))
+            raw_runs.append(next(raw))
+            jit_runs.append(next(jit))
         for gen in (raw, jit):
             next(gen, None)  # let each close its games
-        rows.append((n, statistics.median(raw_sps), statistics.median(jit_sps), min(raw_sps), max(raw_sps),
-                     min(jit_sps), max(jit_sps)))
-        print(f"num_envs={n}: raw {rows[-1][1]:.0f}, jitted {rows[-1][2]:.0f} env-steps/s", flush=True)
+        med = lambda runs, i: statistics.median(r[i] for r in runs)  # noqa: E731
+        rows.append((n, med(raw_runs, 0), med(jit_runs, 0), med(raw_runs, 1), med(jit_runs, 1)))
+        print(f"num_envs={n}: wall raw {rows[-1][1]:.0f}, jitted {rows[-1][2]:.0f}; per CPU second raw "
+              f"{rows[-1][3]:.0f}, jitted {rows[-1][4]:.0f} env-steps/s", flush=True)
 
     print()
     print(f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
           f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
           f"{datetime.date.today().isoformat()}. {args.steps} steps x {args.repeats} repeats, "
-          f"ALE threads {args.num_threads or 'default'}.")
+          f"ALE threads {args.num_threads or 'default'}. 1-min load average {load_before:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after (other jobs share these cores).")
     print()
-    print("| num_envs | raw AtariVectorEnv, Python loop (env-steps/s) | jitted Qbert, lax.scan (env-steps/s) "
-          "| jitted / raw |")
-    print("|---:|---:|---:|---:|")
-    for n, raw, jit, rlo, rhi, jlo, jhi in rows:
-        print(f"| {n} | {raw:,.0f} ({rlo:,.0f}-{rhi:,.0f}) | {jit:,.0f} ({jlo:,.0f}-{jhi:,.0f}) | {jit / raw:.2f} |")
+    print("| num_envs | raw AtariVectorEnv, Python loop | jitted Qbert, lax.scan | jitted / raw "
+          "| raw, per CPU s | jitted, per CPU s | jitted / raw (CPU) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for n, raw, jit, raw_cpu, jit_cpu in rows:
+        print(f"| {n} | {raw:,.0f} | {jit:,.0f} | {jit / raw:.2f} | {raw_cpu:,.0f} | {jit_cpu:,.0f} "
+              f"| {jit_cpu / raw_cpu:.2f} |")
     print()
-    print("Medians over repeats; the range (min-max) in brackets.")
+    print("env-steps/s, medians over repeats: per wall-clock second, and per CPU second of the process "
+          "(all its threads; less sensitive to other jobs on the machine).")
 
 
 if __name__ == "__main__":

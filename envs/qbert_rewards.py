@@ -11,7 +11,8 @@ are 25, 100, 300, 325, 500 and 525, which decompose as
 * 100 per end-of-level bonus tick                   -> ColorTransition (completion)
 
 The end-of-level bonus (3100) never arrives as one number: it is paid as 31
-separate +100 ticks over about 31 steps, right after the last cube's 25. So a
+separate +100 ticks over about 39 steps (at most one empty step between two),
+starting two steps after the level's last cube (its 25). So a
 100 is a bonus tick when a 25 or a 100 occurred in the previous
 `BONUS_LOOKBACK` steps, and a green ball otherwise. The first tick of a run (a
 bonus tick with no 100 in the look-back, i.e. preceded only by the last cube)

@@ -303,7 +303,7 @@ def test_eager_matches_jitted(env2):
         obs, state = env.reset(jax.random.key(5), params)
         out = []
         for a in actions:
-            obs, state, reward, *_ , info = env.step(jax.random.key(0), state, jnp.asarray(a), params)
+            obs, state, reward, *_, info = env.step(jax.random.key(0), state, jnp.asarray(a), params)
             out.append((np.asarray(obs.full), np.asarray(reward), np.asarray(info["module_rewards"])))
         return out
 
