@@ -1,6 +1,6 @@
 """gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan."""
 
-from gracias_jax.config import AGENTS, PAPER_PRESET, TrainConfig, make_config
+from gracias_jax.config import AGENTS, LOW_LR_PRESET, TrainConfig, make_config
 from gracias_jax.train import Learners, make_epoch_fns, make_train, make_train_step
 
-__all__ = ["AGENTS", "PAPER_PRESET", "TrainConfig", "make_config", "make_train", "make_epoch_fns", "make_train_step", "Learners"]
+__all__ = ["AGENTS", "LOW_LR_PRESET", "TrainConfig", "make_config", "make_train", "make_epoch_fns", "make_train_step", "Learners"]

@@ -1,8 +1,9 @@
 """Training configuration: one frozen dataclass, validated before anything compiles.
 
-Defaults are the paper's Tables 5 (module Double-DQN) and 6 (arbitrator DDPG),
-except where a paper value was measured not to learn here (see README,
-"Deviations"); `PAPER_PRESET` holds the paper's values verbatim.
+Defaults are the paper's Tables 5 (module Double-DQN) and 6 (arbitrator DDPG).
+Its learning rates (modules 1e-2 > arbitrator 1e-3: the two-timescale condition
+of section 4.4) were measured to learn here, and faster than the authors' code's
+lower rates; `LOW_LR_PRESET` holds those for comparison (README, "Measured").
 """
 
 from __future__ import annotations
@@ -43,13 +44,13 @@ class TrainConfig:
     weight_noise: float = 1.0  # half-width of the uniform noise added to w w.p. epsilon, then clipped to [0, 1]
 
     # Modules: Double-DQN, paper Table 5.
-    module_lr: float = 1e-3  # paper: 1e-2 (PAPER_PRESET); measured too high here, see README
+    module_lr: float = 1e-2
     module_gamma: float = 0.9
     module_hidden: tuple[int, ...] = (64, 64, 32)
     target_update_period: int = 200  # hard copy of the online network every this many updates
 
     # Arbitrator: DDPG (GRACIAS) or a DQN over module indices (Arbi-Q), paper Table 6.
-    arbitrator_lr: float = 1e-4
+    arbitrator_lr: float = 1e-3
     arbitrator_gamma: float = 0.9
     arbitrator_hidden: tuple[int, ...] = (64, 128, 64)
     tau: float = 0.01  # soft target update of the DDPG actor and critic
@@ -70,7 +71,8 @@ class TrainConfig:
         return make_config(**{**dataclasses.asdict(self), **overrides})
 
 
-PAPER_PRESET: dict[str, Any] = dict(module_lr=1e-2, arbitrator_lr=1e-3)
+# Ten times lower rates, near the authors' released code (2e-4 to 1e-3): slower here (README).
+LOW_LR_PRESET: dict[str, Any] = dict(module_lr=1e-3, arbitrator_lr=1e-4)
 
 
 def make_config(**overrides: Any) -> TrainConfig:
