@@ -1,0 +1,541 @@
+"""Bunny World (paper appendix G.2) as a pure-JAX, jit- and vmap-able gymnax environment.
+
+The world is the continuous square [0, 50]^2 (x to the right, y up) with a few axis-aligned wall
+rectangles (`DEFAULT_WALLS`, drawn in docs/img/bunny_world.png). The bunny (agent) must eat every
+food particle while a predator chases it. Two modules: `collect_food` and `avoid_predator`.
+
+Actions (`num_actions = 5`): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x), 4 stay.
+
+Choices the paper leaves open, all of them `EnvParams` fields:
+
+* Layout: `DEFAULT_WALLS`, five thin straight walls in the spirit of the paper's Figure 1; every
+  gap (between walls, or to the border) is at least 4 wide. No concave corner on purpose: with an
+  L-shaped wall the greedy predator got stuck for good in its inner corner (5% of random-policy
+  episodes). Another layout goes through the constructor (`envs.make("bunny_world", walls=...)`,
+  `ENV_KWARGS`), since the number of walls fixes the params' shape; a wall with x0 > x1 or y0 > y1
+  is empty, so layouts can be padded to a common shape and vmapped.
+* Agent dynamics: the executed action is drawn from the paper's table (chosen w.p. 0.8; for
+  'stay' each other action w.p. 0.05; otherwise the opposite w.p. 0.02 and the two perpendicular
+  moves and 'stay' w.p. 0.06 each), then N(0, 0.01) noise is added to each coordinate of the
+  displacement, 'stay' included. A move whose segment touches a wall (closed rectangle) or leaves
+  the square is cancelled: the agent stays put. Checking the whole segment means no tunnelling.
+* Predator: moves after the agent. With probability 0.8 it takes the best of its four unit moves
+  (the one whose wall-checked end point is closest to the agent's new position; the first one on a
+  tie), otherwise a uniformly random action out of all five. It gets no Gaussian noise (the paper
+  gives noise to the agent only), and the same wall rule.
+* Capture is swept: the agent is caught if its own move passes within `capture_radius` of the
+  predator, or the predator's move passes within `capture_radius` of the agent. The default is
+  the paper's 0.1, since swept it already makes the predator a real threat
+  (`python -m envs.bunny_world --measure-capture`, 2048 episodes of up to 1000 steps): a random
+  policy is caught in 100% of episodes (median 66 steps; 53 at radius 1.0), a greedy 'flee'
+  policy in 99.8% (median 174; 89 at radius 1.0).
+* Food: `num_food` particles at random free points; a particle is eaten (once) when the agent's
+  move passes within `eat_radius` of it. If the agent eats the last particle it has won, and the
+  predator does not move on that step.
+* Starts: agent, predator and food are drawn at free points (at least `spawn_clearance` from every
+  wall and from the border), the predator at least `min_start_distance` from the agent, the food
+  farther than `eat_radius + step_size` from it. Points are picked from a fixed batch of uniform
+  candidates (the first valid ones); if none is valid (probability below 1e-24 with the default
+  layout) the first candidate is used anyway.
+* Observations (float32): every position and distance is divided by `world_size`, so every input
+  lies in [0, 1]. `full` and `arbitrator` (10 numbers): agent (x, y), predator (x, y), closest
+  uneaten food (x, y), distances to the nearest wall or border up, down, left, right. Modules (8
+  each): phi_food = agent, closest food, wall distances; phi_predator = agent, predator, wall
+  distances. The closest food is the nearest by straight-line distance; once all food is eaten it
+  is the agent's own position.
+* Rewards per step: global = time_penalty + food_reward * eaten + death_penalty if caught;
+  collect_food = food_module_time_penalty + food_module_food_reward * eaten; avoid_predator =
+  predator_module_death_penalty if caught else predator_module_time_reward.
+* Episode end: terminated on capture (death) or when all food is eaten (win); the 1000-step cap is
+  gymnax's truncation (`is_truncated`), not termination. An action outside 0..4 that is only
+  known inside jit is clipped to that range (a concrete one raises a ValueError).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from gymnax.environments import spaces
+
+from envs.core import ModularEnvironment, Observation, check_params
+
+UP, DOWN, LEFT, RIGHT, STAY = range(5)
+ACTION_NAMES = ("up", "down", "left", "right", "stay")
+# (dx, dy) of each action's unit step.
+MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0]], np.float32)
+OPPOSITE = np.array([DOWN, UP, RIGHT, LEFT, STAY], np.int32)
+
+# (x0, y0, x1, y1) of each wall, in world units.
+DEFAULT_WALLS = (
+    (8.0, 36.0, 22.0, 37.0),  # top left, horizontal
+    (30.0, 30.0, 31.0, 44.0),  # top right, vertical
+    (36.0, 22.0, 46.0, 23.0),  # right, horizontal
+    (12.0, 8.0, 13.0, 24.0),  # bottom left, vertical
+    (20.0, 14.0, 32.0, 15.0),  # bottom, horizontal
+)
+
+
+@struct.dataclass
+class EnvParams:
+    world_size: float = 50.0
+    walls: jax.Array = struct.field(default_factory=lambda: jnp.asarray(DEFAULT_WALLS, jnp.float32))
+    num_food: int = struct.field(pytree_node=False, default=10)
+    eat_radius: float = 1.0
+    capture_radius: float = 0.1
+    min_start_distance: float = 15.0
+    spawn_clearance: float = 1.0
+    step_size: float = 1.0
+    # Execution noise of the agent's action (paper G.2) and Gaussian displacement noise.
+    action_success_prob: float = 0.8
+    stay_slip_prob: float = 0.05  # each other action, when 'stay' was chosen
+    opposite_slip_prob: float = 0.02
+    other_slip_prob: float = 0.06  # each perpendicular move and 'stay'
+    noise_variance: float = 0.01
+    predator_chase_prob: float = 0.8
+    max_steps_in_episode: int = 1000
+    # Global rewards (paper Table 4).
+    food_reward: float = 10.0
+    death_penalty: float = -20.0
+    time_penalty: float = -1.0
+    # Module rewards (paper Table 2, setting 1).
+    food_module_food_reward: float = 10.0
+    food_module_time_penalty: float = -10.0
+    predator_module_death_penalty: float = -20.0
+    predator_module_time_reward: float = 1.0
+
+
+@struct.dataclass
+class EnvState:
+    agent_pos: jax.Array  # [2]
+    predator_pos: jax.Array  # [2]
+    food_pos: jax.Array  # [num_food, 2]
+    food_eaten: jax.Array  # [num_food] bool
+    caught: jax.Array  # bool: the predator caught the agent on the last step
+    time: jax.Array  # int32
+
+
+def _setting(food: float, food_time: float, death: float, time_reward: float) -> dict[str, float]:
+    return {
+        "food_module_food_reward": food,
+        "food_module_time_penalty": food_time,
+        "predator_module_death_penalty": death,
+        "predator_module_time_reward": time_reward,
+    }
+
+
+# Paper Table 2, rows 1..5.
+REWARD_SETTINGS = (
+    _setting(10.0, -10.0, -20.0, 1.0),
+    _setting(10.0, -10.0, -5.0, 0.25),
+    _setting(10.0, -10.0, -2.0, 0.1),
+    _setting(2.5, -2.5, -20.0, 1.0),
+    _setting(1.0, -1.0, -20.0, 1.0),
+)
+
+ENV_KWARGS = ("walls",)
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry
+
+
+def _valid_walls(walls: jax.Array) -> jax.Array:
+    return (walls[:, 0] <= walls[:, 2]) & (walls[:, 1] <= walls[:, 3])
+
+
+def segment_hits_walls(p: jax.Array, q: jax.Array, walls: jax.Array) -> jax.Array:
+    """Whether each segment p -> q ([..., 2]) touches any (closed) wall rectangle; slab method."""
+    p, d = p[..., None, :], (q - p)[..., None, :]  # [..., 1, 2] against the walls' [W, 2]
+    lo, hi = walls[:, :2], walls[:, 2:]
+    moving = d != 0
+    safe_d = jnp.where(moving, d, 1.0)
+    t1, t2 = (lo - p) / safe_d, (hi - p) / safe_d
+    # An axis the segment does not move along either always overlaps the slab or never does.
+    in_slab = (p >= lo) & (p <= hi)
+    t_near = jnp.where(moving, jnp.minimum(t1, t2), jnp.where(in_slab, -jnp.inf, jnp.inf))
+    t_far = jnp.where(moving, jnp.maximum(t1, t2), jnp.where(in_slab, jnp.inf, -jnp.inf))
+    t_enter = jnp.maximum(jnp.max(t_near, axis=-1), 0.0)
+    t_exit = jnp.minimum(jnp.min(t_far, axis=-1), 1.0)
+    return jnp.any(_valid_walls(walls) & (t_enter <= t_exit), axis=-1)
+
+
+def move(pos: jax.Array, displacement: jax.Array, params: EnvParams) -> jax.Array:
+    """pos + displacement ([..., 2]), or pos where that segment touches a wall or leaves the square."""
+    new = pos + displacement
+    inside = jnp.all((new >= 0.0) & (new <= params.world_size), axis=-1)
+    blocked = ~inside | segment_hits_walls(pos, new, params.walls)
+    return jnp.where(blocked[..., None], pos, new)
+
+
+def point_segment_distance(x: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
+    """Distance from point(s) x [..., 2] to the segment a -> b."""
+    ab = b - a
+    length2 = jnp.dot(ab, ab)
+    t = jnp.clip(jnp.sum((x - a) * ab, axis=-1) / jnp.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return jnp.sqrt(jnp.sum((x - closest) ** 2, axis=-1))
+
+
+def wall_distances(pos: jax.Array, params: EnvParams) -> jax.Array:
+    """Distance from pos to the nearest wall or border going up, down, left, right."""
+    x, y = pos[0], pos[1]
+    x0, y0, x1, y1 = params.walls.T
+    valid = _valid_walls(params.walls)
+    in_column = valid & (x0 <= x) & (x <= x1)
+    in_row = valid & (y0 <= y) & (y <= y1)
+    s = params.world_size
+
+    def nearest(mask: jax.Array, gap: jax.Array, border: jax.Array) -> jax.Array:
+        return jnp.minimum(border, jnp.min(jnp.where(mask & (gap >= 0), gap, jnp.inf), initial=jnp.inf))
+
+    return jnp.stack([
+        nearest(in_column, y0 - y, s - y),
+        nearest(in_column, y - y1, y),
+        nearest(in_row, x - x1, x),
+        nearest(in_row, x0 - x, s - x),
+    ])
+
+
+def is_free(points: jax.Array, params: EnvParams) -> jax.Array:
+    """Whether each point [..., 2] keeps spawn_clearance from every wall and from the border."""
+    c = params.spawn_clearance
+    in_square = jnp.all((points >= c) & (points <= params.world_size - c), axis=-1)
+    lo = params.walls[:, :2] - c
+    hi = params.walls[:, 2:] + c
+    p = points[..., None, :]
+    in_wall = jnp.all((p >= lo) & (p <= hi), axis=-1) & _valid_walls(params.walls)
+    return in_square & ~jnp.any(in_wall, axis=-1)
+
+
+def _first_valid(candidates: jax.Array, valid: jax.Array, n: int) -> jax.Array:
+    """The first n valid candidates (candidate 0 stands in for any that are missing)."""
+    rank = jnp.cumsum(valid) - 1
+    pick = valid[None, :] & (rank[None, :] == jnp.arange(n)[:, None])
+    return candidates[jnp.argmax(pick, axis=1)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Stochastic parts
+
+
+def action_probabilities(action: jax.Array, params: EnvParams) -> jax.Array:
+    """P(executed action | chosen action), shape [5], in action order."""
+    actions = jnp.arange(5)
+    slip = jnp.where(
+        action == STAY,
+        params.stay_slip_prob,
+        jnp.where(
+            actions == jnp.asarray(OPPOSITE)[action], params.opposite_slip_prob, params.other_slip_prob
+        ),
+    )
+    return jnp.where(actions == action, params.action_success_prob, slip)
+
+
+def executed_action(u: jax.Array, action: jax.Array, params: EnvParams) -> jax.Array:
+    """The executed action for chosen `action`, by inverse CDF from one uniform u in [0, 1)."""
+    probs = action_probabilities(action, params)
+    cdf = jnp.cumsum(probs / jnp.sum(probs))
+    return jnp.sum(u >= cdf[:-1]).astype(jnp.int32)
+
+
+def gaussian_pair(u1: jax.Array, u2: jax.Array) -> jax.Array:
+    """Two independent N(0, 1) draws from two uniforms in [0, 1) (Box-Muller)."""
+    radius = jnp.sqrt(-2.0 * jnp.log1p(-u1))
+    angle = 2.0 * jnp.pi * u2
+    return radius * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+
+
+# ---------------------------------------------------------------------------------------------
+# Environment
+
+
+class BunnyWorld(ModularEnvironment):
+    """Bunny World: eat all the food, avoid the predator. See the module docstring."""
+
+    module_names = ("collect_food", "avoid_predator")
+    params_class = EnvParams
+
+    def __init__(self, walls: Any = None):
+        super().__init__()
+        if walls is not None:
+            walls = np.asarray(walls, np.float32)
+            if walls.ndim != 2 or walls.shape[1] != 4:
+                raise ValueError(
+                    "BunnyWorld: walls must have shape [num_walls, 4] as (x0, y0, x1, y1), got "
+                    f"{walls.shape}."
+                )
+        self._walls = walls
+
+    @property
+    def default_params(self) -> EnvParams:
+        params = EnvParams()
+        if self._walls is not None:
+            params = params.replace(walls=jnp.asarray(self._walls))
+        return params
+
+    @property
+    def num_actions(self) -> int:
+        return 5
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.Discrete:
+        return spaces.Discrete(5)
+
+    def observation_space(self, params: EnvParams | None = None) -> spaces.Box:
+        """The space of `Observation.full` (and `.arbitrator`); each module sees 8 of these numbers."""
+        return spaces.Box(0.0, 1.0, (10,), jnp.float32)
+
+    def agent_position(self, state: EnvState) -> jax.Array:
+        return state.agent_pos
+
+    def is_terminated(self, state: EnvState, params: EnvParams) -> jax.Array:
+        return state.caught | jnp.all(state.food_eaten)
+
+    def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[Observation, EnvState]:
+        check_params(self, params)
+        n = params.num_food
+        c, s = params.spawn_clearance, params.world_size
+        # One draw for every candidate point (a single PRNG call keeps the graph small).
+        points = jax.random.uniform(key, (128 + 4 * n + 32, 2), minval=c, maxval=s - c)
+        agent_c, pred_c, food_c = points[:64], points[64:128], points[128:]
+
+        free = is_free(points, params)
+        agent = _first_valid(agent_c, free[:64], 1)[0]
+        distance = jnp.linalg.norm(points[64:] - agent, axis=-1)
+        predator = _first_valid(pred_c, free[64:128] & (distance[:64] >= params.min_start_distance), 1)[0]
+        food = _first_valid(food_c, free[128:] & (distance[64:] > params.eat_radius + params.step_size), n)
+
+        state = EnvState(
+            agent_pos=agent,
+            predator_pos=predator,
+            food_pos=food,
+            food_eaten=jnp.zeros(n, bool),
+            caught=jnp.array(False),
+            time=jnp.array(0, jnp.int32),
+        )
+        return self.get_obs(state, params), state
+
+    def step_env(
+        self, key: jax.Array, state: EnvState, action: int | jax.Array, params: EnvParams
+    ) -> tuple[Observation, EnvState, jax.Array, jax.Array, dict[str, Any]]:
+        self.check_inputs(action, params)
+        action = jnp.clip(jnp.asarray(action), 0, 4)
+        # One draw of all the step's randomness: action slip, Gaussian noise (2), predator (2).
+        u = jax.random.uniform(key, (5,))
+
+        # Wall-checked end points of the agent's move and of the predator's five options, at once.
+        executed = executed_action(u[0], action, params)
+        noise = jnp.sqrt(params.noise_variance) * gaussian_pair(u[1], u[2])
+        steps = jnp.asarray(MOVES) * params.step_size
+        starts = jnp.concatenate([state.agent_pos[None], jnp.broadcast_to(state.predator_pos, (5, 2))])
+        ends = move(starts, jnp.concatenate([(steps[executed] + noise)[None], steps]), params)
+
+        # The agent moves first: food and capture along its move.
+        agent = ends[0]
+        others = jnp.concatenate([state.food_pos, state.predator_pos[None]])
+        distance = point_segment_distance(others, state.agent_pos, agent)
+        eaten_now = ~state.food_eaten & (distance[:-1] <= params.eat_radius)
+        food_eaten = state.food_eaten | eaten_now
+        won = jnp.all(food_eaten)
+        caught = distance[-1] < params.capture_radius
+
+        # Then the predator, unless the game is already over: the best of its 4 moves w.p.
+        # predator_chase_prob, else a uniformly random action.
+        greedy = jnp.argmin(jnp.sum((ends[1:5] - agent) ** 2, axis=-1))
+        random_action = jnp.minimum(jnp.floor(u[4] * 5).astype(jnp.int32), 4)
+        chased = ends[1 + jnp.where(u[3] < params.predator_chase_prob, greedy, random_action)]
+        predator = jnp.where(won | caught, state.predator_pos, chased)
+        predator_path = point_segment_distance(agent, state.predator_pos, predator)
+        caught = caught | (predator_path < params.capture_radius)
+
+        n_eaten = jnp.sum(eaten_now).astype(jnp.float32)
+        death = jnp.where(caught, params.death_penalty, 0.0)
+        reward = params.time_penalty + params.food_reward * n_eaten + death
+        food_module = params.food_module_time_penalty + params.food_module_food_reward * n_eaten
+        predator_module = jnp.where(
+            caught, params.predator_module_death_penalty, params.predator_module_time_reward
+        )
+
+        state = EnvState(
+            agent_pos=agent,
+            predator_pos=predator,
+            food_pos=state.food_pos,
+            food_eaten=food_eaten,
+            caught=caught,
+            time=state.time + 1,
+        )
+        info = {
+            "module_rewards": jnp.stack([food_module, predator_module]).astype(jnp.float32),
+            "won": won,
+            "caught": caught,
+        }
+        return self.get_obs(state, params), state, jnp.asarray(reward, jnp.float32), won | caught, info
+
+    def get_obs(self, state: EnvState, params: EnvParams, key: jax.Array | None = None) -> Observation:
+        s = params.world_size
+        agent = state.agent_pos / s
+        predator = state.predator_pos / s
+        food = closest_food(state) / s
+        walls = wall_distances(state.agent_pos, params) / s
+        full = jnp.concatenate([agent, predator, food, walls]).astype(jnp.float32)
+        return Observation(
+            full=full,
+            arbitrator=full,
+            modules=(
+                jnp.concatenate([agent, food, walls]).astype(jnp.float32),
+                jnp.concatenate([agent, predator, walls]).astype(jnp.float32),
+            ),
+        )
+
+
+def closest_food(state: EnvState) -> jax.Array:
+    """Position of the nearest uneaten food particle; the agent's own position once all are eaten."""
+    d2 = jnp.sum((state.food_pos - state.agent_pos) ** 2, axis=-1)
+    nearest = state.food_pos[jnp.argmin(jnp.where(state.food_eaten, jnp.inf, d2))]
+    return jnp.where(jnp.all(state.food_eaten), state.agent_pos, nearest)
+
+
+ENV_CLASS = BunnyWorld
+
+
+def render(state: EnvState, params: EnvParams, path: str) -> str:
+    """Draw one (unbatched) state to a PNG: walls grey, agent blue, predator red, uneaten food green."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Rectangle
+
+    if np.shape(state.agent_pos) != (2,):
+        raise ValueError(
+            f"render draws one state; agent_pos has shape {np.shape(state.agent_pos)} (batched?)."
+        )
+    s = float(params.world_size)
+    fig = Figure(figsize=(5, 5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.add_patch(Rectangle((0, 0), s, s, fill=False, edgecolor="black", linewidth=2))
+    for x0, y0, x1, y1 in np.asarray(params.walls):
+        if x0 <= x1 and y0 <= y1:
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor="dimgrey", edgecolor="black"))
+    food = np.asarray(state.food_pos)[~np.asarray(state.food_eaten)]
+    if len(food):
+        ax.scatter(food[:, 0], food[:, 1], s=40, c="forestgreen", marker="o", label="food", zorder=3)
+    agents = ((state.agent_pos, "royalblue", "bunny"), (state.predator_pos, "crimson", "predator"))
+    for pos, color, label in agents:
+        ax.add_patch(Circle(tuple(np.asarray(pos)), 1.0, color=color, label=label, zorder=4))
+    ax.set_xlim(-1, s + 1)
+    ax.set_ylim(-1, s + 1)
+    ax.set_aspect("equal")
+    ax.set_title(f"Bunny World, t = {int(state.time)}")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, fontsize=9, frameon=False)
+    fig.savefig(path, bbox_inches="tight")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Capture-radius measurement: python -m envs.bunny_world --measure-capture
+
+
+def _greedy_move(state: EnvState, params: EnvParams, target: jax.Array, sign: float) -> jax.Array:
+    """The unit move whose wall-checked end point is closest to (sign=1) or farthest from (sign=-1) target."""
+    ends = move(state.agent_pos, jnp.asarray(MOVES)[:4] * params.step_size, params)
+    return jnp.argmin(sign * jnp.sum((ends - target) ** 2, axis=-1))
+
+
+def _policies(params: EnvParams) -> dict[str, Callable[[jax.Array, EnvState], jax.Array]]:
+    def food_or_flee(key: jax.Array, state: EnvState) -> jax.Array:
+        near = jnp.linalg.norm(state.predator_pos - state.agent_pos) < 5.0
+        return jnp.where(
+            near,
+            _greedy_move(state, params, state.predator_pos, -1.0),
+            _greedy_move(state, params, closest_food(state), 1.0),
+        )
+
+    return {
+        "random": lambda key, state: jax.random.randint(key, (), 0, 5),
+        "flee": lambda key, state: _greedy_move(state, params, state.predator_pos, -1.0),
+        "closest_food": lambda key, state: _greedy_move(state, params, closest_food(state), 1.0),
+        "food_or_flee": food_or_flee,
+    }
+
+
+def _episode_stats(env: BunnyWorld, policy_name: str, episodes: int) -> Callable[..., tuple[jax.Array, ...]]:
+    """A jitted (key, capture_radius) -> (caught, won, length) over `episodes` vmapped episodes."""
+
+    @jax.jit
+    def run(key: jax.Array, radius: jax.Array) -> tuple[jax.Array, ...]:
+        params = env.default_params.replace(capture_radius=radius)
+        policy = _policies(params)[policy_name]
+
+        def episode(key: jax.Array) -> tuple[jax.Array, ...]:
+            k_reset, k_run = jax.random.split(key)
+            _, state = env.reset_env(k_reset, params)
+
+            def body(carry, k):
+                state, done, caught, won, length = carry
+                k_policy, k_step = jax.random.split(k)
+                _, nxt, _, _, info = env.step_env(k_step, state, policy(k_policy, state), params)
+                state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, nxt)
+                caught = caught | (~done & info["caught"])
+                won = won | (~done & info["won"])
+                length = length + (~done).astype(jnp.int32)
+                return (state, done | info["caught"] | info["won"], caught, won, length), None
+
+            init = (state, jnp.array(False), jnp.array(False), jnp.array(False), jnp.array(0))
+            keys = jax.random.split(k_run, params.max_steps_in_episode)
+            (_, _, caught, won, length), _ = jax.lax.scan(body, init, keys)
+            return caught, won, length
+
+        return jax.vmap(episode)(jax.random.split(key, episodes))
+
+    return run
+
+
+def measure_capture(radii: tuple[float, ...], episodes: int, seed: int = 0) -> list[dict[str, Any]]:
+    """Fraction of episodes (of up to max_steps) that end in capture / win, per radius and policy."""
+    env = BunnyWorld()
+    rows = []
+    for name in _policies(env.default_params):
+        run = _episode_stats(env, name, episodes)
+        for radius in radii:
+            caught, won, length = (np.asarray(x) for x in run(jax.random.PRNGKey(seed), jnp.float32(radius)))
+            rows.append({
+                "policy": name,
+                "capture_radius": radius,
+                "captured": float(caught.mean()),
+                "won": float(won.mean()),
+                "mean_length": float(length.mean()),
+                "median_steps_to_capture": float(np.median(length[caught])) if caught.any() else float("nan"),
+            })
+            r = rows[-1]
+            print(
+                f"{name:>13}  r={radius:<4}  captured {r['captured']:.3f}  won {r['won']:.3f}  "
+                f"mean length {r['mean_length']:7.1f}  "
+                f"median steps to capture {r['median_steps_to_capture']:6.1f}",
+                flush=True,
+            )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--render", metavar="PATH", help="draw one reset state (seed --seed) to PATH")
+    parser.add_argument("--measure-capture", action="store_true", help="capture rates per radius and policy")
+    parser.add_argument("--radii", type=float, nargs="+", default=[0.1, 0.5, 1.0, 1.5])
+    parser.add_argument("--episodes", type=int, default=2048)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if args.render:
+        env = BunnyWorld()
+        params = env.default_params
+        _, state = env.reset(jax.random.PRNGKey(args.seed), params)
+        print(render(state, params, args.render))
+    if args.measure_capture:
+        measure_capture(tuple(args.radii), args.episodes, args.seed)
+
+
+if __name__ == "__main__":
+    main()
