@@ -17,6 +17,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs.core import ModularEnvironment, Observation
 
@@ -76,7 +77,9 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
             raise ValueError(f"{name} has reward settings 1..{len(rows)}, got {index}.")
         return replace_params(base, rows[index - 1], name)
     settings = [replace_params(base, row, name) for row in rows]
-    return jax.tree.map(lambda *leaves: jnp.stack([jnp.asarray(x) for x in leaves]), *settings)
+    # Stack through numpy so leaves are strongly typed: a slice then hits the same jit cache entry
+    # as params built by hand.
+    return jax.tree.map(lambda *leaves: jnp.asarray(np.stack([np.asarray(x) for x in leaves])), *settings)
 
 
 def render(name: str, state: Any, params: Any, path: str) -> str:
