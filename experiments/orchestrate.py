@@ -1,0 +1,268 @@
+"""The body of `experiments.sweep`: pre-train, train every agent, write the run folder.
+
+Imported only after the command line is checked and the device count is set
+(importing it starts JAX).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import sys
+import time
+import traceback
+from typing import Any
+
+import jax
+import numpy as np
+
+import envs
+from experiments import figures, report, weight_map
+from experiments import presets as P
+from experiments.progress import Progress
+from experiments import runs as grid_runs
+from experiments.runs import FAST_COMPILE, GridResult, flat_inputs, make_runs, nonfinite_runs, stack_settings
+from gracias_jax import checkpoint
+from gracias_jax.config import make_config
+from gracias_jax.train import ARBITRATOR_KIND
+
+
+def _jsonable(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.ndarray, jax.Array, np.generic)):
+        return np.asarray(x).tolist()
+    return x
+
+
+class Sweep:
+    """One sweep: the resolved plan, and the results as they come in."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.preset = P.PRESETS[args.preset]
+        self.started = datetime.datetime.now().isoformat(timespec="seconds")
+        self.t0 = time.perf_counter()
+        self.out = args.out
+        self.problems: list[str] = []
+        self.tables: list[report.Table] = []
+        self.pretrain_tables: list[report.Table] = []
+        self.timing: dict[str, dict[str, float]] = {}
+        self.figures: list[str] = []
+        self.maps: dict[str, np.ndarray] = {}
+        self.results: dict[str, GridResult] = {}  # label -> the grid's metrics and final learners
+        self.exit_code = 0
+        self.compiler_options = FAST_COMPILE if args.fast_compile else None
+
+        if args.cache_dir:
+            jax.config.update("jax_compilation_cache_dir", os.path.expanduser(args.cache_dir))
+        self.env, _ = envs.make(args.env)
+        self.module_names = tuple(self.env.module_names)
+        self.pretrain_modules: tuple[int, ...] = ()  # modules pre-trained alone, then frozen
+        if self.preset.pretrain == "one":
+            self.pretrain_modules = (args.pretrain_index,)
+        elif self.preset.pretrain == "all":
+            self.pretrain_modules = tuple(range(len(self.module_names)))
+        if not any(a in P.MRL_AGENTS for a in args.agents):
+            self.pretrain_modules = ()  # nothing would use them
+        self.setting_params = [envs.reward_settings(args.env, k) for k in args.settings]
+        self.params = stack_settings(self.setting_params)
+        self.devices = jax.devices()[: args.devices]
+        if len(self.devices) < args.devices:
+            print(f"note: {args.devices} devices asked for, JAX has {len(self.devices)} (it was started before "
+                  "the sweep could set the count); using those", file=sys.stderr)
+        self.configs = {a: self._config(a) for a in args.agents}
+        self.pretrain_configs = {m: self._config("solo", solo_module=m) for m in self.pretrain_modules}
+
+    # -------------------------------------------------------------------------------- configs
+
+    def _config(self, agent: str, solo_module: int | None = None) -> Any:
+        a = self.args
+        fields = dict(a.overrides, train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes)
+        if agent == "solo":
+            return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=a.pretrain_epochs)
+        fields.update(agent=P.AGENTS[agent], num_epochs=a.num_epochs)
+        if agent in P.MRL_AGENTS and self.pretrain_modules:
+            fields["frozen_modules"] = tuple(i in self.pretrain_modules for i in range(len(self.module_names)))
+        return make_config(**fields)
+
+    def _record(self) -> dict[str, Any]:
+        a = self.args
+        return dict(
+            command=a.command,
+            started=self.started,
+            args={k: v for k, v in vars(a).items() if not k.startswith("_")},
+            preset=dataclasses.asdict(self.preset),
+            env=a.env,
+            module_names=self.module_names,
+            protocol=P.protocol_record(a.env, a.episodes, a.steps_per_epoch, a.test_episodes),
+            seeds={"base_seed": a.seed, "num_seeds": a.seeds,
+                   "keys": "jax.random.fold_in(PRNGKey(base_seed), seed); the same key on every setting"},
+            env_params={f"setting {k}": _jsonable(p) for k, p in zip(a.settings, self.setting_params)},
+            agents={name: dataclasses.asdict(c) for name, c in self.configs.items()},
+            pretrain={self.module_names[m]: dict(config=dataclasses.asdict(c), episodes=a.pretrain_episodes)
+                      for m, c in self.pretrain_configs.items()},
+            devices=[str(d) for d in self.devices],
+            versions={"jax": jax.__version__, "python": sys.version.split()[0]},
+            summary=self._meta(),
+        )
+
+    def _meta(self) -> dict[str, Any]:
+        a = self.args
+        pretrain = ""
+        if self.pretrain_modules:
+            names = ", ".join(self.module_names[m] for m in self.pretrain_modules)
+            pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
+                        f"(setting, seed), saved under modules/, frozen in "
+                        f"{', '.join(x for x in a.agents if x in P.MRL_AGENTS)}")
+        return dict(preset=a.preset, env=a.env, description=self.preset.description, command=a.command,
+                    started=self.started, devices=len(self.devices), episodes=a.episodes, num_epochs=a.num_epochs,
+                    train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
+                    settings=list(a.settings), pretrain=pretrain, timing=self.timing, problems=self.problems,
+                    figures=self.figures, wall_s=time.perf_counter() - self.t0,
+                    pretrain_table=self._pretrain_markdown())
+
+    # -------------------------------------------------------------------------------- running
+
+    def _grid(self, label: str, config: Any, pretrained: dict[int, Any]) -> tuple[Any, GridResult]:
+        a = self.args
+        template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}
+        runs = len(a.settings) * a.seeds
+        progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
+        agent, runs_fn = make_runs(config, self.env, template or None, progress.on_epoch if progress else None)
+        inputs = flat_inputs(a.seed, a.seeds, self.params, pretrained)
+        if not a.quiet:
+            print(f"[{label}] compiling {runs} runs ({len(a.settings)} settings x {a.seeds} seeds) on "
+                  f"{min(len(self.devices), runs)} device(s) ...", file=sys.stderr, flush=True)
+        result = grid_runs.run_grid(runs_fn, inputs, len(a.settings), a.seeds, self.devices,
+                          on_start=progress.reset if progress else None, compiler_options=self.compiler_options)
+        if progress:
+            progress.finish()
+        steps = runs * config.num_epochs * config.train_steps_per_epoch
+        self.results[label] = result
+        self.timing[label] = dict(runs=runs, compile_s=result.compile_s, run_s=result.run_s,
+                                  steps_per_s=steps / max(result.run_s, 1e-9))
+        return agent, result
+
+    def _diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
+        bad = nonfinite_runs(result.metrics)
+        for s, r, names in bad:
+            self.problems.append(f"{label}, setting {self.args.settings[s]}, seed {r}: non-finite "
+                                 f"{', '.join(names)} (left out of the summary and figures; rows kept, diverged=1)")
+        return {(s, r) for s, r, _ in bad}
+
+    def _pretrain(self) -> dict[int, Any]:
+        """Pre-train each module alone per (setting, seed); save and return {module: params [runs, 1, ...]}."""
+        a, out = self.args, {}
+        for m, config in self.pretrain_configs.items():
+            name = self.module_names[m]
+            label = f"pretrain:{name}"
+            try:
+                _, result = self._grid(label, config, {})
+            except Exception as e:  # noqa: BLE001 - report and carry on with what can still run
+                self._fail(label, e)
+                continue
+            diverged = self._diverged(label, result)
+            self.pretrain_tables.append(report.metrics_table(label, a.settings, result.metrics, self.module_names,
+                                                             diverged, solo_module=m))
+            params = result.learners.modules.params  # leaves [runs, 1, ...]
+            for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds)):
+                checkpoint.save_module(
+                    os.path.join(self.out, "modules", name, f"setting{k}_seed{r}"),
+                    jax.tree.map(lambda x: x[i], params), env=a.env, module=name, module_index=m, setting=k,
+                    seed=r, base_seed=a.seed, episodes=a.pretrain_episodes, config=dataclasses.asdict(config))
+            out[m] = params
+        if self.pretrain_tables:
+            report.write_csv(report.concat(self.pretrain_tables), os.path.join(self.out, "pretrain_metrics.csv"))
+        return out
+
+    def _pretrain_markdown(self) -> str:
+        if not self.pretrain_tables:
+            return ""
+        table = report.concat(self.pretrain_tables)
+        return ("Each module alone, acting greedily on its own Q (global test return, last epochs):\n\n"
+                + report.final_table_markdown(table))
+
+    def _fail(self, label: str, error: BaseException) -> None:
+        self.problems.append(f"{label}: failed with {type(error).__name__}: {error}".replace("\n", " ")[:500])
+        print(f"[{label}] FAILED:\n{traceback.format_exc()}", file=sys.stderr)
+
+    def _weight_map(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
+        a = self.args
+        if a.map_episodes == 0 or ARBITRATOR_KIND[agent.config.agent] not in ("ddpg", "dqn"):
+            return
+        horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in self.setting_params))
+        inputs = flat_inputs(a.seed + 1_000_003, a.seeds, self.params)  # fresh keys, not the training ones
+        positions, weights, alive = weight_map.rollout_runs(agent, self.env, result.learners, inputs["params"],
+                                                            inputs["key"], a.map_episodes, horizon,
+                                                            self.compiler_options)
+        bounds = weight_map.bounds_of(self.setting_params[0], positions, alive)
+        maps, visits = {}, []
+        for s, k in enumerate(a.settings):
+            keep = [s * a.seeds + r for r in range(a.seeds) if (s, r) not in diverged]
+            mean, count = weight_map.bin_weights(positions[keep], weights[keep], alive[keep], bounds)
+            maps[k] = mean
+            visits.append(count)
+        self.maps[f"{name}_mean_weight"] = np.stack([maps[k] for k in a.settings])
+        self.maps[f"{name}_visits"] = np.stack(visits)
+        path = os.path.join(self.out, "figures", f"weight_map_{name}.png")
+        title = (f"{P.LABELS.get(name, name)} on {a.env}: mean arbitrator weight per position "
+                 f"(final greedy policy, {a.map_episodes} episodes x {a.seeds} seeds)")
+        weight_map.plot_weight_map(path, maps, self.module_names, bounds, title,
+                                   weight_map.outline_rectangles(self.setting_params[0]))
+        self.figures.append(os.path.relpath(path, self.out))
+
+    def _write(self) -> None:
+        table = report.concat(self.tables)
+        if table:
+            report.write_csv(table, os.path.join(self.out, "metrics.csv"))
+        report.write_summary(os.path.join(self.out, "summary.md"), table, self._meta())
+        with open(os.path.join(self.out, "config.json"), "w") as f:
+            json.dump(_jsonable(self._record()), f, indent=2)
+
+    def run(self) -> int:
+        a = self.args
+        os.makedirs(os.path.join(self.out, "figures"), exist_ok=True)
+        self._write()  # the resolved plan first, so an interrupted run still says what it was
+        failed = False
+        try:
+            pretrained = self._pretrain() if self.pretrain_modules else {}
+            failed = len(pretrained) < len(self.pretrain_modules)
+            for name in a.agents:
+                config = self.configs[name]
+                uses = {m: p for m, p in pretrained.items()} if config.frozen_modules else {}
+                if config.frozen_modules and len(uses) < len(self.pretrain_modules):
+                    self.problems.append(f"{name}: skipped, its pre-trained module(s) failed")
+                    continue
+                try:
+                    agent, result = self._grid(name, config, uses)
+                    diverged = self._diverged(name, result)
+                    self.tables.append(report.metrics_table(name, a.settings, result.metrics, self.module_names,
+                                                            diverged))
+                    self._weight_map(name, agent, result, diverged)
+                except Exception as e:  # noqa: BLE001 - keep every other agent's results
+                    self._fail(name, e)
+                    failed = True
+                self._write()
+        finally:
+            table = report.concat(self.tables)
+            try:
+                table_figures = figures.plot_all(table, self.out, a.env, f"{a.preset} ({a.env})")
+                self.figures[:0] = [os.path.relpath(p, self.out) for p in table_figures]
+            except Exception as e:  # noqa: BLE001
+                self._fail("figures", e)
+            if self.maps:
+                np.savez_compressed(os.path.join(self.out, "weight_maps.npz"), **self.maps)
+            self._write()
+        print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
+              f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),
+              file=sys.stderr)
+        self.exit_code = 1 if failed else 0
+        return self.exit_code

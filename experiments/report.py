@@ -1,0 +1,310 @@
+"""The tidy metrics table (metrics.csv) and the reproduction report (summary.md).
+
+A table is a dict of equal-length numpy columns, one row per (agent, setting,
+seed, epoch). It is built from the trainer's metrics, written to and read back
+from CSV with the standard library, so figures and reports can be redrawn
+from a finished run folder alone (`python -m experiments.report RUN_DIR`).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from experiments.presets import COMPARABLE, INCOMPARABLE, LABELS
+
+Table = dict[str, np.ndarray]
+KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
+FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
+
+
+def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.ndarray],
+                  module_names: Sequence[str], diverged: set[tuple[int, int]] = frozenset(),
+                  solo_module: int | None = None) -> Table:
+    """Rows for one agent from its metrics (leaves [S, R, E, ...]); setting numbers are the paper's."""
+    num_settings, num_seeds, num_epochs = metrics["test_return"].shape
+    s, r, e = np.meshgrid(np.arange(num_settings), np.arange(num_seeds), np.arange(num_epochs), indexing="ij")
+    flat = lambda x: np.asarray(x, np.float64).reshape(-1)
+    table: Table = {
+        "agent": np.full(s.size, agent, dtype=object),
+        "setting": np.asarray(settings)[s].reshape(-1),
+        "seed": r.reshape(-1),
+        "epoch": e.reshape(-1) + 1,
+        "env_steps": flat(metrics["env_steps"]),
+        "train_episodes": flat(metrics["train_episodes"]),
+        "train_episodes_total": flat(np.cumsum(metrics["train_episodes"], axis=2)),
+    }
+    for name in ("test_return", "test_length", "train_return", "train_length", "epsilon"):
+        table[name] = flat(metrics[name])
+    table["loss_arbitrator"] = flat(metrics["arbitrator_loss"])
+    loss, weights = metrics["module_loss"], metrics["weights"]  # [S, R, E, K]
+    nan = np.full(s.size, np.nan)
+    single = loss.shape[-1] == 1 and len(module_names) != 1
+    for i, name in enumerate(module_names):
+        if single:  # ddqn (one monolithic net) or a solo module
+            table[f"loss_{name}"] = flat(loss[..., 0]) if solo_module == i else nan
+        else:
+            table[f"loss_{name}"] = flat(loss[..., i])
+    table["loss_monolithic"] = flat(loss[..., 0]) if single and solo_module is None else nan
+    for i, name in enumerate(module_names):
+        table[f"w_{name}"] = nan if single else flat(weights[..., i])
+    bad = np.array([(si, ri) in diverged for si, ri in zip(s.reshape(-1), r.reshape(-1))], bool)
+    table["diverged"] = bad.astype(np.int64)
+    return table
+
+
+def concat(tables: Sequence[Table]) -> Table:
+    tables = [t for t in tables if t]
+    if not tables:
+        return {}
+    columns = list(tables[0])
+    for t in tables[1:]:
+        columns += [c for c in t if c not in columns]
+    out = {}
+    for c in columns:
+        parts = [t[c] if c in t else np.full(len(t["agent"]), np.nan) for t in tables]
+        out[c] = np.concatenate(parts)
+    return out
+
+
+def write_csv(table: Table, path: str) -> str:
+    columns = list(table)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in zip(*(table[c] for c in columns)):
+            writer.writerow(_cell(v) for v in row)
+    return path
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "nan" if np.isnan(v) else ("inf" if v > 0 else "-inf") if np.isinf(v) else f"{float(v):.6g}"
+    return str(v)
+
+
+def read_csv(path: str) -> Table:
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    table: Table = {}
+    for i, name in enumerate(header):
+        values = [row[i] for row in body]
+        if name == "agent":
+            table[name] = np.asarray(values, dtype=object)
+        elif name in ("setting", "seed", "epoch", "diverged"):
+            table[name] = np.asarray(values, dtype=np.int64)
+        else:
+            table[name] = np.asarray(values, dtype=np.float64)
+    return table
+
+
+def agents_of(table: Table) -> list[str]:
+    return list(dict.fromkeys(table["agent"])) if table else []
+
+
+def settings_of(table: Table) -> list[int]:
+    return sorted(set(int(s) for s in table["setting"])) if table else []
+
+
+def curves(table: Table, agent: str, setting: int, column: str = "test_return",
+           include_diverged: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(epochs [E], values [R, E]) of one (agent, setting), one row per seed."""
+    sel = (table["agent"] == agent) & (table["setting"] == setting)
+    if not include_diverged:
+        sel &= table["diverged"] == 0
+    seeds = np.unique(table["seed"][sel])
+    epochs = np.unique(table["epoch"][sel])
+    values = np.full((len(seeds), len(epochs)), np.nan)
+    si = np.searchsorted(seeds, table["seed"][sel])
+    ei = np.searchsorted(epochs, table["epoch"][sel])
+    values[si, ei] = table[column][sel]
+    return epochs, values
+
+
+def final_returns(table: Table, agent: str, setting: int, window: int = FINAL_WINDOW) -> np.ndarray:
+    """Per seed: the mean test return over the last `window` epochs (fewer if the run is shorter)."""
+    _, values = curves(table, agent, setting)
+    if values.size == 0:
+        return values.reshape(0)
+    return values[:, -min(window, values.shape[1]):].mean(axis=1)
+
+
+def mean_returns(table: Table, agent: str, setting: int) -> np.ndarray:
+    """Per seed: the mean test return over all epochs (the area under the learning curve, per epoch)."""
+    _, values = curves(table, agent, setting)
+    return values.mean(axis=1) if values.size else values.reshape(0)
+
+
+def _mean(values: np.ndarray) -> float:
+    return float(np.mean(values)) if values.size else float("nan")
+
+
+def verdict(higher: np.ndarray, lower: np.ndarray) -> str:
+    """Is `higher` above `lower`? 'yes' / 'no', or 'unclear' within 2 standard errors of seed noise."""
+    if not higher.size or not lower.size:
+        return "-"
+    diff = higher.mean() - lower.mean()
+    var = lambda x: x.var(ddof=1) / x.size if x.size > 1 else 0.0
+    se = float(np.sqrt(var(higher) + var(lower)))
+    if abs(diff) <= 2 * se:
+        return "unclear (within seed noise)"
+    return "yes" if diff > 0 else "no"
+
+
+def _pm(values: np.ndarray) -> str:
+    if values.size == 0:
+        return "-"
+    std = values.std(ddof=1) if values.size > 1 else 0.0
+    return f"{values.mean():.1f} ± {std:.1f}"
+
+
+def final_table_markdown(table: Table) -> str:
+    agents, settings = agents_of(table), settings_of(table)
+    lines = ["| agent | " + " | ".join(f"setting {s}" for s in settings) + " |",
+             "|---|" + "---|" * len(settings)]
+    for a in agents:
+        cells = [_pm(final_returns(table, a, s)) for s in settings]
+        lines.append(f"| {LABELS.get(a, a)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def claims_markdown(table: Table, env: str) -> str:
+    """The paper's qualitative claims (DESIGN section 4), with what this run measured for each."""
+    agents, settings = set(agents_of(table)), settings_of(table)
+    fin = lambda a, s: final_returns(table, a, s)
+    auc = lambda a, s: mean_returns(table, a, s)
+    rows = []
+    mrl = [a for a in ("gracias", "gmq", "arbiq") if a in agents]
+    if "gracias" in agents and len(settings) > 1 and len(mrl) > 1:
+        spread = {a: max(_mean(fin(a, s)) for s in settings) - min(_mean(fin(a, s)) for s in settings) for a in mrl}
+        text = ", ".join(f"{LABELS[a]} {v:.1f}" for a, v in spread.items())
+        holds = "yes" if all(spread["gracias"] <= v for v in spread.values()) else "no"
+        rows.append(("GRACIAS is robust across reward settings (smallest spread of the mean final return "
+                     "over settings)", text, holds))
+    comp, incomp = COMPARABLE.get(env), INCOMPARABLE.get(env)
+    if "gmq" in agents and comp in settings and incomp in settings:
+        text = (f"final GM-Q, setting {comp}: {_mean(fin('gmq', comp)):.1f}; "
+                f"setting {incomp}: {_mean(fin('gmq', incomp)):.1f}")
+        rows.append((f"GM-Q degrades under incomparable scales (setting {incomp} below setting {comp})", text,
+                     verdict(fin("gmq", comp), fin("gmq", incomp))))
+    pairs = (("arbiq", "Arbi-Q is suboptimal (final return below GRACIAS)", fin, False),
+             ("arbiq", "Arbi-Q is slower (mean return over the run below GRACIAS)", auc, False),
+             ("ddqn", "DDQN is slower (mean return over the run below GRACIAS)", auc, False),
+             ("ddqn", "DDQN is eventually comparable (final return not clearly below GRACIAS)", fin, True),
+             ("gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return over the run above GRACIAS-LFS)",
+              auc, False))
+    for other, claim, measure, inverted in pairs:
+        if not {"gracias", other} <= agents:
+            continue
+        texts, verdicts = [], []
+        for s in settings:
+            g, o = measure("gracias", s), measure(other, s)
+            texts.append(f"{s}: {_mean(o):.1f} vs {_mean(g):.1f}")
+            v = verdict(g, o)
+            verdicts.append(("no" if v == "yes" else "yes") if inverted else v)
+        text = f"setting: {LABELS[other]} vs GRACIAS: " + "; ".join(texts)
+        rows.append((claim, text, _tally(settings, verdicts)))
+    if not rows:
+        return "_No claim of the paper is testable with these agents and settings._"
+    lines = ["| the paper's claim | measured here | holds here? |", "|---|---|---|"]
+    lines += [f"| {c} | {t} | {h} |" for c, t, h in rows]
+    return "\n".join(lines)
+
+
+def _tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
+    """'yes' / 'no' / 'unclear' when every setting agrees, else which settings say what."""
+    words = [v.split(" ")[0] for v in verdicts]
+    if len(set(words)) == 1:
+        return verdicts[0]
+    return "; ".join(f"{w} in {', '.join(str(s) for s, x in zip(settings, words) if x == w)}"
+                     for w in dict.fromkeys(words))
+
+
+def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
+    """summary.md: what ran, the final-return table, the paper's claims, failures and figures."""
+    lines = [f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
+    if meta.get("description"):
+        lines += [meta["description"], ""]
+    lines += [
+        f"- command: `{meta['command']}`",
+        f"- started: {meta['started']}; devices: {meta['devices']}",
+        f"- budget: {meta['episodes']} training episodes = {meta['num_epochs']} epochs x "
+        f"{meta['train_steps_per_epoch']} env steps, {meta['test_episodes']} greedy test episodes per epoch; "
+        f"{meta['seeds']} seeds; settings {', '.join(map(str, meta['settings']))}",
+    ]
+    if meta.get("pretrain"):
+        lines.append(f"- pre-training: {meta['pretrain']}")
+    lines.append("")
+    if table:
+        lines += [
+            "## Final test return",
+            "",
+            f"Mean ± std over seeds of each run's mean test return over its last {FINAL_WINDOW} epochs "
+            "(greedy policy, mean of the epoch's test episodes). Diverged runs are left out.",
+            "",
+            final_table_markdown(table),
+            "",
+            "Training episodes finished per run (mean over runs): "
+            + ", ".join(f"{LABELS.get(a, a)} {_episodes(table, a):.0f}" for a in agents_of(table)) + ".",
+            "",
+        ]
+        if "ddqn" in agents_of(table) and len(settings_of(table)) > 1:
+            lines += ["DDQN learns from the global reward only, which no reward setting changes, and every setting "
+                      "gets the same seed keys: its runs are the same on every setting.", ""]
+        lines += [
+            "## The paper's claims at this budget",
+            "",
+            "Means over seeds; 'unclear' where the difference is within two standard errors of the "
+            "seed-to-seed noise. At small budgets these say little.",
+            "",
+            claims_markdown(table, meta["env"]),
+            "",
+        ]
+    if meta.get("pretrain_table"):
+        lines += ["## Pre-trained modules", "", meta["pretrain_table"], ""]
+    timing = meta.get("timing", {})
+    if timing:
+        lines += ["## Time", "", "| agent | runs | compile (s) | run (s) | env-steps/s |", "|---|---|---|---|---|"]
+        for a, t in timing.items():
+            lines.append(f"| {LABELS.get(a, a)} | {t['runs']} | {t['compile_s']:.1f} | {t['run_s']:.1f} | "
+                         f"{t['steps_per_s']:,.0f} |")
+        lines += ["", f"Total wall time: {meta.get('wall_s', float('nan')):.0f} s.", ""]
+    problems = meta.get("problems", [])
+    lines += ["## Problems", ""]
+    lines += [f"- {p}" for p in problems] if problems else ["None: every run finished with finite numbers."]
+    lines.append("")
+    figures = meta.get("figures", [])
+    if figures:
+        lines += ["## Figures", ""]
+        lines += [f"![{os.path.basename(f)}]({f})" for f in figures]
+        lines.append("")
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+    return path
+
+
+def _episodes(table: Table, agent: str) -> float:
+    sel = (table["agent"] == agent)
+    last = sel & (table["epoch"] == table["epoch"][sel].max())
+    return float(table["train_episodes_total"][last].mean())
+
+
+if __name__ == "__main__":  # python -m experiments.report RUN_DIR: redraw figures and summary.md
+    import json
+
+    from experiments import figures
+
+    run_dir = sys.argv[1]
+    table = read_csv(os.path.join(run_dir, "metrics.csv"))
+    with open(os.path.join(run_dir, "config.json")) as f:
+        meta = json.load(f)["summary"]
+    drawn = figures.plot_all(table, run_dir, meta["env"], f"{meta['preset']} ({meta['env']})")
+    meta["figures"] = [os.path.relpath(p, run_dir) for p in drawn] + [
+        f for f in meta.get("figures", []) if "weight_map" in f]
+    write_summary(os.path.join(run_dir, "summary.md"), table, meta)
+    print(os.path.join(run_dir, "summary.md"))

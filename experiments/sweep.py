@@ -1,0 +1,212 @@
+"""Every experiment of the paper in one command: `python -m experiments.sweep [--preset NAME] ...`.
+
+    python -m experiments.sweep                                  # small default grid, minutes on 2 cores
+    python -m experiments.sweep --preset incomparable --env bunny_world
+    python -m experiments.sweep --preset sensitivity --episodes 500 --seeds 3 --out runs/sens
+    python -m experiments.sweep --preset pretrained-one --pretrain-module avoid_collision
+
+Each agent's grid of (reward setting x seed) runs is one compiled call, split
+over one CPU device per core. Outputs, in one folder per run (`--out`):
+config.json, metrics.csv, figures/*.png, summary.md (and, for the pre-trained
+presets, modules/ with the pre-trained module checkpoints).
+
+Every flag is checked before JAX starts compiling; a bad one exits with code 2.
+JAX is imported inside `main`, after the device count is set (it must be set
+before JAX initialises).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import datetime
+import os
+import shlex
+import sys
+from typing import Any, Sequence
+
+from experiments import presets as P
+
+RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # decided by the sweep itself
+
+
+# ------------------------------------------------------------------------------------------------
+# Command line (pure Python: runs before JAX is imported)
+
+
+def _positive(name: str, allow_zero: bool = False):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < (0 if allow_zero else 1):
+            raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
+        return value
+
+    return parse
+
+
+def _agents(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(a.strip().lower() for a in text.split(",") if a.strip()))
+    unknown = [a for a in names if a not in P.AGENTS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(P.AGENTS)}")
+    return names
+
+
+def _settings(text: str) -> tuple[int, ...]:
+    if text.strip().lower() == "all":
+        return tuple(range(1, P.NUM_SETTINGS + 1))
+    try:
+        values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"settings must be comma-separated integers or 'all', got {text!r}") from None
+    bad = [s for s in values if not 1 <= s <= P.NUM_SETTINGS]
+    if bad or not values:
+        raise argparse.ArgumentTypeError(
+            f"reward setting(s) {bad or '(none given)'} out of range: the paper has settings 1..{P.NUM_SETTINGS}")
+    return tuple(sorted(values))
+
+
+def _override(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
+    try:
+        parsed = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        parsed = value
+    return key.strip(), parsed
+
+
+def build_parser() -> argparse.ArgumentParser:
+    presets = "\n".join(f"  {p.name:15s} {p.description}" for p in P.PRESETS.values())
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.sweep",
+        description="Run the paper's experiments (GRACIAS, GM-Q, Arbi-Q, DDQN) and write metrics, figures and a "
+                    "report.",
+        epilog=f"presets:\n{presets}\n\nagents: {', '.join(P.AGENTS)} (gracias_lfs: GRACIAS learning from "
+               "scratch, for the pre-trained presets)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--preset", choices=tuple(P.PRESETS), default="default",
+                        help="which experiment (default: default)")
+    parser.add_argument("--env", choices=P.ENVS, default="racetrack", help="domain (default: racetrack)")
+    parser.add_argument("--episodes", type=_positive("--episodes"),
+                        help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
+                             "Racetrack 2000, Bunny World 4000)")
+    parser.add_argument("--seeds", type=_positive("--seeds"), help="seeds per (agent, setting) (default: the preset's)")
+    parser.add_argument("--seed", type=_positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
+    parser.add_argument("--settings", type=_settings, help="reward settings, e.g. 1,5 or all (default: the preset's)")
+    parser.add_argument("--agents", type=_agents, help=f"comma-separated, from {', '.join(P.AGENTS)}")
+    parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>)")
+    parser.add_argument("--devices", type=_positive("--devices"), default=os.cpu_count() or 1,
+                        help="CPU devices to split the runs over (default: one per core)")
+    parser.add_argument("--quiet", action="store_true", help="no progress display (CI); compiled without callbacks")
+    parser.add_argument("--steps-per-epoch", type=_positive("--steps-per-epoch"),
+                        help="training env steps per epoch (default: the domain's protocol, see presets.py)")
+    parser.add_argument("--test-episodes", type=_positive("--test-episodes"),
+                        help="greedy test episodes per epoch (default 10)")
+    parser.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+                        help="override a TrainConfig field for every agent, e.g. --set module_lr=5e-4 (repeatable)")
+    parser.add_argument("--pretrain-module", help="pretrained-one: the module to pre-train, by name or index "
+                                                  "(default: avoid_collision / avoid_predator)")
+    parser.add_argument("--pretrain-episodes", type=_positive("--pretrain-episodes"),
+                        help="training episodes of each pre-trained module (default: --episodes)")
+    parser.add_argument("--map-episodes", type=_positive("--map-episodes", allow_zero=True), default=10,
+                        help="greedy episodes per run for the arbitrator weight map (0: no map; default 10)")
+    parser.add_argument("--fast-compile", action="store_true",
+                        help="less XLA optimisation: compiles 2-3x faster, runs slower (smoke tests, CI)")
+    parser.add_argument("--cache-dir", default=os.path.join("~", ".cache", "gracias-jax", "xla"),
+                        help="persistent XLA compilation cache ('' to disable). JAX does not persist programs "
+                             "with host callbacks, so only --quiet runs (and the weight-map rollouts) reuse it")
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse and validate every flag (exit code 2 with a clear message on a bad one)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    preset = P.PRESETS[args.preset]
+    args.agents = args.agents or preset.agents
+    args.settings = args.settings or preset.settings[args.env]
+    args.seeds = args.seeds or preset.seeds
+    args.episodes = args.episodes or preset.budget(args.env)
+    args.pretrain_episodes = args.pretrain_episodes or args.episodes
+    protocol = P.PROTOCOL[args.env]
+    args.steps_per_epoch = args.steps_per_epoch or protocol.train_steps_per_epoch
+    args.test_episodes = args.test_episodes or protocol.test_episodes
+    try:
+        args.num_epochs = P.num_epochs(args.episodes)
+        args.pretrain_epochs = P.num_epochs(args.pretrain_episodes)
+    except ValueError as e:
+        parser.error(str(e))
+    if "gracias_lfs" in args.agents and preset.pretrain == "none":
+        parser.error("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
+                     "pretrained-one and pretrained-all presets")
+    if args.pretrain_module is not None and preset.pretrain != "one":
+        parser.error("--pretrain-module applies to --preset pretrained-one only")
+    overrides = dict(args.set)
+    reserved = sorted(set(overrides) & set(RESERVED_KEYS))
+    if reserved:
+        parser.error(f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)")
+    from gracias_jax.config import make_config  # imports jax, but does not start it
+
+    try:
+        make_config(num_epochs=args.num_epochs, train_steps_per_epoch=args.steps_per_epoch,
+                    test_episodes=args.test_episodes, **overrides)
+    except ValueError as e:
+        parser.error(f"--set: {e}")
+    args.overrides = overrides
+    args.out = args.out or os.path.join(
+        "runs", f"{args.preset}-{args.env}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in (
+        sys.argv[1:] if argv is None else argv))
+    args._parser = parser
+    return args
+
+
+def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> None:
+    """The checks that need the environment (run once JAX may start, still before any compile)."""
+    args.pretrain_index = P.PRETRAIN_MODULE[args.env]
+    text = args.pretrain_module
+    if text is None:
+        return
+    if text.isdigit() and int(text) < len(module_names):
+        args.pretrain_index = int(text)
+    elif text in module_names:
+        args.pretrain_index = list(module_names).index(text)
+    else:
+        args._parser.error(f"--pretrain-module {text!r} is not a module of {args.env}: "
+                           f"{', '.join(f'{i}={n}' for i, n in enumerate(module_names))}")
+
+
+# ------------------------------------------------------------------------------------------------
+# The sweep
+
+
+def run(argv: Sequence[str] | None = None) -> Any:
+    """Check the flags, set the device count, run the sweep; returns the finished `orchestrate.Sweep`."""
+    args = parse_args(argv)
+    from gracias_jax.grid import use_host_devices
+
+    use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
+    import envs
+    from experiments.orchestrate import Sweep
+
+    check_env_flags(args, envs.make(args.env)[0].module_names)
+
+    sweep = Sweep(args)
+    sweep.run()
+    return sweep
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags."""
+    return run(argv).exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

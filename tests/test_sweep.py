@@ -1,0 +1,196 @@
+"""experiments.sweep: flags fail fast; a tiny sweep writes every output; tables, reports and figures.
+
+The two end-to-end sweeps compile three programs each (compiling is the cost
+here: --fast-compile and few distinct shapes keep it to about a minute each
+on a loaded 2-core CPU).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+
+from experiments import report, sweep
+from experiments.figures import is_png, running_average
+from experiments.progress import Progress
+
+TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
+        "--settings", "1,5", "--map-episodes", "2", "--set", "learning_starts=32", "--quiet", "--fast-compile",
+        "--cache-dir", ""]
+
+
+@pytest.fixture(autouse=True)
+def _keep_xla_flags(monkeypatch):
+    """The sweep asks for one CPU device per core via XLA_FLAGS; don't leak that into other tests."""
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--agents", "gracias,sarsa"], "unknown agent(s) sarsa"),
+    (["--settings", "7"], "out of range"),
+    (["--settings", "1,0"], "out of range"),
+    (["--seeds", "0"], "--seeds must be >= 1"),
+    (["--env", "mars"], "invalid choice: 'mars'"),
+    (["--preset", "everything"], "invalid choice: 'everything'"),
+    (["--episodes", "15"], "multiple of 10"),
+    (["--set", "not_a_field=1"], "Unknown config key"),
+    (["--set", "module_lr=-1"], "module_lr must be positive"),
+    (["--set", "agent=ddqn"], "decided by the sweep"),
+    (["--agents", "gracias_lfs"], "pretrained-one and pretrained-all"),
+    (["--pretrain-module", "0"], "pretrained-one only"),
+])
+def test_bad_flags_fail_fast_with_a_clear_message(flags, message, capsys, monkeypatch):
+    import gracias_jax.grid
+
+    def started(*args, **kwargs):
+        raise AssertionError("the sweep got past its flag checks and started JAX")
+
+    monkeypatch.setattr(gracias_jax.grid, "use_host_devices", started)
+    start = time.perf_counter()
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(flags + ["--out", "/nonexistent/never-written"])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert time.perf_counter() - start < 30.0  # importing jax may be slow on a loaded machine; no compile
+    assert not os.path.exists("/nonexistent/never-written")
+
+
+def test_a_bad_module_name_fails_before_any_compile(capsys, monkeypatch):
+    import jax.stages  # importing does not start JAX
+
+    def compiled(*args, **kwargs):
+        raise AssertionError("compiled despite a bad flag")
+
+    monkeypatch.setattr(jax.stages.Lowered, "compile", compiled)
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(TINY + ["--preset", "pretrained-one", "--pretrain-module", "wings", "--out", "/nonexistent/x"])
+    assert exit_info.value.code == 2
+    assert "'wings' is not a module of racetrack: 0=finish_race, 1=avoid_collision" in capsys.readouterr().err
+
+
+def test_tiny_default_sweep_writes_every_output(tmp_path):
+    out = tmp_path / "run"
+    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out)]) == 0
+
+    for name in ("config.json", "metrics.csv", "summary.md", "weight_maps.npz", "figures/learning_curves.png",
+                 "figures/final_returns.png", "figures/sensitivity.png", "figures/weight_map_gracias.png"):
+        assert (out / name).is_file(), name
+    for png in (out / "figures").iterdir():
+        assert is_png(str(png)), png
+    assert not (out / "figures/weight_map_ddqn.png").exists()  # no arbitrator, no map
+
+    table = report.read_csv(str(out / "metrics.csv"))
+    keys = list(zip(table["agent"], table["setting"], table["seed"], table["epoch"]))
+    assert len(keys) == len(set(keys)) == 2 * 2 * 2 * 2  # agents x settings x seeds x epochs
+    assert set(table["agent"]) == {"gracias", "ddqn"} and set(table["setting"]) == {1, 5}
+    assert set(table["epoch"]) == {1, 2} and set(table["env_steps"]) == {50.0, 100.0}
+    assert np.all(np.isfinite(table["test_return"])) and not table["diverged"].any()
+    gracias = table["agent"] == "gracias"
+    assert np.all((table["w_finish_race"][gracias] >= 0) & (table["w_finish_race"][gracias] <= 1))
+    assert np.all(np.isnan(table["w_finish_race"][~gracias]))  # DDQN has no modules
+    assert np.all(np.isfinite(table["loss_monolithic"][~gracias]))
+    assert np.all(np.isnan(table["loss_monolithic"][gracias]))
+
+    config = json.loads((out / "config.json").read_text())
+    assert config["protocol"]["num_epochs"] == 2 and config["protocol"]["train_steps_per_epoch"] == 50
+    assert config["agents"]["gracias"]["learning_starts"] == 32 and config["agents"]["ddqn"]["agent"] == "ddqn"
+    assert set(config["env_params"]) == {"setting 1", "setting 5"}
+    assert config["env_params"]["setting 5"]["collision_module_collision_penalty"] == -30.0  # paper Table 1, row 5
+
+    summary = (out / "summary.md").read_text()
+    assert "| GRACIAS |" in summary and "| DDQN |" in summary and "setting 5" in summary
+    assert "figures/weight_map_gracias.png" in summary and "None: every run finished" in summary
+
+
+def test_pretrained_one_freezes_the_saved_module(tmp_path):
+    from gracias_jax import checkpoint
+
+    out = tmp_path / "pre"
+    done = sweep.run(TINY + ["--preset", "pretrained-one", "--agents", "gracias", "--out", str(out)])
+    assert done.exit_code == 0, done.problems
+    assert done.configs["gracias"].frozen_modules == (False, True)  # avoid_collision
+    assert (out / "pretrain_metrics.csv").is_file()
+    frozen = done.results["gracias"].learners.modules.params  # leaves [runs, K, ...]
+    for run, (setting, seed) in enumerate((k, r) for k in (1, 5) for r in range(2)):
+        saved, meta = checkpoint.load_module(str(out / "modules" / "avoid_collision" / f"setting{setting}_seed{seed}"))
+        assert meta["setting"] == setting and meta["seed"] == seed and meta["module"] == "avoid_collision"
+        for got, want in zip(jax_leaves(frozen), jax_leaves(saved)):
+            np.testing.assert_array_equal(np.asarray(got)[run, 1], np.asarray(want)[0])  # untouched by training
+
+
+def jax_leaves(tree):
+    import jax
+
+    return jax.tree.leaves(tree)
+
+
+def test_metrics_table_csv_round_trip_and_final_returns(tmp_path):
+    s, r, e = 2, 3, 4
+    metrics = {k: np.random.default_rng(0).normal(size=(s, r, e)) for k in
+               ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")}
+    metrics.update(env_steps=np.broadcast_to(np.arange(1, e + 1) * 10.0, (s, r, e)), train_episodes=np.ones((s, r, e)),
+                   module_loss=np.ones((s, r, e, 2)), weights=np.full((s, r, e, 2), 0.5))
+    metrics["test_return"][1, 2, 3] = np.nan
+    table = report.metrics_table("gmq", (1, 5), metrics, ("a", "b"), diverged={(1, 2)})
+    path = report.write_csv(table, str(tmp_path / "m.csv"))
+    back = report.read_csv(path)
+    assert len(back["agent"]) == s * r * e and list(back) == list(table)
+    np.testing.assert_allclose(back["train_episodes_total"][:e], [1, 2, 3, 4])
+    assert back["diverged"].sum() == e  # setting 5, seed 2
+    finals = report.final_returns(back, "gmq", 5, window=2)
+    assert finals.shape == (2,)  # the diverged seed is left out
+    np.testing.assert_allclose(finals, metrics["test_return"][1, :2, -2:].mean(-1), rtol=1e-5)
+    assert "± " in report.final_table_markdown(back)
+
+
+def test_running_average_is_a_trailing_mean_of_15():
+    x = np.arange(20.0)
+    smooth = running_average(x)
+    assert smooth[0] == 0 and smooth[2] == 1.0 and smooth[19] == np.mean(x[5:20])
+
+
+def test_verdict_says_unclear_within_seed_noise():
+    assert report.verdict(np.array([10.0, 11, 12]), np.array([0.0, 1, 2])) == "yes"
+    assert report.verdict(np.array([0.0, 1, 2]), np.array([10.0, 11, 12])) == "no"
+    assert report.verdict(np.array([0.0, 10, 5]), np.array([1.0, 9, 6])).startswith("unclear")
+
+
+def test_progress_counts_epochs_of_all_runs_and_ignores_padding():
+    stream = io.StringIO()
+    progress = Progress("gracias", num_runs=3, num_epochs=4, steps_per_epoch=100, stream=stream, interval=0.0)
+    progress.on_epoch(np.array([0, 1]), np.int32(0), np.array([-10.0, -20.0]))
+    progress.on_epoch(np.array([2, -1]), np.int32(0), np.array([-30.0, 99.0]))  # -1: a padding copy
+    progress.finish()
+    line = stream.getvalue().strip().splitlines()[-1]
+    assert "epoch 1/4" in line and "3/12" in line and "test return -20.0" in line and "env-steps/s" in line
+
+
+def test_nonfinite_runs_are_named_and_train_nans_are_not():
+    from experiments.runs import nonfinite_runs
+
+    metrics = {k: np.zeros((2, 3, 4)) for k in ("test_return", "train_return", "arbitrator_loss")}
+    metrics["module_loss"] = np.zeros((2, 3, 4, 2))
+    metrics["train_return"][:] = np.nan  # no training episode finished: NaN by design
+    metrics["module_loss"][1, 0, 2, 1] = np.inf
+    metrics["test_return"][1, 0, 3] = np.nan
+    assert nonfinite_runs(metrics) == [(1, 0, ["test_return", "module_loss"])]
+
+
+def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
+    import experiments.runs
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("out of memory (simulated)")
+
+    monkeypatch.setattr(experiments.runs, "run_grid", boom)  # nothing compiles
+    out = tmp_path / "fail"
+    assert sweep.main(TINY + ["--agents", "gmq,ddqn", "--out", str(out)]) == 1
+    summary = (out / "summary.md").read_text()
+    assert "gmq: failed with RuntimeError: out of memory (simulated)" in summary
+    assert "ddqn: failed with RuntimeError" in summary
+    assert json.loads((out / "config.json").read_text())["agents"]["ddqn"]["agent"] == "ddqn"
