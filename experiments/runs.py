@@ -52,7 +52,8 @@ def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, An
     `pretrained` maps module index -> params already flat [S * R, ...].
     """
     num_settings = jax.tree.leaves(params)[0].shape[0]
-    keys = jnp.tile(run_keys(seed, num_seeds), (num_settings, 1))
+    keys = run_keys(seed, num_seeds)
+    keys = jnp.tile(keys, (num_settings,) + (1,) * (keys.ndim - 1))
     return dict(
         key=keys,
         params=jax.tree.map(lambda x: jnp.repeat(x, num_seeds, axis=0), params),

@@ -27,9 +27,15 @@ def use_host_devices(count: int | None = None) -> None:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
 
 
-def run_keys(seed: int, num_seeds: int) -> jax.Array:
-    """One PRNG key per seed index; seed s of a grid is the same key whatever the grid size."""
-    return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed), s))(jnp.arange(num_seeds))
+def run_keys(seed: int, num_seeds: int, impl: str = "threefry2x32") -> jax.Array:
+    """One typed PRNG key per seed index; seed s of a grid is the same key whatever the grid size.
+
+    `impl="rbg"` (XLA's RngBitGenerator) ran a 25-run GRACIAS grid 1.39x faster on a CPU, where
+    Threefry lowers to a loop, but its bits under `vmap` differ from a run alone, which breaks
+    "a grid gives each run's own numbers"; so Threefry is the default (docs/benchmarks.md).
+    """
+    base = jax.random.key(seed, impl=impl)
+    return jax.vmap(lambda s: jax.random.fold_in(base, s))(jnp.arange(num_seeds))
 
 
 def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = None) -> Callable[[jax.Array, Any], Any]:
