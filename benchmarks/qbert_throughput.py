@@ -8,6 +8,17 @@ rewards included) in one compiled `lax.scan`; the raw side calls
 `AtariVectorEnv.step` from a Python loop with pre-drawn numpy actions. The two
 are timed alternately, `repeats` times each, and the medians are reported, so
 a noisy shared machine hurts both alike. Prints a markdown table.
+
+With `--train`, the same for full learning instead (`gracias_jax.atari`):
+
+    python benchmarks/qbert_throughput.py --train --num-envs 1,4,16 --steps 20 --repeats 3
+
+Each timed repeat is one compiled `lax.scan` of `steps` vector steps of
+`make_qbert_train_step` (acting with the 4 Nature-CNN modules and the CNN DDPG
+arbitrator, ALE stepping, frame-ring writes, and one update of every learner
+per vector step: 4 Double-DQN modules + DDPG, batch `--batch-size`), learning
+from the first step. Alongside, the same scan with learning switched off
+(acting + ALE + replay writes only) shows where the time goes.
 """
 
 from __future__ import annotations
@@ -88,14 +99,94 @@ def time_jitted(num_envs: int, steps: int, repeats: int, seed: int, num_threads:
     env.close()
 
 
+def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int, agent: str,
+                  batch_size: int, learn: bool):
+    """A generator: each next() times one compiled scan of `steps` vector steps with learning (or
+    with learning switched off), in env-steps/s."""
+    import envs
+    import gracias_jax as gj
+    from gracias_jax import atari
+
+    env, params = envs.make("qbert", num_envs=num_envs, num_threads=num_threads)
+    config = gj.make_config(**{**atari.QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
+                               "buffer_size": max(10_000, 2 * batch_size * num_envs),
+                               "learning_starts": 0 if learn else 10**9, "train_steps_per_epoch": num_envs})
+    _, init, train_step = atari.make_qbert_train_step(config, env, verbose=False)
+
+    def play(runner, t0):
+        def body(runner, t):
+            runner, stats = train_step(runner, params, t)
+            return runner, stats["updates"]
+
+        return jax.lax.scan(body, runner, t0 + jnp.arange(steps))
+
+    play = jax.jit(play, donate_argnums=0)
+    runner = jax.jit(init)(jax.random.PRNGKey(seed), params)
+    offset = -(-batch_size // num_envs)  # learning needs a batch of env steps first: start past that
+    for i in range(repeats + 1):  # the first compiles and warms up
+        start, cpu = time.perf_counter(), time.process_time()
+        runner, updates = jax.block_until_ready(play(runner, jnp.int32(offset + i * steps)))
+        assert float(updates.sum()) == (steps if learn else 0)
+        yield _rates(num_envs * steps, start, cpu)
+    env.close()
+
+
+def train_main(args: argparse.Namespace) -> None:
+    import ale_py
+
+    sizes = [int(n) for n in args.num_envs.split(",")]
+    load_before = os.getloadavg()[0]
+    rows = []
+    for n in sizes:
+        learn = time_training(n, args.steps, args.repeats, args.seed, args.num_threads, args.agent,
+                              args.batch_size, True)
+        act = time_training(n, args.steps, args.repeats, args.seed, args.num_threads, args.agent,
+                            args.batch_size, False)
+        next(learn), next(act)  # compile and warm up
+        learn_runs, act_runs = [], []
+        for _ in range(args.repeats):  # alternate, so load changes hit both sides
+            learn_runs.append(next(learn))
+            act_runs.append(next(act))
+        for gen in (learn, act):
+            next(gen, None)
+        med = lambda runs, i: statistics.median(r[i] for r in runs)  # noqa: E731
+        rows.append((n, med(learn_runs, 0), med(learn_runs, 1), med(act_runs, 0), med(act_runs, 1)))
+        print(f"num_envs={n}: learning {rows[-1][1]:.1f} env-steps/s ({rows[-1][1] / n:.2f} vector steps/s), "
+              f"acting only {rows[-1][3]:.0f} env-steps/s", flush=True)
+
+    print()
+    print(f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
+          f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
+          f"{datetime.date.today().isoformat()}. Agent {args.agent}, batch {args.batch_size}, {args.steps} vector "
+          f"steps x {args.repeats} repeats, ALE threads {args.num_threads or 'default'}. 1-min load average "
+          f"{load_before:.1f} before, {os.getloadavg()[0]:.1f} after.")
+    print()
+    print("| games per run (E) | learning: env-steps/s | updates/s (per learner) | learning, per CPU s "
+          "| acting + ALE + replay only: env-steps/s | per CPU s |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for n, wall, cpu, act_wall, act_cpu in rows:
+        print(f"| {n} | {wall:,.1f} | {wall / n:,.2f} | {cpu:,.1f} | {act_wall:,.0f} | {act_cpu:,.0f} |")
+    print()
+    learners = {"gracias": "4 modules + the DDPG arbitrator", "arbiq": "4 modules + the DQN arbitrator",
+                "gmq": "4 modules", "ddqn": "one network"}[args.agent]
+    print(f"Learning: one update of every learner ({learners}) per vector step of E games, so "
+          "env-steps/s = E x updates/s. Medians over repeats.")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", default="1,4,16", help="comma-separated batch sizes")
-    parser.add_argument("--steps", type=int, default=1000, help="steps per timed repeat")
+    parser.add_argument("--steps", type=int, default=1000, help="steps per timed repeat (--train: vector steps)")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--num-threads", type=int, default=0, help="ALE worker threads (0: ALE default)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--train", action="store_true", help="time full learning (gracias_jax.atari) instead")
+    parser.add_argument("--agent", default="gracias", choices=("gracias", "gmq", "arbiq", "ddqn"),
+                        help="--train: which agent (default gracias)")
+    parser.add_argument("--batch-size", type=int, default=32, help="--train: minibatch per learner (default 32)")
     args = parser.parse_args()
+    if args.train:
+        return train_main(args)
 
     import ale_py
 

@@ -7,6 +7,11 @@
   then stay zero and its update is exactly 0).
 * `DDPGLearner`: GRACIAS's arbitrator, actor phi_AR(s) -> w in [0, 1]^N and
   critic Q_AR(phi_AR(s), w), soft target updates.
+
+Both default to the MLPs of `gracias_jax.networks`; a `network` (QLearner) or
+`actor_network` / `critic_network` (DDPGLearner) field swaps in another flax
+module with the same call signature, e.g. the Nature CNN of `gracias_jax.atari`,
+and `obs_shape` then gives one input's shape (default `(obs_dim,)`).
 """
 
 from __future__ import annotations
@@ -52,10 +57,13 @@ class QLearner:
     learning_rate: Schedule | float
     target_update_period: int
     trainable: tuple[bool, ...] = ()  # per net; empty = all trainable
+    network: Any = None  # a flax module: one input -> Q [A]; None = MLP(hidden, num_actions)
+    obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
+    fuse_next_obs: bool = True  # one online forward over s and s' (MLPs); False: s' apart, no backward
 
     @property
-    def net(self) -> MLP:
-        return MLP(tuple(self.hidden), self.num_actions)
+    def net(self) -> Any:
+        return self.network if self.network is not None else MLP(tuple(self.hidden), self.num_actions)
 
     @property
     def optimizer(self) -> optax.GradientTransformation:
@@ -63,7 +71,7 @@ class QLearner:
 
     def init(self, key: jax.Array) -> QState:
         keys = jax.random.split(key, self.num_nets)
-        dummy = jnp.zeros((self.num_nets, self.obs_dim), jnp.float32)
+        dummy = jnp.zeros((self.num_nets,) + (tuple(self.obs_shape) or (self.obs_dim,)), jnp.float32)
         params = jax.vmap(self.net.init)(keys, dummy)
         return QState(params, params, self.optimizer.init(params), jnp.zeros((), jnp.int32))
 
@@ -73,9 +81,12 @@ class QLearner:
 
     def loss(self, params: Any, target_params: Any, batch: QBatch) -> tuple[jax.Array, jax.Array]:
         batch_size = batch.obs.shape[1]
-        # One online forward over s and s' together: fewer, larger matmuls.
-        q_both = self.q_values(params, jnp.concatenate([batch.obs, batch.next_obs], axis=1))
-        q, q_next_online = q_both[:, :batch_size], jax.lax.stop_gradient(q_both[:, batch_size:])
+        if self.fuse_next_obs:  # one online forward over s and s' together: fewer, larger matmuls
+            q_both = self.q_values(params, jnp.concatenate([batch.obs, batch.next_obs], axis=1))
+            q, q_next_online = q_both[:, :batch_size], jax.lax.stop_gradient(q_both[:, batch_size:])
+        else:  # the fused backward also runs over s' (zero cotangents): 2x the work for a CNN
+            q = self.q_values(params, batch.obs)
+            q_next_online = jax.lax.stop_gradient(self.q_values(params, batch.next_obs))
         q_next_target = self.q_values(target_params, batch.next_obs)
         per_example = jax.vmap(jax.vmap(losses.double_q_loss))(
             q, batch.action, batch.reward, batch.discount, q_next_target, q_next_online
@@ -141,14 +152,19 @@ class DDPGLearner:
     learning_rate: Schedule | float
     tau: float
     normalize: bool = False
+    actor_network: Any = None  # a flax module: obs -> w [N]; None = Actor(hidden, num_modules, normalize)
+    critic_network: Any = None  # a flax module: (obs, w) -> Q; None = Critic(hidden)
+    obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
 
     @property
-    def actor(self) -> Actor:
+    def actor(self) -> Any:
+        if self.actor_network is not None:
+            return self.actor_network
         return Actor(tuple(self.hidden), self.num_modules, self.normalize)
 
     @property
-    def critic(self) -> Critic:
-        return Critic(tuple(self.hidden))
+    def critic(self) -> Any:
+        return self.critic_network if self.critic_network is not None else Critic(tuple(self.hidden))
 
     @property
     def optimizer(self) -> optax.GradientTransformation:
@@ -156,7 +172,7 @@ class DDPGLearner:
 
     def init(self, key: jax.Array) -> DDPGState:
         k_actor, k_critic = jax.random.split(key)
-        obs = jnp.zeros((self.obs_dim,), jnp.float32)
+        obs = jnp.zeros(tuple(self.obs_shape) or (self.obs_dim,), jnp.float32)
         actor = self.actor.init(k_actor, obs)
         critic = self.critic.init(k_critic, obs, jnp.zeros((self.num_modules,), jnp.float32))
         return DDPGState(actor, critic, actor, critic, self.optimizer.init(actor), self.optimizer.init(critic))

@@ -1,0 +1,320 @@
+"""Qbert runs (paper G.3): `python -m experiments.qbert [--steps N] [--agents ...] [--out DIR]`.
+
+    python -m experiments.qbert                                    # the paper's budget: 30M steps per run
+    python -m experiments.qbert --steps 400000 --agents gracias,ddqn --buffer-size 100000
+    python -m experiments.qbert --steps 2000 --epoch-steps 1000 --test-episodes 2 --buffer-size 512 \\
+        --learning-starts 1500 --batch-size 8 --max-test-steps 100 --num-envs 2 --out /tmp/qbert-smoke
+
+Defaults are the paper's protocol (appendix E: 30M env steps, 40k-step training epochs, each
+followed by 20 greedy test episodes) and the DQN/DDPG hyper-parameters of
+`gracias_jax.atari.QBERT_CONFIG`. Every (agent, reward setting, seed) is one run of
+`gracias_jax.atari` on one batched ALE env (`--num-envs` games per run, one update of every
+learner per vector step); runs go one after another (ALE games cannot be vmapped), reusing the
+compiled program across seeds and settings. Each epoch is one compiled call (`--fused`: the
+whole run in one call, no progress until it ends).
+
+Writes into `--out`: config.json (flags, TrainConfig, replay estimate, versions) at the start,
+metrics.csv (one row per agent, setting, seed, epoch; the column names of experiments.sweep's
+metrics.csv plus test_finished) after every epoch. The replay estimate is printed, and checked
+against the free memory, before anything is allocated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import csv
+import dataclasses
+import datetime
+import json
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+from typing import Any, Sequence
+
+AGENTS = ("gracias", "gmq", "arbiq", "ddqn")
+PAPER_STEPS = 30_000_000
+PAPER_EPOCH_STEPS = 40_000
+PAPER_TEST_EPISODES = 20
+RESERVED_KEYS = ("agent", "num_epochs", "train_steps_per_epoch", "test_episodes")  # flags of their own
+
+
+def _positive(name: str, allow_zero: bool = False):
+    def parse(text: str) -> int:
+        try:
+            value = int(float(text)) if "e" in text.lower() else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < (0 if allow_zero else 1):
+            raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
+        return value
+
+    return parse
+
+
+def _agents(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(a.strip().lower() for a in text.split(",") if a.strip()))
+    unknown = [a for a in names if a not in AGENTS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(AGENTS)}")
+    return names
+
+
+def _settings(text: str) -> tuple[int, ...]:
+    if text.strip().lower() == "all":
+        return (1, 2, 3, 4, 5)
+    try:
+        values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"settings must be comma-separated integers or 'all', got {text!r}") from None
+    if not values or any(not 1 <= s <= 5 for s in values):
+        raise argparse.ArgumentTypeError(f"Qbert has reward settings 1..5 (paper Table 3), got {text!r}")
+    return values
+
+
+def _override(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
+    try:
+        parsed = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        parsed = value
+    return key.strip(), parsed
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.qbert", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=_positive("--steps"), default=PAPER_STEPS,
+                        help=f"env steps per run, all its games together (default {PAPER_STEPS:,}, the paper's)")
+    parser.add_argument("--epoch-steps", type=_positive("--epoch-steps"), default=PAPER_EPOCH_STEPS,
+                        help=f"training env steps per epoch (default {PAPER_EPOCH_STEPS:,})")
+    parser.add_argument("--test-episodes", type=_positive("--test-episodes"), default=PAPER_TEST_EPISODES,
+                        help=f"greedy test games after each epoch (default {PAPER_TEST_EPISODES})")
+    parser.add_argument("--max-test-steps", type=_positive("--max-test-steps"), default=None,
+                        help="bound on a test epoch's steps (default 27000, ALE's episode cap)")
+    parser.add_argument("--agents", type=_agents, default=AGENTS, help=f"comma-separated, from {', '.join(AGENTS)}")
+    parser.add_argument("--settings", type=_settings, default=(1,), help="reward settings (Table 3), e.g. 1,3 or all")
+    parser.add_argument("--seeds", type=_positive("--seeds"), default=1, help="seeds per (agent, setting) (default 1)")
+    parser.add_argument("--seed", type=_positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
+    parser.add_argument("--num-envs", type=_positive("--num-envs"), default=None,
+                        help="ALE games per run, stepped together; one update per learner per vector step "
+                             "(default 4: Nature DQN's one update per 4 env steps)")
+    parser.add_argument("--buffer-size", type=_positive("--buffer-size"), help="replay transitions (default 1M)")
+    parser.add_argument("--batch-size", type=_positive("--batch-size"), help="minibatch (default 32)")
+    parser.add_argument("--learning-starts", type=_positive("--learning-starts", allow_zero=True),
+                        help="env steps before the first update (default 50k)")
+    parser.add_argument("--global-reward-scale", type=float, default=1.0,
+                        help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
+    parser.add_argument("--sticky-actions", type=float, default=0.0, help="ALE repeat_action_probability (default 0)")
+    parser.add_argument("--num-threads", type=_positive("--num-threads", allow_zero=True), default=0,
+                        help="ALE worker threads (0: ALE's default)")
+    parser.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+                        help="override a TrainConfig field, e.g. --set module_lr=2.5e-4 (repeatable)")
+    parser.add_argument("--fused", action="store_true", help="each run as one compiled call (no per-epoch output)")
+    parser.add_argument("--no-memory-check", action="store_true",
+                        help="allocate the replay even when the estimate exceeds the free memory")
+    parser.add_argument("--out", help="output folder (default runs/qbert-<timestamp>)")
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse and check every flag before JAX starts (a bad one exits with code 2)."""
+    from gracias_jax.atari import QBERT_CONFIG, QBERT_MAX_TEST_STEPS, QBERT_NUM_ENVS
+    from gracias_jax.config import make_config
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.num_envs = args.num_envs or QBERT_NUM_ENVS
+    args.max_test_steps = args.max_test_steps or QBERT_MAX_TEST_STEPS
+    if args.epoch_steps % args.num_envs:
+        parser.error(f"--epoch-steps {args.epoch_steps} must be a multiple of --num-envs {args.num_envs}")
+    if args.steps < args.epoch_steps:
+        parser.error(f"--steps {args.steps} is less than one epoch (--epoch-steps {args.epoch_steps})")
+    args.num_epochs = args.steps // args.epoch_steps
+    if args.num_epochs * args.epoch_steps != args.steps:
+        print(f"note: --steps {args.steps} is not a multiple of --epoch-steps {args.epoch_steps}; running "
+              f"{args.num_epochs} epochs = {args.num_epochs * args.epoch_steps} steps", file=sys.stderr)
+    overrides = dict(args.set)
+    reserved = sorted(set(overrides) & set(RESERVED_KEYS))
+    if reserved:
+        parser.error(f"--set {', '.join(reserved)}: use --agents / --steps / --epoch-steps / --test-episodes")
+    for flag, key in (("buffer_size", "buffer_size"), ("batch_size", "batch_size"),
+                      ("learning_starts", "learning_starts")):
+        if getattr(args, flag) is not None:
+            overrides[key] = getattr(args, flag)
+    args.config = {**QBERT_CONFIG, **overrides, "num_epochs": args.num_epochs,
+                   "train_steps_per_epoch": args.epoch_steps, "test_episodes": args.test_episodes}
+    try:
+        make_config(**args.config)
+    except ValueError as e:
+        parser.error(str(e))
+    args.out = args.out or os.path.join("runs", f"qbert-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    args.command = "python -m experiments.qbert" + "".join(
+        " " + shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+    return args
+
+
+def free_memory_bytes() -> int | None:
+    """What the replay may take: the default device's memory limit, or the host's available RAM."""
+    import jax
+
+    device = jax.devices()[0]
+    if device.platform != "cpu":
+        stats = device.memory_stats() or {}
+        limit = stats.get("bytes_limit")
+        return None if limit is None else int(limit) - int(stats.get("bytes_in_use", 0))
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+@dataclasses.dataclass
+class Result:
+    out: str
+    rows: list[dict[str, Any]]
+    last_runner: Any = None  # the final QbertRunner of the last per-epoch run (None with --fused)
+    exit_code: int = 0
+
+
+COLUMNS = ("agent", "setting", "seed", "epoch", "env_steps", "train_episodes", "train_episodes_total",
+           "test_return", "test_length", "test_finished", "train_return", "train_length", "epsilon",
+           "loss_arbitrator")
+
+
+def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], module_names: Sequence[str],
+                first_epoch: int, episodes_before: float, wall_s: float) -> list[dict[str, Any]]:
+    """One row per epoch from metrics leaves [epochs, ...] (the sweep's column names)."""
+    import numpy as np
+
+    m = {k: np.asarray(v) for k, v in metrics.items()}
+    rows, total = [], episodes_before
+    for i in range(m["test_return"].shape[0]):
+        total += float(m["train_episodes"][i])
+        row = dict(agent=agent, setting=setting, seed=seed, epoch=first_epoch + i + 1,
+                   env_steps=float(m["env_steps"][i]), train_episodes=float(m["train_episodes"][i]),
+                   train_episodes_total=total)
+        for name in ("test_return", "test_length", "test_finished", "train_return", "train_length", "epsilon"):
+            row[name] = float(m[name][i])
+        row["loss_arbitrator"] = float(m["arbitrator_loss"][i]) if agent in ("gracias", "arbiq") else math.nan
+        loss, weights = m["module_loss"][i], m["weights"][i]
+        single = loss.shape[-1] == 1
+        for j, name in enumerate(module_names):
+            row[f"loss_{name}"] = math.nan if single else float(loss[j])
+        row["loss_monolithic"] = float(loss[0]) if single else math.nan
+        for j, name in enumerate(module_names):
+            row[f"w_{name}"] = math.nan if single else float(weights[j])
+        row["updates"] = float(m["updates"][i])
+        row["wall_s"] = wall_s
+        rows.append(row)
+    return rows
+
+
+def write_csv(rows: list[dict[str, Any]], path: str) -> None:
+    columns = list(COLUMNS) + [c for c in (rows[0] if rows else {}) if c not in COLUMNS]
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    os.replace(tmp, path)
+
+
+def run(argv: Sequence[str] | None = None) -> Result:
+    """Check the flags, then train every (agent, setting, seed) one after another."""
+    args = parse_args(argv)
+    import jax
+    import jax.numpy as jnp
+
+    import envs
+    from gracias_jax import atari
+    from gracias_jax.config import make_config
+
+    os.makedirs(args.out, exist_ok=True)
+    env, _ = envs.make("qbert", num_envs=args.num_envs, sticky_actions=args.sticky_actions,
+                       num_threads=args.num_threads)
+    test_env, _ = envs.make("qbert", num_envs=args.test_episodes, sticky_actions=args.sticky_actions,
+                            num_threads=args.num_threads)
+    opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
+    configs = {agent: make_config(**{**args.config, "agent": agent}) for agent in args.agents}
+    estimates = {agent: atari.replay_bytes(c.buffer_size, args.num_envs, env.num_modules,
+                                           env.num_modules if agent in ("gracias", "arbiq") else None)["total"]
+                 for agent, c in configs.items()}
+    free = free_memory_bytes()
+    if free is not None and max(estimates.values()) > 0.9 * free and not args.no_memory_check:
+        print(f"error: the replay needs an estimated {max(estimates.values()) / 2**30:.2f} GiB, more than 90% of "
+              f"the {free / 2**30:.2f} GiB free; pass a smaller --buffer-size (or --no-memory-check)",
+              file=sys.stderr)
+        return Result(args.out, [], exit_code=2)
+    with open(os.path.join(args.out, "config.json"), "w") as f:
+        json.dump(dict(
+            command=args.command, env="qbert", agents=list(args.agents), settings=list(args.settings),
+            seeds=list(range(args.seed, args.seed + args.seeds)), steps=args.num_epochs * args.epoch_steps,
+            num_envs=args.num_envs, max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
+            global_reward_scale=args.global_reward_scale, fused=args.fused,
+            config={a: dataclasses.asdict(c) for a, c in configs.items()},
+            replay_bytes_estimate=estimates, module_names=list(env.module_names),
+            versions=dict(jax=jax.__version__, python=platform.python_version()),
+            device=str(jax.devices()[0]), date=datetime.datetime.now().isoformat(timespec="seconds"),
+        ), f, indent=2, default=str)
+    rows: list[dict[str, Any]] = []
+    result = Result(args.out, rows)
+    csv_path = os.path.join(args.out, "metrics.csv")
+    for agent, config in configs.items():
+        if args.fused:
+            train = jax.jit(atari.make_qbert_train(config, env, test_env, **opts))
+        else:
+            _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
+            init, epoch = jax.jit(init), jax.jit(epoch, donate_argnums=0)
+        for setting in args.settings:
+            params = envs.reward_settings("qbert", setting)
+            for seed in range(args.seed, args.seed + args.seeds):
+                key = jax.random.PRNGKey(seed)
+                start = time.perf_counter()
+                print(f"{agent} setting {setting} seed {seed}: {args.num_epochs} epochs of {args.epoch_steps} "
+                      f"steps ({args.num_envs} games)", flush=True)
+                if args.fused:
+                    _, metrics = jax.block_until_ready(train(key, params))
+                    rows += metric_rows(agent, setting, seed, metrics, env.module_names, 0, 0.0,
+                                        time.perf_counter() - start)
+                    write_csv(rows, csv_path)
+                    continue
+                runner, episodes = init(key, params), 0.0
+                for i in range(args.num_epochs):
+                    runner, metrics = epoch(runner, params, jnp.int32(i))
+                    metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
+                    new = metric_rows(agent, setting, seed, metrics, env.module_names, i, episodes,
+                                      time.perf_counter() - start)
+                    episodes = new[-1]["train_episodes_total"]
+                    rows += new
+                    write_csv(rows, csv_path)
+                    r = new[-1]
+                    print(f"  epoch {i + 1}/{args.num_epochs}: test {r['test_return']:.0f} "
+                          f"(finished {r['test_finished']:.0%}), train {r['train_return']:.0f} over "
+                          f"{r['train_episodes']:.0f} games, {r['wall_s']:.0f} s", flush=True)
+                result.last_runner = runner
+    env.close()
+    test_env.close()
+    print(f"wrote {csv_path} and {os.path.join(args.out, 'config.json')}", flush=True)
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m experiments.qbert ...`; the sweep may dispatch `--env qbert` here."""
+    return run(argv).exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

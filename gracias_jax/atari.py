@@ -1,0 +1,608 @@
+"""The trainer for Qbert (pixel frames, one batched ALE env): `make_qbert_train(config, env)`.
+
+    env, params = envs.make("qbert", num_envs=4)
+    train = make_qbert_train(config, env)                    # prints the replay memory estimate
+    learners, metrics = jax.jit(train)(key, params)          # metrics leaves [num_epochs, ...]
+
+The same shape as `gracias_jax.make_train`, for agents gracias, gmq, arbiq,
+ddqn (and solo): acting, ALE stepping (XLA FFI, inside the compiled program),
+replay writes, updates and the test games all run in one `lax.scan`.
+
+What differs from the vectorised trainer (`gracias_jax.train`):
+
+* **Networks.** Every module is the Nature-DQN CNN (Mnih et al. 2015: conv
+  32x8x8/4, 64x4x4/2, 64x3x3/1, dense 512), the K modules' parameters stacked
+  and applied with `vmap` (`QLearner(network=NatureQNet(...))`). GRACIAS's
+  arbitrator is a CNN DDPG (Lillicrap et al. 2016): actor and critic each have
+  their own torso of the same shape; the critic concatenates w after its torso.
+  Arbi-Q's arbitrator and the monolithic DDQN are the same CNN Q-net. Frames
+  are uint8 everywhere; the networks cast them to float and divide by 255.
+  `config.module_hidden` / `arbitrator_hidden` are not used.
+* **One run per env, E games per run.** The env steps `E = env.num_envs` games
+  at once; one *vector step* is one action in each of the E games, and each
+  learner takes **one gradient step per vector step** (so E env steps per
+  update: E = 4 is Nature DQN's "update every 4 steps"). Counts in `config`
+  (`train_steps_per_epoch`, `learning_starts`, `epsilon_decay_steps`,
+  `buffer_size`) are env steps summed over the E games;
+  `train_steps_per_epoch` must be a multiple of E. Runs cannot be vmapped (the
+  ALE games live in C++): run seeds one after another (the compiled `train`
+  is reused; `reset(key)` reseeds the games).
+* **Replay: a frame ring, every frame stored once** (`FrameRing`). Per vector
+  step and game it stores only the newest 84x84 frame (7,056 bytes), the
+  action, the global and the env's module rewards, `terminated`, the executed
+  w (arbitrated agents) and whether that observation starts an episode. A
+  transition tau is (stack(tau), a, r, r_1..r_N, terminated, stack(tau + 1)):
+  both stacks are rebuilt from the ring at sampling time (frames tau-3..tau+1,
+  zeroing frames before an episode's first, exactly as ALE pads its stack
+  after a reset: checked in the tests). So the 4 modules and the arbitrator
+  share one copy of the pixels, and a transition costs 1/8 of storing its
+  obs and next-obs stacks (1/(8(N+1)) of N+1 separate buffers). The estimate
+  is printed before anything is allocated (`replay_bytes`).
+* **Reset steps are never learned from.** ALE's auto-reset step (the step
+  after a game ends; `info["is_reset_step"]`) is stored in the ring (its
+  frame is the new episode's first) but is no transition: the sampler rejects
+  it and redraws (`sample`), so every learner draws uniformly among the real
+  transitions. The transition that ends a game is a normal one (bootstrapping
+  stops on `terminated` only).
+* **Test games.** A second `Qbert` env with `num_envs = test_episodes` plays
+  greedy games (epsilon 0, no noise on w, no learning) after each epoch until
+  every game has finished once, or `max_test_steps` steps; `test_return` is
+  the mean score of those first games (an unfinished game counts with its
+  score so far; `test_finished` is the fraction that finished).
+* **CPU speed.** Convolutions are `SliceConv` (im2col by slices + one matmul),
+  because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
+  Q-learners forward s' apart from s; parameters are drawn with the "rbg"
+  PRNG (faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from gracias_jax.config import TrainConfig
+from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner, learning_rate
+from gracias_jax.networks import normalize_weights
+from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners
+
+FRAME = (84, 84)  # one greyscale frame
+STACK = 4  # frames per observation (newest last)
+NATURE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))  # (features, kernel, stride), Mnih et al. 2015
+NATURE_DENSE = 512
+
+# Qbert run defaults (experiments/qbert.py): the paper gives the protocol (30M steps, 40k-step
+# epochs, 20 test episodes) and the module network (Mnih et al. 2015) but no Qbert
+# hyper-parameters. The DQN ones are Nature DQN's (gamma 0.99, 1M replay, 50k steps before
+# learning, epsilon 1 -> 0.1 over 1M steps, target copy every 10k updates; 4 games per run and
+# one update per vector step = Nature's one update per 4 steps), with Adam as in the paper's
+# Tables 5-6 at 1e-4 (Nature used RMSProp 2.5e-4). The DDPG ones are Lillicrap et al.'s
+# (gamma 0.99, tau 0.001, actor lr 1e-4; our DDPGLearner uses one lr for actor and critic).
+QBERT_CONFIG: dict[str, Any] = dict(
+    num_epochs=750,
+    train_steps_per_epoch=40_000,
+    test_episodes=20,
+    learning_starts=50_000,
+    buffer_size=1_000_000,
+    batch_size=32,
+    epsilon_start=1.0,
+    epsilon_end=0.1,
+    epsilon_decay_steps=1_000_000,
+    module_lr=1e-4,
+    module_gamma=0.99,
+    target_update_period=10_000,
+    arbitrator_lr=1e-4,
+    arbitrator_gamma=0.99,
+    tau=0.001,
+)
+QBERT_NUM_ENVS = 4
+
+# The CNN Q-learners forward s' apart from s (no backward over it; the fused forward of the MLP
+# learners doubles the conv backward).
+CNN_Q = dict(fuse_next_obs=False)
+QBERT_MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
+
+
+# --------------------------------------------------------------------------------------------
+# Networks
+
+
+def conv_init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+    """LeCun normal over fan-in kh*kw*C_in, as flax's default conv init, drawn as a 2-D matrix:
+    the same distribution, but XLA:CPU compiles the 4-D draw 3-5x slower (seconds per layer)."""
+    fan_in = int(np.prod(shape[:-1]))
+    return nn.initializers.lecun_normal()(key, (fan_in, shape[-1]), dtype).reshape(shape)
+
+
+class SliceConv(nn.Module):
+    """A VALID, strided 2-D convolution as im2col from slices and one matmul.
+
+    The same function and parameters (`kernel` [kh, kw, C_in, F], `bias` [F]) as
+    `nn.Conv(..., padding="VALID")`. Why: inside a `lax.scan`/`while_loop` XLA:CPU emits
+    `lax.conv`'s backward (and stacked-parameter vmaps of it) with a naive loop instead of
+    its Eigen kernels. Measured on the 2-core CPU, K = 4 Nature CNNs, batch 32, one gradient
+    step inside a scan: lax.conv 2.6 s (unrolled over K) to 5.3 s (vmapped); slices 0.16 s
+    vmapped. Slices and a dot batch well under vmap (a batched matmul), so the stacked
+    modules are simply vmapped. When the stride divides the kernel (all three Nature convs
+    but the last, stride 1) the input is first folded space-to-depth, so an 8x8/4 conv takes
+    4 slices instead of 64 (a smaller program: faster compiles).
+    """
+
+    features: int
+    size: int
+    stride: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        c_in = x.shape[-1]
+        kernel = self.param("kernel", conv_init, (self.size, self.size, c_in, self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        k, s = self.size, self.stride
+        oh, ow = (x.shape[-3] - k) // s + 1, (x.shape[-2] - k) // s + 1
+        if k % s == 0 and s > 1:  # space-to-depth: [.., H, W, C] -> [.., H/s, W/s, s*s*C], then a (k/s)^2 conv
+            x = x[..., : s * (oh - 1) + k, : s * (ow - 1) + k, :]
+            lead, (h, w) = x.shape[:-3], x.shape[-3:-1]
+            x = x.reshape(lead + (h // s, s, w // s, s, c_in))
+            x = jnp.moveaxis(x, -4, -3).reshape(lead + (h // s, w // s, s * s * c_in))  # (ri, rj, c) per cell
+            q = k // s
+            kernel = kernel.reshape(q, s, q, s, c_in, self.features).transpose(0, 2, 1, 3, 4, 5)
+            k, s = q, 1
+        cols = [x[..., i: i + s * (oh - 1) + 1: s, j: j + s * (ow - 1) + 1: s, :] for i in range(k) for j in range(k)]
+        patches = jnp.concatenate(cols, axis=-1)  # [..., oh, ow, k*k*C] in (i, j, c) order
+        return patches @ kernel.reshape(-1, self.features) + bias
+
+
+class NatureTorso(nn.Module):
+    """uint8 frames [..., 84, 84, 4] -> features [..., 3136] (Mnih et al. 2015's three convs).
+
+    `lax_conv=True` uses `nn.Conv` (same parameters, same function; faster outside loops and
+    likely on GPU, far slower inside a scan on XLA:CPU, see `SliceConv`).
+    """
+
+    conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+    lax_conv: bool = False
+
+    @nn.compact
+    def __call__(self, frames: jax.Array) -> jax.Array:
+        x = frames.astype(jnp.float32) / 255.0
+        for i, (features, size, stride) in enumerate(self.conv):
+            if self.lax_conv:
+                layer = nn.Conv(features, (size, size), (stride, stride), padding="VALID", kernel_init=conv_init,
+                                name=f"Conv_{i}")
+            else:
+                layer = SliceConv(features, size, stride, name=f"Conv_{i}")
+            x = nn.relu(layer(x))
+        return x.reshape(x.shape[:-3] + (-1,))
+
+
+class NatureQNet(nn.Module):
+    """The Nature-DQN Q-network: torso, dense 512, one linear output per action."""
+
+    num_actions: int
+    dense: int = NATURE_DENSE
+    conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+
+    @nn.compact
+    def __call__(self, frames: jax.Array) -> jax.Array:
+        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv))(frames)))
+        return nn.Dense(self.num_actions)(x)
+
+
+class CNNActor(nn.Module):
+    """DDPG actor on frames: torso, dense, tanh mapped to w in [0, 1]^N (as `networks.Actor`)."""
+
+    num_modules: int
+    normalize: bool = False
+    dense: int = NATURE_DENSE
+    conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+
+    @nn.compact
+    def __call__(self, frames: jax.Array) -> jax.Array:
+        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv))(frames)))
+        w = (jnp.tanh(nn.Dense(self.num_modules)(x)) + 1.0) / 2.0
+        return normalize_weights(w) if self.normalize else w
+
+
+class CNNCritic(nn.Module):
+    """DDPG critic on frames: torso, then w concatenated (Lillicrap et al.), dense, one output."""
+
+    dense: int = NATURE_DENSE
+    conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+
+    @nn.compact
+    def __call__(self, frames: jax.Array, w: jax.Array) -> jax.Array:
+        x = jnp.concatenate([NatureTorso(tuple(self.conv))(frames), w.astype(jnp.float32)], axis=-1)
+        x = nn.relu(nn.Dense(self.dense)(x))
+        return nn.Dense(1)(x)[..., 0]
+
+
+# --------------------------------------------------------------------------------------------
+# Replay: a ring of single frames; stacks rebuilt on sampling
+
+
+@struct.dataclass
+class FrameRing:
+    """`steps` vector steps x E games. Slot tau % steps holds observation tau's newest frame and
+    the fields of transition tau (from observation tau to tau + 1)."""
+
+    frames: jax.Array  # uint8 [steps, E, 84, 84]: newest frame of observation tau
+    start: jax.Array  # bool [steps, E]: observation tau is an episode's first (ALE zero-pads it)
+    action: jax.Array  # int32 [steps, E]
+    reward: jax.Array  # float32 [steps, E]: global reward
+    module_rewards: jax.Array  # float32 [steps, E, M]: the env's module rewards
+    terminated: jax.Array  # bool [steps, E]
+    weights: Any  # float32 [steps, E, K] (arbitrated agents) or None
+    count: jax.Array  # int32: transitions written per game (= vector steps taken)
+
+    @property
+    def steps(self) -> int:
+        return self.frames.shape[0]
+
+    @property
+    def num_envs(self) -> int:
+        return self.frames.shape[1]
+
+
+def ring_steps(buffer_size: int, num_envs: int) -> int:
+    """Slots per game so that `buffer_size` transitions (over all games) can be sampled."""
+    return math.ceil(buffer_size / num_envs) + STACK
+
+
+def replay_bytes(buffer_size: int, num_envs: int, num_env_modules: int, num_weights: int | None) -> dict[str, int]:
+    """Bytes of each `FrameRing` field, computed from the layout alone (nothing is allocated)."""
+    cells = ring_steps(buffer_size, num_envs) * num_envs
+    out = dict(
+        frames=cells * FRAME[0] * FRAME[1],  # uint8
+        start=cells,  # bool
+        action=cells * 4,
+        reward=cells * 4,
+        module_rewards=cells * 4 * num_env_modules,
+        terminated=cells,
+        weights=cells * 4 * num_weights if num_weights else 0,
+        count=4,
+    )
+    out["total"] = sum(out.values())
+    return out
+
+
+def ring_init(steps: int, first_frames: jax.Array, num_env_modules: int, num_weights: int | None) -> FrameRing:
+    """An empty ring whose observation 0 is `first_frames` [E, 84, 84, 4] (just after a reset)."""
+    e = first_frames.shape[0]
+    frames = jnp.zeros((steps, e) + FRAME, jnp.uint8).at[0].set(first_frames[..., -1])
+    start = jnp.zeros((steps, e), bool).at[0].set(True)
+    zeros = lambda *shape: jnp.zeros((steps, e) + shape, jnp.float32)  # noqa: E731
+    return FrameRing(
+        frames=frames, start=start, action=jnp.zeros((steps, e), jnp.int32), reward=zeros(),
+        module_rewards=zeros(num_env_modules), terminated=jnp.zeros((steps, e), bool),
+        weights=zeros(num_weights) if num_weights else None, count=jnp.zeros((), jnp.int32),
+    )
+
+
+def ring_add(ring: FrameRing, next_frames: jax.Array, is_reset_step: jax.Array, action: jax.Array,
+             reward: jax.Array, module_rewards: jax.Array, terminated: jax.Array,
+             weights: jax.Array | None) -> FrameRing:
+    """Write one vector step: transition `count` and observation `count + 1` (its newest frame).
+
+    `is_reset_step` marks the games ALE reset this step: their transition is not a real one
+    (the sampler skips it) and their new observation starts an episode.
+    """
+    slot, nxt = ring.count % ring.steps, (ring.count + 1) % ring.steps
+    return ring.replace(
+        frames=ring.frames.at[nxt].set(next_frames[..., -1]),
+        start=ring.start.at[nxt].set(is_reset_step),
+        action=ring.action.at[slot].set(action.astype(jnp.int32)),
+        reward=ring.reward.at[slot].set(reward),
+        module_rewards=ring.module_rewards.at[slot].set(module_rewards),
+        terminated=ring.terminated.at[slot].set(terminated),
+        weights=None if ring.weights is None else ring.weights.at[slot].set(weights),
+        count=ring.count + 1,
+    )
+
+
+def available(ring: FrameRing) -> jax.Array:
+    """Transitions per game that can be sampled: the newest ones whose 5 frames are all intact."""
+    return jnp.minimum(ring.count, ring.steps - STACK)
+
+
+def is_transition(ring: FrameRing, tau: jax.Array, env: jax.Array) -> jax.Array:
+    """False where transition tau of game `env` is ALE's reset step (its next obs starts an episode)."""
+    return ~ring.start[(tau + 1) % ring.steps, env]
+
+
+MAX_REDRAWS = 64  # a reset step is at most 1 in 2 transitions, so a draw survives with p <= 2^-64
+
+
+def sample(ring: FrameRing, key: jax.Array, shape: tuple[int, ...]) -> tuple[jax.Array, jax.Array]:
+    """(tau, env) int [shape]: uniform over the stored transitions that are not reset steps.
+
+    Draws uniformly over (recent tau, game) and redraws every reset step it hit until none is
+    left: rejection sampling, so the result is uniform over the real transitions.
+    """
+    n = jnp.maximum(available(ring), 1)
+
+    def draw(key):
+        k_tau, k_env = jax.random.split(key)
+        tau = ring.count - 1 - jax.random.randint(k_tau, shape, 0, n)
+        return tau, jax.random.randint(k_env, shape, 0, ring.num_envs)
+
+    def redraw(carry):
+        key, tau, env, i = carry
+        key, sub = jax.random.split(key)
+        new_tau, new_env = draw(sub)
+        ok = is_transition(ring, tau, env)
+        return key, jnp.where(ok, tau, new_tau), jnp.where(ok, env, new_env), i + 1
+
+    def bad(carry):
+        _, tau, env, i = carry
+        return jnp.any(~is_transition(ring, tau, env)) & (i < MAX_REDRAWS)
+
+    key, sub = jax.random.split(key)
+    _, tau, env, _ = jax.lax.while_loop(bad, redraw, (key, *draw(sub), jnp.zeros((), jnp.int32)))
+    return tau, env
+
+
+def stacks(ring: FrameRing, tau: jax.Array, env: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(obs, next_obs) uint8 [..., 84, 84, 4] of transitions (tau, env), rebuilt from the ring."""
+    times = tau[..., None] + jnp.arange(-STACK + 1, 2)  # tau-3 .. tau+1
+    slots, envs_ = times % ring.steps, env[..., None]
+    frames, starts = ring.frames[slots, envs_], ring.start[slots, envs_]  # [..., 5, 84, 84], [..., 5]
+
+    def stack(offset):  # observation tau + offset: frames offset .. offset+3 of the window
+        channels = []
+        for c in range(STACK):
+            newer_start = jnp.any(starts[..., offset + c + 1: offset + STACK], axis=-1)  # a reset after it
+            channels.append(jnp.where(newer_start[..., None, None], 0, frames[..., offset + c, :, :]))
+        return jnp.stack(channels, axis=-1).astype(jnp.uint8)
+
+    return stack(0), stack(1)
+
+
+def ring_nbytes(ring: FrameRing) -> int:
+    return sum(x.nbytes for x in jax.tree.leaves(ring))
+
+
+# --------------------------------------------------------------------------------------------
+# The trainer
+
+
+@struct.dataclass
+class QbertRunner:
+    learners: Learners
+    memory: FrameRing
+    env_state: Any  # envs.qbert.QbertState (its frames are the current observations)
+    key: jax.Array
+
+
+def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
+    """`train.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game."""
+    c = config
+    if c.agent == "solo" and not 0 <= c.solo_module < env.num_modules:
+        raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
+    k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
+    if c.frozen_modules and len(c.frozen_modules) != k:
+        raise ValueError(f"frozen_modules has {len(c.frozen_modules)} entries; {env.name} has {k} modules.")
+    shape = FRAME + (STACK,)
+    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
+    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    modules = QLearner(
+        num_nets=k, obs_dim=int(np.prod(shape)), num_actions=env.num_actions, hidden=(),
+        learning_rate=module_lr, target_update_period=c.target_update_period,
+        trainable=tuple(not f for f in c.frozen_modules),
+        network=NatureQNet(env.num_actions, dense, tuple(conv)), obs_shape=shape, **CNN_Q,
+    )
+    arbitrator = None
+    if ARBITRATOR_KIND[c.agent] == "ddpg":
+        arbitrator = DDPGLearner(
+            int(np.prod(shape)), k, (), arbitrator_lr, c.tau, c.normalize_weights,
+            actor_network=CNNActor(k, c.normalize_weights, dense, tuple(conv)),
+            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape)
+    elif ARBITRATOR_KIND[c.agent] == "dqn":
+        arbitrator = QLearner(1, int(np.prod(shape)), k, (), arbitrator_lr, c.target_update_period,
+                              network=NatureQNet(k, dense, tuple(conv)), obs_shape=shape, **CNN_Q)
+    every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
+    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, lambda r, rs: rs)
+
+
+def _observation(frames: jax.Array) -> Any:
+    from envs.qbert import observation
+
+    return observation(frames)
+
+
+def make_qbert_train_step(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, *,
+    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
+) -> tuple[Agent, Callable, Callable]:
+    """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
+
+    `train_step` is one vector step (one action in each of the env's E games) with one update
+    of every learner; `t` counts vector steps (unbatched). `global_reward_scale` multiplies the
+    global reward the arbitrator / DDQN learns from (metrics stay in game points). Prints the
+    replay memory estimate unless `verbose=False`.
+    """
+    c, e = config, env.num_envs
+    pretrained = dict(pretrained or {})
+    missing = [i for i, f in enumerate(c.frozen_modules) if f and i not in pretrained]
+    if missing:
+        raise ValueError(f"modules {missing} are frozen but no pre-trained parameters were given for them.")
+    if c.train_steps_per_epoch % e:
+        raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
+                         f"num_envs {e} (one vector step = {e} env steps).")
+    agent = make_qbert_agent(config, env, conv, dense)
+    k = agent.num_modules
+    num_weights = k if agent.kind != "none" else None
+    steps = ring_steps(c.buffer_size, e)
+    if verbose:
+        print(describe_replay(c.buffer_size, e, env.num_modules, num_weights, k), flush=True)
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+    start_after = max(c.learning_starts, c.batch_size)  # env steps
+
+    def init(key: jax.Array, env_params: Any) -> QbertRunner:
+        k_env, k_init, key = jax.random.split(key, 3)
+        # Parameters are drawn with XLA's RngBitGenerator ("rbg"), seeded from `key`: threefry
+        # over the ~10M CNN parameters doubles the compile time of `init` (12 s vs 6.6 s here).
+        k_mod, k_arb = jax.random.split(jax.random.key(jax.random.randint(k_init, (), 0, 2**31 - 1), impl="rbg"))
+        _, env_state = env.reset(k_env, env_params)
+        modules = agent.modules.init(k_mod)
+        for index, params in pretrained.items():
+            modules = agent.modules.with_params(modules, index, params)
+        arbitrator = agent.arbitrator.init(k_arb) if agent.arbitrator is not None else None
+        memory = ring_init(steps, env_state.frames, env.num_modules, num_weights)
+        return QbertRunner(Learners(modules, arbitrator), memory, env_state, key)
+
+    def update(learners: Learners, memory: FrameRing, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
+        rows = k + (agent.kind != "none")  # one independent minibatch per learner
+        tau, game = sample(memory, key, (rows, c.batch_size))
+        obs, next_obs = stacks(memory, tau, game)
+        slot = tau % memory.steps
+        action, terminated = memory.action[slot, game], memory.terminated[slot, game].astype(jnp.float32)
+        reward = memory.reward[slot, game] * global_reward_scale
+        if c.agent == "ddqn":
+            module_reward = reward[:k]
+        else:
+            which = jnp.full((k, 1), c.solo_module) if c.agent == "solo" else jnp.arange(k)[:, None]
+            module_reward = memory.module_rewards[slot[:k], game[:k], which]
+        modules, module_loss = agent.modules.update(learners.modules, QBatch(
+            obs[:k], action[:k], module_reward, c.module_gamma * (1.0 - terminated[:k]), next_obs[:k]))
+        arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
+        if agent.kind != "none":
+            w = memory.weights[slot[k], game[k]]
+            discount = c.arbitrator_gamma * (1.0 - terminated[k])
+            if agent.kind == "ddpg":
+                arbitrator, arbitrator_loss = agent.arbitrator.update(
+                    arbitrator, DDPGBatch(obs[k], w, reward[k], discount, next_obs[k]))
+            else:
+                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
+                    obs[k][None], jnp.argmax(w, -1)[None], reward[k][None], discount[None], next_obs[k][None]))
+                arbitrator_loss = loss[0]
+        return Learners(modules, arbitrator), module_loss, arbitrator_loss
+
+    def train_step(runner: QbertRunner, env_params: Any, t: jax.Array) -> tuple[QbertRunner, dict[str, jax.Array]]:
+        key, k_act, k_update = jax.random.split(runner.key, 3)
+        obs = _observation(runner.env_state.frames)
+        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
+            runner.learners, obs, jax.random.split(k_act, e), epsilon(t * e))
+        _, env_state, r, terminated, truncated, info = env.step(k_act, runner.env_state, action, env_params)
+        memory = ring_add(runner.memory, env_state.frames, info["is_reset_step"], action, r,
+                          info["module_rewards"], terminated, w if num_weights else None)
+        ready = t * e >= start_after  # env steps before this one; t is not batched: a real branch
+        learners, module_loss, arbitrator_loss = jax.lax.cond(
+            ready, lambda: update(runner.learners, memory, k_update),
+            lambda: (runner.learners, jnp.zeros((k,)), jnp.zeros(())))
+        done = terminated | truncated
+        stats = dict(
+            done=done.sum().astype(jnp.float32),
+            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
+            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
+            module_loss=module_loss, arbitrator_loss=arbitrator_loss, updates=ready.astype(jnp.float32),
+        )
+        return QbertRunner(learners, memory, env_state, key), stats
+
+    return agent, init, train_step
+
+
+def describe_replay(buffer_size: int, num_envs: int, num_env_modules: int, num_weights: int | None,
+                    num_learners: int) -> str:
+    """The line printed before the replay is allocated."""
+    b = replay_bytes(buffer_size, num_envs, num_env_modules, num_weights)
+    cells = ring_steps(buffer_size, num_envs) * num_envs
+    copies = cells * 2 * STACK * FRAME[0] * FRAME[1] * (num_learners + (num_weights is not None))
+    return (f"replay: {ring_steps(buffer_size, num_envs):,} steps x {num_envs} games = {cells:,} slots "
+            f"(buffer_size {buffer_size:,}); estimated {_mb(b['total'])} ({_mb(b['frames'])} frames, "
+            f"every frame once); obs + next-obs stacks per learner would take {_mb(copies)}")
+
+
+def _mb(n: int) -> str:
+    return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def make_qbert_epoch_fns(
+    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
+    max_test_steps: int = QBERT_MAX_TEST_STEPS, **kwargs: Any,
+) -> tuple[Agent, Callable, Callable]:
+    """(agent, init, epoch(runner, params, epoch_index) -> (runner, metrics)).
+
+    One epoch: `train_steps_per_epoch / E` vector steps with learning, then greedy test games
+    on `test_env` (built here with `num_envs = test_episodes` when not given).
+    """
+    c, e = config, env.num_envs
+    agent, init, train_step = make_qbert_train_step(config, env, pretrained, **kwargs)
+    if test_env is None:
+        test_env = type(env)(num_envs=c.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
+    vector_steps = c.train_steps_per_epoch // e
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+
+    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
+        """Greedy games on `test_env` until each has finished once (or `max_test_steps`)."""
+        n = test_env.num_envs
+        k_reset, key = jax.random.split(key)
+        _, state = test_env.reset(k_reset, env_params)
+        zeros = jnp.zeros((n,), jnp.float32)
+        carry = (state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)),
+                 jnp.zeros((), jnp.int32), key)
+
+        def body(carry):
+            state, alive, ret, length, w_sum, i, key = carry
+            key, k_act = jax.random.split(key)
+            w, action = jax.vmap(agent.act, (None, 0, 0, None))(
+                learners, _observation(state.frames), jax.random.split(k_act, n), 0.0)
+            _, state, r, terminated, truncated, _ = test_env.step(k_act, state, action, env_params)
+            live = alive.astype(jnp.float32)
+            return (state, alive & ~(terminated | truncated), ret + r * live, length + live,
+                    w_sum + w * live[:, None], i + 1, key)
+
+        _, alive, ret, length, w_sum, _, _ = jax.lax.while_loop(
+            lambda carry: jnp.any(carry[1]) & (carry[5] < max_test_steps), body, carry)
+        return dict(test_return=ret.mean(), test_length=length.mean(), test_finished=1.0 - alive.mean(),
+                    weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0))
+
+    def epoch(runner: QbertRunner, env_params: Any, epoch_index: jax.Array) -> tuple[QbertRunner, dict[str, jax.Array]]:
+        def step(carry, t):
+            runner, totals = carry
+            runner, stats = train_step(runner, env_params, t)
+            return (runner, jax.tree.map(jnp.add, totals, stats)), None
+
+        _, example = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
+        totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
+        ts = epoch_index * vector_steps + jnp.arange(vector_steps)
+        (runner, totals), _ = jax.lax.scan(step, (runner, totals), ts)
+        key, k_test = jax.random.split(runner.key)
+        runner = runner.replace(key=key)
+        episodes, updates = jnp.maximum(totals["done"], 1.0), jnp.maximum(totals["updates"], 1.0)
+        metrics = dict(
+            train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
+            train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
+            train_episodes=totals["done"],
+            module_loss=totals["module_loss"] / updates,
+            arbitrator_loss=totals["arbitrator_loss"] / updates,
+            updates=totals["updates"],
+            epsilon=epsilon((ts[-1] + 1) * e),
+            env_steps=((ts[-1] + 1) * e).astype(jnp.float32),
+            **evaluate(runner.learners, env_params, k_test),
+        )
+        return runner, metrics
+
+    return agent, init, epoch
+
+
+def make_qbert_train(
+    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, **kwargs: Any,
+) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
+    """A pure `train(key, env_params) -> (learners, metrics)`, metrics leaves [num_epochs, ...].
+
+    Keyword options: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`.
+    """
+    _, init, epoch = make_qbert_epoch_fns(config, env, test_env, pretrained, **kwargs)
+
+    def train(key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
+        runner = init(key, env_params)
+        runner, metrics = jax.lax.scan(lambda r, i: epoch(r, env_params, i), runner, jnp.arange(config.num_epochs))
+        return runner.learners, metrics
+
+    return train

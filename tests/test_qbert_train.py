@@ -1,0 +1,206 @@
+"""The Qbert trainer (gracias_jax.atari, experiments.qbert): a smoke training run, the frame ring
+(exact stacks, reset steps never sampled, frames stored once), the CNNs and every agent's shapes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+
+import pytest
+
+pytest.importorskip("ale_py", reason="the Qbert trainer needs ale-py: pip install '.[atari]'")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import envs  # noqa: E402
+from envs import qbert  # noqa: E402
+import gracias_jax as gj  # noqa: E402
+from gracias_jax import atari  # noqa: E402
+
+GAMES = 2
+SMOKE_GAMES = 4
+SMOKE = ["--steps", "2000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES), "--test-episodes", "2",
+         "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8", "--learning-starts", "1900",
+         "--agents", "gracias", "--num-threads", "1", "--set", "epsilon_decay_steps=1000",
+         "--set", "target_update_period=50"]
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """4 games x 500 vector steps of GRACIAS (the last 25 with updates) through the CLI."""
+    from experiments import qbert as cli
+
+    out = str(tmp_path_factory.mktemp("qbert"))
+    result = cli.run(SMOKE + ["--out", out])
+    assert result.exit_code == 0
+    return result
+
+
+def test_smoke_training_writes_finite_metrics(smoke):
+    with open(os.path.join(smoke.out, "metrics.csv")) as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["epoch"]) for r in rows] == [1, 2]
+    assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0]
+    last = rows[-1]
+    assert float(last["updates"]) == 25  # (2000 - 1900) env steps / 4 games: one update per vector step
+    for name in ("test_return", "test_length", "loss_arbitrator", "loss_life", "loss_color_transition",
+                 "loss_disc", "loss_green", "w_life", "w_green", "epsilon"):
+        assert math.isfinite(float(last[name])), name
+    assert float(rows[0]["loss_life"]) == 0.0  # no update before learning_starts
+    assert float(last["loss_life"]) > 0.0
+    assert sum(float(r["train_episodes"]) for r in rows) >= 1  # random play loses its 4 lives within 1000 steps
+    weights = [float(last[f"w_{m}"]) for m in qbert.Qbert.module_names]
+    assert all(0.0 <= w <= 1.0 for w in weights)
+    with open(os.path.join(smoke.out, "config.json")) as f:
+        config = json.load(f)
+    assert config["config"]["gracias"]["buffer_size"] == 2000 and config["num_envs"] == SMOKE_GAMES
+
+
+def test_replay_estimate_matches_the_allocated_bytes(smoke):
+    memory = smoke.last_runner.memory
+    estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
+    assert atari.ring_nbytes(memory) == estimate["total"]
+    assert memory.frames.nbytes == estimate["frames"] == memory.steps * SMOKE_GAMES * 84 * 84
+    assert memory.frames.dtype == jnp.uint8
+
+
+def test_reset_steps_are_stored_but_never_sampled(smoke):
+    memory = smoke.last_runner.memory
+    n = int(atari.available(memory))
+    tau = int(memory.count) - 1 - np.arange(n)
+    resets = ~np.asarray(atari.is_transition(memory, jnp.asarray(tau)[:, None], jnp.arange(SMOKE_GAMES)[None]))
+    assert resets.sum() >= 1, "the smoke run should contain at least one ALE reset step"
+    t, e = jax.jit(lambda m, k: atari.sample(m, k, (64, 64)))(memory, jax.random.PRNGKey(1))
+    assert np.asarray(atari.is_transition(memory, t, e)).all()
+
+
+def test_sampler_is_uniform_over_real_transitions():
+    """A ring where every other transition of game 0 is a reset step: those are never drawn."""
+    steps, games = 24, 2
+    frames = jnp.zeros((games, 84, 84, 4), jnp.uint8)
+    ring = atari.ring_init(steps, frames, num_env_modules=4, num_weights=None)
+    zeros = jnp.zeros((games,))
+    add = jax.jit(lambda ring, reset: atari.ring_add(ring, frames, reset, jnp.zeros(games, jnp.int32), zeros,
+                                                     jnp.zeros((games, 4)), jnp.zeros(games, bool), None))
+    for t in range(40):  # wraps around the ring
+        ring = add(ring, jnp.array([t % 2 == 1, False]))  # game 0's obs t+1 starts an episode when t is odd
+    tau, env = jax.jit(lambda ring, key: atari.sample(ring, key, (20_000,)))(ring, jax.random.PRNGKey(0))
+    tau, env = np.asarray(tau), np.asarray(env)
+    assert np.all((tau >= 40 - (steps - atari.STACK)) & (tau < 40))  # only intact transitions
+    assert not np.any((env == 0) & (tau % 2 == 1))  # no reset step
+    counts = np.bincount(((tau - 20) * games + env)[~((env == 0) & (tau % 2 == 1))], minlength=40)
+    real = counts[counts > 0]
+    assert len(real) == 30 and real.min() > 0.75 * real.mean()  # 20 of game 1 + 10 of game 0, about uniform
+
+
+def test_ring_rebuilds_exactly_the_stacks_ale_returned():
+    """700 played steps (4 game overs) through a 500-step ring: every sampleable stack is ALE's own,
+    across the wrap-around and the zero-padded first stacks after each reset."""
+    env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
+    steps, capacity = 700, 500
+
+    @jax.jit
+    def play(key):
+        _, state = env.reset(key, params)
+        first = state.frames
+
+        def body(carry, key):
+            state, ring = carry
+            action = jax.random.randint(key, (GAMES,), 0, env.num_actions)
+            _, state, r, term, _, info = env.step(key, state, action, params)
+            ring = atari.ring_add(ring, state.frames, info["is_reset_step"], action, r, info["module_rewards"],
+                                  term, None)
+            return (state, ring), (state.frames, info["is_reset_step"])
+
+        ring = atari.ring_init(capacity, first, env.num_modules, None)
+        (_, ring), (frames, reset) = jax.lax.scan(body, (state, ring), jax.random.split(key, steps))
+        return ring, jnp.concatenate([first[None], frames]), reset
+
+    ring, obs, reset = play(jax.random.PRNGKey(0))  # obs[t] = observation t, t = 0..steps
+    env.close()
+    n = int(atari.available(ring))
+    assert n == capacity - atari.STACK
+    tau = jnp.asarray(steps - 1 - np.arange(n))[:, None].repeat(GAMES, 1)
+    game = jnp.broadcast_to(jnp.arange(GAMES), tau.shape)
+    assert int(reset[steps - n:].sum()) >= 2  # resets inside the window (and ALE zero-pads after them)
+    o, o_next = jax.jit(atari.stacks)(ring, tau, game)
+    np.testing.assert_array_equal(o, obs[tau, game])
+    np.testing.assert_array_equal(o_next, obs[tau + 1, game])
+
+
+def test_frames_are_stored_once_whatever_the_number_of_modules():
+    four = atari.replay_bytes(50_000, 4, num_env_modules=4, num_weights=4)  # GRACIAS: 4 modules + arbitrator
+    one = atari.replay_bytes(50_000, 4, num_env_modules=4, num_weights=None)  # DDQN: one network
+    slots = atari.ring_steps(50_000, 4) * 4
+    assert four["frames"] == one["frames"] == slots * 84 * 84  # one 84x84 frame per transition, shared
+    assert four["total"] - one["total"] == slots * 4 * 4  # only the executed w (4 floats) differs
+    assert four["total"] / slots < 84 * 84 + 64  # everything but the frame: under 64 bytes a transition
+
+
+def test_slice_conv_equals_lax_conv():
+    x = jax.random.randint(jax.random.PRNGKey(0), (3, 84, 84, 4), 0, 256).astype(jnp.uint8)
+    fast, lax_conv = atari.NatureTorso(), atari.NatureTorso(lax_conv=True)
+    params = jax.jit(fast.init)(jax.random.PRNGKey(1), x)
+    assert jax.tree.structure(params) == jax.tree.structure(jax.eval_shape(lax_conv.init, jax.random.PRNGKey(1), x))
+    y = jax.jit(fast.apply)(params, x)
+    np.testing.assert_allclose(y, jax.jit(lax_conv.apply)(params, x), rtol=1e-4, atol=1e-5)
+    assert y.shape == (3, 7 * 7 * 64)
+
+
+def test_nature_network_sizes():
+    key, frames = jax.random.PRNGKey(0), jnp.zeros((2, 84, 84, 4), jnp.uint8)
+    params = jax.eval_shape(atari.NatureQNet(5).init, key, frames[0])
+    assert gj.learners.count_params(params) == 1_686_693  # Mnih et al. 2015 with 5 actions
+    critic = jax.eval_shape(atari.CNNCritic().init, key, frames[0], jnp.zeros(4))
+    assert critic["params"]["Dense_0"]["kernel"].shape == (3136 + 4, 512)  # w joins after the torso
+    actor = atari.CNNActor(4)
+    assert jax.eval_shape(actor.apply, jax.eval_shape(actor.init, key, frames), frames).shape == (2, 4)
+
+
+@pytest.mark.parametrize("agent, num_nets, arbitrator", [("gmq", 4, "NoneType"), ("arbiq", 4, "QState")])
+def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
+    """(GRACIAS and DDQN are compiled and run by the smoke and fused tests.)"""
+    env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
+    config = gj.make_config(agent=agent, num_epochs=3, train_steps_per_epoch=8, test_episodes=2,
+                            buffer_size=32, batch_size=4, learning_starts=4)
+    train = atari.make_qbert_train(config, env, test_env, max_test_steps=5, verbose=False)
+    learners, metrics = jax.eval_shape(train, jax.random.PRNGKey(0), params)
+    env.close()
+    test_env.close()
+    assert jax.tree.leaves(learners.modules.params)[0].shape[0] == num_nets
+    assert type(learners.arbitrator).__name__ == arbitrator
+    assert metrics["test_return"].shape == (3,)
+    assert metrics["module_loss"].shape == metrics["weights"].shape == (3, num_nets)
+
+
+def test_fused_train_runs_in_one_jit():
+    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call."""
+    env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
+    config = gj.make_config(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2,
+                            buffer_size=64, batch_size=4, learning_starts=90, target_update_period=5)
+    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=20, verbose=False))
+    learners, metrics = train(jax.random.PRNGKey(0), params)
+    env.close()
+    test_env.close()
+    np.testing.assert_array_equal(metrics["env_steps"], [60, 120])
+    np.testing.assert_array_equal(metrics["updates"], [0, 15])  # (120 - 90) env steps / 2 games
+    assert int(learners.modules.updates) == 15
+    assert np.isfinite(np.asarray(metrics["module_loss"])).all()
+    np.testing.assert_array_equal(metrics["test_length"], [20, 20])  # bounded by max_test_steps
+
+
+def test_cli_refuses_bad_flags_before_compiling(capsys):
+    from experiments import qbert as cli
+
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--epoch-steps", "1001", "--num-envs", "4"])
+    assert exit_info.value.code == 2
+    assert "multiple of --num-envs" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["--agents", "gracias,solo"])
