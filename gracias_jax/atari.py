@@ -70,7 +70,7 @@ from flax import struct
 from gracias_jax.config import TrainConfig
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner, learning_rate
 from gracias_jax.networks import normalize_weights
-from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners
+from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, run_steps
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -563,15 +563,8 @@ def make_qbert_epoch_fns(
                     weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0))
 
     def epoch(runner: QbertRunner, env_params: Any, epoch_index: jax.Array) -> tuple[QbertRunner, dict[str, jax.Array]]:
-        def step(carry, t):
-            runner, totals = carry
-            runner, stats = train_step(runner, env_params, t)
-            return (runner, jax.tree.map(jnp.add, totals, stats)), None
-
-        _, example = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
-        totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
         ts = epoch_index * vector_steps + jnp.arange(vector_steps)
-        (runner, totals), _ = jax.lax.scan(step, (runner, totals), ts)
+        runner, totals = run_steps(train_step, runner, env_params, ts)
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         episodes, updates = jnp.maximum(totals["done"], 1.0), jnp.maximum(totals["updates"], 1.0)

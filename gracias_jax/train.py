@@ -230,6 +230,20 @@ def make_train_step(
     return agent, init, train_step
 
 
+def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+    """`train_step` for every global step in `steps` (one scan); returns the runner and the summed step stats."""
+
+    def step(carry, t):
+        runner, totals = carry
+        runner, stats = train_step(runner, env_params, t)
+        return (runner, jax.tree.map(jnp.add, totals, stats)), None
+
+    _, example = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
+    totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
+    (runner, totals), _ = jax.lax.scan(step, (runner, totals), steps)
+    return runner, totals
+
+
 def make_epoch_fns(
     config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
 ) -> tuple[Agent, Callable, Callable]:
@@ -263,15 +277,8 @@ def make_epoch_fns(
         return dict(test_return=ret.mean(), test_length=length.mean(), weights=w_sum.sum(0) / length.sum())
 
     def epoch(runner: Runner, env_params: Any, epoch_index: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
-        def step(carry, t):
-            runner, totals = carry
-            runner, stats = train_step(runner, env_params, t)
-            return (runner, jax.tree.map(jnp.add, totals, stats)), None
-
-        _, example_stats = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
-        totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example_stats)
         steps = epoch_index * c.train_steps_per_epoch + jnp.arange(c.train_steps_per_epoch)
-        (runner, totals), _ = jax.lax.scan(step, (runner, totals), steps)
+        runner, totals = run_steps(train_step, runner, env_params, steps)
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         updates = jnp.clip(steps[-1] + 1 - jnp.maximum(c.learning_starts, c.batch_size), 1, c.train_steps_per_epoch)
