@@ -11,6 +11,7 @@ import dataclasses
 import datetime
 import json
 import os
+import signal
 import sys
 import time
 import traceback
@@ -24,7 +25,7 @@ from experiments import figures, report, weight_map
 from experiments import presets as P
 from experiments.progress import Progress
 from experiments import runs as grid_runs
-from experiments.runs import FAST_COMPILE, GridResult, flat_inputs, make_runs, nonfinite_runs, stack_settings
+from experiments.runs import FAST_COMPILE, GridResult, flat_inputs, make_runs, stack_settings
 from gracias_jax import checkpoint
 from gracias_jax.config import make_config
 from gracias_jax.train import ARBITRATOR_KIND
@@ -59,6 +60,7 @@ class Sweep:
         self.maps: dict[str, np.ndarray] = {}
         self.results: dict[str, GridResult] = {}  # label -> the grid's metrics and final learners
         self.exit_code = 0
+        self.checkpoints_saved = 0
         self.compiler_options = FAST_COMPILE if args.fast_compile else None
 
         if args.cache_dir:
@@ -136,15 +138,27 @@ class Sweep:
         template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}
         runs = len(a.settings) * a.seeds
         progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
-        agent, runs_fn = make_runs(config, self.env, template or None, progress.on_epoch if progress else None)
+        batch = make_runs(config, self.env, template or None, progress.on_epoch if progress else None)
         inputs = flat_inputs(a.seed, a.seeds, self.params, pretrained)
         if not a.quiet:
             print(f"[{label}] compiling {runs} runs ({len(a.settings)} settings x {a.seeds} seeds) on "
                   f"{min(len(self.devices), runs)} device(s) ...", file=sys.stderr, flush=True)
-        result = grid_runs.run_grid(runs_fn, inputs, len(a.settings), a.seeds, self.devices,
-                          on_start=progress.reset if progress else None, compiler_options=self.compiler_options)
-        if progress:
+
+        def on_start(first_epoch: int) -> None:
+            if first_epoch:
+                print(f"[{label}] resuming at epoch {first_epoch}/{config.num_epochs} from its checkpoint",
+                      file=sys.stderr, flush=True)
+            if progress:
+                progress.reset(first_epoch)
+
+        checkpoints = os.path.join(self.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
+        result = grid_runs.run_grid(batch, inputs, len(a.settings), a.seeds, self.devices, on_start=on_start,
+                                    compiler_options=self.compiler_options, checkpoint_dir=checkpoints,
+                                    checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint,
+                                    label=label)
+        if progress and result.resumed_at < config.num_epochs:
             progress.finish()
+        agent = batch.agent
         steps = runs * config.num_epochs * config.train_steps_per_epoch
         self.results[label] = result
         self.timing[label] = dict(runs=runs, compile_s=result.compile_s, run_s=result.run_s,
@@ -152,11 +166,19 @@ class Sweep:
         return agent, result
 
     def _diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
-        bad = nonfinite_runs(result.metrics)
-        for s, r, names in bad:
-            self.problems.append(f"{label}, setting {self.args.settings[s]}, seed {r}: non-finite "
-                                 f"{', '.join(names)} (left out of the summary and figures; rows kept, diverged=1)")
-        return {(s, r) for s, r, _ in bad}
+        bad = {(int(s), int(r)) for s, r in np.argwhere(result.diverged_at >= 0)}
+        for s, r in sorted(bad):
+            epoch = int(result.diverged_at[s, r])
+            self.problems.append(
+                f"{label}, setting {self.args.settings[s]}, seed {r}: a loss, parameter or test metric became "
+                f"NaN/Inf in epoch {epoch}; that run was stopped there (its epochs before {epoch} are kept, later "
+                "rows are NaN with diverged=1; left out of the summary and figures), the other runs finished")
+        return bad
+
+    def _on_checkpoint(self, epoch: int) -> None:
+        self.checkpoints_saved += 1
+        if self.args.debug_kill_after_checkpoints == self.checkpoints_saved:  # for the kill-and-resume test
+            os.kill(os.getpid(), signal.SIGKILL)
 
     def _pretrain(self) -> dict[int, Any]:
         """Pre-train each module alone per (setting, seed); save and return {module: params [runs, 1, ...]}."""

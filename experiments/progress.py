@@ -34,8 +34,10 @@ class Progress:
         self.lock = threading.Lock()
         self.reset()
 
-    def reset(self) -> None:
-        self.done = np.zeros(self.num_runs, np.int64)  # epochs finished per run
+    def reset(self, first_epoch: int = 0) -> None:
+        """Start the clock; `first_epoch` > 0 when a checkpoint resumes the runs there."""
+        self.done = np.full(self.num_runs, first_epoch, np.int64)  # epochs finished per run
+        self.first = first_epoch * self.num_runs  # runs x epochs done before this clock started
         self.returns = np.full((self.num_runs, self.num_epochs), np.nan)
         self.start = time.perf_counter()
         self.last_print = self.start
@@ -65,8 +67,9 @@ class Progress:
         recent = np.nan
         if complete:  # mean over runs of their last 5 complete epochs
             recent = float(np.nanmean(self.returns[:, max(0, complete - 5):complete]))
-        rate = epochs * self.steps_per_epoch / max(elapsed, 1e-9)
-        eta = elapsed / epochs * (total - epochs) if epochs else float("nan")
+        new = epochs - self.first
+        rate = new * self.steps_per_epoch / max(elapsed, 1e-9)
+        eta = elapsed / new * (total - epochs) if new else float("nan")
         parts = [
             f"[{self.label}] epoch {complete}/{self.num_epochs}",
             f"runs x epochs {epochs}/{total} ({100.0 * epochs / max(total, 1):.0f}%)",

@@ -1,12 +1,23 @@
-"""One agent's grid of (reward setting x seed) runs as one compiled call, with progress callbacks.
+"""One agent's grid of (reward setting x seed) runs: compiled in chunks of epochs, checkpointed, guarded.
 
 `gracias_jax.grid.make_grid` takes (keys [R], params [S]); the sweep also
 needs per-run data beyond those (the pre-trained module of *that* run's
 setting and seed, and a run index for the progress display), so the grid is
 flattened here to one run axis, and each run gets a dict of inputs (key, env
-params, run id, pre-trained modules). Runs are `jax.vmap`-ped, and split over
-the devices with `jax.shard_map` when there are several (see
-`gracias_jax.grid` for why one CPU device per core).
+params, run id, pre-trained modules). Runs are `jax.vmap`-ped, and the run
+axis is sharded over the devices with `jax.shard_map` (one CPU device per core,
+or several GPUs; with `jax.distributed.initialize`, the devices of every host).
+
+`run_grid` drives the epochs from the host in chunks of `checkpoint_every`
+epochs (one compiled call each), so that it can save the whole state (learners,
+optimiser states, replay buffers, PRNG keys, metrics so far) after each chunk
+and pick up from the latest one after a crash. Chunks give the same numbers as
+one scan over every epoch: the epoch is the same compiled computation.
+
+A run whose losses, parameters or test results stop being finite is stopped
+inside the compiled call: from that epoch on its state is frozen at the last
+good one, its metrics are NaN and `diverged_at` records the epoch; the other
+runs of the grid are unaffected.
 """
 
 from __future__ import annotations
@@ -18,26 +29,46 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec as P
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 from gracias_jax.grid import run_keys
 from gracias_jax.train import make_epoch_fns
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
+# Metrics that are NaN by design (no training episode finished in that epoch): not part of the guard.
+MAY_BE_NAN = ("train_return", "train_length")
 
 OnEpoch = Callable[[np.ndarray, np.ndarray, np.ndarray], None]  # (run_ids [B], epoch, test_returns [B])
 
 
+class GridMemoryError(MemoryError):
+    """The grid will not fit in memory (raised before anything is allocated)."""
+
+
 @dataclasses.dataclass
 class GridResult:
-    """What one agent's compiled grid call returns, reshaped to [S, R, ...]."""
+    """What one agent's grid returns, reshaped to [S, R, ...]."""
 
-    metrics: dict[str, np.ndarray]  # every leaf [S, R, num_epochs, ...]
+    metrics: dict[str, np.ndarray]  # every leaf [S, R, num_epochs, ...]; NaN from a run's diverged_at on
     learners: Any  # leaves [S * R, ...] (flat run axis, setting-major)
+    diverged_at: np.ndarray  # [S, R]: first epoch with a non-finite loss, parameter or metric; -1 if none
     compile_s: float
     run_s: float
+    resumed_at: int = 0  # the epoch a checkpoint resumed it from (0: from the start)
+
+
+@dataclasses.dataclass(frozen=True)
+class Runs:
+    """The compiled pieces of one agent's batch of runs (built by `make_runs`)."""
+
+    agent: Any
+    init: Callable[[dict[str, Any]], Any]  # inputs [B] -> carry [B]
+    chunk: Callable[[int], Callable[[Any, dict[str, Any], jax.Array], tuple[Any, dict[str, jax.Array]]]]
+    num_epochs: int
 
 
 def stack_settings(settings: list[Any]) -> Any:
@@ -48,104 +79,252 @@ def stack_settings(settings: list[Any]) -> Any:
 def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, Any] | None = None) -> dict[str, Any]:
     """Per-run inputs for S settings x R seeds, flattened setting-major to [S * R, ...].
 
-    Seed r gets the same key on every setting (as in `gracias_jax.grid`).
-    `pretrained` maps module index -> params already flat [S * R, ...].
+    Seed r gets the same key on every setting (as in `gracias_jax.grid`); keys
+    are raw key data (uint32), so that they cross hosts and checkpoints as plain
+    arrays. `pretrained` maps module index -> params already flat [S * R, ...].
     """
     num_settings = jax.tree.leaves(params)[0].shape[0]
-    keys = run_keys(seed, num_seeds)
-    keys = jnp.tile(keys, (num_settings,) + (1,) * (keys.ndim - 1))
+    keys = jax.random.key_data(run_keys(seed, num_seeds))
     return dict(
-        key=keys,
+        key=jnp.tile(keys, (num_settings, 1)),
         params=jax.tree.map(lambda x: jnp.repeat(x, num_seeds, axis=0), params),
         run_id=jnp.arange(num_settings * num_seeds, dtype=jnp.int32),
         pretrained=dict(pretrained or {}),
     )
 
 
+def _all_finite(tree: Any) -> jax.Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
+
+
 def make_runs(
     config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None
-) -> tuple[Any, Callable[[dict[str, Any]], tuple[Any, dict[str, jax.Array]]]]:
-    """(agent, runs(inputs [B, ...]) -> (learners [B, ...], metrics [B, num_epochs, ...])) for a batch of runs.
+) -> Runs:
+    """The batched init and chunk functions of a batch of runs with `config` on `env`.
 
-    The epoch loop is outside the batch (`scan(vmap(epoch))`, the same numbers as
-    `vmap(scan(epoch))`), so that `on_epoch(run_ids [B], epoch, test_returns [B])`
-    is one host callback per epoch for the whole batch (per device when sharded).
-    `template` gives one example of each pre-trained module (it satisfies
-    `make_epoch_fns`'s check that frozen modules have parameters); each run's own
-    pre-trained parameters come in `inputs["pretrained"]` and replace it.
+    `init(inputs [B]) -> carry`; `chunk(length)(carry, inputs, first_epoch) ->
+    (carry, metrics [B, length, ...])` runs epochs first_epoch .. first_epoch +
+    length - 1. The epoch loop is outside the batch (`scan(vmap(epoch))`, the
+    same numbers as `vmap(scan(epoch))`), so that `on_epoch(run_ids [B], epoch,
+    test_returns [B])` is one host callback per epoch for the whole batch (per
+    device when sharded). `template` gives one example of each pre-trained module
+    (it satisfies `make_epoch_fns`'s check that frozen modules have parameters);
+    each run's own pre-trained parameters come in `inputs["pretrained"]`.
     """
-    agent, init, epoch = make_epoch_fns(config, env, template)
+    agent, init_one, epoch = make_epoch_fns(config, env, template)
 
-    def init_one(inputs: dict[str, Any]) -> Any:
-        runner = init(inputs["key"], inputs["params"])
+    def init_run(inputs: dict[str, Any]) -> Any:
+        runner = init_one(jax.random.wrap_key_data(inputs["key"]), inputs["params"])
         modules = runner.learners.modules
         for index, params in inputs["pretrained"].items():
             modules = agent.modules.with_params(modules, index, params)
         return runner.replace(learners=runner.learners.replace(modules=modules))
 
-    def runs(inputs: dict[str, Any]) -> tuple[Any, dict[str, jax.Array]]:
-        runners = jax.vmap(init_one)(inputs)
+    # Outside these functions the runners' PRNG keys are raw key data, so that the carry is plain
+    # arrays for checkpoints and for gathering over hosts.
+    def init(inputs: dict[str, Any]) -> Any:
+        runners = jax.vmap(init_run)(inputs)
+        runners = runners.replace(key=jax.random.key_data(runners.key))
+        return dict(runners=runners, diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
 
-        def body(runners: Any, e: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
-            runners, metrics = jax.vmap(epoch, in_axes=(0, 0, None))(runners, inputs["params"], e)
-            if on_epoch is not None:
-                jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
-            return runners, metrics
+    def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
+        new, metrics = epoch(runner, env_params, e)
+        checked = {k: v for k, v in metrics.items() if k not in MAY_BE_NAN}
+        healthy = (diverged_at < 0) & _all_finite(new.learners) & _all_finite(checked)
+        diverged_at = jnp.where((diverged_at < 0) & ~healthy, e, diverged_at)
+        runner = jax.tree.map(lambda n, o: jax.lax.select(healthy, n, o), new, runner)  # stop: keep last good
+        metrics = jax.tree.map(lambda m: jnp.where(healthy, m, jnp.nan), metrics)
+        return runner, diverged_at, metrics
 
-        runners, metrics = jax.lax.scan(body, runners, jnp.arange(config.num_epochs))
-        return runners.learners, jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), metrics)
+    def chunk(length: int):
+        def run_chunk(carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array):
+            def body(carry, e):
+                runners, diverged_at, metrics = jax.vmap(guarded_epoch, in_axes=(0, 0, 0, None))(
+                    carry["runners"], carry["diverged_at"], inputs["params"], e)
+                if on_epoch is not None:
+                    jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
+                return dict(runners=runners, diverged_at=diverged_at), metrics
 
-    return agent, runs
+            runners = carry["runners"]
+            carry = dict(carry, runners=runners.replace(key=jax.random.wrap_key_data(runners.key)))
+            carry, metrics = jax.lax.scan(body, carry, first_epoch + jnp.arange(length))
+            runners = carry["runners"]
+            carry = dict(carry, runners=runners.replace(key=jax.random.key_data(runners.key)))
+            return carry, jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), metrics)
+
+        return run_chunk
+
+    return Runs(agent, init, chunk, config.num_epochs)
+
+
+# ------------------------------------------------------------------------------------------------
+# Memory
+
+
+def tree_bytes(tree: Any) -> int:
+    """Bytes of a pytree of arrays or `jax.ShapeDtypeStruct`s."""
+    def nbytes(x):
+        if jnp.issubdtype(x.dtype, jax.dtypes.prng_key):  # a typed key: its raw uint32 data
+            x = jax.eval_shape(jax.random.key_data, x)
+        return int(np.prod(x.shape, dtype=np.int64)) * np.dtype(x.dtype).itemsize
+
+    return sum(nbytes(x) for x in jax.tree.leaves(tree))
+
+
+def available_bytes(device: Any) -> tuple[int, str]:
+    """(bytes free, where) for one device: its own memory on a GPU/TPU, the host's available RAM on a CPU."""
+    stats = device.memory_stats() if device.platform != "cpu" else None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"] - stats.get("bytes_in_use", 0)), f"{device.device_kind} {device.id}"
+    with open("/proc/meminfo") as f:
+        info = {line.split(":")[0]: int(line.split()[1]) * 1024 for line in f}
+    return info.get("MemAvailable", info.get("MemFree", 0)), "host RAM"
+
+
+def check_memory(carry: Any, metrics: Any, num_devices: int, temp_per_device: int = 0, host_copy: bool = False,
+                 available: tuple[int, str] | None = None, label: str = "grid") -> dict[str, int]:
+    """Fail with a clear message, before allocating, if the grid's state will not fit; returns the estimate.
+
+    `carry` / `metrics` are shapes (from `jax.eval_shape`) for the whole padded grid;
+    `temp_per_device` is the compiled chunk's scratch memory; `host_copy` counts a
+    host copy of the state (checkpoints). On a CPU every device shares the host's RAM.
+    """
+    state, replay = tree_bytes(carry), tree_bytes(carry["runners"].memory)
+    runs = int(carry["diverged_at"].shape[0])
+    need = state + tree_bytes(metrics) + num_devices * temp_per_device + (state if host_copy else 0)
+    free, where = available or available_bytes(jax.devices()[0])
+    shared = where == "host RAM"
+    need_per = need if shared else -(-need // num_devices)
+    estimate = dict(total=need, replay=replay, state=state, temp_per_device=temp_per_device, available=free)
+    if need_per > free:
+        gib = 2.0**30
+        raise GridMemoryError(
+            f"{label}: {runs} runs need about {need / gib:.2f} GiB ({replay / gib:.2f} GiB of it replay buffers, "
+            f"{replay // max(runs, 1):,} bytes per run) but {free / gib:.2f} GiB is free ({where}"
+            f"{'' if shared else f', {num_devices} device(s)'}). Run fewer runs per call (--seeds, --settings), "
+            "use a smaller replay buffer (--set buffer_size=...), or add devices.")
+    return estimate
+
+
+# ------------------------------------------------------------------------------------------------
+# Driving the chunks
+
+
+def _shard(fn: Callable, mesh: Mesh, replicated_argnums: tuple[int, ...] = ()) -> Callable:
+    """`fn` over the run axis of its arguments, split over the mesh (arguments in `replicated_argnums` are not)."""
+    if mesh.size == 1:
+        return fn
+
+    def specs(n):
+        return tuple(P() if i in replicated_argnums else P("runs") for i in range(n))
+
+    # check_vma=False (as in gracias_jax.grid): runs never communicate, and the trainer's lax.cond
+    # mixes per-run and constant branches, which shard_map's varying-axes check refuses.
+    def sharded(*args):
+        return jax.shard_map(fn, mesh=mesh, in_specs=specs(len(args)), out_specs=P("runs"), check_vma=False)(*args)
+
+    return sharded
+
+
+def _to_devices(tree: Any, sharding: NamedSharding) -> Any:
+    """Host arrays (the same on every process) -> global arrays split over the mesh's run axis."""
+    if jax.process_count() == 1:
+        return jax.device_put(tree, sharding)
+    return jax.tree.map(lambda x: jax.make_array_from_callback(np.shape(x), sharding, lambda i: np.asarray(x)[i]),
+                        tree)
+
+
+def _to_host(tree: Any) -> Any:
+    """Global arrays -> numpy on this process (gathered from every host when there are several)."""
+    if jax.process_count() == 1:
+        return jax.tree.map(np.asarray, jax.device_get(tree))
+    return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
 
 
 def run_grid(
-    runs: Callable[[dict[str, Any]], Any], inputs: dict[str, Any], num_settings: int, num_seeds: int,
-    devices: list | None = None, on_start: Callable[[], None] | None = None,
-    compiler_options: dict[str, Any] | None = None,
+    runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int, devices: list | None = None,
+    on_start: Callable[[int], None] | None = None, compiler_options: dict[str, Any] | None = None,
+    checkpoint_dir: str | None = None, checkpoint_every: int | None = None,
+    on_checkpoint: Callable[[int], None] | None = None, label: str = "grid",
 ) -> GridResult:
-    """Compile and run the batched `runs` over every run of `inputs` in one call; outputs [S, R, ...].
+    """Run every epoch of every run of `inputs`, in chunks of `checkpoint_every` epochs; outputs [S, R, ...].
 
-    `on_start` is called between compiling and running (to start a progress clock);
-    `compiler_options` go to XLA (e.g. FAST_COMPILE).
+    With `checkpoint_dir`, the state is saved there after every chunk, and a run
+    that finds a checkpoint there continues from it (the same numbers as had it
+    never stopped). `on_start(first_epoch)` is called between compiling and
+    running (to start a progress clock); `on_checkpoint(epoch)` after each save.
+    Raises `GridMemoryError` before allocating when the grid will not fit.
     """
     total = num_settings * num_seeds
     devices = list(devices or jax.devices())[: max(1, total)]
-    batched = runs
-    if len(devices) > 1:
-        mesh = Mesh(np.array(devices), ("runs",))
-        # check_vma=False (as in gracias_jax.grid): runs never communicate, and the trainer's lax.cond
-        # mixes per-run and constant branches, which shard_map's varying-axes check refuses.
-        batched = jax.shard_map(batched, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"), check_vma=False)
+    mesh = Mesh(np.array(devices), ("runs",))
+    sharding = NamedSharding(mesh, P("runs"))
     pad = -total % len(devices)  # equal slices per device: pad with copies of run 0, run_id -1
     if pad:
         inputs = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), inputs)
         inputs["run_id"] = inputs["run_id"].at[total:].set(-1)
-    start = time.perf_counter()
-    compiled = jax.jit(batched).lower(inputs).compile(compiler_options)
-    compile_s = time.perf_counter() - start
+    inputs = jax.tree.map(np.asarray, inputs)
+    every = min(checkpoint_every or runs.num_epochs, runs.num_epochs)
+
+    replicated = NamedSharding(mesh, P())
+    init = jax.jit(_shard(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
+    chunks: dict[int, Any] = {}
+
+    def jitted_chunk(length: int):
+        return jax.jit(_shard(runs.chunk(length), mesh, replicated_argnums=(2,)),
+                       in_shardings=(sharding, sharding, replicated), out_shardings=sharding)
+
+    carry_shape = jax.eval_shape(init, inputs)
+    _, chunk_metrics = jax.eval_shape(jitted_chunk(every), carry_shape, inputs, jnp.int32(0))
+    metrics_shape = {k: jax.ShapeDtypeStruct((v.shape[0], runs.num_epochs) + v.shape[2:], v.dtype)
+                     for k, v in chunk_metrics.items()}
+    host_copy = checkpoint_dir is not None
+    check_memory(carry_shape, metrics_shape, len(devices), host_copy=host_copy, label=label)  # before anything
+
+    done, compile_s, run_s, saved = 0, 0.0, 0.0, None
+    if checkpoint_dir is not None:
+        saved = checkpoint.restore_latest_state(checkpoint_dir, dict(carry=carry_shape, metrics=metrics_shape))
+    if saved is not None:
+        done, state, meta = saved
+        carry, metrics = state["carry"], {k: np.array(v) for k, v in state["metrics"].items()}
+        compile_s, run_s = meta.get("compile_s", 0.0), meta.get("run_s", 0.0)
+    else:
+        metrics = {k: np.full(v.shape, np.nan, v.dtype) for k, v in metrics_shape.items()}
+
+    def compiled_chunk(length: int):
+        nonlocal compile_s
+        if length not in chunks:
+            start = time.perf_counter()
+            chunks[length] = jitted_chunk(length).lower(carry_shape, inputs, jnp.int32(0)).compile(compiler_options)
+            compile_s += time.perf_counter() - start
+            temp = getattr(chunks[length].memory_analysis(), "temp_size_in_bytes", 0) or 0
+            check_memory(carry_shape, metrics_shape, len(devices), temp, host_copy=host_copy, label=label)
+        return chunks[length]
+
+    if done < runs.num_epochs:
+        compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
+        carry = _to_devices(carry, sharding) if saved is not None else init(_to_devices(inputs, sharding))
+    resumed_at = done
+    device_inputs = _to_devices(inputs, sharding)
     if on_start is not None:
-        on_start()
-    start = time.perf_counter()
-    learners, metrics = jax.block_until_ready(compiled(inputs))
-    run_s = time.perf_counter() - start
-    learners = jax.tree.map(lambda x: np.asarray(x[:total]), learners)
-    metrics = {k: np.asarray(v[:total]).reshape((num_settings, num_seeds) + v.shape[1:]) for k, v in metrics.items()}
-    return GridResult(metrics, learners, compile_s, run_s)
-
-
-def nonfinite_runs(metrics: dict[str, np.ndarray]) -> list[tuple[int, int, list[str]]]:
-    """(setting index, seed index, [metric names]) of runs with NaN/Inf where a number is due.
-
-    `train_return` / `train_length` are NaN by design in epochs where no training
-    episode finished, so they are not checked.
-    """
-    checked = [k for k in metrics if k not in ("train_return", "train_length")]
-    num_settings, num_seeds = next(iter(metrics.values())).shape[:2]
-    bad = []
-    for s in range(num_settings):
-        for r in range(num_seeds):
-            names = [k for k in checked if not np.all(np.isfinite(metrics[k][s, r]))]
-            if names:
-                bad.append((s, r, names))
-    return bad
+        on_start(done)
+    while done < runs.num_epochs:
+        length = min(every, runs.num_epochs - done)
+        begin = time.perf_counter()
+        carry, new = jax.block_until_ready(compiled_chunk(length)(carry, device_inputs, jnp.int32(done)))
+        run_s += time.perf_counter() - begin
+        for k, v in _to_host(new).items():
+            metrics[k][:, done:done + length] = v
+        done += length
+        if checkpoint_dir is not None:
+            checkpoint.save_state(checkpoint_dir, done, dict(carry=_to_host(carry), metrics=metrics),
+                                  dict(epoch=done, num_epochs=runs.num_epochs, compile_s=compile_s, run_s=run_s))
+            if on_checkpoint is not None:
+                on_checkpoint(done)
+    carry = _to_host(dict(learners=carry["runners"].learners, diverged_at=carry["diverged_at"]))  # not the replay
+    learners = jax.tree.map(lambda x: x[:total], carry["learners"])
+    metrics = {k: v[:total].reshape((num_settings, num_seeds) + v.shape[1:]) for k, v in metrics.items()}
+    diverged_at = carry["diverged_at"][:total].reshape(num_settings, num_seeds)
+    return GridResult(metrics, learners, diverged_at, compile_s, run_s, resumed_at)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import ast
 import datetime
+import json
 import os
 import shlex
 import sys
@@ -119,16 +120,67 @@ def build_parser() -> argparse.ArgumentParser:
                         help="greedy episodes per run for the arbitrator weight map (0: no map; default 10)")
     parser.add_argument("--fast-compile", action="store_true",
                         help="less XLA optimisation: compiles 2-3x faster, runs slower (smoke tests, CI)")
+    parser.add_argument("--checkpoint-every", type=_positive("--checkpoint-every", allow_zero=True), default=10,
+                        help="save the whole training state every K epochs under OUT/checkpoints/, so that a killed "
+                             "sweep can --resume (0: no checkpoints; default 10)")
+    parser.add_argument("--resume", metavar="DIR",
+                        help="continue the sweep that wrote DIR (a killed one, or a finished one: nothing reruns) "
+                             "with its own flags; only --quiet and --devices may be given beside it")
+    parser.add_argument("--debug-kill-after-checkpoints", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--cache-dir", default=os.path.join("~", ".cache", "gracias-jax", "xla"),
                         help="persistent XLA compilation cache ('' to disable). JAX does not persist programs "
                              "with host callbacks, so only --quiet runs (and the weight-map rollouts) reuse it")
     return parser
 
 
+RESUME_MAY_CHANGE = ("--quiet", "--devices")  # flags that do not change the numbers
+_NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
+
+
+def _resume_argv(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """The argv of the sweep that wrote `--resume DIR`, with --out DIR and the allowed extra flags."""
+    args = parser.parse_args(argv)
+    others = [a for a in argv if a.startswith("--") and a.split("=")[0] not in RESUME_MAY_CHANGE + ("--resume",)]
+    if others:
+        parser.error(f"--resume takes the resumed sweep's own flags; {', '.join(others)} cannot change "
+                     f"(only {', '.join(RESUME_MAY_CHANGE)} may be given)")
+    record = os.path.join(args.resume, "config.json")
+    try:
+        with open(record) as f:
+            saved = list(json.load(f)["args"]["argv"])
+    except (OSError, KeyError, ValueError, TypeError) as e:
+        parser.error(f"--resume {args.resume}: no sweep record there ({record}: {e}); give the --out folder of a "
+                     "sweep")
+    kept, skip = [], 0
+    for a in saved:
+        name = a.split("=")[0]
+        if skip:
+            skip -= 1
+        elif name in _NOT_RESUMED:
+            skip = 0 if "=" in a else _NOT_RESUMED[name]
+        else:
+            kept.append(a)
+    extra, skip = [], 0
+    for i, a in enumerate(argv):
+        if a == "--resume":
+            skip = 1
+        elif skip:
+            skip = 0
+        elif not a.startswith("--resume="):
+            extra.append(a)
+    return kept + ["--out", args.resume] + extra
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and validate every flag (exit code 2 with a clear message on a bad one)."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    given = argv
+    if parser.parse_args(argv).resume:
+        argv = _resume_argv(parser, argv)
     args = parser.parse_args(argv)
+    args.argv = argv
+    args.resumed = given != argv
     preset = P.PRESETS[args.preset]
     args.agents = args.agents or preset.agents
     args.settings = args.settings or preset.settings[args.env]
@@ -162,8 +214,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args.overrides = overrides
     args.out = args.out or os.path.join(
         "runs", f"{args.preset}-{args.env}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in (
-        sys.argv[1:] if argv is None else argv))
+    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in argv)
     args._parser = parser
     return args
 
