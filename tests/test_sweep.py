@@ -170,17 +170,6 @@ def test_progress_counts_epochs_of_all_runs_and_ignores_padding():
     assert "epoch 1/4" in line and "3/12" in line and "test return -20.0" in line and "env-steps/s" in line
 
 
-def test_nonfinite_runs_are_named_and_train_nans_are_not():
-    from experiments.runs import nonfinite_runs
-
-    metrics = {k: np.zeros((2, 3, 4)) for k in ("test_return", "train_return", "arbitrator_loss")}
-    metrics["module_loss"] = np.zeros((2, 3, 4, 2))
-    metrics["train_return"][:] = np.nan  # no training episode finished: NaN by design
-    metrics["module_loss"][1, 0, 2, 1] = np.inf
-    metrics["test_return"][1, 0, 3] = np.nan
-    assert nonfinite_runs(metrics) == [(1, 0, ["test_return", "module_loss"])]
-
-
 def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
     import experiments.runs
 

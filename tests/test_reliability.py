@@ -1,0 +1,195 @@
+"""Reliability: kill-and-resume identity, rerun identity, the NaN guard, the memory check, sharding over devices.
+
+The sweep-level tests run `python -m experiments.sweep` in subprocesses (a real
+SIGKILL) sharing one persistent XLA cache, so only the first one compiles.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from experiments import report, sweep
+from experiments.runs import GridMemoryError, check_memory, flat_inputs, make_runs, run_grid, stack_settings
+from gracias_jax.config import make_config
+from tests.chain_env import Chain
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMALL = ["--env", "racetrack", "--episodes", "30", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
+         "--settings", "1,5", "--agents", "gracias", "--map-episodes", "0", "--set", "learning_starts=32",
+         "--quiet", "--fast-compile", "--devices", "2", "--checkpoint-every", "1"]
+
+
+@pytest.fixture(autouse=True)
+def _keep_xla_flags(monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+
+
+def _sweep(*flags: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, XLA_FLAGS="")
+    return subprocess.run([sys.executable, "-m", "experiments.sweep", *flags], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=900)
+
+
+def test_killed_sweep_resumes_to_the_same_metrics_as_an_uninterrupted_one(tmp_path):
+    cache = ["--cache-dir", str(tmp_path / "xla-cache")]
+    whole, again, killed = (str(tmp_path / name) for name in ("whole", "again", "killed"))
+
+    done = _sweep(*SMALL, *cache, "--out", whole)
+    assert done.returncode == 0, done.stderr
+    rerun = _sweep(*SMALL, *cache, "--out", again)  # the same config and seed, from scratch
+    assert rerun.returncode == 0, rerun.stderr
+
+    crash = _sweep(*SMALL, *cache, "--out", killed, "--debug-kill-after-checkpoints", "2")
+    assert crash.returncode == -9, crash.stderr  # SIGKILL after the 2nd of 3 epochs was saved
+    assert not os.path.exists(os.path.join(killed, "metrics.csv"))
+    assert os.listdir(os.path.join(killed, "checkpoints", "gracias")) == ["2"]
+
+    resumed = _sweep("--resume", killed, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming at epoch 2/3" in resumed.stderr
+
+    with open(os.path.join(whole, "metrics.csv")) as f:
+        want = f.read()
+    for folder in (again, killed):
+        with open(os.path.join(folder, "metrics.csv")) as f:
+            assert f.read() == want, folder  # bit-identical: the CSV holds every metric to full float32 precision
+    assert len(report.read_csv(os.path.join(whole, "metrics.csv"))["epoch"]) == 2 * 2 * 3  # settings x seeds x epochs
+
+    finished = _sweep("--resume", killed, "--quiet")  # resuming a finished sweep reruns nothing
+    assert finished.returncode == 0 and "resuming at epoch 3/3" in finished.stderr
+
+
+def test_resume_refuses_other_flags_and_a_folder_without_a_sweep(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--resume", str(tmp_path), "--seeds", "3"])
+    assert exit_info.value.code == 2 and "--seeds cannot change" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--resume", str(tmp_path)])
+    assert exit_info.value.code == 2 and "no sweep record there" in capsys.readouterr().err
+
+
+# --- the NaN guard and the memory check, on the tiny chain environment --------------------------------
+
+CHAIN = dict(agent="gracias", num_epochs=4, train_steps_per_epoch=100, test_episodes=2, learning_starts=32,
+             buffer_size=300)
+
+
+@pytest.fixture(scope="module")
+def chain_runs():
+    env = Chain()
+    return env, make_runs(make_config(**CHAIN), env)
+
+
+def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
+    env, runs = chain_runs
+    good, absurd = env.default_params, env.default_params.replace(finish_reward=3e38)  # squared TD errors overflow
+    result = run_grid(runs, flat_inputs(0, 2, stack_settings([good, absurd])), 2, 2, jax.devices()[:1])
+
+    assert np.all(result.diverged_at[0] == -1)  # the sane setting: never
+    assert np.all(result.diverged_at[1] >= 0)  # the absurd one: both seeds, at some epoch
+    for r in range(2):
+        e = result.diverged_at[1, r]
+        assert np.all(np.isnan(result.metrics["test_return"][1, r, e:]))  # stopped from that epoch on
+        assert np.all(np.isfinite(result.metrics["test_return"][1, r, :e]))  # its earlier epochs kept
+    assert np.all(np.isfinite(result.metrics["test_return"][0]))
+    assert all(np.all(np.isfinite(x[:2])) for x in jax.tree.leaves(result.learners))  # last good state, not NaN
+
+    alone = run_grid(runs, flat_inputs(0, 2, stack_settings([good])), 1, 2, jax.devices()[:1])
+    for name, value in alone.metrics.items():  # the diverged runs did not disturb the others
+        np.testing.assert_array_equal(result.metrics[name][0], value[0], err_msg=name)
+
+
+def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
+    import experiments.runs
+
+    real = experiments.runs.run_grid
+
+    def one_run_diverges(*args, **kwargs):
+        result = real(*args, **kwargs)
+        result.diverged_at = result.diverged_at.copy()
+        result.diverged_at[1, 0] = 1  # setting 5, seed 0, from epoch 1 (as the guard would report it)
+        return result
+
+    monkeypatch.setattr(experiments.runs, "run_grid", one_run_diverges)
+    out = tmp_path / "nan"
+    assert sweep.main([*SMALL, "--devices", "1", "--checkpoint-every", "0", "--cache-dir", "",
+                       "--out", str(out)]) == 0
+    summary = (out / "summary.md").read_text()
+    assert "gracias, setting 5, seed 0: a loss, parameter or test metric became NaN/Inf in epoch 1" in summary
+    table = report.read_csv(str(out / "metrics.csv"))
+    bad = (table["setting"] == 5) & (table["seed"] == 0)
+    assert np.all(table["diverged"][bad] == 1) and np.all(table["diverged"][~bad] == 0)
+
+
+def test_an_impossible_grid_is_refused_before_allocating(chain_runs, monkeypatch):
+    import jax.stages
+
+    def compiled(*args, **kwargs):
+        raise AssertionError("compiled an impossible grid")
+
+    monkeypatch.setattr(jax.stages.Lowered, "compile", compiled)
+    env, _ = chain_runs
+    huge = make_runs(make_config(**{**CHAIN, "buffer_size": 2_000_000_000}), env)  # ~100 GB of replay per run
+    with pytest.raises(GridMemoryError, match=r"replay buffers.*--set buffer_size"):
+        run_grid(huge, flat_inputs(0, 4, stack_settings([env.default_params])), 1, 4, jax.devices()[:1])
+
+
+@struct.dataclass
+class _Runners:
+    memory: dict
+
+
+def test_memory_estimate_counts_the_replay_and_splits_over_accelerators():
+    carry = dict(runners=_Runners({"obs": jax.ShapeDtypeStruct((8, 1000, 10), jnp.float32)}),
+                 diverged_at=jax.ShapeDtypeStruct((8,), jnp.int32))
+    metrics = {"test_return": jax.ShapeDtypeStruct((8, 5), jnp.float32)}
+    with pytest.raises(GridMemoryError, match="8 runs need"):  # CPU devices share the host's RAM
+        check_memory(carry, metrics, 4, temp_per_device=10**8, available=(10**8, "host RAM"))
+    estimate = check_memory(carry, metrics, 4, temp_per_device=10**7, available=(10**8, "GPU 0"))  # per device
+    assert estimate["replay"] == 8 * 1000 * 10 * 4 and estimate["total"] == 320_000 + 32 + 160 + 4 * 10**7
+
+
+# --- sharding the run axis over devices --------------------------------------------------------------
+
+SHARDED = textwrap.dedent("""
+    import json, sys
+    import jax, numpy as np
+    from experiments.runs import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
+    from gracias_jax.config import make_config
+    from tests.chain_env import Chain
+    env = Chain()
+    params = stack_settings([env.default_params, env.default_params.replace(finish_reward=4.0)])
+    runs = make_runs(make_config(agent="gracias", num_epochs=3, train_steps_per_epoch=100, test_episodes=2,
+                                 learning_starts=32, buffer_size=300), env)
+    out = {}
+    for n in (1, 2, 4):
+        result = run_grid(runs, flat_inputs(0, 3, params), 2, 3, jax.devices()[:n], compiler_options=FAST_COMPILE)
+        out[n] = {k: v.tolist() for k, v in result.metrics.items()}
+    json.dump(dict(devices=len(jax.devices()), metrics=out), sys.stdout)
+""")
+
+
+def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    done = subprocess.run([sys.executable, "-c", SHARDED], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["devices"] == 4
+    one, two, four = (({k: np.array(v, np.float64) for k, v in result["metrics"][n].items()}) for n in "124")
+    for name in one:
+        # Any number of devices >= 2 gives bit-identical numbers, whatever the runs per device (3 or 2 with padding).
+        np.testing.assert_array_equal(two[name], four[name], err_msg=name)
+        # XLA compiles the single-device program differently, so its float32 rounding differs (~1e-7
+        # relative after the first updates, growing with training; docs/reliability.md): epoch 1 agrees to 1e-4.
+        np.testing.assert_allclose(one[name][:, :, 0], four[name][:, :, 0], rtol=1e-4, atol=1e-5, err_msg=name)
