@@ -53,7 +53,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = Progress(args.agent, runs, args.epochs, args.steps_per_epoch, stream=io.StringIO(), interval=0.5)
 
     def compiled(on_epoch):
-        _, fn = make_runs(config, env, None, on_epoch)
+        batch = make_runs(config, env, None, on_epoch)
+
+        def fn(inputs):  # every epoch in one chunk, from the first
+            return batch.chunk(args.epochs)(batch.init(inputs), inputs, jax.numpy.int32(0))
+
         if len(devices) > 1:
             fn = jax.shard_map(fn, mesh=Mesh(np.array(devices), ("runs",)), in_specs=P("runs"), out_specs=P("runs"),
                                check_vma=False)
