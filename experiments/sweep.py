@@ -94,7 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--preset", choices=tuple(P.PRESETS), default="default",
                         help="which experiment (default: default)")
-    parser.add_argument("--env", choices=P.ENVS, default="racetrack", help="domain (default: racetrack)")
+    parser.add_argument("--env", choices=P.ENVS, default="racetrack",
+                        help="domain (default: racetrack). --env qbert runs `python -m experiments.qbert` with the "
+                             "other flags (see its --help: --steps, --agents, --settings, --seeds)")
     parser.add_argument("--episodes", type=_positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
@@ -254,8 +256,27 @@ def run(argv: Sequence[str] | None = None) -> Any:
     return sweep
 
 
+def qbert_argv(argv: Sequence[str]) -> list[str] | None:
+    """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), else None."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a == "--env=qbert" or (a == "--env" and argv[i + 1:i + 2] == ["qbert"]):
+            return argv[:i] + argv[i + (1 if "=" in a else 2):]
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags."""
+    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags.
+
+    `--env qbert` runs the Qbert experiment (`python -m experiments.qbert`, the
+    paper's 30M steps by default, `--steps` to override) with the other flags.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    qbert = qbert_argv(argv)
+    if qbert is not None:
+        from experiments import qbert as qbert_experiment
+
+        return qbert_experiment.main(qbert)
     return run(argv).exit_code
 
 

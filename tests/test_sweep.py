@@ -183,3 +183,14 @@ def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkey
     assert "gmq: failed with RuntimeError: out of memory (simulated)" in summary
     assert "ddqn: failed with RuntimeError" in summary
     assert json.loads((out / "config.json").read_text())["agents"]["ddqn"]["agent"] == "ddqn"
+
+
+def test_env_qbert_hands_the_other_flags_to_the_qbert_experiment(monkeypatch):
+    import experiments.qbert
+
+    seen = []
+    monkeypatch.setattr(experiments.qbert, "main", lambda argv: seen.append(argv) or 0)
+    assert sweep.main(["--env", "qbert", "--steps", "2000", "--agents", "gracias"]) == 0
+    assert sweep.main(["--steps", "100", "--env=qbert"]) == 0
+    assert seen == [["--steps", "2000", "--agents", "gracias"], ["--steps", "100"]]
+    assert sweep.qbert_argv(["--env", "racetrack", "--seeds", "2"]) is None
