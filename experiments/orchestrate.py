@@ -76,8 +76,10 @@ class Sweep:
             self.pretrain_modules = ()  # nothing would use them
         self.setting_params = [envs.reward_settings(args.env, k) for k in args.settings]
         self.params = stack_settings(self.setting_params)
-        self.devices = jax.devices()[: args.devices]
-        if len(self.devices) < args.devices:
+        # One process: the first --devices devices. Several (--distributed): every device of every host.
+        self.devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: args.devices]
+        self.primary = jax.process_index() == 0  # the process that writes the outputs
+        if jax.process_count() == 1 and len(self.devices) < args.devices:
             print(f"note: {args.devices} devices asked for, JAX has {len(self.devices)} (it was started before "
                   "the sweep could set the count); using those", file=sys.stderr)
         self.configs = {a: self._config(a) for a in args.agents}
@@ -195,7 +197,7 @@ class Sweep:
             self.pretrain_tables.append(report.metrics_table(label, a.settings, result.metrics, self.module_names,
                                                              diverged, solo_module=m))
             params = result.learners.modules.params  # leaves [runs, 1, ...]
-            for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds)):
+            for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds) if self.primary):
                 checkpoint.save_module(
                     os.path.join(self.out, "modules", name, f"setting{k}_seed{r}"),
                     jax.tree.map(lambda x: x[i], params), env=a.env, module=name, module_index=m, setting=k,
@@ -237,11 +239,14 @@ class Sweep:
         path = os.path.join(self.out, "figures", f"weight_map_{name}.png")
         title = (f"{P.LABELS.get(name, name)} on {a.env}: mean arbitrator weight per position "
                  f"(final greedy policy, {a.map_episodes} episodes x {a.seeds} seeds)")
-        weight_map.plot_weight_map(path, maps, self.module_names, bounds, title,
-                                   weight_map.outline_rectangles(self.setting_params[0]))
+        if self.primary:
+            weight_map.plot_weight_map(path, maps, self.module_names, bounds, title,
+                                       weight_map.outline_rectangles(self.setting_params[0]))
         self.figures.append(os.path.relpath(path, self.out))
 
     def _write(self) -> None:
+        if not self.primary:
+            return
         table = report.concat(self.tables)
         if table:
             report.write_csv(table, os.path.join(self.out, "metrics.csv"))
@@ -276,11 +281,11 @@ class Sweep:
         finally:
             table = report.concat(self.tables)
             try:
-                table_figures = figures.plot_all(table, self.out, a.env, f"{a.preset} ({a.env})")
+                table_figures = [] if not self.primary else figures.plot_all(table, self.out, a.env, f"{a.preset} ({a.env})")
                 self.figures[:0] = [os.path.relpath(p, self.out) for p in table_figures]
             except Exception as e:  # noqa: BLE001
                 self._fail("figures", e)
-            if self.maps:
+            if self.maps and self.primary:
                 np.savez_compressed(os.path.join(self.out, "weight_maps.npz"), **self.maps)
             self._write()
         print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "

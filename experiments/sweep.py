@@ -128,6 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", metavar="DIR",
                         help="continue the sweep that wrote DIR (a killed one, or a finished one: nothing reruns) "
                              "with its own flags; only --quiet and --devices may be given beside it")
+    parser.add_argument("--distributed", action="store_true",
+                        help="several hosts: call jax.distributed.initialize() first (the cluster is detected on "
+                             "SLURM, Open MPI and Cloud TPU; elsewhere set JAX_COORDINATOR_ADDRESS, "
+                             "JAX_NUM_PROCESSES, JAX_PROCESS_ID), shard the runs over every host's devices, and "
+                             "write the outputs from process 0 (README: several hosts)")
     parser.add_argument("--debug-kill-after-checkpoints", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--cache-dir", default=os.path.join("~", ".cache", "gracias-jax", "xla"),
                         help="persistent XLA compilation cache ('' to disable). JAX does not persist programs "
@@ -135,8 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-RESUME_MAY_CHANGE = ("--quiet", "--devices")  # flags that do not change the numbers
-_NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
+RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed")  # flags that do not change the numbers
+_NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--distributed": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
 
 
 def _resume_argv(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
@@ -246,6 +251,10 @@ def run(argv: Sequence[str] | None = None) -> Any:
     from gracias_jax.grid import use_host_devices
 
     use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize()
     import envs
     from experiments.orchestrate import Sweep
 
