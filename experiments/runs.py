@@ -275,8 +275,9 @@ def run_grid(
         return jax.jit(_shard(runs.chunk(length), mesh, replicated_argnums=(2,)),
                        in_shardings=(sharding, sharding, replicated), out_shardings=sharding)
 
-    carry_shape = jax.eval_shape(init, inputs)
-    _, chunk_metrics = jax.eval_shape(jitted_chunk(every), carry_shape, inputs, jnp.int32(0))
+    inputs_shape = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), inputs)
+    carry_shape = jax.eval_shape(init, inputs_shape)
+    _, chunk_metrics = jax.eval_shape(jitted_chunk(every), carry_shape, inputs_shape, jax.ShapeDtypeStruct((), jnp.int32))
     metrics_shape = {k: jax.ShapeDtypeStruct((v.shape[0], runs.num_epochs) + v.shape[2:], v.dtype)
                      for k, v in chunk_metrics.items()}
     host_copy = checkpoint_dir is not None
@@ -296,7 +297,8 @@ def run_grid(
         nonlocal compile_s
         if length not in chunks:
             start = time.perf_counter()
-            chunks[length] = jitted_chunk(length).lower(carry_shape, inputs, jnp.int32(0)).compile(compiler_options)
+            lowered = jitted_chunk(length).lower(carry_shape, inputs_shape, jax.ShapeDtypeStruct((), jnp.int32))
+            chunks[length] = lowered.compile(compiler_options)
             compile_s += time.perf_counter() - start
             temp = getattr(chunks[length].memory_analysis(), "temp_size_in_bytes", 0) or 0
             check_memory(carry_shape, metrics_shape, len(devices), temp, host_copy=host_copy, label=label)
@@ -312,7 +314,7 @@ def run_grid(
     while done < runs.num_epochs:
         length = min(every, runs.num_epochs - done)
         begin = time.perf_counter()
-        carry, new = jax.block_until_ready(compiled_chunk(length)(carry, device_inputs, jnp.int32(done)))
+        carry, new = jax.block_until_ready(compiled_chunk(length)(carry, device_inputs, np.int32(done)))
         run_s += time.perf_counter() - begin
         for k, v in _to_host(new).items():
             metrics[k][:, done:done + length] = v

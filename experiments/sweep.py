@@ -254,6 +254,7 @@ def run(argv: Sequence[str] | None = None) -> Any:
     if args.distributed:
         import jax
 
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU hosts; GPUs/TPUs use their own
         jax.distributed.initialize()
     import envs
     from experiments.orchestrate import Sweep

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import textwrap
@@ -161,35 +162,74 @@ def test_memory_estimate_counts_the_replay_and_splits_over_accelerators():
 
 # --- sharding the run axis over devices --------------------------------------------------------------
 
-SHARDED = textwrap.dedent("""
+GRID = textwrap.dedent("""
     import json, sys
     import jax, numpy as np
     from experiments.runs import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
     from gracias_jax.config import make_config
     from tests.chain_env import Chain
-    env = Chain()
-    params = stack_settings([env.default_params, env.default_params.replace(finish_reward=4.0)])
-    runs = make_runs(make_config(agent="gracias", num_epochs=3, train_steps_per_epoch=100, test_episodes=2,
-                                 learning_starts=32, buffer_size=300), env)
-    out = {}
-    for n in (1, 2, 4):
-        result = run_grid(runs, flat_inputs(0, 3, params), 2, 3, jax.devices()[:n], compiler_options=FAST_COMPILE)
-        out[n] = {k: v.tolist() for k, v in result.metrics.items()}
-    json.dump(dict(devices=len(jax.devices()), metrics=out), sys.stdout)
+
+    def grid(devices):  # 2 settings x 3 seeds = 6 runs (padded to 8 on 4 devices)
+        env = Chain()
+        params = stack_settings([env.default_params, env.default_params.replace(finish_reward=4.0)])
+        runs = make_runs(make_config(agent="gracias", num_epochs=3, train_steps_per_epoch=100, test_episodes=2,
+                                     learning_starts=32, buffer_size=300), env)
+        result = run_grid(runs, flat_inputs(0, 3, params), 2, 3, devices, compiler_options=FAST_COMPILE)
+        return {k: v.tolist() for k, v in result.metrics.items()}
+""")
+ONE_HOST = GRID + textwrap.dedent("""
+    json.dump({n: grid(jax.devices()[:n]) for n in (1, 2, 4)}, sys.stdout)
+""")
+TWO_HOSTS = textwrap.dedent("""
+    import sys
+    import jax
+    process, port = int(sys.argv[1]), sys.argv[2]
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU collectives between processes
+    jax.distributed.initialize(coordinator_address=f"localhost:{port}", num_processes=2, process_id=process)
+""") + GRID + textwrap.dedent("""
+    assert len(jax.devices()) == 4 and len(jax.local_devices()) == 2
+    metrics = grid(jax.devices())
+    print("RESULT" + json.dumps(metrics))
 """)
 
 
-def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    done = subprocess.run([sys.executable, "-c", SHARDED], cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert done.returncode == 0, done.stderr
-    result = json.loads(done.stdout)
-    assert result["devices"] == 4
-    one, two, four = (({k: np.array(v, np.float64) for k, v in result["metrics"][n].items()}) for n in "124")
+def _python(code: str, *args: str, devices: int) -> subprocess.Popen:
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _arrays(metrics: dict) -> dict[str, np.ndarray]:
+    return {k: np.array(v, np.float64) for k, v in metrics.items()}
+
+
+@pytest.fixture(scope="module")
+def one_host():
+    """{devices: metrics} of the same grid on 1, 2 and 4 host devices of one process."""
+    out, err = _python(ONE_HOST, devices=4).communicate(timeout=900)
+    assert out, err
+    return {int(n): _arrays(m) for n, m in json.loads(out).items()}
+
+
+def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers(one_host):
+    one, two, four = one_host[1], one_host[2], one_host[4]
     for name in one:
-        # Any number of devices >= 2 gives bit-identical numbers, whatever the runs per device (3 or 2 with padding).
+        # Any number of devices >= 2 gives bit-identical numbers, whatever the runs per device (3, or 2 with padding).
         np.testing.assert_array_equal(two[name], four[name], err_msg=name)
         # XLA compiles the single-device program differently, so its float32 rounding differs (~1e-7
         # relative after the first updates, growing with training; docs/reliability.md): epoch 1 agrees to 1e-4.
         np.testing.assert_allclose(one[name][:, :, 0], four[name][:, :, 0], rtol=1e-4, atol=1e-5, err_msg=name)
+
+
+def test_two_processes_with_two_devices_each_give_the_four_device_numbers(one_host):
+    with socket.socket() as s:  # a free port for the coordinator
+        s.bind(("localhost", 0))
+        port = str(s.getsockname()[1])
+    processes = [_python(TWO_HOSTS, str(i), port, devices=2) for i in range(2)]
+    outputs = [p.communicate(timeout=900) for p in processes]
+    for p, (out, err) in zip(processes, outputs):
+        assert p.returncode == 0, err[-3000:]
+    for out, _ in outputs:  # every process gathers every run's metrics
+        metrics = _arrays(json.loads(out.split("RESULT", 1)[1]))
+        for name, value in one_host[4].items():
+            np.testing.assert_array_equal(metrics[name], value, err_msg=name)
