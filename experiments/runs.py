@@ -99,7 +99,8 @@ def _all_finite(tree: Any) -> jax.Array:
 
 
 def make_runs(
-    config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None
+    config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
+    guard: bool = True,
 ) -> Runs:
     """The batched init and chunk functions of a batch of runs with `config` on `env`.
 
@@ -130,6 +131,8 @@ def make_runs(
 
     def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
         new, metrics = epoch(runner, env_params, e)
+        if not guard:  # only for measuring what the guard costs (benchmarks/guard_overhead.py)
+            return new, diverged_at, metrics
         checked = {k: v for k, v in metrics.items() if k not in MAY_BE_NAN}
         healthy = (diverged_at < 0) & _all_finite(new.learners) & _all_finite(checked)
         diverged_at = jnp.where((diverged_at < 0) & ~healthy, e, diverged_at)
