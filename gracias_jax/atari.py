@@ -70,7 +70,7 @@ from flax import struct
 from gracias_jax.config import TrainConfig
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner, learning_rate
 from gracias_jax.networks import normalize_weights
-from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, run_steps
+from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, run_steps, train_metrics
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -567,13 +567,8 @@ def make_qbert_epoch_fns(
         runner, totals = run_steps(train_step, runner, env_params, ts)
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
-        episodes, updates = jnp.maximum(totals["done"], 1.0), jnp.maximum(totals["updates"], 1.0)
         metrics = dict(
-            train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
-            train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
-            train_episodes=totals["done"],
-            module_loss=totals["module_loss"] / updates,
-            arbitrator_loss=totals["arbitrator_loss"] / updates,
+            **train_metrics(totals, jnp.maximum(totals["updates"], 1.0)),
             updates=totals["updates"],
             epsilon=epsilon((ts[-1] + 1) * e),
             env_steps=((ts[-1] + 1) * e).astype(jnp.float32),

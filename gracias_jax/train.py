@@ -244,6 +244,21 @@ def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Arr
     return runner, totals
 
 
+def train_metrics(totals: dict[str, jax.Array], updates: jax.Array) -> dict[str, jax.Array]:
+    """An epoch's training metrics from `run_steps`'s summed stats; `updates`: learning updates made.
+
+    `train_return` / `train_length` are NaN when no training episode finished in the epoch.
+    """
+    episodes = jnp.maximum(totals["done"], 1.0)
+    return dict(
+        train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
+        train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
+        train_episodes=totals["done"],
+        module_loss=totals["module_loss"] / updates,
+        arbitrator_loss=totals["arbitrator_loss"] / updates,
+    )
+
+
 def make_epoch_fns(
     config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
 ) -> tuple[Agent, Callable, Callable]:
@@ -282,13 +297,8 @@ def make_epoch_fns(
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         updates = jnp.clip(steps[-1] + 1 - jnp.maximum(c.learning_starts, c.batch_size), 1, c.train_steps_per_epoch)
-        episodes = jnp.maximum(totals["done"], 1.0)
         metrics = dict(
-            train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
-            train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
-            train_episodes=totals["done"],
-            module_loss=totals["module_loss"] / updates,
-            arbitrator_loss=totals["arbitrator_loss"] / updates,
+            **train_metrics(totals, updates),
             epsilon=epsilon(steps[-1]),
             env_steps=(steps[-1] + 1).astype(jnp.float32),
             **evaluate(runner.learners, env_params, k_test),
