@@ -22,7 +22,6 @@ against the free memory, before anything is allocated.
 from __future__ import annotations
 
 import argparse
-import ast
 import csv
 import dataclasses
 import datetime
@@ -35,6 +34,8 @@ import sys
 import time
 from typing import Any, Sequence
 
+from experiments import cli
+
 AGENTS = ("gracias", "gmq", "arbiq", "ddqn")
 PAPER_STEPS = 30_000_000
 PAPER_EPOCH_STEPS = 40_000
@@ -42,80 +43,35 @@ PAPER_TEST_EPISODES = 20
 RESERVED_KEYS = ("agent", "num_epochs", "train_steps_per_epoch", "test_episodes")  # flags of their own
 
 
-def _positive(name: str, allow_zero: bool = False):
-    def parse(text: str) -> int:
-        try:
-            value = int(float(text)) if "e" in text.lower() else int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if value < (0 if allow_zero else 1):
-            raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
-        return value
-
-    return parse
-
-
-def _agents(text: str) -> tuple[str, ...]:
-    names = tuple(dict.fromkeys(a.strip().lower() for a in text.split(",") if a.strip()))
-    unknown = [a for a in names if a not in AGENTS]
-    if unknown or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(AGENTS)}")
-    return names
-
-
-def _settings(text: str) -> tuple[int, ...]:
-    if text.strip().lower() == "all":
-        return (1, 2, 3, 4, 5)
-    try:
-        values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"settings must be comma-separated integers or 'all', got {text!r}") from None
-    if not values or any(not 1 <= s <= 5 for s in values):
-        raise argparse.ArgumentTypeError(f"Qbert has reward settings 1..5 (paper Table 3), got {text!r}")
-    return values
-
-
-def _override(text: str) -> tuple[str, Any]:
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
-    try:
-        parsed = ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        parsed = value
-    return key.strip(), parsed
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.qbert", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=_positive("--steps"), default=PAPER_STEPS,
+    parser.add_argument("--steps", type=cli.positive("--steps"), default=PAPER_STEPS,
                         help=f"env steps per run, all its games together (default {PAPER_STEPS:,}, the paper's)")
-    parser.add_argument("--epoch-steps", type=_positive("--epoch-steps"), default=PAPER_EPOCH_STEPS,
+    parser.add_argument("--epoch-steps", type=cli.positive("--epoch-steps"), default=PAPER_EPOCH_STEPS,
                         help=f"training env steps per epoch (default {PAPER_EPOCH_STEPS:,})")
-    parser.add_argument("--test-episodes", type=_positive("--test-episodes"), default=PAPER_TEST_EPISODES,
+    parser.add_argument("--test-episodes", type=cli.positive("--test-episodes"), default=PAPER_TEST_EPISODES,
                         help=f"greedy test games after each epoch (default {PAPER_TEST_EPISODES})")
-    parser.add_argument("--max-test-steps", type=_positive("--max-test-steps"), default=None,
+    parser.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=None,
                         help="bound on a test epoch's steps (default 27000, ALE's episode cap)")
-    parser.add_argument("--agents", type=_agents, default=AGENTS, help=f"comma-separated, from {', '.join(AGENTS)}")
-    parser.add_argument("--settings", type=_settings, default=(1,), help="reward settings (Table 3), e.g. 1,3 or all")
-    parser.add_argument("--seeds", type=_positive("--seeds"), default=1, help="seeds per (agent, setting) (default 1)")
-    parser.add_argument("--seed", type=_positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
-    parser.add_argument("--num-envs", type=_positive("--num-envs"), default=None,
+    parser.add_argument("--agents", type=cli.agent_list(AGENTS), default=AGENTS, help=f"comma-separated, from {', '.join(AGENTS)}")
+    parser.add_argument("--settings", type=cli.setting_list(5, "Qbert (paper Table 3)"), default=(1,), help="reward settings (Table 3), e.g. 1,3 or all")
+    parser.add_argument("--seeds", type=cli.positive("--seeds"), default=1, help="seeds per (agent, setting) (default 1)")
+    parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
+    parser.add_argument("--num-envs", type=cli.positive("--num-envs"), default=None,
                         help="ALE games per run, stepped together; one update per learner per vector step "
                              "(default 4: Nature DQN's one update per 4 env steps)")
-    parser.add_argument("--buffer-size", type=_positive("--buffer-size"), help="replay transitions (default 1M)")
-    parser.add_argument("--batch-size", type=_positive("--batch-size"), help="minibatch (default 32)")
-    parser.add_argument("--learning-starts", type=_positive("--learning-starts", allow_zero=True),
+    parser.add_argument("--buffer-size", type=cli.positive("--buffer-size"), help="replay transitions (default 1M)")
+    parser.add_argument("--batch-size", type=cli.positive("--batch-size"), help="minibatch (default 32)")
+    parser.add_argument("--learning-starts", type=cli.positive("--learning-starts", allow_zero=True),
                         help="env steps before the first update (default 50k)")
     parser.add_argument("--global-reward-scale", type=float, default=1.0,
                         help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
     parser.add_argument("--sticky-actions", type=float, default=0.0, help="ALE repeat_action_probability (default 0)")
-    parser.add_argument("--num-threads", type=_positive("--num-threads", allow_zero=True), default=0,
+    parser.add_argument("--num-threads", type=cli.positive("--num-threads", allow_zero=True), default=0,
                         help="ALE worker threads (0: ALE's default)")
-    parser.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
                         help="override a TrainConfig field, e.g. --set module_lr=2.5e-4 (repeatable)")
     parser.add_argument("--fused", action="store_true", help="each run as one compiled call (no per-epoch output)")
     parser.add_argument("--no-memory-check", action="store_true",

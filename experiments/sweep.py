@@ -18,7 +18,6 @@ before JAX initialises).
 from __future__ import annotations
 
 import argparse
-import ast
 import datetime
 import json
 import os
@@ -26,6 +25,7 @@ import shlex
 import sys
 from typing import Any, Sequence
 
+from experiments import cli
 from experiments import presets as P
 
 RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # decided by the sweep itself
@@ -33,53 +33,6 @@ RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # deci
 
 # ------------------------------------------------------------------------------------------------
 # Command line (pure Python: runs before JAX is imported)
-
-
-def _positive(name: str, allow_zero: bool = False):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if value < (0 if allow_zero else 1):
-            raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
-        return value
-
-    return parse
-
-
-def _agents(text: str) -> tuple[str, ...]:
-    names = tuple(dict.fromkeys(a.strip().lower() for a in text.split(",") if a.strip()))
-    unknown = [a for a in names if a not in P.AGENTS]
-    if unknown or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(P.AGENTS)}")
-    return names
-
-
-def _settings(text: str) -> tuple[int, ...]:
-    if text.strip().lower() == "all":
-        return tuple(range(1, P.NUM_SETTINGS + 1))
-    try:
-        values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"settings must be comma-separated integers or 'all', got {text!r}") from None
-    bad = [s for s in values if not 1 <= s <= P.NUM_SETTINGS]
-    if bad or not values:
-        raise argparse.ArgumentTypeError(
-            f"reward setting(s) {bad or '(none given)'} out of range: the paper has settings 1..{P.NUM_SETTINGS}")
-    return tuple(sorted(values))
-
-
-def _override(text: str) -> tuple[str, Any]:
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
-    try:
-        parsed = ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        parsed = value
-    return key.strip(), parsed
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,32 +50,32 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--env", choices=P.ENVS, default="racetrack",
                         help="domain (default: racetrack). --env qbert runs `python -m experiments.qbert` with the "
                              "other flags (see its --help: --steps, --agents, --settings, --seeds)")
-    parser.add_argument("--episodes", type=_positive("--episodes"),
+    parser.add_argument("--episodes", type=cli.positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
-    parser.add_argument("--seeds", type=_positive("--seeds"), help="seeds per (agent, setting) (default: the preset's)")
-    parser.add_argument("--seed", type=_positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
-    parser.add_argument("--settings", type=_settings, help="reward settings, e.g. 1,5 or all (default: the preset's)")
-    parser.add_argument("--agents", type=_agents, help=f"comma-separated, from {', '.join(P.AGENTS)}")
+    parser.add_argument("--seeds", type=cli.positive("--seeds"), help="seeds per (agent, setting) (default: the preset's)")
+    parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
+    parser.add_argument("--settings", type=cli.setting_list(P.NUM_SETTINGS, "the paper"), help="reward settings, e.g. 1,5 or all (default: the preset's)")
+    parser.add_argument("--agents", type=cli.agent_list(tuple(P.AGENTS)), help=f"comma-separated, from {', '.join(P.AGENTS)}")
     parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>)")
-    parser.add_argument("--devices", type=_positive("--devices"), default=os.cpu_count() or 1,
+    parser.add_argument("--devices", type=cli.positive("--devices"), default=os.cpu_count() or 1,
                         help="CPU devices to split the runs over (default: one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress display (CI); compiled without callbacks")
-    parser.add_argument("--steps-per-epoch", type=_positive("--steps-per-epoch"),
+    parser.add_argument("--steps-per-epoch", type=cli.positive("--steps-per-epoch"),
                         help="training env steps per epoch (default: the domain's protocol, see presets.py)")
-    parser.add_argument("--test-episodes", type=_positive("--test-episodes"),
+    parser.add_argument("--test-episodes", type=cli.positive("--test-episodes"),
                         help="greedy test episodes per epoch (default 10)")
-    parser.add_argument("--set", type=_override, action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
                         help="override a TrainConfig field for every agent, e.g. --set module_lr=5e-4 (repeatable)")
     parser.add_argument("--pretrain-module", help="pretrained-one: the module to pre-train, by name or index "
                                                   "(default: avoid_collision / avoid_predator)")
-    parser.add_argument("--pretrain-episodes", type=_positive("--pretrain-episodes"),
+    parser.add_argument("--pretrain-episodes", type=cli.positive("--pretrain-episodes"),
                         help="training episodes of each pre-trained module (default: --episodes)")
-    parser.add_argument("--map-episodes", type=_positive("--map-episodes", allow_zero=True), default=10,
+    parser.add_argument("--map-episodes", type=cli.positive("--map-episodes", allow_zero=True), default=10,
                         help="greedy episodes per run for the arbitrator weight map (0: no map; default 10)")
     parser.add_argument("--fast-compile", action="store_true",
                         help="less XLA optimisation: compiles 2-3x faster, runs slower (smoke tests, CI)")
-    parser.add_argument("--checkpoint-every", type=_positive("--checkpoint-every", allow_zero=True), default=10,
+    parser.add_argument("--checkpoint-every", type=cli.positive("--checkpoint-every", allow_zero=True), default=10,
                         help="save the whole training state every K epochs under OUT/checkpoints/, so that a killed "
                              "sweep can --resume (0: no checkpoints; default 10)")
     parser.add_argument("--resume", metavar="DIR",

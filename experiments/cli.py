@@ -1,0 +1,68 @@
+"""Flag parsers shared by the experiment commands (pure Python: they run before JAX starts)."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+from typing import Any, Callable, Sequence
+
+
+def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:
+    """An integer flag >= 1 (>= 0 with `allow_zero`); "3e7" is accepted for large counts."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(float(text)) if "e" in text.lower() else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < (0 if allow_zero else 1):
+            raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
+        return value
+
+    return parse
+
+
+def agent_list(valid: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
+    """Comma-separated agent names, each one of `valid`, duplicates dropped."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(dict.fromkeys(a.strip().lower() for a in text.split(",") if a.strip()))
+        unknown = [a for a in names if a not in valid]
+        if unknown or not names:
+            raise argparse.ArgumentTypeError(
+                f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(valid)}")
+        return names
+
+    return parse
+
+
+def setting_list(num_settings: int, table: str) -> Callable[[str], tuple[int, ...]]:
+    """Comma-separated 1-based reward settings (or 'all'), sorted; `table` names where they are defined."""
+
+    def parse(text: str) -> tuple[int, ...]:
+        if text.strip().lower() == "all":
+            return tuple(range(1, num_settings + 1))
+        try:
+            values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"settings must be comma-separated integers or 'all', got {text!r}") from None
+        bad = [s for s in values if not 1 <= s <= num_settings]
+        if bad or not values:
+            raise argparse.ArgumentTypeError(
+                f"reward setting(s) {bad or '(none given)'} out of range: {table} has settings 1..{num_settings}")
+        return tuple(sorted(values))
+
+    return parse
+
+
+def override(text: str) -> tuple[str, Any]:
+    """KEY=VALUE for a config field; the value is a Python literal when it parses as one, else a string."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
+    try:
+        parsed = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        parsed = value
+    return key.strip(), parsed
