@@ -309,9 +309,9 @@ def run_grid(
 
     if done < runs.num_epochs:
         compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
-        carry = _to_devices(carry, sharding) if saved is not None else init(_to_devices(inputs, sharding))
+        device_inputs = _to_devices(inputs, sharding)
+        carry = _to_devices(carry, sharding) if saved is not None else init(device_inputs)
     resumed_at = done
-    device_inputs = _to_devices(inputs, sharding)
     if on_start is not None:
         on_start(done)
     while done < runs.num_epochs:
