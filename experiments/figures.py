@@ -9,7 +9,7 @@ of 15 first.
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from typing import Any, Sequence
 
 import matplotlib
 
@@ -56,6 +56,15 @@ def _steps_note(table: Table) -> str:
     return f"training epoch ({steps} env steps, {episodes:.1f} episodes on average)"
 
 
+def _style_curve_panel(ax: Any, title: str, table: Table) -> None:
+    """Title, axis labels and grid of one learning-curve panel (test return over training epochs)."""
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(_steps_note(table), fontsize=8)
+    ax.set_ylabel("test return")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.grid(alpha=0.3)
+
+
 def plot_learning_curves(table: Table, path: str, title: str) -> str:
     """One panel per reward setting, one curve per agent (paper figures 3-5, 7, appendix D/F)."""
     settings, agents = settings_of(table), agents_of(table)
@@ -66,11 +75,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
         for agent in agents:
             epochs, values = curves(table, agent, setting)
             _band(ax, epochs, values, COLORS.get(agent, "k"), LABELS.get(agent, agent))
-        ax.set_title(f"setting {setting}", fontsize=10)
-        ax.set_xlabel(_steps_note(table), fontsize=8)
-        ax.set_ylabel("test return")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.grid(alpha=0.3)
+        _style_curve_panel(ax, f"setting {setting}", table)
     for ax in axes.flat[len(settings):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
@@ -91,11 +96,7 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
         for j, setting in enumerate(settings):
             epochs, values = curves(table, agent, setting)
             _band(ax, epochs, values, SETTING_COLORS[j % len(SETTING_COLORS)], f"setting {setting}")
-        ax.set_title(LABELS.get(agent, agent), fontsize=10)
-        ax.set_xlabel(_steps_note(table), fontsize=8)
-        ax.set_ylabel("test return")
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.grid(alpha=0.3)
+        _style_curve_panel(ax, LABELS.get(agent, agent), table)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
