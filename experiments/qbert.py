@@ -15,8 +15,16 @@ whole run in one call, no progress until it ends).
 
 Writes into `--out`: config.json (flags, TrainConfig, replay estimate, versions) at the start,
 metrics.csv (one row per agent, setting, seed, epoch; the column names of experiments.sweep's
-metrics.csv plus test_finished) after every epoch. The replay estimate is printed, and checked
-against the free memory, before anything is allocated.
+metrics.csv plus test_finished) after every epoch, checkpoints/<run>/ (the training state, every
+`--checkpoint-every` epochs, removed when the run finishes) and learners/<run>/ (the final
+learners). The replay estimate is printed, and checked against the free memory, before anything is
+allocated.
+
+Reliability: `--resume DIR` continues a killed command with its own flags: finished runs are
+kept, the others restart from their last checkpoint (learners, optimiser states, replay, PRNG key)
+with new ALE games, since the emulators' state is not checkpointed (so a resumed run is not
+bit-identical to an uninterrupted one). A run whose parameters, losses or test metrics stop being
+finite is stopped after that epoch (its row has diverged=1) and the others go on.
 """
 
 from __future__ import annotations
@@ -30,6 +38,8 @@ import math
 import os
 import platform
 import shlex
+import shutil
+import signal
 import sys
 import time
 from typing import Any, Sequence
@@ -77,7 +87,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-memory-check", action="store_true",
                         help="allocate the replay even when the estimate exceeds the free memory")
     parser.add_argument("--out", help="output folder (default runs/qbert-<timestamp>)")
+    parser.add_argument("--checkpoint-every", type=cli.positive("--checkpoint-every", allow_zero=True), default=10,
+                        help="save each run's training state (learners, optimiser states, replay, key) every K "
+                             "epochs under OUT/checkpoints/, so that a killed run can --resume (0: never; "
+                             "default 10; not with --fused)")
+    parser.add_argument("--resume", metavar="DIR",
+                        help="continue the runs of DIR with its own flags (finished runs are kept, the others go on "
+                             "from their last checkpoint with new ALE games, see docs/qbert.md)")
+    parser.add_argument("--debug-kill-after-checkpoints", type=int, default=0, help=argparse.SUPPRESS)
     return parser
+
+
+RESUME_MAY_CHANGE = ("--no-memory-check",)  # flags that do not change the numbers
+_NOT_RESUMED = {"--out": 1, "--no-memory-check": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -86,7 +108,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     from gracias_jax.config import make_config
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    given = argv
+    if parser.parse_args(argv).resume:
+        argv = cli.resume_argv(parser, argv, lambda record: record["argv"], "Qbert run", RESUME_MAY_CHANGE,
+                               _NOT_RESUMED)
     args = parser.parse_args(argv)
+    args.argv, args.resumed = argv, given != argv
     args.num_envs = args.num_envs or QBERT_NUM_ENVS
     args.max_test_steps = args.max_test_steps or QBERT_MAX_TEST_STEPS
     if args.epoch_steps % args.num_envs:
@@ -112,8 +140,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     except ValueError as e:
         parser.error(str(e))
     args.out = args.out or os.path.join("runs", f"qbert-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = "python -m experiments.qbert" + "".join(
-        " " + shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+    args.command = "python -m experiments.qbert" + "".join(" " + shlex.quote(a) for a in argv)
     return args
 
 
@@ -142,6 +169,7 @@ class Result:
     rows: list[dict[str, Any]]
     last_runner: Any = None  # the final QbertRunner of the last per-epoch run (None with --fused)
     exit_code: int = 0
+    problems: list[str] = dataclasses.field(default_factory=list)  # runs stopped by the NaN/Inf guard
 
 
 COLUMNS = ("agent", "setting", "seed", "epoch", "env_steps", "train_episodes", "train_episodes_total",
@@ -150,7 +178,7 @@ COLUMNS = ("agent", "setting", "seed", "epoch", "env_steps", "train_episodes", "
 
 
 def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], module_names: Sequence[str],
-                first_epoch: int, episodes_before: float, wall_s: float) -> list[dict[str, Any]]:
+                first_epoch: int, episodes_before: float, wall_s: float, diverged: bool = False) -> list[dict[str, Any]]:
     """One row per epoch from metrics leaves [epochs, ...] (the sweep's column names)."""
     import numpy as np
 
@@ -173,6 +201,7 @@ def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], mo
             row[f"w_{name}"] = math.nan if single else float(weights[j])
         row["updates"] = float(m["updates"][i])
         row["wall_s"] = wall_s
+        row["diverged"] = int(diverged)
         rows.append(row)
     return rows
 
@@ -188,6 +217,24 @@ def write_csv(rows: list[dict[str, Any]], path: str) -> None:
     os.replace(tmp, path)
 
 
+def read_csv(path: str) -> list[dict[str, Any]]:
+    """The rows `write_csv` wrote (numbers back as int / float; rewriting them gives the same text)."""
+    if not os.path.isfile(path):
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    ints = ("setting", "seed", "epoch", "diverged")
+    return [{k: (v if k == "agent" else int(v) if k in ints else float(v)) for k, v in row.items()} for row in rows]
+
+
+def run_name(agent: str, setting: int, seed: int) -> str:
+    return f"{agent}-setting{setting}-seed{seed}"
+
+
+def _kill_self() -> None:
+    os.kill(os.getpid(), signal.SIGKILL)  # --debug-kill-after-checkpoints: for the kill-and-resume test
+
+
 def run(argv: Sequence[str] | None = None) -> Result:
     """Check the flags, then train every (agent, setting, seed) one after another."""
     args = parse_args(argv)
@@ -195,8 +242,9 @@ def run(argv: Sequence[str] | None = None) -> Result:
     import jax.numpy as jnp
 
     import envs
-    from gracias_jax import atari
+    from gracias_jax import atari, checkpoint
     from gracias_jax.config import make_config
+    from gracias_jax.train import is_healthy
 
     os.makedirs(args.out, exist_ok=True)
     env, _ = envs.make("qbert", num_envs=args.num_envs, sticky_actions=args.sticky_actions,
@@ -214,56 +262,111 @@ def run(argv: Sequence[str] | None = None) -> Result:
               f"the {free / 2**30:.2f} GiB free; pass a smaller --buffer-size (or --no-memory-check)",
               file=sys.stderr)
         return Result(args.out, [], exit_code=2)
-    with open(os.path.join(args.out, "config.json"), "w") as f:
-        json.dump(dict(
-            command=args.command, env="qbert", agents=list(args.agents), settings=list(args.settings),
-            seeds=list(range(args.seed, args.seed + args.seeds)), steps=args.num_epochs * args.epoch_steps,
-            num_envs=args.num_envs, max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
-            global_reward_scale=args.global_reward_scale, fused=args.fused,
-            config={a: dataclasses.asdict(c) for a, c in configs.items()},
-            replay_bytes_estimate=estimates, module_names=list(env.module_names),
-            versions=dict(jax=jax.__version__, python=platform.python_version()),
-            device=str(jax.devices()[0]), date=datetime.datetime.now().isoformat(timespec="seconds"),
-        ), f, indent=2, default=str)
+    csv_path = os.path.join(args.out, "metrics.csv")
+    previous = read_csv(csv_path) if args.resumed else []
+    if not args.resumed:
+        with open(os.path.join(args.out, "config.json"), "w") as f:
+            json.dump(dict(
+                command=args.command, argv=args.argv, env="qbert", agents=list(args.agents),
+                settings=list(args.settings), seeds=list(range(args.seed, args.seed + args.seeds)),
+                steps=args.num_epochs * args.epoch_steps, num_envs=args.num_envs,
+                max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
+                global_reward_scale=args.global_reward_scale, fused=args.fused,
+                config={a: dataclasses.asdict(c) for a, c in configs.items()},
+                replay_bytes_estimate=estimates, module_names=list(env.module_names),
+                versions=dict(jax=jax.__version__, python=platform.python_version()),
+                device=str(jax.devices()[0]), date=datetime.datetime.now().isoformat(timespec="seconds"),
+            ), f, indent=2, default=str)
     rows: list[dict[str, Any]] = []
     result = Result(args.out, rows)
-    csv_path = os.path.join(args.out, "metrics.csv")
+    checkpoints_saved = 0
     for agent, config in configs.items():
         if args.fused:
             train = jax.jit(atari.make_qbert_train(config, env, test_env, **opts))
         else:
             _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
-            init, epoch = jax.jit(init), jax.jit(epoch, donate_argnums=0)
+
+            def guarded_epoch(runner, params, i, epoch=epoch):
+                runner, metrics = epoch(runner, params, i)
+                return runner, metrics, is_healthy(runner.learners, metrics)
+
+            init, guarded_epoch = jax.jit(init), jax.jit(guarded_epoch, donate_argnums=0)
+            restart = jax.jit(lambda runner, params, key: atari.restart_games(runner, env, params, key),
+                              donate_argnums=0)
         for setting in args.settings:
             params = envs.reward_settings("qbert", setting)
             for seed in range(args.seed, args.seed + args.seeds):
+                name = run_name(agent, setting, seed)
+                state_dir = os.path.join(args.out, "checkpoints", name)
+                learners_dir = os.path.join(args.out, "learners", name)
+                done = [r for r in previous if (r["agent"], r["setting"], r["seed"]) == (agent, setting, seed)]
+                if done and (any(r["diverged"] for r in done) or os.path.isdir(learners_dir)):
+                    print(f"{name}: finished before (kept from {csv_path})", flush=True)
+                    rows += done
+                    continue
                 key = jax.random.PRNGKey(seed)
                 start = time.perf_counter()
                 print(f"{agent} setting {setting} seed {seed}: {args.num_epochs} epochs of {args.epoch_steps} "
                       f"steps ({args.num_envs} games)", flush=True)
                 if args.fused:
-                    _, metrics = jax.block_until_ready(train(key, params))
+                    learners, metrics = jax.block_until_ready(train(key, params))
                     rows += metric_rows(agent, setting, seed, metrics, env.module_names, 0, 0.0,
                                         time.perf_counter() - start)
                     write_csv(rows, csv_path)
+                    checkpoint.save_state(learners_dir, args.num_epochs, learners, dict(run=name, epoch=args.num_epochs))
                     continue
-                runner, episodes = init(key, params), 0.0
-                for i in range(args.num_epochs):
-                    runner, metrics = epoch(runner, params, jnp.int32(i))
+                first, episodes, restored = 0, 0.0, None
+                if args.resumed:
+                    template = jax.eval_shape(init, key, params)
+                    template = dict(learners=template.learners, memory=template.memory, key=template.key)
+                    restored = checkpoint.restore_latest_state(state_dir, template)
+                if restored is None:
+                    runner = init(key, params)
+                else:
+                    first, state, meta = restored
+                    episodes = float(meta["episodes"])
+                    rows += [r for r in done if r["epoch"] <= first]
+                    runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
+                    runner = restart(runner, params, jax.random.fold_in(key, first))
+                    print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
+                for i in range(first, args.num_epochs):
+                    runner, metrics, healthy = guarded_epoch(runner, params, jnp.int32(i))
                     metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
                     new = metric_rows(agent, setting, seed, metrics, env.module_names, i, episodes,
-                                      time.perf_counter() - start)
+                                      time.perf_counter() - start, diverged=not bool(healthy))
                     episodes = new[-1]["train_episodes_total"]
                     rows += new
                     write_csv(rows, csv_path)
+                    if not healthy:
+                        last = (f"; its last good state is the checkpoint in {state_dir}"
+                                if os.path.isdir(state_dir) else "")
+                        problem = (f"{name}: a loss, parameter or test metric became NaN/Inf in epoch {i + 1}; "
+                                   f"that run was stopped (its row has diverged=1{last}), the other runs go on. "
+                                   "Try a smaller learning rate (--set module_lr=..., arbitrator_lr=...) or "
+                                   "--global-reward-scale")
+                        print(f"error: {problem}", file=sys.stderr, flush=True)
+                        result.problems.append(problem)
+                        break
                     r = new[-1]
                     print(f"  epoch {i + 1}/{args.num_epochs}: test {r['test_return']:.0f} "
                           f"(finished {r['test_finished']:.0%}), train {r['train_return']:.0f} over "
                           f"{r['train_episodes']:.0f} games, {r['wall_s']:.0f} s", flush=True)
+                    if args.checkpoint_every and (i + 1) % args.checkpoint_every == 0 and i + 1 < args.num_epochs:
+                        checkpoint.save_state(state_dir, i + 1, dict(learners=runner.learners, memory=runner.memory,
+                                                                     key=runner.key),
+                                              dict(run=name, epoch=i + 1, episodes=episodes))
+                        checkpoints_saved += 1
+                        if checkpoints_saved == args.debug_kill_after_checkpoints:
+                            _kill_self()
+                else:  # finished: keep the final learners (not the replay) and drop the resumable state
+                    checkpoint.save_state(learners_dir, args.num_epochs, runner.learners,
+                                          dict(run=name, epoch=args.num_epochs, episodes=episodes))
+                    shutil.rmtree(state_dir, ignore_errors=True)
                 result.last_runner = runner
     env.close()
     test_env.close()
-    print(f"wrote {csv_path} and {os.path.join(args.out, 'config.json')}", flush=True)
+    print(f"wrote {csv_path} and {os.path.join(args.out, 'config.json')}"
+          + (f"; {len(result.problems)} run(s) stopped by the NaN/Inf guard" if result.problems else ""), flush=True)
     return result
 
 

@@ -35,12 +35,10 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 from gracias_jax.grid import run_keys
-from gracias_jax.train import make_epoch_fns
+from gracias_jax.train import is_healthy, make_epoch_fns
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
-# Metrics that are NaN by design (no training episode finished in that epoch): not part of the guard.
-MAY_BE_NAN = ("train_return", "train_length")
 
 OnEpoch = Callable[[np.ndarray, np.ndarray, np.ndarray], None]  # (run_ids [B], epoch, test_returns [B])
 
@@ -93,11 +91,6 @@ def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, An
     )
 
 
-def _all_finite(tree: Any) -> jax.Array:
-    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.inexact)]
-    return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
-
-
 def make_runs(
     config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
     guard: bool = True,
@@ -133,8 +126,7 @@ def make_runs(
         new, metrics = epoch(runner, env_params, e)
         if not guard:  # only for measuring what the guard costs (benchmarks/guard_overhead.py)
             return new, diverged_at, metrics
-        checked = {k: v for k, v in metrics.items() if k not in MAY_BE_NAN}
-        healthy = (diverged_at < 0) & _all_finite(new.learners) & _all_finite(checked)
+        healthy = (diverged_at < 0) & is_healthy(new.learners, metrics)
         diverged_at = jnp.where((diverged_at < 0) & ~healthy, e, diverged_at)
         runner = jax.tree.map(lambda n, o: jax.lax.select(healthy, n, o), new, runner)  # stop: keep last good
         metrics = jax.tree.map(lambda m: jnp.where(healthy, m, jnp.nan), metrics)

@@ -97,47 +97,14 @@ RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed")  # flags that do n
 _NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--distributed": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
 
 
-def _resume_argv(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
-    """The argv of the sweep that wrote `--resume DIR`, with --out DIR and the allowed extra flags."""
-    args = parser.parse_args(argv)
-    others = [a for a in argv if a.startswith("--") and a.split("=")[0] not in RESUME_MAY_CHANGE + ("--resume",)]
-    if others:
-        parser.error(f"--resume takes the resumed sweep's own flags; {', '.join(others)} cannot change "
-                     f"(only {', '.join(RESUME_MAY_CHANGE)} may be given)")
-    record = os.path.join(args.resume, "config.json")
-    try:
-        with open(record) as f:
-            saved = list(json.load(f)["args"]["argv"])
-    except (OSError, KeyError, ValueError, TypeError) as e:
-        parser.error(f"--resume {args.resume}: no sweep record there ({record}: {e}); give the --out folder of a "
-                     "sweep")
-    kept, skip = [], 0
-    for a in saved:
-        name = a.split("=")[0]
-        if skip:
-            skip -= 1
-        elif name in _NOT_RESUMED:
-            skip = 0 if "=" in a else _NOT_RESUMED[name]
-        else:
-            kept.append(a)
-    extra, skip = [], 0
-    for i, a in enumerate(argv):
-        if a == "--resume":
-            skip = 1
-        elif skip:
-            skip = 0
-        elif not a.startswith("--resume="):
-            extra.append(a)
-    return kept + ["--out", args.resume] + extra
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and validate every flag (exit code 2 with a clear message on a bad one)."""
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     given = argv
     if parser.parse_args(argv).resume:
-        argv = _resume_argv(parser, argv)
+        argv = cli.resume_argv(parser, argv, lambda record: record["args"]["argv"], "sweep",
+                               RESUME_MAY_CHANGE, _NOT_RESUMED)
     args = parser.parse_args(argv)
     args.argv = argv
     args.resumed = given != argv
@@ -220,11 +187,20 @@ def run(argv: Sequence[str] | None = None) -> Any:
 
 
 def qbert_argv(argv: Sequence[str]) -> list[str] | None:
-    """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), else None."""
+    """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), or when
+    `--resume DIR` names a Qbert run's folder; else None."""
     argv = list(argv)
     for i, a in enumerate(argv):
         if a == "--env=qbert" or (a == "--env" and argv[i + 1:i + 2] == ["qbert"]):
             return argv[:i] + argv[i + (1 if "=" in a else 2):]
+        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
+        if resumed is not None:
+            try:
+                with open(os.path.join(resumed, "config.json")) as f:
+                    if json.load(f).get("env") == "qbert":
+                        return argv
+            except (OSError, ValueError, AttributeError):
+                pass  # not a Qbert run: the sweep's own --resume reports what is wrong
     return None
 
 

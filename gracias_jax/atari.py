@@ -507,6 +507,22 @@ def make_qbert_train_step(
     return agent, init, train_step
 
 
+def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
+    """`runner` (e.g. restored from a checkpoint) with new games in `env`, for a resumed run.
+
+    ALE's emulator state lives in C++ and is not checkpointed, so a resumed run resets its
+    games: the current observation becomes a new episode's first frame, marked as an episode
+    start in the ring, which makes the transition into it (one per game) a reset step that is
+    never sampled, exactly as after ALE's own auto-reset.
+    """
+    _, env_state = env.reset(key, env_params)
+    memory = runner.memory
+    slot = memory.count % memory.steps
+    memory = memory.replace(frames=memory.frames.at[slot].set(env_state.frames[..., -1]),
+                            start=memory.start.at[slot].set(True))
+    return runner.replace(memory=memory, env_state=env_state)
+
+
 def describe_replay(buffer_size: int, num_envs: int, num_env_modules: int, num_weights: int | None,
                     num_learners: int) -> str:
     """The line printed before the replay is allocated."""

@@ -244,6 +244,17 @@ def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Arr
     return runner, totals
 
 
+# Metrics that are NaN by design (no training episode finished in that epoch): not checked by `is_healthy`.
+MAY_BE_NAN = ("train_return", "train_length")
+
+
+def is_healthy(learners: Any, metrics: dict[str, jax.Array]) -> jax.Array:
+    """True when every parameter, optimiser state and (non-optional) epoch metric is finite: the NaN/Inf guard."""
+    checked = [learners] + [v for k, v in metrics.items() if k not in MAY_BE_NAN]
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(checked) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
+
+
 def train_metrics(totals: dict[str, jax.Array], updates: jax.Array) -> dict[str, jax.Array]:
     """An epoch's training metrics from `run_steps`'s summed stats; `updates`: learning updates made.
 

@@ -23,41 +23,108 @@ from gracias_jax import atari  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
-SMOKE = ["--steps", "2000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES), "--test-episodes", "2",
-         "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8", "--learning-starts", "1900",
+SMOKE = ["--steps", "3000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES), "--test-episodes", "2",
+         "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8", "--learning-starts", "2900",
          "--agents", "gracias", "--num-threads", "1", "--set", "epsilon_decay_steps=1000",
          "--set", "target_update_period=50"]
 
 
+class Killed(Exception):
+    """Stands in for the SIGKILL of --debug-kill-after-checkpoints."""
+
+
+def _raise_killed():
+    raise Killed
+
+
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
-    """4 games x 500 vector steps of GRACIAS (the last 25 with updates) through the CLI."""
+    """4 games x 750 vector steps of GRACIAS (the last 25 with updates) through the CLI, killed after
+    the checkpoint of epoch 2 and resumed (`killed`: what the folder held in between)."""
     from experiments import qbert as cli
 
     out = str(tmp_path_factory.mktemp("qbert"))
-    result = cli.run(SMOKE + ["--out", out])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cli, "_kill_self", _raise_killed)
+        with pytest.raises(Killed):
+            cli.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
+    run_dir = os.path.join(out, "checkpoints", cli.run_name("gracias", 1, 0))
+    with open(os.path.join(out, "metrics.csv")) as f:
+        killed = dict(csv_text=f.read(), checkpoint_steps=sorted(os.listdir(run_dir)))
+    result = cli.run(["--resume", out])
     assert result.exit_code == 0
+    result.killed = killed
     return result
 
 
 def test_smoke_training_writes_finite_metrics(smoke):
     with open(os.path.join(smoke.out, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["epoch"]) for r in rows] == [1, 2]
-    assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0]
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+    assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0, 3000.0]
     last = rows[-1]
-    assert float(last["updates"]) == 25  # (2000 - 1900) env steps / 4 games: one update per vector step
+    assert float(last["updates"]) == 25  # (3000 - 2900) env steps / 4 games: one update per vector step
     for name in ("test_return", "test_length", "loss_arbitrator", "loss_life", "loss_color_transition",
                  "loss_disc", "loss_green", "w_life", "w_green", "epsilon"):
         assert math.isfinite(float(last[name])), name
     assert float(rows[0]["loss_life"]) == 0.0  # no update before learning_starts
     assert float(last["loss_life"]) > 0.0
-    assert sum(float(r["train_episodes"]) for r in rows) >= 1  # random play loses its 4 lives within 1000 steps
+    assert sum(float(r["train_episodes"]) for r in rows) >= 1  # random play loses its 4 lives within 500 steps per game
     weights = [float(last[f"w_{m}"]) for m in qbert.Qbert.module_names]
     assert all(0.0 <= w <= 1.0 for w in weights)
     with open(os.path.join(smoke.out, "config.json")) as f:
         config = json.load(f)
     assert config["config"]["gracias"]["buffer_size"] == 2000 and config["num_envs"] == SMOKE_GAMES
+
+
+def test_killed_run_resumes_from_its_checkpoint(smoke):
+    from experiments import qbert as cli
+
+    name = cli.run_name("gracias", 1, 0)
+    assert smoke.killed["checkpoint_steps"] == ["2"]  # the latest only
+    first_rows = smoke.killed["csv_text"].splitlines()
+    assert len(first_rows) == 3  # header + epochs 1, 2: the kill came after the checkpoint of epoch 2
+    with open(os.path.join(smoke.out, "metrics.csv")) as f:
+        assert f.read().splitlines()[:3] == first_rows  # the finished epochs are kept as written
+    # The run went on from the checkpoint (a rerun from scratch would give the same rows: determinism) with
+    # new games: observation 500 begins an episode in every game, so transition 499 is never sampled.
+    memory = smoke.last_runner.memory
+    assert int(memory.count) == 750 and memory.steps == 504
+    assert np.asarray(memory.start[500]).all()
+    assert not np.asarray(atari.is_transition(memory, jnp.int32(499), jnp.arange(SMOKE_GAMES))).any()
+    assert not os.path.exists(os.path.join(smoke.out, "checkpoints", name))  # finished: state dropped
+    assert os.listdir(os.path.join(smoke.out, "learners", name)) == ["3"]  # final learners kept
+    path = os.path.join(smoke.out, "metrics.csv")
+    with open(path) as f:
+        written = f.read()
+    again = cli.run(["--resume", smoke.out])  # a finished folder: nothing reruns
+    assert again.last_runner is None and [r["epoch"] for r in again.rows] == [1, 2, 3]
+    with open(path) as f:
+        assert f.read() == written
+
+
+def test_resume_refuses_other_flags(smoke, capsys):
+    from experiments import qbert as cli
+
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--resume", smoke.out, "--steps", "4000"])
+    assert exit_info.value.code == 2
+    assert "--steps cannot change" in capsys.readouterr().err
+
+
+def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
+    from experiments import qbert as cli
+
+    result = cli.run(["--steps", "300", "--epoch-steps", "100", "--num-envs", "2", "--test-episodes", "1",
+                      "--max-test-steps", "5", "--buffer-size", "200", "--batch-size", "4",
+                      "--learning-starts", "100", "--agents", "arbiq", "--seeds", "2", "--num-threads", "1",
+                      "--set", "arbitrator_lr=1e38", "--out", str(tmp_path)])
+    assert result.exit_code == 0
+    rows = cli.read_csv(str(tmp_path / "metrics.csv"))
+    assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, 1, 0), (0, 2, 1), (1, 1, 0), (1, 2, 1)]
+    assert len(result.problems) == 2 and "arbiq-setting1-seed0" in result.problems[0]
+    assert "NaN/Inf in epoch 2" in capsys.readouterr().err
+    assert not (tmp_path / "learners").exists()  # a diverged run leaves no final learners
 
 
 def test_replay_estimate_matches_the_allocated_bytes(smoke):

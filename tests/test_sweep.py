@@ -194,3 +194,14 @@ def test_env_qbert_hands_the_other_flags_to_the_qbert_experiment(monkeypatch):
     assert sweep.main(["--steps", "100", "--env=qbert"]) == 0
     assert seen == [["--steps", "2000", "--agents", "gracias"], ["--steps", "100"]]
     assert sweep.qbert_argv(["--env", "racetrack", "--seeds", "2"]) is None
+
+
+def test_resume_of_a_qbert_folder_goes_to_the_qbert_experiment(tmp_path):
+    qbert_run, racetrack_run = tmp_path / "q", tmp_path / "r"
+    qbert_run.mkdir(), racetrack_run.mkdir()
+    (qbert_run / "config.json").write_text(json.dumps({"env": "qbert", "argv": ["--steps", "100"]}))
+    (racetrack_run / "config.json").write_text(json.dumps({"env": "racetrack", "args": {}}))
+    assert sweep.qbert_argv(["--resume", str(qbert_run)]) == ["--resume", str(qbert_run)]
+    assert sweep.qbert_argv([f"--resume={qbert_run}"]) == [f"--resume={qbert_run}"]
+    assert sweep.qbert_argv(["--resume", str(racetrack_run)]) is None
+    assert sweep.qbert_argv(["--resume", str(tmp_path / "missing")]) is None
