@@ -390,6 +390,8 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     shape = FRAME + (STACK,)
     module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
     arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
+                                                              c.arbitrator_lr_exponent)
     modules = QLearner(
         num_nets=k, obs_dim=int(np.prod(shape)), num_actions=env.num_actions, hidden=(),
         learning_rate=module_lr, target_update_period=c.target_update_period,
@@ -401,7 +403,7 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
         arbitrator = DDPGLearner(
             int(np.prod(shape)), k, (), arbitrator_lr, c.tau, c.normalize_weights,
             actor_network=CNNActor(k, c.normalize_weights, dense, tuple(conv)),
-            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape)
+            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape, actor_learning_rate=actor_lr)
     elif ARBITRATOR_KIND[c.agent] == "dqn":
         arbitrator = QLearner(1, int(np.prod(shape)), k, (), arbitrator_lr, c.target_update_period,
                               network=NatureQNet(k, dense, tuple(conv)), obs_shape=shape, **CNN_Q)

@@ -50,7 +50,8 @@ class TrainConfig:
     target_update_period: int = 200  # hard copy of the online network every this many updates
 
     # Arbitrator: DDPG (GRACIAS) or a DQN over module indices (Arbi-Q), paper Table 6.
-    arbitrator_lr: float = 1e-3
+    arbitrator_lr: float = 1e-3  # DDPG: the critic's (and the actor's, unless actor_lr is set)
+    actor_lr: float | None = None  # DDPG actor's own rate (Lillicrap et al.: 10x below the critic's)
     arbitrator_gamma: float = 0.9
     arbitrator_hidden: tuple[int, ...] = (64, 128, 64)
     tau: float = 0.01  # soft target update of the DDPG actor and critic
@@ -108,6 +109,8 @@ def _validate(c: TrainConfig) -> None:
     for name in ("module_lr", "arbitrator_lr"):
         if not getattr(c, name) > 0:
             fail(f"{name} must be positive, got {getattr(c, name)}.")
+    if c.actor_lr is not None and not c.actor_lr > 0:
+        fail(f"actor_lr must be positive (or None: arbitrator_lr), got {c.actor_lr}.")
     for name in ("module_gamma", "arbitrator_gamma"):
         if not 0 <= getattr(c, name) < 1:
             fail(f"{name} must be in [0, 1), got {getattr(c, name)}.")

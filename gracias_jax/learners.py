@@ -155,6 +155,7 @@ class DDPGLearner:
     actor_network: Any = None  # a flax module: obs -> w [N]; None = Actor(hidden, num_modules, normalize)
     critic_network: Any = None  # a flax module: (obs, w) -> Q; None = Critic(hidden)
     obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
+    actor_learning_rate: Schedule | float | None = None  # None: `learning_rate` for the actor too
 
     @property
     def actor(self) -> Any:
@@ -168,14 +169,20 @@ class DDPGLearner:
 
     @property
     def optimizer(self) -> optax.GradientTransformation:
+        """The critic's optimiser (and the actor's, unless `actor_learning_rate` is set)."""
         return optax.adam(self.learning_rate)
+
+    @property
+    def actor_optimizer(self) -> optax.GradientTransformation:
+        lr = self.learning_rate if self.actor_learning_rate is None else self.actor_learning_rate
+        return optax.adam(lr)
 
     def init(self, key: jax.Array) -> DDPGState:
         k_actor, k_critic = jax.random.split(key)
         obs = jnp.zeros(tuple(self.obs_shape) or (self.obs_dim,), jnp.float32)
         actor = self.actor.init(k_actor, obs)
         critic = self.critic.init(k_critic, obs, jnp.zeros((self.num_modules,), jnp.float32))
-        return DDPGState(actor, critic, actor, critic, self.optimizer.init(actor), self.optimizer.init(critic))
+        return DDPGState(actor, critic, actor, critic, self.actor_optimizer.init(actor), self.optimizer.init(critic))
 
     def weights(self, actor_params: Any, obs: jax.Array) -> jax.Array:
         return self.actor.apply(actor_params, obs)
@@ -197,7 +204,7 @@ class DDPGLearner:
             return jax.vmap(losses.ddpg_actor_loss)(q).mean()
 
         grads = jax.grad(actor_loss)(state.actor)
-        step, actor_opt = self.optimizer.update(grads, state.actor_opt, state.actor)
+        step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)
         actor = optax.apply_updates(state.actor, step)
         return DDPGState(
             actor=actor,

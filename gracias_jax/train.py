@@ -109,6 +109,8 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     c = config
     module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
     arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
+                                                              c.arbitrator_lr_exponent)
     if c.agent == "ddqn":
         module_obs = lambda obs: obs.full[None]
         module_rewards = lambda r, rs: r[None]
@@ -131,7 +133,8 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     arb_dim = example_obs.arbitrator.shape[-1]
     arbitrator = None
     if ARBITRATOR_KIND[c.agent] == "ddpg":
-        arbitrator = DDPGLearner(arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights)
+        arbitrator = DDPGLearner(arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights,
+                                 actor_learning_rate=actor_lr)
     elif ARBITRATOR_KIND[c.agent] == "dqn":
         arbitrator = QLearner(1, arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.target_update_period)
     return Agent(c, env, modules, arbitrator, module_obs, module_rewards)

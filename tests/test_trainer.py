@@ -3,7 +3,9 @@ the compiled run checked against eager execution, per-run execution and learning
 
 from __future__ import annotations
 
+import chex
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -65,6 +67,28 @@ def test_ddpg_actor_step_moves_weights_uphill_on_the_critic():
         state, _ = update(state, batch)
     after = learner.weights(state.actor, obs).mean(0)
     assert after[0] > before[0] + 0.05 and after[1] < before[1] - 0.05
+
+
+def test_ddpg_actor_learning_rate_is_the_actors_own():
+    """actor_learning_rate changes the actor's steps only; None keeps one rate for both networks."""
+    common = dict(obs_dim=3, num_modules=2, hidden=(8,), learning_rate=1e-2, tau=0.01)
+    one_rate = gj.learners.DDPGLearner(**common)
+    same = gj.learners.DDPGLearner(**common, actor_learning_rate=1e-2)
+    still = gj.learners.DDPGLearner(**common, actor_learning_rate=0.0)
+    state = one_rate.init(jax.random.PRNGKey(0))
+    obs = jnp.ones((16, 3))
+    w = jax.random.uniform(jax.random.PRNGKey(1), (16, 2))
+    batch = gj.learners.DDPGBatch(obs, w, w[:, 0] - w[:, 1], jnp.zeros(16), obs)
+    a, _ = one_rate.update(state, batch)
+    b, _ = same.update(state, batch)
+    c, _ = still.update(state, batch)
+    chex.assert_trees_all_equal(a, b)
+    chex.assert_trees_all_equal(c.critic, a.critic)
+    chex.assert_trees_all_equal(c.actor, state.actor)  # Adam at rate 0: the actor does not move
+    assert not np.allclose(jax.flatten_util.ravel_pytree(a.actor)[0], jax.flatten_util.ravel_pytree(state.actor)[0])
+    assert gj.make_config(actor_lr=1e-4).actor_lr == 1e-4
+    with pytest.raises(ValueError, match="actor_lr must be positive"):
+        gj.make_config(actor_lr=0.0)
 
 
 # --- the paper's propositions ----------------------------------------------------------------
