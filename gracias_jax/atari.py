@@ -68,9 +68,9 @@ import optax
 from flax import struct
 
 from gracias_jax.config import TrainConfig
-from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner, learning_rate
+from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
 from gracias_jax.networks import normalize_weights
-from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, run_steps, train_metrics
+from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, learning_rates, run_steps, train_metrics
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -388,10 +388,7 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     if c.frozen_modules and len(c.frozen_modules) != k:
         raise ValueError(f"frozen_modules has {len(c.frozen_modules)} entries; {env.name} has {k} modules.")
     shape = FRAME + (STACK,)
-    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
-    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
-    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
-                                                              c.arbitrator_lr_exponent)
+    module_lr, arbitrator_lr, actor_lr = learning_rates(c)
     modules = QLearner(
         num_nets=k, obs_dim=int(np.prod(shape)), num_actions=env.num_actions, hidden=(),
         learning_rate=module_lr, target_update_period=c.target_update_period,

@@ -107,10 +107,7 @@ def joint_action(w: jax.Array, q: jax.Array) -> jax.Array:
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     """Pick the learners and their inputs/rewards for `config.agent` on `env`."""
     c = config
-    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
-    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
-    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
-                                                              c.arbitrator_lr_exponent)
+    module_lr, arbitrator_lr, actor_lr = learning_rates(c)
     if c.agent == "ddqn":
         module_obs = lambda obs: obs.full[None]
         module_rewards = lambda r, rs: r[None]
@@ -231,6 +228,15 @@ def make_train_step(
         return runner, stats
 
     return agent, init, train_step
+
+
+def learning_rates(c: TrainConfig) -> tuple[Any, Any, Any]:
+    """(module, arbitrator, DDPG actor or None) learning rates or schedules of a config."""
+    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
+    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
+                                                              c.arbitrator_lr_exponent)
+    return module_lr, arbitrator_lr, actor_lr
 
 
 def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
