@@ -238,21 +238,59 @@ def _kill_self() -> None:
 def run(argv: Sequence[str] | None = None) -> Result:
     """Check the flags, then train every (agent, setting, seed) one after another."""
     args = parse_args(argv)
-    import jax
-    import jax.numpy as jnp
-
     import envs
-    from gracias_jax import atari, checkpoint
     from gracias_jax.config import make_config
-    from gracias_jax.train import is_healthy
 
     os.makedirs(args.out, exist_ok=True)
     env, _ = envs.make("qbert", num_envs=args.num_envs, sticky_actions=args.sticky_actions,
                        num_threads=args.num_threads)
     test_env, _ = envs.make("qbert", num_envs=args.test_episodes, sticky_actions=args.sticky_actions,
                             num_threads=args.num_threads)
-    opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
     configs = {agent: make_config(**{**args.config, "agent": agent}) for agent in args.agents}
+    csv_path = os.path.join(args.out, "metrics.csv")
+    session = Session(args, env, csv_path, Result(args.out, []))
+    try:
+        estimates = replay_estimates(args, env, configs)
+        if estimates is None:
+            session.result.exit_code = 2
+            return session.result
+        if not args.resumed:
+            write_config(args, env, configs, estimates)
+        previous = read_csv(csv_path) if args.resumed else []
+        for agent, config in configs.items():
+            programs = compile_programs(args, config, env, test_env)
+            for setting in args.settings:
+                for seed in range(args.seed, args.seed + args.seeds):
+                    done = [r for r in previous if (r["agent"], r["setting"], r["seed"]) == (agent, setting, seed)]
+                    train_one(session, programs, agent, setting, seed, done)
+    finally:
+        env.close()
+        test_env.close()
+    problems = session.result.problems
+    print(f"wrote {csv_path} and {os.path.join(args.out, 'config.json')}"
+          + (f"; {len(problems)} run(s) stopped by the NaN/Inf guard" if problems else ""), flush=True)
+    return session.result
+
+
+@dataclasses.dataclass
+class Session:
+    """What the runs of one command share: flags, the training env, the metrics file, the result."""
+
+    args: argparse.Namespace
+    env: Any
+    csv_path: str
+    result: Result
+    checkpoints_saved: int = 0
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        return self.result.rows
+
+
+def replay_estimates(args: argparse.Namespace, env: Any, configs: dict[str, Any]) -> dict[str, int] | None:
+    """Replay bytes per agent, or None (with the error printed) when they do not fit the free memory."""
+    from gracias_jax import atari
+
     estimates = {agent: atari.replay_bytes(c.buffer_size, args.num_envs, env.num_modules,
                                            env.num_modules if agent in ("gracias", "arbiq") else None)["total"]
                  for agent, c in configs.items()}
@@ -261,113 +299,127 @@ def run(argv: Sequence[str] | None = None) -> Result:
         print(f"error: the replay needs an estimated {max(estimates.values()) / 2**30:.2f} GiB, more than 90% of "
               f"the {free / 2**30:.2f} GiB free; pass a smaller --buffer-size (or --no-memory-check)",
               file=sys.stderr)
-        return Result(args.out, [], exit_code=2)
-    csv_path = os.path.join(args.out, "metrics.csv")
-    previous = read_csv(csv_path) if args.resumed else []
-    if not args.resumed:
-        with open(os.path.join(args.out, "config.json"), "w") as f:
-            json.dump(dict(
-                command=args.command, argv=args.argv, env="qbert", agents=list(args.agents),
-                settings=list(args.settings), seeds=list(range(args.seed, args.seed + args.seeds)),
-                steps=args.num_epochs * args.epoch_steps, num_envs=args.num_envs,
-                max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
-                global_reward_scale=args.global_reward_scale, fused=args.fused,
-                config={a: dataclasses.asdict(c) for a, c in configs.items()},
-                replay_bytes_estimate=estimates, module_names=list(env.module_names),
-                versions=dict(jax=jax.__version__, python=platform.python_version()),
-                device=str(jax.devices()[0]), date=datetime.datetime.now().isoformat(timespec="seconds"),
-            ), f, indent=2, default=str)
-    rows: list[dict[str, Any]] = []
-    result = Result(args.out, rows)
-    checkpoints_saved = 0
-    for agent, config in configs.items():
-        if args.fused:
-            train = jax.jit(atari.make_qbert_train(config, env, test_env, **opts))
-        else:
-            _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
+        return None
+    return estimates
 
-            def guarded_epoch(runner, params, i, epoch=epoch):
-                runner, metrics = epoch(runner, params, i)
-                return runner, metrics, is_healthy(runner.learners, metrics)
 
-            init, guarded_epoch = jax.jit(init), jax.jit(guarded_epoch, donate_argnums=0)
-            restart = jax.jit(lambda runner, params, key: atari.restart_games(runner, env, params, key),
-                              donate_argnums=0)
-        for setting in args.settings:
-            params = envs.reward_settings("qbert", setting)
-            for seed in range(args.seed, args.seed + args.seeds):
-                name = run_name(agent, setting, seed)
-                state_dir = os.path.join(args.out, "checkpoints", name)
-                learners_dir = os.path.join(args.out, "learners", name)
-                done = [r for r in previous if (r["agent"], r["setting"], r["seed"]) == (agent, setting, seed)]
-                if done and (any(r["diverged"] for r in done) or os.path.isdir(learners_dir)):
-                    print(f"{name}: finished before (kept from {csv_path})", flush=True)
-                    rows += done
-                    continue
-                key = jax.random.PRNGKey(seed)
-                start = time.perf_counter()
-                print(f"{agent} setting {setting} seed {seed}: {args.num_epochs} epochs of {args.epoch_steps} "
-                      f"steps ({args.num_envs} games)", flush=True)
-                if args.fused:
-                    learners, metrics = jax.block_until_ready(train(key, params))
-                    rows += metric_rows(agent, setting, seed, metrics, env.module_names, 0, 0.0,
-                                        time.perf_counter() - start)
-                    write_csv(rows, csv_path)
-                    checkpoint.save_state(learners_dir, args.num_epochs, learners, dict(run=name, epoch=args.num_epochs))
-                    continue
-                first, episodes, restored = 0, 0.0, None
-                if args.resumed:
-                    template = jax.eval_shape(init, key, params)
-                    template = dict(learners=template.learners, memory=template.memory, key=template.key)
-                    restored = checkpoint.restore_latest_state(state_dir, template)
-                if restored is None:
-                    runner = init(key, params)
-                else:
-                    first, state, meta = restored
-                    episodes = float(meta["episodes"])
-                    rows += [r for r in done if r["epoch"] <= first]
-                    runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
-                    runner = restart(runner, params, jax.random.fold_in(key, first))
-                    print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
-                for i in range(first, args.num_epochs):
-                    runner, metrics, healthy = guarded_epoch(runner, params, jnp.int32(i))
-                    metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
-                    new = metric_rows(agent, setting, seed, metrics, env.module_names, i, episodes,
-                                      time.perf_counter() - start, diverged=not bool(healthy))
-                    episodes = new[-1]["train_episodes_total"]
-                    rows += new
-                    write_csv(rows, csv_path)
-                    if not healthy:
-                        last = (f"; its last good state is the checkpoint in {state_dir}"
-                                if os.path.isdir(state_dir) else "")
-                        problem = (f"{name}: a loss, parameter or test metric became NaN/Inf in epoch {i + 1}; "
-                                   f"that run was stopped (its row has diverged=1{last}), the other runs go on. "
-                                   "Try a smaller learning rate (--set module_lr=..., arbitrator_lr=...) or "
-                                   "--global-reward-scale")
-                        print(f"error: {problem}", file=sys.stderr, flush=True)
-                        result.problems.append(problem)
-                        break
-                    r = new[-1]
-                    print(f"  epoch {i + 1}/{args.num_epochs}: test {r['test_return']:.0f} "
-                          f"(finished {r['test_finished']:.0%}), train {r['train_return']:.0f} over "
-                          f"{r['train_episodes']:.0f} games, {r['wall_s']:.0f} s", flush=True)
-                    if args.checkpoint_every and (i + 1) % args.checkpoint_every == 0 and i + 1 < args.num_epochs:
-                        checkpoint.save_state(state_dir, i + 1, dict(learners=runner.learners, memory=runner.memory,
-                                                                     key=runner.key),
-                                              dict(run=name, epoch=i + 1, episodes=episodes))
-                        checkpoints_saved += 1
-                        if checkpoints_saved == args.debug_kill_after_checkpoints:
-                            _kill_self()
-                else:  # finished: keep the final learners (not the replay) and drop the resumable state
-                    checkpoint.save_state(learners_dir, args.num_epochs, runner.learners,
-                                          dict(run=name, epoch=args.num_epochs, episodes=episodes))
-                    shutil.rmtree(state_dir, ignore_errors=True)
-                result.last_runner = runner
-    env.close()
-    test_env.close()
-    print(f"wrote {csv_path} and {os.path.join(args.out, 'config.json')}"
-          + (f"; {len(result.problems)} run(s) stopped by the NaN/Inf guard" if result.problems else ""), flush=True)
-    return result
+def write_config(args: argparse.Namespace, env: Any, configs: dict[str, Any], estimates: dict[str, int]) -> None:
+    import jax
+
+    with open(os.path.join(args.out, "config.json"), "w") as f:
+        json.dump(dict(
+            command=args.command, argv=args.argv, env="qbert", agents=list(args.agents),
+            settings=list(args.settings), seeds=list(range(args.seed, args.seed + args.seeds)),
+            steps=args.num_epochs * args.epoch_steps, num_envs=args.num_envs,
+            max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
+            global_reward_scale=args.global_reward_scale, fused=args.fused,
+            config={a: dataclasses.asdict(c) for a, c in configs.items()},
+            replay_bytes_estimate=estimates, module_names=list(env.module_names),
+            versions=dict(jax=jax.__version__, python=platform.python_version()),
+            device=str(jax.devices()[0]), date=datetime.datetime.now().isoformat(timespec="seconds"),
+        ), f, indent=2, default=str)
+
+
+def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: Any) -> dict[str, Any]:
+    """One agent's jitted programs, reused by all its settings and seeds: `train` (--fused) or
+    `init`, `epoch` (also returns `is_healthy`) and `restart` (new games for a resumed run)."""
+    import jax
+
+    from gracias_jax import atari
+    from gracias_jax.train import is_healthy
+
+    opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
+    if args.fused:
+        return dict(train=jax.jit(atari.make_qbert_train(config, env, test_env, **opts)))
+    _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
+
+    def guarded_epoch(runner, params, i):
+        runner, metrics = epoch(runner, params, i)
+        return runner, metrics, is_healthy(runner.learners, metrics)
+
+    return dict(
+        init=jax.jit(init),
+        epoch=jax.jit(guarded_epoch, donate_argnums=0),
+        restart=jax.jit(lambda runner, params, key: atari.restart_games(runner, env, params, key), donate_argnums=0),
+    )
+
+
+def train_one(session: Session, programs: dict[str, Any], agent: str, setting: int, seed: int,
+              done: list[dict[str, Any]]) -> None:
+    """One (agent, setting, seed) run: skipped when `done` says it finished, else trained (from its
+    checkpoint when resuming), its rows appended to the metrics file after every epoch."""
+    import jax
+    import jax.numpy as jnp
+
+    import envs
+    from gracias_jax import atari, checkpoint
+
+    args, rows = session.args, session.rows
+    name = run_name(agent, setting, seed)
+    state_dir = os.path.join(args.out, "checkpoints", name)
+    learners_dir = os.path.join(args.out, "learners", name)
+    if done and (any(r["diverged"] for r in done) or os.path.isdir(learners_dir)):
+        print(f"{name}: finished before (kept from {session.csv_path})", flush=True)
+        rows += done
+        return
+    params = envs.reward_settings("qbert", setting)
+    key = jax.random.PRNGKey(seed)
+    start = time.perf_counter()
+    print(f"{agent} setting {setting} seed {seed}: {args.num_epochs} epochs of {args.epoch_steps} "
+          f"steps ({args.num_envs} games)", flush=True)
+    if args.fused:
+        learners, metrics = jax.block_until_ready(programs["train"](key, params))
+        rows += metric_rows(agent, setting, seed, metrics, session.env.module_names, 0, 0.0, time.perf_counter() - start)
+        write_csv(rows, session.csv_path)
+        checkpoint.save_state(learners_dir, args.num_epochs, learners, dict(run=name, epoch=args.num_epochs))
+        return
+    first, episodes, restored = 0, 0.0, None
+    if args.resumed:
+        template = jax.eval_shape(programs["init"], key, params)
+        template = dict(learners=template.learners, memory=template.memory, key=template.key)
+        restored = checkpoint.restore_latest_state(state_dir, template)
+    if restored is None:
+        runner = programs["init"](key, params)
+    else:
+        first, state, meta = restored
+        episodes = float(meta["episodes"])
+        rows += [r for r in done if r["epoch"] <= first]
+        runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
+        runner = programs["restart"](runner, params, jax.random.fold_in(key, first))
+        print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
+    for i in range(first, args.num_epochs):
+        runner, metrics, healthy = programs["epoch"](runner, params, jnp.int32(i))
+        metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
+        new = metric_rows(agent, setting, seed, metrics, session.env.module_names, i, episodes,
+                          time.perf_counter() - start, diverged=not bool(healthy))
+        episodes = new[-1]["train_episodes_total"]
+        rows += new
+        write_csv(rows, session.csv_path)
+        if not healthy:
+            last = f"; its last good state is the checkpoint in {state_dir}" if os.path.isdir(state_dir) else ""
+            problem = (f"{name}: a loss, parameter or test metric became NaN/Inf in epoch {i + 1}; "
+                       f"that run was stopped (its row has diverged=1{last}), the other runs go on. "
+                       "Try a smaller learning rate (--set module_lr=..., arbitrator_lr=...) or "
+                       "--global-reward-scale")
+            print(f"error: {problem}", file=sys.stderr, flush=True)
+            session.result.problems.append(problem)
+            session.result.last_runner = runner
+            return
+        r = new[-1]
+        print(f"  epoch {i + 1}/{args.num_epochs}: test {r['test_return']:.0f} "
+              f"(finished {r['test_finished']:.0%}), train {r['train_return']:.0f} over "
+              f"{r['train_episodes']:.0f} games, {r['wall_s']:.0f} s", flush=True)
+        if args.checkpoint_every and (i + 1) % args.checkpoint_every == 0 and i + 1 < args.num_epochs:
+            checkpoint.save_state(state_dir, i + 1, dict(learners=runner.learners, memory=runner.memory, key=runner.key),
+                                  dict(run=name, epoch=i + 1, episodes=episodes))
+            session.checkpoints_saved += 1
+            if session.checkpoints_saved == args.debug_kill_after_checkpoints:
+                _kill_self()
+    # finished: keep the final learners (not the replay) and drop the resumable state
+    checkpoint.save_state(learners_dir, args.num_epochs, runner.learners,
+                          dict(run=name, epoch=args.num_epochs, episodes=episodes))
+    shutil.rmtree(state_dir, ignore_errors=True)
+    session.result.last_runner = runner
 
 
 def main(argv: Sequence[str] | None = None) -> int:
