@@ -9,8 +9,10 @@ the global reward, with no modules and no acting: only the arbitrator's own dyna
 `--every` updates it prints the mean w over a fixed probe batch of states, the spread of w over the
 states (the state dependence GRACIAS is for) and the fraction of weights within 0.02 of 0 or 1.
 Variants (`VARIANTS`): the paper's single rate for actor and critic, a 10x smaller actor rate,
-Lillicrap et al.'s critic rate 10x the actor's, the critic alone for the first updates, and w
-normalised to sum 1 (paper 4.1's optional constraint, `normalize_weights`).
+Lillicrap et al.'s critic rate 10x the actor's, the critic alone for the first updates, w
+normalised to sum 1 (paper 4.1's optional constraint, `normalize_weights`), and a penalty
+c * ||z||^2 on the actor's pre-tanh outputs (`actor_preactivation_l2`, not in the paper). It also
+prints the critic's mean |dQ/dw| on the probe states, the slope the actor follows.
 """
 
 from __future__ import annotations
@@ -23,13 +25,16 @@ from typing import Sequence
 
 from experiments import cli
 
-# name -> (critic lr, actor lr, updates before the actor's first one, w normalised to sum 1)
+# name -> (critic lr, actor lr, updates before the actor's first one, w normalised to sum 1,
+#          penalty on the actor's pre-tanh outputs)
 VARIANTS = {
-    "paper": (1e-4, 1e-4, 0, False),
-    "actor_lr_1e-5": (1e-4, 1e-5, 0, False),
-    "critic_lr_1e-3": (1e-3, 1e-4, 0, False),
-    "critic_first_100": (1e-4, 1e-4, 100, False),
-    "normalized": (1e-4, 1e-4, 0, True),
+    "paper": (1e-4, 1e-4, 0, False, 0.0),
+    "actor_lr_1e-5": (1e-4, 1e-5, 0, False, 0.0),
+    "critic_lr_1e-3": (1e-3, 1e-4, 0, False, 0.0),
+    "critic_first_100": (1e-4, 1e-4, 100, False, 0.0),
+    "normalized": (1e-4, 1e-4, 0, True, 0.0),
+    "preactivation_l2_1e-3": (1e-4, 1e-4, 0, False, 1e-3),
+    "preactivation_l2_1e-2": (1e-4, 1e-4, 0, False, 1e-2),
 }
 
 
@@ -69,10 +74,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     base = agent.arbitrator
     for name in args.variants:
-        critic_lr, actor_lr, critic_first, normalize = VARIANTS[name]
+        critic_lr, actor_lr, critic_first, normalize, l2 = VARIANTS[name]
         actor = dataclasses.replace(base.actor, normalize=normalize)
         learner = dataclasses.replace(base, learning_rate=critic_lr, actor_learning_rate=actor_lr,
-                                      normalize=normalize, actor_network=actor)
+                                      normalize=normalize, actor_network=actor, preactivation_l2=l2)
         warmup = dataclasses.replace(learner, actor_learning_rate=0.0)  # Adam at rate 0: the actor stays put
 
         def step(state, key, learner=learner, warmup=warmup, use_actor=True):
@@ -86,17 +91,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         update = jax.jit(step)
         critic_update = jax.jit(lambda s, k: step(s, k, use_actor=False))
         weights = jax.jit(lambda s, frames, learner=learner: learner.actor.apply(s.actor, frames))
+        slope = jax.jit(lambda s, frames, learner=learner: jnp.abs(jax.grad(
+            lambda w: learner.critic.apply(s.critic, frames, w).sum())(learner.actor.apply(s.actor, frames))).mean())
         state = learner.init(jax.random.PRNGKey(args.seed + 1))
         print(f"\n{name}: critic lr {critic_lr:g}, actor lr {actor_lr:g}, critic alone for the first "
-              f"{critic_first} updates" + (", w / sum(w)" if normalize else ""), flush=True)
-        print("  updates | mean w (life, color_transition, disc, green) | spread over states | saturated", flush=True)
+              f"{critic_first} updates" + (", w / sum(w)" if normalize else "")
+              + (f", pre-tanh penalty {l2:g}" if l2 else ""), flush=True)
+        print("  updates | mean w (life, color_transition, disc, green) | spread over states | saturated | "
+              "critic |dQ/dw|", flush=True)
         start = time.perf_counter()
         for i in range(args.updates + 1):
             if i % args.every == 0:
                 w = np.asarray(weights(state, probe))
                 saturated = float(np.mean((w < 0.02) | (w > 0.98)))
                 print(f"  {i:7d} | {np.array2string(w.mean(0), precision=3)} | {w.std(0).mean():.3f} | "
-                      f"{saturated:.0%}", flush=True)
+                      f"{saturated:.0%} | {float(slope(state, probe)):.2g}", flush=True)
             if i < args.updates:
                 key = jax.random.fold_in(jax.random.PRNGKey(args.seed + 2), i)
                 state = (critic_update if i < critic_first else update)(state, key)

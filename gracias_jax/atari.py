@@ -69,7 +69,7 @@ from flax import struct
 
 from gracias_jax.config import TrainConfig
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
-from gracias_jax.networks import normalize_weights
+from gracias_jax.networks import squash_weights
 from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, learning_rates, run_steps, train_metrics
 
 FRAME = (84, 84)  # one greyscale frame
@@ -83,7 +83,8 @@ NATURE_DENSE = 512
 # learning, epsilon 1 -> 0.1 over 1M steps, target copy every 10k updates; 4 games per run and
 # one update per vector step = Nature's one update per 4 steps), with Adam as in the paper's
 # Tables 5-6 at 1e-4 (Nature used RMSProp 2.5e-4). The DDPG ones are Lillicrap et al.'s
-# (gamma 0.99, tau 0.001, actor lr 1e-4; our DDPGLearner uses one lr for actor and critic).
+# (gamma 0.99, tau 0.001, actor lr 1e-4), with that one rate for the critic too (actor_lr
+# sets the actor's apart; Lillicrap's critic rate is 1e-3).
 QBERT_CONFIG: dict[str, Any] = dict(
     num_epochs=750,
     train_steps_per_epoch=40_000,
@@ -205,8 +206,7 @@ class CNNActor(nn.Module):
     @nn.compact
     def __call__(self, frames: jax.Array) -> jax.Array:
         x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv))(frames)))
-        w = (jnp.tanh(nn.Dense(self.num_modules)(x)) + 1.0) / 2.0
-        return normalize_weights(w) if self.normalize else w
+        return squash_weights(self, nn.Dense(self.num_modules)(x), self.normalize)
 
 
 class CNNCritic(nn.Module):
@@ -400,7 +400,8 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
         arbitrator = DDPGLearner(
             int(np.prod(shape)), k, (), arbitrator_lr, c.tau, c.normalize_weights,
             actor_network=CNNActor(k, c.normalize_weights, dense, tuple(conv)),
-            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape, actor_learning_rate=actor_lr)
+            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape, actor_learning_rate=actor_lr,
+            preactivation_l2=c.actor_preactivation_l2)
     elif ARBITRATOR_KIND[c.agent] == "dqn":
         arbitrator = QLearner(1, int(np.prod(shape)), k, (), arbitrator_lr, c.target_update_period,
                               network=NatureQNet(k, dense, tuple(conv)), obs_shape=shape, **CNN_Q)

@@ -56,6 +56,9 @@ class TrainConfig:
     arbitrator_hidden: tuple[int, ...] = (64, 128, 64)
     tau: float = 0.01  # soft target update of the DDPG actor and critic
     normalize_weights: bool = False  # w / sum(w), paper 4.1's optional constraint
+    # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
+    # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
+    actor_preactivation_l2: float = 0.0
 
     # Learning-rate schedules. "two_timescale": lr / (1 + t / lr_decay_steps) ** exponent with
     # module_lr_exponent < arbitrator_lr_exponent <= 1, which satisfies the paper's Assumption 1.
@@ -111,6 +114,8 @@ def _validate(c: TrainConfig) -> None:
             fail(f"{name} must be positive, got {getattr(c, name)}.")
     if c.actor_lr is not None and not c.actor_lr > 0:
         fail(f"actor_lr must be positive (or None: arbitrator_lr), got {c.actor_lr}.")
+    if not 0 <= c.actor_preactivation_l2 < float("inf"):
+        fail(f"actor_preactivation_l2 must be a finite number >= 0 (0: off), got {c.actor_preactivation_l2}.")
     for name in ("module_gamma", "arbitrator_gamma"):
         if not 0 <= getattr(c, name) < 1:
             fail(f"{name} must be in [0, 1), got {getattr(c, name)}.")

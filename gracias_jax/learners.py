@@ -156,6 +156,7 @@ class DDPGLearner:
     critic_network: Any = None  # a flax module: (obs, w) -> Q; None = Critic(hidden)
     obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
     actor_learning_rate: Schedule | float | None = None  # None: `learning_rate` for the actor too
+    preactivation_l2: float = 0.0  # penalty c * ||z||^2 on the actor's pre-tanh outputs (losses.ddpg_actor_loss)
 
     @property
     def actor(self) -> Any:
@@ -200,8 +201,14 @@ class DDPGLearner:
         critic = optax.apply_updates(state.critic, step)
 
         def actor_loss(actor):
-            q = self.critic.apply(critic, batch.obs, self.actor.apply(actor, batch.obs))
-            return jax.vmap(losses.ddpg_actor_loss)(q).mean()
+            if not self.preactivation_l2:
+                q = self.critic.apply(critic, batch.obs, self.actor.apply(actor, batch.obs))
+                return jax.vmap(losses.ddpg_actor_loss)(q).mean()
+            w, sown = self.actor.apply(actor, batch.obs, mutable=["intermediates"])
+            z = sown["intermediates"]["preactivation"][0]  # sown by networks.squash_weights
+            q = self.critic.apply(critic, batch.obs, w)
+            loss = jax.vmap(losses.ddpg_actor_loss, in_axes=(0, 0, None))(q, z, self.preactivation_l2)
+            return loss.mean()
 
         grads = jax.grad(actor_loss)(state.actor)
         step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)

@@ -26,6 +26,14 @@ def ddpg_critic_loss(q: jax.Array, r: jax.Array, discount: jax.Array, q_next_tar
     return (target - q) ** 2
 
 
-def ddpg_actor_loss(q_of_actor_action: jax.Array) -> jax.Array:
-    """-Q(s, mu(s)): its gradient is the deterministic policy gradient, eq. 8."""
-    return -q_of_actor_action
+def ddpg_actor_loss(q_of_actor_action: jax.Array, preactivation: jax.Array | None = None,
+                    preactivation_l2: float = 0.0) -> jax.Array:
+    """-Q(s, mu(s)): its gradient is the deterministic policy gradient, eq. 8.
+
+    With `preactivation_l2` = c > 0, plus c * ||z||^2 on the actor's pre-tanh outputs z: near
+    z = 0 the actor then settles where dQ/dw_i = 4 c z_i, i.e. w_i - 1/2 ~ (dQ/dw_i) / (8 c), so w
+    leaves 1/2 in proportion to the critic's slope instead of at Adam's fixed speed (not in the paper)."""
+    loss = -q_of_actor_action
+    if preactivation_l2:
+        loss = loss + preactivation_l2 * jnp.sum(preactivation ** 2)
+    return loss

@@ -38,8 +38,16 @@ class Actor(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        w = (jnp.tanh(MLP(self.hidden, self.num_modules)(x)) + 1.0) / 2.0
-        return normalize_weights(w) if self.normalize else w
+        return squash_weights(self, MLP(self.hidden, self.num_modules)(x), self.normalize)
+
+
+def squash_weights(actor: nn.Module, z: jax.Array, normalize: bool) -> jax.Array:
+    """Pre-activations z -> w = (tanh(z) + 1) / 2 in [0, 1]^N (optionally / sum(w)).
+
+    z is sown as `intermediates/preactivation` for `DDPGLearner`'s optional penalty on it."""
+    actor.sow("intermediates", "preactivation", z)
+    w = (jnp.tanh(z) + 1.0) / 2.0
+    return normalize_weights(w) if normalize else w
 
 
 class Critic(nn.Module):

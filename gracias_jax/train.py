@@ -131,7 +131,7 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     arbitrator = None
     if ARBITRATOR_KIND[c.agent] == "ddpg":
         arbitrator = DDPGLearner(arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights,
-                                 actor_learning_rate=actor_lr)
+                                 actor_learning_rate=actor_lr, preactivation_l2=c.actor_preactivation_l2)
     elif ARBITRATOR_KIND[c.agent] == "dqn":
         arbitrator = QLearner(1, arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.target_update_period)
     return Agent(c, env, modules, arbitrator, module_obs, module_rewards)

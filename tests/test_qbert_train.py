@@ -228,6 +228,19 @@ def test_nature_network_sizes():
     assert jax.eval_shape(actor.apply, jax.eval_shape(actor.init, key, frames), frames).shape == (2, 4)
 
 
+def test_cnn_actor_sows_its_pre_tanh_outputs_for_the_penalty():
+    key = jax.random.PRNGKey(0)
+    frames = jax.random.randint(key, (2, 84, 84, 4), 0, 256).astype(jnp.uint8)
+    actor = atari.CNNActor(4)
+    w, sown = jax.jit(lambda p: actor.apply(p, frames, mutable=["intermediates"]))(jax.jit(actor.init)(key, frames))
+    z = sown["intermediates"]["preactivation"][0]
+    np.testing.assert_allclose(w, (np.tanh(z) + 1) / 2, rtol=1e-6)
+    env, _ = envs.make("qbert", num_envs=GAMES, num_threads=1)
+    agent = atari.make_qbert_agent(gj.make_config(actor_preactivation_l2=0.01), env)
+    env.close()
+    assert agent.arbitrator.preactivation_l2 == 0.01
+
+
 @pytest.mark.parametrize("agent, num_nets, arbitrator", [("gmq", 4, "NoneType"), ("arbiq", 4, "QState")])
 def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
     """(GRACIAS and DDQN are compiled and run by the smoke and fused tests.)"""

@@ -50,6 +50,10 @@ def test_ddpg_losses():
     assert losses.ddpg_critic_loss(jnp.float32(4.0), jnp.float32(2.0), jnp.float32(0.9), jnp.float32(5.0)) == pytest.approx(6.25)
     assert jax.grad(losses.ddpg_critic_loss, argnums=3)(4.0, 2.0, 0.9, 5.0) == 0.0  # target held fixed
     assert losses.ddpg_actor_loss(jnp.float32(3.0)) == -3.0
+    # -3 + 0.5 * (1^2 + (-2)^2) = -0.5; the penalty's gradient in z is 2 * 0.5 * z
+    z = jnp.array([1.0, -2.0])
+    assert losses.ddpg_actor_loss(jnp.float32(3.0), z, 0.5) == pytest.approx(-0.5)
+    np.testing.assert_allclose(jax.grad(losses.ddpg_actor_loss, argnums=1)(3.0, z, 0.5), [1.0, -2.0])
 
 
 def test_ddpg_actor_step_moves_weights_uphill_on_the_critic():
@@ -67,6 +71,30 @@ def test_ddpg_actor_step_moves_weights_uphill_on_the_critic():
         state, _ = update(state, batch)
     after = learner.weights(state.actor, obs).mean(0)
     assert after[0] > before[0] + 0.05 and after[1] < before[1] - 0.05
+
+
+def test_preactivation_penalty_keeps_the_weights_off_the_corners():
+    """A critic that keeps rewarding w_0 drives Adam's actor into tanh saturation; the penalty on
+    the pre-tanh outputs stops w_0 short of it while still moving it the critic's way."""
+    common = dict(obs_dim=3, num_modules=2, hidden=(8,), learning_rate=1e-2, tau=0.01)
+    plain = gj.learners.DDPGLearner(**common)
+    penalised = gj.learners.DDPGLearner(**common, preactivation_l2=0.2)
+    obs = jnp.ones((16, 3))
+    batches = [gj.learners.DDPGBatch(obs, w, w[:, 0], jnp.zeros(16), obs)
+               for w in jax.random.uniform(jax.random.PRNGKey(1), (300, 16, 2))]
+    final = {}
+    for name, learner in (("plain", plain), ("penalised", penalised)):
+        state, update = learner.init(jax.random.PRNGKey(0)), jax.jit(learner.update)
+        start = learner.weights(state.actor, obs)[0, 0]
+        for batch in batches:
+            state, _ = update(state, batch)
+        final[name] = learner.weights(state.actor, obs)[0, 0]
+    assert final["plain"] > 0.99
+    assert start + 0.05 < final["penalised"] < 0.95
+    config = gj.make_config(**TINY, actor_preactivation_l2=0.1)
+    assert gj.train.make_train_step(config, Chain())[0].arbitrator.preactivation_l2 == 0.1
+    with pytest.raises(ValueError, match="actor_preactivation_l2 must be a finite number >= 0"):
+        gj.make_config(actor_preactivation_l2=-1.0)
 
 
 def test_ddpg_actor_learning_rate_is_the_actors_own():
