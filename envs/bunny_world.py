@@ -462,36 +462,30 @@ def _policies(params: EnvParams) -> dict[str, Callable[[jax.Array, EnvState], ja
     }
 
 
-def _episode_stats(env: BunnyWorld, policy_name: str, episodes: int) -> Callable[..., tuple[jax.Array, ...]]:
-    """A jitted (key, capture_radius) -> (caught, won, length) over `episodes` vmapped episodes."""
+def episode_stats(env: BunnyWorld, params: EnvParams, policy: Callable[[jax.Array, EnvState], jax.Array],
+                  key: jax.Array, episodes: int) -> dict[str, jax.Array]:
+    """caught, won, length and food eaten [episodes] of vmapped episodes of `policy(key, state) -> action`."""
 
-    @jax.jit
-    def run(key: jax.Array, radius: jax.Array) -> tuple[jax.Array, ...]:
-        params = env.default_params.replace(capture_radius=radius)
-        policy = _policies(params)[policy_name]
+    def episode(key: jax.Array) -> dict[str, jax.Array]:
+        k_reset, k_run = jax.random.split(key)
+        _, state = env.reset_env(k_reset, params)
 
-        def episode(key: jax.Array) -> tuple[jax.Array, ...]:
-            k_reset, k_run = jax.random.split(key)
-            _, state = env.reset_env(k_reset, params)
+        def body(carry, k):
+            state, done, caught, won, length = carry
+            k_policy, k_step = jax.random.split(k)
+            _, nxt, _, _, info = env.step_env(k_step, state, policy(k_policy, state), params)
+            state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, nxt)
+            caught = caught | (~done & info["caught"])
+            won = won | (~done & info["won"])
+            length = length + (~done).astype(jnp.int32)
+            return (state, done | info["caught"] | info["won"], caught, won, length), None
 
-            def body(carry, k):
-                state, done, caught, won, length = carry
-                k_policy, k_step = jax.random.split(k)
-                _, nxt, _, _, info = env.step_env(k_step, state, policy(k_policy, state), params)
-                state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, nxt)
-                caught = caught | (~done & info["caught"])
-                won = won | (~done & info["won"])
-                length = length + (~done).astype(jnp.int32)
-                return (state, done | info["caught"] | info["won"], caught, won, length), None
+        init = (state, jnp.array(False), jnp.array(False), jnp.array(False), jnp.array(0))
+        keys = jax.random.split(k_run, params.max_steps_in_episode)
+        (state, _, caught, won, length), _ = jax.lax.scan(body, init, keys)
+        return dict(caught=caught, won=won, length=length, food=jnp.sum(state.food_eaten))
 
-            init = (state, jnp.array(False), jnp.array(False), jnp.array(False), jnp.array(0))
-            keys = jax.random.split(k_run, params.max_steps_in_episode)
-            (_, _, caught, won, length), _ = jax.lax.scan(body, init, keys)
-            return caught, won, length
-
-        return jax.vmap(episode)(jax.random.split(key, episodes))
-
-    return run
+    return jax.vmap(episode)(jax.random.split(key, episodes))
 
 
 def measure_capture(radii: tuple[float, ...], episodes: int, seed: int = 0) -> list[dict[str, Any]]:
@@ -499,9 +493,15 @@ def measure_capture(radii: tuple[float, ...], episodes: int, seed: int = 0) -> l
     env = BunnyWorld()
     rows = []
     for name in _policies(env.default_params):
-        run = _episode_stats(env, name, episodes)
+
+        @jax.jit
+        def run(key: jax.Array, radius: jax.Array, name: str = name) -> dict[str, jax.Array]:
+            params = env.default_params.replace(capture_radius=radius)
+            return episode_stats(env, params, _policies(params)[name], key, episodes)
+
         for radius in radii:
-            caught, won, length = (np.asarray(x) for x in run(jax.random.PRNGKey(seed), jnp.float32(radius)))
+            stats = run(jax.random.PRNGKey(seed), jnp.float32(radius))
+            caught, won, length = (np.asarray(stats[k]) for k in ("caught", "won", "length"))
             rows.append({
                 "policy": name,
                 "capture_radius": radius,
