@@ -67,10 +67,15 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
     """The paper's module-reward settings for `name` as params.
 
     With `index` (1-based, as the paper numbers them) one setting; without it all
-    five stacked along a leading axis of 5, ready for `jax.vmap`.
+    five stacked along a leading axis of 5, ready for `jax.vmap`. `overrides` change the other
+    params fields (a field a setting fixes is refused: it would be silently replaced).
     """
     domain = _domain(name)
     rows = domain.REWARD_SETTINGS
+    fixed = sorted(set(overrides) & {key for row in rows for key in row})
+    if fixed:
+        raise ValueError(f"{name}: {', '.join(fixed)} {'is' if len(fixed) == 1 else 'are'} fixed by the paper's "
+                         "reward settings; choose a setting instead (the sweep's --settings).")
     env, base = make(name, **overrides)
     if index is not None:
         if not 1 <= index <= len(rows):

@@ -65,7 +65,7 @@ class Sweep:
 
         if args.cache_dir:
             jax.config.update("jax_compilation_cache_dir", os.path.expanduser(args.cache_dir))
-        self.env, _ = envs.make(args.env)
+        self.env, _ = envs.make(args.env, **args.env_overrides)
         self.module_names = tuple(self.env.module_names)
         self.pretrain_modules: tuple[int, ...] = ()  # modules pre-trained alone, then frozen
         if self.preset.pretrain == "one":
@@ -74,7 +74,7 @@ class Sweep:
             self.pretrain_modules = tuple(range(len(self.module_names)))
         if not any(a in P.MRL_AGENTS for a in args.agents):
             self.pretrain_modules = ()  # nothing would use them
-        self.setting_params = [envs.reward_settings(args.env, k) for k in args.settings]
+        self.setting_params = [envs.reward_settings(args.env, k, **args.env_overrides) for k in args.settings]
         self.params = stack_settings(self.setting_params)
         # One process: the first --devices devices. Several (--distributed): every device of every host.
         self.devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: args.devices]

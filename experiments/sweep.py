@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="greedy test episodes per epoch (default 10)")
     parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
                         help="override a TrainConfig field for every agent, e.g. --set module_lr=5e-4 (repeatable)")
+    parser.add_argument("--env-set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
+                        help="override an environment parameter (a field of its EnvParams, not one the reward "
+                             "settings fix), e.g. --env-set num_food=100 (repeatable)")
     parser.add_argument("--pretrain-module", help="pretrained-one: the module to pre-train, by name or index "
                                                   "(default: avoid_collision / avoid_predator)")
     parser.add_argument("--pretrain-episodes", type=cli.positive("--pretrain-episodes"),
@@ -148,6 +151,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> None:
     """The checks that need the environment (run once JAX may start, still before any compile)."""
+    import envs
+
+    args.env_overrides = dict(args.env_set)
+    try:
+        envs.reward_settings(args.env, 1, **args.env_overrides)
+    except (ValueError, TypeError) as e:
+        args._parser.error(f"--env-set: {e}")
     args.pretrain_index = P.PRETRAIN_MODULE[args.env]
     text = args.pretrain_module
     if text is None:

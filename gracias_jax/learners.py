@@ -205,7 +205,10 @@ class DDPGLearner:
                 q = self.critic.apply(critic, batch.obs, self.actor.apply(actor, batch.obs))
                 return jax.vmap(losses.ddpg_actor_loss)(q).mean()
             w, sown = self.actor.apply(actor, batch.obs, mutable=["intermediates"])
-            z = sown["intermediates"]["preactivation"][0]  # sown by networks.squash_weights
+            if "preactivation" not in sown.get("intermediates", {}):
+                raise ValueError("preactivation_l2 needs an actor that sows its pre-tanh outputs: end it with "
+                                 "gracias_jax.networks.squash_weights.")
+            z = sown["intermediates"]["preactivation"][0]
             q = self.critic.apply(critic, batch.obs, w)
             loss = jax.vmap(losses.ddpg_actor_loss, in_axes=(0, 0, None))(q, z, self.preactivation_l2)
             return loss.mean()

@@ -313,6 +313,29 @@ def _assert_trees_close(a, b) -> None:
             np.testing.assert_array_equal(x, y)
 
 
+def test_episode_stats_match_a_python_loop_of_steps():
+    """`episode_stats` (the scan used by --measure-capture and experiments.food_module) counts the same
+    length, food, capture and win as stepping the same keys one by one."""
+    params = PARAMS.replace(max_steps_in_episode=300)
+    policy = jax.jit(bw._policies(params)["closest_food"])
+    key = jax.random.PRNGKey(3)
+    stats = jax.jit(lambda k: bw.episode_stats(ENV, params, policy, k, 3))(key)
+    for i, episode_key in enumerate(jax.random.split(key, 3)):
+        k_reset, k_run = jax.random.split(episode_key)
+        _, state = ENV.reset_env(k_reset, params)
+        length, info = 0, {"caught": False, "won": False}
+        for k in jax.random.split(k_run, params.max_steps_in_episode):
+            k_policy, k_step = jax.random.split(k)
+            _, state, _, done, info = step_env(k_step, state, policy(k_policy, state), params)
+            length += 1
+            if done:
+                break
+        assert int(stats["length"][i]) == length
+        assert int(stats["food"][i]) == int(state.food_eaten.sum())
+        assert bool(stats["caught"][i]) == bool(info["caught"]) and bool(stats["won"][i]) == bool(info["won"])
+    assert int(stats["food"].sum()) > 0  # the food count is exercised
+
+
 def test_jit_matches_disable_jit():
     inputs = jax.device_get(ROLLOUT_INPUTS(jax.random.PRNGKey(5)))  # host arrays, as in the batch test
     compiled = ROLLOUT(inputs, ROLLOUT_PARAMS)

@@ -73,9 +73,24 @@ def test_a_bad_module_name_fails_before_any_compile(capsys, monkeypatch):
     assert "'wings' is not a module of racetrack: 0=finish_race, 1=avoid_collision" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--env-set", "num_pellets=3"], "--env-set: Unknown racetrack override(s) ['num_pellets']"),
+    (["--env", "bunny_world", "--env-set", "food_module_time_penalty=0"],
+     "--env-set: bunny_world: food_module_time_penalty is fixed by the paper's reward settings"),
+])
+def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monkeypatch):
+    import jax.stages
+
+    monkeypatch.setattr(jax.stages.Lowered, "compile", lambda *a, **k: pytest.fail("compiled despite a bad flag"))
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(TINY + flags + ["--out", "/nonexistent/x"])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
-    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out)]) == 0
+    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out), "--env-set", "max_steps_in_episode=150"]) == 0
 
     for name in ("config.json", "metrics.csv", "summary.md", "weight_maps.npz", "figures/learning_curves.png",
                  "figures/final_returns.png", "figures/sensitivity.png", "figures/weight_map_gracias.png"):
@@ -101,6 +116,9 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     assert config["agents"]["gracias"]["learning_starts"] == 32 and config["agents"]["ddqn"]["agent"] == "ddqn"
     assert set(config["env_params"]) == {"setting 1", "setting 5"}
     assert config["env_params"]["setting 5"]["collision_module_collision_penalty"] == -30.0  # paper Table 1, row 5
+    assert config["env_params"]["setting 1"]["max_steps_in_episode"] == 150  # --env-set, on every setting
+    assert config["env_params"]["setting 5"]["max_steps_in_episode"] == 150
+    assert table["test_length"].max() == 150  # the default cap is 200; untrained cars never finish
 
     summary = (out / "summary.md").read_text()
     assert "| GRACIAS |" in summary and "| DDQN |" in summary and "setting 5" in summary
