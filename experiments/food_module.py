@@ -41,16 +41,14 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 }
 
 
-def dead_units(module_params: Any, inputs: Any) -> list[float]:
+def dead_units(net: Any, module_params: Any, inputs: Any) -> list[float]:
     """Per hidden layer of one `networks.MLP`, the share of ReLU units that are 0 on every input."""
     import jax.numpy as jnp
 
-    layers = module_params["params"]
-    x, dead = inputs, []
-    for i in range(len(layers) - 1):
-        x = jnp.maximum(x @ layers[f"Dense_{i}"]["kernel"] + layers[f"Dense_{i}"]["bias"], 0.0)
-        dead.append(float(jnp.mean(jnp.all(x == 0.0, axis=0))))
-    return dead
+    _, captured = net.apply(module_params, inputs, capture_intermediates=True, mutable=["intermediates"])
+    layers = captured["intermediates"]
+    hidden = [layers[f"Dense_{i}"]["__call__"][0] for i in range(len(net.hidden))]  # pre-ReLU outputs
+    return [float(jnp.mean(jnp.all(h <= 0.0, axis=0))) for h in hidden]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -106,7 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for seed in range(args.seeds):
             module_params = jax.tree.map(lambda x: x[seed], learners.modules.params)
             greedy, agree, gap, play = evaluate(module_params, probe, toward)
-            dead = "/".join(f"{d:.0%}" for d in dead_units(jax.tree.map(lambda x: x[0], module_params), probe_inputs))
+            one_net = jax.tree.map(lambda x: x[0], module_params)  # the stack of K = 1 module
+            dead = "/".join(f"{d:.0%}" for d in dead_units(agent.modules.net, one_net, probe_inputs))
             print(f"{name} | {seed} | {float(agree):.2f} | {len(np.unique(np.asarray(greedy)))} | {float(gap):.3f} | "
                   f"{dead} | {float(play['food'].mean()):.2f} | {float(play['length'].mean()):.0f}", flush=True)
         for policy in ("random", "closest_food"):
