@@ -19,30 +19,39 @@ Choices the paper leaves open, all of them `EnvParams` fields:
   moves and 'stay' w.p. 0.06 each), then N(0, 0.01) noise is added to each coordinate of the
   displacement, 'stay' included. A move whose segment touches a wall (closed rectangle) or leaves
   the square is cancelled: the agent stays put. Checking the whole segment means no tunnelling.
-* Predator: moves after the agent. With probability 0.8 it takes the best of its four unit moves
-  (the one whose wall-checked end point is closest to the agent's new position; the first one on a
-  tie), otherwise a uniformly random action out of all five. It gets no Gaussian noise (the paper
-  gives noise to the agent only), and the same wall rule.
+* Predator: moves after the agent, `predator_step_size` (0.5) per step, half the bunny's unit step.
+  With probability 0.8 it takes the best of its four moves (the one whose wall-checked end point is
+  closest to the agent's new position; the first one on a tie), otherwise a uniformly random action
+  out of all five. It gets no Gaussian noise (the paper gives noise to the agent only), and the same
+  wall rule. The paper is silent on its speed; at the bunny's own speed (1.0) a greedy flee was
+  caught in 99.8% of episodes and dying early was the best policy (see "Defaults, measured").
 * Capture is swept: the agent is caught if its own move passes within `capture_radius` of the
   predator, or the predator's move passes within `capture_radius` of the agent. The default is
-  the paper's 0.1, since swept it already makes the predator a real threat
-  (`python -m envs.bunny_world --measure-capture`, 2048 episodes of up to 1000 steps): a random
-  policy is caught in 100% of episodes (median 66 steps; 53 at radius 1.0), a greedy 'flee'
-  policy in 99.8% (median 174; 89 at radius 1.0).
-* Food: `num_food` particles at random free points; a particle is eaten (once) when the agent's
-  move passes within `eat_radius` of it. If the agent eats the last particle it has won, and the
-  predator does not move on that step.
+  the paper's 0.1.
+* Food: `num_food` (150) particles at uniformly random free points, no respawn; a particle is eaten
+  (once) when the agent's move passes within `eat_radius` (2.0) of it. If the agent eats the last
+  particle it has won, and the predator does not move on that step. The paper says only that food
+  is "distributed over the entire space"; the authors' grid version had a pellet on almost every
+  free cell.
+* Defaults, measured (`python -m envs.bunny_world --measure-policies`, 2048 episodes, README):
+  predator speed, food count and eat radius were chosen so that the heuristic policies separate:
+  greedy flee survives to the cap in most episodes (but starves: -1 per step), greedy food-seeking
+  is caught in most, and "seek food, flee while the predator is within 3" is rarely caught, often
+  eats everything and earns far more than either. A policy must both eat and flee to do well.
 * Starts: agent, predator and food are drawn at free points (at least `spawn_clearance` from every
   wall and from the border), the predator at least `min_start_distance` from the agent, the food
   farther than `eat_radius + step_size` from it. Points are picked from a fixed batch of uniform
   candidates (the first valid ones); if none is valid (probability below 1e-24 with the default
   layout) the first candidate is used anyway.
-* Observations (float32): every position and distance is divided by `world_size`, so every input
-  lies in [0, 1]. `full` and `arbitrator` (10 numbers): agent (x, y), predator (x, y), closest
-  uneaten food (x, y), distances to the nearest wall or border up, down, left, right. Modules (8
-  each): phi_food = agent, closest food, wall distances; phi_predator = agent, predator, wall
-  distances. The closest food is the nearest by straight-line distance; once all food is eaten it
-  is the agent's own position.
+* Observations (float32), `features` = "relative" (default): agent (x, y) / world_size, the
+  predator and the closest uneaten food as offsets from the agent, divided by `offset_scale` (10)
+  and clipped to [-1, 1], and the distances to the nearest wall or border up, down, left, right /
+  world_size. `full` and `arbitrator` (10 numbers): agent, predator, food, walls. Modules (8 each):
+  phi_food = agent, food, walls; phi_predator = agent, predator, walls. "absolute" gives the
+  predator and the food as positions / world_size instead (every input in [0, 1]), as first built:
+  the direction to the food is then a difference the network must learn (`experiments.solo_modules`
+  measures both). The closest food is the nearest by straight-line distance; once all food is eaten
+  it is the agent's own position (offset 0).
 * Rewards per step: global = time_penalty + food_reward * eaten + death_penalty if caught;
   collect_food = food_module_time_penalty + food_module_food_reward * eaten; avoid_predator =
   predator_module_death_penalty if caught else predator_module_time_reward.
@@ -69,6 +78,7 @@ ACTION_NAMES = ("up", "down", "left", "right", "stay")
 # (dx, dy) of each action's unit step.
 MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [0, 0]], np.float32)
 OPPOSITE = np.array([DOWN, UP, RIGHT, LEFT, STAY], np.int32)
+FEATURES = ("relative", "absolute")  # EnvParams.features: how the predator and the food are observed
 
 # (x0, y0, x1, y1) of each wall, in world units.
 DEFAULT_WALLS = (
@@ -84,12 +94,17 @@ DEFAULT_WALLS = (
 class EnvParams:
     world_size: float = 50.0
     walls: jax.Array = struct.field(default_factory=lambda: jnp.asarray(DEFAULT_WALLS, jnp.float32))
-    num_food: int = struct.field(pytree_node=False, default=10)
-    eat_radius: float = 1.0
+    num_food: int = struct.field(pytree_node=False, default=150)
+    eat_radius: float = 2.0
     capture_radius: float = 0.1
     min_start_distance: float = 15.0
     spawn_clearance: float = 1.0
-    step_size: float = 1.0
+    step_size: float = 1.0  # the bunny's unit move
+    predator_step_size: float = 0.5  # the predator's move: slower than the bunny, so fleeing can work
+    # Observations: "relative" gives the predator and the closest food as offsets from the agent,
+    # divided by offset_scale and clipped to [-1, 1]; "absolute" as positions / world_size.
+    features: str = struct.field(pytree_node=False, default="relative")
+    offset_scale: float = 10.0
     # Execution noise of the agent's action (paper G.2) and Gaussian displacement noise.
     action_success_prob: float = 0.8
     stay_slip_prob: float = 0.05  # each other action, when 'stay' was chosen
@@ -287,7 +302,7 @@ class BunnyWorld(ModularEnvironment):
 
     def observation_space(self, params: EnvParams | None = None) -> spaces.Box:
         """The space of `Observation.full` (and `.arbitrator`); each module sees 8 of these numbers."""
-        return spaces.Box(0.0, 1.0, (10,), jnp.float32)
+        return spaces.Box(-1.0, 1.0, (10,), jnp.float32)
 
     def agent_position(self, state: EnvState) -> jax.Array:
         return state.agent_pos
@@ -330,9 +345,11 @@ class BunnyWorld(ModularEnvironment):
         # Wall-checked end points of the agent's move and of the predator's five options, at once.
         executed = executed_action(u[0], action, params)
         noise = jnp.sqrt(params.noise_variance) * gaussian_pair(u[1], u[2])
-        steps = jnp.asarray(MOVES) * params.step_size
+        moves = jnp.asarray(MOVES)
         starts = jnp.concatenate([state.agent_pos[None], jnp.broadcast_to(state.predator_pos, (5, 2))])
-        ends = move(starts, jnp.concatenate([(steps[executed] + noise)[None], steps]), params)
+        displacements = jnp.concatenate([(moves[executed] * params.step_size + noise)[None],
+                                         moves * params.predator_step_size])
+        ends = move(starts, displacements, params)
 
         # The agent moves first: food and capture along its move.
         agent = ends[0]
@@ -378,9 +395,14 @@ class BunnyWorld(ModularEnvironment):
     def get_obs(self, state: EnvState, params: EnvParams, key: jax.Array | None = None) -> Observation:
         s = params.world_size
         agent = state.agent_pos / s
-        predator = state.predator_pos / s
-        food = closest_food(state) / s
         walls = wall_distances(state.agent_pos, params) / s
+        if params.features not in FEATURES:
+            raise ValueError(f"BunnyWorld: features must be one of {FEATURES}, got {params.features!r}.")
+        if params.features == "absolute":
+            predator, food = state.predator_pos / s, closest_food(state) / s
+        else:  # offsets from the agent: what a module must steer by, at a scale a small MLP resolves
+            offset = lambda p: jnp.clip((p - state.agent_pos) / params.offset_scale, -1.0, 1.0)
+            predator, food = offset(state.predator_pos), offset(closest_food(state))
         full = jnp.concatenate([agent, predator, food, walls]).astype(jnp.float32)
         return Observation(
             full=full,
@@ -436,7 +458,9 @@ def render(state: EnvState, params: EnvParams, path: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# Capture-radius measurement: python -m envs.bunny_world --measure-capture
+# Heuristic policies, to measure what the domain rewards: python -m envs.bunny_world --measure-policies
+
+FLEE_RADIUS = 3.0  # food_or_flee flees while the predator is closer than this
 
 
 def _greedy_move(state: EnvState, params: EnvParams, target: jax.Array, sign: float) -> jax.Array:
@@ -445,86 +469,79 @@ def _greedy_move(state: EnvState, params: EnvParams, target: jax.Array, sign: fl
     return jnp.argmin(sign * jnp.sum((ends - target) ** 2, axis=-1))
 
 
-def _policies(params: EnvParams) -> dict[str, Callable[[jax.Array, EnvState], jax.Array]]:
+def heuristic_policies(params: EnvParams) -> dict[str, Callable[[jax.Array, EnvState], jax.Array]]:
+    """name -> policy(key, state) -> action: random, flee, closest_food (greedy) and food_or_flee."""
+
+    def flee(key: jax.Array, state: EnvState) -> jax.Array:
+        return _greedy_move(state, params, state.predator_pos, -1.0)
+
+    def closest(key: jax.Array, state: EnvState) -> jax.Array:
+        return _greedy_move(state, params, closest_food(state), 1.0)
+
     def food_or_flee(key: jax.Array, state: EnvState) -> jax.Array:
-        near = jnp.linalg.norm(state.predator_pos - state.agent_pos) < 5.0
-        return jnp.where(
-            near,
-            _greedy_move(state, params, state.predator_pos, -1.0),
-            _greedy_move(state, params, closest_food(state), 1.0),
-        )
+        near = jnp.linalg.norm(state.predator_pos - state.agent_pos) < FLEE_RADIUS
+        return jnp.where(near, flee(key, state), closest(key, state))
 
     return {
         "random": lambda key, state: jax.random.randint(key, (), 0, 5),
-        "flee": lambda key, state: _greedy_move(state, params, state.predator_pos, -1.0),
-        "closest_food": lambda key, state: _greedy_move(state, params, closest_food(state), 1.0),
+        "flee": flee,
+        "closest_food": closest,
         "food_or_flee": food_or_flee,
     }
 
 
 def episode_stats(env: BunnyWorld, params: EnvParams, policy: Callable[[jax.Array, EnvState], jax.Array],
                   key: jax.Array, episodes: int) -> dict[str, jax.Array]:
-    """caught, won, length and food eaten [episodes] of vmapped episodes of `policy(key, state) -> action`."""
+    """caught, won, length, food eaten and return [episodes] of vmapped episodes of `policy(key, state) -> action`."""
 
     def episode(key: jax.Array) -> dict[str, jax.Array]:
         k_reset, k_run = jax.random.split(key)
         _, state = env.reset_env(k_reset, params)
 
         def body(carry, k):
-            state, done, caught, won, length = carry
+            state, done, caught, won, length, ret = carry
             k_policy, k_step = jax.random.split(k)
-            _, nxt, _, _, info = env.step_env(k_step, state, policy(k_policy, state), params)
+            _, nxt, reward, _, info = env.step_env(k_step, state, policy(k_policy, state), params)
             state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, nxt)
             caught = caught | (~done & info["caught"])
             won = won | (~done & info["won"])
             length = length + (~done).astype(jnp.int32)
-            return (state, done | info["caught"] | info["won"], caught, won, length), None
+            ret = ret + jnp.where(done, 0.0, reward)
+            return (state, done | info["caught"] | info["won"], caught, won, length, ret), None
 
-        init = (state, jnp.array(False), jnp.array(False), jnp.array(False), jnp.array(0))
+        init = (state, jnp.array(False), jnp.array(False), jnp.array(False), jnp.array(0), jnp.array(0.0))
         keys = jax.random.split(k_run, params.max_steps_in_episode)
-        (state, _, caught, won, length), _ = jax.lax.scan(body, init, keys)
-        return dict(caught=caught, won=won, length=length, food=jnp.sum(state.food_eaten))
+        (state, _, caught, won, length, ret), _ = jax.lax.scan(body, init, keys)
+        return dict(caught=caught, won=won, length=length, food=jnp.sum(state.food_eaten), episode_return=ret)
 
     return jax.vmap(episode)(jax.random.split(key, episodes))
 
 
-def measure_capture(radii: tuple[float, ...], episodes: int, seed: int = 0) -> list[dict[str, Any]]:
-    """Fraction of episodes (of up to max_steps) that end in capture / win, per radius and policy."""
+def measure_policies(episodes: int, seed: int = 0, **overrides: Any) -> list[dict[str, Any]]:
+    """Per heuristic policy: share of episodes won / caught / truncated, mean food, return and length."""
     env = BunnyWorld()
+    params = env.default_params.replace(**overrides)
     rows = []
-    for name in _policies(env.default_params):
-
-        @jax.jit
-        def run(key: jax.Array, radius: jax.Array, name: str = name) -> dict[str, jax.Array]:
-            params = env.default_params.replace(capture_radius=radius)
-            return episode_stats(env, params, _policies(params)[name], key, episodes)
-
-        for radius in radii:
-            stats = run(jax.random.PRNGKey(seed), jnp.float32(radius))
-            caught, won, length = (np.asarray(stats[k]) for k in ("caught", "won", "length"))
-            rows.append({
-                "policy": name,
-                "capture_radius": radius,
-                "captured": float(caught.mean()),
-                "won": float(won.mean()),
-                "mean_length": float(length.mean()),
-                "median_steps_to_capture": float(np.median(length[caught])) if caught.any() else float("nan"),
-            })
-            r = rows[-1]
-            print(
-                f"{name:>13}  r={radius:<4}  captured {r['captured']:.3f}  won {r['won']:.3f}  "
-                f"mean length {r['mean_length']:7.1f}  "
-                f"median steps to capture {r['median_steps_to_capture']:6.1f}",
-                flush=True,
-            )
+    print(f"{episodes} episodes of up to {params.max_steps_in_episode} steps; {params.num_food} food, eat radius "
+          f"{params.eat_radius}, predator step {params.predator_step_size} (bunny {params.step_size})")
+    print("| policy | won | caught | truncated | food eaten | return | length |\n|---|---|---|---|---|---|---|")
+    for name in heuristic_policies(params):
+        run = jax.jit(lambda key, name=name: episode_stats(env, params, heuristic_policies(params)[name], key, episodes))
+        stats = jax.device_get(run(jax.random.PRNGKey(seed)))
+        won, caught = float(stats["won"].mean()), float(stats["caught"].mean())
+        row = dict(policy=name, won=won, caught=caught, truncated=1.0 - won - caught, food=float(stats["food"].mean()),
+                   episode_return=float(stats["episode_return"].mean()), length=float(stats["length"].mean()))
+        rows.append(row)
+        print(f"| {name} | {won:.1%} | {caught:.1%} | {row['truncated']:.1%} | {row['food']:.1f} | "
+              f"{row['episode_return']:.0f} | {row['length']:.0f} |", flush=True)
     return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--render", metavar="PATH", help="draw one reset state (seed --seed) to PATH")
-    parser.add_argument("--measure-capture", action="store_true", help="capture rates per radius and policy")
-    parser.add_argument("--radii", type=float, nargs="+", default=[0.1, 0.5, 1.0, 1.5])
+    parser.add_argument("--measure-policies", action="store_true",
+                        help="won / caught / truncated, food, return and length of the heuristic policies")
     parser.add_argument("--episodes", type=int, default=2048)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -533,8 +550,8 @@ def main() -> None:
         params = env.default_params
         _, state = env.reset(jax.random.PRNGKey(args.seed), params)
         print(render(state, params, args.render))
-    if args.measure_capture:
-        measure_capture(tuple(args.radii), args.episodes, args.seed)
+    if args.measure_policies:
+        measure_policies(args.episodes, args.seed)
 
 
 if __name__ == "__main__":

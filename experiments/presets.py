@@ -37,6 +37,8 @@ class Protocol:
     typical_episode_length: int  # the assumption behind train_steps_per_epoch
     test_episodes: int = 10
     max_steps_in_episode: int = 0  # the domain's cap (informational; the env params hold it)
+    # TrainConfig fields this domain sets by default (measured, README); `--set KEY=VALUE` wins.
+    config: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 PROTOCOL: dict[str, Protocol] = {

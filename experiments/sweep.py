@@ -130,7 +130,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                      "pretrained-one and pretrained-all presets")
     if args.pretrain_module is not None and preset.pretrain != "one":
         parser.error("--pretrain-module applies to --preset pretrained-one only")
-    overrides = dict(args.set)
+    overrides = {**protocol.config, **dict(args.set)}  # the domain's measured defaults, then --set
     reserved = sorted(set(overrides) & set(RESERVED_KEYS))
     if reserved:
         parser.error(f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)")

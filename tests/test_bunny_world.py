@@ -94,9 +94,9 @@ def test_food_eaten_once_pays_global_and_module_reward():
 
 
 def test_food_eaten_along_the_whole_move():
-    # The move (5, 5) -> (8, 5) passes 0.9 from the food; its end point is 1.75 away.
+    # The move (5, 5) -> (8, 5) passes 0.9 from the food; its end point is 1.75 away (radius 1).
     state = make_state((5.0, 5.0), food=[(6.5, 5.9), (45.0, 45.0)])
-    _, state, reward, _, _ = one_step(state, RIGHT, DET.replace(step_size=3.0))
+    _, state, reward, _, _ = one_step(state, RIGHT, DET.replace(step_size=3.0, eat_radius=1.0))
     assert bool(state.food_eaten[0])
     assert float(reward) == pytest.approx(9.0)
 
@@ -119,20 +119,31 @@ def test_agent_walking_into_predator_is_caught():
 
 
 def test_predator_move_over_agent_is_caught():
-    # The greedy predator steps down from (5, 45.5) to (5, 44.5), across the standing agent.
-    state = make_state((5.0, 45.0), predator=(5.0, 45.5), food=[(45.0, 45.0)])
+    # The greedy predator steps 0.5 down from (5, 45.3) to (5, 44.8), across the standing agent.
+    state = make_state((5.0, 45.0), predator=(5.0, 45.3), food=[(45.0, 45.0)])
     _, state, reward, terminated, info = one_step(state, STAY)
-    np.testing.assert_allclose(state.predator_pos, (5.0, 44.5))
+    np.testing.assert_allclose(state.predator_pos, (5.0, 44.8), atol=1e-6)
     assert bool(terminated) and bool(state.caught)
     assert float(reward) == pytest.approx(-21.0)
     np.testing.assert_allclose(info["module_rewards"], [-10.0, -20.0])
 
 
-def test_predator_chases_and_respects_walls():
+def test_predator_chases_at_its_own_speed_and_respects_walls():
     _, state, reward, terminated, info = one_step(make_state((5.0, 45.0), (5.0, 47.5), [(45.0, 45.0)]), STAY)
-    np.testing.assert_allclose(state.predator_pos, (5.0, 46.5))  # one unit closer, not caught
+    np.testing.assert_allclose(state.predator_pos, (5.0, 47.0))  # half a unit closer (predator_step_size)
     assert not terminated and float(reward) == -1.0
     np.testing.assert_allclose(info["module_rewards"], [-10.0, 1.0])
+    # The bunny moves a full unit away (up): the gap grows by 1 - 0.5 per step.
+    _, state, _, _, _ = one_step(make_state((5.0, 40.0), (5.0, 35.0), [(45.0, 45.0)]), UP)
+    np.testing.assert_allclose(state.agent_pos, (5.0, 41.0))
+    np.testing.assert_allclose(state.predator_pos, (5.0, 35.5))
+    # Sideways, the predator picks the axis that closes the distance most: right, 0.5.
+    _, state, _, _, _ = one_step(make_state((10.0, 20.0), (4.0, 21.0), [(45.0, 45.0)]), STAY)
+    np.testing.assert_allclose(state.predator_pos, (4.5, 21.0))
+    # The step is a field: at 1.0 the predator is as fast as the bunny.
+    _, state, _, _, _ = one_step(make_state((5.0, 45.0), (5.0, 47.5), [(45.0, 45.0)]), STAY,
+                                 DET.replace(predator_step_size=1.0))
+    np.testing.assert_allclose(state.predator_pos, (5.0, 46.5))
     # Behind the bar (8, 36)-(22, 37), the predator's direct move is blocked: it stays put.
     _, state, _, _, _ = one_step(make_state((15.0, 30.0), (15.0, 37.5), [(45.0, 45.0)]), STAY)
     np.testing.assert_allclose(state.predator_pos, (15.0, 37.5))
@@ -157,20 +168,27 @@ def test_truncation_is_not_termination():
     assert int(state.time) == 0  # auto-reset after the cap
 
 
-def test_observation_layout():
+@pytest.mark.parametrize("features", ["relative", "absolute"])
+def test_observation_layout(features):
     state = make_state((21.0, 30.0), predator=(40.0, 10.0), food=[(45.0, 45.0), (25.0, 30.0)])
-    obs = ENV.get_obs(state, PARAMS)
+    params = PARAMS.replace(features=features)
+    obs = ENV.get_obs(state, params)
     # Up to the bar at y=36, down to the bar at y=15, left to the border, right to the bar at x=30.
-    walls = np.array([6.0, 15.0, 21.0, 9.0])
-    agent, predator, food = np.array([21.0, 30.0]), np.array([40.0, 10.0]), np.array([25.0, 30.0])
-    np.testing.assert_allclose(obs.full, np.concatenate([agent, predator, food, walls]) / 50.0, rtol=1e-6)
+    walls = np.array([6.0, 15.0, 21.0, 9.0]) / 50.0
+    agent = np.array([21.0, 30.0]) / 50.0
+    if features == "relative":  # offsets from the agent / offset_scale (10), clipped to [-1, 1]
+        predator, food = np.array([1.0, -1.0]), np.array([0.4, 0.0])
+    else:
+        predator, food = np.array([40.0, 10.0]) / 50.0, np.array([25.0, 30.0]) / 50.0
+    np.testing.assert_allclose(obs.full, np.concatenate([agent, predator, food, walls]), rtol=1e-6)
     np.testing.assert_allclose(obs.arbitrator, obs.full)
-    np.testing.assert_allclose(obs.modules[0], np.concatenate([agent, food, walls]) / 50.0, rtol=1e-6)
-    np.testing.assert_allclose(obs.modules[1], np.concatenate([agent, predator, walls]) / 50.0, rtol=1e-6)
+    np.testing.assert_allclose(obs.modules[0], np.concatenate([agent, food, walls]), rtol=1e-6)
+    np.testing.assert_allclose(obs.modules[1], np.concatenate([agent, predator, walls]), rtol=1e-6)
     assert obs.full.dtype == jnp.float32
     # All food eaten: the closest food is the agent itself.
     eaten = state.replace(food_eaten=jnp.ones(PARAMS.num_food, bool))
-    np.testing.assert_allclose(ENV.get_obs(eaten, PARAMS).full[4:6], agent / 50.0)
+    expected = np.zeros(2) if features == "relative" else agent
+    np.testing.assert_allclose(ENV.get_obs(eaten, params).full[4:6], expected, atol=1e-7)
 
 
 def test_resets_are_valid(batch):
@@ -178,11 +196,17 @@ def test_resets_are_valid(batch):
     points = np.concatenate([states.agent_pos[:, None], states.predator_pos[:, None], states.food_pos], 1)
     assert np.all(jax.jit(bw.is_free)(points, PARAMS))  # agent, predator and food clear of the walls
     assert np.all(np.linalg.norm(states.agent_pos - states.predator_pos, axis=-1) >= 15.0)
-    assert np.all(np.linalg.norm(states.food_pos - states.agent_pos[:, None], axis=-1) > 2.0)
+    # No food within reach of the first move (eat_radius + step_size).
+    assert np.all(np.linalg.norm(states.food_pos - states.agent_pos[:, None], axis=-1) > 3.0)
     assert not np.any(states.food_eaten) and not np.any(states.caught) and not np.any(states.time)
-    assert states.food_pos.shape == (BATCH, 10, 2)
+    assert states.food_pos.shape == (BATCH, 150, 2)
+    # Spread over the free space: every quarter of the square holds its share (about a quarter) of the food.
+    quarter = (states.food_pos[..., 0] < 25.0) * 2 + (states.food_pos[..., 1] < 25.0)
+    shares = np.bincount(quarter.ravel(), minlength=4) / quarter.size
+    np.testing.assert_allclose(shares, 0.25, atol=0.04)
+    assert len(np.unique(states.food_pos.reshape(-1, 2), axis=0)) == BATCH * 150  # distinct particles
     assert obs.full.shape == (BATCH, 10) and [m.shape for m in obs.modules] == [(BATCH, 8), (BATCH, 8)]
-    assert np.all((obs.full >= 0) & (obs.full <= 1))
+    assert np.all((obs.full >= -1) & (obs.full <= 1))
     assert len(np.unique(states.agent_pos, axis=0)) == BATCH  # distinct keys, distinct starts
 
 
@@ -314,10 +338,10 @@ def _assert_trees_close(a, b) -> None:
 
 
 def test_episode_stats_match_a_python_loop_of_steps():
-    """`episode_stats` (the scan used by --measure-capture and experiments.food_module) counts the same
+    """`episode_stats` (the scan used by --measure-policies and experiments.food_module) counts the same
     length, food, capture and win as stepping the same keys one by one."""
     params = PARAMS.replace(max_steps_in_episode=300)
-    policy = jax.jit(bw._policies(params)["closest_food"])
+    policy = jax.jit(bw.heuristic_policies(params)["closest_food"])
     key = jax.random.PRNGKey(3)
     stats = jax.jit(lambda k: bw.episode_stats(ENV, params, policy, k, 3))(key)
     for i, episode_key in enumerate(jax.random.split(key, 3)):
@@ -334,6 +358,22 @@ def test_episode_stats_match_a_python_loop_of_steps():
         assert int(stats["food"][i]) == int(state.food_eaten.sum())
         assert bool(stats["caught"][i]) == bool(info["caught"]) and bool(stats["won"][i]) == bool(info["won"])
     assert int(stats["food"].sum()) > 0  # the food count is exercised
+
+
+def test_default_domain_rewards_eating_while_fleeing():
+    """The property the defaults were chosen for (README table, 2048 episodes): flee survives, food-greedy
+    is caught, food-or-flee wins and earns far more than either. 128 episodes, one compile."""
+    policies = bw.heuristic_policies(PARAMS)
+    run = jax.jit(lambda key: {name: bw.episode_stats(ENV, PARAMS, p, key, 128) for name, p in policies.items()})
+    stats = jax.device_get(run(jax.random.PRNGKey(11)))
+    share = lambda name, k: float(stats[name][k].mean())  # noqa: E731
+    ret = {name: float(s["episode_return"].mean()) for name, s in stats.items()}
+    assert share("flee", "caught") < 0.45 and share("closest_food", "caught") > 0.6
+    assert share("food_or_flee", "caught") < 0.2 and share("food_or_flee", "won") > 0.3
+    assert ret["food_or_flee"] > 2 * ret["closest_food"] > 0 > ret["random"] > ret["flee"]
+    # The return is the global reward: -1 per step, +10 per food, -20 on capture.
+    s = stats["closest_food"]
+    np.testing.assert_allclose(s["episode_return"], -s["length"] + 10.0 * s["food"] - 20.0 * s["caught"])
 
 
 def test_jit_matches_disable_jit():

@@ -1,0 +1,116 @@
+"""Does each Bunny World module learn its own sub-task? Train it alone, then test its greedy policy.
+
+    python -m experiments.solo_modules                          # every variant, 40 epochs x 1000 steps, 3 seeds
+    python -m experiments.solo_modules --variants paper_lr --epochs 100
+
+Each variant trains CollectFood (module 0) and AvoidPredator (module 1) alone on their own rewards
+(agent "solo": the paper's Table 5 Double-DQN acting on its own greedy policy, epsilon-greedy), in
+a vmapped grid over seeds, then tests each seed's greedy policy:
+
+* CollectFood: how often its greedy action is the move toward the closest food on 2048 fixed start
+  states (a module that ignores the state scores about 0.25), how many distinct greedy actions it
+  uses there, the share of its ReLU units that are zero on every one of those states (dead: they pass
+  no gradient and never recover), and food eaten per step in 256 greedy episodes, against the
+  "walk to the closest food" heuristic of `envs.bunny_world` (issue 12 asks for >= 80% toward the
+  food and >= half the heuristic's food per step);
+* AvoidPredator: mean episode length (survival, up to the 1000-step cap) in the same episodes,
+  against the greedy "flee" heuristic (issue 12 asks for >= half of it).
+
+Variants change the module learning rate (the paper's 1e-2 against 1e-3) and the observation
+encoding (`features`: offsets from the agent, or absolute positions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any, Sequence
+
+from experiments import cli
+
+# name -> (TrainConfig overrides, Bunny World params overrides)
+VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "lr_1e-3": ({"module_lr": 1e-3}, {}),
+    "paper_lr": ({"module_lr": 1e-2}, {}),
+    "lr_1e-3_absolute": ({"module_lr": 1e-3}, {"features": "absolute"}),
+    "paper_lr_absolute": ({"module_lr": 1e-2}, {"features": "absolute"}),
+}
+
+
+def dead_units(net: Any, module_params: Any, inputs: Any) -> list[float]:
+    """Per hidden layer of one `networks.MLP`, the share of ReLU units that are 0 on every input."""
+    import jax.numpy as jnp
+
+    _, captured = net.apply(module_params, inputs, capture_intermediates=True, mutable=["intermediates"])
+    layers = captured["intermediates"]
+    hidden = [layers[f"Dense_{i}"]["__call__"][0] for i in range(len(net.hidden))]  # pre-ReLU outputs
+    return [float(jnp.mean(jnp.all(h <= 0.0, axis=0))) for h in hidden]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m experiments.solo_modules", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--epochs", type=cli.positive("--epochs"), default=40, help="epochs of 1000 env steps")
+    parser.add_argument("--seeds", type=cli.positive("--seeds"), default=3)
+    parser.add_argument("--variants", type=cli.agent_list(tuple(VARIANTS)), default=tuple(VARIANTS))
+    parser.add_argument("--episodes", type=cli.positive("--episodes"), default=256, help="greedy test episodes")
+    args = parser.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import envs
+    from envs.bunny_world import _greedy_move, closest_food, episode_stats, heuristic_policies
+    from gracias_jax.config import make_config
+    from gracias_jax.grid import run_keys
+    from gracias_jax.train import make_train, make_train_step
+
+    print("variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "
+          "food / step | length")
+    for name in args.variants:
+        config_over, env_over = VARIANTS[name]
+        env, params = envs.make("bunny_world", **env_over)
+        probe = jax.vmap(lambda key: env.reset_env(key, params)[1])(jax.random.split(jax.random.PRNGKey(99), 2048))
+        toward = jax.vmap(lambda s: _greedy_move(s, params, closest_food(s), 1.0))(probe)
+        for policy in ("random", "closest_food", "flee"):
+            play = jax.jit(lambda key, policy=policy: episode_stats(env, params, heuristic_policies(params)[policy],
+                                                                     key, args.episodes))(jax.random.PRNGKey(7))
+            print(f"{name} | ({policy} policy) | | | | | {float(play['food'].sum() / play['length'].sum()):.3f} | "
+                  f"{float(play['length'].mean()):.0f}", flush=True)
+        for module in (0, 1):
+            config = make_config(agent="solo", solo_module=module, num_epochs=args.epochs,
+                                 train_steps_per_epoch=1000, **config_over)
+            agent, _, _ = make_train_step(config, env)
+            start = time.perf_counter()
+            learners, _ = jax.jit(jax.vmap(make_train(config, env), in_axes=(0, None)))(run_keys(0, args.seeds),
+                                                                                          params)
+            seconds = time.perf_counter() - start
+
+            def module_q(module_params, state):
+                return agent.modules.q_values(module_params, agent.module_obs(env.get_obs(state, params)))[0]
+
+            @jax.jit  # states as arguments: closed over, XLA would constant-fold their 2048-state program
+            def evaluate(module_params, probe, toward):
+                greedy = jnp.argmax(jax.vmap(lambda s: module_q(module_params, s))(probe), axis=-1)
+                play = episode_stats(env, params, lambda key, s: jnp.argmax(module_q(module_params, s)),
+                                     jax.random.PRNGKey(7), args.episodes)
+                return greedy, jnp.mean(greedy == toward), play
+
+            probe_inputs = jax.vmap(lambda s: agent.module_obs(env.get_obs(s, params))[0])(probe)
+            for seed in range(args.seeds):
+                module_params = jax.tree.map(lambda x: x[seed], learners.modules.params)
+                greedy, agree, play = evaluate(module_params, probe, toward)
+                one_net = jax.tree.map(lambda x: x[0], module_params)  # the stack of K = 1 module
+                dead = "/".join(f"{d:.0%}" for d in dead_units(agent.modules.net, one_net, probe_inputs))
+                print(f"{name} | {env.module_names[module]} | {seed} | {float(agree):.2f} | "
+                      f"{len(np.unique(np.asarray(greedy)))} | {dead} | "
+                      f"{float(play['food'].sum() / play['length'].sum()):.3f} | {float(play['length'].mean()):.0f}",
+                      flush=True)
+            print(f"({name}, {env.module_names[module]}: {args.seeds} seeds x {args.epochs}k steps trained in "
+                  f"{seconds:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
