@@ -45,9 +45,12 @@ PROTOCOL: dict[str, Protocol] = {
     # 200-step cap; a lap of the 50x50 ring takes ~60-100 steps once learnt, 200 before.
     "racetrack": Protocol(paper_episodes=2000, train_steps_per_epoch=1000, typical_episode_length=100,
                           max_steps_in_episode=200),
-    # 1000-step cap; early episodes end by capture or the cap, later ones by eating the food.
-    "bunny_world": Protocol(paper_episodes=4000, train_steps_per_epoch=2000, typical_episode_length=200,
-                            max_steps_in_episode=1000),
+    # 1000-step cap; a random policy is caught after ~140 steps, the heuristics live 380-870 (README).
+    # The modules' rate: the paper's 1e-2 kills most of CollectFood's ReLUs here and it never learns
+    # its sub-task; 1e-3 learns it (README, `python -m experiments.solo_modules`). --set module_lr=1e-2
+    # gives the paper's rate back.
+    "bunny_world": Protocol(paper_episodes=4000, train_steps_per_epoch=3000, typical_episode_length=300,
+                            max_steps_in_episode=1000, config={"module_lr": 1e-3}),
 }
 
 COMPARABLE = {"racetrack": 1, "bunny_world": 1}  # paper 5.3 / appendix C: setting 1
