@@ -20,8 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.core import ModularEnvironment, Observation
+from gracias_jax import fields
 
-__all__ = ["make", "reward_settings", "render", "names", "Observation", "ModularEnvironment"]
+__all__ = ["make", "reward_settings", "render", "names", "check", "parse_overrides", "Observation",
+           "ModularEnvironment"]
 
 _MODULES = {
     "bunny_world": "envs.bunny_world",
@@ -60,7 +62,32 @@ def replace_params(params: Any, overrides: dict[str, Any], name: str, extra: tup
         raise ValueError(
             f"Unknown {name} override(s) {unknown}; valid keys: {', '.join(sorted(valid + list(extra)))}."
         )
-    return params.replace(**overrides)
+    params = params.replace(**fields.checked_values(params, overrides, f"{name}: "))
+    check(name, params)
+    return params
+
+
+def check(name: str, params: Any) -> None:
+    """Refuse (one-line ValueError) params of `name` with a field of the wrong type or range, or fields that
+    contradict each other (the domain's `check_relations`). Concrete, unbatched params only: never in a step."""
+    fields.validate(params, f"{name}: ")
+    relations = getattr(_domain(name), "check_relations", None)
+    if relations is not None:
+        try:
+            relations(params)
+        except ValueError as e:
+            raise fields.FieldError(f"{name}: {e}") from None
+
+
+def parse_overrides(name: str, texts: dict[str, str]) -> dict[str, Any]:
+    """`--env-set KEY=VALUE` texts converted by the type each params field declares (constructor arguments,
+    `ENV_KWARGS`, as Python literals); a value its field cannot be is refused naming the field."""
+    domain = _domain(name)
+    values = fields.parse_overrides(domain.ENV_CLASS.params_class, texts)
+    params_fields = fields.checks(domain.ENV_CLASS.params_class)
+    for key in set(texts) & set(getattr(domain, "ENV_KWARGS", ())) - set(params_fields):
+        values[key] = fields.literal(key, texts[key])  # the constructor checks it
+    return values
 
 
 def reward_settings(name: str, index: int | None = None, **overrides: Any) -> Any:
@@ -68,7 +95,8 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
 
     With `index` (1-based, as the paper numbers them) one setting; without it all
     five stacked along a leading axis of 5, ready for `jax.vmap`. `overrides` change the other
-    params fields (a field a setting fixes is refused: it would be silently replaced).
+    params fields (a field a setting fixes is refused: it would be silently replaced). Every setting
+    is checked (`check`) before it is stacked.
     """
     domain = _domain(name)
     rows = domain.REWARD_SETTINGS

@@ -63,6 +63,7 @@ from flax import struct
 from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
+from gracias_jax.fields import ARRAY, bounded
 
 UP, DOWN, LEFT, RIGHT, STAY = range(5)
 ACTION_NAMES = ("up", "down", "left", "right", "stay")
@@ -82,31 +83,31 @@ DEFAULT_WALLS = (
 
 @struct.dataclass
 class EnvParams:
-    world_size: float = 50.0
-    walls: jax.Array = struct.field(default_factory=lambda: jnp.asarray(DEFAULT_WALLS, jnp.float32))
-    num_food: int = struct.field(pytree_node=False, default=10)
-    eat_radius: float = 1.0
-    capture_radius: float = 0.1
-    min_start_distance: float = 15.0
-    spawn_clearance: float = 1.0
-    step_size: float = 1.0
+    world_size: float = bounded(50.0, lo=0, lo_open=True)
+    walls: jax.Array = bounded(kind=ARRAY, columns=4, default_factory=lambda: jnp.asarray(DEFAULT_WALLS, jnp.float32))
+    num_food: int = bounded(10, kind=int, lo=1, pytree_node=False)
+    eat_radius: float = bounded(1.0, lo=0, lo_open=True)
+    capture_radius: float = bounded(0.1, lo=0, paper=0.1)  # 0: the predator never catches
+    min_start_distance: float = bounded(15.0, lo=0)
+    spawn_clearance: float = bounded(1.0, lo=0)
+    step_size: float = bounded(1.0, lo=0, lo_open=True)
     # Execution noise of the agent's action (paper G.2) and Gaussian displacement noise.
-    action_success_prob: float = 0.8
-    stay_slip_prob: float = 0.05  # each other action, when 'stay' was chosen
-    opposite_slip_prob: float = 0.02
-    other_slip_prob: float = 0.06  # each perpendicular move and 'stay'
-    noise_variance: float = 0.01
-    predator_chase_prob: float = 0.8
-    max_steps_in_episode: int = 1000
+    action_success_prob: float = bounded(0.8, lo=0, hi=1, paper=0.8)
+    stay_slip_prob: float = bounded(0.05, lo=0, hi=1, paper=0.05)  # each other action, when 'stay' was chosen
+    opposite_slip_prob: float = bounded(0.02, lo=0, hi=1, paper=0.02)
+    other_slip_prob: float = bounded(0.06, lo=0, hi=1, paper=0.06)  # each perpendicular move and 'stay'
+    noise_variance: float = bounded(0.01, lo=0)
+    predator_chase_prob: float = bounded(0.8, lo=0, hi=1)
+    max_steps_in_episode: int = bounded(1000, kind=int, lo=1)
     # Global rewards (paper Table 4).
-    food_reward: float = 10.0
-    death_penalty: float = -20.0
-    time_penalty: float = -1.0
+    food_reward: float = bounded(10.0, paper=10.0)
+    death_penalty: float = bounded(-20.0, paper=-20.0)
+    time_penalty: float = bounded(-1.0, paper=-1.0)
     # Module rewards (paper Table 2, setting 1).
-    food_module_food_reward: float = 10.0
-    food_module_time_penalty: float = -10.0
-    predator_module_death_penalty: float = -20.0
-    predator_module_time_reward: float = 1.0
+    food_module_food_reward: float = bounded(10.0)
+    food_module_time_penalty: float = bounded(-10.0)
+    predator_module_death_penalty: float = bounded(-20.0)
+    predator_module_time_reward: float = bounded(1.0)
 
 
 @struct.dataclass
@@ -539,3 +540,50 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+# ---------------------------------------------------------------------------------------------
+# Relations between params fields (each field's own range is declared next to it, above), run by
+# `envs.check` on concrete params before anything compiles.
+
+
+def check_relations(params: EnvParams) -> None:
+    """Raise a one-line ValueError when fields that are each in range contradict each other."""
+    chosen, stay = float(params.action_success_prob), float(params.stay_slip_prob)
+    moved = chosen + float(params.opposite_slip_prob) + 3 * float(params.other_slip_prob)
+    stayed = chosen + 4 * stay
+    if abs(moved - 1) > 1e-6 or abs(stayed - 1) > 1e-6:
+        raise ValueError(
+            "the execution-noise table must sum to 1: action_success_prob + opposite_slip_prob + "
+            f"3 * other_slip_prob = {moved:g} and action_success_prob + 4 * stay_slip_prob = {stayed:g} "
+            "(paper: 0.8 + 0.02 + 3 * 0.06 and 0.8 + 4 * 0.05).")
+    s, c = float(params.world_size), float(params.spawn_clearance)
+    if not 2 * c < s:
+        raise ValueError(f"spawn_clearance={c:g} leaves no room to start in a world of world_size={s:g} "
+                         "(it must be below world_size / 2).")
+    for i, (x0, y0, x1, y1) in enumerate(np.asarray(params.walls, np.float64)):
+        if x0 > x1 and y0 > y1:
+            continue  # empty in both axes: a padding row (see the module docstring)
+        if x0 > x1 or y0 > y1 or min(x0, y0) < 0 or max(x1, y1) > s:
+            raise ValueError(
+                f"walls[{i}]=({x0:g}, {y0:g}, {x1:g}, {y1:g}) must be (x0, y0, x1, y1) with 0 <= x0 <= x1 <= "
+                f"world_size and 0 <= y0 <= y1 <= world_size (world_size={s:g}), or empty in both axes "
+                "(x0 > x1 and y0 > y1) to pad a layout.")
+    reach = (s - 2 * c) * np.sqrt(2)
+    if float(params.min_start_distance) > reach:
+        raise ValueError(f"min_start_distance={float(params.min_start_distance):g} is farther than any two start "
+                         f"points can be ({reach:.3g}: the diagonal of the start square).")
+    # The food is the first free points of 4 * num_food + 32 uniform candidates (`reset_env`): refuse a
+    # num_food that the free part of the start square cannot be expected to hold.
+    # `is_free` in numpy, on a grid of the start square (no JAX op may run before the checks are done).
+    n, walls = params.num_food, np.asarray(params.walls, np.float64)
+    grid = np.linspace(c, s - c, 101)
+    p = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 1, 2)
+    valid = (walls[:, 0] <= walls[:, 2]) & (walls[:, 1] <= walls[:, 3])
+    in_wall = np.all((p >= walls[:, :2] - c) & (p <= walls[:, 2:] + c), axis=-1) & valid
+    free = float(np.mean(~np.any(in_wall, axis=-1)))
+    if free * (4 * n + 32) < n:
+        raise ValueError(
+            f"num_food={n} does not fit: {free:.1%} of the start square is free (spawn_clearance={c:g} from every "
+            f"wall and the border), so the {4 * n + 32} candidate points hold about {free * (4 * n + 32):.0f} free "
+            "ones; use fewer food particles, a smaller spawn_clearance or fewer walls.")

@@ -52,6 +52,7 @@ from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
+from gracias_jax.fields import Check, FieldError, bounded, check_value
 
 INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
 
@@ -80,12 +81,12 @@ class EnvParams:
     row 1 times five".
     """
 
-    death_penalty: float = -10.0  # Life: per life lost (or game over)
-    time_reward: float = 1.0  # Life: per step survived
-    transition_reward: float = 5.0  # ColorTransition: per cube turned to the target colour
-    completion_reward: float = 20.0  # ColorTransition: once per completed level
-    luring_reward: float = 10.0  # Disc: per Coily lured off the pyramid
-    caught_reward: float = 10.0  # Green: per Sam or green ball caught
+    death_penalty: float = bounded(-10.0)  # Life: per life lost (or game over)
+    time_reward: float = bounded(1.0)  # Life: per step survived
+    transition_reward: float = bounded(5.0)  # ColorTransition: per cube turned to the target colour
+    completion_reward: float = bounded(20.0)  # ColorTransition: once per completed level
+    luring_reward: float = bounded(10.0)  # Disc: per Coily lured off the pyramid
+    caught_reward: float = bounded(10.0)  # Green: per Sam or green ball caught
 
 
 @struct.dataclass
@@ -121,6 +122,14 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
 )
 
 ENV_KWARGS = ("num_envs", "sticky_actions", "num_threads", "noop_max", "max_episode_frames")
+# What the constructor's arguments accept (checked before any ALE game is built).
+CONSTRUCTOR_CHECKS = dict(
+    num_envs=Check(int, lo=1),
+    sticky_actions=Check(float, lo=0, hi=1),
+    num_threads=Check(int, lo=0),
+    noop_max=Check(int, lo=0),
+    max_episode_frames=Check(int, lo=1),
+)
 
 
 def require_ale() -> Any:
@@ -191,10 +200,13 @@ class Qbert(ModularEnvironment):
           noop_max: at most this many random no-op steps after each reset.
           max_episode_frames: emulator frames before truncation (108k = 30 min of play).
         """
-        if num_envs < 1:
-            raise ValueError(f"Qbert: num_envs must be >= 1, got {num_envs}.")
-        if not 0.0 <= sticky_actions <= 1.0:
-            raise ValueError(f"Qbert: sticky_actions must be in [0, 1], got {sticky_actions}.")
+        given = dict(num_envs=num_envs, sticky_actions=sticky_actions, num_threads=num_threads, noop_max=noop_max,
+                     max_episode_frames=max_episode_frames)
+        try:
+            given = {name: check_value(name, CONSTRUCTOR_CHECKS[name], v) for name, v in given.items()}
+        except FieldError as e:
+            raise FieldError(f"Qbert: {e}") from None
+        num_envs, sticky_actions = given["num_envs"], given["sticky_actions"]
         ale_py = require_ale()
         from gymnasium.vector import AutoresetMode  # ale-py depends on gymnasium
         ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no banner per game

@@ -67,8 +67,9 @@ from flax import struct
 from gymnax.environments import environment, spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
+from gracias_jax.fields import bounded
 
-__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "render"]
+__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "render", "check_relations"]
 
 # A finite stand-in for "never": keeps min/argmin arithmetic free of inf - inf.
 _NEVER = 1e9
@@ -79,36 +80,36 @@ _CAP_SLACK = 1e-5
 @struct.dataclass
 class EnvParams(environment.EnvParams):
     # Geometry (see the module docstring).
-    size: float = 50.0  # outer square [0, size]^2
-    track_width: float = 8.0  # inner square [w, size - w]^2
-    barrier_x: float = 25.0
-    barrier_half_thickness: float = 0.05
-    start_line_x: float = 26.0
-    finish_line_x: float = 24.0
-    lap_fraction: float = 0.9  # progress needed for a finish, as a fraction of 2*pi
+    size: float = bounded(50.0, lo=0, lo_open=True)  # outer square [0, size]^2
+    track_width: float = bounded(8.0, lo=0, lo_open=True, paper=8.0)  # inner square [w, size - w]^2
+    barrier_x: float = bounded(25.0, lo=0, lo_open=True)
+    barrier_half_thickness: float = bounded(0.05, lo=0, lo_open=True)
+    start_line_x: float = bounded(26.0, lo=0, lo_open=True)
+    finish_line_x: float = bounded(24.0, lo=0, lo_open=True)
+    lap_fraction: float = bounded(0.9, lo=0, hi=1, lo_open=True)  # progress needed for a finish, as a fraction of 2*pi
     # Dynamics.
-    max_speed: float = 3.0
-    noise_p_chosen: float = 0.9
-    noise_p_left45: float = 0.03
-    noise_p_right45: float = 0.03
-    noise_p_left90: float = 0.01
-    noise_p_right90: float = 0.01
-    noise_p_none: float = 0.02
-    max_steps_in_episode: int = 200
+    max_speed: float = bounded(3.0, lo=0, lo_open=True, paper=3.0)
+    noise_p_chosen: float = bounded(0.9, lo=0, hi=1, paper=0.9)
+    noise_p_left45: float = bounded(0.03, lo=0, hi=1, paper=0.03)
+    noise_p_right45: float = bounded(0.03, lo=0, hi=1, paper=0.03)
+    noise_p_left90: float = bounded(0.01, lo=0, hi=1, paper=0.01)
+    noise_p_right90: float = bounded(0.01, lo=0, hi=1, paper=0.01)
+    noise_p_none: float = bounded(0.02, lo=0, hi=1, paper=0.02)
+    max_steps_in_episode: int = bounded(200, kind=int, lo=1)
     # Global rewards (paper Table 4) and shaping.
-    finish_reward: float = 20.0
-    collision_penalty: float = -5.0
-    time_penalty: float = -1.0
-    shaping_scale: float = 20.0 / (2.0 * math.pi)
+    finish_reward: float = bounded(20.0, paper=20.0)
+    collision_penalty: float = bounded(-5.0, paper=-5.0)
+    time_penalty: float = bounded(-1.0, paper=-1.0)
+    shaping_scale: float = bounded(20.0 / (2.0 * math.pi))
     # Module rewards (paper Table 1, setting 1).
-    finish_module_finish_reward: float = 15.0
-    finish_module_time_penalty: float = -1.0
+    finish_module_finish_reward: float = bounded(15.0)
+    finish_module_time_penalty: float = bounded(-1.0)
     # The FinishRace module also gets the lap shaping (not in the paper's Table 1): with gamma 0.9
     # a finish at least 60 steps away is worth 0.9^60 ~ 0.002 today, so without it the module
     # has no preference between actions and no modular agent ever leaves the start.
-    finish_module_shaping_scale: float = 20.0 / (2.0 * math.pi)
-    collision_module_collision_penalty: float = -8.0
-    collision_module_time_reward: float = -1.0
+    finish_module_shaping_scale: float = bounded(20.0 / (2.0 * math.pi))
+    collision_module_collision_penalty: float = bounded(-8.0)
+    collision_module_time_reward: float = bounded(-1.0)
 
 
 @struct.dataclass
@@ -157,6 +158,22 @@ def _noise_probs(params: EnvParams) -> jax.Array:
             )
         ]
     )
+
+
+def check_relations(params: EnvParams) -> None:
+    """Raise a one-line ValueError when fields that are each in range contradict each other (run by
+    `envs.check` on concrete params, before anything compiles)."""
+    noise = [float(p) for p in (params.noise_p_chosen, params.noise_p_left45, params.noise_p_right45,
+                                params.noise_p_left90, params.noise_p_right90, params.noise_p_none)]
+    if abs(sum(noise) - 1) > 1e-6:
+        raise ValueError(f"the execution-noise probabilities noise_p_* must sum to 1, got {sum(noise):g} "
+                         "(paper: 0.9 + 2 * 0.03 + 2 * 0.01 + 0.02).")
+    size, width = float(params.size), float(params.track_width)
+    if not 2 * width < size:
+        raise ValueError(f"track_width={width:g} leaves no inner square in size={size:g} (it must be below size / 2).")
+    for name in ("barrier_x", "start_line_x", "finish_line_x"):
+        if not float(getattr(params, name)) < size:
+            raise ValueError(f"{name}={float(getattr(params, name)):g} must lie inside the track, below size={size:g}.")
 
 
 def action_to_acceleration(action: jax.Array) -> jax.Array:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import ast
 from typing import Any, Callable, Sequence
 
 
@@ -18,6 +17,22 @@ def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:
         if value < (0 if allow_zero else 1):
             raise argparse.ArgumentTypeError(f"{name} must be >= {0 if allow_zero else 1}, got {value}")
         return value
+
+    return parse
+
+
+def number(name: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> Callable[[str], float]:
+    """A finite float flag in [lo, hi] ((lo, hi] with `lo_open`); NaN and Inf are refused."""
+    from gracias_jax.fields import Check, FieldError, check_value  # pure Python; jax is not started
+
+    check = Check(float, lo=lo, hi=hi, lo_open=lo_open)
+
+    def parse(text: str) -> float:
+        try:
+            return check_value(name, check, float(text))
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e) if isinstance(e, FieldError) else
+                                             f"{name} must be {check.allowed()}, got {text!r}") from None
 
     return parse
 
@@ -56,16 +71,12 @@ def setting_list(num_settings: int, table: str) -> Callable[[str], tuple[int, ..
     return parse
 
 
-def override(text: str) -> tuple[str, Any]:
-    """KEY=VALUE for a config field; the value is a Python literal when it parses as one, else a string."""
+def override(text: str) -> tuple[str, str]:
+    """KEY=VALUE; the value stays text, to be converted by the field's declared type (`gracias_jax.fields`)."""
     key, sep, value = text.partition("=")
     if not sep or not key.strip():
         raise argparse.ArgumentTypeError(f"--set takes KEY=VALUE, got {text!r}")
-    try:
-        parsed = ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        parsed = value
-    return key.strip(), parsed
+    return key.strip(), value
 
 
 def resume_argv(parser: argparse.ArgumentParser, argv: Sequence[str], saved_argv: Callable[[dict], Sequence[str]],

@@ -190,6 +190,8 @@ class Sweep:
             label = f"pretrain:{name}"
             try:
                 _, result = self._grid(label, config, {})
+            except checkpoint.CheckpointError:
+                raise  # the whole --resume is refused (Sweep.run)
             except Exception as e:  # noqa: BLE001 - report and carry on with what can still run
                 self._fail(label, e)
                 continue
@@ -254,10 +256,27 @@ class Sweep:
         with open(os.path.join(self.out, "config.json"), "w") as f:
             json.dump(_jsonable(self._record()), f, indent=2)
 
+    def _write_results(self) -> None:
+        """Figures, weight maps, metrics.csv, summary.md and config.json of what has finished."""
+        a = self.args
+        table = report.concat(self.tables)
+        try:
+            table_figures = [] if not self.primary else figures.plot_all(table, self.out, a.env, f"{a.preset} ({a.env})")
+            self.figures[:0] = [os.path.relpath(p, self.out) for p in table_figures]
+        except Exception as e:  # noqa: BLE001
+            self._fail("figures", e)
+        if self.maps and self.primary:
+            np.savez_compressed(os.path.join(self.out, "weight_maps.npz"), **self.maps)
+        self._write()
+
     def run(self) -> int:
         a = self.args
         os.makedirs(os.path.join(self.out, "figures"), exist_ok=True)
-        self._write()  # the resolved plan first, so an interrupted run still says what it was
+        # The resolved plan first, so an interrupted run still says what it was. A resumed sweep writes
+        # nothing until it has read every checkpoint: one it refuses (CheckpointError) leaves the folder as
+        # the interrupted sweep left it, finished agents' results included.
+        if not a.resumed:
+            self._write()
         failed = False
         try:
             pretrained = self._pretrain() if self.pretrain_modules else {}
@@ -274,20 +293,19 @@ class Sweep:
                     self.tables.append(report.metrics_table(name, a.settings, result.metrics, self.module_names,
                                                             diverged))
                     self._weight_map(name, agent, result, diverged)
+                except checkpoint.CheckpointError:
+                    raise
                 except Exception as e:  # noqa: BLE001 - keep every other agent's results
                     self._fail(name, e)
                     failed = True
-                self._write()
-        finally:
-            table = report.concat(self.tables)
-            try:
-                table_figures = [] if not self.primary else figures.plot_all(table, self.out, a.env, f"{a.preset} ({a.env})")
-                self.figures[:0] = [os.path.relpath(p, self.out) for p in table_figures]
-            except Exception as e:  # noqa: BLE001
-                self._fail("figures", e)
-            if self.maps and self.primary:
-                np.savez_compressed(os.path.join(self.out, "weight_maps.npz"), **self.maps)
-            self._write()
+                if not a.resumed:
+                    self._write()
+        except checkpoint.CheckpointError:
+            raise  # a refused --resume writes nothing (see above)
+        except BaseException:
+            self._write_results()  # what finished, even on Ctrl-C
+            raise
+        self._write_results()
         print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
               f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),
               file=sys.stderr)

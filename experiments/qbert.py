@@ -76,9 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=cli.positive("--batch-size"), help="minibatch (default 32)")
     parser.add_argument("--learning-starts", type=cli.positive("--learning-starts", allow_zero=True),
                         help="env steps before the first update (default 50k)")
-    parser.add_argument("--global-reward-scale", type=float, default=1.0,
+    parser.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True), default=1.0,
                         help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
-    parser.add_argument("--sticky-actions", type=float, default=0.0, help="ALE repeat_action_probability (default 0)")
+    parser.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0, help="ALE repeat_action_probability (default 0)")
     parser.add_argument("--num-threads", type=cli.positive("--num-threads", allow_zero=True), default=0,
                         help="ALE worker threads (0: ALE's default)")
     parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
@@ -104,8 +104,9 @@ _NOT_RESUMED = {"--out": 1, "--no-memory-check": 0, "--debug-kill-after-checkpoi
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and check every flag before JAX starts (a bad one exits with code 2)."""
+    from gracias_jax import fields
     from gracias_jax.atari import QBERT_CONFIG, QBERT_MAX_TEST_STEPS, QBERT_NUM_ENVS
-    from gracias_jax.config import make_config
+    from gracias_jax.config import TrainConfig, make_config
 
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -125,10 +126,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     if args.num_epochs * args.epoch_steps != args.steps:
         print(f"note: --steps {args.steps} is not a multiple of --epoch-steps {args.epoch_steps}; running "
               f"{args.num_epochs} epochs = {args.num_epochs * args.epoch_steps} steps", file=sys.stderr)
-    overrides = dict(args.set)
-    reserved = sorted(set(overrides) & set(RESERVED_KEYS))
+    reserved = sorted(set(dict(args.set)) & set(RESERVED_KEYS))
     if reserved:
         parser.error(f"--set {', '.join(reserved)}: use --agents / --steps / --epoch-steps / --test-episodes")
+    try:
+        overrides = fields.parse_overrides(TrainConfig, dict(args.set))
+    except ValueError as e:
+        parser.error(f"--set: {e}")
     for flag, key in (("buffer_size", "buffer_size"), ("batch_size", "batch_size"),
                       ("learning_starts", "learning_starts")):
         if getattr(args, flag) is not None:

@@ -280,7 +280,8 @@ def run_grid(
 
     done, compile_s, run_s, saved = 0, 0.0, 0.0, None
     if checkpoint_dir is not None:
-        saved = checkpoint.restore_latest_state(checkpoint_dir, dict(carry=carry_shape, metrics=metrics_shape))
+        saved = checkpoint.restore_latest_state(checkpoint_dir, dict(carry=carry_shape, metrics=metrics_shape),
+                                                name=f"run {label}")
     if saved is not None:
         done, state, meta = saved
         carry, metrics = state["carry"], {k: np.array(v) for k, v in state["metrics"].items()}

@@ -130,13 +130,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                      "pretrained-one and pretrained-all presets")
     if args.pretrain_module is not None and preset.pretrain != "one":
         parser.error("--pretrain-module applies to --preset pretrained-one only")
-    overrides = dict(args.set)
-    reserved = sorted(set(overrides) & set(RESERVED_KEYS))
+    reserved = sorted(set(dict(args.set)) & set(RESERVED_KEYS))
     if reserved:
         parser.error(f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)")
-    from gracias_jax.config import make_config  # imports jax, but does not start it
+    from gracias_jax import fields  # imports jax, but does not start it
+    from gracias_jax.config import TrainConfig, make_config
 
     try:
+        overrides = fields.parse_overrides(TrainConfig, dict(args.set))
         make_config(num_epochs=args.num_epochs, train_steps_per_epoch=args.steps_per_epoch,
                     test_episodes=args.test_episodes, **overrides)
     except ValueError as e:
@@ -153,9 +154,10 @@ def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> No
     """The checks that need the environment (run once JAX may start, still before any compile)."""
     import envs
 
-    args.env_overrides = dict(args.env_set)
     try:
-        envs.reward_settings(args.env, 1, **args.env_overrides)
+        args.env_overrides = envs.parse_overrides(args.env, dict(args.env_set))
+        for k in args.settings:  # each setting's params checked by field and relation (envs.check)
+            envs.reward_settings(args.env, k, **args.env_overrides)
     except (ValueError, TypeError) as e:
         args._parser.error(f"--env-set: {e}")
     args.pretrain_index = P.PRETRAIN_MODULE[args.env]
@@ -188,11 +190,15 @@ def run(argv: Sequence[str] | None = None) -> Any:
         jax.distributed.initialize()
     import envs
     from experiments.orchestrate import Sweep
+    from gracias_jax.checkpoint import CheckpointError
 
     check_env_flags(args, envs.make(args.env)[0].module_names)
 
     sweep = Sweep(args)
-    sweep.run()
+    try:
+        sweep.run()
+    except CheckpointError as e:  # exit 2 like a bad flag: the folder's checkpoints cannot be resumed as they are
+        args._parser.exit(2, f"{args._parser.prog}: error: --resume {args.out}: {e}\n")
     return sweep
 
 

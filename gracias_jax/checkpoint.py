@@ -8,9 +8,12 @@ by one person can be composed, frozen, into another's GRACIAS, GM-Q or Arbi-Q
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
-from typing import Any
+import zlib
+from typing import Any, Iterator
 
 import jax
 import numpy as np
@@ -74,42 +77,107 @@ def _manager(directory: str) -> ocp.CheckpointManager:
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
+class CheckpointError(ValueError):
+    """A training-state checkpoint that cannot be resumed: unreadable, corrupt, or written by another configuration."""
+
+
+# Kept in each checkpoint's JSON beside the caller's metadata: every leaf's path, shape and dtype (to
+# tell a checkpoint of another configuration from a corrupt one before reading any array) and its
+# CRC-32 (orbax reads a file whose bytes were overwritten in place without complaint).
+_LAYOUT, _CHECKSUMS = "_layout", "_checksums"
+
+
+def _layout(tree: Any) -> list[list[Any]]:
+    return [[jax.tree_util.keystr(path), list(x.shape), str(x.dtype)]
+            for path, x in jax.tree_util.tree_leaves_with_path(tree)]
+
+
+def _checksums(tree: Any) -> list[int]:
+    return [zlib.crc32(np.ascontiguousarray(x).view(np.uint8).reshape(-1)) for x in jax.tree.leaves(tree)]
+
+
 def save_state(directory: str, step: int, state: Any, metadata: dict[str, Any]) -> None:
     """Save `state` (any pytree, typed keys allowed) as checkpoint `step` under `directory`; keeps the latest only.
 
     orbax writes to a temporary folder and renames it when complete, so a process
     killed while saving leaves the previous checkpoint intact.
     """
+    savable = _to_savable(state)
+    metadata = {**metadata, _LAYOUT: _layout(savable), _CHECKSUMS: _checksums(savable)}
     with _manager(directory) as manager:
-        manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(_to_savable(state)),
+        manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(savable),
                                                    meta=ocp.args.JsonSave(metadata)))
         manager.wait_until_finished()
 
 
-def restore_latest_state(directory: str, template: Any) -> tuple[int, Any, dict[str, Any]] | None:
+@contextlib.contextmanager
+def _quiet_orbax() -> Iterator[None]:
+    """No absl ERROR lines from orbax while a damaged checkpoint is read: the CheckpointError says it once."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def restore_latest_state(directory: str, template: Any, name: str = "this run") -> tuple[int, Any, dict[str, Any]] | None:
     """(step, state, metadata) of the latest checkpoint under `directory`, or None if there is none.
 
     `template` (arrays or `jax.ShapeDtypeStruct`s, e.g. from `jax.eval_shape`) gives
-    the structure, shapes and dtypes; a checkpoint that does not match it (another
-    config) is an error, not a silent restart.
+    the structure, shapes and dtypes. A checkpoint that cannot be resumed raises one
+    `CheckpointError` naming `name`, what is wrong (unreadable or corrupt, or written
+    by another configuration) and what to do (delete `directory` to restart that run),
+    never a silent restart and never orbax's own traceback.
     """
     if not os.path.isdir(directory):
         return None
-    with _manager(directory) as manager:
+    directory = os.path.abspath(directory)
+    restart = f"delete {directory} to restart {name} from its first epoch (nothing else is touched)"
+    wanted = _savable_template(template)
+    with _quiet_orbax(), _manager(directory) as manager:
         step = manager.latest_step()
         if step is None:
             return None
+        where = f"{name}: the checkpoint {directory} (step {step})"
         try:
-            restored = manager.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(_savable_template(template)), meta=ocp.args.JsonRestore()))
-        except (ValueError, KeyError) as e:
-            raise ValueError(f"the checkpoint {directory} (step {step}) does not match this run's configuration "
-                             f"({e}); resume with the config it was written with, or start a new --out") from e
-    saved = jax.tree.map(lambda x: (x.shape, str(x.dtype)), restored["state"])
-    wanted = jax.tree.map(lambda x: (x.shape, str(x.dtype)), _savable_template(template))
-    if saved != wanted:  # orbax would pad or cut an array to the template's shape
-        raise ValueError(f"the checkpoint {directory} (step {step}) holds arrays of other shapes than this run's "
-                         "configuration; resume with the config it was written with, or start a new --out")
+            meta = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+            if not isinstance(meta, dict):
+                raise ValueError(f"its metadata is {type(meta).__name__}, not a dict")
+        except Exception as e:  # noqa: BLE001 - orbax and tensorstore raise many kinds; each means unreadable
+            raise CheckpointError(f"{where} is unreadable or corrupt ({_first_line(e)}); {restart}") from None
+        layout = meta.pop(_LAYOUT, None)
+        checksums = meta.pop(_CHECKSUMS, None)
+        if layout is not None and layout != _layout(wanted):
+            raise CheckpointError(f"{where} was written by another configuration ({_difference(layout, _layout(wanted))}); "
+                                  f"resume with the flags it was written with, or {restart}")
+        try:
+            state = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(wanted)))["state"]
+        except Exception as e:  # noqa: BLE001
+            raise CheckpointError(f"{where} is unreadable or corrupt ({_first_line(e)}); {restart}") from None
+    if _layout(state) != _layout(wanted):  # a checkpoint without a layout record: orbax pads or cuts arrays
+        raise CheckpointError(f"{where} holds arrays of other shapes than this configuration's; resume with the "
+                              f"flags it was written with, or {restart}")
+    if checksums is not None and checksums != _checksums(state):
+        bad = [path for (path, _, _), a, b in zip(_layout(state), checksums, _checksums(state)) if a != b]
+        raise CheckpointError(f"{where} is corrupt (its data no longer matches the checksums saved with it, e.g. "
+                              f"{bad[0]}); {restart}")
     state = jax.tree.map(lambda t, x: jax.random.wrap_key_data(x, impl=t.dtype) if _is_key(t)
-                         else x, template, restored["state"])
-    return step, state, restored["meta"]
+                         else x, template, state)
+    return step, state, meta
+
+
+def _first_line(error: BaseException) -> str:
+    """The start of an error's first line (tensorstore's errors carry kilobytes of spec JSON)."""
+    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return text if len(text) <= 160 else text[:160] + "..."
+
+
+def _difference(saved: list, wanted: list) -> str:
+    if len(saved) != len(wanted):
+        return f"it holds {len(saved)} arrays, this configuration has {len(wanted)}"
+    for (path, shape, dtype), (_, want_shape, want_dtype) in zip(saved, wanted):
+        if [shape, dtype] != [want_shape, want_dtype]:
+            return f"{path} is {dtype}{shape} there, {want_dtype}{want_shape} here"
+    return "its arrays are named differently"

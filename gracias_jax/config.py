@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from gracias_jax.fields import BOOLS, INTS, bounded, checked_values, validate
+
 AGENTS = ("gracias", "gmq", "arbiq", "ddqn", "solo")
 LR_SCHEDULES = ("constant", "two_timescale")
 
@@ -21,55 +23,59 @@ class TrainConfig:
 
     The run is step-based inside the scan (see README, "Protocol"): every epoch
     is `train_steps_per_epoch` learning env steps followed by `test_episodes`
-    greedy episodes (no exploration, no learning), run in parallel.
+    greedy episodes (no exploration, no learning), run in parallel. Each field
+    declares its type and range (`gracias_jax.fields.bounded`); `make_config`
+    checks them, then the relations between fields (`_check_relations`).
     """
 
-    agent: str = "gracias"  # gracias | gmq | arbiq | ddqn | solo (one module on its own reward)
-    solo_module: int = 0  # for agent="solo": which module learns alone, acting on its own greedy policy
+    agent: str = bounded("gracias", kind=str, choices=AGENTS)  # solo: one module on its own reward
+    solo_module: int = bounded(0, kind=int, lo=0)  # for agent="solo": which module learns alone, acting on its own greedy policy
 
     # Protocol.
-    num_epochs: int = 20
-    train_steps_per_epoch: int = 1000
-    test_episodes: int = 10
-    learning_starts: int = 500  # env steps of experience before the first update
+    num_epochs: int = bounded(20, kind=int, lo=1)
+    train_steps_per_epoch: int = bounded(1000, kind=int, lo=1)
+    test_episodes: int = bounded(10, kind=int, lo=1)
+    learning_starts: int = bounded(500, kind=int, lo=0)  # env steps of experience before the first update
 
     # Replay (one store per run; every learner samples its own minibatches from it).
-    buffer_size: int = 50_000
-    batch_size: int = 32
+    buffer_size: int = bounded(50_000, kind=int, lo=1, paper=50_000)
+    batch_size: int = bounded(32, kind=int, lo=1, paper=32)
 
     # Exploration: epsilon-greedy (GM-Q, Arbi-Q, DDQN) / probability of noise on w (GRACIAS).
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.05
-    epsilon_decay_steps: int = 10_000
-    weight_noise: float = 1.0  # half-width of the uniform noise added to w w.p. epsilon, then clipped to [0, 1]
+    epsilon_start: float = bounded(1.0, lo=0, hi=1)
+    epsilon_end: float = bounded(0.05, lo=0, hi=1)
+    epsilon_decay_steps: int = bounded(10_000, kind=int, lo=1)
+    # Half-width of the uniform noise added to w w.p. epsilon, then clipped to [0, 1] (weights live in [0, 1]).
+    weight_noise: float = bounded(1.0, lo=0, hi=1)
 
     # Modules: Double-DQN, paper Table 5.
-    module_lr: float = 1e-2
-    module_gamma: float = 0.9
-    module_hidden: tuple[int, ...] = (64, 64, 32)
-    target_update_period: int = 200  # hard copy of the online network every this many updates
+    module_lr: float = bounded(1e-2, lo=0, lo_open=True, paper=1e-2)
+    module_gamma: float = bounded(0.9, lo=0, hi=1, hi_open=True, paper=0.9)
+    module_hidden: tuple[int, ...] = bounded((64, 64, 32), kind=INTS, lo=1)
+    target_update_period: int = bounded(200, kind=int, lo=1, paper=200)  # hard copy of the online network every this many updates
 
     # Arbitrator: DDPG (GRACIAS) or a DQN over module indices (Arbi-Q), paper Table 6.
-    arbitrator_lr: float = 1e-3  # DDPG: the critic's (and the actor's, unless actor_lr is set)
-    actor_lr: float | None = None  # DDPG actor's own rate (Lillicrap et al.: 10x below the critic's)
-    arbitrator_gamma: float = 0.9
-    arbitrator_hidden: tuple[int, ...] = (64, 128, 64)
-    tau: float = 0.01  # soft target update of the DDPG actor and critic
-    normalize_weights: bool = False  # w / sum(w), paper 4.1's optional constraint
+    arbitrator_lr: float = bounded(1e-3, lo=0, lo_open=True, paper=1e-3)  # DDPG: the critic's (and the actor's, unless actor_lr is set)
+    # DDPG actor's own rate (Lillicrap et al.: 10x below the critic's).
+    actor_lr: float | None = bounded(None, lo=0, lo_open=True, optional="arbitrator_lr")
+    arbitrator_gamma: float = bounded(0.9, lo=0, hi=1, hi_open=True, paper=0.9)
+    arbitrator_hidden: tuple[int, ...] = bounded((64, 128, 64), kind=INTS, lo=1)
+    tau: float = bounded(0.01, lo=0, hi=1, paper=0.01)  # soft target update of the DDPG actor and critic
+    normalize_weights: bool = bounded(False, kind=bool)  # w / sum(w), paper 4.1's optional constraint
     # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
     # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
-    actor_preactivation_l2: float = 0.0
+    actor_preactivation_l2: float = bounded(0.0, lo=0)
 
     # Learning-rate schedules. "two_timescale": lr / (1 + t / lr_decay_steps) ** exponent with
     # module_lr_exponent < arbitrator_lr_exponent <= 1, which satisfies the paper's Assumption 1.
-    lr_schedule: str = "constant"
-    lr_decay_steps: int = 10_000
-    module_lr_exponent: float = 0.6
-    arbitrator_lr_exponent: float = 1.0
+    lr_schedule: str = bounded("constant", kind=str, choices=LR_SCHEDULES)
+    lr_decay_steps: int = bounded(10_000, kind=int, lo=1)
+    module_lr_exponent: float = bounded(0.6)
+    arbitrator_lr_exponent: float = bounded(1.0)
 
     # Pre-trained modules: frozen[i] keeps module i's parameters fixed (load them with
     # `gracias_jax.checkpoint.load_modules`). Empty means no module is frozen.
-    frozen_modules: tuple[bool, ...] = ()
+    frozen_modules: tuple[bool, ...] = bounded((), kind=BOOLS)
 
     def replace(self, **overrides: Any) -> TrainConfig:
         return make_config(**{**dataclasses.asdict(self), **overrides})
@@ -80,52 +86,27 @@ LOW_LR_PRESET: dict[str, Any] = dict(module_lr=1e-3, arbitrator_lr=1e-4)
 
 
 def make_config(**overrides: Any) -> TrainConfig:
-    """A validated `TrainConfig`; unknown keys or impossible values raise ValueError."""
+    """A validated `TrainConfig`; unknown keys or impossible values raise a one-line ValueError."""
     valid = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(overrides) - valid)
     if unknown:
         raise ValueError(f"Unknown config key(s) {unknown}; valid keys: {', '.join(sorted(valid))}.")
-    for key in ("module_hidden", "arbitrator_hidden", "frozen_modules"):
-        if key in overrides:
-            overrides[key] = tuple(overrides[key])
-    config = TrainConfig(**overrides)
-    _validate(config)
+    config = TrainConfig(**checked_values(TrainConfig, overrides, _PREFIX))
+    validate(config, _PREFIX)
+    _check_relations(config)
     return config
 
 
-def _validate(c: TrainConfig) -> None:
-    def fail(msg: str) -> None:
-        raise ValueError(f"Invalid config: {msg}")
+_PREFIX = "Invalid config: "
 
-    if c.agent not in AGENTS:
-        fail(f"agent {c.agent!r} is not one of {AGENTS}.")
-    if c.lr_schedule not in LR_SCHEDULES:
-        fail(f"lr_schedule {c.lr_schedule!r} is not one of {LR_SCHEDULES}.")
-    for name in ("num_epochs", "train_steps_per_epoch", "test_episodes", "buffer_size", "batch_size",
-                 "target_update_period", "epsilon_decay_steps", "lr_decay_steps"):
-        if getattr(c, name) < 1:
-            fail(f"{name} must be >= 1, got {getattr(c, name)}.")
-    if c.learning_starts < 0:
-        fail(f"learning_starts must be >= 0, got {c.learning_starts}.")
+
+def _check_relations(c: TrainConfig) -> None:
+    """What no single field's range can say."""
+    def fail(msg: str) -> None:
+        raise ValueError(f"{_PREFIX}{msg}")
+
     if c.batch_size > c.buffer_size:
         fail(f"batch_size {c.batch_size} is larger than buffer_size {c.buffer_size}.")
-    for name in ("module_lr", "arbitrator_lr"):
-        if not getattr(c, name) > 0:
-            fail(f"{name} must be positive, got {getattr(c, name)}.")
-    if c.actor_lr is not None and not c.actor_lr > 0:
-        fail(f"actor_lr must be positive (or None: arbitrator_lr), got {c.actor_lr}.")
-    if not 0 <= c.actor_preactivation_l2 < float("inf"):
-        fail(f"actor_preactivation_l2 must be a finite number >= 0 (0: off), got {c.actor_preactivation_l2}.")
-    for name in ("module_gamma", "arbitrator_gamma"):
-        if not 0 <= getattr(c, name) < 1:
-            fail(f"{name} must be in [0, 1), got {getattr(c, name)}.")
-    for name in ("epsilon_start", "epsilon_end", "tau"):
-        if not 0 <= getattr(c, name) <= 1:
-            fail(f"{name} must be in [0, 1], got {getattr(c, name)}.")
-    if not 0 <= c.weight_noise <= 1:
-        fail(f"weight_noise must be in [0, 1] (weights live in [0, 1]), got {c.weight_noise}.")
-    if not all(h >= 1 for h in c.module_hidden + c.arbitrator_hidden):
-        fail("hidden layer sizes must be positive.")
     if c.lr_schedule == "two_timescale" and not (
         0.5 < c.module_lr_exponent < c.arbitrator_lr_exponent <= 1
     ):
