@@ -381,7 +381,7 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
     if args.resumed:
         template = jax.eval_shape(programs["init"], key, params)
         template = dict(learners=template.learners, memory=template.memory, key=template.key)
-        restored = checkpoint.restore_latest_state(state_dir, template)
+        restored = checkpoint.restore_latest_state(state_dir, template, name=f"run {name}")
     if restored is None:
         runner = programs["init"](key, params)
     else:
@@ -427,8 +427,15 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m experiments.qbert ...`; the sweep may dispatch `--env qbert` here."""
-    return run(argv).exit_code
+    """`python -m experiments.qbert ...`; the sweep may dispatch `--env qbert` here. Exit code 2 for a bad flag or a
+    checkpoint that `--resume` cannot read (the runs before it are kept)."""
+    from gracias_jax.checkpoint import CheckpointError  # imports jax, but does not start it
+
+    try:
+        return run(argv).exit_code
+    except CheckpointError as e:
+        print(f"python -m experiments.qbert: error: --resume: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
