@@ -21,7 +21,8 @@ def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:
     return parse
 
 
-def number(name: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> Callable[[str], float]:
+def number(name: str, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False) -> Callable[[str], float]:
     """A finite float flag in [lo, hi] ((lo, hi] with `lo_open`); NaN and Inf are refused."""
     from gracias_jax.fields import Check, FieldError, check_value  # pure Python; jax is not started
 

@@ -76,9 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=cli.positive("--batch-size"), help="minibatch (default 32)")
     parser.add_argument("--learning-starts", type=cli.positive("--learning-starts", allow_zero=True),
                         help="env steps before the first update (default 50k)")
-    parser.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True), default=1.0,
+    parser.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True),
+                        default=1.0,
                         help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
-    parser.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0, help="ALE repeat_action_probability (default 0)")
+    parser.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0,
+                        help="ALE repeat_action_probability (default 0)")
     parser.add_argument("--num-threads", type=cli.positive("--num-threads", allow_zero=True), default=0,
                         help="ALE worker threads (0: ALE's default)")
     parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",

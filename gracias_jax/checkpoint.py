@@ -122,7 +122,8 @@ def _quiet_orbax() -> Iterator[None]:
         logger.setLevel(level)
 
 
-def restore_latest_state(directory: str, template: Any, name: str = "this run") -> tuple[int, Any, dict[str, Any]] | None:
+def restore_latest_state(directory: str, template: Any,
+                         name: str = "this run") -> tuple[int, Any, dict[str, Any]] | None:
     """(step, state, metadata) of the latest checkpoint under `directory`, or None if there is none.
 
     `template` (arrays or `jax.ShapeDtypeStruct`s, e.g. from `jax.eval_shape`) gives
@@ -150,7 +151,8 @@ def restore_latest_state(directory: str, template: Any, name: str = "this run") 
         layout = meta.pop(_LAYOUT, None)
         checksums = meta.pop(_CHECKSUMS, None)
         if layout is not None and layout != _layout(wanted):
-            raise CheckpointError(f"{where} was written by another configuration ({_difference(layout, _layout(wanted))}); "
+            difference = _difference(layout, _layout(wanted))
+            raise CheckpointError(f"{where} was written by another configuration ({difference}); "
                                   f"resume with the flags it was written with, or {restart}")
         try:
             state = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(wanted)))["state"]

@@ -29,7 +29,8 @@ class TrainConfig:
     """
 
     agent: str = bounded("gracias", kind=str, choices=AGENTS)  # solo: one module on its own reward
-    solo_module: int = bounded(0, kind=int, lo=0)  # for agent="solo": which module learns alone, acting on its own greedy policy
+    # For agent="solo": which module learns alone, acting on its own greedy policy.
+    solo_module: int = bounded(0, kind=int, lo=0)
 
     # Protocol.
     num_epochs: int = bounded(20, kind=int, lo=1)
@@ -52,10 +53,12 @@ class TrainConfig:
     module_lr: float = bounded(1e-2, lo=0, lo_open=True, paper=1e-2)
     module_gamma: float = bounded(0.9, lo=0, hi=1, hi_open=True, paper=0.9)
     module_hidden: tuple[int, ...] = bounded((64, 64, 32), kind=INTS, lo=1)
-    target_update_period: int = bounded(200, kind=int, lo=1, paper=200)  # hard copy of the online network every this many updates
+    # Hard copy of the online network every this many updates.
+    target_update_period: int = bounded(200, kind=int, lo=1, paper=200)
 
     # Arbitrator: DDPG (GRACIAS) or a DQN over module indices (Arbi-Q), paper Table 6.
-    arbitrator_lr: float = bounded(1e-3, lo=0, lo_open=True, paper=1e-3)  # DDPG: the critic's (and the actor's, unless actor_lr is set)
+    # DDPG: the critic's (and the actor's, unless actor_lr is set).
+    arbitrator_lr: float = bounded(1e-3, lo=0, lo_open=True, paper=1e-3)
     # DDPG actor's own rate (Lillicrap et al.: 10x below the critic's).
     actor_lr: float | None = bounded(None, lo=0, lo_open=True, optional="arbitrator_lr")
     arbitrator_gamma: float = bounded(0.9, lo=0, hi=1, hi_open=True, paper=0.9)

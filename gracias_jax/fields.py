@@ -23,6 +23,7 @@ import dataclasses
 import math
 from typing import Any
 
+import jax
 import numpy as np
 
 # Field kinds besides the scalar types float, int, bool and str.
@@ -106,14 +107,6 @@ def _show(value: Any) -> str:
     return repr(value)
 
 
-def _is_tracer(value: Any) -> bool:
-    try:
-        import jax
-    except ImportError:  # pragma: no cover - jax is a dependency
-        return False
-    return isinstance(value, jax.core.Tracer)
-
-
 def _number(value: Any) -> Any:
     """A Python scalar for a 0-d numpy/JAX value; anything else unchanged."""
     if isinstance(value, np.generic) or (hasattr(value, "shape") and hasattr(value, "dtype") and value.shape == ()):
@@ -129,7 +122,7 @@ def _in_range(x: float, c: Check) -> bool:
 
 def check_value(name: str, check: Check, value: Any) -> Any:
     """`value` if `check` accepts it (Python ints of float fields become floats); else a FieldError."""
-    if _is_tracer(value):
+    if isinstance(value, jax.core.Tracer):
         return value  # inside jit/vmap: nothing concrete to check (see the module docstring)
     if value is None and check.optional:
         return None
