@@ -5,7 +5,9 @@ Each domain lives in its own module (`envs/<name>.py`) and exports:
 * `ENV_CLASS`: the environment class (its constructor takes `ENV_KWARGS`);
 * `REWARD_SETTINGS`: the paper's five module-reward settings, as dicts of
   params field -> value, in the paper's order (setting 1 first);
-* `render(state, params, path)`: draw one state to a PNG.
+* `render(state, params, path)`: draw one state to a PNG;
+* `draw(ax, state, params)` (Racetrack, Bunny World): the same drawing onto a matplotlib Axes, which
+  `render` and the sweep's rollout GIFs (`experiments.rollout`) share.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from envs.core import ModularEnvironment, Observation
 
-__all__ = ["make", "reward_settings", "render", "names", "Observation", "ModularEnvironment"]
+__all__ = ["make", "reward_settings", "render", "draw", "names", "Observation", "ModularEnvironment"]
 
 _MODULES = {
     "bunny_world": "envs.bunny_world",
@@ -90,3 +92,12 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
 def render(name: str, state: Any, params: Any, path: str) -> str:
     """Draw one (unbatched) state of `name` to a PNG at `path`; returns the path."""
     return _domain(name).render(state, params, path)
+
+
+def draw(name: str, ax: Any, state: Any, params: Any) -> None:
+    """Draw one (unbatched) state of `name` onto the matplotlib Axes `ax` (as `render` draws it)."""
+    domain = _domain(name)
+    if not hasattr(domain, "draw"):
+        raise ValueError(f"{name} has no draw(ax, state, params) (Racetrack and Bunny World have one); "
+                         "use envs.render for a PNG.")
+    domain.draw(ax, state, params)

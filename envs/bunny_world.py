@@ -402,10 +402,8 @@ def closest_food(state: EnvState) -> jax.Array:
 ENV_CLASS = BunnyWorld
 
 
-def render(state: EnvState, params: EnvParams, path: str) -> str:
-    """Draw one (unbatched) state to a PNG: walls grey, agent blue, predator red, uneaten food green."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def draw(ax: Any, state: EnvState, params: EnvParams) -> None:
+    """Draw one (unbatched) state onto matplotlib `ax`: walls grey, agent blue, predator red, uneaten food green."""
     from matplotlib.patches import Circle, Rectangle
 
     if np.shape(state.agent_pos) != (2,):
@@ -413,9 +411,6 @@ def render(state: EnvState, params: EnvParams, path: str) -> str:
             f"render draws one state; agent_pos has shape {np.shape(state.agent_pos)} (batched?)."
         )
     s = float(params.world_size)
-    fig = Figure(figsize=(5, 5), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
     ax.add_patch(Rectangle((0, 0), s, s, fill=False, edgecolor="black", linewidth=2))
     for x0, y0, x1, y1 in np.asarray(params.walls):
         if x0 <= x1 and y0 <= y1:
@@ -431,6 +426,16 @@ def render(state: EnvState, params: EnvParams, path: str) -> str:
     ax.set_aspect("equal")
     ax.set_title(f"Bunny World, t = {int(state.time)}")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, fontsize=9, frameon=False)
+
+
+def render(state: EnvState, params: EnvParams, path: str) -> str:
+    """Draw one (unbatched) state (see `draw`) to a PNG at `path`; returns the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5, 5), dpi=100)
+    FigureCanvasAgg(fig)
+    draw(fig.add_subplot(), state, params)
     fig.savefig(path, bbox_inches="tight")
     return path
 

@@ -68,7 +68,7 @@ from gymnax.environments import environment, spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
 
-__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "render"]
+__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "draw", "render"]
 
 # A finite stand-in for "never": keeps min/argmin arithmetic free of inf - inf.
 _NEVER = 1e9
@@ -356,11 +356,9 @@ class Racetrack(ModularEnvironment):
 ENV_CLASS = Racetrack
 
 
-def render(state: EnvState, params: EnvParams, path: str) -> str:
-    """Draw the track, barrier, start/finish lines and the car (with its velocity) to a PNG."""
+def draw(ax: Any, state: EnvState, params: EnvParams) -> None:
+    """Draw the track, barrier, start/finish lines and the car (with its velocity) onto matplotlib `ax`."""
     import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
     pos = np.asarray(state.position, dtype=float)
@@ -370,9 +368,6 @@ def render(state: EnvState, params: EnvParams, path: str) -> str:
     size, w = float(params.size), float(params.track_width)
     bx, bh = float(params.barrier_x), float(params.barrier_half_thickness)
 
-    fig = Figure(figsize=(5, 5), dpi=100)
-    FigureCanvasAgg(fig)  # attaches an Agg canvas without touching pyplot's global backend
-    ax = fig.add_subplot(1, 1, 1)
     ax.add_patch(Rectangle((0, 0), size, size, fill=False, lw=2, ec="black"))
     ax.add_patch(Rectangle((w, w), size - 2 * w, size - 2 * w, fc="0.75", ec="black", lw=2))
     ax.add_patch(Rectangle((bx - bh, 0), 2 * bh, w, fc="black", ec="black", lw=2))
@@ -391,5 +386,15 @@ def render(state: EnvState, params: EnvParams, path: str) -> str:
         fontsize=9,
     )
     ax.legend(loc="center", fontsize=8, frameon=False)
+
+
+def render(state: EnvState, params: EnvParams, path: str) -> str:
+    """Draw one state (see `draw`) to a PNG at `path`; returns the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5, 5), dpi=100)
+    FigureCanvasAgg(fig)  # attaches an Agg canvas without touching pyplot's global backend
+    draw(fig.add_subplot(1, 1, 1), state, params)
     fig.savefig(path, format="png")
     return path
