@@ -21,13 +21,14 @@ import jax
 import numpy as np
 
 import envs
-from experiments import figures, report, weight_map
+from experiments import figures, report, rollout, weight_map
 from experiments import presets as P
 from experiments.progress import Progress
 from experiments import runs as grid_runs
 from experiments.runs import FAST_COMPILE, GridResult, flat_inputs, make_runs, stack_settings
 from gracias_jax import checkpoint
 from gracias_jax.config import make_config
+from gracias_jax.grid import run_keys
 from gracias_jax.train import ARBITRATOR_KIND
 
 
@@ -58,6 +59,8 @@ class Sweep:
         self.timing: dict[str, dict[str, float]] = {}
         self.figures: list[str] = []
         self.maps: dict[str, np.ndarray] = {}
+        self.rollouts: list[str] = []  # figures/rollout_<agent>.gif, relative to the run folder
+        self.rollout_s = 0.0  # time spent recording and drawing them
         self.results: dict[str, GridResult] = {}  # label -> the grid's metrics and final learners
         self.exit_code = 0
         self.checkpoints_saved = 0
@@ -130,7 +133,8 @@ class Sweep:
                     started=self.started, devices=len(self.devices), episodes=a.episodes, num_epochs=a.num_epochs,
                     train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
                     settings=list(a.settings), pretrain=pretrain, timing=self.timing, problems=self.problems,
-                    figures=self.figures, wall_s=time.perf_counter() - self.t0,
+                    figures=self.figures, rollouts=self.rollouts, rollout_note=self._rollout_note(),
+                    rollout_s=self.rollout_s, wall_s=time.perf_counter() - self.t0,
                     pretrain_table=self._pretrain_markdown())
 
     # -------------------------------------------------------------------------------- running
@@ -244,6 +248,31 @@ class Sweep:
                                        weight_map.outline_rectangles(self.setting_params[0]))
         self.figures.append(os.path.relpath(path, self.out))
 
+    def _rollout_note(self) -> str:
+        a = self.args
+        return (f"seed 0, setting {a.settings[rollout.rollout_setting(a.settings)]}, the final learners; at most "
+                f"{a.gif_frames} frames (every k-th step of longer episodes) at {rollout.FPS} frames/s")
+
+    def _rollout_gif(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
+        """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
+        a = self.args
+        if a.gif_frames == 0:
+            return
+        start = time.perf_counter()
+        s = rollout.rollout_setting(a.settings)
+        run = s * a.seeds  # seed 0 of setting s: the run axis is setting-major
+        title = rollout.rollout_title(name, a.env, a.settings[s], 0)
+        if (s, 0) in diverged:
+            title += " (diverged: its last finite learners)"
+        path = os.path.join(self.out, "figures", f"rollout_{name}.gif")
+        if self.primary:  # a plain jit on this host's copy of the learners: nothing to share between hosts
+            rollout.write_rollout_gif(a.env, self.env, self.setting_params[s], agent,
+                                      jax.tree.map(lambda x: x[run], result.learners),
+                                      run_keys(a.seed + 2_000_003, 1)[0], path, title, a.gif_frames,
+                                      self.compiler_options)  # fresh keys, not the training ones
+        self.rollouts.append(os.path.relpath(path, self.out))
+        self.rollout_s += time.perf_counter() - start
+
     def _write(self) -> None:
         if not self.primary:
             return
@@ -274,6 +303,7 @@ class Sweep:
                     self.tables.append(report.metrics_table(name, a.settings, result.metrics, self.module_names,
                                                             diverged))
                     self._weight_map(name, agent, result, diverged)
+                    self._rollout_gif(name, agent, result, diverged)
                 except Exception as e:  # noqa: BLE001 - keep every other agent's results
                     self._fail(name, e)
                     failed = True

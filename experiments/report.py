@@ -273,6 +273,8 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
         for a, t in timing.items():
             lines.append(f"| {LABELS.get(a, a)} | {t['runs']} | {t['compile_s']:.1f} | {t['run_s']:.1f} | "
                          f"{t['steps_per_s']:,.0f} |")
+        if meta.get("rollouts"):
+            lines.append(f"| rollout GIFs | {len(meta['rollouts'])} | | {meta.get('rollout_s', float('nan')):.1f} | |")
         lines += ["", f"Total wall time: {meta.get('wall_s', float('nan')):.0f} s.", ""]
     problems = meta.get("problems", [])
     lines += ["## Problems", ""]
@@ -282,6 +284,14 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     if figures:
         lines += ["## Figures", ""]
         lines += [f"![{os.path.basename(f)}]({f})" for f in figures]
+        lines.append("")
+    rollouts = meta.get("rollouts", [])
+    if rollouts:
+        lines += ["## Watch a trained agent", "",
+                  f"One greedy test episode per agent ({meta.get('rollout_note', '')}): the world, and beside it "
+                  "the weights w that chose each action (GRACIAS: the arbitrator's weights; Arbi-Q: the module it "
+                  "picked, one-hot; GM-Q and DDQN have no arbitrator: w = 1).", ""]
+        lines += [f"![{os.path.basename(f)}]({f})" for f in rollouts]
         lines.append("")
     with open(path, "w") as f:
         f.write("\n".join(lines))

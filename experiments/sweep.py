@@ -7,8 +7,9 @@
 
 Each agent's grid of (reward setting x seed) runs is one compiled call, split
 over one CPU device per core. Outputs, in one folder per run (`--out`):
-config.json, metrics.csv, figures/*.png, summary.md (and, for the pre-trained
-presets, modules/ with the pre-trained module checkpoints).
+config.json, metrics.csv, figures/*.png, figures/rollout_<agent>.gif (one
+greedy episode per agent), summary.md (and, for the pre-trained presets,
+modules/ with the pre-trained module checkpoints).
 
 Every flag is checked before JAX starts compiling; a bad one exits with code 2.
 JAX is imported inside `main`, after the device count is set (it must be set
@@ -76,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="training episodes of each pre-trained module (default: --episodes)")
     parser.add_argument("--map-episodes", type=cli.positive("--map-episodes", allow_zero=True), default=10,
                         help="greedy episodes per run for the arbitrator weight map (0: no map; default 10)")
+    parser.add_argument("--gif-frames", type=cli.positive("--gif-frames", allow_zero=True), default=100,
+                        help="most frames of each agent's GIF of one greedy episode, figures/rollout_<agent>.gif "
+                             "(0: no GIFs; default 100)")
     parser.add_argument("--fast-compile", action="store_true",
                         help="less XLA optimisation: compiles 2-3x faster, runs slower (smoke tests, CI)")
     parser.add_argument("--checkpoint-every", type=cli.positive("--checkpoint-every", allow_zero=True), default=10,
@@ -125,6 +129,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         args.pretrain_epochs = P.num_epochs(args.pretrain_episodes)
     except ValueError as e:
         parser.error(str(e))
+    if args.gif_frames == 1:
+        parser.error("--gif-frames must be 0 (no GIFs) or at least 2 (the first and the last state)")
     if "gracias_lfs" in args.agents and preset.pretrain == "none":
         parser.error("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
                      "pretrained-one and pretrained-all presets")

@@ -1,0 +1,163 @@
+"""Watch a trained agent: one greedy episode as a GIF, the world beside the arbitrator's weights w.
+
+    path = write_rollout_gif("racetrack", env, params, agent, learners, key, "figures/rollout_gracias.gif")
+
+`record_episode` plays one greedy (epsilon 0) episode in one jitted `lax.scan`
+over `max_steps_in_episode` steps, recording every state and the w that chose
+each action, then cuts it at the first terminated or truncated step. The world
+is drawn by the domain's `envs.draw` (what `envs.render` draws); w is drawn as
+bars: GRACIAS's weights in [0, 1], Arbi-Q's one-hot choice of module, and a
+constant w = 1 for the agents without an arbitrator (GM-Q, DDQN). Long
+episodes are subsampled to at most `max_frames` frames, so a GIF lasts a few
+seconds and stays well under 2 MB.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from experiments.presets import LABELS
+from gracias_jax.train import Agent
+
+MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
+FPS = 20
+DPI = 64
+
+_BARS_TITLE = {
+    "ddpg": "arbitrator weights w",
+    "dqn": "Arbi-Q: chosen module (one-hot w)",
+    "none": "no arbitrator: w = 1 (constant)",
+}
+
+
+def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[str, Any] | None = None,
+                  ) -> Callable[[Any, Any, jax.Array], dict[str, Any]]:
+    """recorder(learners, env_params, key) -> one greedy episode from a reset, as numpy arrays.
+
+    The episode is `horizon` steps in one jitted scan (compiled once; env params
+    are traced, so other settings reuse it), cut on the host at the first
+    terminated or truncated step: states [L + 1] (pytree), w [L, K], rewards [L],
+    length L. Step t acts on states[t] with weights w[t] and reaches states[t + 1];
+    the last state is the final one (steps are `step_env`'s, without auto-reset).
+    """
+
+    def run(learners: Any, env_params: Any, key: jax.Array):
+        k_reset, key = jax.random.split(key)
+        obs, state = env.reset_env(k_reset, env_params)
+
+        def step(carry, key):
+            obs, state = carry
+            k_act, k_env = jax.random.split(key)
+            w, action = agent.act(learners, obs, k_act, 0.0)
+            obs, state, reward, terminated, _ = env.step_env(k_env, state, action, env_params)
+            done = terminated | env.is_truncated(state, env_params)
+            return (obs, state), (state, w, reward, done)
+
+        _, (states, w, rewards, done) = jax.lax.scan(step, (obs, state), jax.random.split(key, horizon))
+        states = jax.tree.map(lambda first, rest: jnp.concatenate([first[None], rest]), state, states)
+        return states, w, rewards, done
+
+    run = jax.jit(run, compiler_options=compiler_options)
+
+    def recorder(learners: Any, env_params: Any, key: jax.Array) -> dict[str, Any]:
+        states, w, rewards, done = run(learners, env_params, key)
+        done = np.asarray(done)
+        length = int(np.argmax(done)) + 1 if done.any() else horizon
+        return dict(states=jax.tree.map(lambda x: np.asarray(x)[: length + 1], states),
+                    w=np.asarray(w)[:length], rewards=np.asarray(rewards)[:length], length=length)
+
+    return recorder
+
+
+def record_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array,
+                   compiler_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """One greedy episode of `agent` on `env_params` (see `make_recorder`), up to `max_steps_in_episode`."""
+    horizon = int(env_params.max_steps_in_episode)
+    return make_recorder(agent, env, horizon, compiler_options)(learners, env_params, key)
+
+
+def frame_indices(num_states: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
+    """Every k-th state, with k the smallest stride giving at most `max_frames` frames, plus the last state."""
+    if max_frames < 2:
+        raise ValueError(f"max_frames must be at least 2 (the first and the last state), got {max_frames}.")
+    stride = math.ceil(num_states / (max_frames - 1)) if num_states > max_frames else 1
+    picked = np.arange(0, num_states, stride)
+    return picked if picked[-1] == num_states - 1 else np.append(picked, num_states - 1)
+
+
+def bar_labels(agent: Agent, env: Any) -> tuple[str, ...]:
+    """One label per entry of w: the env's module names, or the monolithic net's for DDQN."""
+    if agent.num_modules == env.num_modules:
+        return tuple(env.module_names)
+    return ("monolithic",) if agent.num_modules == 1 else tuple(f"w{i}" for i in range(agent.num_modules))
+
+
+def write_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, learners: Any, key: jax.Array,
+                      path: str, title: str = "", max_frames: int = MAX_FRAMES,
+                      compiler_options: dict[str, Any] | None = None) -> str:
+    """Record one greedy episode of `agent` (with `learners`, one run's) on `params`; write it as a GIF at `path`."""
+    episode = record_episode(agent, env, learners, params, key, compiler_options)
+    return draw_rollout_gif(env_name, env, params, agent, episode, path, title, max_frames)
+
+
+def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode: dict[str, Any], path: str,
+                     title: str = "", max_frames: int = MAX_FRAMES) -> str:
+    """Write a recorded episode (from `make_recorder`) as a GIF at `path`; returns `path`.
+
+    Each frame shows the state as `envs.draw` draws it, and w as bars: the
+    weights that choose the action from that state (the final state repeats
+    the last step's w).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.animation import PillowWriter
+    from matplotlib.figure import Figure
+
+    length, w, rewards = episode["length"], episode["w"], episode["rewards"]
+    returns = np.concatenate([[0.0], np.cumsum(rewards)])  # return so far at each state
+    labels = bar_labels(agent, env)
+
+    fig = Figure(figsize=(7.5, 5.0), dpi=DPI)
+    world = fig.add_axes((0.03, 0.12, 0.6, 0.74))  # fixed positions: every frame has the same layout
+    world.set_axis_off()  # the world has its own border
+    bars_ax = fig.add_axes((0.71, 0.22, 0.26, 0.6))
+    bars = bars_ax.bar(range(len(labels)), w[0], color="tab:purple")
+    bars_ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=9)
+    bars_ax.set_ylim(0.0, 1.05)
+    bars_ax.set_yticks([0.0, 0.5, 1.0])  # few tick labels: text is most of a frame's drawing time
+    bars_ax.set_title(_BARS_TITLE[agent.kind], fontsize=9)
+    heading = fig.suptitle("", fontsize=10)
+    writer = PillowWriter(fps=FPS)
+    with writer.saving(fig, path, dpi=DPI):
+        for t in frame_indices(length + 1, max_frames):
+            for bar, height in zip(bars, w[min(t, length - 1)]):
+                bar.set_height(float(height))
+            _remove_drawing(world)
+            envs.draw(env_name, world, jax.tree.map(lambda x: x[t], episode["states"]), params)
+            heading.set_text(f"{title}  step {t}/{length}  return {returns[t]:.1f}".strip())
+            writer.grab_frame()
+    return path
+
+
+def _remove_drawing(ax: Any) -> None:
+    """Take away what `envs.draw` put on `ax` (cheaper than `ax.clear()`, which rebuilds the axes' ticks)."""
+    for artist in [*ax.patches, *ax.lines, *ax.collections, *ax.texts]:
+        artist.remove()
+    if ax.get_legend() is not None:
+        ax.get_legend().remove()
+
+
+def rollout_title(agent_name: str, env_name: str, setting: int, seed: int) -> str:
+    return f"{LABELS.get(agent_name, agent_name)} on {env_name}, setting {setting}, seed {seed}, greedy:"
+
+
+def rollout_setting(settings: Sequence[int]) -> int:
+    """Index into a sweep's settings of the one its GIFs show: setting 1, else the first one run."""
+    return list(settings).index(1) if 1 in settings else 0
