@@ -26,8 +26,8 @@ from tests.chain_env import Chain
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = ["--env", "racetrack", "--episodes", "30", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
-         "--settings", "1,5", "--agents", "gracias", "--map-episodes", "0", "--set", "learning_starts=32",
-         "--quiet", "--fast-compile", "--devices", "2", "--checkpoint-every", "1"]
+         "--settings", "1,5", "--agents", "gracias", "--map-episodes", "0", "--gif-frames", "0",
+         "--set", "learning_starts=32", "--quiet", "--fast-compile", "--devices", "2", "--checkpoint-every", "1"]
 
 
 @pytest.fixture(autouse=True)

@@ -20,8 +20,8 @@ from experiments.figures import is_png, running_average
 from experiments.progress import Progress
 
 TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
-        "--settings", "1,5", "--map-episodes", "2", "--set", "learning_starts=32", "--quiet", "--fast-compile",
-        "--cache-dir", ""]
+        "--settings", "1,5", "--map-episodes", "2", "--gif-frames", "4", "--set", "learning_starts=32", "--quiet",
+        "--fast-compile", "--cache-dir", ""]
 
 
 @pytest.fixture(autouse=True)
@@ -95,8 +95,9 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     for name in ("config.json", "metrics.csv", "summary.md", "weight_maps.npz", "figures/learning_curves.png",
                  "figures/final_returns.png", "figures/sensitivity.png", "figures/weight_map_gracias.png"):
         assert (out / name).is_file(), name
-    for png in (out / "figures").iterdir():
+    for png in (out / "figures").glob("*.png"):
         assert is_png(str(png)), png
+    assert sorted(p.name for p in (out / "figures").glob("*.gif")) == ["rollout_ddqn.gif", "rollout_gracias.gif"]
     assert not (out / "figures/weight_map_ddqn.png").exists()  # no arbitrator, no map
 
     table = report.read_csv(str(out / "metrics.csv"))
@@ -123,6 +124,7 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     summary = (out / "summary.md").read_text()
     assert "| GRACIAS |" in summary and "| DDQN |" in summary and "setting 5" in summary
     assert "figures/weight_map_gracias.png" in summary and "None: every run finished" in summary
+    assert "![rollout_gracias.gif](figures/rollout_gracias.gif)" in summary and "rollout_ddqn.gif" in summary
 
 
 def test_pretrained_one_freezes_the_saved_module(tmp_path):
