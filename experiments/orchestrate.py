@@ -251,7 +251,7 @@ class Sweep:
     def _rollout_note(self) -> str:
         a = self.args
         return (f"seed 0, setting {a.settings[rollout.rollout_setting(a.settings)]}, the final learners; at most "
-                f"{a.gif_frames} frames (every k-th step of longer episodes) at {rollout.FPS} frames/s")
+                f"{a.gif_frames} frames, every k-th step of a longer episode, at {rollout.FPS} frames/s")
 
     def _rollout_gif(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
