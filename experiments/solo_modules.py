@@ -54,6 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", type=cli.positive("--seeds"), default=3)
     parser.add_argument("--variants", type=cli.agent_list(tuple(VARIANTS)), default=tuple(VARIANTS))
     parser.add_argument("--episodes", type=cli.positive("--episodes"), default=256, help="greedy test episodes")
+    parser.add_argument("--modules", type=cli.agent_list(("collect_food", "avoid_predator")),
+                        default=("collect_food", "avoid_predator"), help="which modules to train (default: both)")
     args = parser.parse_args(argv)
 
     import jax
@@ -78,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                                      key, args.episodes))(jax.random.PRNGKey(7))
             print(f"{name} | ({policy} policy) | | | | | {float(play['food'].sum() / play['length'].sum()):.3f} | "
                   f"{float(play['length'].mean()):.0f}", flush=True)
-        for module in (0, 1):
+        for module in (env.module_names.index(m) for m in args.modules):
             config = make_config(agent="solo", solo_module=module, num_epochs=args.epochs,
                                  train_steps_per_epoch=1000, **config_over)
             agent, _, _ = make_train_step(config, env)
