@@ -100,7 +100,12 @@ class Agent:
 
 
 def joint_action(w: jax.Array, q: jax.Array) -> jax.Array:
-    """a* = argmax_a Q_joint(s, a; w) = argmax_a sum_i w_i Q_i(phi_i(s), a) (paper 4.1)."""
+    """a* = argmax_a Q_joint(s, a; w) = argmax_a sum_i w_i Q_i(phi_i(s), a) (paper 4.1).
+
+    An all-zero w (noise clipped at 0, a saturated actor) makes every action tie, and argmax
+    would always pick action 0; it counts as equal weights instead: GM-Q's action, the limit
+    of w = c * 1 as c -> 0 (Proposition 2). Replay still stores the w that was executed."""
+    w = jnp.where(jnp.any(w != 0), w, jnp.ones_like(w))
     return jnp.argmax(w @ q)
 
 
