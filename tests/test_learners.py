@@ -199,10 +199,11 @@ def test_replay_samples_only_stored_items_and_reaches_every_slot():
 
 def test_all_zero_weights_act_as_equal_weights():
     """The zero-weight rule (README, deviations): w = 0 is GM-Q's joint action, not action 0."""
-    q = jax.random.normal(jax.random.PRNGKey(2), (20, 3, 7))  # 20 states, 3 modules, 7 actions
-    zero = jax.vmap(joint_action, (None, 0))(jnp.zeros(3), q)
-    np.testing.assert_array_equal(zero, jax.vmap(joint_action, (None, 0))(jnp.ones(3), q))
-    np.testing.assert_array_equal(zero, np.asarray(q).sum(1).argmax(1))
+    q = np.random.default_rng(2).normal(size=(20, 3, 7)).astype(np.float32)  # 20 states, 3 modules, 7 actions
+    act = jax.jit(jax.vmap(joint_action, (None, 0)))
+    zero = act(jnp.zeros(3), q)
+    np.testing.assert_array_equal(zero, act(jnp.ones(3), q))
+    np.testing.assert_array_equal(zero, q.sum(1).argmax(1))
     assert len(set(np.asarray(zero))) > 1  # not a forced action
     w = normalize_weights(jnp.zeros(3))
     np.testing.assert_allclose(w, np.full(3, 1 / 3), rtol=1e-6)
@@ -216,17 +217,16 @@ def chain_agents():
     agents = {}
     for name in ("gracias", "arbiq"):
         agent = make_agent(gj.make_config(agent=name, module_hidden=(8,), arbitrator_hidden=(8,)), env, obs)
-        learners = gj.train.Learners(agent.modules.init(jax.random.PRNGKey(1)),
-                                     agent.arbitrator.init(jax.random.PRNGKey(2)))
-        agents[name] = agent, learners
+        learners = jax.jit(lambda k1, k2: gj.train.Learners(agent.modules.init(k1), agent.arbitrator.init(k2)))(
+            jax.random.PRNGKey(1), jax.random.PRNGKey(2))
+        agents[name] = agent, learners, jax.jit(jax.vmap(agent.act, (None, None, 0, None)))
     return obs, agents
 
 
 def test_gracias_acts_on_the_actors_weights_and_noisy_weights_stay_in_the_unit_box(chain_agents):
     obs, agents = chain_agents
-    agent, learners = agents["gracias"]
+    agent, learners, act = agents["gracias"]
     keys = jax.random.split(jax.random.PRNGKey(3), 256)
-    act = jax.vmap(agent.act, (None, None, 0, None))
     actor = agent.arbitrator.weights(learners.arbitrator.actor, obs.arbitrator)
     q = agent.modules.q_values(learners.modules.params, agent.module_obs(obs))
     w, action = act(learners, obs, keys, 0.0)
@@ -240,13 +240,14 @@ def test_gracias_acts_on_the_actors_weights_and_noisy_weights_stay_in_the_unit_b
 
 def test_arbiq_takes_the_chosen_modules_greedy_action(chain_agents):
     obs, agents = chain_agents
-    agent, learners = agents["arbiq"]
+    agent, learners, act = agents["arbiq"]
     q = np.asarray(agent.modules.q_values(learners.modules.params, agent.module_obs(obs)))
     q_index = np.asarray(agent.arbitrator.q_values(learners.arbitrator.params, obs.arbitrator[None])[0])
-    w, action = agent.act(learners, obs, jax.random.PRNGKey(0), 0.0)
-    np.testing.assert_array_equal(w, np.eye(2)[q_index.argmax()])
-    assert int(action) == q[q_index.argmax()].argmax()
-    w, action = jax.vmap(agent.act, (None, None, 0, None))(learners, obs, jax.random.split(jax.random.PRNGKey(4), 64), 1.0)
+    keys = jax.random.split(jax.random.PRNGKey(4), 64)
+    w, action = act(learners, obs, keys, 0.0)
+    np.testing.assert_array_equal(w, np.tile(np.eye(2)[q_index.argmax()], (64, 1)))
+    np.testing.assert_array_equal(action, np.full(64, q[q_index.argmax()].argmax()))
+    w, action = act(learners, obs, keys, 1.0)
     chosen = np.asarray(w).argmax(1)
     assert set(chosen) == {0, 1} and np.all(np.asarray(w).sum(1) == 1)
     np.testing.assert_array_equal(action, q[chosen].argmax(1))

@@ -7,7 +7,9 @@ import sys
 
 import pytest
 
-pytest.importorskip("ale_py", reason="Qbert needs ale-py: pip install '.[atari]'")
+from tests.optional import require
+
+require("ale_py", "pip install '.[atari]'")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

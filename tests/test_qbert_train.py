@@ -10,7 +10,9 @@ import os
 
 import pytest
 
-pytest.importorskip("ale_py", reason="the Qbert trainer needs ale-py: pip install '.[atari]'")
+from tests.optional import require
+
+require("ale_py", "pip install '.[atari]'")
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
