@@ -20,7 +20,7 @@ import pytest
 from flax import struct
 
 from experiments import report, sweep
-from experiments.runs import GridMemoryError, check_memory, flat_inputs, make_runs, run_grid, stack_settings
+from experiments.runs import GridMemoryError, GridResult, check_memory, flat_inputs, make_runs, run_grid, stack_settings
 from gracias_jax.config import make_config
 from tests.chain_env import Chain
 
@@ -43,13 +43,13 @@ def _sweep(*flags: str) -> subprocess.CompletedProcess:
 
 def test_killed_sweep_resumes_to_the_same_metrics_as_an_uninterrupted_one(tmp_path):
     cache = ["--cache-dir", str(tmp_path / "xla-cache")]
-    whole, again, killed = (str(tmp_path / name) for name in ("whole", "again", "killed"))
+    whole, killed = (str(tmp_path / name) for name in ("whole", "killed"))
 
     done = _sweep(*SMALL, *cache, "--out", whole)
     assert done.returncode == 0, done.stderr
-    rerun = _sweep(*SMALL, *cache, "--out", again)  # the same config and seed, from scratch
-    assert rerun.returncode == 0, rerun.stderr
 
+    # The killed run repeats the same config and seed from scratch up to its kill, so matching it
+    # also checks that a rerun is identical: a second uninterrupted sweep would add nothing.
     crash = _sweep(*SMALL, *cache, "--out", killed, "--debug-kill-after-checkpoints", "2")
     assert crash.returncode == -9, crash.stderr  # SIGKILL after the 2nd of 3 epochs was saved
     assert not os.path.exists(os.path.join(killed, "metrics.csv"))
@@ -61,9 +61,8 @@ def test_killed_sweep_resumes_to_the_same_metrics_as_an_uninterrupted_one(tmp_pa
 
     with open(os.path.join(whole, "metrics.csv")) as f:
         want = f.read()
-    for folder in (again, killed):
-        with open(os.path.join(folder, "metrics.csv")) as f:
-            assert f.read() == want, folder  # bit-identical: the CSV holds every metric to full float32 precision
+    with open(os.path.join(killed, "metrics.csv")) as f:
+        assert f.read() == want  # bit-identical: the CSV holds every metric to full float32 precision
     assert len(report.read_csv(os.path.join(whole, "metrics.csv"))["epoch"]) == 2 * 2 * 3  # settings x seeds x epochs
 
     finished = _sweep("--resume", killed, "--quiet")  # resuming a finished sweep reruns nothing
@@ -110,15 +109,25 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
         np.testing.assert_array_equal(result.metrics[name][0], value[0], err_msg=name)
 
 
+def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> GridResult:
+    """A `GridResult` with finite metrics of the right shapes, for tests of what the sweep writes."""
+    rng = np.random.default_rng(0)
+    shape = (num_settings, num_seeds, num_epochs)
+    metrics = {name: rng.normal(size=shape) for name in
+               ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")}
+    metrics.update(env_steps=np.broadcast_to(np.arange(1.0, num_epochs + 1), shape), train_episodes=np.ones(shape),
+                   module_loss=np.ones(shape + (num_modules,)), weights=np.full(shape + (num_modules,), 0.5))
+    return GridResult(metrics=metrics, learners=None, diverged_at=np.full((num_settings, num_seeds), -1),
+                      compile_s=0.0, run_s=1.0)
+
+
 def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
     import experiments.runs
 
-    real = experiments.runs.run_grid
-
-    def one_run_diverges(*args, **kwargs):
-        result = real(*args, **kwargs)
-        result.diverged_at = result.diverged_at.copy()
+    def one_run_diverges(runs, inputs, num_settings, num_seeds, *args, **kwargs):  # nothing compiles
+        result = fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
         result.diverged_at[1, 0] = 1  # setting 5, seed 0, from epoch 1 (as the guard would report it)
+        result.metrics["test_return"][1, 0, 1:] = np.nan
         return result
 
     monkeypatch.setattr(experiments.runs, "run_grid", one_run_diverges)
