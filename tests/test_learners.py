@@ -203,6 +203,7 @@ def test_all_zero_weights_act_as_equal_weights():
     act = jax.jit(jax.vmap(joint_action, (None, 0)))
     zero = act(jnp.zeros(3), q)
     np.testing.assert_array_equal(zero, act(jnp.ones(3), q))
+    np.testing.assert_array_equal(zero, act(jnp.full(3, 1 / 3), q))  # uniform weights
     np.testing.assert_array_equal(zero, q.sum(1).argmax(1))
     assert len(set(np.asarray(zero))) > 1  # not a forced action
     w = normalize_weights(jnp.zeros(3))
