@@ -38,7 +38,8 @@ def test_gracias_beats_a_car_that_never_moves_on_racetrack():
     # An easier reward setting than the paper's, so that 8000 steps suffice: three times the lap
     # shaping and gentler collisions (global -1, AvoidCollision module -2). Staying at rest still
     # earns exactly the time penalty, -200 over the 200-step cap; with the paper's rewards GRACIAS
-    # needs 10k-30k steps to leave that plateau (docs/results.md, sensitivity).
+    # sits at -200 after these 8000 steps (measured) and needs 10k-30k or more to leave that
+    # plateau (docs/results.md, sensitivity).
     shaping = 3 * 20.0 / (2 * math.pi)
     params = params.replace(shaping_scale=shaping, finish_module_shaping_scale=shaping,
                             collision_penalty=-1.0, collision_module_collision_penalty=-2.0)
