@@ -95,14 +95,16 @@ class QLearner:
         return per_net.sum(), per_net
 
     def update(self, state: QState, batch: QBatch) -> tuple[QState, jax.Array]:
-        grads, per_net = jax.grad(self.loss, has_aux=True)(state.params, state.target_params, batch)
+        with jax.named_scope("q_loss"):
+            grads, per_net = jax.grad(self.loss, has_aux=True)(state.params, state.target_params, batch)
         if self.trainable and not all(self.trainable):
             mask = jnp.asarray(self.trainable, jnp.float32)
             grads = jax.tree.map(lambda g: g * mask.reshape((-1,) + (1,) * (g.ndim - 1)), grads)
-        step, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
-        params = optax.apply_updates(state.params, step)
-        updates = state.updates + 1
-        target = optax.periodic_update(params, state.target_params, updates, self.target_update_period)
+        with jax.named_scope("q_optimizer"):
+            step, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
+            params = optax.apply_updates(state.params, step)
+            updates = state.updates + 1
+            target = optax.periodic_update(params, state.target_params, updates, self.target_update_period)
         return QState(params, target, opt_state, updates), per_net
 
     def with_params(self, state: QState, index: int, params: Any) -> QState:
@@ -189,16 +191,19 @@ class DDPGLearner:
         return self.actor.apply(actor_params, obs)
 
     def update(self, state: DDPGState, batch: DDPGBatch) -> tuple[DDPGState, jax.Array]:
-        next_w = self.actor.apply(state.target_actor, batch.next_obs)
-        q_next = self.critic.apply(state.target_critic, batch.next_obs, next_w)
+        with jax.named_scope("ddpg_targets"):
+            next_w = self.actor.apply(state.target_actor, batch.next_obs)
+            q_next = self.critic.apply(state.target_critic, batch.next_obs, next_w)
 
         def critic_loss(critic):
             q = self.critic.apply(critic, batch.obs, batch.weights)
             return jax.vmap(losses.ddpg_critic_loss)(q, batch.reward, batch.discount, q_next).mean()
 
-        loss, grads = jax.value_and_grad(critic_loss)(state.critic)
-        step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
-        critic = optax.apply_updates(state.critic, step)
+        with jax.named_scope("ddpg_critic"):
+            loss, grads = jax.value_and_grad(critic_loss)(state.critic)
+        with jax.named_scope("ddpg_optimizer"):
+            step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
+            critic = optax.apply_updates(state.critic, step)
 
         def actor_loss(actor):
             if not self.preactivation_l2:
@@ -213,17 +218,14 @@ class DDPGLearner:
             loss = jax.vmap(losses.ddpg_actor_loss, in_axes=(0, 0, None))(q, z, self.preactivation_l2)
             return loss.mean()
 
-        grads = jax.grad(actor_loss)(state.actor)
-        step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)
-        actor = optax.apply_updates(state.actor, step)
-        return DDPGState(
-            actor=actor,
-            critic=critic,
-            target_actor=optax.incremental_update(actor, state.target_actor, self.tau),
-            target_critic=optax.incremental_update(critic, state.target_critic, self.tau),
-            actor_opt=actor_opt,
-            critic_opt=critic_opt,
-        ), loss
+        with jax.named_scope("ddpg_actor"):
+            grads = jax.grad(actor_loss)(state.actor)
+        with jax.named_scope("ddpg_optimizer"):
+            step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)
+            actor = optax.apply_updates(state.actor, step)
+            target_actor = optax.incremental_update(actor, state.target_actor, self.tau)
+            target_critic = optax.incremental_update(critic, state.target_critic, self.tau)
+        return DDPGState(actor, critic, target_actor, target_critic, actor_opt, critic_opt), loss
 
 
 def learning_rate(base: float, schedule: str, decay_steps: int, exponent: float) -> Schedule | float:

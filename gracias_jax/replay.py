@@ -43,8 +43,14 @@ def add(memory: Replay, item: Any) -> Replay:
 
 
 def sample_indices(memory: Replay, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:
-    """Uniform indices of stored transitions (with replacement), one draw for all learners."""
-    return jax.random.randint(key, shape, 0, jnp.maximum(memory.size, 1))
+    """Uniform indices of stored transitions (with replacement), one draw for all learners.
+
+    32 random bits modulo the size: one Threefry call, where `jax.random.randint` makes three (a
+    split and two draws, for exactness). The modulo favours the lowest indices by at most
+    size / 2^32 of a slot's probability (1.2e-5 at 50k slots).
+    """
+    bits = jax.random.bits(key, shape, jnp.uint32)
+    return (bits % jnp.maximum(memory.size, 1).astype(jnp.uint32)).astype(jnp.int32)
 
 
 def gather(memory: Replay, indices: jax.Array) -> Any:

@@ -183,36 +183,43 @@ def make_train_step(
 
     def update(learners: Learners, memory: replay.Replay, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
         k = agent.num_modules
-        index = replay.sample_indices(memory, key, (k + 1, c.batch_size))  # one draw for every learner
-        data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
-        modules_batch = QBatch(  # module i reads its own phi_i and r_i from its own minibatch
-            obs=data["module_obs"][rows, module],
-            action=data["action"][rows],
-            reward=data["module_rewards"][rows, module],
-            discount=c.module_gamma * (1.0 - data["terminated"][rows]),
-            next_obs=data["next_module_obs"][rows, module],
-        )
-        modules, module_loss = agent.modules.update(learners.modules, modules_batch)
+        with jax.named_scope("replay_sample"):
+            index = replay.sample_indices(memory, key, (k + 1, c.batch_size))  # one draw for every learner
+            data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
+            modules_batch = QBatch(  # module i reads its own phi_i and r_i from its own minibatch
+                obs=data["module_obs"][rows, module],
+                action=data["action"][rows],
+                reward=data["module_rewards"][rows, module],
+                discount=c.module_gamma * (1.0 - data["terminated"][rows]),
+                next_obs=data["next_module_obs"][rows, module],
+            )
+        with jax.named_scope("module_update"):
+            modules, module_loss = agent.modules.update(learners.modules, modules_batch)
         arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
         if agent.kind != "none":
-            b = replay.gather(memory, index[k])
+            with jax.named_scope("replay_sample"):
+                b = replay.gather(memory, index[k])
             discount = c.arbitrator_gamma * (1.0 - b["terminated"])
-            if agent.kind == "ddpg":
-                arbitrator, arbitrator_loss = agent.arbitrator.update(
-                    arbitrator, DDPGBatch(b["arb_obs"], b["weights"], b["reward"], discount, b["next_arb_obs"]))
-            else:
-                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
-                    b["arb_obs"][None], jnp.argmax(b["weights"], -1)[None], b["reward"][None], discount[None],
-                    b["next_arb_obs"][None]))
-                arbitrator_loss = loss[0]
+            with jax.named_scope("arbitrator_update"):
+                if agent.kind == "ddpg":
+                    arbitrator, arbitrator_loss = agent.arbitrator.update(
+                        arbitrator, DDPGBatch(b["arb_obs"], b["weights"], b["reward"], discount, b["next_arb_obs"]))
+                else:
+                    arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
+                        b["arb_obs"][None], jnp.argmax(b["weights"], -1)[None], b["reward"][None], discount[None],
+                        b["next_arb_obs"][None]))
+                    arbitrator_loss = loss[0]
         return Learners(modules, arbitrator), module_loss, arbitrator_loss
 
     def train_step(runner: Runner, env_params: Any, t: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
         key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
-        w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
-        obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
-        memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"], terminated,
-                                                       info["final_observation"]))
+        with jax.named_scope("act"):
+            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
+        with jax.named_scope("env_step"):
+            obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
+        with jax.named_scope("replay_add"):
+            memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"],
+                                                           terminated, info["final_observation"]))
         ready = t >= jnp.maximum(c.learning_starts, c.batch_size)  # t is not batched: a real branch under vmap
         learners, module_loss, arbitrator_loss = jax.lax.cond(
             ready, lambda: update(runner.learners, memory, k_update),
@@ -290,6 +297,7 @@ def make_epoch_fns(
     agent, init, train_step = make_train_step(config, env, pretrained)
     epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
 
+    @jax.named_scope("test_episodes")
     def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
         """`test_episodes` greedy episodes side by side, each run to its end."""
         n = c.test_episodes
