@@ -71,7 +71,7 @@ def compare(args: argparse.Namespace, env: str, agent: str, devices: int) -> dic
         cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--root", root, "--env", env,
                "--env-json", json.dumps(args.env_overrides), "--agent", agent, "--devices", str(devices),
                "--runs", str(args.runs), "--steps", str(args.steps)]
-        env_vars = dict(os.environ, XLA_FLAGS="", PYTHONPATH=root)
+        env_vars = dict(os.environ, XLA_FLAGS=args.new_xla_flags if label == "new" else "", PYTHONPATH=root)
         procs[label] = subprocess.Popen(cmd, cwd=root, env=env_vars, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                         text=True)
         procs[label].first = json.loads(procs[label].stdout.readline())
@@ -107,6 +107,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=25)
     parser.add_argument("--steps", type=int, default=400, help="env steps per run per timed call")
     parser.add_argument("--calls", type=int, default=5, help="timed calls of each tree, taken in turns")
+    parser.add_argument("--new-xla-flags", default="", help="XLA_FLAGS for this tree's worker only (to time a flag)")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     for hidden in ("--root", "--env", "--agent", "--env-json"):
         parser.add_argument(hidden, help=argparse.SUPPRESS)

@@ -30,9 +30,9 @@ def use_host_devices(count: int | None = None) -> None:
 def run_keys(seed: int, num_seeds: int, impl: str = "threefry2x32") -> jax.Array:
     """One typed PRNG key per seed index; seed s of a grid is the same key whatever the grid size.
 
-    `impl="rbg"` (XLA's RngBitGenerator) ran a 25-run GRACIAS grid 1.39x faster on a CPU, where
-    Threefry lowers to a loop, but its bits under `vmap` differ from a run alone, which breaks
-    "a grid gives each run's own numbers"; so Threefry is the default (docs/benchmarks.md).
+    Threefry is the default: its bits under `vmap` equal a run's own, and with its unrolled CPU
+    lowering (`gracias_jax.cpu_rng`) it costs little. `impl="rbg"` (XLA's RngBitGenerator) was
+    measured 1.39x faster before that lowering, but its bits under `vmap` differ from a run alone.
     """
     base = jax.random.key(seed, impl=impl)
     return jax.vmap(lambda s: jax.random.fold_in(base, s))(jnp.arange(num_seeds))
@@ -41,7 +41,10 @@ def run_keys(seed: int, num_seeds: int, impl: str = "threefry2x32") -> jax.Array
 def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = None) -> Callable[[jax.Array, Any], Any]:
     """`grid(keys [R], params [S, ...]) -> outputs [S, R, ...]`, one jitted call.
 
-    Every (setting s, seed r) pair gives the same numbers as `train(keys[r], params[s])`.
+    Pair (setting s, seed r) runs `train(keys[r], params[s])`: the same random draws as that run
+    alone, but not always the same numbers, since batched and single matmuls round differently and
+    an argmax flip then sends the runs apart (on Racetrack from about the second epoch on; DESIGN.md
+    section 5). What holds: the same grid on the same devices gives the same numbers every time.
     """
     devices = list(devices or jax.devices())
     runs = jax.vmap(train)  # over the flattened run axis

@@ -3,17 +3,21 @@ the compiled run checked against eager execution, per-run execution and learning
 
 from __future__ import annotations
 
+import dataclasses
+
 import chex
 import jax
+import jax.extend
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import gracias_jax as gj
-from gracias_jax import losses
+from gracias_jax import losses, replay
 from gracias_jax.checkpoint import load_module, save_module
 from gracias_jax.grid import make_grid, run_keys
+from gracias_jax.learners import QBatch, QLearner
 from gracias_jax.train import joint_action
 from tests.chain_env import Chain
 
@@ -43,6 +47,39 @@ def test_double_q_loss_gradient_flows_only_through_q_of_s():
     np.testing.assert_allclose(grad[0], [-(1.0 + 0.5 * 2.0), 0.0])  # d/dq0 of 0.5 (2 - q0)^2 at q0 = 0
     np.testing.assert_allclose(grad[1], [0.0, 0.0])
     np.testing.assert_allclose(grad[2], [0.0, 0.0])
+
+
+def test_q_loss_is_the_same_with_s_and_s_prime_in_one_forward_or_apart():
+    """Both of QLearner's online-forward layouts compute the same loss and gradient."""
+    learner = QLearner(num_nets=2, obs_dim=3, num_actions=4, hidden=(8,), learning_rate=1e-2, target_update_period=5)
+    state = learner.init(jax.random.PRNGKey(0))
+    k_obs, k_next, k_act, k_r = jax.random.split(jax.random.PRNGKey(1), 4)
+    batch = QBatch(obs=jax.random.normal(k_obs, (2, 6, 3)), action=jax.random.randint(k_act, (2, 6), 0, 4),
+                   reward=jax.random.normal(k_r, (2, 6)), discount=jnp.full((2, 6), 0.9),
+                   next_obs=jax.random.normal(k_next, (2, 6, 3)))
+    target = jax.tree.map(lambda x: x + 0.1, state.params)  # a target net unlike the online one
+    fused, apart = (jax.grad(dataclasses.replace(learner, fuse_next_obs=f).loss, has_aux=True)(state.params, target, batch)
+                    for f in (True, False))
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), fused, apart)
+    assert float(jnp.abs(fused[1]).sum()) > 0
+
+
+def test_threefry_lowers_unrolled_on_the_cpu_with_the_known_answer():
+    """gracias_jax.cpu_rng swaps the CPU lowering only: the Threefry-2x32 known-answer vector holds."""
+    key = jnp.array([0x13198A2E, 0x03707344], jnp.uint32)
+    count = jnp.array([0x243F6A88, 0x85A308D3], jnp.uint32)
+    bits = jax.jit(jax.extend.random.threefry_2x32)(key, count)
+    assert [int(b) for b in bits] == [0xC4923A9C, 0x483DF7A0]  # Random123's kat_vectors, 20 rounds
+    assert "while" not in jax.jit(jax.extend.random.threefry_2x32).lower(key, count).as_text()
+
+
+def test_replay_indices_are_uniform_over_the_stored_slots():
+    memory = replay.init(dict(x=jnp.zeros(2)), capacity=100)
+    for _ in range(7):
+        memory = replay.add(memory, dict(x=jnp.ones(2)))
+    index = np.asarray(replay.sample_indices(memory, jax.random.PRNGKey(0), (70_000,)))
+    assert index.min() == 0 and index.max() == 6  # only the 7 written slots
+    np.testing.assert_allclose(np.bincount(index) / len(index), np.full(7, 1 / 7), atol=0.005)  # ~4 standard errors
 
 
 def test_ddpg_losses():
