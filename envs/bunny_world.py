@@ -213,10 +213,12 @@ def is_free(points: jax.Array, params: EnvParams) -> jax.Array:
 
 
 def _first_valid(candidates: jax.Array, valid: jax.Array, n: int) -> jax.Array:
-    """The first n valid candidates (candidate 0 stands in for any that are missing)."""
-    rank = jnp.cumsum(valid) - 1
-    pick = valid[None, :] & (rank[None, :] == jnp.arange(n)[:, None])
-    return candidates[jnp.argmax(pick, axis=1)]
+    """The first n valid candidates (candidate 0 stands in for any that are missing).
+
+    `nonzero` with a size is a cumsum and a scatter: O(candidates), where an [n, candidates] match
+    table cost n times more (a third of a training step at 150 food, as every step computes a reset)."""
+    (index,) = jnp.nonzero(valid, size=n, fill_value=0)
+    return candidates[index]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -173,6 +173,14 @@ def test_observation_layout():
     np.testing.assert_allclose(ENV.get_obs(eaten, PARAMS).full[4:6], agent / 50.0)
 
 
+def test_first_valid_takes_the_first_valid_candidates_in_order():
+    candidates = jnp.arange(6.0)[:, None] * 10.0  # candidate i is the point (10 i)
+    valid = jnp.array([False, True, False, True, True, False])
+    np.testing.assert_array_equal(bw._first_valid(candidates, valid, 2)[:, 0], [10.0, 30.0])
+    # more asked for than valid: candidate 0 stands in for the missing ones
+    np.testing.assert_array_equal(bw._first_valid(candidates, valid, 5)[:, 0], [10.0, 30.0, 40.0, 0.0, 0.0])
+
+
 def test_resets_are_valid(batch):
     obs, states = jax.device_get(batch[2][0])
     points = np.concatenate([states.agent_pos[:, None], states.predator_pos[:, None], states.food_pos], 1)
