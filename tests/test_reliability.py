@@ -93,7 +93,7 @@ def chain_runs():
 
 def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
     env, runs = chain_runs
-    good, absurd = env.default_params, env.default_params.replace(finish_reward=3e38)  # squared TD errors overflow
+    good, absurd = env.default_params, env.default_params.replace(time_penalty=-3e38)  # every TD error squared overflows
     result = run_grid(runs, flat_inputs(0, 2, stack_settings([good, absurd])), 2, 2, jax.devices()[:1])
 
     assert np.all(result.diverged_at[0] == -1)  # the sane setting: never
