@@ -34,7 +34,7 @@ def part_of(op_name: str) -> str:
     if any(name in op_name for name in RNG_OPS):
         return "rng"
     for part in PARTS[1:]:
-        if f"/{part}/" in op_name or op_name.endswith(f"/{part}"):
+        if f"/{part}/" in op_name or op_name.endswith(f"/{part}") or f"({part})" in op_name:
             return part
     return "other (scan carry, cond, stats)"
 

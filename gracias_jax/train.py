@@ -306,11 +306,20 @@ def make_epoch_fns(
         zeros = jnp.zeros((n,), jnp.float32)
         carry = (obs, states, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)), key)
 
+        def step_without_reset(key, state, action, params):
+            """gymnax's `step` (the same `step_env` call and key) without its auto-reset: a test episode
+            ends at its first done, and a reset computed on every step was most of a test step on a
+            Bunny World with 150 food (its reset checks 632 candidate points against every wall)."""
+            env.check_inputs(action, params)
+            key_step, _ = jax.random.split(key)
+            obs, state, r, terminated, _ = env.step_env(key_step, state, action, params)
+            return obs, state, r, terminated, env.is_truncated(state, params)
+
         def body(carry):
             obs, states, alive, ret, length, w_sum, key = carry
             key, k_env = jax.random.split(key)
             w, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, key, 0.0)
-            obs, states, r, terminated, truncated, _ = jax.vmap(env.step, (0, 0, 0, None))(
+            obs, states, r, terminated, truncated = jax.vmap(step_without_reset, (0, 0, 0, None))(
                 jax.random.split(k_env, n), states, action, env_params)
             live = alive.astype(jnp.float32)
             return (obs, states, alive & ~(terminated | truncated), ret + r * live, length + live,
