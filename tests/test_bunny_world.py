@@ -173,6 +173,20 @@ def test_observation_layout():
     np.testing.assert_allclose(ENV.get_obs(eaten, PARAMS).full[4:6], agent / 50.0)
 
 
+def test_is_free_matches_a_numpy_loop_over_the_walls():
+    points = np.asarray(jax.random.uniform(jax.random.PRNGKey(0), (400, 2), minval=-5.0, maxval=105.0))
+    c, size, walls = PARAMS.spawn_clearance, PARAMS.world_size, np.asarray(PARAMS.walls)
+    want = []
+    for x, y in points:
+        inside = c <= x <= size - c and c <= y <= size - c
+        hit = any(x0 - c <= x <= x1 + c and y0 - c <= y <= y1 + c
+                  for x0, y0, x1, y1 in walls if x0 <= x1 and y0 <= y1)
+        want.append(inside and not hit)
+    got = np.asarray(jax.jit(bw.is_free)(jnp.asarray(points), PARAMS))
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.mean() < 1  # both kinds of point occur
+
+
 def test_first_valid_takes_the_first_valid_candidates_in_order():
     candidates = jnp.arange(6.0)[:, None] * 10.0  # candidate i is the point (10 i)
     valid = jnp.array([False, True, False, True, True, False])
