@@ -191,6 +191,28 @@ def test_observation_layout(features):
     np.testing.assert_allclose(ENV.get_obs(eaten, params).full[4:6], expected, atol=1e-7)
 
 
+def test_is_free_matches_a_numpy_loop_over_the_walls():
+    points = np.asarray(jax.random.uniform(jax.random.PRNGKey(0), (400, 2), minval=-5.0, maxval=105.0))
+    c, size, walls = PARAMS.spawn_clearance, PARAMS.world_size, np.asarray(PARAMS.walls)
+    want = []
+    for x, y in points:
+        inside = c <= x <= size - c and c <= y <= size - c
+        hit = any(x0 - c <= x <= x1 + c and y0 - c <= y <= y1 + c
+                  for x0, y0, x1, y1 in walls if x0 <= x1 and y0 <= y1)
+        want.append(inside and not hit)
+    got = np.asarray(jax.jit(bw.is_free)(jnp.asarray(points), PARAMS))
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.mean() < 1  # both kinds of point occur
+
+
+def test_first_valid_takes_the_first_valid_candidates_in_order():
+    candidates = jnp.arange(6.0)[:, None] * 10.0  # candidate i is the point (10 i)
+    valid = jnp.array([False, True, False, True, True, False])
+    np.testing.assert_array_equal(bw._first_valid(candidates, valid, 2)[:, 0], [10.0, 30.0])
+    # more asked for than valid: candidate 0 stands in for the missing ones
+    np.testing.assert_array_equal(bw._first_valid(candidates, valid, 5)[:, 0], [10.0, 30.0, 40.0, 0.0, 0.0])
+
+
 def test_resets_are_valid(batch):
     obs, states = jax.device_get(batch[2][0])
     points = np.concatenate([states.agent_pos[:, None], states.predator_pos[:, None], states.food_pos], 1)
