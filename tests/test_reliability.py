@@ -80,7 +80,8 @@ def test_resume_refuses_other_flags_and_a_folder_without_a_sweep(tmp_path, capsy
 
 # --- the NaN guard and the memory check, on the tiny chain environment --------------------------------
 
-CHAIN = dict(agent="gracias", num_epochs=4, train_steps_per_epoch=100, test_episodes=2, learning_starts=32,
+# Learning starts in epoch 1, so that a run whose every update overflows diverges there, after a finite epoch 0.
+CHAIN = dict(agent="gracias", num_epochs=4, train_steps_per_epoch=100, test_episodes=2, learning_starts=150,
              buffer_size=300)
 
 
@@ -92,11 +93,11 @@ def chain_runs():
 
 def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
     env, runs = chain_runs
-    good, absurd = env.default_params, env.default_params.replace(time_penalty=-3e38)  # every TD error squared overflows
+    good, absurd = env.default_params, env.default_params.replace(time_penalty=-1e20)  # finite returns, but every squared TD error overflows
     result = run_grid(runs, flat_inputs(0, 2, stack_settings([good, absurd])), 2, 2, jax.devices()[:1])
 
     assert np.all(result.diverged_at[0] == -1)  # the sane setting: never
-    assert np.all(result.diverged_at[1] >= 0)  # the absurd one: both seeds, at some epoch
+    assert np.all(result.diverged_at[1] == 1)  # the absurd one: both seeds, at its first update (epoch 1)
     for r in range(2):
         e = result.diverged_at[1, r]
         assert np.all(np.isnan(result.metrics["test_return"][1, r, e:]))  # stopped from that epoch on
