@@ -87,6 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             start = time.perf_counter()
             learners, _ = jax.jit(jax.vmap(make_train(config, env), in_axes=(0, None)))(run_keys(0, args.seeds),
                                                                                           params)
+            learners = jax.block_until_ready(learners)  # dispatch is asynchronous: time the training itself
             seconds = time.perf_counter() - start
 
             def module_q(module_params, state):
