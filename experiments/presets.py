@@ -46,11 +46,12 @@ PROTOCOL: dict[str, Protocol] = {
     "racetrack": Protocol(paper_episodes=2000, train_steps_per_epoch=1000, typical_episode_length=100,
                           max_steps_in_episode=200),
     # 1000-step cap; a random policy is caught after ~140 steps, the heuristics live 380-870 (README).
-    # The modules' rate: the paper's 1e-2 kills most of CollectFood's ReLUs here and it never learns
-    # its sub-task; 1e-3 learns it (README, `python -m experiments.solo_modules`). --set module_lr=1e-2
-    # gives the paper's rate back.
+    # The modules' rate, chosen by whether each module learns its own sub-task alone
+    # (`python -m experiments.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
+    # AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules meet issue 12's bar
+    # on every seed (1e-3 misses it on one seed of three). --set module_lr=1e-2 gives the paper's back.
     "bunny_world": Protocol(paper_episodes=4000, train_steps_per_epoch=3000, typical_episode_length=300,
-                            max_steps_in_episode=1000, config={"module_lr": 1e-3}),
+                            max_steps_in_episode=1000, config={"module_lr": 3e-4}),
 }
 
 COMPARABLE = {"racetrack": 1, "bunny_world": 1}  # paper 5.3 / appendix C: setting 1

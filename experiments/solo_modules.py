@@ -33,6 +33,7 @@ from experiments import cli
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "lr_1e-3": ({"module_lr": 1e-3}, {}),
     "paper_lr": ({"module_lr": 1e-2}, {}),
+    "lr_3e-4": ({"module_lr": 3e-4}, {}),
     "lr_1e-3_absolute": ({"module_lr": 1e-3}, {"features": "absolute"}),
     "paper_lr_absolute": ({"module_lr": 1e-2}, {"features": "absolute"}),
 }
