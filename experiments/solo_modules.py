@@ -1,7 +1,7 @@
 """Does each Bunny World module learn its own sub-task? Train it alone, then test its greedy policy.
 
-    python -m experiments.solo_modules                          # every variant, 40 epochs x 1000 steps, 3 seeds
-    python -m experiments.solo_modules --variants paper_lr --epochs 100
+    python -m experiments.solo_modules                          # every variant, 100 epochs x 1000 steps, 3 seeds
+    python -m experiments.solo_modules --variants lr_3e-4 --modules avoid_predator --epochs 40
 
 Each variant trains CollectFood (module 0) and AvoidPredator (module 1) alone on their own rewards
 (agent "solo": the paper's Table 5 Double-DQN acting on its own greedy policy, epsilon-greedy), in
@@ -16,7 +16,8 @@ a vmapped grid over seeds, then tests each seed's greedy policy:
 * AvoidPredator: mean episode length (survival, up to the 1000-step cap) in the same episodes,
   against the greedy "flee" heuristic (issue 12 asks for >= half of it).
 
-Variants change the module learning rate (the paper's 1e-2 against 1e-3) and the observation
+Variants change the module learning rate (the paper's 1e-2 against 1e-3 and the Bunny World
+protocol's 3e-4) and the observation
 encoding (`features`: offsets from the agent, or absolute positions).
 """
 
@@ -31,9 +32,9 @@ from experiments import cli
 
 # name -> (TrainConfig overrides, Bunny World params overrides)
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "lr_3e-4": ({"module_lr": 3e-4}, {}),  # the Bunny World protocol's rate
     "lr_1e-3": ({"module_lr": 1e-3}, {}),
     "paper_lr": ({"module_lr": 1e-2}, {}),
-    "lr_3e-4": ({"module_lr": 3e-4}, {}),
     "lr_1e-3_absolute": ({"module_lr": 1e-3}, {"features": "absolute"}),
     "paper_lr_absolute": ({"module_lr": 1e-2}, {"features": "absolute"}),
 }
@@ -51,7 +52,7 @@ def dead_units(net: Any, module_params: Any, inputs: Any) -> list[float]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.solo_modules", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--epochs", type=cli.positive("--epochs"), default=40, help="epochs of 1000 env steps")
+    parser.add_argument("--epochs", type=cli.positive("--epochs"), default=100, help="epochs of 1000 env steps")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), default=3)
     parser.add_argument("--variants", type=cli.agent_list(tuple(VARIANTS)), default=tuple(VARIANTS))
     parser.add_argument("--episodes", type=cli.positive("--episodes"), default=256, help="greedy test episodes")
