@@ -4,7 +4,7 @@
 calls (through `jax.debug.callback`) at the end of every epoch, once per
 device with that device's batch of runs, from the device threads (hence the
 lock). It only stores a few numbers and printing is throttled, so the run is
-not slowed measurably (`python -m experiments.overhead` measures it).
+not slowed measurably (`python -m experiments.diagnostics.overhead` measures it).
 """
 
 from __future__ import annotations

@@ -360,7 +360,7 @@ def _assert_trees_close(a, b) -> None:
 
 
 def test_episode_stats_match_a_python_loop_of_steps():
-    """`episode_stats` (the scan used by --measure-policies and experiments.solo_modules) counts the same
+    """`episode_stats` (the scan used by --measure-policies and experiments.diagnostics.solo_modules) counts the same
     length, food, capture and win as stepping the same keys one by one."""
     params = PARAMS.replace(max_steps_in_episode=300)
     policy = jax.jit(bw.heuristic_policies(params)["closest_food"])

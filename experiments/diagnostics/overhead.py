@@ -1,6 +1,6 @@
 """Measure what the progress display costs: the same grid compiled with and without its host callback.
 
-    python -m experiments.overhead --agent gmq --epochs 40 --steps-per-epoch 250 --repeats 3
+    python -m experiments.diagnostics.overhead --agent gmq --epochs 40 --steps-per-epoch 250 --repeats 3
 
 Both programs are compiled first; then they run alternately (A B A B ...) so
 that the load of a shared machine falls on both alike, and the median run
@@ -19,7 +19,7 @@ from typing import Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.overhead", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.overhead", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="racetrack", choices=("racetrack", "bunny_world"))
     parser.add_argument("--agent", default="gmq", choices=("gracias", "gmq", "arbiq", "ddqn"))
     parser.add_argument("--settings", type=int, default=2, help="reward settings 1..N")

@@ -1,7 +1,7 @@
 """How fast GRACIAS's CNN DDPG arbitrator drives its weights w to the corners of [0, 1]^4 on Qbert.
 
-    python -m experiments.qbert_weights                     # every variant, 300 updates each
-    python -m experiments.qbert_weights --updates 100 --variants paper,actor_lr_1e-5
+    python -m experiments.diagnostics.qbert_weights                     # every variant, 300 updates each
+    python -m experiments.diagnostics.qbert_weights --updates 100 --variants paper,actor_lr_1e-5
 
 Random play fills a frame ring (4 games, `--fill` vector steps), then each variant trains a fresh
 DDPG arbitrator (same seed, same initial parameters, same minibatches) from that fixed replay on
@@ -39,7 +39,7 @@ VARIANTS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.qbert_weights", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.qbert_weights", description=__doc__.split("\n\n")[0])
     parser.add_argument("--updates", type=cli.positive("--updates"), default=300)
     parser.add_argument("--every", type=cli.positive("--every"), default=25)
     parser.add_argument("--fill", type=cli.positive("--fill"), default=500, help="vector steps of random play")
