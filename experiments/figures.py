@@ -132,6 +132,44 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
     return path
 
 
+def weight_columns(table: Table) -> list[str]:
+    """The w_<module> columns (the arbitrator's mean weight per module in an epoch's test episodes)."""
+    return [c for c in table if c.startswith("w_")]
+
+
+def agents_with_weights(table: Table) -> list[str]:
+    """Agents whose arbitrator learns w (GM-Q's w is the constant 1, DDQN's is NaN)."""
+    columns = weight_columns(table)
+    return [a for a in agents_of(table)
+            if a != "gmq" and any(np.isfinite(table[c][table["agent"] == a]).any() for c in columns)]
+
+
+def plot_weights(table: Table, path: str, title: str) -> str:
+    """The arbitrator's mean weight per module over training: one panel per (setting, agent), mean over seeds."""
+    settings, agents, columns = settings_of(table), agents_with_weights(table), weight_columns(table)
+    fig, axes = plt.subplots(len(settings), len(agents), figsize=(max(7.0, 4.6 * len(agents)), 3.0 * len(settings)),
+                             squeeze=False, constrained_layout=True, sharey=True)
+    for i, setting in enumerate(settings):
+        for j, agent in enumerate(agents):
+            ax = axes[i, j]
+            for k, column in enumerate(columns):
+                epochs, values = curves(table, agent, setting, column)
+                if values.size:
+                    ax.plot(epochs, values.mean(0), color=SETTING_COLORS[k % len(SETTING_COLORS)], lw=1.4,
+                            label=column[2:])
+            ax.set_title(f"{LABELS.get(agent, agent)}, setting {setting}", fontsize=10)
+            ax.set_xlabel(_steps_note(table), fontsize=8)
+            ax.set_ylabel("mean w in test episodes")
+            ax.set_ylim(-0.05, 1.05)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(f"{title}: the arbitrator's mean weight per module (mean over seeds)", fontsize=10)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_all(table: Table, run_dir: str, env: str, title: str | None = None) -> list[str]:
     """Every table-based figure of a run folder; returns their paths."""
     out = os.path.join(run_dir, "figures")
@@ -143,6 +181,8 @@ def plot_all(table: Table, run_dir: str, env: str, title: str | None = None) -> 
              plot_final_returns(table, os.path.join(out, "final_returns.png"), title + ": final test return")]
     if len(settings_of(table)) > 1:
         paths.append(plot_sensitivity(table, os.path.join(out, "sensitivity.png"), title))
+    if agents_with_weights(table):
+        paths.append(plot_weights(table, os.path.join(out, "weights.png"), title))
     return paths
 
 
@@ -152,4 +192,4 @@ def is_png(path: str) -> bool:
 
 
 __all__: Sequence[str] = ("running_average", "plot_learning_curves", "plot_sensitivity", "plot_final_returns",
-                          "plot_all", "is_png")
+                          "plot_weights", "plot_all", "is_png")

@@ -3,14 +3,13 @@
 A table is a dict of equal-length numpy columns, one row per (agent, setting,
 seed, epoch). It is built from the trainer's metrics, written to and read back
 from CSV with the standard library, so figures and reports can be redrawn
-from a finished run folder alone (`python -m experiments.report RUN_DIR`).
+from a finished run folder alone (`python -m experiments.run_folder RUN_DIR`).
 """
 
 from __future__ import annotations
 
 import csv
 import os
-import sys
 from typing import Any, Sequence
 
 import numpy as np
@@ -19,6 +18,9 @@ from experiments.presets import COMPARABLE, INCOMPARABLE, LABELS
 
 Table = dict[str, np.ndarray]
 KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
+# Qbert's comparable and incomparable reward settings (paper 5.2, 5.3: rows 1 and 2 of Table 3); the vector
+# domains' are in presets.COMPARABLE / INCOMPARABLE.
+QBERT_COMPARABLE, QBERT_INCOMPARABLE = 1, 2
 FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
 
 
@@ -87,6 +89,31 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+INT_COLUMNS = ("setting", "seed", "epoch", "diverged")
+
+
+def table_from_rows(rows: Sequence[dict[str, Any]]) -> Table:
+    """A table from one dict per row (the Qbert runs append rows epoch by epoch); columns in first-row order."""
+    if not rows:
+        return {}
+    columns = list(rows[0])
+    columns += [c for row in rows[1:] for c in row if c not in columns]
+    table: Table = {}
+    for c in columns:
+        values = [row.get(c, np.nan) for row in rows]
+        dtype = object if c == "agent" else np.int64 if c in INT_COLUMNS else np.float64
+        table[c] = np.asarray(values, dtype=dtype)
+    return table
+
+
+def rows_of(table: Table) -> list[dict[str, Any]]:
+    """The inverse of `table_from_rows`: one dict of Python numbers per row."""
+    if not table:
+        return []
+    return [{c: table[c][i].item() if c != "agent" else str(table[c][i]) for c in table}
+            for i in range(len(table["agent"]))]
+
+
 def read_csv(path: str) -> Table:
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
@@ -96,7 +123,7 @@ def read_csv(path: str) -> Table:
         values = [row[i] for row in body]
         if name == "agent":
             table[name] = np.asarray(values, dtype=object)
-        elif name in ("setting", "seed", "epoch", "diverged"):
+        elif name in INT_COLUMNS:
             table[name] = np.asarray(values, dtype=np.int64)
         else:
             table[name] = np.asarray(values, dtype=np.float64)
@@ -115,8 +142,9 @@ def curves(table: Table, agent: str, setting: int, column: str = "test_return",
            include_diverged: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(epochs [E], values [R, E]) of one (agent, setting), one row per seed."""
     sel = (table["agent"] == agent) & (table["setting"] == setting)
-    if not include_diverged:
-        sel &= table["diverged"] == 0
+    if not include_diverged:  # the whole run: the sweep marks all its rows, a Qbert run only its last one
+        bad_seeds = np.unique(table["seed"][sel & (table["diverged"] != 0)])
+        sel &= ~np.isin(table["seed"], bad_seeds)
     seeds = np.unique(table["seed"][sel])
     epochs = np.unique(table["epoch"][sel])
     values = np.full((len(seeds), len(epochs)), np.nan)
@@ -186,7 +214,8 @@ def claims_markdown(table: Table, env: str) -> str:
         holds = "yes" if all(spread["gracias"] <= v for v in spread.values()) else "no"
         rows.append(("GRACIAS is robust across reward settings (smallest spread of the mean final return "
                      "over settings)", text, holds))
-    comp, incomp = COMPARABLE.get(env), INCOMPARABLE.get(env)
+    comp = COMPARABLE.get(env, QBERT_COMPARABLE if env == "qbert" else None)
+    incomp = INCOMPARABLE.get(env, QBERT_INCOMPARABLE if env == "qbert" else None)
     if "gmq" in agents and comp in settings and incomp in settings:
         text = (f"final GM-Q, setting {comp}: {_mean(fin('gmq', comp)):.1f}; "
                 f"setting {incomp}: {_mean(fin('gmq', incomp)):.1f}")
@@ -198,6 +227,9 @@ def claims_markdown(table: Table, env: str) -> str:
              ("ddqn", "DDQN is eventually comparable (final return not clearly below GRACIAS)", fin, True),
              ("gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return over the run above GRACIAS-LFS)",
               auc, False))
+    if env == "qbert":
+        pairs += (("gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards (final return "
+                   "below GRACIAS; paper 5.3)", fin, False),)
     for other, claim, measure, inverted in pairs:
         if not {"gracias", other} <= agents:
             continue
@@ -227,15 +259,16 @@ def _tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
 
 def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     """summary.md: what ran, the final-return table, the paper's claims, failures and figures."""
-    lines = [f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
+    lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
     if meta.get("description"):
         lines += [meta["description"], ""]
+    budget = meta.get("budget") or f"{meta['episodes']} training episodes"  # Qbert's is in env steps
     lines += [
         f"- command: `{meta['command']}`",
         f"- started: {meta['started']}; devices: {meta['devices']}",
-        f"- budget: {meta['episodes']} training episodes = {meta['num_epochs']} epochs x "
-        f"{meta['train_steps_per_epoch']} env steps, {meta['test_episodes']} greedy test episodes per epoch; "
-        f"{meta['seeds']} seeds; settings {', '.join(map(str, meta['settings']))}",
+        f"- budget: {budget} = {meta['num_epochs']} epochs x {meta['train_steps_per_epoch']} env steps, "
+        f"{meta['test_episodes']} greedy test episodes per epoch; {meta['seeds']} seeds; settings "
+        f"{', '.join(map(str, meta['settings']))}",
     ]
     if meta.get("pretrain"):
         lines.append(f"- pre-training: {meta['pretrain']}")
@@ -271,7 +304,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     if timing:
         lines += ["## Time", "", "| agent | runs | compile (s) | run (s) | env-steps/s |", "|---|---|---|---|---|"]
         for a, t in timing.items():
-            lines.append(f"| {LABELS.get(a, a)} | {t['runs']} | {t['compile_s']:.1f} | {t['run_s']:.1f} | "
+            lines.append(f"| {LABELS.get(a, a)} | {t['runs']} | {_seconds(t.get('compile_s'))} | {t['run_s']:.1f} | "
                          f"{t['steps_per_s']:,.0f} |")
         if meta.get("rollouts"):
             lines.append(f"| rollout GIFs | {len(meta['rollouts'])} | | {meta.get('rollout_s', float('nan')):.1f} | |")
@@ -304,17 +337,5 @@ def _episodes(table: Table, agent: str) -> float:
     return float(table["train_episodes_total"][last].mean())
 
 
-if __name__ == "__main__":  # python -m experiments.report RUN_DIR: redraw figures and summary.md
-    import json
-
-    from experiments import figures
-
-    run_dir = sys.argv[1]
-    table = read_csv(os.path.join(run_dir, "metrics.csv"))
-    with open(os.path.join(run_dir, "config.json")) as f:
-        meta = json.load(f)["summary"]
-    drawn = figures.plot_all(table, run_dir, meta["env"], f"{meta['preset']} ({meta['env']})")
-    meta["figures"] = [os.path.relpath(p, run_dir) for p in drawn] + [
-        f for f in meta.get("figures", []) if "weight_map" in f]
-    write_summary(os.path.join(run_dir, "summary.md"), table, meta)
-    print(os.path.join(run_dir, "summary.md"))
+def _seconds(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"  # None: not measured apart (Qbert compiles in its first epoch)

@@ -44,13 +44,14 @@ def smoke(tmp_path_factory):
     """4 games x 750 vector steps of GRACIAS (the last 25 with updates) through the CLI, killed after
     the checkpoint of epoch 2 and resumed (`killed`: what the folder held in between)."""
     from experiments import qbert as cli
+    from experiments import qbert_runs
 
     out = str(tmp_path_factory.mktemp("qbert"))
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(cli, "_kill_self", _raise_killed)
+        patch.setattr(qbert_runs, "_kill_self", _raise_killed)
         with pytest.raises(Killed):
             cli.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
-    run_dir = os.path.join(out, "checkpoints", cli.run_name("gracias", 1, 0))
+    run_dir = os.path.join(out, "checkpoints", qbert_runs.run_name("gracias", 1, 0))
     with open(os.path.join(out, "metrics.csv")) as f:
         killed = dict(csv_text=f.read(), checkpoint_steps=sorted(os.listdir(run_dir)))
     result = cli.run(["--resume", out])
@@ -79,10 +80,26 @@ def test_smoke_training_writes_finite_metrics(smoke):
     assert config["config"]["gracias"]["buffer_size"] == 2000 and config["num_envs"] == SMOKE_GAMES
 
 
+def test_smoke_run_writes_the_sweeps_summary_and_figures(smoke):
+    """The run folder of every domain: summary.md with the final returns and problems, and the figures."""
+    from experiments.figures import is_png
+
+    for name in ("learning_curves.png", "final_returns.png", "weights.png"):
+        assert is_png(os.path.join(smoke.out, "figures", name)), name
+    with open(os.path.join(smoke.out, "summary.md")) as f:
+        summary = f.read()
+    assert summary.startswith("# Qbert (paper G.3)")
+    assert "| GRACIAS |" in summary and "3,000 env steps per run = 3 epochs x 1000 env steps" in summary
+    assert "None: every run finished" in summary and "![weights.png](figures/weights.png)" in summary
+    with open(os.path.join(smoke.out, "config.json")) as f:
+        assert json.load(f)["summary"]["figures"][0] == "figures/learning_curves.png"  # what run_folder redraws
+
+
 def test_killed_run_resumes_from_its_checkpoint(smoke):
     from experiments import qbert as cli
+    from experiments.qbert_runs import run_name
 
-    name = cli.run_name("gracias", 1, 0)
+    name = run_name("gracias", 1, 0)
     assert smoke.killed["checkpoint_steps"] == ["2"]  # the latest only
     first_rows = smoke.killed["csv_text"].splitlines()
     assert len(first_rows) == 3  # header + epochs 1, 2: the kill came after the checkpoint of epoch 2
@@ -116,13 +133,14 @@ def test_resume_refuses_other_flags(smoke, capsys):
 
 def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
     from experiments import qbert as cli
+    from experiments.qbert_runs import read_rows
 
     result = cli.run(["--steps", "300", "--epoch-steps", "100", "--num-envs", "2", "--test-episodes", "1",
                       "--max-test-steps", "5", "--buffer-size", "200", "--batch-size", "4",
                       "--learning-starts", "100", "--agents", "arbiq", "--seeds", "2", "--num-threads", "1",
                       "--set", "arbitrator_lr=1e38", "--out", str(tmp_path)])
     assert result.exit_code == 0
-    rows = cli.read_csv(str(tmp_path / "metrics.csv"))
+    rows = read_rows(str(tmp_path / "metrics.csv"))
     assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, 1, 0), (0, 2, 1), (1, 1, 0), (1, 2, 1)]
     assert len(result.problems) == 2 and "arbiq-setting1-seed0" in result.problems[0]
     assert "NaN/Inf in epoch 2" in capsys.readouterr().err
