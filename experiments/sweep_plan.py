@@ -1,0 +1,112 @@
+"""The resolved plan of one sweep: environment, reward settings, devices and every agent's config.
+
+Built once from the checked command line (`experiments.sweep.parse_args`), before anything
+compiles; config.json records it, so that a run folder says what ran even if it was interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import sys
+from typing import Any
+
+import jax
+import numpy as np
+
+import envs
+from experiments import presets as P
+from experiments.runs import FAST_COMPILE, stack_settings
+from gracias_jax.config import TrainConfig, make_config
+
+
+@dataclasses.dataclass
+class SweepPlan:
+    args: argparse.Namespace
+    preset: P.Preset
+    env: Any
+    module_names: tuple[str, ...]
+    pretrain_modules: tuple[int, ...]  # modules pre-trained alone, then frozen
+    setting_params: list[Any]  # one env params per reward setting, in --settings order
+    params: Any  # the same, stacked along a leading settings axis
+    devices: list[Any]
+    primary: bool  # the process that writes the outputs
+    configs: dict[str, TrainConfig]  # agent name -> its config
+    pretrain_configs: dict[int, TrainConfig]  # module index -> its solo config
+    compiler_options: dict[str, Any] | None
+    started: str
+
+
+def make_plan(args: argparse.Namespace) -> SweepPlan:
+    """Resolve the preset, the environment, the devices and every config (no compiling)."""
+    preset = P.PRESETS[args.preset]
+    env, _ = envs.make(args.env, **args.env_overrides)
+    module_names = tuple(env.module_names)
+    pretrain_modules: tuple[int, ...] = ()
+    if preset.pretrain == "one":
+        pretrain_modules = (args.pretrain_index,)
+    elif preset.pretrain == "all":
+        pretrain_modules = tuple(range(len(module_names)))
+    if not any(a in P.MRL_AGENTS for a in args.agents):
+        pretrain_modules = ()  # nothing would use them
+    setting_params = [envs.reward_settings(args.env, k, **args.env_overrides) for k in args.settings]
+    # One process: the first --devices devices. Several (--distributed): every device of every host.
+    devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: args.devices]
+    if jax.process_count() == 1 and len(devices) < args.devices:
+        print(f"note: {args.devices} devices asked for, JAX has {len(devices)} (it was started before "
+              "the sweep could set the count); using those", file=sys.stderr)
+    configs = {a: _config(args, a, pretrain_modules, len(module_names)) for a in args.agents}
+    pretrain_configs = {m: _config(args, "solo", pretrain_modules, len(module_names), solo_module=m)
+                        for m in pretrain_modules}
+    return SweepPlan(args, preset, env, module_names, pretrain_modules, setting_params,
+                     stack_settings(setting_params), devices, jax.process_index() == 0, configs, pretrain_configs,
+                     FAST_COMPILE if args.fast_compile else None,
+                     datetime.datetime.now().isoformat(timespec="seconds"))
+
+
+def _config(args: argparse.Namespace, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,
+            solo_module: int | None = None) -> TrainConfig:
+    fields = dict(args.overrides, train_steps_per_epoch=args.steps_per_epoch, test_episodes=args.test_episodes)
+    if agent == "solo":
+        return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=args.pretrain_epochs)
+    fields.update(agent=P.AGENTS[agent], num_epochs=args.num_epochs)
+    if agent in P.MRL_AGENTS and pretrain_modules:
+        fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))
+    return make_config(**fields)
+
+
+def config_record(plan: SweepPlan, summary: dict[str, Any]) -> dict[str, Any]:
+    """config.json: the plan, as plain JSON (`summary` is what summary.md is redrawn from)."""
+    a = plan.args
+    return jsonable(dict(
+        command=a.command,
+        started=plan.started,
+        args={k: v for k, v in vars(a).items() if not k.startswith("_")},
+        preset=dataclasses.asdict(plan.preset),
+        env=a.env,
+        module_names=plan.module_names,
+        protocol=P.protocol_record(a.env, a.episodes, a.steps_per_epoch, a.test_episodes),
+        seeds={"base_seed": a.seed, "num_seeds": a.seeds,
+               "keys": "jax.random.fold_in(PRNGKey(base_seed), seed); the same key on every setting"},
+        env_params={f"setting {k}": jsonable(p) for k, p in zip(a.settings, plan.setting_params)},
+        agents={name: dataclasses.asdict(c) for name, c in plan.configs.items()},
+        pretrain={plan.module_names[m]: dict(config=dataclasses.asdict(c), episodes=a.pretrain_episodes)
+                  for m, c in plan.pretrain_configs.items()},
+        devices=[str(d) for d in plan.devices],
+        versions={"jax": jax.__version__, "python": sys.version.split()[0]},
+        summary=summary,
+    ))
+
+
+def jsonable(x: Any) -> Any:
+    """Dataclasses, tuples and arrays as JSON's dicts, lists and numbers."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.ndarray, jax.Array, np.generic)):
+        return np.asarray(x).tolist()
+    return x
