@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from experiments import report, sweep
+from experiments import report, run_folder, sweep
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
 
@@ -125,6 +125,13 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     assert "| GRACIAS |" in summary and "| DDQN |" in summary and "setting 5" in summary
     assert "figures/weight_map_gracias.png" in summary and "None: every run finished" in summary
     assert "![rollout_gracias.gif](figures/rollout_gracias.gif)" in summary and "rollout_ddqn.gif" in summary
+    assert "![weights.png](figures/weights.png)" in summary  # GRACIAS's w over training; DDQN has none
+
+    (out / "summary.md").unlink()
+    (out / "figures/learning_curves.png").unlink()
+    assert run_folder.main([str(out)]) == 0  # redrawn from metrics.csv and config.json alone
+    assert is_png(str(out / "figures/learning_curves.png"))
+    assert (out / "summary.md").read_text().split("## Time")[0] == summary.split("## Time")[0]
 
 
 def test_pretrained_one_freezes_the_saved_module(tmp_path):
@@ -166,6 +173,40 @@ def test_metrics_table_csv_round_trip_and_final_returns(tmp_path):
     assert finals.shape == (2,)  # the diverged seed is left out
     np.testing.assert_allclose(finals, metrics["test_return"][1, :2, -2:].mean(-1), rtol=1e-5)
     assert "± " in report.final_table_markdown(back)
+
+
+def _qbert_rows(finals: dict[tuple[str, int], list[float]]) -> list[dict]:
+    """Rows as a Qbert run writes them: one per epoch, 2 epochs, one test return per (agent, setting) and seed."""
+    return [dict(agent=a, setting=k, seed=r, epoch=e, env_steps=1000.0 * e, train_episodes=1.0,
+                 train_episodes_total=float(e), test_return=value, w_life=0.5, diverged=0)
+            for (a, k), values in finals.items() for r, value in enumerate(values) for e in (1, 2)]
+
+
+def test_qbert_rows_round_trip_and_a_diverged_run_is_left_out_whole():
+    rows = _qbert_rows({("gracias", 1): [10.0, 20.0]})
+    rows[3]["diverged"] = 1  # seed 1's last epoch (a Qbert run marks only the epoch that diverged)
+    rows[3]["test_return"] = float("nan")
+    table = report.table_from_rows(rows)
+    assert table["seed"].dtype == np.int64 and table["agent"].dtype == object
+    back = report.rows_of(table)
+    assert [r["epoch"] for r in back] == [1, 2, 1, 2] and back[0] == rows[0]
+    assert np.isnan(back[3]["test_return"])
+    _, values = report.curves(table, "gracias", 1)
+    np.testing.assert_array_equal(values, [[10.0, 10.0]])  # seed 1 out entirely, its finite epoch 1 too
+    assert report.curves(table, "gracias", 1, include_diverged=True)[1].shape == (2, 2)
+
+
+def test_qbert_summary_tests_the_papers_qbert_claims():
+    """Paper 5.2/5.3 on Qbert: GM-Q fails even with comparable rewards (setting 1) and degrades in setting 2."""
+    finals = {("gracias", 1): [100.0, 110.0, 120.0], ("gracias", 2): [100.0, 110.0, 120.0],
+              ("gmq", 1): [50.0, 55.0, 60.0], ("gmq", 2): [10.0, 12.0, 14.0]}
+    claims = report.claims_markdown(report.table_from_rows(_qbert_rows(finals)), "qbert")
+    gmq_fails = next(line for line in claims.splitlines() if "GM-Q does not learn a good policy on Qbert" in line)
+    assert gmq_fails.endswith("| yes |") and "1: 55.0 vs 110.0; 2: 12.0 vs 110.0" in gmq_fails
+    degrades = next(line for line in claims.splitlines() if "incomparable scales" in line)
+    assert "(setting 2 below setting 1)" in degrades and degrades.endswith("| yes |")
+    assert "GM-Q does not learn a good policy on Qbert" not in report.claims_markdown(
+        report.table_from_rows(_qbert_rows(finals)), "racetrack")
 
 
 def test_running_average_is_a_trailing_mean_of_15():
