@@ -1,5 +1,6 @@
-"""One Qbert run (agent, reward setting, seed) of `python -m experiments.qbert`: compiled, trained epoch by
-epoch, checkpointed, guarded against NaN/Inf, its rows appended to the run folder's metrics.csv.
+"""The runs of `python -m experiments.qbert` and their folder: each (agent, reward setting, seed) compiled,
+trained epoch by epoch, checkpointed, guarded against NaN/Inf, its rows appended to metrics.csv; then
+summary.md and figures/ through `experiments.run_folder`, as for the vector domains.
 
 Runs go one after another (ALE games cannot be vmapped), so Qbert drives its epochs here rather than
 through `experiments.runs.run_grid`, which vmaps a grid of runs; the folder, the metrics.csv columns,
@@ -129,7 +130,7 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
     import jax.numpy as jnp
 
     import envs
-    from gracias_jax import atari, checkpoint
+    from gracias_jax import checkpoint
 
     args, rows = session.args, session.rows
     name = run_name(agent, setting, seed)
@@ -138,6 +139,10 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
     if done and (any(r["diverged"] for r in done) or os.path.isdir(learners_dir)):
         print(f"{name}: finished before (kept from {session.csv_path})", flush=True)
         rows += done
+        stopped = [r["epoch"] for r in done if r["diverged"]]
+        if stopped:  # summary.md lists it again, as the command that ran it did
+            session.result.problems.append(f"{name}: a loss, parameter or test metric became NaN/Inf in epoch "
+                                           f"{stopped[0]} (an earlier command); that run was stopped there")
         return False
     params = envs.reward_settings("qbert", setting)
     key = jax.random.PRNGKey(seed)
@@ -150,20 +155,7 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
         write_rows(session)
         checkpoint.save_state(learners_dir, args.num_epochs, learners, dict(run=name, epoch=args.num_epochs))
         return True
-    first, episodes, restored = 0, 0.0, None
-    if args.resumed:
-        template = jax.eval_shape(programs["init"], key, params)
-        template = dict(learners=template.learners, memory=template.memory, key=template.key)
-        restored = checkpoint.restore_latest_state(state_dir, template, name=f"run {name}")
-    if restored is None:
-        runner = programs["init"](key, params)
-    else:
-        first, state, meta = restored
-        episodes = float(meta["episodes"])
-        rows += [r for r in done if r["epoch"] <= first]
-        runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
-        runner = programs["restart"](runner, params, jax.random.fold_in(key, first))
-        print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
+    runner, first, episodes = _start(session, programs, name, key, params, done)
     for i in range(first, args.num_epochs):
         runner, metrics, healthy = programs["epoch"](runner, params, jnp.int32(i))
         metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
@@ -198,6 +190,30 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
     shutil.rmtree(state_dir, ignore_errors=True)
     session.result.last_runner = runner
     return True
+
+
+def _start(session: Session, programs: dict[str, Any], name: str, key: Any, params: Any,
+           done: list[dict[str, Any]]) -> tuple[Any, int, float]:
+    """(runner, epochs done, training episodes so far): a fresh run, or one resumed from its latest
+    checkpoint (with new ALE games, since the emulators' state is not saved; its finished rows kept)."""
+    import jax
+
+    from gracias_jax import atari, checkpoint
+
+    restored = None
+    if session.args.resumed:
+        template = jax.eval_shape(programs["init"], key, params)
+        template = dict(learners=template.learners, memory=template.memory, key=template.key)
+        restored = checkpoint.restore_latest_state(os.path.join(session.args.out, "checkpoints", name), template,
+                                                   name=f"run {name}")
+    if restored is None:
+        return programs["init"](key, params), 0, 0.0
+    first, state, meta = restored
+    session.rows.extend(r for r in done if r["epoch"] <= first)
+    runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
+    runner = programs["restart"](runner, params, jax.random.fold_in(key, first))
+    print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
+    return runner, first, float(meta["episodes"])
 
 
 def replay_estimates(args: argparse.Namespace, env: Any, configs: dict[str, Any]) -> dict[str, int] | None:
@@ -258,7 +274,7 @@ def write_outputs(args: argparse.Namespace, result: Result, started: str) -> Non
     table = report.table_from_rows(result.rows)
     meta = summary_meta(args, started, result)
     meta["wall_s"] = sum(result.run_s.values())
-    meta["figures"] = run_folder.draw_figures(args.out, table, "qbert", "Qbert")
+    meta["figures"] = run_folder.draw_figures(args.out, table, "qbert", run_folder.figure_title(meta))
     run_folder.write_summary(args.out, table, meta)
     path = os.path.join(args.out, "config.json")
     if os.path.isfile(path):

@@ -46,7 +46,8 @@ def draw_figures(out: str, table: Table, env: str, title: str) -> list[str]:
 
 
 def figure_title(meta: dict[str, Any]) -> str:
-    return f"{meta['preset']} ({meta['env']})"
+    """'sensitivity (racetrack)'; just 'qbert' for the Qbert experiment (it has no presets)."""
+    return meta["env"] if meta["preset"] == meta["env"] else f"{meta['preset']} ({meta['env']})"
 
 
 def redraw(run_dir: str) -> str:
