@@ -45,6 +45,11 @@ def _band(ax: plt.Axes, epochs: np.ndarray, values: np.ndarray, color: str, labe
     ax.fill_between(epochs, smooth.min(0), smooth.max(0), color=color, alpha=0.18, lw=0)
 
 
+def _legend(ax: Any) -> None:
+    if ax.get_legend_handles_labels()[0]:  # none when every run of the panel diverged (left out)
+        ax.legend(fontsize=8)
+
+
 def _grid(n: int) -> tuple[int, int]:
     cols = min(n, 3)
     return (n + cols - 1) // cols, cols
@@ -78,7 +83,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
         _style_curve_panel(ax, f"setting {setting}", table)
     for ax in axes.flat[len(settings):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    _legend(axes.flat[0])
     fig.suptitle(f"{title}: mean over seeds, min/max band, running average of {SMOOTHING}", fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -99,7 +104,7 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
         _style_curve_panel(ax, LABELS.get(agent, agent), table)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    _legend(axes.flat[0])
     fig.suptitle(f"{title}: each agent across reward settings (mean over seeds, min/max band, running average "
                  f"of {SMOOTHING})", fontsize=10)
     fig.savefig(path, dpi=110)
@@ -124,7 +129,7 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
     ax.set_xticks(x, [f"setting {s}" for s in settings])
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_ylabel(f"final test return (last {SMOOTHING} epochs)")
-    ax.legend(fontsize=8)
+    _legend(ax)
     ax.grid(axis="y", alpha=0.3)
     ax.set_title(title, fontsize=10)
     fig.savefig(path, dpi=110)
@@ -163,7 +168,7 @@ def plot_weights(table: Table, path: str, title: str) -> str:
             ax.set_ylim(-0.05, 1.05)
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
+    _legend(axes.flat[0])
     fig.suptitle(f"{title}: the arbitrator's mean weight per module (mean over seeds)", fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
