@@ -49,7 +49,7 @@ Choices the paper leaves open, all of them `EnvParams` fields:
   world_size. `full` and `arbitrator` (10 numbers): agent, predator, food, walls. Modules (8 each):
   phi_food = agent, food, walls; phi_predator = agent, predator, walls. "absolute" gives the
   predator and the food as positions / world_size instead (every input in [0, 1]), as first built:
-  the direction to the food is then a difference the network must learn (`experiments.solo_modules`
+  the direction to the food is then a difference the network must learn (`experiments.diagnostics.solo_modules`
   measures both). The closest food is the nearest by straight-line distance; once all food is eaten
   it is the agent's own position (offset 0).
 * Rewards per step: global = time_penalty + food_reward * eaten + death_penalty if caught;

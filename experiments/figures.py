@@ -45,6 +45,11 @@ def _band(ax: plt.Axes, epochs: np.ndarray, values: np.ndarray, color: str, labe
     ax.fill_between(epochs, smooth.min(0), smooth.max(0), color=color, alpha=0.18, lw=0)
 
 
+def _legend(ax: Any) -> None:
+    if ax.get_legend_handles_labels()[0]:  # none when every run of the panel diverged (left out)
+        ax.legend(fontsize=8)
+
+
 def _grid(n: int) -> tuple[int, int]:
     cols = min(n, 3)
     return (n + cols - 1) // cols, cols
@@ -78,7 +83,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
         _style_curve_panel(ax, f"setting {setting}", table)
     for ax in axes.flat[len(settings):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    _legend(axes.flat[0])
     fig.suptitle(f"{title}: mean over seeds, min/max band, running average of {SMOOTHING}", fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -99,7 +104,7 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
         _style_curve_panel(ax, LABELS.get(agent, agent), table)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    _legend(axes.flat[0])
     fig.suptitle(f"{title}: each agent across reward settings (mean over seeds, min/max band, running average "
                  f"of {SMOOTHING})", fontsize=10)
     fig.savefig(path, dpi=110)
@@ -124,9 +129,47 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
     ax.set_xticks(x, [f"setting {s}" for s in settings])
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_ylabel(f"final test return (last {SMOOTHING} epochs)")
-    ax.legend(fontsize=8)
+    _legend(ax)
     ax.grid(axis="y", alpha=0.3)
     ax.set_title(title, fontsize=10)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def weight_columns(table: Table) -> list[str]:
+    """The w_<module> columns (the arbitrator's mean weight per module in an epoch's test episodes)."""
+    return [c for c in table if c.startswith("w_")]
+
+
+def agents_with_weights(table: Table) -> list[str]:
+    """Agents whose arbitrator learns w (GM-Q's w is the constant 1, DDQN's is NaN)."""
+    columns = weight_columns(table)
+    return [a for a in agents_of(table)
+            if a != "gmq" and any(np.isfinite(table[c][table["agent"] == a]).any() for c in columns)]
+
+
+def plot_weights(table: Table, path: str, title: str) -> str:
+    """The arbitrator's mean weight per module over training: one panel per (setting, agent), mean over seeds."""
+    settings, agents, columns = settings_of(table), agents_with_weights(table), weight_columns(table)
+    fig, axes = plt.subplots(len(settings), len(agents), figsize=(max(7.0, 4.6 * len(agents)), 3.0 * len(settings)),
+                             squeeze=False, constrained_layout=True, sharey=True)
+    for i, setting in enumerate(settings):
+        for j, agent in enumerate(agents):
+            ax = axes[i, j]
+            for k, column in enumerate(columns):
+                epochs, values = curves(table, agent, setting, column)
+                if values.size:
+                    ax.plot(epochs, values.mean(0), color=SETTING_COLORS[k % len(SETTING_COLORS)], lw=1.4,
+                            label=column[2:])
+            ax.set_title(f"{LABELS.get(agent, agent)}, setting {setting}", fontsize=10)
+            ax.set_xlabel(_steps_note(table), fontsize=8)
+            ax.set_ylabel("mean w in test episodes")
+            ax.set_ylim(-0.05, 1.05)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.grid(alpha=0.3)
+    _legend(axes.flat[0])
+    fig.suptitle(f"{title}: the arbitrator's mean weight per module (mean over seeds)", fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -143,6 +186,8 @@ def plot_all(table: Table, run_dir: str, env: str, title: str | None = None) -> 
              plot_final_returns(table, os.path.join(out, "final_returns.png"), title + ": final test return")]
     if len(settings_of(table)) > 1:
         paths.append(plot_sensitivity(table, os.path.join(out, "sensitivity.png"), title))
+    if agents_with_weights(table):
+        paths.append(plot_weights(table, os.path.join(out, "weights.png"), title))
     return paths
 
 
@@ -152,4 +197,4 @@ def is_png(path: str) -> bool:
 
 
 __all__: Sequence[str] = ("running_average", "plot_learning_curves", "plot_sensitivity", "plot_final_returns",
-                          "plot_all", "is_png")
+                          "plot_weights", "plot_all", "is_png")

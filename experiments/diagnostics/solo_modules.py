@@ -1,7 +1,7 @@
 """Does each Bunny World module learn its own sub-task? Train it alone, then test its greedy policy.
 
-    python -m experiments.solo_modules                          # every variant, 100 epochs x 1000 steps, 3 seeds
-    python -m experiments.solo_modules --variants lr_3e-4 --modules avoid_predator --epochs 40
+    python -m experiments.diagnostics.solo_modules                          # every variant, 100 epochs x 1000 steps, 3 seeds
+    python -m experiments.diagnostics.solo_modules --variants lr_3e-4 --modules avoid_predator --epochs 40
 
 Each variant trains CollectFood (module 0) and AvoidPredator (module 1) alone on their own rewards
 (agent "solo": the paper's Table 5 Double-DQN acting on its own greedy policy, epsilon-greedy), in
@@ -51,7 +51,7 @@ def dead_units(net: Any, module_params: Any, inputs: Any) -> list[float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.solo_modules", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.solo_modules", description=__doc__.split("\n\n")[0])
     parser.add_argument("--epochs", type=cli.positive("--epochs"), default=100, help="epochs of 1000 env steps")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), default=3)
     parser.add_argument("--variants", type=cli.agent_list(tuple(VARIANTS)), default=tuple(VARIANTS))
