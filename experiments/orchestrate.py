@@ -156,7 +156,8 @@ class Sweep:
                     settings=list(a.settings), pretrain=pretrain, timing=self.grids.timing, problems=self.problems,
                     figures=self.table_figures + self.views.figures, rollouts=self.views.rollouts,
                     rollout_note=self.views.rollout_note(), rollout_s=self.views.rollout_s,
-                    wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown())
+                    wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown(),
+                    paper_episodes=P.PROTOCOL[a.env].paper_episodes, budget_note=P.PROTOCOL[a.env].budget_note)
 
     def _pretrain_markdown(self) -> str:
         if not self.pretrain_tables:

@@ -39,12 +39,20 @@ class Protocol:
     max_steps_in_episode: int = 0  # the domain's cap (informational; the env params hold it)
     # TrainConfig fields this domain sets by default (measured, README); `--set KEY=VALUE` wins.
     config: dict[str, Any] = dataclasses.field(default_factory=dict)
+    # What longer runs of this domain have shown (docs/results.md): summary.md quotes it under a
+    # sweep that trained less than the paper's budget, so a small run says what it cannot show.
+    budget_note: str = ""
 
 
 PROTOCOL: dict[str, Protocol] = {
     # 200-step cap; a lap of the 50x50 ring takes ~60-100 steps once learnt, 200 before.
     "racetrack": Protocol(paper_episodes=2000, train_steps_per_epoch=1000, typical_episode_length=100,
-                          max_steps_in_episode=200),
+                          max_steps_in_episode=200, budget_note=(
+        "On Racetrack's full-budget grid (docs/results.md: 2000 episodes x 5 seeds, every setting) GM-Q's "
+        "loss under incomparable scales shows from about 300 episodes (its mean test return over "
+        "episodes 250-300: -65 in setting 1, -190 in settings 3 and 5), GRACIAS passes -100 only "
+        "after 500-1200 episodes and overtakes GM-Q in settings 2-5 after about 1000, and Arbi-Q stays "
+        "below GRACIAS throughout: GRACIAS's robustness needs 1000-2000 episodes to show.")),
     # 1000-step cap; a random policy is caught after ~140 steps, the heuristics live 380-870 (README).
     # The modules' rate, chosen by whether each module learns its own sub-task alone
     # (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
@@ -85,9 +93,9 @@ _PRETRAINED = ("gracias", "gmq", "arbiq", "ddqn", "gracias_lfs")
 PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
-        Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 100 episodes): a smoke "
-               "test of the whole pipeline, minutes on 2 cores (mostly compiling).",
-               _BASELINES, {e: _ALL for e in ENVS}, seeds=3, episodes={"racetrack": 100, "bunny_world": 100}),
+        Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
+               "about five minutes on 2 cores, long enough for GM-Q's loss under incomparable scales to show.",
+               _BASELINES, {e: _ALL for e in ENVS}, seeds=3, episodes={"racetrack": 400, "bunny_world": 100}),
         Preset("incomparable", "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
                _BASELINES, {e: (INCOMPARABLE[e],) for e in ENVS}),
         Preset("comparable", "Paper 5.3, figure 4 (appendix F: figure 6): comparable module reward scales (setting 1).",

@@ -257,6 +257,20 @@ def _tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
                      for w in dict.fromkeys(words))
 
 
+def budget_markdown(meta: dict[str, Any]) -> list[str]:
+    """'## Budget' for a sweep shorter than the paper's: what it trained, what the paper's budget would
+    cost at this sweep's measured speed, and what longer runs of the domain have shown."""
+    episodes, paper = meta.get("episodes"), meta.get("paper_episodes")
+    if not episodes or not paper or episodes >= paper:
+        return []
+    text = f"This sweep trained {episodes} of the paper's {paper} episodes per run ({episodes / paper:.0%})."
+    run_s = sum(t["run_s"] for t in meta.get("timing", {}).values())
+    if run_s > 0:
+        text += (f" At its measured speed the paper's budget for the same grid would take about "
+                 f"{run_s * paper / episodes / 60:.0f} min of training here ({meta['devices']} devices).")
+    return ["## Budget", "", " ".join(filter(None, [text, meta.get("budget_note", "")])), ""]
+
+
 def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     """summary.md: what ran, the final-return table, the paper's claims, failures and figures."""
     lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
@@ -298,6 +312,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             claims_markdown(table, meta["env"]),
             "",
         ]
+    lines += budget_markdown(meta)
     if meta.get("pretrain_table"):
         lines += ["## Pre-trained modules", "", meta["pretrain_table"], ""]
     timing = meta.get("timing", {})

@@ -266,3 +266,19 @@ def test_resume_of_a_qbert_folder_goes_to_the_qbert_experiment(tmp_path):
     assert sweep.qbert_argv([f"--resume={qbert_run}"]) == [f"--resume={qbert_run}"]
     assert sweep.qbert_argv(["--resume", str(racetrack_run)]) is None
     assert sweep.qbert_argv(["--resume", str(tmp_path / "missing")]) is None
+
+
+def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
+    from experiments import presets
+
+    timing = {"gracias": dict(runs=15, compile_s=10.0, run_s=60.0, steps_per_s=1.0),
+              "gmq": dict(runs=15, compile_s=5.0, run_s=36.0, steps_per_s=1.0)}
+    meta = dict(preset="default", env="racetrack", command="c", started="s", devices=2, episodes=400, num_epochs=40,
+                train_steps_per_epoch=1000, test_episodes=10, seeds=3, settings=[1, 5], timing=timing,
+                paper_episodes=2000, budget_note=presets.PROTOCOL["racetrack"].budget_note)
+    text = open(report.write_summary(str(tmp_path / "summary.md"), {}, meta)).read()
+    assert "## Budget" in text and "trained 400 of the paper's 2000 episodes per run (20%)" in text
+    assert "would take about 8 min of training here (2 devices)" in text  # (60 + 36) s x 2000 / 400
+    assert "GM-Q's loss under incomparable scales shows from about 300 episodes" in text
+    full = open(report.write_summary(str(tmp_path / "full.md"), {}, dict(meta, episodes=2000))).read()
+    assert "## Budget" not in full
