@@ -9,6 +9,7 @@ of 15 first.
 from __future__ import annotations
 
 import os
+import textwrap
 from typing import Any, Sequence
 
 import matplotlib
@@ -25,6 +26,11 @@ SMOOTHING = 15  # the paper's running average
 COLORS = {"gracias": "tab:red", "gmq": "tab:blue", "arbiq": "tab:green", "ddqn": "tab:purple",
           "gracias_lfs": "tab:orange"}
 SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
+
+
+def _suptitle(fig: Any, text: str) -> None:
+    """A figure title wrapped to the figure's width (a one-panel figure would cut a long one off)."""
+    fig.suptitle(textwrap.fill(text, width=int(fig.get_figwidth() * 11)), fontsize=10)
 
 
 def running_average(values: np.ndarray, window: int = SMOOTHING) -> np.ndarray:
@@ -84,7 +90,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
     for ax in axes.flat[len(settings):]:
         ax.axis("off")
     _legend(axes.flat[0])
-    fig.suptitle(f"{title}: mean over seeds, min/max band, running average of {SMOOTHING}", fontsize=10)
+    _suptitle(fig, f"{title}: mean over seeds, min/max band, running average of {SMOOTHING}")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -105,8 +111,8 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
     _legend(axes.flat[0])
-    fig.suptitle(f"{title}: each agent across reward settings (mean over seeds, min/max band, running average "
-                 f"of {SMOOTHING})", fontsize=10)
+    _suptitle(fig, f"{title}: each agent across reward settings (mean over seeds, min/max band, running average "
+                   f"of {SMOOTHING})")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -169,7 +175,7 @@ def plot_weights(table: Table, path: str, title: str) -> str:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.grid(alpha=0.3)
     _legend(axes.flat[0])
-    fig.suptitle(f"{title}: the arbitrator's mean weight per module (mean over seeds)", fontsize=10)
+    _suptitle(fig, f"{title}: the arbitrator's mean weight per module (mean over seeds)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
