@@ -129,6 +129,25 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
     assert not (tmp_path / "learners").exists()  # a diverged run leaves no final learners
 
 
+def test_smoke_run_is_bit_identical_to_its_reference(smoke):
+    """The smoke run's every metric and its final learners and replay, bit for bit, as recorded on the
+    Qbert trainer before it merged with the vector one (tests/trainer_references.py says how to rerecord;
+    `GRACIAS_WRITE_REFERENCES=1` rewrites the file, then this test fails to say so)."""
+    from tests import trainer_references as refs
+
+    got = refs.smoke_record(smoke.rows, smoke.last_runner)
+    if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
+        with open(refs.SMOKE_PATH, "w") as f:
+            json.dump(dict(jax=jax.__version__, devices=jax.device_count(), argv=SMOKE, run=got), f, indent=1)
+        pytest.fail(f"rewrote {refs.SMOKE_PATH}; unset GRACIAS_WRITE_REFERENCES")
+    with open(refs.SMOKE_PATH) as f:
+        expected = json.load(f)
+    assert expected["devices"] == jax.device_count(), "the reference holds for its device count only"
+    got["metrics"] = {k: v for k, v in got["metrics"].items() if k in expected["run"]["metrics"]}
+    assert refs.differences(expected["run"], got) == []
+    assert expected["run"]["memory"] == got["memory"], "the replay memory differs (checksum)"
+
+
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.last_runner.memory
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)

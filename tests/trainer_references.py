@@ -1,0 +1,158 @@
+"""Small fixed training runs whose metrics and final learners are pinned bit for bit.
+
+`tests/data/trainer_references.json` holds, for every agent on Racetrack and Bunny World and
+for short Qbert runs, the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
+final learners (parameters, targets, optimiser states). They were recorded on the trainers
+before the vector and Qbert trainers became one (issue 16), so a refactor of the trainer that
+changes any number, even in the last bit, fails `tests/test_references.py`.
+
+    python -m tests.trainer_references --write          # record (only on purpose: say why)
+    python -m tests.trainer_references                  # compare every run (about 5 minutes)
+    python -m tests.trainer_references --only racetrack/gmq qbert/gracias
+
+The numbers hold for one device, this jax version and XLA:CPU; the file says which.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from typing import Any
+
+import jax
+import numpy as np
+
+PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "trainer_references.json")
+VECTOR_AGENTS = ("gracias", "gmq", "arbiq", "ddqn", "solo")
+VECTOR_DOMAINS = ("racetrack", "bunny_world")
+# 2 epochs of 200 steps, learning from step 50, test episodes cut at 50 steps by the env itself.
+VECTOR_CONFIG = dict(num_epochs=2, train_steps_per_epoch=200, learning_starts=50, buffer_size=500,
+                     test_episodes=2, epsilon_decay_steps=300, target_update_period=20)
+VECTOR_ENV = dict(max_steps_in_episode=50)
+# tests/test_qbert_train.py's fused DDQN run and the smoke run's sizes (without the kill and resume).
+QBERT_RUNS = {
+    "ddqn": dict(num_envs=2, max_test_steps=20, test_games=2,
+                 config=dict(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2,
+                             buffer_size=64, batch_size=4, learning_starts=90, target_update_period=5)),
+    "gracias": dict(num_envs=4, max_test_steps=30, test_games=2,
+                    config=dict(agent="gracias", num_epochs=3, train_steps_per_epoch=1000, test_episodes=2,
+                                buffer_size=2000, batch_size=8, learning_starts=2900, epsilon_decay_steps=1000,
+                                target_update_period=50)),
+}
+
+
+def checksum(tree: Any) -> str:
+    """SHA-256 over every leaf's bytes, in tree order: equal only for bit-identical trees."""
+    digest = hashlib.sha256()
+    for leaf in jax.tree.leaves(jax.device_get(tree)):
+        leaf = np.asarray(leaf)
+        digest.update(str((leaf.dtype, leaf.shape)).encode())
+        digest.update(np.ascontiguousarray(leaf).tobytes())
+    return digest.hexdigest()
+
+
+def record(learners: Any, metrics: dict[str, Any]) -> dict[str, Any]:
+    """The JSON form of one run: metrics as nested lists of floats (float32 values are exact in float64)."""
+    metrics = jax.device_get(metrics)
+    return dict(metrics={k: np.asarray(v, np.float64).tolist() for k, v in sorted(metrics.items())},
+                learners=checksum(learners))
+
+
+SMOKE_PATH = os.path.join(os.path.dirname(PATH), "qbert_smoke_reference.json")
+NOT_PINNED = ("agent", "wall_s")  # the smoke rows' columns that are not numbers of the run
+
+
+def smoke_record(rows: list[dict[str, Any]], runner: Any) -> dict[str, Any]:
+    """The JSON form of tests/test_qbert_train.py's smoke run: its metrics.csv rows (without the wall
+    time) and checksums of its final learners and replay memory."""
+    metrics = {k: [float(r[k]) for r in rows] for k in rows[0] if k not in NOT_PINNED}
+    return dict(metrics=metrics, learners=checksum(runner.learners), memory=checksum(runner.memory))
+
+
+def vector_run(domain: str, agent: str) -> dict[str, Any]:
+    import envs
+    import gracias_jax as gj
+
+    env, params = envs.make(domain, **VECTOR_ENV)
+    config = gj.make_config(agent=agent, **VECTOR_CONFIG)
+    learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), params)
+    return record(learners, metrics)
+
+
+def qbert_run(name: str) -> dict[str, Any]:
+    import envs
+    import gracias_jax as gj
+    from gracias_jax import atari
+
+    spec = QBERT_RUNS[name]
+    env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
+    config = gj.make_config(**{**atari.QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
+        gj.make_config(**spec["config"])
+    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"],
+                                           verbose=False))
+    learners, metrics = train(jax.random.PRNGKey(0), params)
+    env.close()
+    test_env.close()
+    return record(learners, metrics)
+
+
+RUNS = [f"{d}/{a}" for d in VECTOR_DOMAINS for a in VECTOR_AGENTS] + [f"qbert/{name}" for name in QBERT_RUNS]
+
+
+def run(name: str) -> dict[str, Any]:
+    domain, agent = name.split("/")
+    return qbert_run(agent) if domain == "qbert" else vector_run(domain, agent)
+
+
+def load() -> dict[str, Any]:
+    with open(PATH) as f:
+        return json.load(f)
+
+
+def differences(expected: dict[str, Any], got: dict[str, Any]) -> list[str]:
+    """What differs between two recorded runs (empty when bit-identical)."""
+    problems = []
+    if sorted(expected["metrics"]) != sorted(got["metrics"]):
+        problems.append(f"metric names {sorted(expected['metrics'])} != {sorted(got['metrics'])}")
+    for name in sorted(set(expected["metrics"]) & set(got["metrics"])):
+        a = np.asarray(expected["metrics"][name], np.float32)
+        b = np.asarray(got["metrics"][name], np.float32)
+        if a.shape != b.shape or not np.array_equal(a, b, equal_nan=True):
+            problems.append(f"{name}: {a.tolist()} != {b.tolist()}")
+    if expected["learners"] != got["learners"]:
+        problems.append("final learners differ (checksum)")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", action="store_true", help="record the references (overwrites the file)")
+    parser.add_argument("--only", nargs="+", choices=RUNS, help="compare these runs alone")
+    args = parser.parse_args(argv)
+    if args.write and args.only:
+        parser.error("--write records every run")
+    runs = {name: run(name) for name in args.only or RUNS}
+    if args.write:
+        os.makedirs(os.path.dirname(PATH), exist_ok=True)
+        with open(PATH, "w") as f:
+            json.dump(dict(jax=jax.__version__, devices=jax.device_count(), platform=jax.devices()[0].platform,
+                           vector_config=VECTOR_CONFIG, vector_env=VECTOR_ENV, qbert_runs=QBERT_RUNS, runs=runs),
+                      f, indent=1)
+        print(f"wrote {len(runs)} runs to {PATH}")
+        return 0
+    failed = 0
+    for name, got in runs.items():
+        problems = differences(load()["runs"][name], got)
+        print(f"{name}: {'identical' if not problems else 'DIFFERENT'}")
+        for p in problems:
+            print(f"  {p}")
+        failed += bool(problems)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
