@@ -1,4 +1,4 @@
-"""The trainer for Qbert (pixel frames, one batched ALE env): `make_qbert_train(config, env)`.
+"""Qbert (pixel frames, one batched ALE env) on the one trainer: `make_qbert_train(config, env)`.
 
     env, params = envs.make("qbert", num_envs=4)
     train = make_qbert_train(config, env)                    # prints the replay memory estimate
@@ -6,9 +6,21 @@
 
 The same shape as `gracias_jax.make_train`, for agents gracias, gmq, arbiq,
 ddqn (and solo): acting, ALE stepping (XLA FFI, inside the compiled program),
-replay writes, updates and the test games all run in one `lax.scan`.
+replay writes, updates and the test games all run in one `lax.scan`. The
+trainer itself (`init`, `train_step`, `update`, the epoch and test loop, acting)
+is `gracias_jax.train.make_loop`; this module holds only what is pixel-specific
+and plugs it into the trainer's two seams:
 
-What differs from the vectorised trainer (`gracias_jax.train`):
+* `FrameReplay` (the replay seam) over a `FrameRing` of single frames, and
+* `BatchedGames` (the env-batching seam): one batched ALE env, E games per run,
+  test games on a second env;
+
+plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
+the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
+`make_qbert_train_step`, `make_qbert_epoch_fns` and `make_qbert_train` are the
+entry points (`make_qbert_loop` underneath).
+
+What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.train`):
 
 * **Networks.** Every module is the Nature-DQN CNN (Mnih et al. 2015: conv
   32x8x8/4, 64x4x4/2, 64x3x3/1, dense 512), the K modules' parameters stacked
@@ -49,6 +61,9 @@ What differs from the vectorised trainer (`gracias_jax.train`):
   every game has finished once, or `max_test_steps` steps; `test_return` is
   the mean score of those first games (an unfinished game counts with its
   score so far; `test_finished` is the fraction that finished).
+* **Metrics.** Besides the vector domains' ones: `updates` (learning updates in
+  the epoch) and `test_finished`; `epsilon` is the one after the epoch's last
+  step (the vector domains report the one of that step).
 * **CPU speed.** Convolutions are `SliceConv` (im2col by slices + one matmul),
   because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
   Q-learners forward s' apart from s; parameters are drawn with the "rbg"
@@ -58,19 +73,20 @@ What differs from the vectorised trainer (`gracias_jax.train`):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from flax import struct
 
 from gracias_jax.config import TrainConfig
-from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
+from gracias_jax.learners import DDPGLearner, QLearner
 from gracias_jax.networks import squash_weights
-from gracias_jax.train import ARBITRATOR_KIND, Agent, Learners, learning_rates, run_steps, train_metrics
+from gracias_jax.train import (ARBITRATOR_KIND, Agent, ArbitratorMinibatch, Learners, Minibatch, Step,
+                               check_frozen_modules, check_pretrained, learning_rates, make_loop, module_rewards_for)
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -367,8 +383,52 @@ def ring_nbytes(ring: FrameRing) -> int:
     return sum(x.nbytes for x in jax.tree.leaves(ring))
 
 
+
+@dataclass(frozen=True)
+class FrameReplay:
+    """The replay seam on pixels (`train.ReplaySeam`): a `FrameRing` of `steps` vector steps.
+
+    Every learner's input is the stacked screen, so one (tau, game) draw per minibatch row gives
+    the module inputs and the arbitrator's alike; module rewards are picked from the env's at
+    sampling time (`agent.module_rewards`), and the global reward the arbitrator / DDQN learns
+    from is scaled by `global_reward_scale`.
+    """
+
+    agent: Agent
+    steps: int
+    global_reward_scale: float = 1.0
+
+    @property
+    def num_weights(self) -> int | None:
+        return self.agent.num_modules if self.agent.kind != "none" else None
+
+    def init(self, first_obs: Any) -> FrameRing:
+        return ring_init(self.steps, first_obs.full, self.agent.env.num_modules, self.num_weights)
+
+    def add(self, ring: FrameRing, step: Step) -> FrameRing:
+        return ring_add(ring, step.next_obs.full, step.is_reset_step, step.action, step.reward, step.module_rewards,
+                        step.terminated, step.weights if self.num_weights else None)
+
+    def sample(self, ring: FrameRing, key: jax.Array, batch_size: int) -> Minibatch:
+        k = self.agent.num_modules
+        rows = k + (self.agent.kind != "none")  # one independent minibatch per learner
+        tau, game = sample(ring, key, (rows, batch_size))
+        obs, next_obs = stacks(ring, tau, game)
+        slot = tau % ring.steps
+        action, terminated = ring.action[slot, game], ring.terminated[slot, game].astype(jnp.float32)
+        reward = ring.reward[slot, game] * self.global_reward_scale
+        # Module i's reward on its own minibatch: agent.module_rewards picks it from (r, r_1..r_M).
+        per_module = jax.vmap(jax.vmap(self.agent.module_rewards))(reward[:k], ring.module_rewards[slot[:k], game[:k]])
+        module_reward = per_module[jnp.arange(k), :, jnp.arange(k)]  # [K, B]: row i, module i
+        arbitrator = None
+        if self.agent.kind != "none":
+            arbitrator = ArbitratorMinibatch(obs[k], ring.weights[slot[k], game[k]], reward[k], terminated[k],
+                                             next_obs[k])
+        return Minibatch(obs[:k], action[:k], module_reward, terminated[:k], next_obs[:k], arbitrator)
+
+
 # --------------------------------------------------------------------------------------------
-# The trainer
+# Env batching: one batched ALE env, E games per run
 
 
 @struct.dataclass
@@ -379,14 +439,79 @@ class QbertRunner:
     key: jax.Array
 
 
+@dataclass(frozen=True)
+class BatchedGames:
+    """The env-batching seam on ALE (`train.BatchingSeam`): one env steps its E games at once (one
+    vector step; one update of every learner per vector step), test games on `test_env` (built
+    with `num_envs = test_episodes`) until each has finished once or `max_test_steps` steps."""
+
+    env: Any
+    test_env: Any = None
+    max_test_steps: int | None = QBERT_MAX_TEST_STEPS
+    report_updates: bool = True
+    epsilon_after_epoch: bool = True
+
+    @property
+    def num_games(self) -> int:
+        return self.env.num_envs
+
+    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
+        k_env, k_init, key = jax.random.split(key, 3)
+        # Parameters are drawn with XLA's RngBitGenerator ("rbg"), seeded from `key`: threefry
+        # over the ~10M CNN parameters doubles the compile time of `init` (12 s vs 6.6 s here).
+        k_mod, k_arb = jax.random.split(jax.random.key(jax.random.randint(k_init, (), 0, 2**31 - 1), impl="rbg"))
+        return k_env, k_mod, k_arb, key
+
+    def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
+        return self.env.reset(key, env_params)
+
+    def runner(self, learners: Learners, memory: FrameRing, obs: Any, env_state: Any, key: jax.Array) -> QbertRunner:
+        return QbertRunner(learners, memory, env_state, key)
+
+    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
+        key, k_act, k_update = jax.random.split(key, 3)
+        return key, k_act, k_act, k_update  # ALE draws its own randomness: the env key is the acting one
+
+    def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
+                     epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
+        obs = _observation(runner.env_state.frames)
+        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
+            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
+        next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
+        step = Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
+        done = terminated | truncated
+        stats = dict(
+            done=done.sum().astype(jnp.float32),
+            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
+            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
+        )
+        return runner.replace(env_state=env_state), step, stats
+
+    def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
+        return self.test_env.reset(key, env_params)
+
+    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
+        obs, state, r, terminated, truncated, _ = self.test_env.step(key, state, action, env_params)
+        return obs, state, r, terminated, truncated
+
+
+def _observation(frames: jax.Array) -> Any:
+    from envs.qbert import observation
+
+    return observation(frames)
+
+
+# --------------------------------------------------------------------------------------------
+# The Qbert trainer: `train.make_loop` on the two seams above
+
+
 def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
     """`train.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game."""
     c = config
-    if c.agent == "solo" and not 0 <= c.solo_module < env.num_modules:
-        raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
+    module_rewards = module_rewards_for(c, env)
     k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
-    if c.frozen_modules and len(c.frozen_modules) != k:
-        raise ValueError(f"frozen_modules has {len(c.frozen_modules)} entries; {env.name} has {k} modules.")
+    check_frozen_modules(c, env, k)
     shape = FRAME + (STACK,)
     module_lr, arbitrator_lr, actor_lr = learning_rates(c)
     modules = QLearner(
@@ -406,104 +531,44 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
         arbitrator = QLearner(1, int(np.prod(shape)), k, (), arbitrator_lr, c.target_update_period,
                               network=NatureQNet(k, dense, tuple(conv)), obs_shape=shape, **CNN_Q)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
-    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, lambda r, rs: rs)
+    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards)
 
 
-def _observation(frames: jax.Array) -> Any:
-    from envs.qbert import observation
+def make_qbert_loop(
+    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
+    max_test_steps: int = QBERT_MAX_TEST_STEPS, global_reward_scale: float = 1.0, conv=NATURE_CONV,
+    dense: int = NATURE_DENSE, verbose: bool = True,
+) -> tuple[Agent, Callable, Callable, Callable]:
+    """(agent, init, train_step, epoch) of `train.make_loop` on Qbert (`FrameReplay`, `BatchedGames`).
 
-    return observation(frames)
-
-
-def make_qbert_train_step(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, *,
-    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
-
-    `train_step` is one vector step (one action in each of the env's E games) with one update
-    of every learner; `t` counts vector steps (unbatched). `global_reward_scale` multiplies the
-    global reward the arbitrator / DDQN learns from (metrics stay in game points). Prints the
-    replay memory estimate unless `verbose=False`.
+    `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
+    stay in game points). Prints the replay memory estimate unless `verbose=False`. `test_env`
+    is built (`num_envs = test_episodes`) when the epoch first needs it and none was given.
     """
     c, e = config, env.num_envs
-    pretrained = dict(pretrained or {})
-    missing = [i for i, f in enumerate(c.frozen_modules) if f and i not in pretrained]
-    if missing:
-        raise ValueError(f"modules {missing} are frozen but no pre-trained parameters were given for them.")
+    check_pretrained(c, pretrained)
     if c.train_steps_per_epoch % e:
         raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
                          f"num_envs {e} (one vector step = {e} env steps).")
     agent = make_qbert_agent(config, env, conv, dense)
-    k = agent.num_modules
-    num_weights = k if agent.kind != "none" else None
-    steps = ring_steps(c.buffer_size, e)
+    memory = FrameReplay(agent, ring_steps(c.buffer_size, e), global_reward_scale)
     if verbose:
-        print(describe_replay(c.buffer_size, e, env.num_modules, num_weights, k), flush=True)
-    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
-    start_after = max(c.learning_starts, c.batch_size)  # env steps
+        print(describe_replay(c.buffer_size, e, env.num_modules, memory.num_weights, agent.num_modules), flush=True)
+    games = BatchedGames(env, test_env, max_test_steps)
+    init, train_step, epoch = make_loop(agent, memory, games, pretrained)
+    return agent, init, train_step, epoch
 
-    def init(key: jax.Array, env_params: Any) -> QbertRunner:
-        k_env, k_init, key = jax.random.split(key, 3)
-        # Parameters are drawn with XLA's RngBitGenerator ("rbg"), seeded from `key`: threefry
-        # over the ~10M CNN parameters doubles the compile time of `init` (12 s vs 6.6 s here).
-        k_mod, k_arb = jax.random.split(jax.random.key(jax.random.randint(k_init, (), 0, 2**31 - 1), impl="rbg"))
-        _, env_state = env.reset(k_env, env_params)
-        modules = agent.modules.init(k_mod)
-        for index, params in pretrained.items():
-            modules = agent.modules.with_params(modules, index, params)
-        arbitrator = agent.arbitrator.init(k_arb) if agent.arbitrator is not None else None
-        memory = ring_init(steps, env_state.frames, env.num_modules, num_weights)
-        return QbertRunner(Learners(modules, arbitrator), memory, env_state, key)
 
-    def update(learners: Learners, memory: FrameRing, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
-        rows = k + (agent.kind != "none")  # one independent minibatch per learner
-        tau, game = sample(memory, key, (rows, c.batch_size))
-        obs, next_obs = stacks(memory, tau, game)
-        slot = tau % memory.steps
-        action, terminated = memory.action[slot, game], memory.terminated[slot, game].astype(jnp.float32)
-        reward = memory.reward[slot, game] * global_reward_scale
-        if c.agent == "ddqn":
-            module_reward = reward[:k]
-        else:
-            which = jnp.full((k, 1), c.solo_module) if c.agent == "solo" else jnp.arange(k)[:, None]
-            module_reward = memory.module_rewards[slot[:k], game[:k], which]
-        modules, module_loss = agent.modules.update(learners.modules, QBatch(
-            obs[:k], action[:k], module_reward, c.module_gamma * (1.0 - terminated[:k]), next_obs[:k]))
-        arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
-        if agent.kind != "none":
-            w = memory.weights[slot[k], game[k]]
-            discount = c.arbitrator_gamma * (1.0 - terminated[k])
-            if agent.kind == "ddpg":
-                arbitrator, arbitrator_loss = agent.arbitrator.update(
-                    arbitrator, DDPGBatch(obs[k], w, reward[k], discount, next_obs[k]))
-            else:
-                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
-                    obs[k][None], jnp.argmax(w, -1)[None], reward[k][None], discount[None], next_obs[k][None]))
-                arbitrator_loss = loss[0]
-        return Learners(modules, arbitrator), module_loss, arbitrator_loss
+def make_qbert_train_step(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, **kwargs: Any,
+) -> tuple[Agent, Callable, Callable]:
+    """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
 
-    def train_step(runner: QbertRunner, env_params: Any, t: jax.Array) -> tuple[QbertRunner, dict[str, jax.Array]]:
-        key, k_act, k_update = jax.random.split(runner.key, 3)
-        obs = _observation(runner.env_state.frames)
-        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
-            runner.learners, obs, jax.random.split(k_act, e), epsilon(t * e))
-        _, env_state, r, terminated, truncated, info = env.step(k_act, runner.env_state, action, env_params)
-        memory = ring_add(runner.memory, env_state.frames, info["is_reset_step"], action, r,
-                          info["module_rewards"], terminated, w if num_weights else None)
-        ready = t * e >= start_after  # env steps before this one; t is not batched: a real branch
-        learners, module_loss, arbitrator_loss = jax.lax.cond(
-            ready, lambda: update(runner.learners, memory, k_update),
-            lambda: (runner.learners, jnp.zeros((k,)), jnp.zeros(())))
-        done = terminated | truncated
-        stats = dict(
-            done=done.sum().astype(jnp.float32),
-            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
-            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
-            module_loss=module_loss, arbitrator_loss=arbitrator_loss, updates=ready.astype(jnp.float32),
-        )
-        return QbertRunner(learners, memory, env_state, key), stats
-
+    `train_step` is one vector step (one action in each of the env's E games) with one update
+    of every learner; `t` counts vector steps (unbatched). Keyword options as `make_qbert_loop`
+    (`global_reward_scale`, `conv`, `dense`, `verbose`).
+    """
+    agent, init, train_step, _ = make_qbert_loop(config, env, None, pretrained, **kwargs)
     return agent, init, train_step
 
 
@@ -538,60 +603,19 @@ def _mb(n: int) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
 
 
+
 def make_qbert_epoch_fns(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
-    max_test_steps: int = QBERT_MAX_TEST_STEPS, **kwargs: Any,
+    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, **kwargs: Any,
 ) -> tuple[Agent, Callable, Callable]:
     """(agent, init, epoch(runner, params, epoch_index) -> (runner, metrics)).
 
     One epoch: `train_steps_per_epoch / E` vector steps with learning, then greedy test games
-    on `test_env` (built here with `num_envs = test_episodes` when not given).
+    on `test_env` (built here with `num_envs = test_episodes` when not given). Keyword options
+    as `make_qbert_loop` (`max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`).
     """
-    c, e = config, env.num_envs
-    agent, init, train_step = make_qbert_train_step(config, env, pretrained, **kwargs)
     if test_env is None:
-        test_env = type(env)(num_envs=c.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
-    vector_steps = c.train_steps_per_epoch // e
-    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
-
-    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
-        """Greedy games on `test_env` until each has finished once (or `max_test_steps`)."""
-        n = test_env.num_envs
-        k_reset, key = jax.random.split(key)
-        _, state = test_env.reset(k_reset, env_params)
-        zeros = jnp.zeros((n,), jnp.float32)
-        carry = (state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)),
-                 jnp.zeros((), jnp.int32), key)
-
-        def body(carry):
-            state, alive, ret, length, w_sum, i, key = carry
-            key, k_act = jax.random.split(key)
-            w, action = jax.vmap(agent.act, (None, 0, 0, None))(
-                learners, _observation(state.frames), jax.random.split(k_act, n), 0.0)
-            _, state, r, terminated, truncated, _ = test_env.step(k_act, state, action, env_params)
-            live = alive.astype(jnp.float32)
-            return (state, alive & ~(terminated | truncated), ret + r * live, length + live,
-                    w_sum + w * live[:, None], i + 1, key)
-
-        _, alive, ret, length, w_sum, _, _ = jax.lax.while_loop(
-            lambda carry: jnp.any(carry[1]) & (carry[5] < max_test_steps), body, carry)
-        return dict(test_return=ret.mean(), test_length=length.mean(), test_finished=1.0 - alive.mean(),
-                    weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0))
-
-    def epoch(runner: QbertRunner, env_params: Any, epoch_index: jax.Array) -> tuple[QbertRunner, dict[str, jax.Array]]:
-        ts = epoch_index * vector_steps + jnp.arange(vector_steps)
-        runner, totals = run_steps(train_step, runner, env_params, ts)
-        key, k_test = jax.random.split(runner.key)
-        runner = runner.replace(key=key)
-        metrics = dict(
-            **train_metrics(totals, jnp.maximum(totals["updates"], 1.0)),
-            updates=totals["updates"],
-            epsilon=epsilon((ts[-1] + 1) * e),
-            env_steps=((ts[-1] + 1) * e).astype(jnp.float32),
-            **evaluate(runner.learners, env_params, k_test),
-        )
-        return runner, metrics
-
+        test_env = type(env)(num_envs=config.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
+    agent, init, _, epoch = make_qbert_loop(config, env, test_env, pretrained, **kwargs)
     return agent, init, epoch
 
 

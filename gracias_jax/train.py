@@ -17,12 +17,29 @@ over them, and the executed action is argmax_a sum_i w_i Q_i(phi_i(s), a):
 
 One epoch is `train_steps_per_epoch` env steps, each with one update of every
 learner, then `test_episodes` greedy episodes run side by side.
+
+One trainer serves every domain (`make_loop`: one `init`, `train_step`, `update`,
+epoch and test loop); what differs between the vector envs and Qbert's pixels
+sits behind two seams:
+
+* **Replay** (`add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
+  one independent minibatch per learner): `FlatReplay` here, a flat store of
+  every transition's module inputs, rewards and arbitrator fields
+  (`gracias_jax.replay`); `gracias_jax.atari.FrameReplay`, a ring of single
+  frames whose stacks are rebuilt at sampling time.
+* **Env batching** (reset, act-and-step, test games): `VmapRuns` here, one env
+  per run and one game per env (runs are vmapped from outside);
+  `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run
+  (one update per vector step of E env steps), test games on a second env.
+
+The learning rule (`update`: the losses through `QLearner` / `DDPGLearner`) and
+acting (`Agent.act`, `joint_action`) exist once, for all domains.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -109,24 +126,36 @@ def joint_action(w: jax.Array, q: jax.Array) -> jax.Array:
     return jnp.argmax(w @ q)
 
 
+def module_rewards_for(config: TrainConfig, env: Any) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """(global r, the env's module rewards r_1..r_M) -> the reward of each of the agent's K modules."""
+    c = config
+    if c.agent == "ddqn":
+        return lambda r, rs: r[None]
+    if c.agent == "solo":
+        if not 0 <= c.solo_module < env.num_modules:
+            raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
+        return lambda r, rs: rs[c.solo_module][None]
+    return lambda r, rs: rs
+
+
+def check_frozen_modules(config: TrainConfig, env: Any, num_modules: int) -> None:
+    if config.frozen_modules and len(config.frozen_modules) != num_modules:
+        raise ValueError(f"frozen_modules has {len(config.frozen_modules)} entries; {env.name} has {num_modules} modules.")
+
+
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     """Pick the learners and their inputs/rewards for `config.agent` on `env`."""
     c = config
     module_lr, arbitrator_lr, actor_lr = learning_rates(c)
+    module_rewards = module_rewards_for(c, env)
     if c.agent == "ddqn":
         module_obs = lambda obs: obs.full[None]
-        module_rewards = lambda r, rs: r[None]
     elif c.agent == "solo":
-        if not 0 <= c.solo_module < env.num_modules:
-            raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
         module_obs = lambda obs: obs.modules[c.solo_module][None]
-        module_rewards = lambda r, rs: rs[c.solo_module][None]
     else:
         module_obs = lambda obs: stack_module_obs(obs.modules)
-        module_rewards = lambda r, rs: rs
     k, obs_dim = module_obs(example_obs).shape
-    if c.frozen_modules and len(c.frozen_modules) != k:
-        raise ValueError(f"frozen_modules has {len(c.frozen_modules)} entries; {env.name} has {k} modules.")
+    check_frozen_modules(c, env, k)
     modules = QLearner(
         num_nets=k, obs_dim=obs_dim, num_actions=env.num_actions, hidden=c.module_hidden,
         learning_rate=module_lr, target_update_period=c.target_update_period,
@@ -142,6 +171,341 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     return Agent(c, env, modules, arbitrator, module_obs, module_rewards)
 
 
+# --------------------------------------------------------------------------------------------
+# The replay seam: what a step hands to the memory, and what a learner draws from it
+
+
+@struct.dataclass
+class Step:
+    """One env step as the replay stores it (a leading [E] axis on every field for batched games)."""
+
+    obs: Any  # the observation acted on
+    weights: jax.Array  # the executed w [K]
+    action: jax.Array
+    reward: jax.Array  # the global reward
+    module_rewards: jax.Array  # the env's module rewards [M]
+    terminated: jax.Array
+    next_obs: Any  # the observation the step led to, before any auto-reset
+    is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
+
+
+@struct.dataclass
+class ArbitratorMinibatch:
+    """The arbitrator's own minibatch [B, ...]."""
+
+    obs: Any
+    weights: jax.Array  # the executed w [B, K]
+    reward: jax.Array  # the global reward
+    terminated: jax.Array  # float 0/1
+    next_obs: Any
+
+
+@struct.dataclass
+class Minibatch:
+    """One independent minibatch per learner: row i of every module field [K, B, ...] is module i's."""
+
+    obs: jax.Array  # module i's input phi_i(s)
+    action: jax.Array
+    reward: jax.Array  # module i's reward
+    terminated: jax.Array  # float 0/1
+    next_obs: jax.Array
+    arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
+
+
+class ReplaySeam(Protocol):
+    """Where transitions live: `FlatReplay` (vector domains), `atari.FrameReplay` (pixels)."""
+
+    def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
+    def add(self, memory: Any, step: Step) -> Any: ...
+    def sample(self, memory: Any, key: jax.Array, batch_size: int) -> Minibatch: ...
+
+
+@dataclass(frozen=True)
+class FlatReplay:
+    """Vector domains: one flat store (`gracias_jax.replay`) of every transition's module inputs and
+    rewards (already per module) and, for arbitrated agents, the arbitrator's fields."""
+
+    agent: Agent
+    capacity: int
+
+    def item(self, step: Step) -> dict[str, jax.Array]:
+        agent = self.agent
+        item = dict(
+            module_obs=agent.module_obs(step.obs), next_module_obs=agent.module_obs(step.next_obs),
+            action=step.action.astype(jnp.int32), module_rewards=agent.module_rewards(step.reward, step.module_rewards),
+            terminated=step.terminated.astype(jnp.float32),
+        )
+        if agent.kind != "none":
+            item.update(arb_obs=step.obs.arbitrator, next_arb_obs=step.next_obs.arbitrator, reward=step.reward,
+                        weights=step.weights)
+        return item
+
+    def init(self, first_obs: Any) -> replay.Replay:
+        example = Step(obs=first_obs, weights=jnp.zeros((self.agent.num_modules,)), action=jnp.zeros((), jnp.int32),
+                       reward=jnp.zeros((), jnp.float32), module_rewards=jnp.zeros((self.agent.env.num_modules,)),
+                       terminated=jnp.zeros((), bool), next_obs=first_obs)
+        return replay.init(self.item(example), self.capacity)
+
+    def add(self, memory: replay.Replay, step: Step) -> replay.Replay:
+        return replay.add(memory, self.item(step))
+
+    def sample(self, memory: replay.Replay, key: jax.Array, batch_size: int) -> Minibatch:
+        k = self.agent.num_modules
+        index = replay.sample_indices(memory, key, (k + 1, batch_size))  # one draw for every learner
+        data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
+        arbitrator = None
+        if self.agent.kind != "none":
+            b = replay.gather(memory, index[k])
+            arbitrator = ArbitratorMinibatch(b["arb_obs"], b["weights"], b["reward"], b["terminated"],
+                                             b["next_arb_obs"])
+        return Minibatch(  # module i reads its own phi_i and r_i from its own minibatch
+            obs=data["module_obs"][rows, module], action=data["action"][rows],
+            reward=data["module_rewards"][rows, module], terminated=data["terminated"][rows],
+            next_obs=data["next_module_obs"][rows, module], arbitrator=arbitrator)
+
+
+# --------------------------------------------------------------------------------------------
+# The learning rule, once for every domain
+
+
+def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners, jax.Array, jax.Array]:
+    """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator loss)."""
+    c = agent.config
+    with jax.named_scope("module_update"):
+        modules, module_loss = agent.modules.update(learners.modules, QBatch(
+            batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs))
+    arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
+    if agent.kind != "none":
+        b = batch.arbitrator
+        discount = c.arbitrator_gamma * (1.0 - b.terminated)
+        with jax.named_scope("arbitrator_update"):
+            if agent.kind == "ddpg":
+                arbitrator, arbitrator_loss = agent.arbitrator.update(
+                    arbitrator, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
+            else:  # Arbi-Q: a DQN whose actions are module indices
+                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
+                    b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None]))
+                arbitrator_loss = loss[0]
+    return Learners(modules, arbitrator), module_loss, arbitrator_loss
+
+
+def init_learners(agent: Agent, k_modules: jax.Array, k_arbitrator: jax.Array, pretrained: dict[int, Any]) -> Learners:
+    modules = agent.modules.init(k_modules)
+    for index, params in pretrained.items():
+        modules = agent.modules.with_params(modules, index, params)
+    arbitrator = agent.arbitrator.init(k_arbitrator) if agent.arbitrator is not None else None
+    return Learners(modules, arbitrator)
+
+
+# --------------------------------------------------------------------------------------------
+# The env-batching seam: how runs, games and test episodes are laid out
+
+
+class BatchingSeam(Protocol):
+    """How acting is batched: `VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games).
+
+    The key layout (`init_keys`, `step_keys`) and the epsilon reported are each domain's as its
+    trainer had them before the two trainers merged, so that earlier runs replay bit for bit."""
+
+    num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
+    max_test_steps: int | None  # None: every test episode runs to its end
+    report_updates: bool  # add the epoch's `updates` count to the metrics
+    epsilon_after_epoch: bool  # report epsilon after the epoch's last step (else at that step)
+
+    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (env, modules, arbitrator, carry)
+    def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # (obs, env_state)
+    def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Any: ...
+    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (carry, act, env, update)
+    def act_and_step(self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
+                     env_params: Any) -> tuple[Any, Step, dict[str, jax.Array]]: ...
+    def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # test games' (obs, state)
+    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]: ...
+
+
+@dataclass(frozen=True)
+class VmapRuns:
+    """Vector domains: one env per run, one game per env; a grid vmaps whole runs from outside.
+    Test episodes are `test_episodes` copies of the env, vmapped, each run to its end."""
+
+    env: Any
+    test_episodes: int
+    num_games: int = 1
+    max_test_steps: int | None = None
+    report_updates: bool = False
+    epsilon_after_epoch: bool = False
+
+    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
+        return tuple(jax.random.split(key, 4))
+
+    def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
+        return self.env.reset(key, env_params)
+
+    def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Runner:
+        zero = jnp.zeros((), jnp.float32)
+        return Runner(learners, memory, env_state, obs, zero, zero, key)
+
+    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
+        key, k_act, k_env, k_update = jax.random.split(key, 4)
+        return key, k_act, k_env, k_update
+
+    def act_and_step(self, agent: Agent, runner: Runner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
+                     env_params: Any) -> tuple[Runner, Step, dict[str, jax.Array]]:
+        with jax.named_scope("act"):
+            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon)
+        with jax.named_scope("env_step"):
+            obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
+        step = Step(runner.obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
+        episode_return = runner.episode_return + r
+        episode_length = runner.episode_length + 1
+        done = jnp.logical_or(terminated, truncated)
+        stats = dict(done=done.astype(jnp.float32), episode_return=jnp.where(done, episode_return, 0.0),
+                     episode_length=jnp.where(done, episode_length, 0.0))
+        runner = runner.replace(env_state=env_state, obs=obs, episode_return=jnp.where(done, 0.0, episode_return),
+                                episode_length=jnp.where(done, 0.0, episode_length))
+        return runner, step, stats
+
+    def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
+        return jax.vmap(self.env.reset, (0, None))(jax.random.split(key, self.test_episodes), env_params)
+
+    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
+        env = self.env
+
+        def step_without_reset(key, state, action, params):
+            """gymnax's `step` (the same `step_env` call and key) without its auto-reset: a test episode
+            ends at its first done, and a reset computed on every step was most of a test step on a
+            Bunny World with 150 food (its reset checks 632 candidate points against every wall)."""
+            env.check_inputs(action, params)
+            key_step, _ = jax.random.split(key)
+            obs, state, r, terminated, _ = env.step_env(key_step, state, action, params)
+            return obs, state, r, terminated, env.is_truncated(state, params)
+
+        return jax.vmap(step_without_reset, (0, 0, 0, None))(
+            jax.random.split(key, self.test_episodes), state, action, env_params)
+
+
+# --------------------------------------------------------------------------------------------
+# The trainer: init, train_step, epoch (train steps, then test games), for any pair of seams
+
+
+def check_pretrained(config: TrainConfig, pretrained: dict[int, Any] | None) -> dict[int, Any]:
+    pretrained = dict(pretrained or {})
+    missing = [i for i, f in enumerate(config.frozen_modules) if f and i not in pretrained]
+    if missing:
+        raise ValueError(f"modules {missing} are frozen but no pre-trained parameters were given for them.")
+    return pretrained
+
+
+def make_loop(
+    agent: Agent, memory: ReplaySeam, batching: BatchingSeam, pretrained: dict[int, Any] | None = None
+) -> tuple[Callable, Callable, Callable]:
+    """(init(key, params) -> runner, train_step(runner, params, t) -> (runner, step_stats),
+    epoch(runner, params, epoch_index) -> (runner, metrics)) for `agent` on the two seams.
+
+    `train_step` is one vector step (one action in each of the `batching.num_games` games) with
+    one update of every learner; `t` counts vector steps and must not be batched (it decides
+    epsilon and whether learning has started, the same for every run of a grid). One epoch is
+    `train_steps_per_epoch / num_games` train steps, then greedy test games.
+    """
+    c, e = agent.config, batching.num_games
+    pretrained = check_pretrained(c, pretrained)
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+    start_after = max(c.learning_starts, c.batch_size)  # env steps before the first update
+    no_update = lambda learners: (learners, jnp.zeros((agent.num_modules,)), jnp.zeros(()))  # noqa: E731
+
+    def init(key: jax.Array, env_params: Any) -> Any:
+        k_env, k_modules, k_arbitrator, key = batching.init_keys(key)
+        obs, env_state = batching.reset(k_env, env_params)
+        learners = init_learners(agent, k_modules, k_arbitrator, pretrained)
+        return batching.runner(learners, memory.init(obs), obs, env_state, key)
+
+    def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
+        with jax.named_scope("replay_sample"):
+            batch = memory.sample(replay_memory, key, c.batch_size)
+        return update(agent, learners, batch)
+
+    def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        key, k_act, k_env, k_update = batching.step_keys(runner.key)
+        env_steps = t * e  # before this step
+        runner, step, stats = batching.act_and_step(agent, runner, k_act, k_env, epsilon(env_steps), env_params)
+        with jax.named_scope("replay_add"):
+            replay_memory = memory.add(runner.memory, step)
+        ready = env_steps >= start_after  # t is not batched: a real branch under vmap
+        learners, module_loss, arbitrator_loss = jax.lax.cond(
+            ready, lambda: learn(runner.learners, replay_memory, k_update), lambda: no_update(runner.learners))
+        stats = dict(**stats, module_loss=module_loss, arbitrator_loss=arbitrator_loss,
+                     updates=ready.astype(jnp.float32))
+        return runner.replace(learners=learners, memory=replay_memory, key=key), stats
+
+    @jax.named_scope("test_episodes")
+    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
+        """Greedy games (epsilon 0, no noise on w, no learning) until each has finished once, or
+        `max_test_steps` steps; an unfinished game counts with its score so far."""
+        k_reset, key = jax.random.split(key)
+        obs, state = batching.test_reset(k_reset, env_params)
+        n = jax.tree.leaves(obs)[0].shape[0]
+        zeros = jnp.zeros((n,), jnp.float32)
+        carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)),
+                 jnp.zeros((), jnp.int32), key)
+
+        def go_on(carry):
+            alive, i = carry[2], carry[6]
+            return jnp.any(alive) if batching.max_test_steps is None else jnp.any(alive) & (i < batching.max_test_steps)
+
+        def body(carry):
+            obs, state, alive, ret, length, w_sum, i, key = carry
+            key, k_step = jax.random.split(key)
+            w, action = jax.vmap(agent.act, (None, 0, 0, None))(learners, obs, jax.random.split(k_step, n), 0.0)
+            obs, state, r, terminated, truncated = batching.test_step(k_step, state, action, env_params)
+            live = alive.astype(jnp.float32)
+            return (obs, state, alive & ~(terminated | truncated), ret + r * live, length + live,
+                    w_sum + w * live[:, None], i + 1, key)
+
+        _, _, alive, ret, length, w_sum, _, _ = jax.lax.while_loop(go_on, body, carry)
+        metrics = dict(test_return=ret.mean(), test_length=length.mean(),
+                       weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0))
+        if batching.max_test_steps is not None:
+            metrics["test_finished"] = 1.0 - alive.mean()
+        return metrics
+
+    vector_steps = c.train_steps_per_epoch // e
+    first_update = -(-start_after // e)  # the first train step that updates (ceil)
+
+    def epoch(runner: Any, env_params: Any, epoch_index: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        ts = epoch_index * vector_steps + jnp.arange(vector_steps)
+        runner, totals = run_steps(train_step, runner, env_params, ts)
+        key, k_test = jax.random.split(runner.key)
+        runner = runner.replace(key=key)
+        env_steps = (ts[-1] + 1) * e
+        # The updates made, counted as an int: with the float32 sum of the step stats instead, XLA:CPU
+        # rounds the mean module loss differently in the last bit (the references pin it).
+        updates = jnp.clip(ts[-1] + 1 - first_update, 1, vector_steps)
+        metrics = train_metrics(totals, updates)
+        if batching.report_updates:
+            metrics["updates"] = totals["updates"]
+        metrics.update(
+            epsilon=epsilon(env_steps if batching.epsilon_after_epoch else env_steps - e),
+            env_steps=env_steps.astype(jnp.float32),
+            **evaluate(runner.learners, env_params, k_test),
+        )
+        return runner, metrics
+
+    return init, train_step, epoch
+
+
+def make_vector_loop(
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+) -> tuple[Agent, Callable, Callable, Callable]:
+    """(agent, init, train_step, epoch) of `make_loop` on a vector env (`FlatReplay`, `VmapRuns`)."""
+    check_pretrained(config, pretrained)
+    example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
+    agent = make_agent(config, env, example_obs)
+    init, train_step, epoch = make_loop(agent, FlatReplay(agent, config.buffer_size),
+                                        VmapRuns(env, config.test_episodes), pretrained)
+    return agent, init, train_step, epoch
+
+
 def make_train_step(
     config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
 ) -> tuple[Agent, Callable, Callable]:
@@ -153,92 +517,7 @@ def make_train_step(
     `pretrained` maps module index -> one module's parameters (as saved by
     `gracias_jax.checkpoint.save_module`); they replace the random initialisation.
     """
-    pretrained = dict(pretrained or {})
-    frozen = tuple(i for i, f in enumerate(config.frozen_modules) if f)
-    missing = [i for i in frozen if i not in pretrained]
-    if missing:
-        raise ValueError(f"modules {missing} are frozen but no pre-trained parameters were given for them.")
-    c = config
-    example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
-    agent = make_agent(config, env, example_obs)
-    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
-
-    def transition(obs, w, action, r, module_rewards, terminated, next_obs):
-        item = dict(
-            module_obs=agent.module_obs(obs), next_module_obs=agent.module_obs(next_obs),
-            action=action.astype(jnp.int32), module_rewards=agent.module_rewards(r, module_rewards),
-            terminated=terminated.astype(jnp.float32),
-        )
-        if agent.kind != "none":
-            item.update(arb_obs=obs.arbitrator, next_arb_obs=next_obs.arbitrator, reward=r, weights=w)
-        return item
-
-    def init(key: jax.Array, env_params: Any) -> Runner:
-        k_env, k_mod, k_arb, key = jax.random.split(key, 4)
-        obs, env_state = env.reset(k_env, env_params)
-        modules = agent.modules.init(k_mod)
-        for index, params in pretrained.items():
-            modules = agent.modules.with_params(modules, index, params)
-        arbitrator = agent.arbitrator.init(k_arb) if agent.arbitrator is not None else None
-        zero = jnp.zeros((), jnp.float32)
-        example = transition(obs, jnp.zeros((agent.num_modules,)), jnp.zeros((), jnp.int32), zero,
-                             jnp.zeros((env.num_modules,)), jnp.zeros((), bool), obs)
-        return Runner(Learners(modules, arbitrator), replay.init(example, c.buffer_size), env_state, obs,
-                      zero, zero, key)
-
-    def update(learners: Learners, memory: replay.Replay, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
-        k = agent.num_modules
-        with jax.named_scope("replay_sample"):
-            index = replay.sample_indices(memory, key, (k + 1, c.batch_size))  # one draw for every learner
-            data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
-            modules_batch = QBatch(  # module i reads its own phi_i and r_i from its own minibatch
-                obs=data["module_obs"][rows, module],
-                action=data["action"][rows],
-                reward=data["module_rewards"][rows, module],
-                discount=c.module_gamma * (1.0 - data["terminated"][rows]),
-                next_obs=data["next_module_obs"][rows, module],
-            )
-        with jax.named_scope("module_update"):
-            modules, module_loss = agent.modules.update(learners.modules, modules_batch)
-        arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
-        if agent.kind != "none":
-            with jax.named_scope("replay_sample"):
-                b = replay.gather(memory, index[k])
-            discount = c.arbitrator_gamma * (1.0 - b["terminated"])
-            with jax.named_scope("arbitrator_update"):
-                if agent.kind == "ddpg":
-                    arbitrator, arbitrator_loss = agent.arbitrator.update(
-                        arbitrator, DDPGBatch(b["arb_obs"], b["weights"], b["reward"], discount, b["next_arb_obs"]))
-                else:
-                    arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
-                        b["arb_obs"][None], jnp.argmax(b["weights"], -1)[None], b["reward"][None], discount[None],
-                        b["next_arb_obs"][None]))
-                    arbitrator_loss = loss[0]
-        return Learners(modules, arbitrator), module_loss, arbitrator_loss
-
-    def train_step(runner: Runner, env_params: Any, t: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
-        key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
-        with jax.named_scope("act"):
-            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon(t))
-        with jax.named_scope("env_step"):
-            obs, env_state, r, terminated, truncated, info = env.step(k_env, runner.env_state, action, env_params)
-        with jax.named_scope("replay_add"):
-            memory = replay.add(runner.memory, transition(runner.obs, w, action, r, info["module_rewards"],
-                                                           terminated, info["final_observation"]))
-        ready = t >= jnp.maximum(c.learning_starts, c.batch_size)  # t is not batched: a real branch under vmap
-        learners, module_loss, arbitrator_loss = jax.lax.cond(
-            ready, lambda: update(runner.learners, memory, k_update),
-            lambda: (runner.learners, jnp.zeros((agent.num_modules,)), jnp.zeros(())))
-        episode_return = runner.episode_return + r
-        episode_length = runner.episode_length + 1
-        done = jnp.logical_or(terminated, truncated)
-        stats = dict(done=done.astype(jnp.float32), episode_return=jnp.where(done, episode_return, 0.0),
-                     episode_length=jnp.where(done, episode_length, 0.0), module_loss=module_loss,
-                     arbitrator_loss=arbitrator_loss)
-        runner = Runner(learners, memory, env_state, obs, jnp.where(done, 0.0, episode_return),
-                        jnp.where(done, 0.0, episode_length), key)
-        return runner, stats
-
+    agent, init, train_step, _ = make_vector_loop(config, env, pretrained)
     return agent, init, train_step
 
 
@@ -298,55 +577,7 @@ def make_epoch_fns(
 
     One epoch: `train_steps_per_epoch` calls of `train_step`, then the test episodes.
     """
-    c = config
-    agent, init, train_step = make_train_step(config, env, pretrained)
-    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
-
-    @jax.named_scope("test_episodes")
-    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
-        """`test_episodes` greedy episodes side by side, each run to its end."""
-        n = c.test_episodes
-        k_reset, key = jax.random.split(key)
-        obs, states = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, n), env_params)
-        zeros = jnp.zeros((n,), jnp.float32)
-        carry = (obs, states, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)), key)
-
-        def step_without_reset(key, state, action, params):
-            """gymnax's `step` (the same `step_env` call and key) without its auto-reset: a test episode
-            ends at its first done, and a reset computed on every step was most of a test step on a
-            Bunny World with 150 food (its reset checks 632 candidate points against every wall)."""
-            env.check_inputs(action, params)
-            key_step, _ = jax.random.split(key)
-            obs, state, r, terminated, _ = env.step_env(key_step, state, action, params)
-            return obs, state, r, terminated, env.is_truncated(state, params)
-
-        def body(carry):
-            obs, states, alive, ret, length, w_sum, key = carry
-            key, k_env = jax.random.split(key)
-            w, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, key, 0.0)
-            obs, states, r, terminated, truncated = jax.vmap(step_without_reset, (0, 0, 0, None))(
-                jax.random.split(k_env, n), states, action, env_params)
-            live = alive.astype(jnp.float32)
-            return (obs, states, alive & ~(terminated | truncated), ret + r * live, length + live,
-                    w_sum + w * live[:, None], key)
-
-        _, _, _, ret, length, w_sum, _ = jax.lax.while_loop(lambda carry: jnp.any(carry[2]), body, carry)
-        return dict(test_return=ret.mean(), test_length=length.mean(), weights=w_sum.sum(0) / length.sum())
-
-    def epoch(runner: Runner, env_params: Any, epoch_index: jax.Array) -> tuple[Runner, dict[str, jax.Array]]:
-        steps = epoch_index * c.train_steps_per_epoch + jnp.arange(c.train_steps_per_epoch)
-        runner, totals = run_steps(train_step, runner, env_params, steps)
-        key, k_test = jax.random.split(runner.key)
-        runner = runner.replace(key=key)
-        updates = jnp.clip(steps[-1] + 1 - jnp.maximum(c.learning_starts, c.batch_size), 1, c.train_steps_per_epoch)
-        metrics = dict(
-            **train_metrics(totals, updates),
-            epsilon=epsilon(steps[-1]),
-            env_steps=(steps[-1] + 1).astype(jnp.float32),
-            **evaluate(runner.learners, env_params, k_test),
-        )
-        return runner, metrics
-
+    agent, init, _, epoch = make_vector_loop(config, env, pretrained)
     return agent, init, epoch
 
 
