@@ -83,10 +83,9 @@ import numpy as np
 from flax import struct
 
 from gracias_jax.config import TrainConfig
-from gracias_jax.learners import DDPGLearner, QLearner
 from gracias_jax.networks import squash_weights
-from gracias_jax.train import (ARBITRATOR_KIND, Agent, ArbitratorMinibatch, Learners, Minibatch, Step,
-                               check_frozen_modules, check_pretrained, learning_rates, make_loop, module_rewards_for)
+from gracias_jax.train import (Agent, ArbitratorMinibatch, Learners, Minibatch, Step, check_pretrained, make_learners,
+                               make_loop, module_rewards_for)
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -120,9 +119,6 @@ QBERT_CONFIG: dict[str, Any] = dict(
 )
 QBERT_NUM_ENVS = 4
 
-# The CNN Q-learners forward s' apart from s (no backward over it; the fused forward of the MLP
-# learners doubles the conv backward).
-CNN_Q = dict(fuse_next_obs=False)
 QBERT_MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 
 
@@ -511,25 +507,11 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     c = config
     module_rewards = module_rewards_for(c, env)
     k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
-    check_frozen_modules(c, env, k)
-    shape = FRAME + (STACK,)
-    module_lr, arbitrator_lr, actor_lr = learning_rates(c)
-    modules = QLearner(
-        num_nets=k, obs_dim=int(np.prod(shape)), num_actions=env.num_actions, hidden=(),
-        learning_rate=module_lr, target_update_period=c.target_update_period,
-        trainable=tuple(not f for f in c.frozen_modules),
-        network=NatureQNet(env.num_actions, dense, tuple(conv)), obs_shape=shape, **CNN_Q,
-    )
-    arbitrator = None
-    if ARBITRATOR_KIND[c.agent] == "ddpg":
-        arbitrator = DDPGLearner(
-            int(np.prod(shape)), k, (), arbitrator_lr, c.tau, c.normalize_weights,
-            actor_network=CNNActor(k, c.normalize_weights, dense, tuple(conv)),
-            critic_network=CNNCritic(dense, tuple(conv)), obs_shape=shape, actor_learning_rate=actor_lr,
-            preactivation_l2=c.actor_preactivation_l2)
-    elif ARBITRATOR_KIND[c.agent] == "dqn":
-        arbitrator = QLearner(1, int(np.prod(shape)), k, (), arbitrator_lr, c.target_update_period,
-                              network=NatureQNet(k, dense, tuple(conv)), obs_shape=shape, **CNN_Q)
+    shape, conv = FRAME + (STACK,), tuple(conv)
+    nets = dict(module=NatureQNet(env.num_actions, dense, conv), actor=CNNActor(k, c.normalize_weights, dense, conv),
+                critic=CNNCritic(dense, conv), index=NatureQNet(k, dense, conv))
+    pixels = int(np.prod(shape))
+    modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
     return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards)
 

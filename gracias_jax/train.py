@@ -146,7 +146,6 @@ def check_frozen_modules(config: TrainConfig, env: Any, num_modules: int) -> Non
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     """Pick the learners and their inputs/rewards for `config.agent` on `env`."""
     c = config
-    module_lr, arbitrator_lr, actor_lr = learning_rates(c)
     module_rewards = module_rewards_for(c, env)
     if c.agent == "ddqn":
         module_obs = lambda obs: obs.full[None]
@@ -155,20 +154,40 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     else:
         module_obs = lambda obs: stack_module_obs(obs.modules)
     k, obs_dim = module_obs(example_obs).shape
+    modules, arbitrator = make_learners(c, env, k, obs_dim, example_obs.arbitrator.shape[-1])
+    return Agent(c, env, modules, arbitrator, module_obs, module_rewards)
+
+
+def make_learners(
+    config: TrainConfig, env: Any, num_modules: int, obs_dim: int, arbitrator_dim: int,
+    nets: dict[str, Any] | None = None, obs_shape: tuple[int, ...] = (),
+) -> tuple[QLearner, DDPGLearner | QLearner | None]:
+    """(the K module Q-learners, the arbitrator of `config.agent` or None).
+
+    `nets` swaps flax modules in for the MLPs of `gracias_jax.networks` (e.g. the Nature CNNs
+    of `gracias_jax.atari`): "module" (one input -> Q [A]), "actor" and "critic" (GRACIAS's
+    DDPG), "index" (Arbi-Q: one input -> Q over module indices [K]); `obs_shape` is then one
+    input's shape, and `module_hidden` / `arbitrator_hidden` are not used.
+    """
+    c, k, nets = config, num_modules, nets or {}
     check_frozen_modules(c, env, k)
+    module_lr, arbitrator_lr, actor_lr = learning_rates(c)
+    module_hidden, arbitrator_hidden = ((), ()) if nets else (c.module_hidden, c.arbitrator_hidden)
     modules = QLearner(
-        num_nets=k, obs_dim=obs_dim, num_actions=env.num_actions, hidden=c.module_hidden,
+        num_nets=k, obs_dim=obs_dim, num_actions=env.num_actions, hidden=module_hidden,
         learning_rate=module_lr, target_update_period=c.target_update_period,
-        trainable=tuple(not f for f in c.frozen_modules),
+        trainable=tuple(not f for f in c.frozen_modules), network=nets.get("module"), obs_shape=obs_shape,
     )
-    arb_dim = example_obs.arbitrator.shape[-1]
     arbitrator = None
     if ARBITRATOR_KIND[c.agent] == "ddpg":
-        arbitrator = DDPGLearner(arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights,
-                                 actor_learning_rate=actor_lr, preactivation_l2=c.actor_preactivation_l2)
+        arbitrator = DDPGLearner(arbitrator_dim, k, arbitrator_hidden, arbitrator_lr, c.tau, c.normalize_weights,
+                                 actor_network=nets.get("actor"), critic_network=nets.get("critic"),
+                                 obs_shape=obs_shape, actor_learning_rate=actor_lr,
+                                 preactivation_l2=c.actor_preactivation_l2)
     elif ARBITRATOR_KIND[c.agent] == "dqn":
-        arbitrator = QLearner(1, arb_dim, k, c.arbitrator_hidden, arbitrator_lr, c.target_update_period)
-    return Agent(c, env, modules, arbitrator, module_obs, module_rewards)
+        arbitrator = QLearner(1, arbitrator_dim, k, arbitrator_hidden, arbitrator_lr, c.target_update_period,
+                              network=nets.get("index"), obs_shape=obs_shape)
+    return modules, arbitrator
 
 
 # --------------------------------------------------------------------------------------------
