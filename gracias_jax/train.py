@@ -328,7 +328,7 @@ class BatchingSeam(Protocol):
 
     num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
     max_test_steps: int | None  # None: every test episode runs to its end
-    report_updates: bool  # add the epoch's `updates` count to the metrics
+    report_updates: bool  # add the epoch's `updates` count to the metrics (and average the losses over it)
     epsilon_after_epoch: bool  # report epsilon after the epoch's last step (else at that step)
 
     def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (env, modules, arbitrator, carry)
@@ -474,7 +474,7 @@ def make_loop(
 
         def body(carry):
             obs, state, alive, ret, length, w_sum, i, key = carry
-            key, k_step = jax.random.split(key)
+            key, k_step = jax.random.split(key)  # at epsilon 0 no acting key is used: greedy w and action
             w, action = jax.vmap(agent.act, (None, 0, 0, None))(learners, obs, jax.random.split(k_step, n), 0.0)
             obs, state, r, terminated, truncated = batching.test_step(k_step, state, action, env_params)
             live = alive.astype(jnp.float32)
@@ -497,12 +497,14 @@ def make_loop(
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         env_steps = (ts[-1] + 1) * e
-        # The updates made, counted as an int: with the float32 sum of the step stats instead, XLA:CPU
-        # rounds the mean module loss differently in the last bit (the references pin it).
-        updates = jnp.clip(ts[-1] + 1 - first_update, 1, vector_steps)
-        metrics = train_metrics(totals, updates)
+        # Each domain divides the summed losses by the count of updates as its trainer did before the
+        # two merged, the float32 sum of the step stats (Qbert) or the int count: XLA:CPU may round the
+        # two quotients apart in the last bit (it can turn x / float into x * (1 / float)), and the
+        # references pin both (tests/test_references.py, tests/test_qbert_train.py).
         if batching.report_updates:
-            metrics["updates"] = totals["updates"]
+            metrics = dict(**train_metrics(totals, jnp.maximum(totals["updates"], 1.0)), updates=totals["updates"])
+        else:
+            metrics = train_metrics(totals, jnp.clip(ts[-1] + 1 - first_update, 1, vector_steps))
         metrics.update(
             epsilon=epsilon(env_steps if batching.epsilon_after_epoch else env_steps - e),
             env_steps=env_steps.astype(jnp.float32),

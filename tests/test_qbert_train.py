@@ -280,12 +280,15 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
 
 
 def test_fused_train_runs_in_one_jit():
-    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call."""
-    env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
-    test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
-    config = gj.make_config(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2,
-                            buffer_size=64, batch_size=4, learning_starts=90, target_update_period=5)
-    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=20, verbose=False))
+    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call;
+    the run is the reference "qbert/ddqn" of tests/data/trainer_references.json, bit for bit."""
+    from tests import trainer_references as refs
+
+    spec = refs.QBERT_RUNS["ddqn"]  # 2 games, 2 epochs of 60 env steps, learning from step 90, batch 4
+    env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
+    config = gj.make_config(**spec["config"])
+    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"], verbose=False))
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
@@ -294,6 +297,7 @@ def test_fused_train_runs_in_one_jit():
     assert int(learners.modules.updates) == 15
     assert np.isfinite(np.asarray(metrics["module_loss"])).all()
     np.testing.assert_array_equal(metrics["test_length"], [20, 20])  # bounded by max_test_steps
+    assert refs.differences(refs.load()["runs"]["qbert/ddqn"], refs.record(learners, metrics)) == []
 
 
 def test_cli_refuses_bad_flags_before_compiling(capsys):
