@@ -542,15 +542,16 @@ def make_qbert_loop(
 
 
 def make_qbert_train_step(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, **kwargs: Any,
+    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, *,
+    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
 ) -> tuple[Agent, Callable, Callable]:
     """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
 
     `train_step` is one vector step (one action in each of the env's E games) with one update
-    of every learner; `t` counts vector steps (unbatched). Keyword options as `make_qbert_loop`
-    (`global_reward_scale`, `conv`, `dense`, `verbose`).
+    of every learner; `t` counts vector steps (unbatched). Options as `make_qbert_loop`.
     """
-    agent, init, train_step, _ = make_qbert_loop(config, env, None, pretrained, **kwargs)
+    agent, init, train_step, _ = make_qbert_loop(config, env, None, pretrained, global_reward_scale=global_reward_scale,
+                                                 conv=conv, dense=dense, verbose=verbose)
     return agent, init, train_step
 
 
@@ -587,7 +588,8 @@ def _mb(n: int) -> str:
 
 
 def make_qbert_epoch_fns(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, **kwargs: Any,
+    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
+    max_test_steps: int = QBERT_MAX_TEST_STEPS, **kwargs: Any,
 ) -> tuple[Agent, Callable, Callable]:
     """(agent, init, epoch(runner, params, epoch_index) -> (runner, metrics)).
 
@@ -597,7 +599,7 @@ def make_qbert_epoch_fns(
     """
     if test_env is None:
         test_env = type(env)(num_envs=config.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
-    agent, init, _, epoch = make_qbert_loop(config, env, test_env, pretrained, **kwargs)
+    agent, init, _, epoch = make_qbert_loop(config, env, test_env, pretrained, max_test_steps=max_test_steps, **kwargs)
     return agent, init, epoch
 
 

@@ -140,7 +140,8 @@ def module_rewards_for(config: TrainConfig, env: Any) -> Callable[[jax.Array, ja
 
 def check_frozen_modules(config: TrainConfig, env: Any, num_modules: int) -> None:
     if config.frozen_modules and len(config.frozen_modules) != num_modules:
-        raise ValueError(f"frozen_modules has {len(config.frozen_modules)} entries; {env.name} has {num_modules} modules.")
+        raise ValueError(f"frozen_modules has {len(config.frozen_modules)} entries; {env.name} has {num_modules} "
+                         "modules.")
 
 
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
