@@ -51,6 +51,40 @@ def _rates(env_steps: int, start: float, cpu: float) -> tuple[float, float]:
     return env_steps / (time.perf_counter() - start), env_steps / max(time.process_time() - cpu, 1e-9)
 
 
+def alternate_medians(a, b, repeats: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Medians of each field of what timers `a` and `b` yield, timed alternately `repeats` times
+    after one warm-up each (compilation), so load changes hit both sides; then lets each close."""
+    next(a), next(b)
+    a_runs, b_runs = [], []
+    for _ in range(repeats):
+        a_runs.append(next(a))
+        b_runs.append(next(b))
+    for gen in (a, b):
+        next(gen, None)
+    median = lambda runs: tuple(statistics.median(r[i] for r in runs) for i in range(len(runs[0])))  # noqa: E731
+    return median(a_runs), median(b_runs)
+
+
+def time_sizes(args: argparse.Namespace, timers, progress) -> list[tuple[int, tuple, tuple]]:
+    """(E, medians of timer a, medians of timer b) for each E of `--num-envs`; `timers(E) -> (a, b)`,
+    `progress(E, a, b)` is the line printed as each size finishes."""
+    rows = []
+    for n in [int(n) for n in args.num_envs.split(",")]:
+        a, b = alternate_medians(*timers(n), args.repeats)
+        rows.append((n, a, b))
+        print(progress(n, a, b), flush=True)
+    return rows
+
+
+def machine_line(args: argparse.Namespace, load_before: float, what: str, after: str = "after") -> str:
+    import ale_py
+
+    return (f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
+            f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
+            f"{datetime.date.today().isoformat()}. {what}, ALE threads {args.num_threads or 'default'}. "
+            f"1-min load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} {after}.")
+
+
 def time_raw(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int):
     """A generator: each next() times one repeat of the Python loop, in env-steps/s."""
     from ale_py import AtariVectorEnv
@@ -132,34 +166,16 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
 
 
 def train_main(args: argparse.Namespace) -> None:
-    import ale_py
-
-    sizes = [int(n) for n in args.num_envs.split(",")]
     load_before = os.getloadavg()[0]
-    rows = []
-    for n in sizes:
-        learn = time_training(n, args.steps, args.repeats, args.seed, args.num_threads, args.agent,
-                              args.batch_size, True)
-        act = time_training(n, args.steps, args.repeats, args.seed, args.num_threads, args.agent,
-                            args.batch_size, False)
-        next(learn), next(act)  # compile and warm up
-        learn_runs, act_runs = [], []
-        for _ in range(args.repeats):  # alternate, so load changes hit both sides
-            learn_runs.append(next(learn))
-            act_runs.append(next(act))
-        for gen in (learn, act):
-            next(gen, None)
-        med = lambda runs, i: statistics.median(r[i] for r in runs)  # noqa: E731
-        rows.append((n, med(learn_runs, 0), med(learn_runs, 1), med(act_runs, 0), med(act_runs, 1)))
-        print(f"num_envs={n}: learning {rows[-1][1]:.1f} env-steps/s ({rows[-1][1] / n:.2f} vector steps/s), "
-              f"acting only {rows[-1][3]:.0f} env-steps/s", flush=True)
-
+    timers = lambda n: tuple(time_training(n, args.steps, args.repeats, args.seed, args.num_threads,  # noqa: E731
+                                           args.agent, args.batch_size, learn) for learn in (True, False))
+    progress = lambda n, learn, act: (  # noqa: E731
+        f"num_envs={n}: learning {learn[0]:.1f} env-steps/s ({learn[0] / n:.2f} vector steps/s), "
+        f"acting only {act[0]:.0f} env-steps/s")
+    rows = [(n, *learn, *act) for n, learn, act in time_sizes(args, timers, progress)]
     print()
-    print(f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
-          f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
-          f"{datetime.date.today().isoformat()}. Agent {args.agent}, batch {args.batch_size}, {args.steps} vector "
-          f"steps x {args.repeats} repeats, ALE threads {args.num_threads or 'default'}. 1-min load average "
-          f"{load_before:.1f} before, {os.getloadavg()[0]:.1f} after.")
+    print(machine_line(args, load_before, f"Agent {args.agent}, batch {args.batch_size}, {args.steps} vector "
+                                          f"steps x {args.repeats} repeats"))
     print()
     print("| games per run (E) | learning: env-steps/s | updates/s (per learner) | learning, per CPU s "
           "| acting + ALE + replay only: env-steps/s | per CPU s |")
@@ -188,32 +204,16 @@ def main() -> None:
     if args.train:
         return train_main(args)
 
-    import ale_py
-
-    sizes = [int(n) for n in args.num_envs.split(",")]
     load_before = os.getloadavg()[0]
-    rows = []
-    for n in sizes:
-        raw = time_raw(n, args.steps, args.repeats, args.seed, args.num_threads)
-        jit = time_jitted(n, args.steps, args.repeats, args.seed, args.num_threads)
-        next(raw), next(jit)  # warm-ups (the jitted one includes compilation)
-        raw_runs, jit_runs = [], []
-        for _ in range(args.repeats):  # alternate, so load changes hit both sides
-            raw_runs.append(next(raw))
-            jit_runs.append(next(jit))
-        for gen in (raw, jit):
-            next(gen, None)  # let each close its games
-        med = lambda runs, i: statistics.median(r[i] for r in runs)  # noqa: E731
-        rows.append((n, med(raw_runs, 0), med(jit_runs, 0), med(raw_runs, 1), med(jit_runs, 1)))
-        print(f"num_envs={n}: wall raw {rows[-1][1]:.0f}, jitted {rows[-1][2]:.0f}; per CPU second raw "
-              f"{rows[-1][3]:.0f}, jitted {rows[-1][4]:.0f} env-steps/s", flush=True)
-
+    timers = lambda n: (time_raw(n, args.steps, args.repeats, args.seed, args.num_threads),  # noqa: E731
+                        time_jitted(n, args.steps, args.repeats, args.seed, args.num_threads))
+    progress = lambda n, raw, jit: (  # noqa: E731
+        f"num_envs={n}: wall raw {raw[0]:.0f}, jitted {jit[0]:.0f}; per CPU second raw {raw[1]:.0f}, "
+        f"jitted {jit[1]:.0f} env-steps/s")
+    rows = [(n, raw[0], jit[0], raw[1], jit[1]) for n, raw, jit in time_sizes(args, timers, progress)]
     print()
-    print(f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
-          f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
-          f"{datetime.date.today().isoformat()}. {args.steps} steps x {args.repeats} repeats, "
-          f"ALE threads {args.num_threads or 'default'}. 1-min load average {load_before:.1f} before, "
-          f"{os.getloadavg()[0]:.1f} after (other jobs share these cores).")
+    print(machine_line(args, load_before, f"{args.steps} steps x {args.repeats} repeats",
+                       "after (other jobs share these cores)"))
     print()
     print("| num_envs | raw AtariVectorEnv, Python loop | jitted Qbert, lax.scan | jitted / raw "
           "| raw, per CPU s | jitted, per CPU s | jitted / raw (CPU) |")
