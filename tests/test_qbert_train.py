@@ -147,6 +147,25 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
     assert not (tmp_path / "learners").exists()  # a diverged run leaves no final learners
 
 
+def test_smoke_run_is_bit_identical_to_its_reference(smoke):
+    """The smoke run's every metric and its final learners and replay, bit for bit, as recorded on the
+    Qbert trainer before it merged with the vector one (tests/trainer_references.py says how to rerecord;
+    `GRACIAS_WRITE_REFERENCES=1` rewrites the file, then this test fails to say so)."""
+    from tests import trainer_references as refs
+
+    got = refs.smoke_record(smoke.rows, smoke.last_runner)
+    if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
+        with open(refs.SMOKE_PATH, "w") as f:
+            json.dump(dict(jax=jax.__version__, devices=jax.device_count(), argv=SMOKE, run=got), f, indent=1)
+        pytest.fail(f"rewrote {refs.SMOKE_PATH}; unset GRACIAS_WRITE_REFERENCES")
+    with open(refs.SMOKE_PATH) as f:
+        expected = json.load(f)
+    assert expected["devices"] == jax.device_count(), "the reference holds for its device count only"
+    got["metrics"] = {k: v for k, v in got["metrics"].items() if k in expected["run"]["metrics"]}
+    assert refs.differences(expected["run"], got) == []
+    assert expected["run"]["memory"] == got["memory"], "the replay memory differs (checksum)"
+
+
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.last_runner.memory
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
@@ -279,12 +298,15 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
 
 
 def test_fused_train_runs_in_one_jit():
-    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call."""
-    env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
-    test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
-    config = gj.make_config(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2,
-                            buffer_size=64, batch_size=4, learning_starts=90, target_update_period=5)
-    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=20, verbose=False))
+    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call;
+    the run is the reference "qbert/ddqn" of tests/data/trainer_references.json, bit for bit."""
+    from tests import trainer_references as refs
+
+    spec = refs.QBERT_RUNS["ddqn"]  # 2 games, 2 epochs of 60 env steps, learning from step 90, batch 4
+    env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
+    config = gj.make_config(**spec["config"])
+    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"], verbose=False))
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
@@ -293,6 +315,7 @@ def test_fused_train_runs_in_one_jit():
     assert int(learners.modules.updates) == 15
     assert np.isfinite(np.asarray(metrics["module_loss"])).all()
     np.testing.assert_array_equal(metrics["test_length"], [20, 20])  # bounded by max_test_steps
+    assert refs.differences(refs.load()["runs"]["qbert/ddqn"], refs.record(learners, metrics)) == []
 
 
 def test_cli_refuses_bad_flags_before_compiling(capsys):
