@@ -4,7 +4,7 @@ Runs `--runs` runs (5 seeds x 5 reward settings for 25) of `--agent` on `--env`,
 `--steps` env steps per call, compiles, traces one call, and prints
 * the top `--top` ops by their own time (time inside an op minus the ops it runs inside it,
   e.g. a `while` minus its body), with the JAX source op each one lowers (its `op_name`),
-* that time summed per part of the step (the `jax.named_scope`s of `gracias_jax.train` and
+* that time summed per part of the step (the `jax.named_scope`s of `gracias_jax.loop` and
   `gracias_jax.learners`; "rng" is every op whose op_name names a random primitive).
 
     python benchmarks/train_profile.py --env racetrack

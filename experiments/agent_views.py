@@ -16,7 +16,7 @@ from experiments import rollout, weight_map
 from experiments.runs import GridResult, flat_inputs
 from experiments.sweep_plan import SweepPlan
 from gracias_jax.grid import run_keys
-from gracias_jax.train import ARBITRATOR_KIND
+from gracias_jax.agent import ARBITRATOR_KIND
 
 
 class AgentViews:

@@ -4,7 +4,7 @@ summary.md and figures/ through `experiments.run_folder`, as for the vector doma
 
 Runs go one after another (ALE games cannot be vmapped), so Qbert drives its epochs here rather than
 through `experiments.runs.run_grid`, which vmaps a grid of runs; the folder, the metrics.csv columns,
-the checkpoint format (`gracias_jax.checkpoint`), the health check (`gracias_jax.train.is_healthy`)
+the checkpoint format (`gracias_jax.checkpoint`), the health check (`gracias_jax.loop.is_healthy`)
 and `--resume` (`experiments.cli.resume_argv`) are the sweep's.
 """
 
@@ -104,7 +104,7 @@ def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: 
     import jax
 
     from gracias_jax import atari
-    from gracias_jax.train import is_healthy
+    from gracias_jax.loop import is_healthy
 
     opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
     if args.fused:

@@ -23,7 +23,7 @@ import numpy as np
 
 import envs
 from experiments.presets import LABELS
-from gracias_jax.train import Agent
+from gracias_jax.agent import Agent
 
 MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
 FPS = 20

@@ -35,7 +35,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 from gracias_jax.grid import run_keys
-from gracias_jax.train import is_healthy, make_epoch_fns
+from gracias_jax.loop import is_healthy
+from gracias_jax.train import make_epoch_fns
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}

@@ -8,7 +8,7 @@ The same shape as `gracias_jax.make_train`, for agents gracias, gmq, arbiq,
 ddqn (and solo): acting, ALE stepping (XLA FFI, inside the compiled program),
 replay writes, updates and the test games all run in one `lax.scan`. The
 trainer itself (`init`, `train_step`, `update`, the epoch and test loop, acting)
-is `gracias_jax.train.make_loop`; this module holds only what is pixel-specific
+is `gracias_jax.loop.make_loop`; this module holds only what is pixel-specific
 and plugs it into the trainer's two seams:
 
 * `FrameReplay` (the replay seam) over a `FrameRing` of single frames, and
@@ -82,10 +82,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from gracias_jax.agent import Agent, Learners, check_pretrained, make_learners, module_rewards_for
 from gracias_jax.config import TrainConfig
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_loop
 from gracias_jax.networks import squash_weights
-from gracias_jax.train import (Agent, ArbitratorMinibatch, Learners, Minibatch, Step, check_pretrained, make_learners,
-                               make_loop, module_rewards_for)
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -499,11 +499,11 @@ def _observation(frames: jax.Array) -> Any:
 
 
 # --------------------------------------------------------------------------------------------
-# The Qbert trainer: `train.make_loop` on the two seams above
+# The Qbert trainer: `loop.make_loop` on the two seams above
 
 
 def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
-    """`train.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game."""
+    """`agent.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game."""
     c = config
     module_rewards = module_rewards_for(c, env)
     k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
@@ -521,7 +521,7 @@ def make_qbert_loop(
     max_test_steps: int = QBERT_MAX_TEST_STEPS, global_reward_scale: float = 1.0, conv=NATURE_CONV,
     dense: int = NATURE_DENSE, verbose: bool = True,
 ) -> tuple[Agent, Callable, Callable, Callable]:
-    """(agent, init, train_step, epoch) of `train.make_loop` on Qbert (`FrameReplay`, `BatchedGames`).
+    """(agent, init, train_step, epoch) of `loop.make_loop` on Qbert (`FrameReplay`, `BatchedGames`).
 
     `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
     stay in game points). Prints the replay memory estimate unless `verbose=False`. `test_env`

@@ -17,7 +17,7 @@ import envs
 from experiments import report, rollout, sweep
 from experiments.runs import FAST_COMPILE
 from gracias_jax.config import make_config
-from gracias_jax.train import Learners, make_agent
+from gracias_jax.agent import Learners, make_agent
 
 HORIZON = 12
 

@@ -56,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gracias_jax import atari
     from gracias_jax.config import make_config
     from gracias_jax.learners import DDPGBatch
-    from gracias_jax.train import run_steps
+    from gracias_jax.loop import run_steps
 
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)

@@ -1,0 +1,271 @@
+"""The one trainer of every domain: `make_loop(agent, memory, batching)`.
+
+What differs between the vector envs and Qbert's pixels sits behind two seams:
+
+* **Replay** (`ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
+  one independent minibatch per learner): `gracias_jax.train.FlatReplay`, a flat store of
+  every transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
+  `gracias_jax.atari.FrameReplay`, a ring of single frames whose stacks are rebuilt at
+  sampling time.
+* **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
+  `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
+  outside); `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run (one
+  update per vector step of E env steps), test games on a second env.
+
+The learning rule (`update`: the losses through `QLearner` / `DDPGLearner`) exists once, here.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Protocol
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
+from gracias_jax.learners import DDPGBatch, QBatch
+
+
+# --------------------------------------------------------------------------------------------
+# The replay seam: what a step hands to the memory, and what a learner draws from it
+
+
+@struct.dataclass
+class Step:
+    """One env step as the replay stores it (a leading [E] axis on every field for batched games)."""
+
+    obs: Any  # the observation acted on
+    weights: jax.Array  # the executed w [K]
+    action: jax.Array
+    reward: jax.Array  # the global reward
+    module_rewards: jax.Array  # the env's module rewards [M]
+    terminated: jax.Array
+    next_obs: Any  # the observation the step led to, before any auto-reset
+    is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
+
+
+@struct.dataclass
+class ArbitratorMinibatch:
+    """The arbitrator's own minibatch [B, ...]."""
+
+    obs: Any
+    weights: jax.Array  # the executed w [B, K]
+    reward: jax.Array  # the global reward
+    terminated: jax.Array  # float 0/1
+    next_obs: Any
+
+
+@struct.dataclass
+class Minibatch:
+    """One independent minibatch per learner: row i of every module field [K, B, ...] is module i's."""
+
+    obs: jax.Array  # module i's input phi_i(s)
+    action: jax.Array
+    reward: jax.Array  # module i's reward
+    terminated: jax.Array  # float 0/1
+    next_obs: jax.Array
+    arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
+
+
+class ReplaySeam(Protocol):
+    """Where transitions live: `train.FlatReplay` (vector domains), `atari.FrameReplay` (pixels)."""
+
+    def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
+    def add(self, memory: Any, step: Step) -> Any: ...
+    def sample(self, memory: Any, key: jax.Array, batch_size: int) -> Minibatch: ...
+
+
+# --------------------------------------------------------------------------------------------
+# The learning rule, once for every domain
+
+
+def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners, jax.Array, jax.Array]:
+    """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator loss)."""
+    c = agent.config
+    with jax.named_scope("module_update"):
+        modules, module_loss = agent.modules.update(learners.modules, QBatch(
+            batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs))
+    arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
+    if agent.kind != "none":
+        b = batch.arbitrator
+        discount = c.arbitrator_gamma * (1.0 - b.terminated)
+        with jax.named_scope("arbitrator_update"):
+            if agent.kind == "ddpg":
+                arbitrator, arbitrator_loss = agent.arbitrator.update(
+                    arbitrator, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
+            else:  # Arbi-Q: a DQN whose actions are module indices
+                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
+                    b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None]))
+                arbitrator_loss = loss[0]
+    return Learners(modules, arbitrator), module_loss, arbitrator_loss
+
+
+# --------------------------------------------------------------------------------------------
+# The env-batching seam: how runs, games and test episodes are laid out
+
+
+class BatchingSeam(Protocol):
+    """How acting is batched: `train.VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games).
+
+    The key layout (`init_keys`, `step_keys`) and the epsilon reported are each domain's as its
+    trainer had them before the two trainers merged, so that earlier runs replay bit for bit."""
+
+    num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
+    max_test_steps: int | None  # None: every test episode runs to its end
+    report_updates: bool  # add the epoch's `updates` count to the metrics (and average the losses over it)
+    epsilon_after_epoch: bool  # report epsilon after the epoch's last step (else at that step)
+
+    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (env, modules, arbitrator, carry)
+    def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # (obs, env_state)
+    def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Any: ...
+    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (carry, act, env, update)
+    def act_and_step(self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
+                     env_params: Any) -> tuple[Any, Step, dict[str, jax.Array]]: ...
+    def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # test games' (obs, state)
+    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]: ...
+
+
+# --------------------------------------------------------------------------------------------
+# The trainer: init, train_step, epoch (train steps, then test games), for any pair of seams
+
+
+def make_loop(
+    agent: Agent, memory: ReplaySeam, batching: BatchingSeam, pretrained: dict[int, Any] | None = None
+) -> tuple[Callable, Callable, Callable]:
+    """(init(key, params) -> runner, train_step(runner, params, t) -> (runner, step_stats),
+    epoch(runner, params, epoch_index) -> (runner, metrics)) for `agent` on the two seams.
+
+    `train_step` is one vector step (one action in each of the `batching.num_games` games) with
+    one update of every learner; `t` counts vector steps and must not be batched (it decides
+    epsilon and whether learning has started, the same for every run of a grid). One epoch is
+    `train_steps_per_epoch / num_games` train steps, then greedy test games.
+    """
+    c, e = agent.config, batching.num_games
+    pretrained = check_pretrained(c, pretrained)
+    epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+    start_after = max(c.learning_starts, c.batch_size)  # env steps before the first update
+    no_update = lambda learners: (learners, jnp.zeros((agent.num_modules,)), jnp.zeros(()))  # noqa: E731
+
+    def init(key: jax.Array, env_params: Any) -> Any:
+        k_env, k_modules, k_arbitrator, key = batching.init_keys(key)
+        obs, env_state = batching.reset(k_env, env_params)
+        learners = init_learners(agent, k_modules, k_arbitrator, pretrained)
+        return batching.runner(learners, memory.init(obs), obs, env_state, key)
+
+    def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
+        with jax.named_scope("replay_sample"):
+            batch = memory.sample(replay_memory, key, c.batch_size)
+        return update(agent, learners, batch)
+
+    def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        key, k_act, k_env, k_update = batching.step_keys(runner.key)
+        env_steps = t * e  # before this step
+        runner, step, stats = batching.act_and_step(agent, runner, k_act, k_env, epsilon(env_steps), env_params)
+        with jax.named_scope("replay_add"):
+            replay_memory = memory.add(runner.memory, step)
+        ready = env_steps >= start_after  # t is not batched: a real branch under vmap
+        learners, module_loss, arbitrator_loss = jax.lax.cond(
+            ready, lambda: learn(runner.learners, replay_memory, k_update), lambda: no_update(runner.learners))
+        stats = dict(**stats, module_loss=module_loss, arbitrator_loss=arbitrator_loss,
+                     updates=ready.astype(jnp.float32))
+        return runner.replace(learners=learners, memory=replay_memory, key=key), stats
+
+    @jax.named_scope("test_episodes")
+    def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
+        """Greedy games (epsilon 0, no noise on w, no learning) until each has finished once, or
+        `max_test_steps` steps; an unfinished game counts with its score so far."""
+        k_reset, key = jax.random.split(key)
+        obs, state = batching.test_reset(k_reset, env_params)
+        n = jax.tree.leaves(obs)[0].shape[0]
+        zeros = jnp.zeros((n,), jnp.float32)
+        carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, agent.num_modules)),
+                 jnp.zeros((), jnp.int32), key)
+
+        def go_on(carry):
+            alive, i = carry[2], carry[6]
+            return jnp.any(alive) if batching.max_test_steps is None else jnp.any(alive) & (i < batching.max_test_steps)
+
+        def body(carry):
+            obs, state, alive, ret, length, w_sum, i, key = carry
+            key, k_step = jax.random.split(key)  # at epsilon 0 no acting key is used: greedy w and action
+            w, action = jax.vmap(agent.act, (None, 0, 0, None))(learners, obs, jax.random.split(k_step, n), 0.0)
+            obs, state, r, terminated, truncated = batching.test_step(k_step, state, action, env_params)
+            live = alive.astype(jnp.float32)
+            return (obs, state, alive & ~(terminated | truncated), ret + r * live, length + live,
+                    w_sum + w * live[:, None], i + 1, key)
+
+        _, _, alive, ret, length, w_sum, _, _ = jax.lax.while_loop(go_on, body, carry)
+        metrics = dict(test_return=ret.mean(), test_length=length.mean(),
+                       weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0))
+        if batching.max_test_steps is not None:
+            metrics["test_finished"] = 1.0 - alive.mean()
+        return metrics
+
+    vector_steps = c.train_steps_per_epoch // e
+    first_update = -(-start_after // e)  # the first train step that updates (ceil)
+
+    def epoch(runner: Any, env_params: Any, epoch_index: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        ts = epoch_index * vector_steps + jnp.arange(vector_steps)
+        runner, totals = run_steps(train_step, runner, env_params, ts)
+        key, k_test = jax.random.split(runner.key)
+        runner = runner.replace(key=key)
+        env_steps = (ts[-1] + 1) * e
+        # Each domain divides the summed losses by the count of updates as its trainer did before the
+        # two merged, the float32 sum of the step stats (Qbert) or the int count: XLA:CPU may round the
+        # two quotients apart in the last bit (it can turn x / float into x * (1 / float)), and the
+        # references pin both (tests/test_references.py, tests/test_qbert_train.py).
+        if batching.report_updates:
+            metrics = dict(**train_metrics(totals, jnp.maximum(totals["updates"], 1.0)), updates=totals["updates"])
+        else:
+            metrics = train_metrics(totals, jnp.clip(ts[-1] + 1 - first_update, 1, vector_steps))
+        metrics.update(
+            epsilon=epsilon(env_steps if batching.epsilon_after_epoch else env_steps - e),
+            env_steps=env_steps.astype(jnp.float32),
+            **evaluate(runner.learners, env_params, k_test),
+        )
+        return runner, metrics
+
+    return init, train_step, epoch
+
+
+def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+    """`train_step` for every global step in `steps` (one scan); returns the runner and the summed step stats."""
+
+    def step(carry, t):
+        runner, totals = carry
+        runner, stats = train_step(runner, env_params, t)
+        return (runner, jax.tree.map(jnp.add, totals, stats)), None
+
+    _, example = jax.eval_shape(train_step, runner, env_params, jnp.zeros((), jnp.int32))
+    totals = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), example)
+    (runner, totals), _ = jax.lax.scan(step, (runner, totals), steps)
+    return runner, totals
+
+
+# Metrics that are NaN by design (no training episode finished in that epoch): not checked by `is_healthy`.
+MAY_BE_NAN = ("train_return", "train_length")
+
+
+def is_healthy(learners: Any, metrics: dict[str, jax.Array]) -> jax.Array:
+    """True when every parameter, optimiser state and (non-optional) epoch metric is finite: the NaN/Inf guard."""
+    checked = [learners] + [v for k, v in metrics.items() if k not in MAY_BE_NAN]
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(checked) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
+
+
+def train_metrics(totals: dict[str, jax.Array], updates: jax.Array) -> dict[str, jax.Array]:
+    """An epoch's training metrics from `run_steps`'s summed stats; `updates`: learning updates made.
+
+    `train_return` / `train_length` are NaN when no training episode finished in the epoch.
+    """
+    episodes = jnp.maximum(totals["done"], 1.0)
+    return dict(
+        train_return=jnp.where(totals["done"] > 0, totals["episode_return"] / episodes, jnp.nan),
+        train_length=jnp.where(totals["done"] > 0, totals["episode_length"] / episodes, jnp.nan),
+        train_episodes=totals["done"],
+        module_loss=totals["module_loss"] / updates,
+        arbitrator_loss=totals["arbitrator_loss"] / updates,
+    )
