@@ -16,7 +16,6 @@ from experiments import rollout, weight_map
 from experiments.runs import GridResult, flat_inputs
 from experiments.sweep_plan import SweepPlan
 from gracias_jax.grid import run_keys
-from gracias_jax.agent import ARBITRATOR_KIND
 
 
 class AgentViews:
@@ -31,7 +30,7 @@ class AgentViews:
 
     def weight_map(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         plan, a = self.plan, self.plan.args
-        if a.map_episodes == 0 or ARBITRATOR_KIND[agent.config.agent] not in ("ddpg", "dqn"):
+        if a.map_episodes == 0 or not agent.arbitrator.learns:
             return
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
         inputs = flat_inputs(a.seed + 1_000_003, a.seeds, plan.params)  # fresh keys, not the training ones

@@ -29,11 +29,14 @@ MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
 FPS = 20
 DPI = 64
 
-_BARS_TITLE = {
-    "ddpg": "arbitrator weights w",
-    "dqn": "Arbi-Q: chosen module (one-hot w)",
-    "none": "no arbitrator: w = 1 (constant)",
-}
+def bars_title(agent: Agent) -> str:
+    """What the bars show, from what the arbitrator declares (`gracias_jax.arbitrators.base`)."""
+    arbitrator = agent.arbitrator
+    if not arbitrator.learns:
+        return "no arbitrator: w = 1 (constant)"
+    if arbitrator.one_hot:
+        return f"{arbitrator.label}: chosen module (one-hot w)"
+    return f"{arbitrator.label} arbitrator's weights w"
 
 
 def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[str, Any] | None = None,
@@ -132,7 +135,7 @@ def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode
     bars_ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=9)
     bars_ax.set_ylim(0.0, 1.05)
     bars_ax.set_yticks([0.0, 0.5, 1.0])  # few tick labels: text is most of a frame's drawing time
-    bars_ax.set_title(_BARS_TITLE[agent.kind], fontsize=9)
+    bars_ax.set_title(bars_title(agent), fontsize=9)
     heading = fig.suptitle("", fontsize=10)
     writer = PillowWriter(fps=FPS)
     with writer.saving(fig, path, dpi=DPI):

@@ -396,7 +396,7 @@ class FrameReplay:
 
     @property
     def num_weights(self) -> int | None:
-        return self.agent.num_modules if self.agent.kind != "none" else None
+        return self.agent.num_modules if self.agent.arbitrator.learns else None
 
     def init(self, first_obs: Any) -> FrameRing:
         return ring_init(self.steps, first_obs.full, self.agent.env.num_modules, self.num_weights)
@@ -407,7 +407,7 @@ class FrameReplay:
 
     def sample(self, ring: FrameRing, key: jax.Array, batch_size: int) -> Minibatch:
         k = self.agent.num_modules
-        rows = k + (self.agent.kind != "none")  # one independent minibatch per learner
+        rows = k + (self.agent.arbitrator.learns)  # one independent minibatch per learner
         tau, game = sample(ring, key, (rows, batch_size))
         obs, next_obs = stacks(ring, tau, game)
         slot = tau % ring.steps
@@ -417,7 +417,7 @@ class FrameReplay:
         per_module = jax.vmap(jax.vmap(self.agent.module_rewards))(reward[:k], ring.module_rewards[slot[:k], game[:k]])
         module_reward = per_module[jnp.arange(k), :, jnp.arange(k)]  # [K, B]: row i, module i
         arbitrator = None
-        if self.agent.kind != "none":
+        if self.agent.arbitrator.learns:
             arbitrator = ArbitratorMinibatch(obs[k], ring.weights[slot[k], game[k]], reward[k], terminated[k],
                                              next_obs[k])
         return Minibatch(obs[:k], action[:k], module_reward, terminated[:k], next_obs[:k], arbitrator)

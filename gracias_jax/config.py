@@ -29,6 +29,9 @@ class TrainConfig:
     """
 
     agent: str = bounded("gracias", kind=str, choices=AGENTS)  # solo: one module on its own reward
+    # GRACIAS's arbitrator, by name (`gracias_jax.arbitrators`): ddpg (the paper's), td3, sac, or one
+    # registered with `gracias_jax.arbitrators.register`. The other agents fix their own.
+    arbitrator: str = bounded("ddpg", kind=str)
     # For agent="solo": which module learns alone, acting on its own greedy policy.
     solo_module: int = bounded(0, kind=int, lo=0)
 
@@ -68,6 +71,15 @@ class TrainConfig:
     # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
     # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
     actor_preactivation_l2: float = bounded(0.0, lo=0)
+
+    # TD3's own constants (Fujimoto et al. 2018: target noise 0.2, clip 0.5 on actions in [-1, 1], policy
+    # delay 2), scaled to w in [0, 1], half the width: noise 0.1, clip 0.25 (docs/deviations.md).
+    td3_target_noise: float = bounded(0.1, lo=0)
+    td3_noise_clip: float = bounded(0.25, lo=0)
+    td3_policy_delay: int = bounded(2, kind=int, lo=1)
+    # SAC's own (Haarnoja et al. 2018, learned temperature): initial alpha 1, target entropy -K.
+    sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
+    sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
 
     # Learning-rate schedules. "two_timescale": lr / (1 + t / lr_decay_steps) ** exponent with
     # module_lr_exponent < arbitrator_lr_exponent <= 1, which satisfies the paper's Assumption 1.
@@ -118,5 +130,13 @@ def _check_relations(c: TrainConfig) -> None:
             "(paper Assumption 1: rates sum to infinity, squares converge, arbitrator/module -> 0); "
             f"got {c.module_lr_exponent} and {c.arbitrator_lr_exponent}."
         )
+    from gracias_jax import arbitrators  # here, not at the top: the table imports the learners
+
+    try:
+        arbitrators.check_name(c.arbitrator)
+    except ValueError as e:
+        fail(str(e))
+    if c.agent != "gracias" and c.arbitrator != "ddpg":
+        fail(f"arbitrator {c.arbitrator!r} applies to agent 'gracias'; agent {c.agent!r} has its own.")
     if c.agent in ("ddqn", "solo") and any(c.frozen_modules):
         fail(f"agent {c.agent!r} has a single learner; frozen_modules applies to gracias, gmq and arbiq.")

@@ -51,7 +51,7 @@ class Check:
         if self.kind is bool:
             text = "True or False"
         elif self.kind is str:
-            text = f"one of {self.choices}"
+            text = f"one of {self.choices}" if self.choices else "a non-empty string"
         elif self.kind in (INTS, BOOLS):
             item = "integers" + _range(self.lo, self.hi, self.lo_open, self.hi_open) if self.kind is INTS else "bools"
             text = f"a tuple of {item}"
@@ -145,8 +145,8 @@ def check_value(name: str, check: Check, value: Any) -> Any:
         if not isinstance(value, bool):
             raise refuse(name, check, value)
         return value
-    if kind is str:
-        if value not in check.choices:
+    if kind is str:  # no choices: any non-empty string (a name checked elsewhere, e.g. against a registry)
+        if not isinstance(value, str) or (value not in check.choices if check.choices else not value):
             raise refuse(name, check, value)
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):

@@ -235,5 +235,14 @@ def learning_rate(base: float, schedule: str, decay_steps: int, exponent: float)
     return lambda t: base / (1.0 + t / decay_steps) ** exponent
 
 
+def learning_rates(c: Any) -> tuple[Schedule | float, Schedule | float, Schedule | float | None]:
+    """(module, arbitrator, DDPG actor or None) learning rates or schedules of a `TrainConfig`."""
+    module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
+    arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
+                                                              c.arbitrator_lr_exponent)
+    return module_lr, arbitrator_lr, actor_lr
+
+
 def count_params(params: Any) -> int:
     return int(sum(np.prod(x.shape) for x in jax.tree.leaves(params)))

@@ -12,7 +12,7 @@ What differs between the vector envs and Qbert's pixels sits behind two seams:
   outside); `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run (one
   update per vector step of E env steps), test games on a second env.
 
-The learning rule (`update`: the losses through `QLearner` / `DDPGLearner`) exists once, here.
+The learning rule (`update`: the modules' `QLearner`, then the arbitrator's own `update`) exists once, here.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import optax
 from flax import struct
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
-from gracias_jax.learners import DDPGBatch, QBatch
+from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.learners import QBatch
 
 
 # --------------------------------------------------------------------------------------------
@@ -44,17 +45,6 @@ class Step:
     terminated: jax.Array
     next_obs: Any  # the observation the step led to, before any auto-reset
     is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
-
-
-@struct.dataclass
-class ArbitratorMinibatch:
-    """The arbitrator's own minibatch [B, ...]."""
-
-    obs: Any
-    weights: jax.Array  # the executed w [B, K]
-    reward: jax.Array  # the global reward
-    terminated: jax.Array  # float 0/1
-    next_obs: Any
 
 
 @struct.dataclass
@@ -88,17 +78,11 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
         modules, module_loss = agent.modules.update(learners.modules, QBatch(
             batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs))
     arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
-    if agent.kind != "none":
+    if agent.arbitrator.learns:
         b = batch.arbitrator
-        discount = c.arbitrator_gamma * (1.0 - b.terminated)
         with jax.named_scope("arbitrator_update"):
-            if agent.kind == "ddpg":
-                arbitrator, arbitrator_loss = agent.arbitrator.update(
-                    arbitrator, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
-            else:  # Arbi-Q: a DQN whose actions are module indices
-                arbitrator, loss = agent.arbitrator.update(arbitrator, QBatch(
-                    b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None]))
-                arbitrator_loss = loss[0]
+            arbitrator, arbitrator_loss = agent.arbitrator.update(
+                arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated))
     return Learners(modules, arbitrator), module_loss, arbitrator_loss
 
 

@@ -71,7 +71,7 @@ class FlatReplay:
             action=step.action.astype(jnp.int32), module_rewards=agent.module_rewards(step.reward, step.module_rewards),
             terminated=step.terminated.astype(jnp.float32),
         )
-        if agent.kind != "none":
+        if agent.arbitrator.learns:
             item.update(arb_obs=step.obs.arbitrator, next_arb_obs=step.next_obs.arbitrator, reward=step.reward,
                         weights=step.weights)
         return item
@@ -90,7 +90,7 @@ class FlatReplay:
         index = replay.sample_indices(memory, key, (k + 1, batch_size))  # one draw for every learner
         data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
         arbitrator = None
-        if self.agent.kind != "none":
+        if self.agent.arbitrator.learns:
             b = replay.gather(memory, index[k])
             arbitrator = ArbitratorMinibatch(b["arb_obs"], b["weights"], b["reward"], b["terminated"],
                                              b["next_arb_obs"])

@@ -228,7 +228,7 @@ def test_gracias_acts_on_the_actors_weights_and_noisy_weights_stay_in_the_unit_b
     obs, agents = chain_agents
     agent, learners, act = agents["gracias"]
     keys = jax.random.split(jax.random.PRNGKey(3), 256)
-    actor = agent.arbitrator.weights(learners.arbitrator.actor, obs.arbitrator)
+    actor = agent.arbitrator.learner.weights(learners.arbitrator.actor, obs.arbitrator)
     q = agent.modules.q_values(learners.modules.params, agent.module_obs(obs))
     w, action = act(learners, obs, keys, 0.0)
     np.testing.assert_array_equal(w, np.broadcast_to(actor, w.shape))  # epsilon 0: exactly the actor's w
@@ -243,7 +243,7 @@ def test_arbiq_takes_the_chosen_modules_greedy_action(chain_agents):
     obs, agents = chain_agents
     agent, learners, act = agents["arbiq"]
     q = np.asarray(agent.modules.q_values(learners.modules.params, agent.module_obs(obs)))
-    q_index = np.asarray(agent.arbitrator.q_values(learners.arbitrator.params, obs.arbitrator[None])[0])
+    q_index = np.asarray(agent.arbitrator.q.q_values(learners.arbitrator.params, obs.arbitrator[None])[0])
     keys = jax.random.split(jax.random.PRNGKey(4), 64)
     w, action = act(learners, obs, keys, 0.0)
     np.testing.assert_array_equal(w, np.tile(np.eye(2)[q_index.argmax()], (64, 1)))

@@ -155,9 +155,12 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
 
     got = refs.smoke_record(smoke.rows, smoke.last_runner)
     if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
+        os.makedirs(os.path.dirname(refs.SMOKE_PATH), exist_ok=True)
         with open(refs.SMOKE_PATH, "w") as f:
-            json.dump(dict(jax=jax.__version__, devices=jax.device_count(), argv=SMOKE, run=got), f, indent=1)
+            json.dump(dict(cpu=refs.cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(), argv=SMOKE,
+                           run=got), f, indent=1)
         pytest.fail(f"rewrote {refs.SMOKE_PATH}; unset GRACIAS_WRITE_REFERENCES")
+    refs.require(refs.SMOKE_PATH)
     with open(refs.SMOKE_PATH) as f:
         expected = json.load(f)
     assert expected["devices"] == jax.device_count(), "the reference holds for its device count only"
@@ -315,6 +318,7 @@ def test_fused_train_runs_in_one_jit():
     assert int(learners.modules.updates) == 15
     assert np.isfinite(np.asarray(metrics["module_loss"])).all()
     np.testing.assert_array_equal(metrics["test_length"], [20, 20])  # bounded by max_test_steps
+    refs.require()
     assert refs.differences(refs.load()["runs"]["qbert/ddqn"], refs.record(learners, metrics)) == []
 
 

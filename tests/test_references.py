@@ -14,6 +14,7 @@ from tests import trainer_references as refs
 
 @pytest.mark.parametrize("domain, agent", [("racetrack", "gracias"), ("bunny_world", "arbiq")])
 def test_training_is_bit_identical_to_the_reference(domain, agent):
+    refs.require()
     expected = refs.load()
     assert expected["devices"] == jax.device_count(), "the references hold for their device count only"
     assert refs.differences(expected["runs"][f"{domain}/{agent}"], refs.vector_run(domain, agent)) == []
@@ -21,6 +22,7 @@ def test_training_is_bit_identical_to_the_reference(domain, agent):
 
 def test_a_changed_number_is_a_difference():
     """`differences` sees a change in the last bit of one metric, and in the learners."""
+    refs.require()
     run = refs.load()["runs"]["racetrack/gracias"]
     changed = dict(metrics={**run["metrics"], "test_return": [x + 1e-6 * abs(x) + 1e-30
                                                              for x in run["metrics"]["test_return"]]},

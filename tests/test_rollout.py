@@ -140,7 +140,7 @@ def test_bars_say_which_agent_has_no_arbitrator():
     for name, labels in (("gmq", ("finish_race", "avoid_collision")), ("ddqn", ("monolithic",))):
         agent = make_agent(make_config(agent=name), env, example)
         assert rollout.bar_labels(agent, env) == labels
-        assert "w = 1" in rollout._BARS_TITLE[agent.kind]
+        assert "w = 1" in rollout.bars_title(agent)
 
 
 def test_draw_puts_the_state_on_the_axes():

@@ -72,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"replay: {args.fill} vector steps x {games} games of random play, global reward total "
           f"{float(memory.reward.sum()):.0f}; probe: 64 states", flush=True)
 
-    base = agent.arbitrator
+    base = agent.arbitrator.learner  # the DDPG learner itself (gracias_jax.arbitrators.ddpg.DDPG)
     for name in args.variants:
         critic_lr, actor_lr, critic_first, normalize, l2 = VARIANTS[name]
         actor = dataclasses.replace(base.actor, normalize=normalize)

@@ -1,0 +1,59 @@
+"""Arbitrators by name: the one table, and `register` to add your own.
+
+    from gracias_jax import arbitrators
+    arbitrators.register("mine", make_mine)         # make_mine(config, num_modules, obs_dim, nets, obs_shape)
+    gj.make_config(agent="gracias", arbitrator="mine")
+
+A builder returns an object with the `Arbitrator` interface (`gracias_jax.arbitrators.base`):
+`init`, `act`, `update`, and `label`, `one_hot`, `learns`, `explores_actions`. `nets` swaps in
+flax modules for the MLPs (Qbert's CNNs, `gracias_jax.atari`); `obs_shape` is then one input's shape.
+
+| name  | agent   | w                     | learns with                                   |
+|-------|---------|-----------------------|-----------------------------------------------|
+| ddpg  | gracias | free in [0,1]^K       | DDPG (the paper's)                            |
+| td3   | gracias | free in [0,1]^K       | TD3: twin critics, target smoothing, delays   |
+| sac   | gracias | free in [0,1]^K       | SAC: squashed Gaussian, learned temperature   |
+| arbiq | arbiq   | one-hot module choice | Double-DQN over module indices                |
+| equal | gmq, ddqn, solo | w = 1         | nothing                                       |
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from gracias_jax.arbitrators import ddpg, equal, index_dqn
+from gracias_jax.arbitrators.base import Arbitrator, ArbitratorMinibatch
+
+Builder = Callable[..., Arbitrator]  # (config, num_modules, obs_dim, nets, obs_shape) -> Arbitrator
+
+_TABLE: dict[str, Builder] = {
+    "ddpg": ddpg.make,
+    "arbiq": index_dqn.make,
+    "equal": equal.make,
+}
+
+
+def register(name: str, builder: Builder) -> None:
+    """Add an arbitrator: `make_config(agent="gracias", arbitrator=name)` then trains with it."""
+    if not name or not isinstance(name, str):
+        raise ValueError(f"an arbitrator's name is a non-empty string, got {name!r}.")
+    _TABLE[name] = builder
+
+
+def names() -> tuple[str, ...]:
+    return tuple(_TABLE)
+
+
+def check_name(name: str) -> None:
+    if name not in _TABLE:
+        raise ValueError(f"unknown arbitrator {name!r}; known: {', '.join(_TABLE)} "
+                         "(add one with gracias_jax.arbitrators.register).")
+
+
+def make(name: str, config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any] | None = None,
+         obs_shape: tuple[int, ...] = ()) -> Arbitrator:
+    check_name(name)
+    return _TABLE[name](config, num_modules, obs_dim, dict(nets or {}), tuple(obs_shape))
+
+
+__all__ = ["Arbitrator", "ArbitratorMinibatch", "register", "names", "check_name", "make"]

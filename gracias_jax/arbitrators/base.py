@@ -1,0 +1,51 @@
+"""The arbitrator seam: what every arbitrator is, and the minibatch it learns from.
+
+An arbitrator is one frozen dataclass of pure functions (like the learners of
+`gracias_jax.learners`), chosen by name from the table in `gracias_jax.arbitrators`:
+
+    state = arbitrator.init(key)
+    w = arbitrator.act(state, obs, key, epsilon)            # phi_AR(s) -> w [K]; epsilon = 0: greedy
+    state, loss = arbitrator.update(state, batch, discount)  # one gradient step on the global reward
+
+`act` is the arbitrator's own exploration (noise on w for DDPG and TD3, epsilon-greedy over module
+indices for Arbi-Q, the policy's own sampling for SAC); at epsilon = 0 it is the greedy test policy.
+The agent then executes argmax_a sum_i w_i Q_i(phi_i(s), a) (`gracias_jax.agent.joint_action`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import jax
+from flax import struct
+
+
+@struct.dataclass
+class ArbitratorMinibatch:
+    """The arbitrator's own minibatch [B, ...]."""
+
+    obs: Any  # phi_AR(s)
+    weights: jax.Array  # the executed w [B, K]
+    reward: jax.Array  # the global reward
+    terminated: jax.Array  # float 0/1
+    next_obs: Any
+
+
+class Arbitrator(Protocol):
+    """What the trainer, the replay and the views ask of an arbitrator."""
+
+    label: str  # its name in tables and figures, e.g. "DDPG"
+    one_hot: bool  # w is a one-hot choice of one module (Arbi-Q), not a free point of [0,1]^K
+    learns: bool  # False: w is fixed (GM-Q's w = 1); nothing is stored or updated for it
+    explores_actions: bool  # True: the agent is epsilon-greedy on env actions, w itself never explores
+
+    def init(self, key: jax.Array) -> Any: ...
+    def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array: ...
+    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[Any, jax.Array]: ...
+
+
+def exploration_draws(key: jax.Array, num_modules: int) -> tuple[jax.Array, jax.Array]:
+    """(coin, u [K + 1]): the uniform draws one acting step explores with, shared by every arbitrator and
+    the agent's epsilon-greedy action so that an exploring step draws once (`coin < epsilon` explores)."""
+    coin, *rest = jax.random.uniform(key, (num_modules + 2,))
+    return coin, jax.numpy.stack(rest)

@@ -1,0 +1,54 @@
+"""GRACIAS's arbitrator as the paper trains it: DDPG (Lillicrap et al. 2016) over w in [0,1]^K
+(`gracias_jax.learners.DDPGLearner`). Exploration: with probability epsilon, uniform noise of
+half-width `weight_noise` on w, clipped to [0, 1] (and normalised when `normalize_weights`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, exploration_draws
+from gracias_jax.learners import learning_rates, DDPGBatch, DDPGLearner, DDPGState
+from gracias_jax.networks import normalize_weights
+
+
+def noisy_weights(w: jax.Array, key: jax.Array, epsilon: jax.Array, weight_noise: float, normalize: bool) -> jax.Array:
+    """w, or w.p. epsilon w + U(-weight_noise, weight_noise)^K clipped to [0, 1] (then / sum if `normalize`)."""
+    coin, u = exploration_draws(key, w.shape[-1])
+    noisy = jnp.clip(w + (2.0 * u[:w.shape[-1]] - 1.0) * weight_noise, 0.0, 1.0)
+    if normalize:
+        noisy = normalize_weights(noisy)
+    return jnp.where(coin < epsilon, noisy, w)
+
+
+@dataclass(frozen=True)
+class DDPG:
+    learner: DDPGLearner
+    weight_noise: float
+    label: str = "DDPG"
+    one_hot: bool = False
+    learns: bool = True
+    explores_actions: bool = False
+
+    def init(self, key: jax.Array) -> DDPGState:
+        return self.learner.init(key)
+
+    def act(self, state: DDPGState, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
+        w = self.learner.weights(state.actor, obs)
+        return noisy_weights(w, key, epsilon, self.weight_noise, self.learner.normalize)
+
+    def update(self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[DDPGState, jax.Array]:
+        b = batch
+        return self.learner.update(state, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
+
+
+def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> DDPG:
+    _, critic_lr, actor_lr = learning_rates(config)
+    hidden = () if nets else config.arbitrator_hidden
+    learner = DDPGLearner(obs_dim, num_modules, hidden, critic_lr, config.tau, config.normalize_weights,
+                          actor_network=nets.get("actor"), critic_network=nets.get("critic"), obs_shape=obs_shape,
+                          actor_learning_rate=actor_lr, preactivation_l2=config.actor_preactivation_l2)
+    return DDPG(learner, config.weight_noise)
