@@ -145,14 +145,19 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
 
 def weight_columns(table: Table) -> list[str]:
     """The w_<module> columns (the arbitrator's mean weight per module in an epoch's test episodes)."""
-    return [c for c in table if c.startswith("w_")]
+    return [c for c in table if c.startswith("w_") and c != "w_corner"]
 
 
 def agents_with_weights(table: Table) -> list[str]:
-    """Agents whose arbitrator learns w (GM-Q's w is the constant 1, DDQN's is NaN)."""
+    """Agents whose w moves (GM-Q's w is the constant 1, DDQN's is NaN)."""
     columns = weight_columns(table)
-    return [a for a in agents_of(table)
-            if a != "gmq" and any(np.isfinite(table[c][table["agent"] == a]).any() for c in columns)]
+
+    def moves(agent: str) -> bool:
+        values = np.concatenate([table[c][table["agent"] == agent] for c in columns])
+        values = values[np.isfinite(values)]
+        return values.size > 0 and bool(np.any(values != 1.0))
+
+    return [a for a in agents_of(table) if moves(a)]
 
 
 def plot_weights(table: Table, path: str, title: str) -> str:
@@ -168,14 +173,19 @@ def plot_weights(table: Table, path: str, title: str) -> str:
                 if values.size:
                     ax.plot(epochs, values.mean(0), color=SETTING_COLORS[k % len(SETTING_COLORS)], lw=1.4,
                             label=column[2:])
+            if "w_corner" in table:  # how saturated w is: the share of test steps at a corner of [0,1]^K
+                epochs, values = curves(table, agent, setting, "w_corner")
+                if values.size and np.isfinite(values).any():
+                    ax.plot(epochs, np.nanmean(values, 0), color="k", lw=1.0, ls="--", label="share of steps at a corner")
             ax.set_title(f"{LABELS.get(agent, agent)}, setting {setting}", fontsize=10)
             ax.set_xlabel(_steps_note(table), fontsize=8)
-            ax.set_ylabel("mean w in test episodes")
+            ax.set_ylabel("mean w / share of steps")
             ax.set_ylim(-0.05, 1.05)
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.grid(alpha=0.3)
     _legend(axes.flat[0])
-    _suptitle(fig, f"{title}: the arbitrator's mean weight per module (mean over seeds)")
+    _suptitle(fig, f"{title}: the arbitrator's mean weight per module and the share of greedy steps with w at a "
+                   "corner of [0,1]^K (every w_i within 0.01 of 0 or 1; mean over seeds)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

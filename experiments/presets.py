@@ -21,11 +21,32 @@ ENVS = ("racetrack", "bunny_world")
 NUM_SETTINGS = 5  # paper Tables 1 and 2: five module-reward settings per domain
 EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
-# The agents the sweep runs, by CLI name -> trainer agent. "gracias_lfs" is GRACIAS
-# "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D).
-AGENTS = {"gracias": "gracias", "gmq": "gmq", "arbiq": "arbiq", "ddqn": "ddqn", "gracias_lfs": "gracias"}
-LABELS = {"gracias": "GRACIAS", "gmq": "GM-Q", "arbiq": "Arbi-Q", "ddqn": "DDQN", "gracias_lfs": "GRACIAS-LFS"}
-MRL_AGENTS = ("gracias", "gmq", "arbiq")  # agents built from modules: the ones pre-training applies to
+# The agents the sweep runs, by CLI name -> the TrainConfig fields that make it. "gracias_lfs" is GRACIAS
+# "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D); gracias_td3 and
+# gracias_sac are GRACIAS with another arbitrator (`gracias_jax.arbitrators`).
+AGENTS: dict[str, dict[str, str]] = {
+    "gracias": {"agent": "gracias"},
+    "gracias_td3": {"agent": "gracias", "arbitrator": "td3"},
+    "gracias_sac": {"agent": "gracias", "arbitrator": "sac"},
+    "gmq": {"agent": "gmq"},
+    "arbiq": {"agent": "arbiq"},
+    "ddqn": {"agent": "ddqn"},
+    "gracias_lfs": {"agent": "gracias"},
+}
+LABELS = {"gracias": "GRACIAS", "gracias_td3": "GRACIAS (TD3)", "gracias_sac": "GRACIAS (SAC)", "gmq": "GM-Q",
+          "arbiq": "Arbi-Q", "ddqn": "DDQN", "gracias_lfs": "GRACIAS-LFS"}
+
+
+def agent_config(name: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """TrainConfig fields of sweep agent `name` over `overrides` (--set): the agent's own fields win, and
+    `arbitrator` (GRACIAS's) is left out for the agents that fix their own (GM-Q, Arbi-Q, DDQN)."""
+    fields = {**overrides, **AGENTS[name]}
+    if fields["agent"] != "gracias":
+        fields.pop("arbitrator", None)
+    return fields
+
+
+MRL_AGENTS = ("gracias", "gracias_td3", "gracias_sac", "gmq", "arbiq")  # built from modules: pre-training applies
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,8 +41,10 @@ import time
 from typing import Any, Sequence
 
 from experiments import cli
+from experiments import presets as P
 
-AGENTS = ("gracias", "gmq", "arbiq", "ddqn")
+AGENTS = ("gracias", "gmq", "arbiq", "ddqn")  # the default; --agents also takes gracias_td3, gracias_sac
+QBERT_AGENTS = tuple(a for a in P.AGENTS if a != "gracias_lfs")  # no pre-trained presets on Qbert
 PAPER_STEPS = 30_000_000
 PAPER_EPOCH_STEPS = 40_000
 PAPER_TEST_EPISODES = 20
@@ -61,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"greedy test games after each epoch (default {PAPER_TEST_EPISODES})")
     parser.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=None,
                         help="bound on a test epoch's steps (default 27000, ALE's episode cap)")
-    parser.add_argument("--agents", type=cli.agent_list(AGENTS), default=AGENTS, help=f"comma-separated, from {', '.join(AGENTS)}")
+    parser.add_argument("--agents", type=cli.agent_list(QBERT_AGENTS), default=AGENTS,
+                        help=f"comma-separated, from {', '.join(QBERT_AGENTS)} (default {','.join(AGENTS)})")
     parser.add_argument("--settings", type=cli.setting_list(5, "Qbert (paper Table 3)"), default=(1,), help="reward settings (Table 3), e.g. 1,3 or all")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), default=1, help="seeds per (agent, setting) (default 1)")
     parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
@@ -162,7 +165,7 @@ def run(argv: Sequence[str] | None = None) -> Any:
                        num_threads=args.num_threads)
     test_env, _ = envs.make("qbert", num_envs=args.test_episodes, sticky_actions=args.sticky_actions,
                             num_threads=args.num_threads)
-    configs = {agent: make_config(**{**args.config, "agent": agent}) for agent in args.agents}
+    configs = {agent: make_config(**P.agent_config(agent, args.config)) for agent in args.agents}
     csv_path = os.path.join(args.out, "metrics.csv")
     session = Session(args, env, csv_path, Result(args.out, []))
     started = datetime.datetime.now().isoformat(timespec="seconds")

@@ -70,8 +70,10 @@ def read_rows(path: str) -> list[dict[str, Any]]:
 
 
 def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], module_names: Sequence[str],
-                first_epoch: int, episodes_before: float, wall_s: float, diverged: bool = False) -> list[dict[str, Any]]:
-    """One row per epoch from metrics leaves [epochs, ...] (the sweep's column names)."""
+                first_epoch: int, episodes_before: float, wall_s: float, diverged: bool = False,
+                learns: bool = True) -> list[dict[str, Any]]:
+    """One row per epoch from metrics leaves [epochs, ...] (the sweep's column names); `learns`: the agent's
+    arbitrator learns (else loss_arbitrator is NaN)."""
     import numpy as np
 
     m = {k: np.asarray(v) for k, v in metrics.items()}
@@ -83,7 +85,7 @@ def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], mo
                    train_episodes_total=total)
         for name in ("test_return", "test_length", "test_finished", "train_return", "train_length", "epsilon"):
             row[name] = float(m[name][i])
-        row["loss_arbitrator"] = float(m["arbitrator_loss"][i]) if agent in ("gracias", "arbiq") else math.nan
+        row["loss_arbitrator"] = float(m["arbitrator_loss"][i]) if learns else math.nan
         loss, weights = m["module_loss"][i], m["weights"][i]
         single = loss.shape[-1] == 1
         for j, name in enumerate(module_names):
@@ -91,6 +93,10 @@ def metric_rows(agent: str, setting: int, seed: int, metrics: dict[str, Any], mo
         row["loss_monolithic"] = float(loss[0]) if single else math.nan
         for j, name in enumerate(module_names):
             row[f"w_{name}"] = math.nan if single else float(weights[j])
+        row["w_corner"] = math.nan if single else float(m["w_corner"][i])
+        for j, name in enumerate(module_names):
+            row[f"w0_{name}"] = math.nan if single else float(m["w_at0"][i][j])
+            row[f"w1_{name}"] = math.nan if single else float(m["w_at1"][i][j])
         row["updates"] = float(m["updates"][i])
         row["wall_s"] = wall_s
         row["diverged"] = int(diverged)
@@ -107,8 +113,9 @@ def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: 
     from gracias_jax.loop import is_healthy
 
     opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
+    learns = atari.make_qbert_agent(config, env).arbitrator.learns
     if args.fused:
-        return dict(train=jax.jit(atari.make_qbert_train(config, env, test_env, **opts)))
+        return dict(train=jax.jit(atari.make_qbert_train(config, env, test_env, **opts)), learns=learns)
     _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
 
     def guarded_epoch(runner, params, i):
@@ -119,6 +126,7 @@ def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: 
         init=jax.jit(init),
         epoch=jax.jit(guarded_epoch, donate_argnums=0),
         restart=jax.jit(lambda runner, params, key: atari.restart_games(runner, env, params, key), donate_argnums=0),
+        learns=learns,
     )
 
 
@@ -151,7 +159,8 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
           f"steps ({args.num_envs} games)", flush=True)
     if args.fused:
         learners, metrics = jax.block_until_ready(programs["train"](key, params))
-        rows += metric_rows(agent, setting, seed, metrics, session.env.module_names, 0, 0.0, time.perf_counter() - start)
+        rows += metric_rows(agent, setting, seed, metrics, session.env.module_names, 0, 0.0, time.perf_counter() - start,
+                            learns=programs["learns"])
         write_rows(session)
         checkpoint.save_state(learners_dir, args.num_epochs, learners, dict(run=name, epoch=args.num_epochs))
         return True
@@ -160,7 +169,7 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
         runner, metrics, healthy = programs["epoch"](runner, params, jnp.int32(i))
         metrics = jax.tree.map(lambda x: x[None], jax.device_get(metrics))
         new = metric_rows(agent, setting, seed, metrics, session.env.module_names, i, episodes,
-                          time.perf_counter() - start, diverged=not bool(healthy))
+                          time.perf_counter() - start, diverged=not bool(healthy), learns=programs["learns"])
         episodes = new[-1]["train_episodes_total"]
         rows += new
         write_rows(session)

@@ -54,9 +54,24 @@ def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.nda
     table["loss_monolithic"] = flat(loss[..., 0]) if single and solo_module is None else nan
     for i, name in enumerate(module_names):
         table[f"w_{name}"] = nan if single else flat(weights[..., i])
+    table.update(saturation_columns(metrics, module_names, single, flat))
     bad = np.array([(si, ri) in diverged for si, ri in zip(s.reshape(-1), r.reshape(-1))], bool)
     table["diverged"] = bad.astype(np.int64)
     return table
+
+
+def saturation_columns(metrics: dict[str, np.ndarray], module_names: Sequence[str], single: bool,
+                       flat: Any) -> Table:
+    """w_corner (share of greedy test steps whose w has every w_i within 0.01 of 0 or 1), w0_<module> and
+    w1_<module> (w_i at 0, at 1); NaN for agents without modules to weigh (DDQN, a solo module)."""
+    nan = np.full(flat(metrics["test_return"]).size, np.nan)
+    if "w_corner" not in metrics:  # a run recorded before these metrics existed
+        return {}
+    out = {"w_corner": nan if single else flat(metrics["w_corner"])}
+    for i, name in enumerate(module_names):
+        out[f"w0_{name}"] = nan if single else flat(metrics["w_at0"][..., i])
+        out[f"w1_{name}"] = nan if single else flat(metrics["w_at1"][..., i])
+    return out
 
 
 def concat(tables: Sequence[Table]) -> Table:

@@ -70,7 +70,8 @@ def _config(args: argparse.Namespace, agent: str, pretrain_modules: tuple[int, .
     fields = dict(args.overrides, train_steps_per_epoch=args.steps_per_epoch, test_episodes=args.test_episodes)
     if agent == "solo":
         return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=args.pretrain_epochs)
-    fields.update(agent=P.AGENTS[agent], num_epochs=args.num_epochs)
+    fields = P.agent_config(agent, fields)
+    fields.update(num_epochs=args.num_epochs)
     if agent in P.MRL_AGENTS and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))
     return make_config(**fields)

@@ -509,7 +509,8 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
     shape, conv = FRAME + (STACK,), tuple(conv)
     nets = dict(module=NatureQNet(env.num_actions, dense, conv), actor=CNNActor(k, c.normalize_weights, dense, conv),
-                critic=CNNCritic(dense, conv), index=NatureQNet(k, dense, conv))
+                critic=CNNCritic(dense, conv), index=NatureQNet(k, dense, conv),
+                gaussian_actor=NatureQNet(2 * k, dense, conv))  # SAC: the same CNN, mean and log-std of w's [2K]
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731

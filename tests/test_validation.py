@@ -226,7 +226,7 @@ def test_every_domains_and_presets_defaults_are_accepted():
         for preset in P.PRESETS:
             args = sweep.parse_args(["--preset", preset, "--env", env, "--out", "/nonexistent/x"])
             for agent in args.agents:
-                gj.make_config(**args.overrides, agent=P.AGENTS[agent], num_epochs=args.num_epochs,
+                gj.make_config(**P.agent_config(agent, args.overrides), num_epochs=args.num_epochs,
                                train_steps_per_epoch=args.steps_per_epoch, test_episodes=args.test_episodes)
 
 

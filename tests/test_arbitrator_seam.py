@@ -1,0 +1,173 @@
+"""The arbitrator seam (`gracias_jax.arbitrators`): the rules it moved, stated as tests, and an
+arbitrator defined only here that trains through `make_train` and the sweep without a line of the
+library changed (the proof that the seam is open)."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import gracias_jax as gj
+from gracias_jax import arbitrators
+from gracias_jax.agent import joint_action
+from gracias_jax.loop import run_steps
+from tests.chain_env import Chain
+from tests.test_learners import GAMMA, Hop, HopParams, mlp, trees_equal
+
+
+# --- a test-only arbitrator: w_i = the first feature of phi_AR(s); its "learning" counts its updates ----
+
+@dataclass(frozen=True)
+class FirstFeature:
+    num_modules: int
+    label: str = "first feature"
+    one_hot: bool = False
+    learns: bool = True
+    explores_actions: bool = False
+
+    def init(self, key: jax.Array) -> jax.Array:
+        return jnp.zeros((), jnp.int32)
+
+    def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
+        return jnp.full((self.num_modules,), jnp.clip(obs[0], 0.0, 1.0))
+
+    def update(self, state: Any, batch: Any, discount: jax.Array) -> tuple[Any, jax.Array]:
+        return state + 1, jnp.mean(batch.reward)  # the "loss": the minibatch's mean global reward
+
+
+def make_first_feature(config, num_modules, obs_dim, nets, obs_shape):
+    return FirstFeature(num_modules)
+
+
+arbitrators.register("first_feature", make_first_feature)
+
+
+def test_an_unknown_arbitrator_is_refused_in_one_line_that_lists_the_known_ones():
+    with pytest.raises(ValueError, match=r"unknown arbitrator 'sarsa'; known: ddpg, .*arbiq, equal"):
+        gj.make_config(arbitrator="sarsa")
+    with pytest.raises(ValueError, match="applies to agent 'gracias'"):
+        gj.make_config(agent="gmq", arbitrator="first_feature")
+
+
+def test_an_arbitrator_defined_in_a_test_trains_through_make_train():
+    env = Chain()
+    config = gj.make_config(agent="gracias", arbitrator="first_feature", num_epochs=2, train_steps_per_epoch=40,
+                            learning_starts=10, batch_size=4, buffer_size=64, test_episodes=2, module_hidden=(8,))
+    learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), env.default_params)
+    assert int(learners.arbitrator) == 80 - 10  # one update per step from learning_starts on
+    w = np.asarray(metrics["weights"])  # both w_i are the position / 10, which starts at 0.5
+    assert np.all((w > 0) & (w <= 1)) and np.all(w[:, 0] == w[:, 1])
+    loss = np.asarray(metrics["arbitrator_loss"])  # its "loss": mean global rewards, each -1 or +9
+    assert np.all((loss >= -1) & (loss <= 9)) and loss[1] != 0
+
+
+def test_an_arbitrator_defined_in_a_test_runs_through_the_sweep(tmp_path):
+    from experiments import sweep
+    from tests.test_sweep import TINY
+
+    out = tmp_path / "own"
+    flags = TINY + ["--agents", "gracias", "--seeds", "1", "--settings", "1", "--episodes", "10",
+                    "--set", "arbitrator=first_feature", "--out", str(out)]
+    assert sweep.main(flags) == 0
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["agent"] for r in rows] == ["gracias"] and float(rows[0]["w_finish_race"]) == float(rows[0]["w_avoid_collision"])
+    assert (out / "figures" / "rollout_gracias.gif").exists() and (out / "figures" / "weight_map_gracias.png").exists()
+    assert "first feature arbitrator's weights w" == __import__("experiments.rollout").rollout.bars_title(
+        gj.agent.make_agent(gj.make_config(arbitrator="first_feature"), Chain(), Chain().reset(
+            jax.random.PRNGKey(0), Chain().default_params)[0]))
+
+
+# --- exploration as executed: epsilon per step, and the share of exploratory steps, for every agent ----
+
+RUNS, STEPS, DECAY = 192, 48, 32  # epsilon falls from 1 to 0.25 over 32 steps, then stays
+
+
+def greedy_choice(agent: Any, learners: Any, data: dict[str, jax.Array]) -> tuple[np.ndarray, np.ndarray]:
+    """(executed, greedy) for every stored step: the arbitrator's w (GRACIAS), the module index (Arbi-Q)
+    or the action (GM-Q, DDQN), recomputed from the stored inputs at epsilon 0."""
+    q = jax.vmap(jax.vmap(agent.modules.q_values, (None, 0)), (0, 0))(learners.modules.params, data["module_obs"])
+    if not agent.arbitrator.learns:
+        return np.asarray(data["action"]), np.asarray(jax.vmap(jax.vmap(joint_action, (None, 0)), (None, 0))(
+            jnp.ones(agent.num_modules), q))
+    greedy_w = jax.vmap(jax.vmap(agent.arbitrator.act, (None, 0, None, None)), (0, 0, None, None))(
+        learners.arbitrator, data["arb_obs"], jax.random.PRNGKey(0), 0.0)
+    if agent.arbitrator.one_hot:
+        return np.asarray(data["weights"]).argmax(-1), np.asarray(greedy_w).argmax(-1)
+    return np.asarray(data["weights"]), np.asarray(greedy_w)
+
+
+@pytest.mark.parametrize("name, share_if_exploring", [("gracias", 1.0), ("arbiq", 1 / 2), ("gmq", 2 / 3),
+                                                      ("ddqn", 2 / 3)])
+def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exploring):
+    """Nothing learns (learning_starts > STEPS), so step t's executed choice differs from the greedy one
+    exactly when it explored and the random pick is not the greedy one: GRACIAS's noisy w always
+    differs, Arbi-Q's random index is the greedy one with probability 1/2, GM-Q's and DDQN's random
+    action with probability 1/3. Over RUNS runs the share per step follows epsilon(t)."""
+    env = Chain()
+    config = gj.make_config(agent=name, epsilon_start=1.0, epsilon_end=0.25, epsilon_decay_steps=DECAY,
+                            learning_starts=10 * STEPS, buffer_size=STEPS, module_hidden=(8,), arbitrator_hidden=(8,))
+    agent, init, train_step = gj.train.make_train_step(config, env)
+    runners = jax.vmap(init, (0, None))(jax.random.split(jax.random.PRNGKey(1), RUNS), env.default_params)
+    step_all = jax.vmap(train_step, (0, None, None))
+    runners, _ = jax.jit(lambda r: run_steps(step_all, r, env.default_params, jnp.arange(STEPS)))(runners)
+    executed, greedy = greedy_choice(agent, runners.learners, runners.memory.data)
+    differs = np.any(executed != greedy, axis=-1) if executed.ndim == 3 else executed != greedy  # [RUNS, STEPS]
+    epsilon = np.asarray(optax.linear_schedule(1.0, 0.25, DECAY)(np.arange(STEPS)))
+    expected = epsilon * share_if_exploring
+    if name == "gracias":
+        np.testing.assert_array_equal(differs[:, 0], True)  # epsilon(0) = 1: every run explored
+    for window in (slice(0, 8), slice(12, 20), slice(24, 32), slice(32, 48)):  # a 4-sigma band per window
+        got, want = differs[:, window].mean(), expected[window].mean()
+        sigma = np.sqrt(want * (1 - want) / (RUNS * (window.stop - window.start))) + 1e-9
+        assert abs(got - want) < 4 * sigma + 0.01, f"{name}, steps {window}: explored {got:.3f}, epsilon says {want:.3f}"
+
+
+# --- when learning starts, and Arbi-Q's update on the index that acted -------------------------------
+
+def hop_runner(agent: str, learning_starts: int, batch_size: int):
+    config = gj.make_config(agent=agent, module_hidden=(8,), arbitrator_hidden=(8,), batch_size=batch_size,
+                            buffer_size=64, learning_starts=learning_starts, epsilon_start=0.0, epsilon_end=0.0,
+                            module_gamma=GAMMA, arbitrator_gamma=GAMMA)
+    agent_, init, train_step = gj.train.make_train_step(config, Hop())
+    params = HopParams(terminal=0.0)  # truncated: the targets bootstrap
+    return agent_, jax.jit(init)(jax.random.PRNGKey(0), params), jax.jit(train_step), params
+
+
+@pytest.mark.parametrize("learning_starts, batch_size", [(6, 4), (2, 4)])
+def test_learning_starts_at_the_larger_of_learning_starts_and_batch_size(learning_starts, batch_size):
+    _, runner, train_step, params = hop_runner("gracias", learning_starts, batch_size)
+    first = runner.learners
+    start = max(learning_starts, batch_size)
+    for t in range(start):
+        runner, stats = train_step(runner, params, t)
+        assert trees_equal(runner.learners, first), f"learned at step {t} < {start}"
+    runner, stats = train_step(runner, params, start)
+    assert not trees_equal(runner.learners.modules.params, first.modules.params)
+    assert not trees_equal(runner.learners.arbitrator.critic, first.arbitrator.critic)
+
+
+def test_arbiq_learns_on_the_index_of_the_module_that_acted():
+    """Every Hop transition is the same: x0 -> x1, global reward 1, truncated (bootstrapped). Greedy,
+    the arbitrator picks index i* = argmax Q_idx(x0) on every step, so its Double-DQN loss is
+    0.5 (y - Q_idx(x0)[i*])^2 with y = 1 + gamma Q_target(x1)[argmax Q_online(x1)], by hand."""
+    agent, runner, train_step, params = hop_runner("arbiq", 4, 4)
+    a = runner.learners.arbitrator
+    x0, x1 = np.array([1.0, 0.0]), np.array([1.0, 1.0])
+    net = lambda p, x: mlp(jax.tree.map(lambda v: np.asarray(v)[0], p["params"]), x)  # noqa: E731
+    acted = int(net(a.params, x0).argmax())
+    for t in range(4):
+        runner, _ = train_step(runner, params, t)
+    np.testing.assert_array_equal(np.asarray(runner.memory.data["weights"][:4]).argmax(-1), acted)
+    runner, stats = train_step(runner, params, 4)
+    y = 1.0 + GAMMA * net(a.target_params, x1)[net(a.params, x1).argmax()]
+    np.testing.assert_allclose(stats["arbitrator_loss"], 0.5 * (y - net(a.params, x0)[acted]) ** 2, rtol=1e-4)
+    other = 1 - acted  # the loss on the index that did not act is another number
+    assert abs(0.5 * (y - net(a.params, x0)[other]) ** 2 - float(stats["arbitrator_loss"])) > 1e-3
