@@ -1,0 +1,78 @@
+"""Env-steps/s of each arbitrator's 25-run grid (5 seeds x 5 reward settings), timed interleaved.
+
+Every arbitrator's fused training scan (one update of every learner per env step, batch 32) is
+compiled first; then the timed calls go round-robin (ddpg, td3, sac, ..., ddpg, td3, ...), so that
+a noisy shared machine slows every arbitrator alike, and the table reports each one's median and
+its ratio to DDPG's, measured in the same minutes. Runs are split over one host device per core.
+
+    python benchmarks/arbitrator_throughput.py                      # Racetrack and Bunny World
+    python benchmarks/arbitrator_throughput.py --envs racetrack --arbitrators ddpg td3 --steps 500
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["racetrack", "bunny_world"])
+    parser.add_argument("--arbitrators", nargs="+", default=["ddpg", "td3", "sac"],
+                        help="GRACIAS arbitrators (gracias_jax.arbitrators); the first is the baseline")
+    parser.add_argument("--steps", type=int, default=1000, help="env steps per run per timed call")
+    parser.add_argument("--repeats", type=int, default=5, help="timed calls per arbitrator")
+    parser.add_argument("--devices", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+
+    from gracias_jax.grid import use_host_devices
+
+    use_host_devices(args.devices)
+    import jax
+    import jax.numpy as jnp
+
+    import envs
+    import gracias_jax as gj
+    from gracias_jax.grid import make_grid, run_keys
+
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, {len(jax.devices())} "
+          f"devices; date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {args.steps} env steps per run "
+          f"per call, 25 runs, median of {args.repeats} interleaved calls")
+    print("| env | arbitrator | env-steps/s (median, 25 runs) | min - max | vs. " + args.arbitrators[0] + " | first call (s) |")
+    print("|---|---|---:|---:|---:|---:|")
+    for name in args.envs:
+        env, _ = envs.make(name)
+        params, keys = envs.reward_settings(name), run_keys(0, 5)
+        grids, first_call = {}, {}
+        for arbitrator in args.arbitrators:
+            config = gj.make_config(agent="gracias", arbitrator=arbitrator, learning_starts=32,
+                                    epsilon_decay_steps=args.steps)
+            _, init, train_step = gj.make_train_step(config, env)
+
+            def fused(key, p, init=init, train_step=train_step):
+                runner = init(key, p)
+                runner, stats = jax.lax.scan(lambda r, t: train_step(r, p, t), runner, jnp.arange(args.steps))
+                return stats["module_loss"].sum()
+
+            grids[arbitrator] = make_grid(fused)
+            start = time.perf_counter()
+            jax.block_until_ready(grids[arbitrator](keys, params))
+            first_call[arbitrator] = time.perf_counter() - start
+        times: dict[str, list[float]] = {a: [] for a in args.arbitrators}
+        for _ in range(args.repeats):
+            for arbitrator in args.arbitrators:
+                start = time.perf_counter()
+                jax.block_until_ready(grids[arbitrator](keys, params))
+                times[arbitrator].append(time.perf_counter() - start)
+        rate = {a: 25 * args.steps / statistics.median(t) for a, t in times.items()}
+        for a, t in times.items():
+            lo, hi = 25 * args.steps / max(t), 25 * args.steps / min(t)
+            print(f"| {name} | {a} | {rate[a]:,.0f} | {lo:,.0f} - {hi:,.0f} | {rate[a] / rate[args.arbitrators[0]]:.2f}x "
+                  f"| {first_call[a]:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
