@@ -21,13 +21,15 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from gracias_jax.arbitrators import ddpg, equal, index_dqn
+from gracias_jax.arbitrators import ddpg, equal, index_dqn, sac, td3
 from gracias_jax.arbitrators.base import Arbitrator, ArbitratorMinibatch
 
 Builder = Callable[..., Arbitrator]  # (config, num_modules, obs_dim, nets, obs_shape) -> Arbitrator
 
 _TABLE: dict[str, Builder] = {
     "ddpg": ddpg.make,
+    "td3": td3.make,
+    "sac": sac.make,
     "arbiq": index_dqn.make,
     "equal": equal.make,
 }

@@ -1,0 +1,168 @@
+"""GRACIAS's arbitrator learnt with SAC (Haarnoja et al. 2018, the learned-temperature version) over w in [0,1]^K.
+
+The policy is a tanh-squashed Gaussian mapped affinely onto [0,1]^K: the actor gives mean and log-std
+(clipped to SAC's [-20, 2]), u ~ N(mean, std^2), w = (tanh(u) + 1) / 2, and log pi(w | s) carries both
+Jacobians (`losses.squashed_log_prob`). Twin critics regress on the soft target
+y = r + discount * (min(Q1', Q2')(s', w') - alpha * log pi(w' | s')), w' ~ pi(. | s') from the current
+actor; the actor minimises alpha * log pi(w | s) - min(Q1, Q2)(s, w) through the reparameterised w; log
+alpha is learnt (Adam at the arbitrator's rate) towards the target entropy (-K by default). Only the
+critics have targets, soft-updated with tau. The order is SAC's: critics, then the actor on the updated
+critics, then alpha on the actor step's own log pi.
+
+Exploration is the policy's own sampling whenever epsilon > 0; epsilon = 0 (the greedy test policy) is
+the mean's squashed w. `update` draws its samples from a key carried in the state (split on every
+update), so it keeps the seam's `update(state, batch, discount)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from gracias_jax import losses
+from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.arbitrators.td3 import init_twin_critics, twin_q
+from gracias_jax.learners import Schedule, learning_rates
+from gracias_jax.networks import MLP, Critic
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clip on the actor's log-std
+
+
+@struct.dataclass
+class SACState:
+    actor: Any  # obs -> [2K]: mean, then log-std (before the clip)
+    critics: Any  # the two critics' parameters, stacked: every leaf [2, ...]
+    target_critics: Any
+    log_alpha: jax.Array  # log of the temperature
+    actor_opt: Any
+    critic_opt: Any
+    alpha_opt: Any
+    key: jax.Array  # for the samples `update` draws
+
+
+def squash(u: jax.Array) -> jax.Array:
+    """u -> w = (tanh(u) + 1) / 2 in [0, 1]."""
+    return (jnp.tanh(u) + 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class SAC:
+    obs_dim: int
+    num_modules: int
+    hidden: Sequence[int]
+    learning_rate: Schedule | float  # the critics' and log alpha's
+    actor_learning_rate: Schedule | float
+    tau: float
+    initial_alpha: float
+    target_entropy: float
+    actor_network: Any = None  # a flax module: obs -> [2K] (mean, log-std); None = MLP(hidden, 2K)
+    critic_network: Any = None  # a flax module: (obs, w) -> Q; None = Critic(hidden)
+    obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
+    label: str = "SAC"
+    one_hot: bool = False
+    learns: bool = True
+    explores_actions: bool = False
+
+    @property
+    def actor(self) -> Any:
+        return self.actor_network if self.actor_network is not None else MLP(tuple(self.hidden), 2 * self.num_modules)
+
+    @property
+    def critic(self) -> Any:
+        return self.critic_network if self.critic_network is not None else Critic(tuple(self.hidden))
+
+    @property
+    def optimizer(self) -> optax.GradientTransformation:
+        """The critics' and log alpha's."""
+        return optax.adam(self.learning_rate)
+
+    @property
+    def actor_optimizer(self) -> optax.GradientTransformation:
+        return optax.adam(self.actor_learning_rate)
+
+    def init(self, key: jax.Array) -> SACState:
+        k_actor, k_critics, k_update = jax.random.split(key, 3)
+        obs = jnp.zeros(tuple(self.obs_shape) or (self.obs_dim,), jnp.float32)
+        actor = self.actor.init(k_actor, obs)
+        critics = init_twin_critics(self.critic, k_critics, obs, self.num_modules)
+        log_alpha = jnp.asarray(np.log(self.initial_alpha), jnp.float32)
+        return SACState(actor, critics, critics, log_alpha, self.actor_optimizer.init(actor),
+                        self.optimizer.init(critics), self.optimizer.init(log_alpha),
+                        k_update)
+
+    def distribution(self, actor: Any, obs: Any) -> tuple[jax.Array, jax.Array]:
+        """(mean, log-std clipped to [-20, 2]) of u, each [..., K]."""
+        out = self.actor.apply(actor, obs)
+        k = self.num_modules
+        return out[..., :k], jnp.clip(out[..., k:], LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, actor: Any, obs: Any, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """A batch obs [B, ...] -> (w ~ pi(. | s) [B, K], log pi(w | s) [B]), reparameterised."""
+        mean, log_std = self.distribution(actor, obs)
+        u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        return squash(u), jax.vmap(losses.squashed_log_prob)(u, mean, log_std)
+
+    def act(self, state: SACState, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
+        mean, log_std = self.distribution(state.actor, obs)
+        sampled = squash(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape))
+        return jnp.where(epsilon > 0, sampled, squash(mean))
+
+    def actor_loss(self, actor: Any, critics: Any, alpha: jax.Array, obs: Any, key: jax.Array
+                   ) -> tuple[jax.Array, jax.Array]:
+        """(mean of alpha * log pi(w | s) - min Q(s, w), log pi [B]) with w ~ pi(. | s) drawn with `key`."""
+        w, log_prob = self.sample(actor, obs, key)
+        q = twin_q(self.critic, critics, obs, w)
+        return jax.vmap(losses.sac_actor_loss, (0, 0, None))(log_prob, q, alpha).mean(), log_prob
+
+    def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[SACState, jax.Array]:
+        b = batch
+        key, k_next, k_actor = jax.random.split(state.key, 3)
+        alpha = jnp.exp(state.log_alpha)
+        with jax.named_scope("sac_targets"):
+            next_w, next_log_prob = self.sample(state.actor, b.next_obs, k_next)
+            q_next = twin_q(self.critic, state.target_critics, b.next_obs, next_w)
+
+        def critic_loss(critics):
+            q = twin_q(self.critic, critics, b.obs, b.weights)
+            return jax.vmap(losses.sac_critic_loss, (0, 0, 0, 0, 0, None))(
+                q, b.reward, discount, q_next, next_log_prob, alpha).mean()
+
+        with jax.named_scope("sac_critic"):
+            loss, grads = jax.value_and_grad(critic_loss)(state.critics)
+            step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critics)
+            critics = optax.apply_updates(state.critics, step)
+        with jax.named_scope("sac_actor"):
+            grads, log_prob = jax.grad(self.actor_loss, has_aux=True)(state.actor, critics, alpha, b.obs, k_actor)
+            step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)
+            actor = optax.apply_updates(state.actor, step)
+
+        def alpha_loss(log_alpha):
+            return jax.vmap(losses.sac_alpha_loss, (None, 0, None))(log_alpha, log_prob, self.target_entropy).mean()
+
+        with jax.named_scope("sac_alpha"):
+            grad = jax.grad(alpha_loss)(state.log_alpha)
+            step, alpha_opt = self.optimizer.update(grad, state.alpha_opt, state.log_alpha)
+            log_alpha = optax.apply_updates(state.log_alpha, step)
+        target_critics = optax.incremental_update(critics, state.target_critics, self.tau)
+        return SACState(actor, critics, target_critics, log_alpha, actor_opt, critic_opt, alpha_opt, key), loss
+
+
+def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> SAC:
+    if config.normalize_weights:
+        raise ValueError("arbitrator 'sac' cannot normalize_weights: w / sum(w) has no density for its log pi.")
+    if config.actor_preactivation_l2:
+        raise ValueError("actor_preactivation_l2 is DDPG's penalty; arbitrator 'sac' does not take it (set it to 0).")
+    if nets and "gaussian_actor" not in nets:
+        raise ValueError(f"arbitrator 'sac' with networks {sorted(nets)} also needs nets['gaussian_actor'] "
+                         "(one input -> [2K]: mean, then log-std).")
+    _, critic_lr, actor_lr = learning_rates(config)
+    target_entropy = -float(num_modules) if config.sac_target_entropy is None else config.sac_target_entropy
+    return SAC(obs_dim, num_modules, config.arbitrator_hidden, critic_lr, critic_lr if actor_lr is None else actor_lr,
+               config.tau, config.sac_initial_alpha, target_entropy, actor_network=nets.get("gaussian_actor"),
+               critic_network=nets.get("critic"), obs_shape=obs_shape)
