@@ -117,8 +117,7 @@ def test_td3_delays_the_actor_and_targets_to_every_second_critic_update(td3):
     def q_of_actor(actor, i):
         return base.critic.apply(critic(second.critics, i), batch.obs, base.actor.apply(actor, batch.obs)).mean()
 
-    ascent = leaves(jax.grad(q_of_actor)(state.actor, 0))
-    other = leaves(jax.grad(q_of_actor)(state.actor, 1))
+    ascent, other = map(leaves, jax.jit(lambda a: [jax.grad(q_of_actor)(a, i) for i in range(2)])(state.actor))
     step = [n - o for n, o in zip(leaves(second.actor), leaves(state.actor))]
     disagree = 0
     for g, g2, s in zip(ascent, other, step):
@@ -220,12 +219,12 @@ def test_sac_actor_loss_matches_numpy_and_the_update_descends_it(sac):
     _, _, k_actor = jax.random.split(state.key, 3)
     w, log_prob, _ = np_policy(state.actor, x, np.asarray(jax.random.normal(k_actor, (B, K))))
     q = twin_q(new_state.critics, x, w)  # the critics after their step: SAC's order
-    loss, got_log_prob = arb.actor_loss(state.actor, new_state.critics, jnp.float32(ALPHA), batch.obs, k_actor)
+    (loss, got_log_prob), grads = jax.jit(jax.value_and_grad(arb.actor_loss, has_aux=True))(
+        state.actor, new_state.critics, jnp.float32(ALPHA), batch.obs, k_actor)
     np.testing.assert_allclose(got_log_prob, log_prob, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(loss, np.mean(ALPHA * log_prob - q.min(1)), rtol=1e-4, atol=1e-5)
     # the update took Adam's first step down this very loss: -lr * sign(gradient)
-    grads = leaves(jax.grad(lambda a: arb.actor_loss(a, new_state.critics, jnp.float32(ALPHA), batch.obs,
-                                                     k_actor)[0])(state.actor))
+    grads = leaves(grads)
     moved = 0
     for g, s in zip(grads, [n - o for n, o in zip(leaves(new_state.actor), leaves(state.actor))]):
         big = np.abs(g) > 1e-5
@@ -280,7 +279,7 @@ def test_sac_w_stays_in_the_unit_box_with_finite_log_prob_at_the_clipped_extreme
     w = np.asarray(act(state, obs, keys, 1.0))
     assert np.all((w >= 0) & (w <= 1))
     assert np.mean(w[..., 0] == 1.0) > 0.3  # float32's tanh saturated: the corner itself, still inside
-    _, log_prob = arb.sample(params, jnp.tile(obs[:1], (4096, 1)), jax.random.PRNGKey(8))
+    _, log_prob = jax.jit(arb.sample)(params, jnp.tile(obs[:1], (4096, 1)), jax.random.PRNGKey(8))
     assert np.all(np.isfinite(log_prob))
 
 
