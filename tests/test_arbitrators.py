@@ -274,7 +274,7 @@ def test_sac_w_stays_in_the_unit_box_with_finite_log_prob_at_the_clipped_extreme
     last["kernel"] = jnp.zeros_like(last["kernel"])
     last["bias"] = jnp.array([12.0, -6.0, 10.0, -30.0])
     state = state.replace(actor=params)
-    mean, log_std = arb.distribution(params, obs)
+    _, log_std = arb.distribution(params, obs)
     np.testing.assert_array_equal(log_std, np.tile([2.0, -20.0], (4, 1)))
     w = np.asarray(act(state, obs, keys, 1.0))
     assert np.all((w >= 0) & (w <= 1))
