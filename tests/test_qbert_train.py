@@ -302,7 +302,7 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
 
 def test_fused_train_runs_in_one_jit():
     """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call;
-    the run is the reference "qbert/ddqn" of tests/data/trainer_references.json, bit for bit."""
+    the run is the reference "qbert/ddqn" of this CPU's file under tests/data/references/, bit for bit."""
     from tests import trainer_references as refs
 
     spec = refs.QBERT_RUNS["ddqn"]  # 2 games, 2 epochs of 60 env steps, learning from step 90, batch 4

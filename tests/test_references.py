@@ -1,6 +1,6 @@
 """The trainer gives bit for bit the numbers it gave before the vector and Qbert trainers merged
 (issue 16): every metric of every epoch and a checksum of the final learners, against
-tests/data/trainer_references.json. One run per vector domain here (the others of that file are
+this CPU's file under tests/data/references/. One run per vector domain here (the others of that file are
 compared by `python -m tests.trainer_references`); Qbert's are pinned in tests/test_qbert_train.py
 (the fused DDQN run and the smoke run)."""
 

@@ -1,6 +1,6 @@
 """Small fixed training runs whose metrics and final learners are pinned bit for bit.
 
-`tests/data/trainer_references.json` holds, for every agent on Racetrack and Bunny World and
+`tests/data/references/<cpu>.json` holds, for every agent on Racetrack and Bunny World and
 for short Qbert runs, the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
 final learners (parameters, targets, optimiser states). They were recorded on the trainers
 before the vector and Qbert trainers became one (issue 16), so a refactor of the trainer that
