@@ -7,6 +7,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import envs
 import gracias_jax as gj
@@ -33,6 +34,7 @@ def fixed_action_return(env, params, action: int, episodes: int = 16) -> np.ndar
     return np.asarray(jax.jit(jax.vmap(episode))(jax.random.split(jax.random.PRNGKey(7), episodes)))
 
 
+@pytest.mark.slow
 def test_gracias_beats_a_car_that_never_moves_on_racetrack():
     env, params = envs.make("racetrack")
     # An easier reward setting than the paper's, so that 8000 steps suffice: three times the lap

@@ -60,6 +60,7 @@ def smoke(tmp_path_factory):
     return result
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_smoke_training_writes_finite_metrics(smoke):
     with open(os.path.join(smoke.out, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
@@ -80,6 +81,7 @@ def test_smoke_training_writes_finite_metrics(smoke):
     assert config["config"]["gracias"]["buffer_size"] == 2000 and config["num_envs"] == SMOKE_GAMES
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_smoke_run_writes_the_sweeps_summary_and_figures(smoke):
     """The run folder of every domain: summary.md with the final returns and problems, and the figures."""
     from experiments.figures import is_png
@@ -95,6 +97,7 @@ def test_smoke_run_writes_the_sweeps_summary_and_figures(smoke):
         assert json.load(f)["summary"]["figures"][0] == "figures/learning_curves.png"  # what run_folder redraws
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_killed_run_resumes_from_its_checkpoint(smoke):
     from experiments import qbert as cli
     from experiments.qbert_runs import run_name
@@ -122,6 +125,7 @@ def test_killed_run_resumes_from_its_checkpoint(smoke):
         assert f.read() == written
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_resume_refuses_other_flags(smoke, capsys):
     from experiments import qbert as cli
 
@@ -131,6 +135,7 @@ def test_resume_refuses_other_flags(smoke, capsys):
     assert "--steps cannot change" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
     from experiments import qbert as cli
     from experiments.qbert_runs import read_rows
@@ -147,6 +152,7 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
     assert not (tmp_path / "learners").exists()  # a diverged run leaves no final learners
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     """The smoke run's every metric and its final learners and replay, bit for bit, as recorded on the
     Qbert trainer before it merged with the vector one (tests/trainer_references.py says how to rerecord;
@@ -166,6 +172,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     assert expected["run"]["memory"] == got["memory"], "the replay memory differs (checksum)"
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.last_runner.memory
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
@@ -174,6 +181,7 @@ def test_replay_estimate_matches_the_allocated_bytes(smoke):
     assert memory.frames.dtype == jnp.uint8
 
 
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_reset_steps_are_stored_but_never_sampled(smoke):
     memory = smoke.last_runner.memory
     n = int(atari.available(memory))

@@ -41,6 +41,7 @@ def _sweep(*flags: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=900)
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_to_the_same_metrics_as_an_uninterrupted_one(tmp_path):
     cache = ["--cache-dir", str(tmp_path / "xla-cache")]
     whole, killed = (str(tmp_path / name) for name in ("whole", "killed"))
@@ -91,6 +92,7 @@ def chain_runs():
     return env, make_runs(make_config(**CHAIN), env)
 
 
+@pytest.mark.slow
 def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
     env, runs = chain_runs
     good, absurd = env.default_params, env.default_params.replace(time_penalty=-1e20)  # finite returns, but every squared TD error overflows
@@ -221,6 +223,7 @@ def one_host():
     return {int(n): _arrays(m) for n, m in json.loads(out).items()}
 
 
+@pytest.mark.slow
 def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers(one_host):
     one, two, four = one_host[1], one_host[2], one_host[4]
     for name in one:
@@ -231,6 +234,7 @@ def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers(
         np.testing.assert_allclose(one[name][:, :, 0], four[name][:, :, 0], rtol=1e-4, atol=1e-5, err_msg=name)
 
 
+@pytest.mark.slow
 def test_two_processes_with_two_devices_each_give_the_four_device_numbers(one_host):
     with socket.socket() as s:  # a free port for the coordinator
         s.bind(("localhost", 0))

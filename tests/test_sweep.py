@@ -88,6 +88,7 @@ def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monke
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
     assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out), "--env-set", "max_steps_in_episode=150"]) == 0
@@ -134,6 +135,7 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     assert (out / "summary.md").read_text().split("## Time")[0] == summary.split("## Time")[0]
 
 
+@pytest.mark.slow
 def test_pretrained_one_freezes_the_saved_module(tmp_path):
     from gracias_jax import checkpoint
 

@@ -198,7 +198,7 @@ def chain():
     return env, env.default_params
 
 
-@pytest.mark.parametrize("agent", ["gracias", "arbiq"])
+@pytest.mark.parametrize("agent", [pytest.param("gracias", marks=pytest.mark.slow), "arbiq"])  # eager GRACIAS: minutes
 def test_jit_equals_eager(chain, agent):
     env, params = chain
     config = gj.make_config(agent=agent, **{**TINY, "num_epochs": 1, "train_steps_per_epoch": 16})
