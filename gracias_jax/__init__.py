@@ -1,11 +1,37 @@
-"""gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan."""
+"""gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan.
 
-from gracias_jax.cpu_rng import unroll_threefry_on_cpu
+Importing the package imports nothing else: the names below and the submodules
+(`gracias_jax.train`, `gracias_jax.atari`, ...) load on first use, so `envs` can import
+`gracias_jax.fields` without the trainer, and no import changes JAX (the CPU Threefry lowering
+is switched on when a trainer is built: `gracias_jax/cpu_rng.py`).
+"""
 
-unroll_threefry_on_cpu()  # before anything is lowered: the same bits, faster on the CPU (gracias_jax/cpu_rng.py)
+from __future__ import annotations
 
-from gracias_jax.config import AGENTS, LOW_LR_PRESET, TrainConfig, make_config
-from gracias_jax.agent import Learners
-from gracias_jax.train import make_epoch_fns, make_train, make_train_step
+import importlib
+import importlib.util
+from typing import Any
 
-__all__ = ["AGENTS", "LOW_LR_PRESET", "TrainConfig", "make_config", "make_train", "make_epoch_fns", "make_train_step", "Learners"]
+_EXPORTS = {
+    "AGENTS": "config", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
+    "make_train": "train", "make_epoch_fns": "train", "make_train_step": "train",
+    "Learners": "agent",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    """`gracias_jax.make_train` and `gracias_jax.train` alike, imported on first access."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -25,6 +25,7 @@ import optax
 from flax import struct
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
+from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import DDPGBatch, QBatch
 
 
@@ -143,6 +144,7 @@ def make_loop(
     epsilon and whether learning has started, the same for every run of a grid). One epoch is
     `train_steps_per_epoch / num_games` train steps, then greedy test games.
     """
+    unroll_threefry_on_cpu()  # before the trainer is lowered; idempotent (gracias_jax/cpu_rng.py says how to leave it off)
     c, e = agent.config, batching.num_games
     pretrained = check_pretrained(c, pretrained)
     epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)

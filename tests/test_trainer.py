@@ -66,6 +66,9 @@ def test_q_loss_is_the_same_with_s_and_s_prime_in_one_forward_or_apart():
 
 def test_threefry_lowers_unrolled_on_the_cpu_with_the_known_answer():
     """gracias_jax.cpu_rng swaps the CPU lowering only: the Threefry-2x32 known-answer vector holds."""
+    from gracias_jax.cpu_rng import unroll_threefry_on_cpu
+
+    assert unroll_threefry_on_cpu()  # what building a trainer does (no import does it)
     key = jnp.array([0x13198A2E, 0x03707344], jnp.uint32)
     count = jnp.array([0x243F6A88, 0x85A308D3], jnp.uint32)
     bits = jax.jit(jax.extend.random.threefry_2x32)(key, count)
