@@ -65,7 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import numpy as np
 
     import envs
-    from envs.bunny_world import _greedy_move, closest_food, episode_stats, heuristic_policies
+    from envs.bunny_world import closest_food
+    from experiments.diagnostics.bunny_policies import episode_stats, greedy_move, heuristic_policies
     from gracias_jax.config import make_config
     from gracias_jax.grid import run_keys
     from gracias_jax.train import make_train, make_train_step
@@ -76,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config_over, env_over = VARIANTS[name]
         env, params = envs.make("bunny_world", **env_over)
         probe = jax.vmap(lambda key: env.reset_env(key, params)[1])(jax.random.split(jax.random.PRNGKey(99), 2048))
-        toward = jax.vmap(lambda s: _greedy_move(s, params, closest_food(s), 1.0))(probe)
+        toward = jax.vmap(lambda s: greedy_move(s, params, closest_food(s), 1.0))(probe)
         for policy in ("random", "closest_food", "flee"):
             play = jax.jit(lambda key, policy=policy: episode_stats(env, params, heuristic_policies(params)[policy],
                                                                      key, args.episodes))(jax.random.PRNGKey(7))
