@@ -3,6 +3,7 @@ checkpoints under OUT/checkpoints/<label>/, time per grid, and the runs the NaN/
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -32,13 +33,18 @@ class GridRunner:
         """Every (setting, seed) run of `config`, from its checkpoint if there is one; returns (agent, result)."""
         plan, a = self.plan, self.plan.args
         template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}  # one example each
-        runs = len(a.settings) * a.seeds
+        once = trains_once_per_seed(config) and len(a.settings) > 1 and not pretrained
+        settings = 1 if once else len(a.settings)
+        runs = settings * a.seeds
         progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
         batch = make_runs(config, plan.env, template or None, progress.on_epoch if progress else None)
-        inputs = flat_inputs(a.seed, a.seeds, plan.params, pretrained)
+        params = jax.tree.map(lambda x: x[:1], plan.params) if once else plan.params
+        inputs = flat_inputs(a.seed, a.seeds, params, pretrained)
         if not a.quiet:
-            print(f"[{label}] compiling {runs} runs ({len(a.settings)} settings x {a.seeds} seeds) on "
-                  f"{min(len(plan.devices), runs)} device(s) ...", file=sys.stderr, flush=True)
+            what = (f"{a.seeds} seeds, once for all {len(a.settings)} settings: no setting changes the global reward"
+                    if once else f"{len(a.settings)} settings x {a.seeds} seeds")
+            print(f"[{label}] compiling {runs} runs ({what}) on {min(len(plan.devices), runs)} device(s) ...",
+                  file=sys.stderr, flush=True)
 
         def on_start(first_epoch: int) -> None:
             if first_epoch:
@@ -48,13 +54,15 @@ class GridRunner:
                 progress.reset(first_epoch)
 
         checkpoints = os.path.join(a.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
-        result = grid_runs.run_grid(batch, inputs, len(a.settings), a.seeds, plan.devices, on_start=on_start,
+        result = grid_runs.run_grid(batch, inputs, settings, a.seeds, plan.devices, on_start=on_start,
                                     compiler_options=plan.compiler_options, checkpoint_dir=checkpoints,
                                     checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint,
                                     label=label)
         if progress and result.resumed_at < config.num_epochs:
             progress.finish()
         steps = runs * config.num_epochs * config.train_steps_per_epoch
+        if once:
+            result = on_every_setting(result, len(a.settings))
         self.results[label] = result
         self.timing[label] = dict(runs=runs, compile_s=result.compile_s, run_s=result.run_s,
                                   steps_per_s=steps / max(result.run_s, 1e-9))
@@ -76,3 +84,16 @@ class GridRunner:
         if self.plan.args.debug_kill_after_checkpoints == self.checkpoints_saved:  # for the kill-and-resume test
             os.kill(os.getpid(), signal.SIGKILL)
 
+
+def trains_once_per_seed(config: TrainConfig) -> bool:
+    """DDQN learns from the global reward alone, which no reward setting changes (they set module
+    rewards only), and seed r has the same key on every setting: one run per seed stands for all."""
+    return config.agent == "ddqn"
+
+
+def on_every_setting(result: GridResult, num_settings: int) -> GridResult:
+    """A one-setting `result` ([1, R, ...]) as the same runs on each of `num_settings` settings."""
+    tile = lambda x: np.repeat(np.asarray(x), num_settings, axis=0)  # noqa: E731 - [1, R] -> [S, R]
+    flat = lambda x: np.tile(np.asarray(x), (num_settings,) + (1,) * (np.ndim(x) - 1))  # [R] -> [S * R], setting-major  # noqa: E731
+    return dataclasses.replace(result, metrics={k: tile(v) for k, v in result.metrics.items()},
+                               learners=jax.tree.map(flat, result.learners), diverged_at=tile(result.diverged_at))

@@ -301,8 +301,11 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             "",
         ]
         if "ddqn" in agents_of(table) and len(settings_of(table)) > 1:
+            how = ("so it was trained once per seed and those runs are reported on every setting (its rows, "
+                   "figures and table entries repeat them)" if "ddqn" in meta.get("once_per_seed", ())
+                   else "its runs are the same on every setting")
             lines += ["DDQN learns from the global reward only, which no reward setting changes, and every setting "
-                      "gets the same seed keys: its runs are the same on every setting.", ""]
+                      f"gets the same seed keys: {how}.", ""]
         lines += [
             "## The paper's claims at this budget",
             "",

@@ -284,3 +284,28 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
     assert "GM-Q's loss under incomparable scales shows from about 300 episodes" in text
     full = open(report.write_summary(str(tmp_path / "full.md"), {}, dict(meta, episodes=2000))).read()
     assert "## Budget" not in full
+
+
+def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, monkeypatch):
+    import experiments.runs
+    from tests.test_reliability import fake_grid_result
+
+    grids = []
+
+    def record(runs, inputs, num_settings, num_seeds, *args, label="grid", **kwargs):  # nothing compiles
+        grids.append((label, num_settings, len(inputs["run_id"])))
+        return fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
+
+    monkeypatch.setattr(experiments.runs, "run_grid", record)
+    out = tmp_path / "once"
+    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0",
+                              "--out", str(out)]) == 0
+    assert grids == [("gracias", 2, 4), ("ddqn", 1, 2)]  # settings, runs: DDQN's 2 seeds stand for both settings
+    table = report.read_csv(str(out / "metrics.csv"))
+    ddqn = table["agent"] == "ddqn"
+    assert set(table["setting"][ddqn]) == {1, 5}
+    on = {k: table["test_return"][ddqn & (table["setting"] == k)] for k in (1, 5)}
+    np.testing.assert_array_equal(on[1], on[5])
+    summary = (out / "summary.md").read_text()
+    assert "trained once per seed and those runs are reported on every setting" in summary
+    assert "| DDQN | 2 |" in summary.split("## Time")[1]  # the Time table counts the runs that trained
