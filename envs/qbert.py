@@ -264,6 +264,10 @@ class Qbert(ModularEnvironment):
         """The per-game ALE seeds `reset(key, ...)` uses (int32 [num_envs])."""
         return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
 
+    def get_obs(self, state: QbertState, params: EnvParams | None = None, key: Any = None) -> Observation:
+        """The observation of `state`'s current frames (gymnax's hook; what `reset` and `step` return)."""
+        return observation(state.frames)
+
     def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[Observation, QbertState]:
         """Reset all `num_envs` games, seeding ALE from `key` (see `reset_seeds`)."""
         if params is None:

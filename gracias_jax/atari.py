@@ -470,7 +470,7 @@ class BatchedGames:
 
     def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
-        obs = _observation(runner.env_state.frames)
+        obs = self.env.get_obs(runner.env_state)  # the env's own views of its current frames
         w, action = jax.vmap(agent.act, (None, 0, 0, None))(
             runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
@@ -490,12 +490,6 @@ class BatchedGames:
                   env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
         obs, state, r, terminated, truncated, _ = self.test_env.step(key, state, action, env_params)
         return obs, state, r, terminated, truncated
-
-
-def _observation(frames: jax.Array) -> Any:
-    from envs.qbert import observation
-
-    return observation(frames)
 
 
 # --------------------------------------------------------------------------------------------
