@@ -23,6 +23,7 @@ import numpy as np
 
 import envs
 from experiments.presets import LABELS
+from experiments.runs import FAST_COMPILE
 from gracias_jax.agent import Agent
 
 MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
@@ -40,8 +41,9 @@ def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[s
                   ) -> Callable[[Any, Any, jax.Array], dict[str, Any]]:
     """recorder(learners, env_params, key) -> one greedy episode from a reset, as numpy arrays.
 
-    The episode is `horizon` steps in one jitted scan (compiled once; env params
-    are traced, so other settings reuse it), cut on the host at the first
+    The episode is `horizon` steps in one jitted scan (compiled once, by default
+    at XLA's lowest optimisation level, `FAST_COMPILE`; env params are traced, so
+    other settings reuse it), cut on the host at the first
     terminated or truncated step: states [L + 1] (pytree), w [L, K], rewards [L],
     length L. Step t acts on states[t] with weights w[t] and reaches states[t + 1];
     the last state is the final one (steps are `step_env`'s, without auto-reset).
@@ -63,7 +65,9 @@ def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[s
         states = jax.tree.map(lambda first, rest: jnp.concatenate([first[None], rest]), state, states)
         return states, w, rewards, done
 
-    run = jax.jit(run, compiler_options=compiler_options)
+    # One episode runs in milliseconds; compiling its scan is what costs (25 s of the recorder's 25 s
+    # on Bunny World on a loaded 2-core CPU, 13 s at XLA's lowest backend optimisation level).
+    run = jax.jit(run, compiler_options=FAST_COMPILE if compiler_options is None else compiler_options)
 
     def recorder(learners: Any, env_params: Any, key: jax.Array) -> dict[str, Any]:
         states, w, rewards, done = run(learners, env_params, key)
@@ -114,44 +118,62 @@ def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode
     weights that choose the action from that state (the final state repeats
     the last step's w).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.animation import PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from PIL import Image  # a matplotlib dependency
 
     length, w, rewards = episode["length"], episode["w"], episode["rewards"]
     returns = np.concatenate([[0.0], np.cumsum(rewards)])  # return so far at each state
     labels = bar_labels(agent, env)
 
     fig = Figure(figsize=(7.5, 5.0), dpi=DPI)
+    canvas = FigureCanvasAgg(fig)
     world = fig.add_axes((0.03, 0.12, 0.6, 0.74))  # fixed positions: every frame has the same layout
     world.set_axis_off()  # the world has its own border
     bars_ax = fig.add_axes((0.71, 0.22, 0.26, 0.6))
     bars = bars_ax.bar(range(len(labels)), w[0], color="tab:purple")
     bars_ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=9)
     bars_ax.set_ylim(0.0, 1.05)
-    bars_ax.set_yticks([0.0, 0.5, 1.0])  # few tick labels: text is most of a frame's drawing time
+    bars_ax.set_yticks([0.0, 0.5, 1.0])
     bars_ax.set_title(_BARS_TITLE[agent.kind], fontsize=9)
     heading = fig.suptitle("", fontsize=10)
-    writer = PillowWriter(fps=FPS)
-    with writer.saving(fig, path, dpi=DPI):
-        for t in frame_indices(length + 1, max_frames):
-            for bar, height in zip(bars, w[min(t, length - 1)]):
-                bar.set_height(float(height))
-            _remove_drawing(world)
-            envs.draw(env_name, world, jax.tree.map(lambda x: x[t], episode["states"]), params)
-            heading.set_text(f"{title}  step {t}/{length}  return {returns[t]:.1f}".strip())
-            writer.grab_frame()
+    # Blitting: the axes, ticks and labels are drawn once into a background; each frame restores it
+    # and draws only what moves (the world's drawing, the bars, the titles). Redrawing the whole
+    # figure per frame spent most of a GIF's time laying out the same tick labels again.
+    frames, background = [], None
+    for t in frame_indices(length + 1, max_frames):
+        for bar, height in zip(bars, w[min(t, length - 1)]):
+            bar.set_height(float(height))
+        _remove_drawing(world)
+        envs.draw(env_name, world, jax.tree.map(lambda x: x[t], episode["states"]), params)
+        heading.set_text(f"{title}  step {t}/{length}  return {returns[t]:.1f}".strip())
+        if background is not None and world.get_legend() is not None:
+            world.get_legend().remove()  # the first frame's legend is in the background: the same key every frame
+        moving = [*_drawing(world, legend=False), world.title, *bars, heading]
+        for artist in moving:
+            artist.set_animated(True)
+        if background is None:
+            canvas.draw()  # all but `moving`, with the world's limits and aspect as envs.draw set them
+            background = canvas.copy_from_bbox(fig.bbox)
+        canvas.restore_region(background)
+        for artist in moving:
+            fig.draw_artist(artist)
+        frames.append(Image.fromarray(np.array(canvas.buffer_rgba())))
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / FPS), loop=0)
     return path
 
 
+def _drawing(ax: Any, legend: bool = True) -> list[Any]:
+    """What `envs.draw` put on `ax`: its patches, lines, collections, texts (and legend)."""
+    key = ax.get_legend() if legend else None
+    return [*ax.patches, *ax.lines, *ax.collections, *ax.texts, *([key] if key is not None else [])]
+
+
 def _remove_drawing(ax: Any) -> None:
-    """Take away what `envs.draw` put on `ax` (cheaper than `ax.clear()`, which rebuilds the axes' ticks)."""
-    for artist in [*ax.patches, *ax.lines, *ax.collections, *ax.texts]:
+    """Take away what `envs.draw` put on `ax`, but its legend (cheaper than `ax.clear()`, which rebuilds
+    the axes' ticks); the legend goes after the next `envs.draw` has made its own."""
+    for artist in _drawing(ax, legend=False):
         artist.remove()
-    if ax.get_legend() is not None:
-        ax.get_legend().remove()
 
 
 def rollout_title(agent_name: str, env_name: str, setting: int, seed: int) -> str:
