@@ -3,7 +3,33 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shlex
 from typing import Any, Callable, Sequence
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PATH_FLAGS = ("--out", "--resume", "--cache-dir")  # flags whose value is a path on this machine
+
+
+def command_line(prog: str, argv: Sequence[str], root: str = REPO_ROOT) -> str:
+    """`prog argv` as one shell line, with the paths of `PATH_FLAGS` relative to the repository root,
+    so that a run folder's config.json and summary.md name no machine's directories."""
+    words, after_flag = [], False
+    for word in argv:
+        flag, eq, value = word.partition("=")
+        if after_flag:
+            word = _relative(word, root)
+        elif eq and flag in PATH_FLAGS:
+            word = f"{flag}={_relative(value, root)}"
+        after_flag = word in PATH_FLAGS
+        words.append(word)
+    return " ".join([prog, *map(shlex.quote, words)])
+
+
+def _relative(path: str, root: str) -> str:
+    if not path or path.startswith("~"):  # "": no cache; "~/...": already names no machine
+        return path
+    return os.path.relpath(os.path.abspath(path), root)
 
 
 def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:

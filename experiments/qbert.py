@@ -3,7 +3,7 @@
     python -m experiments.qbert                                    # the paper's budget: 30M steps per run
     python -m experiments.qbert --steps 400000 --agents gracias,ddqn --buffer-size 100000
     python -m experiments.qbert --steps 2000 --epoch-steps 1000 --test-episodes 2 --buffer-size 512 \\
-        --learning-starts 1500 --batch-size 8 --max-test-steps 100 --num-envs 2 --out /tmp/qbert-smoke
+        --learning-starts 1500 --batch-size 8 --max-test-steps 100 --num-envs 2 --out runs/qbert-smoke
 
 Defaults are the paper's protocol (appendix E: 30M env steps, 40k-step training epochs, each
 followed by 20 greedy test episodes) and the DQN/DDPG hyper-parameters of
@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import shlex
 import sys
 import time
 from typing import Any, Sequence
@@ -142,7 +141,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     except ValueError as e:
         parser.error(str(e))
     args.out = args.out or os.path.join("runs", f"qbert-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = "python -m experiments.qbert" + "".join(" " + shlex.quote(a) for a in argv)
+    args.command = cli.command_line("python -m experiments.qbert", argv)
     return args
 
 

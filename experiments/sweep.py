@@ -22,7 +22,6 @@ import argparse
 import datetime
 import json
 import os
-import shlex
 import sys
 from typing import Any, Sequence
 
@@ -152,7 +151,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args.overrides = overrides
     args.out = args.out or os.path.join(
         "runs", f"{args.preset}-{args.env}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in argv)
+    args.command = cli.command_line("python -m experiments.sweep", argv)
     args._parser = parser
     return args
 

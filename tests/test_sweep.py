@@ -309,3 +309,16 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
     summary = (out / "summary.md").read_text()
     assert "trained once per seed and those runs are reported on every setting" in summary
     assert "| DDQN | 2 |" in summary.split("## Time")[1]  # the Time table counts the runs that trained
+
+
+def test_recorded_commands_name_paths_relative_to_the_repository_root():
+    from experiments import cli
+
+    root = cli.REPO_ROOT
+    line = cli.command_line("python -m experiments.sweep", [
+        "--out", os.path.join(root, "runs", "a b"), f"--resume={os.path.join(root, 'runs', 'x')}",
+        "--cache-dir", "", "--set", "module_lr=1e-3", "--env", "racetrack"])
+    assert line == ("python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
+                    "--set module_lr=1e-3 --env racetrack")
+    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out ../elsewhere/r"
+    assert cli.command_line("p", ["--cache-dir", "~/.cache/x"]) == "p --cache-dir '~/.cache/x'"
