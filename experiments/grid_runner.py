@@ -33,7 +33,7 @@ class GridRunner:
         """Every (setting, seed) run of `config`, from its checkpoint if there is one; returns (agent, result)."""
         plan, a = self.plan, self.plan.args
         template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}  # one example each
-        once = trains_once_per_seed(config) and len(a.settings) > 1 and not pretrained
+        once = self.once_per_seed(config) and not pretrained
         settings = 1 if once else len(a.settings)
         runs = settings * a.seeds
         progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
@@ -68,6 +68,12 @@ class GridRunner:
                                   steps_per_s=steps / max(result.run_s, 1e-9))
         return batch.agent, result
 
+    def once_per_seed(self, config: TrainConfig) -> bool:
+        """Whether `config`'s runs train once per seed and stand for every setting of this sweep: DDQN
+        (`trains_once_per_seed`), when the settings differ in module-reward fields only."""
+        return (trains_once_per_seed(config) and len(self.plan.setting_params) > 1
+                and all("_module_" in name for name in differing_fields(self.plan.setting_params)))
+
     def diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
         """The (setting index, seed) runs the guard stopped, each named in `problems`."""
         bad = {(int(s), int(r)) for s, r in np.argwhere(result.diverged_at >= 0)}
@@ -97,3 +103,11 @@ def on_every_setting(result: GridResult, num_settings: int) -> GridResult:
     flat = lambda x: np.tile(np.asarray(x), (num_settings,) + (1,) * (np.ndim(x) - 1))  # [R] -> [S * R], setting-major  # noqa: E731
     return dataclasses.replace(result, metrics={k: tile(v) for k, v in result.metrics.items()},
                                learners=jax.tree.map(flat, result.learners), diverged_at=tile(result.diverged_at))
+
+
+def differing_fields(params: list[Any]) -> list[str]:
+    """The env params fields whose values differ between the reward settings `params`."""
+    first = params[0]
+    return [f.name for f in dataclasses.fields(first)
+            if any(not np.array_equal(np.asarray(getattr(first, f.name)), np.asarray(getattr(p, f.name)))
+                   for p in params[1:])]

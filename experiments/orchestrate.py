@@ -24,7 +24,7 @@ import jax
 from experiments import presets as P
 from experiments import report, run_folder
 from experiments.agent_views import AgentViews
-from experiments.grid_runner import GridRunner, trains_once_per_seed
+from experiments.grid_runner import GridRunner
 from experiments.runs import GridResult
 from experiments.sweep_plan import SweepPlan, config_record, make_plan
 from gracias_jax import checkpoint
@@ -158,7 +158,7 @@ class Sweep:
                     rollout_note=self.views.rollout_note(), rollout_s=self.views.rollout_s,
                     wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown(),
                     paper_episodes=P.PROTOCOL[a.env].paper_episodes, budget_note=P.PROTOCOL[a.env].budget_note,
-                    once_per_seed=[n for n, c in plan.configs.items() if trains_once_per_seed(c) and len(a.settings) > 1])
+                    once_per_seed=[n for n, c in plan.configs.items() if self.grids.once_per_seed(c)])
 
     def _pretrain_markdown(self) -> str:
         if not self.pretrain_tables:

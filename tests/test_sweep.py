@@ -311,6 +311,22 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
     assert "| DDQN | 2 |" in summary.split("## Time")[1]  # the Time table counts the runs that trained
 
 
+def test_settings_that_differ_beyond_module_rewards_train_ddqn_on_each():
+    from types import SimpleNamespace
+
+    import envs
+    from experiments.grid_runner import GridRunner
+    from gracias_jax.config import make_config
+
+    settings = [envs.reward_settings("bunny_world", k) for k in (1, 5)]
+    ddqn, gracias = make_config(agent="ddqn"), make_config(agent="gracias")
+    paper = GridRunner(SimpleNamespace(setting_params=settings), [])
+    assert paper.once_per_seed(ddqn) and not paper.once_per_seed(gracias)
+    assert not GridRunner(SimpleNamespace(setting_params=settings[:1]), []).once_per_seed(ddqn)  # one setting
+    other_global = [settings[0], settings[1].replace(death_penalty=-50.0)]  # the global reward differs
+    assert not GridRunner(SimpleNamespace(setting_params=other_global), []).once_per_seed(ddqn)
+
+
 def test_recorded_commands_name_paths_relative_to_the_repository_root():
     from experiments import cli
 
