@@ -157,7 +157,8 @@ class Sweep:
                     figures=self.table_figures + self.views.figures, rollouts=self.views.rollouts,
                     rollout_note=self.views.rollout_note(), rollout_s=self.views.rollout_s,
                     wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown(),
-                    paper_episodes=P.PROTOCOL[a.env].paper_episodes, budget_note=P.PROTOCOL[a.env].budget_note)
+                    paper_episodes=P.PROTOCOL[a.env].paper_episodes, budget_note=P.PROTOCOL[a.env].budget_note,
+                    once_per_seed=[n for n, c in plan.configs.items() if self.grids.once_per_seed(c)])
 
     def _pretrain_markdown(self) -> str:
         if not self.pretrain_tables:

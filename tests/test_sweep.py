@@ -88,6 +88,7 @@ def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monke
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
     assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out), "--env-set", "max_steps_in_episode=150"]) == 0
@@ -134,6 +135,7 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     assert (out / "summary.md").read_text().split("## Time")[0] == summary.split("## Time")[0]
 
 
+@pytest.mark.slow
 def test_pretrained_one_freezes_the_saved_module(tmp_path):
     from gracias_jax import checkpoint
 
@@ -282,3 +284,57 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
     assert "GM-Q's loss under incomparable scales shows from about 300 episodes" in text
     full = open(report.write_summary(str(tmp_path / "full.md"), {}, dict(meta, episodes=2000))).read()
     assert "## Budget" not in full
+
+
+def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, monkeypatch):
+    import experiments.runs
+    from tests.test_reliability import fake_grid_result
+
+    grids = []
+
+    def record(runs, inputs, num_settings, num_seeds, *args, label="grid", **kwargs):  # nothing compiles
+        grids.append((label, num_settings, len(inputs["run_id"])))
+        return fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
+
+    monkeypatch.setattr(experiments.runs, "run_grid", record)
+    out = tmp_path / "once"
+    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0",
+                              "--out", str(out)]) == 0
+    assert grids == [("gracias", 2, 4), ("ddqn", 1, 2)]  # settings, runs: DDQN's 2 seeds stand for both settings
+    table = report.read_csv(str(out / "metrics.csv"))
+    ddqn = table["agent"] == "ddqn"
+    assert set(table["setting"][ddqn]) == {1, 5}
+    on = {k: table["test_return"][ddqn & (table["setting"] == k)] for k in (1, 5)}
+    np.testing.assert_array_equal(on[1], on[5])
+    summary = (out / "summary.md").read_text()
+    assert "trained once per seed and those runs are reported on every setting" in summary
+    assert "| DDQN | 2 |" in summary.split("## Time")[1]  # the Time table counts the runs that trained
+
+
+def test_settings_that_differ_beyond_module_rewards_train_ddqn_on_each():
+    from types import SimpleNamespace
+
+    import envs
+    from experiments.grid_runner import GridRunner
+    from gracias_jax.config import make_config
+
+    settings = [envs.reward_settings("bunny_world", k) for k in (1, 5)]
+    ddqn, gracias = make_config(agent="ddqn"), make_config(agent="gracias")
+    paper = GridRunner(SimpleNamespace(setting_params=settings), [])
+    assert paper.once_per_seed(ddqn) and not paper.once_per_seed(gracias)
+    assert not GridRunner(SimpleNamespace(setting_params=settings[:1]), []).once_per_seed(ddqn)  # one setting
+    other_global = [settings[0], settings[1].replace(death_penalty=-50.0)]  # the global reward differs
+    assert not GridRunner(SimpleNamespace(setting_params=other_global), []).once_per_seed(ddqn)
+
+
+def test_recorded_commands_name_paths_relative_to_the_repository_root():
+    from experiments import cli
+
+    root = cli.REPO_ROOT
+    line = cli.command_line("python -m experiments.sweep", [
+        "--out", os.path.join(root, "runs", "a b"), f"--resume={os.path.join(root, 'runs', 'x')}",
+        "--cache-dir", "", "--set", "module_lr=1e-3", "--env", "racetrack"])
+    assert line == ("python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
+                    "--set module_lr=1e-3 --env racetrack")
+    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out ../elsewhere/r"
+    assert cli.command_line("p", ["--cache-dir", "~/.cache/x"]) == "p --cache-dir '~/.cache/x'"
