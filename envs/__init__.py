@@ -1,47 +1,32 @@
-"""Modular RL domains: `make`, `reward_settings` and `render` by name.
+"""Modular RL domains by name: `make`, `reward_settings`, `render`, `draw`, `check_env`, `register`.
 
-Each domain lives in its own module (`envs/<name>.py`) and exports:
-
-* `ENV_CLASS`: the environment class (its constructor takes `ENV_KWARGS`);
-* `REWARD_SETTINGS`: the paper's five module-reward settings, as dicts of
-  params field -> value, in the paper's order (setting 1 first);
-* `render(state, params, path)`: draw one state to a PNG;
-* `draw(ax, state, params)` (Racetrack, Bunny World): the same drawing onto a matplotlib Axes, which
-  `render` and the sweep's rollout GIFs (`experiments.rollout`) share.
+A domain is a module (`envs/<name>.py`, or any importable `package.module`) that exports
+`ENV_CLASS` and `REWARD_SETTINGS`, and optionally `PROTOCOL`, `ENV_KWARGS`, `check_relations`,
+`render`, `draw` and `map_layout`: `envs/registry.py` lists them and resolves every name (a
+registered one, a module path, or `mo:<gym id>`). `docs/own_domain.md` writes one from scratch.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
-from types import ModuleType
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs import param_checks
+from envs.env_check import EnvCheckError, check_env
 from envs.core import ModularEnvironment, Observation
+from envs.protocol import Protocol
+from envs.registry import domain, names, protocol, register
 from gracias_jax import fields
 
-__all__ = ["make", "reward_settings", "render", "draw", "names", "check", "parse_overrides", "Observation",
-           "ModularEnvironment"]
+__all__ = ["make", "reward_settings", "render", "draw", "can_draw", "names", "check", "parse_overrides",
+           "Observation", "ModularEnvironment", "register", "domain", "protocol", "Protocol", "check_env",
+           "EnvCheckError"]
 
-_MODULES = {
-    "bunny_world": "envs.bunny_world",
-    "racetrack": "envs.racetrack",
-    "qbert": "envs.qbert",
-}
-
-
-def names() -> tuple[str, ...]:
-    return tuple(_MODULES)
-
-
-def _domain(name: str) -> ModuleType:
-    if name not in _MODULES:
-        raise ValueError(f"Unknown environment {name!r}; valid names: {', '.join(_MODULES)}.")
-    return importlib.import_module(_MODULES[name])
+_domain = domain  # the one lookup (envs/registry.py)
 
 
 def make(name: str, **overrides: Any) -> tuple[ModularEnvironment, Any]:
@@ -64,7 +49,7 @@ def replace_params(params: Any, overrides: dict[str, Any], name: str, extra: tup
         raise ValueError(
             f"Unknown {name} override(s) {unknown}; valid keys: {', '.join(sorted(valid + list(extra)))}."
         )
-    params = params.replace(**fields.checked_values(params, overrides, f"{name}: "))
+    params = params.replace(**param_checks.checked_values(type(params), overrides, f"{name}: "))
     check(name, params)
     return params
 
@@ -72,7 +57,7 @@ def replace_params(params: Any, overrides: dict[str, Any], name: str, extra: tup
 def check(name: str, params: Any) -> None:
     """Refuse (one-line ValueError) params of `name` with a field of the wrong type or range, or fields that
     contradict each other (the domain's `check_relations`). Concrete, unbatched params only: never in a step."""
-    fields.validate(params, f"{name}: ")
+    param_checks.validate(params, f"{name}: ")
     relations = getattr(_domain(name), "check_relations", None)
     if relations is not None:
         try:
@@ -85,18 +70,18 @@ def parse_overrides(name: str, texts: dict[str, str]) -> dict[str, Any]:
     """`--env-set KEY=VALUE` texts converted by the type each params field declares (constructor arguments,
     `ENV_KWARGS`, as Python literals); a value its field cannot be is refused naming the field."""
     domain = _domain(name)
-    values = fields.parse_overrides(domain.ENV_CLASS.params_class, texts)
-    params_fields = fields.checks(domain.ENV_CLASS.params_class)
+    values = param_checks.parse_overrides(domain.ENV_CLASS.params_class, texts)
+    params_fields = param_checks.checks(domain.ENV_CLASS.params_class)
     for key in set(texts) & set(getattr(domain, "ENV_KWARGS", ())) - set(params_fields):
         values[key] = fields.literal(key, texts[key])  # the constructor checks it
     return values
 
 
 def reward_settings(name: str, index: int | None = None, **overrides: Any) -> Any:
-    """The paper's module-reward settings for `name` as params.
+    """The domain's module-reward settings (`REWARD_SETTINGS`) for `name` as params.
 
     With `index` (1-based, as the paper numbers them) one setting; without it all
-    five stacked along a leading axis of 5, ready for `jax.vmap`. `overrides` change the other
+    of them stacked along a leading axis, ready for `jax.vmap`. `overrides` change the other
     params fields (a field a setting fixes is refused: it would be silently replaced). Every setting
     is checked (`check`) before it is stacked.
     """
@@ -119,13 +104,20 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
 
 def render(name: str, state: Any, params: Any, path: str) -> str:
     """Draw one (unbatched) state of `name` to a PNG at `path`; returns the path."""
-    return _domain(name).render(state, params, path)
+    domain = _domain(name)
+    if not callable(getattr(domain, "render", None)):
+        raise ValueError(f"{name} exports no render(state, params, path); add one to draw a state to a PNG.")
+    return domain.render(state, params, path)
 
 
 def draw(name: str, ax: Any, state: Any, params: Any) -> None:
     """Draw one (unbatched) state of `name` onto the matplotlib Axes `ax` (as `render` draws it)."""
-    domain = _domain(name)
-    if not hasattr(domain, "draw"):
+    if not can_draw(name):
         raise ValueError(f"{name} has no draw(ax, state, params) (Racetrack and Bunny World have one); "
                          "use envs.render for a PNG.")
-    domain.draw(ax, state, params)
+    _domain(name).draw(ax, state, params)
+
+
+def can_draw(name: str) -> bool:
+    """Whether `name` exports `draw(ax, state, params)` (what the sweep's GIFs need)."""
+    return callable(getattr(_domain(name), "draw", None))

@@ -72,6 +72,7 @@ from flax import struct
 from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
+from envs.protocol import Protocol
 from gracias_jax.fields import ARRAY, bounded
 
 UP, DOWN, LEFT, RIGHT, STAY = range(5)
@@ -155,6 +156,23 @@ REWARD_SETTINGS = (
 )
 
 ENV_KWARGS = ("walls",)
+
+# How the sweep runs Bunny World (envs/protocol.py). 1000-step cap; a random policy is caught after ~140
+# steps, the heuristics live 380-870 (README), so an epoch of 10 episodes is 3000 steps. Paper 5.2:
+# setting 2 is where GM-Q fails; 5.4: AvoidPredator (module 1) is the pre-trained one.
+# The modules' rate, chosen by whether each module learns its own sub-task alone
+# (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
+# AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules meet issue 12's bar
+# on every seed (1e-3 misses it on one seed of three). --set module_lr=1e-2 gives the paper's back.
+PROTOCOL = Protocol(episodes=4000, from_paper=True, default_preset_episodes=100, typical_episode_length=300,
+                    train_steps_per_epoch=3000, comparable=1, incomparable=2, pretrain_module=1,
+                    config={"module_lr": 3e-4})
+
+
+def map_layout(params: "EnvParams") -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
+    """The weight map's extent, [0, world_size]^2, and the walls drawn over it."""
+    size = float(params.world_size)
+    return (0.0, size, 0.0, size), [tuple(float(v) for v in wall) for wall in np.asarray(params.walls)]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -51,6 +51,7 @@ from flax import struct
 from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
+from envs.protocol import Protocol
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
 from gracias_jax.fields import Check, FieldError, bounded, check_value
 
@@ -120,6 +121,10 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
         (-10.0, 1.0, 5.0, 20.0, 10.0, 50.0),
     )
 )
+
+# What the claims report reads (experiments.report): setting 1 comparable, setting 2 (the death penalty
+# x5) where GM-Q should suffer. Qbert's budget is in env steps (`python -m experiments.qbert --steps`).
+PROTOCOL = Protocol(comparable=1, incomparable=2)
 
 ENV_KWARGS = ("num_envs", "sticky_actions", "num_threads", "noop_max", "max_episode_frames")
 # What the constructor's arguments accept (checked before any ALE game is built).
@@ -442,6 +447,7 @@ __all__ = [
     "QbertState",
     "Qbert",
     "REWARD_SETTINGS",
+    "PROTOCOL",
     "observation",
     "render",
     "require_ale",

@@ -67,9 +67,10 @@ from flax import struct
 from gymnax.environments import environment, spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
+from envs.protocol import Protocol
 from gracias_jax.fields import bounded
 
-__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "draw", "render",
+__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "PROTOCOL", "map_layout", "draw", "render",
            "check_relations"]
 
 # A finite stand-in for "never": keeps min/argmin arithmetic free of inf - inf.
@@ -137,6 +138,24 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
         (15.0, -1.0, -30.0, -5.0),
     )
 )
+
+# How the sweep runs Racetrack (envs/protocol.py). 200-step cap; a lap of the 50x50 ring takes ~60-100
+# steps once learnt, 200 before, so an epoch of 10 episodes is 1000 steps. Paper 5.2: setting 5 is where
+# GM-Q fails; 5.4: AvoidCollision (module 1) is the pre-trained one.
+PROTOCOL = Protocol(
+    episodes=2000, from_paper=True, default_preset_episodes=400, typical_episode_length=100,
+    train_steps_per_epoch=1000, comparable=1, incomparable=5, pretrain_module=1, budget_note=(
+        "On Racetrack's full-budget grid (docs/results.md: 2000 episodes x 5 seeds, every setting) GM-Q's "
+        "loss under incomparable scales shows from about 300 episodes (its mean test return over "
+        "episodes 250-300: -65 in setting 1, -190 in settings 3 and 5), GRACIAS passes -100 only "
+        "after 500-1200 episodes and overtakes GM-Q in settings 2-5 after about 1000, and Arbi-Q stays "
+        "below GRACIAS throughout: GRACIAS's robustness needs 1000-2000 episodes to show."))
+
+
+def map_layout(params: "EnvParams") -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
+    """The weight map's extent, [0, size]^2, and the inner square drawn over it."""
+    size, width = float(params.size), float(params.track_width)
+    return (0.0, size, 0.0, size), [(width, width, size - width, size - width)]
 
 _R = math.sqrt(0.5)
 # Noise outcomes in the order of the probabilities in `_noise_probs`: (cos, sin) of the rotation,

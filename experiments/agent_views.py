@@ -11,6 +11,8 @@ from typing import Any
 import jax
 import numpy as np
 
+import envs
+from envs.core import ModularEnvironment
 from experiments import presets as P
 from experiments import rollout, weight_map
 from experiments.runs import GridResult, flat_inputs
@@ -28,17 +30,27 @@ class AgentViews:
         self.maps: dict[str, np.ndarray] = {}  # for weight_maps.npz
         self.rollouts: list[str] = []  # figures/rollout_<agent>.gif, relative to the run folder
         self.rollout_s = 0.0  # time spent recording and drawing them
+        self.notes: list[str] = []  # one line per view the domain cannot give (summary.md, under Figures)
+        env_name = plan.args.env
+        self.can_map = type(plan.env).agent_position is not ModularEnvironment.agent_position
+        self.can_gif = envs.can_draw(env_name)
+        if plan.args.map_episodes and not self.can_map:
+            self.notes.append(f"No arbitrator weight maps: {env_name}'s environment has no agent_position(state) "
+                              "(envs.core.ModularEnvironment), so positions are unknown.")
+        if plan.args.gif_frames and not self.can_gif:
+            self.notes.append(f"No rollout GIFs: {env_name} exports no draw(ax, state, params) (envs/registry.py).")
 
     def weight_map(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         plan, a = self.plan, self.plan.args
-        if a.map_episodes == 0 or ARBITRATOR_KIND[agent.config.agent] not in ("ddpg", "dqn"):
+        if a.map_episodes == 0 or not self.can_map or ARBITRATOR_KIND[agent.config.agent] not in ("ddpg", "dqn"):
             return
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
         inputs = flat_inputs(a.seed + 1_000_003, a.seeds, plan.params)  # fresh keys, not the training ones
         positions, weights, alive = weight_map.rollout_runs(agent, plan.env, result.learners, inputs["params"],
                                                             inputs["key"], a.map_episodes, horizon,
                                                             plan.compiler_options)
-        bounds = weight_map.bounds_of(plan.setting_params[0], positions, alive)
+        layout = getattr(envs.domain(a.env), "map_layout", None)
+        bounds, walls = layout(plan.setting_params[0]) if layout else (weight_map.visited_bounds(positions, alive), [])
         maps, visits = {}, []
         for s, k in enumerate(a.settings):
             keep = [s * a.seeds + r for r in range(a.seeds) if (s, r) not in diverged]
@@ -51,8 +63,7 @@ class AgentViews:
         title = (f"{P.LABELS.get(name, name)} on {a.env}: mean arbitrator weight per position "
                  f"(final greedy policy, {a.map_episodes} episodes x {a.seeds} seeds)")
         if plan.primary:
-            weight_map.plot_weight_map(path, maps, plan.module_names, bounds, title,
-                                       weight_map.outline_rectangles(plan.setting_params[0]))
+            weight_map.plot_weight_map(path, maps, plan.module_names, bounds, title, walls)
         self.figures.append(os.path.relpath(path, a.out))
 
     def rollout_note(self) -> str:
@@ -63,7 +74,7 @@ class AgentViews:
     def rollout_gif(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
         plan, a = self.plan, self.plan.args
-        if a.gif_frames == 0:
+        if a.gif_frames == 0 or not self.can_gif:
             return
         start = time.perf_counter()
         s = rollout.rollout_setting(a.settings)

@@ -52,21 +52,26 @@ def agent_list(valid: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
     return parse
 
 
-def setting_list(num_settings: int, table: str) -> Callable[[str], tuple[int, ...]]:
-    """Comma-separated 1-based reward settings (or 'all'), sorted; `table` names where they are defined."""
+def setting_list(num_settings: int | None, table: str) -> Callable[[str], tuple[int, ...]]:
+    """Comma-separated 1-based reward settings (or 'all'), sorted; `table` names where they are defined.
+
+    With `num_settings` None (the domain is not known yet) only the lower bound is checked and 'all'
+    gives the empty tuple, for the caller to fill in and to check the upper bound.
+    """
 
     def parse(text: str) -> tuple[int, ...]:
         if text.strip().lower() == "all":
-            return tuple(range(1, num_settings + 1))
+            return tuple(range(1, num_settings + 1)) if num_settings is not None else ()
         try:
             values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"settings must be comma-separated integers or 'all', got {text!r}") from None
-        bad = [s for s in values if not 1 <= s <= num_settings]
+        bad = [s for s in values if not 1 <= s <= (num_settings or s)]
         if bad or not values:
             raise argparse.ArgumentTypeError(
-                f"reward setting(s) {bad or '(none given)'} out of range: {table} has settings 1..{num_settings}")
+                f"reward setting(s) {bad or '(none given)'} out of range: {table} has settings "
+                f"1..{num_settings or 'N'}")
         return tuple(sorted(values))
 
     return parse

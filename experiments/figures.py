@@ -25,7 +25,8 @@ from experiments.report import Table, agents_of, curves, final_returns, settings
 SMOOTHING = 15  # the paper's running average
 COLORS = {"gracias": "tab:red", "gmq": "tab:blue", "arbiq": "tab:green", "ddqn": "tab:purple",
           "gracias_lfs": "tab:orange"}
-SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
+SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:gray",
+                  "tab:olive", "tab:cyan")  # cycled past ten settings
 
 
 def _suptitle(fig: Any, text: str) -> None:

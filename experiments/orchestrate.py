@@ -144,6 +144,7 @@ class Sweep:
     def _meta(self) -> dict[str, Any]:
         """What summary.md says about the sweep (also kept in config.json, to redraw it)."""
         a, plan = self.args, self.plan
+        protocol = P.protocol(a.env)
         pretrain = ""
         if plan.pretrain_modules:
             names = ", ".join(plan.module_names[m] for m in plan.pretrain_modules)
@@ -157,7 +158,10 @@ class Sweep:
                     figures=self.table_figures + self.views.figures, rollouts=self.views.rollouts,
                     rollout_note=self.views.rollout_note(), rollout_s=self.views.rollout_s,
                     wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown(),
-                    paper_episodes=P.PROTOCOL[a.env].paper_episodes, budget_note=P.PROTOCOL[a.env].budget_note)
+                    budget_episodes=protocol.episodes, budget_from_paper=protocol.from_paper,
+                    budget_note=protocol.budget_note, comparable=protocol.comparable,
+                    incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
+                    views_notes=self.views.notes)
 
     def _pretrain_markdown(self) -> str:
         if not self.pretrain_tables:

@@ -1,7 +1,9 @@
-"""The paper's experiments as named presets, and the per-domain protocol, in one place.
+"""The paper's experiments as named presets, and how they read each domain's protocol.
 
 Pure Python (no JAX import), so that the command line can be checked before JAX
-starts and before anything compiles.
+starts and before anything compiles. What a preset means on a domain (its reward
+settings, its budget) comes from the domain's own `PROTOCOL` (`envs/protocol.py`),
+read by `protocol(env)` once JAX may start.
 
 Protocol. The paper counts training episodes (epochs of 10 training episodes,
 each followed by 10 greedy test episodes; Racetrack 2000 episodes, Bunny World
@@ -17,8 +19,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-ENVS = ("racetrack", "bunny_world")
-NUM_SETTINGS = 5  # paper Tables 1 and 2: five module-reward settings per domain
+ENVS = ("racetrack", "bunny_world")  # the built-in sweep domains; --env takes any other (envs/registry.py)
 EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
 # The agents the sweep runs, by CLI name -> trainer agent. "gracias_lfs" is GRACIAS
@@ -28,44 +29,21 @@ LABELS = {"gracias": "GRACIAS", "gmq": "GM-Q", "arbiq": "Arbi-Q", "ddqn": "DDQN"
 MRL_AGENTS = ("gracias", "gmq", "arbiq")  # agents built from modules: the ones pre-training applies to
 
 
-@dataclasses.dataclass(frozen=True)
-class Protocol:
-    """How the paper's episode counts map onto the step-based trainer, for one domain."""
+def protocol(env: str) -> Any:
+    """The domain's `envs.protocol.Protocol` (its `PROTOCOL`, or the defaults), read from the domain module.
 
-    paper_episodes: int  # the paper's training budget (appendix E)
-    train_steps_per_epoch: int  # ~ EPISODES_PER_EPOCH episodes of a typical length
-    typical_episode_length: int  # the assumption behind train_steps_per_epoch
-    test_episodes: int = 10
-    max_steps_in_episode: int = 0  # the domain's cap (informational; the env params hold it)
-    # TrainConfig fields this domain sets by default (measured, README); `--set KEY=VALUE` wins.
-    config: dict[str, Any] = dataclasses.field(default_factory=dict)
-    # What longer runs of this domain have shown (docs/results.md): summary.md quotes it under a
-    # sweep that trained less than the paper's budget, so a small run says what it cannot show.
-    budget_note: str = ""
+    Imports the domain, which starts JAX: call it after the device count is set (`experiments.sweep.run`).
+    """
+    import envs
+
+    return envs.protocol(env)
 
 
-PROTOCOL: dict[str, Protocol] = {
-    # 200-step cap; a lap of the 50x50 ring takes ~60-100 steps once learnt, 200 before.
-    "racetrack": Protocol(paper_episodes=2000, train_steps_per_epoch=1000, typical_episode_length=100,
-                          max_steps_in_episode=200, budget_note=(
-        "On Racetrack's full-budget grid (docs/results.md: 2000 episodes x 5 seeds, every setting) GM-Q's "
-        "loss under incomparable scales shows from about 300 episodes (its mean test return over "
-        "episodes 250-300: -65 in setting 1, -190 in settings 3 and 5), GRACIAS passes -100 only "
-        "after 500-1200 episodes and overtakes GM-Q in settings 2-5 after about 1000, and Arbi-Q stays "
-        "below GRACIAS throughout: GRACIAS's robustness needs 1000-2000 episodes to show.")),
-    # 1000-step cap; a random policy is caught after ~140 steps, the heuristics live 380-870 (README).
-    # The modules' rate, chosen by whether each module learns its own sub-task alone
-    # (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
-    # AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules meet issue 12's bar
-    # on every seed (1e-3 misses it on one seed of three). --set module_lr=1e-2 gives the paper's back.
-    "bunny_world": Protocol(paper_episodes=4000, train_steps_per_epoch=3000, typical_episode_length=300,
-                            max_steps_in_episode=1000, config={"module_lr": 3e-4}),
-}
+def num_settings(env: str) -> int:
+    """How many reward settings the domain declares (`REWARD_SETTINGS`); imports it like `protocol`."""
+    import envs
 
-COMPARABLE = {"racetrack": 1, "bunny_world": 1}  # paper 5.3 / appendix C: setting 1
-INCOMPARABLE = {"racetrack": 5, "bunny_world": 2}  # paper 5.2: the settings where GM-Q fails
-# The module that "pretrained-one" pre-trains by default (paper 5.4), as a module index.
-PRETRAIN_MODULE = {"racetrack": 1, "bunny_world": 1}  # avoid_collision / avoid_predator
+    return len(envs.domain(env).REWARD_SETTINGS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,16 +53,24 @@ class Preset:
     name: str
     description: str
     agents: tuple[str, ...]
-    settings: dict[str, tuple[int, ...]]  # per env, 1-based as the paper numbers them
+    settings: str  # "all" | "comparable" | "incomparable": resolved by the domain's protocol (`settings_of`)
     seeds: int = 5
-    episodes: dict[str, int] | None = None  # per env; None = the paper's budget
+    quick: bool = False  # the domain's small budget (Protocol.quick_episodes) instead of its full one
     pretrain: str = "none"  # none | one (one module pre-trained, frozen) | all (every module)
 
     def budget(self, env: str) -> int:
-        return (self.episodes or {}).get(env, PROTOCOL[env].paper_episodes)
+        p = protocol(env)
+        return p.quick_episodes if self.quick else p.episodes
+
+    def settings_of(self, env: str) -> tuple[int, ...]:
+        """This preset's reward settings on `env`, 1-based."""
+        n = num_settings(env)
+        if self.settings == "all":
+            return tuple(range(1, n + 1))
+        p = protocol(env)
+        return (p.comparable,) if self.settings == "comparable" else (p.incomparable_setting(n),)
 
 
-_ALL = tuple(range(1, NUM_SETTINGS + 1))
 # The pre-trained experiments run on the incomparable settings: paper 5.4 has GM-Q "suffer from the
 # reward scale incomparability" there.
 _BASELINES = ("gracias", "gmq", "arbiq", "ddqn")
@@ -95,19 +81,19 @@ PRESETS: dict[str, Preset] = {
     for p in (
         Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
                "about five minutes on 2 cores, long enough for GM-Q's loss under incomparable scales to show.",
-               _BASELINES, {e: _ALL for e in ENVS}, seeds=3, episodes={"racetrack": 400, "bunny_world": 100}),
+               _BASELINES, "all", seeds=3, quick=True),
         Preset("incomparable", "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
-               _BASELINES, {e: (INCOMPARABLE[e],) for e in ENVS}),
+               _BASELINES, "incomparable"),
         Preset("comparable", "Paper 5.3, figure 4 (appendix F: figure 6): comparable module reward scales (setting 1).",
-               _BASELINES, {e: (COMPARABLE[e],) for e in ENVS}),
+               _BASELINES, "comparable"),
         Preset("pretrained-one", "Paper 5.4, figure 5 (appendix F: figure 7): one module pre-trained and frozen; "
                "DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, {e: (INCOMPARABLE[e],) for e in ENVS}, pretrain="one"),
+               _PRETRAINED, "incomparable", pretrain="one"),
         Preset("pretrained-all", "Paper appendix D, figure 4: every module pre-trained and frozen, only the arbitrator "
                "learns; DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, {e: (INCOMPARABLE[e],) for e in ENVS}, pretrain="all"),
-        Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: all five reward settings for every MRL agent.",
-               MRL_AGENTS, {e: _ALL for e in ENVS}),
+               _PRETRAINED, "incomparable", pretrain="all"),
+        Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
+               "five) for every MRL agent.", MRL_AGENTS, "all"),
     )
 }
 
@@ -124,7 +110,7 @@ def num_epochs(episodes: int) -> int:
 
 def protocol_record(env: str, episodes: int, train_steps_per_epoch: int, test_episodes: int) -> dict[str, Any]:
     """The episodes -> steps mapping as written into config.json."""
-    p = PROTOCOL[env]
+    p = protocol(env)
     return dict(
         episodes=episodes,
         episodes_per_epoch=EPISODES_PER_EPOCH,
@@ -132,7 +118,8 @@ def protocol_record(env: str, episodes: int, train_steps_per_epoch: int, test_ep
         train_steps_per_epoch=train_steps_per_epoch,
         typical_episode_length=p.typical_episode_length,
         test_episodes=test_episodes,
-        paper_episodes=p.paper_episodes,
+        budget_episodes=p.episodes,
+        budget_from_paper=p.from_paper,
         note=("Epochs are step-based: each is train_steps_per_epoch env steps (about "
               f"{EPISODES_PER_EPOCH} episodes of the typical length) then test_episodes greedy test "
               "episodes; metrics.csv records the training episodes actually finished."),

@@ -14,13 +14,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from experiments.presets import COMPARABLE, INCOMPARABLE, LABELS
+from experiments.presets import LABELS
 
 Table = dict[str, np.ndarray]
 KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
-# Qbert's comparable and incomparable reward settings (paper 5.2, 5.3: rows 1 and 2 of Table 3); the vector
-# domains' are in presets.COMPARABLE / INCOMPARABLE.
-QBERT_COMPARABLE, QBERT_INCOMPARABLE = 1, 2
 FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
 
 
@@ -201,8 +198,11 @@ def final_table_markdown(table: Table) -> str:
     return "\n".join(lines)
 
 
-def claims_markdown(table: Table, env: str) -> str:
-    """The paper's qualitative claims (DESIGN section 4), with what this run measured for each."""
+def claims_markdown(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> str:
+    """The paper's qualitative claims (DESIGN section 4), with what this run measured for each.
+
+    `comparable` / `incomparable`: the domain's settings of paper 5.3 / 5.2 (its PROTOCOL); None reads
+    them from the domain (which imports it)."""
     agents, settings = set(agents_of(table)), settings_of(table)
     fin = lambda a, s: final_returns(table, a, s)
     auc = lambda a, s: mean_returns(table, a, s)
@@ -214,8 +214,12 @@ def claims_markdown(table: Table, env: str) -> str:
         holds = "yes" if all(spread["gracias"] <= v for v in spread.values()) else "no"
         rows.append(("GRACIAS is robust across reward settings (smallest spread of the mean final return "
                      "over settings)", text, holds))
-    comp = COMPARABLE.get(env, QBERT_COMPARABLE if env == "qbert" else None)
-    incomp = INCOMPARABLE.get(env, QBERT_INCOMPARABLE if env == "qbert" else None)
+    comp, incomp = comparable, incomparable
+    if comp is None or incomp is None:
+        from experiments.presets import num_settings, protocol  # imports the domain (and JAX)
+
+        p = protocol(env)
+        comp, incomp = p.comparable, p.incomparable_setting(num_settings(env))
     if "gmq" in agents and comp in settings and incomp in settings:
         text = (f"final GM-Q, setting {comp}: {_mean(fin('gmq', comp)):.1f}; "
                 f"setting {incomp}: {_mean(fin('gmq', incomp)):.1f}")
@@ -258,15 +262,18 @@ def _tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
 
 
 def budget_markdown(meta: dict[str, Any]) -> list[str]:
-    """'## Budget' for a sweep shorter than the paper's: what it trained, what the paper's budget would
-    cost at this sweep's measured speed, and what longer runs of the domain have shown."""
-    episodes, paper = meta.get("episodes"), meta.get("paper_episodes")
+    """'## Budget' for a sweep shorter than the domain's budget (the paper's, for the paper's domains): what it
+    trained, what the full budget would cost at this sweep's measured speed, and what longer runs of the
+    domain have shown."""
+    episodes = meta.get("episodes")
+    paper = meta.get("budget_episodes", meta.get("paper_episodes"))  # paper_episodes: folders written before
     if not episodes or not paper or episodes >= paper:
         return []
-    text = f"This sweep trained {episodes} of the paper's {paper} episodes per run ({episodes / paper:.0%})."
+    whose = "the paper's" if meta.get("budget_from_paper", "paper_episodes" in meta) else "the domain's default"
+    text = f"This sweep trained {episodes} of {whose} {paper} episodes per run ({episodes / paper:.0%})."
     run_s = sum(t["run_s"] for t in meta.get("timing", {}).values())
     if run_s > 0:
-        text += (f" At its measured speed the paper's budget for the same grid would take about "
+        text += (f" At its measured speed {whose} budget for the same grid would take about "
                  f"{run_s * paper / episodes / 60:.0f} min of training here ({meta['devices']} devices).")
     return ["## Budget", "", " ".join(filter(None, [text, meta.get("budget_note", "")])), ""]
 
@@ -309,7 +316,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             "Means over seeds; 'unclear' where the difference is within two standard errors of the "
             "seed-to-seed noise. At small budgets these say little.",
             "",
-            claims_markdown(table, meta["env"]),
+            claims_markdown(table, meta["env"], meta.get("comparable"), meta.get("incomparable")),
             "",
         ]
     lines += budget_markdown(meta)
@@ -329,8 +336,10 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     lines += [f"- {p}" for p in problems] if problems else ["None: every run finished with finite numbers."]
     lines.append("")
     figures = meta.get("figures", [])
-    if figures:
+    if figures or meta.get("views_notes"):
         lines += ["## Figures", ""]
+        lines += [f"- {note}" for note in meta.get("views_notes", [])]  # what the domain could not show, and why
+        lines += [""] if meta.get("views_notes") else []
         lines += [f"![{os.path.basename(f)}]({f})" for f in figures]
         lines.append("")
     rollouts = meta.get("rollouts", [])

@@ -48,22 +48,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--preset", choices=tuple(P.PRESETS), default="default",
                         help="which experiment (default: default)")
-    parser.add_argument("--env", choices=P.ENVS, default="racetrack",
-                        help="domain (default: racetrack). --env qbert runs `python -m experiments.qbert` with the "
+    parser.add_argument("--env", default="racetrack",
+                        help="domain: racetrack (default), bunny_world, a name added by envs.register, any importable "
+                             "module that exports a domain (e.g. examples.treasure_grid, docs/own_domain.md), or "
+                             "mo:<gym id>. --env qbert runs `python -m experiments.qbert` with the "
                              "other flags (see its --help: --steps, --agents, --settings, --seeds)")
     parser.add_argument("--episodes", type=cli.positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), help="seeds per (agent, setting) (default: the preset's)")
     parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
-    parser.add_argument("--settings", type=cli.setting_list(P.NUM_SETTINGS, "the paper"), help="reward settings, e.g. 1,5 or all (default: the preset's)")
+    parser.add_argument("--settings", type=cli.setting_list(None, "the domain"),
+                        help="reward settings, e.g. 1,5 or all (default: the preset's); checked against the domain's")
     parser.add_argument("--agents", type=cli.agent_list(tuple(P.AGENTS)), help=f"comma-separated, from {', '.join(P.AGENTS)}")
     parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>)")
     parser.add_argument("--devices", type=cli.positive("--devices"), default=os.cpu_count() or 1,
                         help="CPU devices to split the runs over (default: one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress display (CI); compiled without callbacks")
     parser.add_argument("--steps-per-epoch", type=cli.positive("--steps-per-epoch"),
-                        help="training env steps per epoch (default: the domain's protocol, see presets.py)")
+                        help="training env steps per epoch (default: the domain's PROTOCOL, envs/protocol.py)")
     parser.add_argument("--test-episodes", type=cli.positive("--test-episodes"),
                         help="greedy test episodes per epoch (default 10)")
     parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
@@ -105,7 +108,13 @@ _NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--distributed": 0, "-
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """Parse and validate every flag (exit code 2 with a clear message on a bad one)."""
+    """Parse and validate every flag (exit code 2 with a clear message on a bad one): `parse_flags`, then
+    `resolve_domain` (which imports the domain and so starts JAX)."""
+    return resolve_domain(parse_flags(argv))
+
+
+def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The checks that need no domain (pure Python: JAX not started). `resolve_domain` does the rest."""
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     given = argv
@@ -117,16 +126,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args.resumed = given != argv
     preset = P.PRESETS[args.preset]
     args.agents = args.agents or preset.agents
-    args.settings = args.settings or preset.settings[args.env]
     args.seeds = args.seeds or preset.seeds
-    args.episodes = args.episodes or preset.budget(args.env)
-    args.pretrain_episodes = args.pretrain_episodes or args.episodes
-    protocol = P.PROTOCOL[args.env]
-    args.steps_per_epoch = args.steps_per_epoch or protocol.train_steps_per_epoch
-    args.test_episodes = args.test_episodes or protocol.test_episodes
     try:
-        args.num_epochs = P.num_epochs(args.episodes)
-        args.pretrain_epochs = P.num_epochs(args.pretrain_episodes)
+        if args.episodes is not None:
+            P.num_epochs(args.episodes)
+        if args.pretrain_episodes is not None:
+            P.num_epochs(args.pretrain_episodes)
     except ValueError as e:
         parser.error(str(e))
     if args.gif_frames == 1:
@@ -142,18 +147,55 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     from gracias_jax import fields  # imports jax, but does not start it
     from gracias_jax.config import TrainConfig, make_config
 
+    try:  # --set alone here; with the domain's defaults (its PROTOCOL.config) again in resolve_domain
+        given = {k: v for k, v in (("train_steps_per_epoch", args.steps_per_epoch),
+                                   ("test_episodes", args.test_episodes)) if v is not None}
+        make_config(**given, **fields.parse_overrides(TrainConfig, dict(args.set)))
+    except ValueError as e:
+        parser.error(f"--set: {e}")
+    args.out = args.out or os.path.join(
+        "runs", f"{args.preset}-{args.env.replace(':', '_')}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in argv)
+    args._parser = parser
+    return args
+
+
+def resolve_domain(args: argparse.Namespace) -> argparse.Namespace:
+    """What the domain decides (its settings, budget, epoch length, config defaults; `PROTOCOL`), checked.
+
+    Imports the domain, which starts JAX: run it after the device count is set. Nothing compiles.
+    """
+    parser = args._parser
+    preset = P.PRESETS[args.preset]
     try:
-        # The domain's measured defaults (presets.PROTOCOL), then --set.
+        protocol = P.protocol(args.env)
+        num_settings = P.num_settings(args.env)
+    except ValueError as e:
+        parser.error(f"--env {args.env}: {e}")
+    if args.settings is None:
+        args.settings = preset.settings_of(args.env)
+    elif args.settings == ():  # "all"
+        args.settings = tuple(range(1, num_settings + 1))
+    elif max(args.settings) > num_settings:
+        parser.error(f"reward setting(s) {[s for s in args.settings if s > num_settings]} out of range: "
+                     f"{args.env} has settings 1..{num_settings}")
+    args.episodes = args.episodes or preset.budget(args.env)
+    args.pretrain_episodes = args.pretrain_episodes or args.episodes
+    args.steps_per_epoch = args.steps_per_epoch or protocol.steps_per_epoch
+    args.test_episodes = args.test_episodes or protocol.test_episodes
+    args.num_epochs = P.num_epochs(args.episodes)
+    args.pretrain_epochs = P.num_epochs(args.pretrain_episodes)
+    from gracias_jax import fields  # imports jax, but does not start it
+    from gracias_jax.config import TrainConfig, make_config
+
+    try:
+        # The domain's measured defaults (its PROTOCOL.config), then --set.
         overrides = {**protocol.config, **fields.parse_overrides(TrainConfig, dict(args.set))}
         make_config(num_epochs=args.num_epochs, train_steps_per_epoch=args.steps_per_epoch,
                     test_episodes=args.test_episodes, **overrides)
     except ValueError as e:
         parser.error(f"--set: {e}")
     args.overrides = overrides
-    args.out = args.out or os.path.join(
-        "runs", f"{args.preset}-{args.env}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = "python -m experiments.sweep" + "".join(" " + shlex.quote(a) for a in argv)
-    args._parser = parser
     return args
 
 
@@ -167,7 +209,7 @@ def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> No
             envs.reward_settings(args.env, k, **args.env_overrides)
     except (ValueError, TypeError) as e:
         args._parser.error(f"--env-set: {e}")
-    args.pretrain_index = P.PRETRAIN_MODULE[args.env]
+    args.pretrain_index = P.protocol(args.env).pretrain_module
     text = args.pretrain_module
     if text is None:
         return
@@ -186,7 +228,7 @@ def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> No
 
 def run(argv: Sequence[str] | None = None) -> Any:
     """Check the flags, set the device count, run the sweep; returns the finished `orchestrate.Sweep`."""
-    args = parse_args(argv)
+    args = parse_flags(argv)
     from gracias_jax.grid import use_host_devices
 
     use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
@@ -199,6 +241,7 @@ def run(argv: Sequence[str] | None = None) -> Any:
     from experiments.orchestrate import Sweep
     from gracias_jax.checkpoint import CheckpointError
 
+    resolve_domain(args)
     check_env_flags(args, envs.make(args.env)[0].module_names)
 
     sweep = Sweep(args)

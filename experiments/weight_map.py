@@ -3,7 +3,8 @@
 Each trained run's final greedy policy is rolled out for a few episodes; at
 every step the agent's position (`env.agent_position`) and the arbitrator's
 weights w are recorded; positions are binned on a 2-D grid and w averaged per
-bin, over the steps, episodes and seeds of one (agent, setting). For Arbi-Q
+bin, over the steps, episodes and seeds of one (agent, setting). The map's extent and
+the walls drawn over it are the domain's `map_layout(params)` (envs/registry.py). For Arbi-Q
 (one-hot w) this is the fraction of the time each module is in control.
 """
 
@@ -63,30 +64,14 @@ def bin_weights(positions: np.ndarray, weights: np.ndarray, alive: np.ndarray,
     return mean, counts
 
 
-def bounds_of(params: Any, positions: np.ndarray, alive: np.ndarray) -> tuple[float, float, float, float]:
-    """The domain's extent: [0, size]^2 when the params say it, else the visited positions' range."""
-    for name in ("size", "world_size"):
-        if hasattr(params, name):
-            size = float(np.max(np.asarray(getattr(params, name))))
-            return (0.0, size, 0.0, size)
+def visited_bounds(positions: np.ndarray, alive: np.ndarray) -> tuple[float, float, float, float]:
+    """The visited positions' range, padded by 5% (at least 0.5): the extent of a domain without `map_layout`."""
     xy = positions.reshape(-1, 2)[alive.reshape(-1).astype(bool)]
     if len(xy) == 0:
         return (0.0, 1.0, 0.0, 1.0)
     lo, hi = xy.min(0), xy.max(0)
     pad = np.maximum((hi - lo) * 0.05, 0.5)
     return (float(lo[0] - pad[0]), float(hi[0] + pad[0]), float(lo[1] - pad[1]), float(hi[1] + pad[1]))
-
-
-def outline_rectangles(params: Any) -> list[tuple[float, float, float, float]]:
-    """Walls to draw over the map, as (x0, y0, x1, y1): Racetrack's inner square, Bunny World's walls."""
-    if hasattr(params, "track_width") and hasattr(params, "size"):
-        size, width = float(np.max(np.asarray(params.size))), float(np.max(np.asarray(params.track_width)))
-        return [(width, width, size - width, size - width)]
-    if hasattr(params, "walls"):
-        walls = np.asarray(params.walls)
-        walls = walls.reshape(-1, walls.shape[-1])[: walls.shape[-2]]  # one setting's walls
-        return [tuple(float(v) for v in wall) for wall in walls if len(wall) == 4]
-    return []
 
 
 def plot_weight_map(path: str, maps: dict[int, np.ndarray], module_names: tuple[str, ...],

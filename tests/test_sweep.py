@@ -32,10 +32,8 @@ def _keep_xla_flags(monkeypatch):
 
 @pytest.mark.parametrize("flags, message", [
     (["--agents", "gracias,sarsa"], "unknown agent(s) sarsa"),
-    (["--settings", "7"], "out of range"),
     (["--settings", "1,0"], "out of range"),
     (["--seeds", "0"], "--seeds must be >= 1"),
-    (["--env", "mars"], "invalid choice: 'mars'"),
     (["--preset", "everything"], "invalid choice: 'everything'"),
     (["--episodes", "15"], "multiple of 10"),
     (["--set", "not_a_field=1"], "Unknown config key"),
@@ -74,6 +72,9 @@ def test_a_bad_module_name_fails_before_any_compile(capsys, monkeypatch):
 
 
 @pytest.mark.parametrize("flags, message", [
+    (["--settings", "7"], "reward setting(s) [7] out of range: racetrack has settings 1..5"),
+    (["--env", "mars"], "--env mars: Unknown environment 'mars'"),
+    (["--env", "no_such_package.domain"], "no module 'no_such_package.domain' can be imported"),
     (["--env-set", "num_pellets=3"], "--env-set: Unknown racetrack override(s) ['num_pellets']"),
     (["--env", "bunny_world", "--env-set", "food_module_time_penalty=0"],
      "--env-set: bunny_world: food_module_time_penalty is fixed by the paper's reward settings"),
@@ -275,7 +276,7 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
               "gmq": dict(runs=15, compile_s=5.0, run_s=36.0, steps_per_s=1.0)}
     meta = dict(preset="default", env="racetrack", command="c", started="s", devices=2, episodes=400, num_epochs=40,
                 train_steps_per_epoch=1000, test_episodes=10, seeds=3, settings=[1, 5], timing=timing,
-                paper_episodes=2000, budget_note=presets.PROTOCOL["racetrack"].budget_note)
+                paper_episodes=2000, budget_note=presets.protocol("racetrack").budget_note)
     text = open(report.write_summary(str(tmp_path / "summary.md"), {}, meta)).read()
     assert "## Budget" in text and "trained 400 of the paper's 2000 episodes per run (20%)" in text
     assert "would take about 8 min of training here (2 devices)" in text  # (60 + 36) s x 2000 / 400
