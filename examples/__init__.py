@@ -1,0 +1,1 @@
+"""Worked examples: complete domains written outside `envs/` (docs/own_domain.md)."""
