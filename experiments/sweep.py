@@ -11,9 +11,13 @@ config.json, metrics.csv, figures/*.png, figures/rollout_<agent>.gif (one
 greedy episode per agent), summary.md (and, for the pre-trained presets,
 modules/ with the pre-trained module checkpoints).
 
-Every flag is checked before JAX starts compiling; a bad one exits with code 2.
-JAX is imported inside `main`, after the device count is set (it must be set
-before JAX initialises).
+Every flag is checked before JAX compiles anything; a bad one exits with code 2.
+The flags that need no domain are checked before JAX starts (`parse_flags`); the
+device count is set then (it must be set before JAX initialises), and only then is
+the domain imported (importing gymnax starts JAX) and what depends on it checked:
+its reward settings, its protocol's defaults, `--env-set` (`resolve_domain`).
+`--env` takes a built-in name, a name added by `envs.register`, any importable
+module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`.
 """
 
 from __future__ import annotations
