@@ -65,8 +65,8 @@ def domain(name: str) -> Any:
     if not isinstance(name, str) or not name:
         raise ValueError(f"environment name must be a non-empty string, got {name!r}.")
     if name.startswith(MO_PREFIX):
-        found = _import(MO_MODULE, f"{name}: MO-Gymnasium domains need the module {MO_MODULE}, which is not in "
-                                   "this checkout (issue 21 item 4)").domain(name[len(MO_PREFIX):])
+        found = _import(MO_MODULE, f"MO-Gymnasium domains ({MO_PREFIX}<gym id>) need the module {MO_MODULE}, "
+                                   "which is not in this checkout (issue 21 item 4)").domain(name[len(MO_PREFIX):])
     else:
         path = _registered.get(name, name)
         if name not in _registered and "." not in name:

@@ -276,8 +276,11 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
               "gmq": dict(runs=15, compile_s=5.0, run_s=36.0, steps_per_s=1.0)}
     meta = dict(preset="default", env="racetrack", command="c", started="s", devices=2, episodes=400, num_epochs=40,
                 train_steps_per_epoch=1000, test_episodes=10, seeds=3, settings=[1, 5], timing=timing,
-                paper_episodes=2000, budget_note=presets.protocol("racetrack").budget_note)
+                budget_episodes=2000, budget_from_paper=True, budget_note=presets.protocol("racetrack").budget_note)
     text = open(report.write_summary(str(tmp_path / "summary.md"), {}, meta)).read()
+    old = {k: v for k, v in meta.items() if not k.startswith("budget_e") and k != "budget_from_paper"}
+    old_folder = open(report.write_summary(str(tmp_path / "old.md"), {}, dict(old, paper_episodes=2000))).read()
+    assert old_folder == text  # a folder written before domains declared their budget redraws the same
     assert "## Budget" in text and "trained 400 of the paper's 2000 episodes per run (20%)" in text
     assert "would take about 8 min of training here (2 devices)" in text  # (60 + 36) s x 2000 / 400
     assert "GM-Q's loss under incomparable scales shows from about 300 episodes" in text
