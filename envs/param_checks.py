@@ -6,7 +6,8 @@
         trap_penalty: float = -5.0        # checked as a finite float; --env-set trap_penalty=-2 converts to float
         size: int = struct.field(pytree_node=False, default=5)   # an integer
 
-A default that is a bool, int or float (Python or a 0-d numpy/JAX array) gives that type; a tuple of ints
+A field annotated `float`, `int` or `bool` is that type (`x: float = 5` accepts 2.5); otherwise a
+default that is a bool, int or float (Python or a 0-d numpy/JAX array) gives that type; a tuple of ints
 or bools gives a tuple of them; a 2-D float array gives rows of that many finite numbers. Any other
 default (a string, a 1-D array, a nested structure) leaves the field unchecked: declare it with `bounded`.
 `bounded` adds ranges where the author wants them.
@@ -51,6 +52,9 @@ def implied_check(default: Any) -> Check | None:
     return None
 
 
+_SCALARS = {"float": float, "int": int, "bool": bool}
+
+
 def default_of(params_class: type) -> Any | None:
     """`params_class()`, or None when some field has no default."""
     try:
@@ -67,7 +71,9 @@ def checks(params_class: type) -> dict[str, Check]:
         return out
     for f in dataclasses.fields(params_class):
         if f.name not in out:
-            check = implied_check(getattr(default, f.name))
+            # A scalar annotation wins over the default's type (`x: float = 5` is a float field).
+            kind = _SCALARS.get(f.type if isinstance(f.type, str) else getattr(f.type, "__name__", None))
+            check = Check(kind) if kind is not None else implied_check(getattr(default, f.name))
             if check is not None:
                 out[f.name] = check
     return out

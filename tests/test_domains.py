@@ -48,7 +48,7 @@ def test_a_module_path_and_a_registered_name_resolve_to_the_same_domain(fresh_re
     ("mars", "Unknown environment 'mars'; registered: bunny_world, racetrack, qbert"),
     ("examples.no_such_domain", "no module 'examples.no_such_domain' can be imported"),
     ("envs.protocol", "a domain must export ENV_CLASS"),
-    ("mo:deep-sea-treasure-v0", "MO-Gymnasium domains need the module envs.mo_gymnasium"),
+    ("mo:deep-sea-treasure-v0", "MO-Gymnasium domains \\(mo:<gym id>\\) need the module envs.mo_gymnasium"),
 ])
 def test_a_name_that_is_no_domain_is_refused_in_one_line(name, message, fresh_registry, monkeypatch):
     if name.startswith("mo:"):
@@ -103,6 +103,25 @@ def test_plain_struct_params_are_checked_by_their_defaults_types():
         envs.parse_overrides(EXAMPLE, {"trap_penalty": "x"})
     settings = envs.reward_settings(EXAMPLE)
     np.testing.assert_array_equal(settings.trap_module_penalty, [-5.0, -0.5, -5.0])
+
+
+def test_an_undeclared_field_is_checked_by_its_annotation_then_its_default():
+    from flax import struct
+    from gymnax.environments import environment
+
+    from envs import param_checks
+
+    @struct.dataclass
+    class Params(environment.EnvParams):
+        scale: float = 5  # annotated float: 2.5 is fine although the default is an int
+        walls: tuple = (1, 2)  # a tuple of ints, by its default
+        label: str = "x"  # nothing to infer a check from: unchecked
+
+    checks = param_checks.checks(Params)
+    assert set(checks) == {"max_steps_in_episode", "scale", "walls"}
+    assert param_checks.checked_values(Params, {"scale": 2}) == {"scale": 2.0}
+    with pytest.raises(ValueError, match="walls must be a tuple of integers, got 3"):
+        param_checks.checked_values(Params, {"walls": 3})
 
 
 def test_a_domain_without_draw_or_agent_position_gets_a_note_not_a_failure():
