@@ -39,6 +39,8 @@ def names() -> tuple[str, ...]:
 
 
 def _domain(name: str) -> ModuleType:
+    if name.startswith("mo:"):  # MO-Gymnasium ids (issue 21): a domain namespace built per id
+        return importlib.import_module("envs.mo_gymnasium").domain(name[3:])
     if name not in _MODULES:
         raise ValueError(f"Unknown environment {name!r}; valid names: {', '.join(_MODULES)}.")
     return importlib.import_module(_MODULES[name])

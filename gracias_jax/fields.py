@@ -29,6 +29,7 @@ import numpy as np
 # Field kinds besides the scalar types float, int, bool and str.
 INTS = "tuple of ints"
 BOOLS = "tuple of bools"
+FLOATS = "tuple of floats"
 ARRAY = "array"
 
 
@@ -36,7 +37,7 @@ ARRAY = "array"
 class Check:
     """What one field accepts."""
 
-    kind: Any = float  # float | int | bool | str | INTS | BOOLS | ARRAY
+    kind: Any = float  # float | int | bool | str | INTS | BOOLS | FLOATS | ARRAY
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False  # lo itself is refused
@@ -52,8 +53,9 @@ class Check:
             text = "True or False"
         elif self.kind is str:
             text = f"one of {self.choices}"
-        elif self.kind in (INTS, BOOLS):
-            item = "integers" + _range(self.lo, self.hi, self.lo_open, self.hi_open) if self.kind is INTS else "bools"
+        elif self.kind in (INTS, BOOLS, FLOATS):
+            item = {INTS: "integers", FLOATS: "finite numbers"}.get(self.kind, "bools")
+            item += _range(self.lo, self.hi, self.lo_open, self.hi_open) if self.kind is not BOOLS else ""
             text = f"a tuple of {item}"
         elif self.kind is ARRAY:
             text = f"finite numbers of shape [n, {self.columns}]"
@@ -135,10 +137,10 @@ def check_value(name: str, check: Check, value: Any) -> Any:
         if array.ndim != 2 or array.shape[1] != check.columns or not np.all(np.isfinite(array)):
             raise refuse(name, check, value, f" (shape {array.shape})" if array.ndim != 2 else "")
         return value
-    if kind in (INTS, BOOLS):
+    if kind in (INTS, BOOLS, FLOATS):
         if not isinstance(value, (tuple, list)):
             raise refuse(name, check, value, f" ({type(value).__name__}; one element is written (x,))")
-        item = Check(int if kind is INTS else bool, check.lo, check.hi, check.lo_open, check.hi_open)
+        item = Check({INTS: int, FLOATS: float}.get(kind, bool), check.lo, check.hi, check.lo_open, check.hi_open)
         return tuple(check_value(f"{name}[{i}]", item, _number(v)) for i, v in enumerate(value))
     value = _number(value)
     if kind is bool:

@@ -1,0 +1,362 @@
+"""MO-Gymnasium environments as modular domains: `--env mo:<id>`, e.g. `mo:deep-sea-treasure-v0`.
+
+    env, params = envs.make("mo:resource-gathering-v0", num_envs=8)   # 8 games on the host
+    obs, state = env.reset(key, params)                              # obs.full [8, D]
+    obs, state, r, terminated, truncated, info = env.step(key, state, actions, params)   # actions int [8]
+
+MO-Gymnasium (the Farama Foundation's `mo-gymnasium`, the `[mo]` extra) returns a vector reward,
+one entry per objective; here module i learns objective i's reward, scaled by the reward
+setting's `module_scales[i]`, and the global reward (the arbitrator's and DDQN's) is the linear
+scalarisation `weights @ r` of the raw vector (`--env-set weights=(...)`, default all ones, as
+MO-Gymnasium's `LinearReward`).
+
+* **Batched, on the host, like Qbert.** One env object owns `num_envs` MO-Gymnasium games (Python
+  objects); `reset`/`step` take and return arrays with that leading axis and are reached from inside
+  `jit`/`lax.scan` by one `io_callback(ordered=False)` per call (all E games in it), ordered by a
+  token threaded reset -> step -> step (DESIGN.md section 3: never `pure_callback` for stepping).
+  Do not `jax.vmap` them (it raises).
+* **Auto-reset in the same step**, as gymnax: a game whose episode ended is reset at once, the
+  returned observation is the new episode's first and `info["final_observation"]` holds the true
+  last one (what the replay stores as next observation). Reset seeds come from the key
+  (`reset_seeds`); later episodes of a game continue that game's own RNG, as `env.reset()` does.
+* **Observations** are flattened (`Discrete(n)` one-hot, as `gymnasium.spaces.flatten`; `Box` to one
+  vector) and every element whose bounds are both finite is scaled to [0, 1] by
+  (x - low) / (high - low); an element with an infinite bound (or high == low) is passed through
+  unscaled. Every module, the arbitrator and DDQN see that one vector.
+* **Episodes** end at termination or the env's own time limit (truncation, bootstrapped through);
+  an id registered without a time limit gets `DEFAULT_EPISODE_CAP` steps (gymnasium's `TimeLimit`).
+* **Reward settings**: setting 1 is every module at its own scale; setting k + 1 (k = 1..M)
+  multiplies objective k's module reward by `SCALE_UP` (x10), so the paper's sensitivity
+  experiment (one module's scale changed at a time) means the same thing here.
+
+Refused before anything compiles (`domain(id)` raises `UnsupportedEnv`, one line saying why): ids
+that are not registered, are not multi-objective (no `reward_space`), have non-`Discrete` actions,
+non-flat observations (images, `Dict`, `Tuple`), or need a package that is not installed.
+"""
+
+from __future__ import annotations
+
+import functools
+import types
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from gymnax.environments import spaces
+from jax.experimental import io_callback
+
+from envs.core import ModularEnvironment, Observation, check_params
+from gracias_jax.fields import FLOATS, bounded
+
+INSTALL_HINT = 'pip install -e ".[mo]"  (or: pip install "mo-gymnasium>=1.3,<1.4")'
+DEFAULT_EPISODE_CAP = 1000  # steps, for ids registered without a time limit (e.g. fruit-tree, fishwood)
+SCALE_UP = 10.0  # the factor of settings 2..M+1 on one objective's module reward
+ENV_KWARGS = ("num_envs", "max_episode_steps")
+
+
+class UnsupportedEnv(ValueError):
+    """An MO-Gymnasium id this adapter cannot run; the message is one line saying why."""
+
+
+@struct.dataclass
+class MOParams:
+    """The scalarisation and the module reward scales, one entry per objective (tuples of floats, so a
+    setting's params are a pytree of scalars)."""
+
+    weights: tuple = bounded((1.0,), kind=FLOATS)  # global reward = weights @ r (MO-Gymnasium's LinearReward)
+    module_scales: tuple = bounded((1.0,), kind=FLOATS, lo=0, lo_open=True)  # module i learns module_scales[i] * r_i
+
+
+@struct.dataclass
+class MOState:
+    token: jax.Array  # uint32: threads the host calls in order
+    obs: jax.Array  # float32 [E, D]: the current (scaled, flat) observations
+    episode_return: jax.Array  # float32 [E]: global reward so far this episode
+    episode_length: jax.Array  # int32 [E]
+
+
+def require_mo() -> Any:
+    try:
+        import mo_gymnasium
+    except ImportError as err:
+        raise UnsupportedEnv(f"mo: environments need mo-gymnasium, which is not installed; install it: "
+                             f"{INSTALL_HINT}") from err
+    return mo_gymnasium
+
+
+def _make(env_id: str, max_episode_steps: int | None = None) -> Any:
+    """One MO-Gymnasium game, as `mo_gymnasium.make` builds it (the registered wrappers and time limit)."""
+    mo = require_mo()
+    import warnings
+
+    with warnings.catch_warnings():  # gymnasium's deprecation/checker warnings, once per game otherwise
+        warnings.simplefilter("ignore")
+        return mo.make(env_id, max_episode_steps=max_episode_steps)
+
+
+@functools.lru_cache(maxsize=None)
+def describe(env_id: str) -> dict[str, Any]:
+    """What the adapter needs to know about `env_id` (spaces, objectives, time limit), or `UnsupportedEnv`."""
+    require_mo()
+    import gymnasium as gym
+
+    where = f"mo:{env_id}"
+    if env_id not in gym.registry:
+        known = sorted(k for k, s in gym.registry.items() if "mo_gymnasium" in str(s.entry_point))
+        raise UnsupportedEnv(f"{where}: no such registered environment; MO-Gymnasium's ids: {', '.join(known)}.")
+    try:
+        game = _make(env_id)
+    except (ImportError, gym.error.DependencyNotInstalled) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise UnsupportedEnv(f"{where} needs a package that is not installed ({first}).") from None
+    try:
+        reward_space = getattr(game.unwrapped, "reward_space", None)
+        action, observation = game.action_space, game.observation_space
+        limit = gym.registry[env_id].max_episode_steps
+    finally:
+        game.close()
+    if reward_space is None or len(getattr(reward_space, "shape", ()) or ()) != 1:
+        raise UnsupportedEnv(f"{where} is not a multi-objective environment (no vector reward_space); use an "
+                             "MO-Gymnasium id.")
+    if not isinstance(action, gym.spaces.Discrete):
+        raise UnsupportedEnv(f"{where} has {_kind(action)} actions ({action}); GRACIAS's modules are DQNs over "
+                             "Discrete actions.")
+    if isinstance(observation, gym.spaces.Discrete):
+        low, high, dim = None, None, int(observation.n)
+    elif isinstance(observation, gym.spaces.Box) and len(observation.shape) == 1:
+        low, high, dim = np.asarray(observation.low, np.float64), np.asarray(observation.high, np.float64), \
+            int(observation.shape[0])
+    else:
+        shape = getattr(observation, "shape", None)
+        what = ("image" if isinstance(observation, gym.spaces.Box) and len(shape) == 3 else "non-flat") + \
+            f" observations ({type(observation).__name__}{'' if shape is None else ' ' + str(shape)})"
+        raise UnsupportedEnv(f"{where} has {what}; only a flat Box(n) or Discrete observation is supported.")
+    return dict(env_id=env_id, num_objectives=int(reward_space.shape[0]), num_actions=int(action.n),
+                observation=observation, low=low, high=high, obs_dim=dim, time_limit=limit,
+                episode_cap=limit or DEFAULT_EPISODE_CAP)
+
+
+def _kind(space: Any) -> str:
+    import gymnasium as gym
+
+    return "continuous (Box)" if isinstance(space, gym.spaces.Box) else type(space).__name__
+
+
+def scaling(low: np.ndarray | None, high: np.ndarray | None, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """(offset, factor) with flat = (x - offset) * factor: [0, 1] where both bounds are finite and differ,
+    the raw value elsewhere (offset 0, factor 1)."""
+    if low is None:  # Discrete: one-hot is already in [0, 1]
+        return np.zeros(dim, np.float32), np.ones(dim, np.float32)
+    finite = np.isfinite(low) & np.isfinite(high) & (high > low)
+    offset = np.where(finite, low, 0.0)
+    factor = np.where(finite, 1.0 / np.where(finite, high - low, 1.0), 1.0)
+    return offset.astype(np.float32), factor.astype(np.float32)
+
+
+class HostGames:
+    """`n` MO-Gymnasium games stepped one after another in one host call, with same-step auto-reset."""
+
+    def __init__(self, info: dict[str, Any], n: int, max_episode_steps: int | None = None) -> None:
+        cap = max_episode_steps or (None if info["time_limit"] else info["episode_cap"])
+        self.games = [_make(info["env_id"], cap) for _ in range(n)]
+        self.space = info["observation"]
+        self.offset, self.factor = scaling(info["low"], info["high"], info["obs_dim"])
+        self.num_objectives = info["num_objectives"]
+
+    def flat(self, observations: list[Any]) -> np.ndarray:
+        import gymnasium as gym
+
+        x = np.stack([np.asarray(gym.spaces.flatten(self.space, o), np.float32) for o in observations])
+        return ((x - self.offset) * self.factor).astype(np.float32)
+
+    def reset(self, token: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        obs = [game.reset(seed=int(s))[0] for game, s in zip(self.games, np.asarray(seeds))]
+        return np.asarray(token + 1, np.uint32), self.flat(obs)
+
+    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        n, m = len(self.games), self.num_objectives
+        rewards, terminated, truncated = np.zeros((n, m), np.float32), np.zeros(n, bool), np.zeros(n, bool)
+        last, first = [], []
+        for i, (game, a) in enumerate(zip(self.games, np.asarray(actions))):
+            obs, r, terminated[i], truncated[i], _ = game.step(int(a))
+            rewards[i] = np.asarray(r, np.float32).reshape(m)
+            last.append(obs)
+            first.append(game.reset()[0] if terminated[i] or truncated[i] else obs)
+        return (np.asarray(token + 1, np.uint32), self.flat(first), self.flat(last), rewards, terminated, truncated)
+
+    def close(self) -> None:
+        for game in self.games:
+            game.close()
+
+
+def _no_vmap(name: str):
+    """Wrap a host call so that jax.vmap raises instead of stepping the same Python games twice."""
+
+    def decorate(fn):
+        wrapped = jax.custom_batching.custom_vmap(fn)
+
+        @wrapped.def_vmap
+        def _rule(axis_size, in_batched, *args):
+            raise ValueError(f"MO-Gymnasium env {name} cannot be jax.vmap-ped: one env already steps a batch of "
+                             "num_envs games on the host. Build it with num_envs = (runs x games).")
+
+        return wrapped
+
+    return decorate
+
+
+class MOGymnasium(ModularEnvironment):
+    """`num_envs` games of one MO-Gymnasium id; module i is objective i. Built per id by `domain(id)`."""
+
+    params_class = MOParams
+    env_id: str = ""
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"mo:{self.env_id}: num_envs must be an integer >= 1, got {num_envs!r}.")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"mo:{self.env_id}: max_episode_steps must be an integer >= 1 or None (the env's own "
+                             f"limit), got {max_episode_steps!r}.")
+        self.info = describe(self.env_id)
+        self.num_envs = int(num_envs)
+        self.episode_cap = int(max_episode_steps or self.info["episode_cap"])
+        self.module_names = tuple(f"objective_{i}" for i in range(self.info["num_objectives"]))
+        self.games = HostGames(self.info, self.num_envs, max_episode_steps)
+        e, d, m = self.num_envs, self.info["obs_dim"], self.num_objectives
+        token = jax.ShapeDtypeStruct((), jnp.uint32)
+        obs = jax.ShapeDtypeStruct((e, d), jnp.float32)
+        flags = jax.ShapeDtypeStruct((e,), jnp.bool_)
+        rewards = jax.ShapeDtypeStruct((e, m), jnp.float32)
+        io = io_callback
+
+        @_no_vmap("reset")
+        def host_reset(token_in, seeds):
+            return io(self.games.reset, (token, obs), token_in, seeds, ordered=False)
+
+        @_no_vmap("step")
+        def host_step(token_in, actions):
+            return io(self.games.step, (token, obs, obs, rewards, flags, flags), token_in, actions, ordered=False)
+
+        self._host_reset, self._host_step = host_reset, host_step
+
+    @property
+    def num_objectives(self) -> int:
+        return self.info["num_objectives"]
+
+    @property
+    def name(self) -> str:
+        return f"mo:{self.env_id}"
+
+    @property
+    def num_actions(self) -> int:
+        return self.info["num_actions"]
+
+    @property
+    def default_params(self) -> MOParams:
+        return MOParams(weights=(1.0,) * self.num_objectives, module_scales=(1.0,) * self.num_objectives)
+
+    def action_space(self, params: Any = None) -> spaces.Discrete:
+        return spaces.Discrete(self.num_actions)
+
+    def observation_space(self, params: Any = None) -> spaces.Box:
+        """One game's flat, scaled observation (arrays returned carry a leading `num_envs` axis)."""
+        return spaces.Box(-jnp.inf, jnp.inf, (self.info["obs_dim"],), jnp.float32)
+
+    def reset_seeds(self, key: jax.Array) -> jax.Array:
+        """The per-game seeds `reset(key, ...)` passes to `game.reset(seed=...)` (int32 [num_envs])."""
+        return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
+
+    def reset(self, key: jax.Array, params: MOParams | None = None) -> tuple[Observation, MOState]:
+        params = self.default_params if params is None else params
+        check_params(self, params)
+        token, obs = self._host_reset(jnp.zeros((), jnp.uint32), self.reset_seeds(key))
+        zeros = jnp.zeros((self.num_envs,), jnp.float32)
+        return observation(obs, self.num_objectives), MOState(token, obs, zeros, zeros.astype(jnp.int32))
+
+    def step(self, key: jax.Array, state: MOState, action: jax.Array, params: MOParams | None = None):
+        """Step all games once (`key` unused: each game draws from its own RNG); the gymnax 1.0 six-tuple,
+        every array batched; `info["reward_vector"]` is the raw vector reward [E, M]."""
+        params = self.default_params if params is None else params
+        self.check_inputs(action, params)
+        token, obs, last, vector, terminated, truncated = self._host_step(state.token, jnp.asarray(action, jnp.int32))
+        reward = vector @ jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
+        module_rewards = vector * jnp.stack([jnp.asarray(s, jnp.float32) for s in params.module_scales])
+        done = terminated | truncated
+        episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
+        info = dict(module_rewards=module_rewards, reward_vector=vector, episode_return=episode_return,
+                    episode_length=episode_length, final_observation=observation(last, self.num_objectives))
+        state = MOState(token, obs, jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length))
+        return observation(obs, self.num_objectives), state, reward, terminated, truncated, info
+
+    def check_inputs(self, action: Any, params: Any) -> None:
+        """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
+        check_params(self, params)
+        if action is None:
+            return
+        tracer = isinstance(action, jax.core.Tracer)
+        action = action if tracer else jnp.asarray(action)
+        if not jnp.issubdtype(action.dtype, jnp.integer) or action.shape != (self.num_envs,):
+            raise ValueError(f"{self.name}: step takes one integer action per game, shape ({self.num_envs},), got "
+                             f"{action.dtype} {action.shape}; this env is already batched (num_envs).")
+        if not tracer and (int(action.min()) < 0 or int(action.max()) >= self.num_actions):
+            raise ValueError(f"{self.name}: actions must be in 0..{self.num_actions - 1}, got "
+                             f"{np.asarray(action).tolist()}.")
+
+    def close(self) -> None:
+        self.games.close()
+
+
+def observation(flat: jax.Array, num_modules: int) -> Observation:
+    """Every module, the arbitrator and the monolithic agent see the one flat vector."""
+    return Observation(full=flat, arbitrator=flat, modules=(flat,) * num_modules)
+
+
+def reward_settings(num_objectives: int) -> tuple[dict[str, tuple[float, ...]], ...]:
+    """Setting 1: every module at its own scale; setting k + 1: objective k's module reward x SCALE_UP."""
+    rows = [(1.0,) * num_objectives]
+    rows += [tuple(SCALE_UP if j == k else 1.0 for j in range(num_objectives)) for k in range(num_objectives)]
+    return tuple(dict(module_scales=row) for row in rows)
+
+
+def render(state: MOState, params: Any, path: str, env_index: int = 0) -> str:
+    """Save game `env_index`'s observation, as the agent sees it (flat and scaled), as a bar chart PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    del params
+    obs = np.asarray(state.obs)[env_index]
+    fig = Figure(figsize=(4, 3), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.bar(np.arange(obs.size), obs)
+    ax.set_xlabel("observation element")
+    ax.set_title(f"game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
+                 f"return {float(np.asarray(state.episode_return)[env_index]):g}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+@functools.lru_cache(maxsize=None)
+def domain(env_id: str) -> types.SimpleNamespace:
+    """What a domain module exports (`envs/__init__.py`), for MO-Gymnasium id `env_id`; refuses an id this
+    adapter cannot run (`UnsupportedEnv`, one line) before anything is built or compiled."""
+    info = describe(env_id)
+    m = info["num_objectives"]
+    env_class = type(f"MOGymnasium[{env_id}]", (MOGymnasium,), dict(env_id=env_id))
+
+    def check_relations(params: MOParams) -> None:
+        for field in ("weights", "module_scales"):
+            if len(getattr(params, field)) != m:
+                raise ValueError(f"{field} has {len(getattr(params, field))} entries; {env_id} has {m} objectives, "
+                                 f"write {field}=({', '.join(['1.0'] * m)}).")
+
+    return types.SimpleNamespace(
+        ENV_CLASS=env_class, ENV_KWARGS=ENV_KWARGS, REWARD_SETTINGS=reward_settings(m), render=render,
+        check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
+        HAS_TIME_LIMIT=info["time_limit"] is not None,
+        COMPARABLE=1, INCOMPARABLE=2, PRETRAIN_MODULE=0,  # setting 2: objective 0's module reward x10
+    )

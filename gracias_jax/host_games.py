@@ -1,0 +1,116 @@
+"""Host-stepped vector domains (MO-Gymnasium, `envs.mo_gymnasium`) on the one trainer.
+
+    env, params = envs.make("mo:resource-gathering-v0", num_envs=4)
+    test_env, _ = envs.make("mo:resource-gathering-v0", num_envs=config.test_episodes)
+    agent, init, epoch = make_host_epoch_fns(config, env, test_env)
+
+Such an env steps E games per call on the host (one `io_callback` per vector step), like
+Qbert's ALE games, but its observations are small flat vectors and it auto-resets in the same
+step (the true last observation in `info["final_observation"]`), like the pure-JAX domains. So
+the trainer (`gracias_jax.loop.make_loop`) gets:
+
+* `GamesReplay` (the replay seam): `train.FlatReplay`'s store, written E transitions per vector step;
+* `HostBatchedGames` (the env-batching seam): `atari.BatchedGames` (E games per run, one update of
+  every learner per vector step, test games on a second env), acting on the flat observation held in
+  the env state and storing the final observation as each transition's next one;
+
+and the MLP learners of the vector domains (`agent.make_agent`). Runs go one after another (the
+games are Python objects), as Qbert's do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+
+from gracias_jax import replay
+from gracias_jax.agent import Agent, check_pretrained, make_agent
+from gracias_jax.atari import BatchedGames, QbertRunner
+from gracias_jax.config import TrainConfig
+from gracias_jax.loop import Step, make_loop
+from gracias_jax.train import FlatReplay
+
+
+@dataclass(frozen=True)
+class GamesReplay(FlatReplay):
+    """`FlatReplay` over E games: every vector step writes its E transitions, sampling is uniform over all."""
+
+    def init(self, first_obs: Any) -> replay.Replay:
+        return super().init(jax.tree.map(lambda x: x[0], first_obs))
+
+    def add(self, memory: replay.Replay, step: Step) -> replay.Replay:
+        items = jax.vmap(self.item)(step)
+        e = jax.tree.leaves(items)[0].shape[0]
+        slots = (memory.position + jnp.arange(e)) % self.capacity
+        data = jax.tree.map(lambda buf, x: buf.at[slots].set(x), memory.data, items)
+        return replay.Replay(data, (memory.position + e) % self.capacity, jnp.minimum(memory.size + e, self.capacity))
+
+
+@dataclass(frozen=True)
+class HostBatchedGames(BatchedGames):
+    """`BatchedGames` on a host env with flat observations (`env_state.obs`) and same-step auto-reset."""
+
+    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
+        return tuple(jax.random.split(key, 4))  # MLP parameters: no need for Qbert's "rbg" draws
+
+    def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
+                     epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
+        from envs.mo_gymnasium import observation
+
+        obs = observation(runner.env_state.obs, self.env.num_modules)
+        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
+            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
+        _, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
+        step = Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
+        done = terminated | truncated
+        stats = dict(
+            done=done.sum().astype(jnp.float32),
+            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
+            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
+        )
+        return runner.replace(env_state=env_state), step, stats
+
+
+def make_host_loop(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
+                   ) -> tuple[Agent, Callable, Callable, Callable]:
+    """(agent, init, train_step, epoch) of `loop.make_loop` on a host-batched env (`GamesReplay`,
+    `HostBatchedGames`); test games on `test_env` (its `num_envs` games, each run to the episode cap)."""
+    c, e = config, env.num_envs
+    check_pretrained(c, pretrained)
+    if c.train_steps_per_epoch % e:
+        raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
+                         f"num_envs {e} (one vector step = {e} env steps).")
+    if c.buffer_size < e:
+        raise ValueError(f"buffer_size {c.buffer_size} must be at least num_envs {e} (one vector step's transitions).")
+    example_obs, _ = jax.eval_shape(env.reset, jax.random.PRNGKey(0), env.default_params)
+    example_obs = jax.tree.map(lambda x: jnp.zeros(x.shape[1:], x.dtype), example_obs)
+    agent = make_agent(config, env, example_obs)
+    games = HostBatchedGames(env, test_env, env.episode_cap)
+    init, train_step, epoch = make_loop(agent, GamesReplay(agent, c.buffer_size), games, pretrained)
+    return agent, init, train_step, epoch
+
+
+def make_host_epoch_fns(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
+                        **unused: Any) -> tuple[Agent, Callable, Callable]:
+    """(agent, init(key, params) -> runner, epoch(runner, params, epoch_index) -> (runner, metrics))."""
+    agent, init, _, epoch = make_host_loop(config, env, test_env, pretrained)
+    return agent, init, epoch
+
+
+def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
+    """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not
+    checkpointed. The replay needs no mending: each transition stores its own next observation."""
+    _, env_state = env.reset(key, env_params)
+    return runner.replace(env_state=env_state)
+
+
+def replay_bytes(agent: Agent, env: Any, buffer_size: int) -> int:
+    """Bytes of the replay store, from the layout alone (nothing is allocated)."""
+    def build() -> replay.Replay:
+        return GamesReplay(agent, buffer_size).init(env.reset(jax.random.PRNGKey(0), env.default_params)[0])
+
+    example = jax.eval_shape(build)
+    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(example))
