@@ -37,7 +37,6 @@ import datetime
 import os
 import shlex
 import sys
-import time
 from typing import Any, Sequence
 
 from experiments import cli
@@ -151,53 +150,15 @@ def run(argv: Sequence[str] | None = None) -> Any:
     returns the `qbert_runs.Result`."""
     args = parse_args(argv)
     import envs
-    from experiments import run_folder
-    from experiments.qbert_runs import (Result, Session, compile_programs, read_rows, replay_estimates,
-                                        summary_meta, train_one, write_config, write_outputs)
-    from gracias_jax.checkpoint import CheckpointError
-    from gracias_jax.config import make_config
+    from experiments.qbert_runs import qbert_domain, run_all
 
+    args.domain = qbert_domain()
     os.makedirs(os.path.join(args.out, "figures"), exist_ok=True)
     env, _ = envs.make("qbert", num_envs=args.num_envs, sticky_actions=args.sticky_actions,
                        num_threads=args.num_threads)
     test_env, _ = envs.make("qbert", num_envs=args.test_episodes, sticky_actions=args.sticky_actions,
                             num_threads=args.num_threads)
-    configs = {agent: make_config(**{**args.config, "agent": agent}) for agent in args.agents}
-    csv_path = os.path.join(args.out, "metrics.csv")
-    session = Session(args, env, csv_path, Result(args.out, []))
-    started = datetime.datetime.now().isoformat(timespec="seconds")
-    try:
-        estimates = replay_estimates(args, env, configs)
-        if estimates is None:
-            session.result.exit_code = 2
-            return session.result
-        if not args.resumed:  # the plan first, so that an interrupted run still says what it was
-            write_config(args, env, configs, estimates, summary_meta(args, started, session.result))
-            run_folder.write_summary(args.out, {}, summary_meta(args, started, session.result))
-        previous = read_rows(csv_path) if args.resumed else []
-        for agent, config in configs.items():
-            programs = compile_programs(args, config, env, test_env)
-            for setting in args.settings:
-                for seed in range(args.seed, args.seed + args.seeds):
-                    done = [r for r in previous if (r["agent"], r["setting"], r["seed"]) == (agent, setting, seed)]
-                    start = time.perf_counter()
-                    if train_one(session, programs, agent, setting, seed, done):
-                        result = session.result
-                        result.run_s[agent] = result.run_s.get(agent, 0.0) + time.perf_counter() - start
-                        result.runs[agent] = result.runs.get(agent, 0) + 1
-    except CheckpointError:
-        raise  # a refused --resume writes nothing more
-    except BaseException:
-        write_outputs(args, session.result, started)  # what finished, even on Ctrl-C
-        raise
-    finally:
-        env.close()
-        test_env.close()
-    write_outputs(args, session.result, started)
-    problems = session.result.problems
-    print(f"wrote {args.out}/ (metrics.csv, summary.md, config.json, figures/)"
-          + (f"; {len(problems)} run(s) stopped by the NaN/Inf guard" if problems else ""), flush=True)
-    return session.result
+    return run_all(args, env, test_env)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,11 +1,13 @@
-"""The runs of `python -m experiments.qbert` and their folder: each (agent, reward setting, seed) compiled,
+"""The runs of the host-batched domains and their folder: each (agent, reward setting, seed) compiled,
 trained epoch by epoch, checkpointed, guarded against NaN/Inf, its rows appended to metrics.csv; then
 summary.md and figures/ through `experiments.run_folder`, as for the vector domains.
 
-Runs go one after another (ALE games cannot be vmapped), so Qbert drives its epochs here rather than
-through `experiments.runs.run_grid`, which vmaps a grid of runs; the folder, the metrics.csv columns,
-the checkpoint format (`gracias_jax.checkpoint`), the health check (`gracias_jax.loop.is_healthy`)
-and `--resume` (`experiments.cli.resume_argv`) are the sweep's.
+Host-batched domains step their games outside JAX (Qbert's ALE games, `python -m experiments.qbert`;
+MO-Gymnasium's, `python -m experiments.mo`), so their runs cannot be vmapped: they go one after
+another, driven here rather than through `experiments.runs.run_grid`, which vmaps a grid of runs.
+What differs between those domains is one `HostDomain` (`args.domain`; Qbert's when absent). The
+folder, the metrics.csv columns, the checkpoint format (`gracias_jax.checkpoint`), the health check
+(`gracias_jax.loop.is_healthy`) and `--resume` (`experiments.cli.resume_argv`) are the sweep's.
 """
 
 from __future__ import annotations
@@ -21,9 +23,66 @@ import shutil
 import signal
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from experiments import report, run_folder
+
+
+@dataclasses.dataclass(frozen=True)
+class HostDomain:
+    """What differs between host-batched domains in these runs (`qbert_domain()`, `experiments.mo.mo_domain`)."""
+
+    name: str  # the envs name: "qbert", "mo:<id>"
+    epoch_fns: Callable[..., Any]  # (args, config, env, test_env) -> (agent, init, epoch)
+    restart: Callable[..., Any]  # (runner, env, params, key) -> the runner with new games (resume)
+    replay_bytes: Callable[..., int]  # (args, env, agent, config) -> the replay's bytes, before allocating it
+    meta: Callable[..., dict[str, Any]]  # args -> summary.md's preset, env, title, description, budget
+    record: Callable[..., dict[str, Any]]  # args -> the domain's own fields of config.json
+    fused_train: Callable[..., Any] | None = None  # (args, config, env, test_env) -> train (--fused), if any
+
+
+def qbert_domain() -> HostDomain:
+    """Qbert's ALE games (paper G.3): `gracias_jax.atari`."""
+
+    def epoch_fns(args, config, env, test_env):
+        from gracias_jax import atari
+
+        return atari.make_qbert_epoch_fns(config, env, test_env, max_test_steps=args.max_test_steps,
+                                          global_reward_scale=args.global_reward_scale)
+
+    def fused_train(args, config, env, test_env):
+        from gracias_jax import atari
+
+        return atari.make_qbert_train(config, env, test_env, max_test_steps=args.max_test_steps,
+                                      global_reward_scale=args.global_reward_scale)
+
+    def restart(runner, env, params, key):
+        from gracias_jax import atari
+
+        return atari.restart_games(runner, env, params, key)
+
+    def replay_bytes(args, env, agent, config):
+        from gracias_jax import atari
+
+        return atari.replay_bytes(config.buffer_size, args.num_envs, env.num_modules,
+                                  env.num_modules if agent in ("gracias", "arbiq") else None)["total"]
+
+    def meta(args):
+        return dict(preset="qbert", env="qbert", title="# Qbert (paper G.3)", description=(
+            "The paper's Qbert protocol (appendix E: 30M env steps, 40k-step training epochs, each followed by "
+            "20 greedy test games; the flags' defaults) at the budget below; each run plays "
+            f"{args.num_envs} ALE games at once, and runs go one after another."),
+            budget=f"{args.num_epochs * args.epoch_steps:,} env steps per run")
+
+    def record(args):
+        return dict(max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
+                    global_reward_scale=args.global_reward_scale, fused=args.fused)
+
+    return HostDomain("qbert", epoch_fns, restart, replay_bytes, meta, record, fused_train)
+
+
+def domain_of(args: argparse.Namespace) -> HostDomain:
+    return getattr(args, "domain", None) or qbert_domain()
 
 
 @dataclasses.dataclass
@@ -103,13 +162,12 @@ def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: 
     `init`, `epoch` (also returns `is_healthy`) and `restart` (new games for a resumed run)."""
     import jax
 
-    from gracias_jax import atari
     from gracias_jax.loop import is_healthy
 
-    opts = dict(max_test_steps=args.max_test_steps, global_reward_scale=args.global_reward_scale)
-    if args.fused:
-        return dict(train=jax.jit(atari.make_qbert_train(config, env, test_env, **opts)))
-    _, init, epoch = atari.make_qbert_epoch_fns(config, env, test_env, **opts)
+    domain = domain_of(args)
+    if getattr(args, "fused", False):
+        return dict(train=jax.jit(domain.fused_train(args, config, env, test_env)))
+    _, init, epoch = domain.epoch_fns(args, config, env, test_env)
 
     def guarded_epoch(runner, params, i):
         runner, metrics = epoch(runner, params, i)
@@ -118,7 +176,7 @@ def compile_programs(args: argparse.Namespace, config: Any, env: Any, test_env: 
     return dict(
         init=jax.jit(init),
         epoch=jax.jit(guarded_epoch, donate_argnums=0),
-        restart=jax.jit(lambda runner, params, key: atari.restart_games(runner, env, params, key), donate_argnums=0),
+        restart=jax.jit(lambda runner, params, key: domain.restart(runner, env, params, key), donate_argnums=0),
     )
 
 
@@ -144,12 +202,12 @@ def train_one(session: Session, programs: dict[str, Any], agent: str, setting: i
             session.result.problems.append(f"{name}: a loss, parameter or test metric became NaN/Inf in epoch "
                                            f"{stopped[0]} (an earlier command); that run was stopped there")
         return False
-    params = envs.reward_settings("qbert", setting)
+    params = envs.reward_settings(domain_of(args).name, setting, **getattr(args, "env_overrides", {}))
     key = jax.random.PRNGKey(seed)
     start = time.perf_counter()
     print(f"{agent} setting {setting} seed {seed}: {args.num_epochs} epochs of {args.epoch_steps} "
           f"steps ({args.num_envs} games)", flush=True)
-    if args.fused:
+    if getattr(args, "fused", False):
         learners, metrics = jax.block_until_ready(programs["train"](key, params))
         rows += metric_rows(agent, setting, seed, metrics, session.env.module_names, 0, 0.0, time.perf_counter() - start)
         write_rows(session)
@@ -198,7 +256,8 @@ def _start(session: Session, programs: dict[str, Any], name: str, key: Any, para
     checkpoint (with new ALE games, since the emulators' state is not saved; its finished rows kept)."""
     import jax
 
-    from gracias_jax import atari, checkpoint
+    from gracias_jax import checkpoint
+    from gracias_jax.atari import QbertRunner
 
     restored = None
     if session.args.resumed:
@@ -210,9 +269,9 @@ def _start(session: Session, programs: dict[str, Any], name: str, key: Any, para
         return programs["init"](key, params), 0, 0.0
     first, state, meta = restored
     session.rows.extend(r for r in done if r["epoch"] <= first)
-    runner = atari.QbertRunner(state["learners"], state["memory"], None, state["key"])
+    runner = QbertRunner(state["learners"], state["memory"], None, state["key"])  # every host domain's runner
     runner = programs["restart"](runner, params, jax.random.fold_in(key, first))
-    print(f"  resumed from the checkpoint of epoch {first} (new ALE games)", flush=True)
+    print(f"  resumed from the checkpoint of epoch {first} (new games)", flush=True)
     return runner, first, float(meta["episodes"])
 
 
@@ -221,13 +280,10 @@ def replay_estimates(args: argparse.Namespace, env: Any, configs: dict[str, Any]
     import jax
 
     from experiments.runs import available_bytes
-    from gracias_jax import atari
 
-    estimates = {agent: atari.replay_bytes(c.buffer_size, args.num_envs, env.num_modules,
-                                           env.num_modules if agent in ("gracias", "arbiq") else None)["total"]
-                 for agent, c in configs.items()}
+    estimates = {agent: domain_of(args).replay_bytes(args, env, agent, c) for agent, c in configs.items()}
     free, where = available_bytes(jax.devices()[0])
-    if max(estimates.values()) > 0.9 * free and not args.no_memory_check:
+    if max(estimates.values()) > 0.9 * free and not getattr(args, "no_memory_check", False):
         print(f"error: the replay needs an estimated {max(estimates.values()) / 2**30:.2f} GiB, more than 90% of "
               f"the {free / 2**30:.2f} GiB free ({where}); pass a smaller --buffer-size (or --no-memory-check)",
               file=sys.stderr)
@@ -242,11 +298,8 @@ def summary_meta(args: argparse.Namespace, started: str, result: Result) -> dict
                           steps_per_s=result.runs[agent] * steps / max(seconds, 1e-9))
               for agent, seconds in result.run_s.items()}  # compiling is inside each agent's first epoch
     return dict(
-        preset="qbert", env="qbert", title="# Qbert (paper G.3)", command=args.command, started=started, devices=1,
-        description=("The paper's Qbert protocol (appendix E: 30M env steps, 40k-step training epochs, each "
-                     "followed by 20 greedy test games; the flags' defaults) at the budget below; each run plays "
-                     f"{args.num_envs} ALE games at once, and runs go one after another."),
-        budget=f"{steps:,} env steps per run", num_epochs=args.num_epochs, train_steps_per_epoch=args.epoch_steps,
+        **domain_of(args).meta(args), command=args.command, started=started, devices=1,
+        num_epochs=args.num_epochs, train_steps_per_epoch=args.epoch_steps,
         test_episodes=args.test_episodes, seeds=args.seeds, settings=list(args.settings), timing=timing,
         problems=result.problems, figures=[], rollouts=[])
 
@@ -256,11 +309,9 @@ def write_config(args: argparse.Namespace, env: Any, configs: dict[str, Any], es
     import jax
 
     run_folder.write_config(args.out, dict(
-        command=args.command, argv=args.argv, env="qbert", agents=list(args.agents),
+        command=args.command, argv=args.argv, env=domain_of(args).name, agents=list(args.agents),
         settings=list(args.settings), seeds=list(range(args.seed, args.seed + args.seeds)),
-        steps=args.num_epochs * args.epoch_steps, num_envs=args.num_envs,
-        max_test_steps=args.max_test_steps, sticky_actions=args.sticky_actions,
-        global_reward_scale=args.global_reward_scale, fused=args.fused,
+        steps=args.num_epochs * args.epoch_steps, num_envs=args.num_envs, **domain_of(args).record(args),
         config={a: dataclasses.asdict(c) for a, c in configs.items()},
         replay_bytes_estimate=estimates, module_names=list(env.module_names),
         versions=dict(jax=jax.__version__, python=platform.python_version()),
@@ -274,10 +325,54 @@ def write_outputs(args: argparse.Namespace, result: Result, started: str) -> Non
     table = report.table_from_rows(result.rows)
     meta = summary_meta(args, started, result)
     meta["wall_s"] = sum(result.run_s.values())
-    meta["figures"] = run_folder.draw_figures(args.out, table, "qbert", run_folder.figure_title(meta))
+    meta["figures"] = run_folder.draw_figures(args.out, table, meta["env"], run_folder.figure_title(meta))
     run_folder.write_summary(args.out, table, meta)
     path = os.path.join(args.out, "config.json")
     if os.path.isfile(path):
         with open(path) as f:
             record = json.load(f)
         run_folder.write_config(args.out, {**record, "summary": meta}, default=str)
+
+
+def run_all(args: argparse.Namespace, env: Any, test_env: Any) -> Result:
+    """Train every (agent, setting, seed) of `args` one after another on `env` (test games on `test_env`) and
+    write the run folder; closes both envs. `args.config` holds the TrainConfig fields (without `agent`)."""
+    from gracias_jax.checkpoint import CheckpointError
+    from gracias_jax.config import make_config
+
+    configs = {agent: make_config(**{**args.config, "agent": agent}) for agent in args.agents}
+    csv_path = os.path.join(args.out, "metrics.csv")
+    session = Session(args, env, csv_path, Result(args.out, []))
+    started = datetime.datetime.now().isoformat(timespec="seconds")
+    try:
+        estimates = replay_estimates(args, env, configs)
+        if estimates is None:
+            session.result.exit_code = 2
+            return session.result
+        if not args.resumed:  # the plan first, so that an interrupted run still says what it was
+            write_config(args, env, configs, estimates, summary_meta(args, started, session.result))
+            run_folder.write_summary(args.out, {}, summary_meta(args, started, session.result))
+        previous = read_rows(csv_path) if args.resumed else []
+        for agent, config in configs.items():
+            programs = compile_programs(args, config, env, test_env)
+            for setting in args.settings:
+                for seed in range(args.seed, args.seed + args.seeds):
+                    done = [r for r in previous if (r["agent"], r["setting"], r["seed"]) == (agent, setting, seed)]
+                    start = time.perf_counter()
+                    if train_one(session, programs, agent, setting, seed, done):
+                        result = session.result
+                        result.run_s[agent] = result.run_s.get(agent, 0.0) + time.perf_counter() - start
+                        result.runs[agent] = result.runs.get(agent, 0) + 1
+    except CheckpointError:
+        raise  # a refused --resume writes nothing more
+    except BaseException:
+        write_outputs(args, session.result, started)  # what finished, even on Ctrl-C
+        raise
+    finally:
+        env.close()
+        test_env.close()
+    write_outputs(args, session.result, started)
+    problems = session.result.problems
+    print(f"wrote {args.out}/ (metrics.csv, summary.md, config.json, figures/)"
+          + (f"; {len(problems)} run(s) stopped by the NaN/Inf guard" if problems else ""), flush=True)
+    return session.result

@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="which experiment (default: default)")
     parser.add_argument("--env", choices=P.ENVS, default="racetrack",
                         help="domain (default: racetrack). --env qbert runs `python -m experiments.qbert` with the "
-                             "other flags (see its --help: --steps, --agents, --settings, --seeds)")
+                             "other flags (see its --help: --steps, --agents, --settings, --seeds); --env mo:<id> "
+                             "an MO-Gymnasium id through `python -m experiments.mo` (see its --help)")
     parser.add_argument("--episodes", type=cli.positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
@@ -227,6 +228,24 @@ def qbert_argv(argv: Sequence[str]) -> list[str] | None:
     return None
 
 
+def mo_argv(argv: Sequence[str]) -> list[str] | None:
+    """`argv` itself when it asks for an MO-Gymnasium domain (`--env mo:<id>`) or resumes one's folder (its own
+    driver, `experiments.mo`); else None."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a.startswith("--env=mo:") or (a == "--env" and argv[i + 1:i + 2] and argv[i + 1].startswith("mo:")):
+            return argv
+        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
+        if resumed is not None:
+            try:
+                with open(os.path.join(resumed, "config.json")) as f:
+                    if str(json.load(f).get("env", "")).startswith("mo:"):
+                        return argv
+            except (OSError, ValueError, AttributeError):
+                pass  # not an MO run: the sweep's own --resume reports what is wrong
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags.
 
@@ -234,6 +253,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     paper's 30M steps by default, `--steps` to override) with the other flags.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    mo = mo_argv(argv)
+    if mo is not None:  # MO-Gymnasium: host-stepped games, the runs of experiments.qbert_runs
+        from experiments import mo as mo_experiment
+
+        return mo_experiment.main(mo)
     qbert = qbert_argv(argv)
     if qbert is not None:
         from experiments import qbert as qbert_experiment
