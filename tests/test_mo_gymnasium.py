@@ -119,6 +119,25 @@ def test_unsupported_ids_are_refused_in_one_line(env_id, why):
     assert "\n" not in str(error.value)
 
 
+def test_every_registered_id_runs_or_is_refused_in_one_line():
+    import gymnasium as gym
+
+    ran = []
+    for env_id in sorted(k for k, s in gym.registry.items() if "mo_gymnasium" in str(s.entry_point)):
+        try:
+            env, params = envs.make(f"mo:{env_id}", num_envs=2)
+        except UnsupportedEnv as error:
+            assert "\n" not in str(error) and str(error).startswith(f"mo:{env_id} "), str(error)
+            continue
+        obs, state = env.reset(jax.random.PRNGKey(0), params)  # eager: the host call runs at once
+        obs, state, r, term, trunc, info = env.step(None, state, jnp.ones((2,), jnp.int32), params)
+        assert obs.full.shape == (2, env.observation_space().shape[0]) and r.shape == (2,)
+        assert info["module_rewards"].shape == (2, env.num_modules) and np.all(np.isfinite(obs.full))
+        ran.append(env_id)
+        env.close()
+    assert {"deep-sea-treasure-v0", "resource-gathering-v0", "minecart-v0", "four-room-v0", "fruit-tree-v0"} <= set(ran)
+
+
 def test_missing_extra_package_is_named():
     if importlib.util.find_spec("Box2D") is not None:
         pytest.skip("Box2D is installed here, so mo-lunar-lander builds")
