@@ -161,30 +161,37 @@ class HostGames:
     def __init__(self, info: dict[str, Any], n: int, max_episode_steps: int | None = None) -> None:
         cap = max_episode_steps or (None if info["time_limit"] else info["episode_cap"])
         self.games = [_make(info["env_id"], cap) for _ in range(n)]
-        self.space = info["observation"]
+        space = info["observation"]
+        self.discrete = int(space.start) if info["low"] is None else None  # Discrete(n, start)
         self.offset, self.factor = scaling(info["low"], info["high"], info["obs_dim"])
         self.num_objectives = info["num_objectives"]
 
-    def flat(self, observations: list[Any]) -> np.ndarray:
-        import gymnasium as gym
-
-        x = np.stack([np.asarray(gym.spaces.flatten(self.space, o), np.float32) for o in observations])
-        return ((x - self.offset) * self.factor).astype(np.float32)
+    def flat(self, observation: Any) -> np.ndarray:
+        """One observation as the agent sees it: `gymnasium.spaces.flatten`'s vector (Discrete one-hot), scaled."""
+        if self.discrete is not None:
+            x = np.zeros(self.offset.shape, np.float32)
+            x[int(observation) - self.discrete] = 1.0
+            return x
+        return (np.asarray(observation, np.float32).reshape(-1) - self.offset) * self.factor
 
     def reset(self, token: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        obs = [game.reset(seed=int(s))[0] for game, s in zip(self.games, np.asarray(seeds))]
-        return np.asarray(token + 1, np.uint32), self.flat(obs)
+        obs = [self.flat(game.reset(seed=int(s))[0]) for game, s in zip(self.games, np.asarray(seeds))]
+        return np.asarray(token + 1, np.uint32), np.stack(obs)
 
     def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
         n, m = len(self.games), self.num_objectives
         rewards, terminated, truncated = np.zeros((n, m), np.float32), np.zeros(n, bool), np.zeros(n, bool)
-        last, first = [], []
-        for i, (game, a) in enumerate(zip(self.games, np.asarray(actions))):
-            obs, r, terminated[i], truncated[i], _ = game.step(int(a))
-            rewards[i] = np.asarray(r, np.float32).reshape(m)
-            last.append(obs)
-            first.append(game.reset()[0] if terminated[i] or truncated[i] else obs)
-        return (np.asarray(token + 1, np.uint32), self.flat(first), self.flat(last), rewards, terminated, truncated)
+        last, resets = np.zeros((n,) + self.offset.shape, np.float32), {}
+        for i, (game, a) in enumerate(zip(self.games, actions.tolist())):
+            obs, r, terminated[i], truncated[i], _ = game.step(a)
+            rewards[i] = r
+            last[i] = self.flat(obs)
+            if terminated[i] or truncated[i]:
+                resets[i] = self.flat(game.reset()[0])
+        first = last.copy() if resets else last  # what the agent acts on next: a new episode's first where one ended
+        for i, x in resets.items():
+            first[i] = x
+        return np.asarray(token + 1, np.uint32), first, last, rewards, terminated, truncated
 
     def close(self) -> None:
         for game in self.games:
