@@ -52,6 +52,7 @@ from gracias_jax.fields import FLOATS, bounded
 
 INSTALL_HINT = 'pip install -e ".[mo]"  (or: pip install "mo-gymnasium>=1.3,<1.4")'
 DEFAULT_EPISODE_CAP = 1000  # steps, for ids registered without a time limit (e.g. fruit-tree, fishwood)
+DEFAULT_EPISODES = 200  # training episodes per run by default (no paper budget for these envs)
 SCALE_UP = 10.0  # the factor of settings 2..M+1 on one objective's module reward
 ENV_KWARGS = ("num_envs", "max_episode_steps")
 
@@ -366,4 +367,9 @@ def domain(env_id: str) -> types.SimpleNamespace:
         check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
         COMPARABLE=1, INCOMPARABLE=2, PRETRAIN_MODULE=0,  # setting 2: objective 0's module reward x10
+        # the domain's protocol (issue 21 item 1), as `experiments.mo` applies it: epochs of 10 episodes of the
+        # time limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run
+        PROTOCOL=dict(default_episodes=DEFAULT_EPISODES, typical_episode_length=info["episode_cap"],
+                      train_steps_per_epoch=10 * info["episode_cap"], max_steps_in_episode=info["episode_cap"],
+                      comparable=1, incomparable=2, pretrain_module=0),
     )

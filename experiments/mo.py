@@ -31,7 +31,6 @@ from experiments import cli
 from experiments import presets as P
 
 AGENTS = ("gracias", "gmq", "arbiq", "ddqn")
-DEFAULT_EPISODES = 200  # training episodes per run unless --episodes says otherwise
 DEFAULT_NUM_ENVS = 4
 PRESETS = ("default", "comparable", "incomparable", "sensitivity")
 RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules", "train_steps_per_epoch", "test_episodes")
@@ -42,8 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="", help="mo:<MO-Gymnasium id>, e.g. mo:deep-sea-treasure-v0")
     parser.add_argument("--preset", choices=PRESETS, default="default", help="which settings and agents (default: default)")
-    parser.add_argument("--episodes", type=cli.positive("--episodes"), default=DEFAULT_EPISODES,
-                        help=f"training episodes per run, a multiple of 10 (default {DEFAULT_EPISODES})")
+    parser.add_argument("--episodes", type=cli.positive("--episodes"),
+                        help="training episodes per run, a multiple of 10 (default: the domain's, 200)")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), help="seeds per (agent, setting) (default: the preset's)")
     parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
     parser.add_argument("--settings", help="reward settings, e.g. 1,2 or all (default: the preset's)")
@@ -91,6 +90,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     except ValueError as e:
         parser.error(str(e))
     preset = P.PRESETS[args.preset]
+    args.episodes = args.episodes or d.PROTOCOL["default_episodes"]
     num_settings = len(d.REWARD_SETTINGS)
     settings = dict(default=tuple(range(1, num_settings + 1)), sensitivity=tuple(range(1, num_settings + 1)),
                     comparable=(d.COMPARABLE,), incomparable=(d.INCOMPARABLE,))[args.preset]
@@ -116,7 +116,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     except (ValueError, TypeError) as e:
         parser.error(f"--env-set: {e}")
     args.episode_cap = args.env_kwargs.get("max_episode_steps") or d.EPISODE_CAP
-    # default: 10 episodes of the time limit, rounded up to whole vector steps
+    # default: the domain's protocol, 10 episodes of the time limit (or of --env-set max_episode_steps), rounded up
+    # to whole vector steps
     args.epoch_steps = args.steps_per_epoch or -(-P.EPISODES_PER_EPOCH * args.episode_cap // args.num_envs) * args.num_envs
     if args.epoch_steps % args.num_envs:
         parser.error(f"--steps-per-epoch {args.epoch_steps} must be a multiple of --num-envs {args.num_envs}")

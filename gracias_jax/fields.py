@@ -53,10 +53,11 @@ class Check:
             text = "True or False"
         elif self.kind is str:
             text = f"one of {self.choices}"
-        elif self.kind in (INTS, BOOLS, FLOATS):
-            item = {INTS: "integers", FLOATS: "finite numbers"}.get(self.kind, "bools")
-            item += _range(self.lo, self.hi, self.lo_open, self.hi_open) if self.kind is not BOOLS else ""
+        elif self.kind in (INTS, BOOLS):
+            item = "integers" + _range(self.lo, self.hi, self.lo_open, self.hi_open) if self.kind is INTS else "bools"
             text = f"a tuple of {item}"
+        elif self.kind is FLOATS:
+            text = "a tuple of finite numbers" + _range(self.lo, self.hi, self.lo_open, self.hi_open)
         elif self.kind is ARRAY:
             text = f"finite numbers of shape [n, {self.columns}]"
         elif self.kind is int:

@@ -93,7 +93,7 @@ def test_observations_flatten_as_gymnasium_and_scale_by_finite_bounds():
     discrete = gym.spaces.Discrete(5, start=2)
     games = HostGames(info(discrete, None, None), 0)  # no games: only the observation transform
     np.testing.assert_array_equal(games.flat(4), gym.spaces.flatten(discrete, 4))  # one-hot at 4 - start
-    low, high = np.array([0.0, -np.inf, 2.0, -1.0]), np.array([10.0, 1.0, 2.0, 1.0])
+    low, high = np.array([0.0, -np.inf, 2.0, -1.0], np.float32), np.array([10.0, 1.0, 2.0, 1.0], np.float32)
     box = gym.spaces.Box(low, high)
     games = HostGames(info(box, low, high), 0)
     # finite and distinct bounds: (x - low) / (high - low); an infinite bound or high == low: x itself
