@@ -210,6 +210,21 @@ def run(argv: Sequence[str] | None = None) -> Any:
     return sweep
 
 
+def resumed_env(argv: Sequence[str]) -> str | None:
+    """The "env" recorded in the config.json of the folder that `--resume DIR` names, or None (no --resume, no
+    readable record: the sweep's own --resume reports what is wrong)."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
+        if resumed is not None:
+            try:
+                with open(os.path.join(resumed, "config.json")) as f:
+                    return str(json.load(f).get("env", ""))
+            except (OSError, ValueError, AttributeError):
+                return None
+    return None
+
+
 def qbert_argv(argv: Sequence[str]) -> list[str] | None:
     """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), or when
     `--resume DIR` names a Qbert run's folder; else None."""
@@ -217,33 +232,17 @@ def qbert_argv(argv: Sequence[str]) -> list[str] | None:
     for i, a in enumerate(argv):
         if a == "--env=qbert" or (a == "--env" and argv[i + 1:i + 2] == ["qbert"]):
             return argv[:i] + argv[i + (1 if "=" in a else 2):]
-        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
-        if resumed is not None:
-            try:
-                with open(os.path.join(resumed, "config.json")) as f:
-                    if json.load(f).get("env") == "qbert":
-                        return argv
-            except (OSError, ValueError, AttributeError):
-                pass  # not a Qbert run: the sweep's own --resume reports what is wrong
-    return None
+    return argv if resumed_env(argv) == "qbert" else None
 
 
 def mo_argv(argv: Sequence[str]) -> list[str] | None:
-    """`argv` itself when it asks for an MO-Gymnasium domain (`--env mo:<id>`) or resumes one's folder (its own
-    driver, `experiments.mo`); else None."""
+    """`argv` itself when it asks for an MO-Gymnasium domain (`--env mo:<id>`: its own driver, `experiments.mo`,
+    which takes --env too) or resumes one's folder; else None."""
     argv = list(argv)
     for i, a in enumerate(argv):
         if a.startswith("--env=mo:") or (a == "--env" and argv[i + 1:i + 2] and argv[i + 1].startswith("mo:")):
             return argv
-        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
-        if resumed is not None:
-            try:
-                with open(os.path.join(resumed, "config.json")) as f:
-                    if str(json.load(f).get("env", "")).startswith("mo:"):
-                        return argv
-            except (OSError, ValueError, AttributeError):
-                pass  # not an MO run: the sweep's own --resume reports what is wrong
-    return None
+    return argv if (resumed_env(argv) or "").startswith("mo:") else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -41,6 +41,7 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
     before = open(os.path.join(out, "metrics.csv")).read()
     assert sweep.main(["--resume", out]) == 0  # finished: nothing reruns
     assert open(os.path.join(out, "metrics.csv")).read() == before
+    assert sweep.qbert_argv(["--resume", out]) is None and sweep.mo_argv(["--env", "racetrack"]) is None
 
 
 @pytest.mark.parametrize("argv, message", [
