@@ -179,7 +179,9 @@ class HostGames:
         obs = [self.flat(game.reset(seed=int(s))[0]) for game, s in zip(self.games, np.asarray(seeds))]
         return np.asarray(token + 1, np.uint32), np.stack(obs)
 
-    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(token + 1, float32 [E, 2D + M + 2]: the observations to act on next, the true last ones, the vector
+        rewards, terminated, truncated)."""
         n, m = len(self.games), self.num_objectives
         rewards, terminated, truncated = np.zeros((n, m), np.float32), np.zeros(n, bool), np.zeros(n, bool)
         last, resets = np.zeros((n,) + self.offset.shape, np.float32), {}
@@ -192,7 +194,9 @@ class HostGames:
         first = last.copy() if resets else last  # what the agent acts on next: a new episode's first where one ended
         for i, x in resets.items():
             first[i] = x
-        return np.asarray(token + 1, np.uint32), first, last, rewards, terminated, truncated
+        # one packed array: each output of a host call costs about 0.2 ms more per call here (6 outputs: 2x the time)
+        packed = np.concatenate([first, last, rewards, terminated[:, None], truncated[:, None]], axis=1, dtype=np.float32)
+        return np.asarray(token + 1, np.uint32), packed
 
     def close(self) -> None:
         for game in self.games:
@@ -236,8 +240,7 @@ class MOGymnasium(ModularEnvironment):
         e, d, m = self.num_envs, self.info["obs_dim"], self.num_objectives
         token = jax.ShapeDtypeStruct((), jnp.uint32)
         obs = jax.ShapeDtypeStruct((e, d), jnp.float32)
-        flags = jax.ShapeDtypeStruct((e,), jnp.bool_)
-        rewards = jax.ShapeDtypeStruct((e, m), jnp.float32)
+        packed = jax.ShapeDtypeStruct((e, 2 * d + m + 2), jnp.float32)  # HostGames.step's layout
         io = io_callback
 
         @_no_vmap("reset")
@@ -246,7 +249,8 @@ class MOGymnasium(ModularEnvironment):
 
         @_no_vmap("step")
         def host_step(token_in, actions):
-            return io(self.games.step, (token, obs, obs, rewards, flags, flags), token_in, actions, ordered=False)
+            token_out, x = io(self.games.step, (token, packed), token_in, actions, ordered=False)
+            return token_out, x[:, :d], x[:, d:2 * d], x[:, 2 * d:2 * d + m], x[:, -2] > 0.5, x[:, -1] > 0.5
 
         self._host_reset, self._host_step = host_reset, host_step
 
