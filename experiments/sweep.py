@@ -54,8 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--env", default="racetrack",
                         help="domain: racetrack (default), bunny_world, a name added by envs.register, any importable "
                              "module that exports a domain (e.g. examples.treasure_grid, docs/own_domain.md), or "
-                             "mo:<gym id>. --env qbert runs `python -m experiments.qbert` with the "
-                             "other flags (see its --help: --steps, --agents, --settings, --seeds)")
+                             "mo:<gym id> (an MO-Gymnasium id, through `python -m experiments.mo`, see its --help). --env qbert runs "
+                             "`python -m experiments.qbert` with the other flags (see its --help: --steps, --agents, "
+                             "--settings, --seeds)")
     parser.add_argument("--episodes", type=cli.positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
@@ -255,6 +256,21 @@ def run(argv: Sequence[str] | None = None) -> Any:
     return sweep
 
 
+def resumed_env(argv: Sequence[str]) -> str | None:
+    """The "env" recorded in the config.json of the folder that `--resume DIR` names, or None (no --resume, no
+    readable record: the sweep's own --resume reports what is wrong)."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
+        if resumed is not None:
+            try:
+                with open(os.path.join(resumed, "config.json")) as f:
+                    return str(json.load(f).get("env", ""))
+            except (OSError, ValueError, AttributeError):
+                return None
+    return None
+
+
 def qbert_argv(argv: Sequence[str]) -> list[str] | None:
     """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), or when
     `--resume DIR` names a Qbert run's folder; else None."""
@@ -262,15 +278,17 @@ def qbert_argv(argv: Sequence[str]) -> list[str] | None:
     for i, a in enumerate(argv):
         if a == "--env=qbert" or (a == "--env" and argv[i + 1:i + 2] == ["qbert"]):
             return argv[:i] + argv[i + (1 if "=" in a else 2):]
-        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
-        if resumed is not None:
-            try:
-                with open(os.path.join(resumed, "config.json")) as f:
-                    if json.load(f).get("env") == "qbert":
-                        return argv
-            except (OSError, ValueError, AttributeError):
-                pass  # not a Qbert run: the sweep's own --resume reports what is wrong
-    return None
+    return argv if resumed_env(argv) == "qbert" else None
+
+
+def mo_argv(argv: Sequence[str]) -> list[str] | None:
+    """`argv` itself when it asks for an MO-Gymnasium domain (`--env mo:<id>`: its own driver, `experiments.mo`,
+    which takes --env too) or resumes one's folder; else None."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a.startswith("--env=mo:") or (a == "--env" and argv[i + 1:i + 2] and argv[i + 1].startswith("mo:")):
+            return argv
+    return argv if (resumed_env(argv) or "").startswith("mo:") else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -280,6 +298,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     paper's 30M steps by default, `--steps` to override) with the other flags.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    mo = mo_argv(argv)
+    if mo is not None:  # MO-Gymnasium: host-stepped games, the runs of experiments.qbert_runs
+        from experiments import mo as mo_experiment
+
+        return mo_experiment.main(mo)
     qbert = qbert_argv(argv)
     if qbert is not None:
         from experiments import qbert as qbert_experiment
