@@ -167,33 +167,33 @@ def make_loop(
         obs, state = batching.test_reset(k_reset, env_params)
         n = jax.tree.leaves(obs)[0].shape[0]
         zeros, k = jnp.zeros((n,), jnp.float32), agent.num_modules
-        # Per step: sum of w, and how often w sits at a corner of [0,1]^K (every w_i within
-        # CORNER of 0 or 1), and each w_i at 0 and at 1: a saturated actor is GM-Q or a module selector.
-        w_stats = dict(w_sum=jnp.zeros((n, k)), corner=zeros, at0=jnp.zeros((n, k)), at1=jnp.zeros((n, k)))
-        carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, w_stats, jnp.zeros((), jnp.int32), key)
+        # How often w sits at a corner of [0,1]^K (every w_i within CORNER of 0 or 1), and each w_i at 0 and
+        # at 1: a saturated actor is GM-Q or a module selector. Kept apart from w_sum, whose sum stays as it was.
+        corners = (zeros, jnp.zeros((n, k)), jnp.zeros((n, k)))
+        carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, k)), jnp.zeros((), jnp.int32), key,
+                 corners)
 
         def go_on(carry):
             alive, i = carry[2], carry[6]
             return jnp.any(alive) if batching.max_test_steps is None else jnp.any(alive) & (i < batching.max_test_steps)
 
         def body(carry):
-            obs, state, alive, ret, length, w_stats, i, key = carry
+            obs, state, alive, ret, length, w_sum, i, key, (corner, at0_sum, at1_sum) = carry
             key, k_step = jax.random.split(key)  # at epsilon 0 no acting key is used: greedy w and action
             w, action = jax.vmap(agent.act, (None, 0, 0, None))(learners, obs, jax.random.split(k_step, n), 0.0)
             obs, state, r, terminated, truncated = batching.test_step(k_step, state, action, env_params)
             live = alive.astype(jnp.float32)
             at0, at1 = w < CORNER, w > 1.0 - CORNER
-            w_stats = dict(w_sum=w_stats["w_sum"] + w * live[:, None],
-                           corner=w_stats["corner"] + jnp.all(at0 | at1, -1) * live,
-                           at0=w_stats["at0"] + at0 * live[:, None], at1=w_stats["at1"] + at1 * live[:, None])
+            corners = (corner + jnp.all(at0 | at1, -1) * live, at0_sum + at0 * live[:, None],
+                       at1_sum + at1 * live[:, None])
             return (obs, state, alive & ~(terminated | truncated), ret + r * live, length + live,
-                    w_stats, i + 1, key)
+                    w_sum + w * live[:, None], i + 1, key, corners)
 
-        _, _, alive, ret, length, w_stats, _, _ = jax.lax.while_loop(go_on, body, carry)
+        _, _, alive, ret, length, w_sum, _, _, (corner, at0, at1) = jax.lax.while_loop(go_on, body, carry)
         steps = jnp.maximum(length.sum(), 1.0)
-        metrics = dict(test_return=ret.mean(), test_length=length.mean(), weights=w_stats["w_sum"].sum(0) / steps,
-                       w_corner=w_stats["corner"].sum() / steps, w_at0=w_stats["at0"].sum(0) / steps,
-                       w_at1=w_stats["at1"].sum(0) / steps)
+        metrics = dict(test_return=ret.mean(), test_length=length.mean(),
+                       weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0),
+                       w_corner=corner.sum() / steps, w_at0=at0.sum(0) / steps, w_at1=at1.sum(0) / steps)
         if batching.max_test_steps is not None:
             metrics["test_finished"] = 1.0 - alive.mean()
         return metrics
