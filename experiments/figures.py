@@ -24,7 +24,7 @@ from experiments.report import Table, agents_of, curves, final_returns, settings
 
 SMOOTHING = 15  # the paper's running average
 COLORS = {"gracias": "tab:red", "gmq": "tab:blue", "arbiq": "tab:green", "ddqn": "tab:purple",
-          "gracias_lfs": "tab:orange"}
+          "gracias_lfs": "tab:orange", "gracias_td3": "tab:brown", "gracias_sac": "tab:pink"}
 SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:gray",
                   "tab:olive", "tab:cyan")  # cycled past ten settings
 

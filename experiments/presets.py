@@ -36,6 +36,8 @@ AGENTS: dict[str, dict[str, str]] = {
 }
 LABELS = {"gracias": "GRACIAS", "gracias_td3": "GRACIAS (TD3)", "gracias_sac": "GRACIAS (SAC)", "gmq": "GM-Q",
           "arbiq": "Arbi-Q", "ddqn": "DDQN", "gracias_lfs": "GRACIAS-LFS"}
+# GRACIAS with each of its arbitrators (not GRACIAS-LFS, which only differs in the pre-trained presets).
+GRACIAS_AGENTS = tuple(a for a, fields in AGENTS.items() if fields["agent"] == "gracias" and a != "gracias_lfs")
 
 
 def agent_config(name: str, overrides: dict[str, Any]) -> dict[str, Any]:

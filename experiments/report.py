@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from experiments.presets import LABELS
+from experiments.presets import GRACIAS_AGENTS, LABELS
 
 Table = dict[str, np.ndarray]
 KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
@@ -222,13 +222,17 @@ def claims_markdown(table: Table, env: str, comparable: int | None = None, incom
     fin = lambda a, s: final_returns(table, a, s)
     auc = lambda a, s: mean_returns(table, a, s)
     rows = []
-    mrl = [a for a in ("gracias", "gmq", "arbiq") if a in agents]
-    if "gracias" in agents and len(settings) > 1 and len(mrl) > 1:
-        spread = {a: max(_mean(fin(a, s)) for s in settings) - min(_mean(fin(a, s)) for s in settings) for a in mrl}
-        text = ", ".join(f"{LABELS[a]} {v:.1f}" for a, v in spread.items())
-        holds = "yes" if all(spread["gracias"] <= v for v in spread.values()) else "no"
-        rows.append(("GRACIAS is robust across reward settings (smallest spread of the mean final return "
-                     "over settings)", text, holds))
+    # Every GRACIAS present (the paper's DDPG arbitrator, TD3, SAC) is checked against the baselines on its own.
+    variants = [a for a in GRACIAS_AGENTS if a in agents]
+    baselines = [a for a in ("gmq", "arbiq") if a in agents]
+    if len(settings) > 1 and baselines:
+        for g in variants:
+            spread = {a: max(_mean(fin(a, s)) for s in settings) - min(_mean(fin(a, s)) for s in settings)
+                      for a in [g] + baselines}
+            text = ", ".join(f"{LABELS[a]} {v:.1f}" for a, v in spread.items())
+            holds = "yes" if all(spread[g] <= v for v in spread.values()) else "no"
+            rows.append((f"{LABELS[g]} is robust across reward settings (smallest spread of the mean final return "
+                         "over settings)", text, holds))
     comp, incomp = comparable, incomparable
     if comp is None or incomp is None:
         from experiments.presets import num_settings, protocol  # imports the domain (and JAX)
@@ -240,25 +244,27 @@ def claims_markdown(table: Table, env: str, comparable: int | None = None, incom
                 f"setting {incomp}: {_mean(fin('gmq', incomp)):.1f}")
         rows.append((f"GM-Q degrades under incomparable scales (setting {incomp} below setting {comp})", text,
                      verdict(fin("gmq", comp), fin("gmq", incomp))))
-    pairs = (("arbiq", "Arbi-Q is suboptimal (final return below GRACIAS)", fin, False),
-             ("arbiq", "Arbi-Q is slower (mean return over the run below GRACIAS)", auc, False),
-             ("ddqn", "DDQN is slower (mean return over the run below GRACIAS)", auc, False),
-             ("ddqn", "DDQN is eventually comparable (final return not clearly below GRACIAS)", fin, True),
-             ("gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return over the run above GRACIAS-LFS)",
-              auc, False))
+    pairs = (("arbiq", "Arbi-Q is suboptimal (final return below {g})", fin, False),
+             ("arbiq", "Arbi-Q is slower (mean return over the run below {g})", auc, False),
+             ("ddqn", "DDQN is slower (mean return over the run below {g})", auc, False),
+             ("ddqn", "DDQN is eventually comparable (final return not clearly below {g})", fin, True))
     if env == "qbert":
         pairs += (("gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards (final return "
-                   "below GRACIAS; paper 5.3)", fin, False),)
-    for other, claim, measure, inverted in pairs:
-        if not {"gracias", other} <= agents:
+                   "below {g}; paper 5.3)", fin, False),)
+    checks = [(g, other, claim.format(g=LABELS[g]), measure, inverted)
+              for g in variants for other, claim, measure, inverted in pairs]
+    checks.append(("gracias", "gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return over the run above "
+                   "GRACIAS-LFS)", auc, False))
+    for g, other, claim, measure, inverted in checks:
+        if not {g, other} <= agents:
             continue
         texts, verdicts = [], []
         for s in settings:
-            g, o = measure("gracias", s), measure(other, s)
-            texts.append(f"{s}: {_mean(o):.1f} vs {_mean(g):.1f}")
-            v = verdict(g, o)
+            mine, o = measure(g, s), measure(other, s)
+            texts.append(f"{s}: {_mean(o):.1f} vs {_mean(mine):.1f}")
+            v = verdict(mine, o)
             verdicts.append(("no" if v == "yes" else "yes") if inverted else v)
-        text = f"setting: {LABELS[other]} vs GRACIAS: " + "; ".join(texts)
+        text = f"setting: {LABELS[other]} vs {LABELS[g]}: " + "; ".join(texts)
         rows.append((claim, text, _tally(settings, verdicts)))
     if not rows:
         return "_No claim of the paper is testable with these agents and settings._"
