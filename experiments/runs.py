@@ -92,6 +92,10 @@ def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, An
     )
 
 
+def _is_key(x: Any) -> bool:
+    return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
 def make_runs(
     config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
     guard: bool = True,
@@ -116,11 +120,24 @@ def make_runs(
             modules = agent.modules.with_params(modules, index, params)
         return runner.replace(learners=runner.learners.replace(modules=modules))
 
-    # Outside these functions the runners' PRNG keys are raw key data, so that the carry is plain
-    # arrays for checkpoints and for gathering over hosts.
+    # Outside these functions every PRNG key of the runners (the runner's own, and any an arbitrator keeps
+    # in its state) is raw key data, so that the carry is plain arrays for checkpoints and for gathering
+    # over hosts; `key_impls` remembers which leaves were keys, of which implementation (found when `init`
+    # is first traced, which `run_grid` does before it traces a chunk).
+    key_impls: list[Any] = []
+
+    def raw_keys(runners: Any) -> Any:
+        leaves, treedef = jax.tree.flatten(runners)
+        key_impls[:] = [jax.random.key_impl(x) if _is_key(x) else None for x in leaves]
+        return treedef.unflatten([jax.random.key_data(x) if _is_key(x) else x for x in leaves])
+
+    def typed_keys(runners: Any) -> Any:
+        leaves, treedef = jax.tree.flatten(runners)
+        return treedef.unflatten([x if impl is None else jax.random.wrap_key_data(x, impl=impl)
+                                  for x, impl in zip(leaves, key_impls, strict=True)])
+
     def init(inputs: dict[str, Any]) -> Any:
-        runners = jax.vmap(init_run)(inputs)
-        runners = runners.replace(key=jax.random.key_data(runners.key))
+        runners = raw_keys(jax.vmap(init_run)(inputs))
         return dict(runners=runners, diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
 
     def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
@@ -142,11 +159,9 @@ def make_runs(
                     jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
                 return dict(runners=runners, diverged_at=diverged_at), metrics
 
-            runners = carry["runners"]
-            carry = dict(carry, runners=runners.replace(key=jax.random.wrap_key_data(runners.key)))
+            carry = dict(carry, runners=typed_keys(carry["runners"]))
             carry, metrics = jax.lax.scan(body, carry, first_epoch + jnp.arange(length))
-            runners = carry["runners"]
-            carry = dict(carry, runners=runners.replace(key=jax.random.key_data(runners.key)))
+            carry = dict(carry, runners=raw_keys(carry["runners"]))
             return carry, jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), metrics)
 
         return run_chunk

@@ -22,7 +22,8 @@ from tests.chain_env import Chain
 from tests.test_learners import GAMMA, Hop, HopParams, mlp, trees_equal
 
 
-# --- a test-only arbitrator: w_i = the first feature of phi_AR(s); its "learning" counts its updates ----
+# --- a test-only arbitrator: w_i = the first feature of phi_AR(s); its "learning" counts its updates and
+# splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's checkpoints must carry it) ----
 
 @dataclass(frozen=True)
 class FirstFeature:
@@ -32,14 +33,15 @@ class FirstFeature:
     learns: bool = True
     explores_actions: bool = False
 
-    def init(self, key: jax.Array) -> jax.Array:
-        return jnp.zeros((), jnp.int32)
+    def init(self, key: jax.Array) -> dict[str, jax.Array]:
+        return dict(updates=jnp.zeros((), jnp.int32), key=key)
 
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
         return jnp.full((self.num_modules,), jnp.clip(obs[0], 0.0, 1.0))
 
     def update(self, state: Any, batch: Any, discount: jax.Array) -> tuple[Any, jax.Array]:
-        return state + 1, jnp.mean(batch.reward)  # the "loss": the minibatch's mean global reward
+        key, _ = jax.random.split(state["key"])
+        return dict(updates=state["updates"] + 1, key=key), jnp.mean(batch.reward)  # "loss": the mean global reward
 
 
 def make_first_feature(config, num_modules, obs_dim, nets, obs_shape):
@@ -61,7 +63,7 @@ def test_an_arbitrator_defined_in_a_test_trains_through_make_train():
     config = gj.make_config(agent="gracias", arbitrator="first_feature", num_epochs=2, train_steps_per_epoch=40,
                             learning_starts=10, batch_size=4, buffer_size=64, test_episodes=2, module_hidden=(8,))
     learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), env.default_params)
-    assert int(learners.arbitrator) == 80 - 10  # one update per step from learning_starts on
+    assert int(learners.arbitrator["updates"]) == 80 - 10  # one update per step from learning_starts on
     w = np.asarray(metrics["weights"])  # both w_i are the position / 10, which starts at 0.5
     assert np.all((w > 0) & (w <= 1)) and np.all(w[:, 0] == w[:, 1])
     loss = np.asarray(metrics["arbitrator_loss"])  # its "loss": mean global rewards, each -1 or +9
