@@ -30,17 +30,17 @@ class AgentViews:
         self.rollouts: list[str] = []  # figures/rollout_<agent>.gif, relative to the run folder
         self.rollout_s = 0.0  # time spent recording and drawing them
         self.notes: list[str] = []  # one line per view the domain cannot give (summary.md, under Figures)
-        env_name = plan.args.env
+        env_name = plan.spec.env
         self.can_map = type(plan.env).agent_position is not ModularEnvironment.agent_position
         self.can_gif = envs.can_draw(env_name)
-        if plan.args.map_episodes and not self.can_map:
+        if plan.spec.map_episodes and not self.can_map:
             self.notes.append(f"No arbitrator weight maps: {env_name}'s environment has no agent_position(state) "
                               "(envs.core.ModularEnvironment), so positions are unknown.")
-        if plan.args.gif_frames and not self.can_gif:
+        if plan.spec.gif_frames and not self.can_gif:
             self.notes.append(f"No rollout GIFs: {env_name} exports no draw(ax, state, params) (envs/registry.py).")
 
     def weight_map(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
-        plan, a = self.plan, self.plan.args
+        plan, a = self.plan, self.plan.spec
         if a.map_episodes == 0 or not self.can_map or not agent.arbitrator.learns:
             return
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
@@ -66,13 +66,13 @@ class AgentViews:
         self.figures.append(os.path.relpath(path, a.out))
 
     def rollout_note(self) -> str:
-        a = self.plan.args
+        a = self.plan.spec
         return (f"seed 0, setting {a.settings[rollout.rollout_setting(a.settings)]}, the final learners; at most "
                 f"{a.gif_frames} frames, every k-th step of a longer episode, at {rollout.FPS} frames/s")
 
     def rollout_gif(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
-        plan, a = self.plan, self.plan.args
+        plan, a = self.plan, self.plan.spec
         if a.gif_frames == 0 or not self.can_gif:
             return
         start = time.perf_counter()
@@ -92,4 +92,4 @@ class AgentViews:
 
     def save_maps(self) -> None:
         if self.maps and self.plan.primary:
-            np.savez_compressed(os.path.join(self.plan.args.out, "weight_maps.npz"), **self.maps)
+            np.savez_compressed(os.path.join(self.plan.spec.out, "weight_maps.npz"), **self.maps)

@@ -111,6 +111,15 @@ def override(text: str) -> tuple[str, str]:
     return key.strip(), value
 
 
+def refuse_beside_resume(parser: argparse.ArgumentParser, argv: Sequence[str], command: str,
+                         may_change: Sequence[str]) -> None:
+    """Exit 2 if `argv` gives, beside --resume, a flag that would change the resumed run's numbers."""
+    others = [a for a in argv if a.startswith("--") and a.split("=")[0] not in tuple(may_change) + ("--resume",)]
+    if others:
+        parser.error(f"--resume takes the resumed {command}'s own flags; {', '.join(others)} cannot change "
+                     f"(only {', '.join(may_change) or 'none'} may be given)")
+
+
 def resume_argv(parser: argparse.ArgumentParser, argv: Sequence[str], saved_argv: Callable[[dict], Sequence[str]],
                 command: str, may_change: Sequence[str], not_resumed: dict[str, int]) -> list[str]:
     """The argv of the run that wrote `--resume DIR`, with `--out DIR` and the allowed extra flags.
@@ -123,10 +132,7 @@ def resume_argv(parser: argparse.ArgumentParser, argv: Sequence[str], saved_argv
     import os
 
     args = parser.parse_args(argv)
-    others = [a for a in argv if a.startswith("--") and a.split("=")[0] not in tuple(may_change) + ("--resume",)]
-    if others:
-        parser.error(f"--resume takes the resumed {command}'s own flags; {', '.join(others)} cannot change "
-                     f"(only {', '.join(may_change) or 'none'} may be given)")
+    refuse_beside_resume(parser, argv, command, may_change)
     record = os.path.join(args.resume, "config.json")
     try:
         with open(record) as f:

@@ -31,7 +31,7 @@ class GridRunner:
 
     def run(self, label: str, config: TrainConfig, pretrained: dict[int, Any]) -> tuple[Any, GridResult]:
         """Every (setting, seed) run of `config`, from its checkpoint if there is one; returns (agent, result)."""
-        plan, a = self.plan, self.plan.args
+        plan, a = self.plan, self.plan.spec
         template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}  # one example each
         once = self.once_per_seed(config) and not pretrained
         settings = 1 if once else len(a.settings)
@@ -80,14 +80,14 @@ class GridRunner:
         for s, r in sorted(bad):
             epoch = int(result.diverged_at[s, r])
             self.problems.append(
-                f"{label}, setting {self.plan.args.settings[s]}, seed {r}: a loss, parameter or test metric became "
+                f"{label}, setting {self.plan.spec.settings[s]}, seed {r}: a loss, parameter or test metric became "
                 f"NaN/Inf in epoch {epoch}; that run was stopped there (its epochs before {epoch} are kept, later "
                 "rows are NaN with diverged=1; left out of the summary and figures), the other runs finished")
         return bad
 
     def _on_checkpoint(self, epoch: int) -> None:
         self.checkpoints_saved += 1
-        if self.plan.args.debug_kill_after_checkpoints == self.checkpoints_saved:  # for the kill-and-resume test
+        if self.plan.spec.debug_kill_after_checkpoints == self.checkpoints_saved:  # for the kill-and-resume test
             os.kill(os.getpid(), signal.SIGKILL)
 
 

@@ -11,7 +11,6 @@ Imported only after the command line is checked and the device count is set
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -27,6 +26,7 @@ from experiments.agent_views import AgentViews
 from experiments.grid_runner import GridRunner
 from experiments.runs import GridResult
 from experiments.sweep_plan import SweepPlan, config_record, make_plan
+from experiments.sweep_spec import SweepSpec
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 
@@ -34,14 +34,14 @@ from gracias_jax.config import TrainConfig
 class Sweep:
     """One sweep: its plan, its grids' results as they come in, and the run folder they go to."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        if args.cache_dir:
-            jax.config.update("jax_compilation_cache_dir", os.path.expanduser(args.cache_dir))
-        self.args = args
-        self.out = args.out
+    def __init__(self, spec: SweepSpec) -> None:
+        if spec.cache_dir:
+            jax.config.update("jax_compilation_cache_dir", os.path.expanduser(spec.cache_dir))
+        self.spec = spec
+        self.out = spec.out
         self.t0 = time.perf_counter()
         self.problems: list[str] = []
-        self.plan: SweepPlan = make_plan(args)
+        self.plan: SweepPlan = make_plan(spec)
         self.grids = GridRunner(self.plan, self.problems)
         self.views = AgentViews(self.plan)
         self.tables: list[report.Table] = []
@@ -60,7 +60,7 @@ class Sweep:
     # -------------------------------------------------------------------------------- running
 
     def run(self) -> int:
-        a = self.args
+        a = self.spec
         os.makedirs(os.path.join(self.out, "figures"), exist_ok=True)
         # The resolved plan first, so an interrupted run still says what it was. A resumed sweep writes
         # nothing until it has read every checkpoint: one it refuses (CheckpointError) leaves the folder as
@@ -97,7 +97,7 @@ class Sweep:
         try:
             agent, result = self.grids.run(name, config, uses)
             diverged = self.grids.diverged(name, result)
-            self.tables.append(report.metrics_table(name, self.args.settings, result.metrics,
+            self.tables.append(report.metrics_table(name, self.spec.settings, result.metrics,
                                                     self.plan.module_names, diverged))
             self.views.weight_map(name, agent, result, diverged)
             self.views.rollout_gif(name, agent, result, diverged)
@@ -110,7 +110,7 @@ class Sweep:
 
     def _pretrain(self) -> dict[int, Any]:
         """Pre-train each module alone per (setting, seed); save and return {module: params [runs, 1, ...]}."""
-        a, out = self.args, {}
+        a, out = self.spec, {}
         for m, config in self.plan.pretrain_configs.items():
             name = self.plan.module_names[m]
             label = f"pretrain:{name}"
@@ -143,7 +143,7 @@ class Sweep:
 
     def _meta(self) -> dict[str, Any]:
         """What summary.md says about the sweep (also kept in config.json, to redraw it)."""
-        a, plan = self.args, self.plan
+        a, plan = self.spec, self.plan
         protocol = P.protocol(a.env)
         pretrain = ""
         if plan.pretrain_modules:
@@ -186,7 +186,7 @@ class Sweep:
         try:
             if self.plan.primary:
                 meta = self._meta()
-                self.table_figures[:] = run_folder.draw_figures(self.out, report.concat(self.tables), self.args.env,
+                self.table_figures[:] = run_folder.draw_figures(self.out, report.concat(self.tables), self.spec.env,
                                                                 run_folder.figure_title(meta))
         except Exception as e:  # noqa: BLE001
             self._fail("figures", e)

@@ -23,6 +23,7 @@ module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -31,8 +32,8 @@ from typing import Any, Sequence
 
 from experiments import cli
 from experiments import presets as P
-
-RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # decided by the sweep itself
+from experiments import sweep_spec
+from experiments.sweep_spec import RESERVED_KEYS, SweepSpec  # noqa: F401 - RESERVED_KEYS: where it was
 
 
 # ------------------------------------------------------------------------------------------------
@@ -107,123 +108,181 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed")  # flags that do not change the numbers
-_NOT_RESUMED = {"--out": 1, "--devices": 1, "--quiet": 0, "--distributed": 0, "--debug-kill-after-checkpoints": 1}  # flag -> values
+RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed", "--cache-dir")  # flags that do not change the numbers
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """Parse and validate every flag (exit code 2 with a clear message on a bad one): `parse_flags`, then
-    `resolve_domain` (which imports the domain and so starts JAX)."""
-    return resolve_domain(parse_flags(argv))
+def parse_args(argv: Sequence[str] | None = None) -> SweepSpec:
+    """Parse and validate every flag (exit code 2 with a clear message on a bad one) into the sweep's spec:
+    `parse_flags`, then `build_spec` (which imports the domain and so starts JAX)."""
+    return build_spec(parse_flags(argv))
 
 
 def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """The checks that need no domain (pure Python: JAX not started). `resolve_domain` does the rest."""
+    """The checks that need no domain (pure Python: JAX not started). `build_spec` does the rest.
+
+    With `--resume DIR` the spec comes from DIR/config.json instead (`resumed_spec`), parsed here, so that a
+    record that does not parse is refused before JAX starts.
+    """
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    given = argv
-    if parser.parse_args(argv).resume:
-        argv = cli.resume_argv(parser, argv, lambda record: record["args"]["argv"], "sweep",
-                               RESUME_MAY_CHANGE, _NOT_RESUMED)
     args = parser.parse_args(argv)
-    args.argv = argv
-    args.resumed = given != argv
+    args._parser = parser
+    args.resumed_spec = None
+    if args.resume:
+        args.resumed_spec = _resumed_spec(parser, argv, args)
+        args.out = args.resume
+        return args
     preset = P.PRESETS[args.preset]
     args.agents = args.agents or preset.agents
     args.seeds = args.seeds or preset.seeds
-    try:
-        if args.episodes is not None:
-            P.num_epochs(args.episodes)
-        if args.pretrain_episodes is not None:
-            P.num_epochs(args.pretrain_episodes)
-    except ValueError as e:
-        parser.error(str(e))
-    if args.gif_frames == 1:
-        parser.error("--gif-frames must be 0 (no GIFs) or at least 2 (the first and the last state)")
-    if "gracias_lfs" in args.agents and preset.pretrain == "none":
-        parser.error("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
-                     "pretrained-one and pretrained-all presets")
+    problem = sweep_spec.cross_check(args.preset, args.agents, args.episodes, args.pretrain_episodes,
+                                     args.gif_frames, [k for k, _ in args.set])
+    if problem:
+        parser.error(problem[1])
     if args.pretrain_module is not None and preset.pretrain != "one":
         parser.error("--pretrain-module applies to --preset pretrained-one only")
-    reserved = sorted(set(dict(args.set)) & set(RESERVED_KEYS))
-    if reserved:
-        parser.error(f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)")
     from gracias_jax import fields  # imports jax, but does not start it
     from gracias_jax.config import TrainConfig, make_config
 
-    try:  # --set alone here; with the domain's defaults (its PROTOCOL.config) again in resolve_domain
+    try:  # --set alone here; with the domain's defaults (its PROTOCOL.config) again in build_spec
+        args.typed_set = sweep_spec.typed_set(fields.parse_overrides(TrainConfig, dict(args.set)))
         given = {k: v for k, v in (("train_steps_per_epoch", args.steps_per_epoch),
                                    ("test_episodes", args.test_episodes)) if v is not None}
-        make_config(**given, **fields.parse_overrides(TrainConfig, dict(args.set)))
+        make_config(**given, **dict(args.typed_set))
     except ValueError as e:
         parser.error(f"--set: {e}")
     args.out = args.out or os.path.join(
         "runs", f"{args.preset}-{args.env.replace(':', '_')}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
     args.command = cli.command_line("python -m experiments.sweep", argv)
-    args._parser = parser
     return args
 
 
-def resolve_domain(args: argparse.Namespace) -> argparse.Namespace:
-    """What the domain decides (its settings, budget, epoch length, config defaults; `PROTOCOL`), checked.
+def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argparse.Namespace) -> SweepSpec:
+    """The spec recorded in `--resume DIR`'s config.json, with this command's RUNTIME flags."""
+    cli.refuse_beside_resume(parser, argv, "sweep", RESUME_MAY_CHANGE)
+    record = read_record(args.resume)
+    if record is None:
+        parser.error(f"--resume {args.resume}: no sweep record there ({os.path.join(args.resume, 'config.json')} "
+                     "is missing or not JSON); give the --out folder of a sweep")
+    given = {a.split("=")[0] for a in argv}
+    runtime = dict(out=args.resume, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
+                   resumed=True)
+    if "--cache-dir" in given:
+        runtime["cache_dir"] = args.cache_dir
+    try:
+        return sweep_spec.from_record(record.get("spec"), **runtime)
+    except sweep_spec.SpecError as e:
+        parser.error(f"--resume {args.resume}: its sweep record (config.json) does not parse: {e} "
+                     "(resume it with the version that wrote it, or start it again with another --out)")
+
+
+def read_record(folder: str) -> dict[str, Any] | None:
+    """FOLDER/config.json as JSON, or None where there is none (or it is not a JSON object)."""
+    try:
+        with open(os.path.join(folder, "config.json")) as f:
+            record = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def build_spec(args: argparse.Namespace) -> SweepSpec:
+    """The sweep's spec: what the domain decides (its settings, budget, epoch length, config defaults;
+    `PROTOCOL`) resolved, and everything checked against the domain (exit 2 on a bad flag).
 
     Imports the domain, which starts JAX: run it after the device count is set. Nothing compiles.
     """
     parser = args._parser
+    if args.resumed_spec is not None:
+        spec = args.resumed_spec
+        _check_domain(parser, spec)
+        return spec
     preset = P.PRESETS[args.preset]
     try:
         protocol = P.protocol(args.env)
         num_settings = P.num_settings(args.env)
     except ValueError as e:
         parser.error(f"--env {args.env}: {e}")
-    if args.settings is None:
-        args.settings = preset.settings_of(args.env)
-    elif args.settings == ():  # "all"
-        args.settings = tuple(range(1, num_settings + 1))
-    elif max(args.settings) > num_settings:
-        parser.error(f"reward setting(s) {[s for s in args.settings if s > num_settings]} out of range: "
-                     f"{args.env} has settings 1..{num_settings}")
-    args.episodes = args.episodes or preset.budget(args.env)
-    args.pretrain_episodes = args.pretrain_episodes or args.episodes
-    args.steps_per_epoch = args.steps_per_epoch or protocol.steps_per_epoch
-    args.test_episodes = args.test_episodes or protocol.test_episodes
-    args.num_epochs = P.num_epochs(args.episodes)
-    args.pretrain_epochs = P.num_epochs(args.pretrain_episodes)
-    from gracias_jax import fields  # imports jax, but does not start it
-    from gracias_jax.config import TrainConfig, make_config
+    settings = args.settings
+    if settings is None:
+        settings = preset.settings_of(args.env)
+    elif settings == ():  # "all"
+        settings = tuple(range(1, num_settings + 1))
+    episodes = args.episodes or preset.budget(args.env)
+    spec = SweepSpec(
+        preset=args.preset, env=args.env, agents=tuple(args.agents), settings=tuple(settings), episodes=episodes,
+        seeds=args.seeds, seed=args.seed, steps_per_epoch=args.steps_per_epoch or protocol.steps_per_epoch,
+        test_episodes=args.test_episodes or protocol.test_episodes, set=args.typed_set,
+        env_set=tuple(sorted(dict(args.env_set).items())),
+        pretrain_module=_pretrain_index(parser, args.env, args.pretrain_module),
+        pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
+        gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
+        out=args.out, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
+        cache_dir=args.cache_dir, command=args.command,
+        debug_kill_after_checkpoints=args.debug_kill_after_checkpoints)
+    _check_domain(parser, spec)
+    return spec
+
+
+def _check_domain(parser: argparse.ArgumentParser, spec: SweepSpec) -> None:
+    """What needs the domain: its settings, the configs with its defaults, `--env-set`, the pre-trained module."""
+    import envs
+    from gracias_jax.config import make_config
 
     try:
-        # The domain's measured defaults (its PROTOCOL.config), then --set.
-        overrides = {**protocol.config, **fields.parse_overrides(TrainConfig, dict(args.set))}
-        make_config(num_epochs=args.num_epochs, train_steps_per_epoch=args.steps_per_epoch,
-                    test_episodes=args.test_episodes, **overrides)
+        num_settings = P.num_settings(spec.env)
+    except ValueError as e:
+        parser.error(f"--env {spec.env}: {e}")
+    if max(spec.settings) > num_settings:
+        parser.error(f"reward setting(s) {[s for s in spec.settings if s > num_settings]} out of range: "
+                     f"{spec.env} has settings 1..{num_settings}")
+    try:
+        make_config(num_epochs=spec.num_epochs, train_steps_per_epoch=spec.steps_per_epoch,
+                    test_episodes=spec.test_episodes, **spec.overrides)
     except ValueError as e:
         parser.error(f"--set: {e}")
-    args.overrides = overrides
-    return args
+    try:
+        for k in spec.settings:  # each setting's params checked by field and relation (envs.check)
+            envs.reward_settings(spec.env, k, **spec.env_overrides)
+    except (ValueError, TypeError) as e:
+        parser.error(f"--env-set: {e}")
+    names = envs.make(spec.env)[0].module_names
+    if spec.pretrain_module >= len(names):
+        parser.error(f"pretrain module {spec.pretrain_module} is not a module of {spec.env}: "
+                     f"{', '.join(f'{i}={n}' for i, n in enumerate(names))}")
 
 
-def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> None:
-    """The checks that need the environment (run once JAX may start, still before any compile)."""
+def _pretrain_index(parser: argparse.ArgumentParser, env: str, text: str | None) -> int:
+    """--pretrain-module (a name or an index) as the module's index; the domain's own choice without it."""
     import envs
 
-    try:
-        args.env_overrides = envs.parse_overrides(args.env, dict(args.env_set))
-        for k in args.settings:  # each setting's params checked by field and relation (envs.check)
-            envs.reward_settings(args.env, k, **args.env_overrides)
-    except (ValueError, TypeError) as e:
-        args._parser.error(f"--env-set: {e}")
-    args.pretrain_index = P.protocol(args.env).pretrain_module
-    text = args.pretrain_module
     if text is None:
-        return
-    if text.isdigit() and int(text) < len(module_names):
-        args.pretrain_index = int(text)
-    elif text in module_names:
-        args.pretrain_index = list(module_names).index(text)
-    else:
-        args._parser.error(f"--pretrain-module {text!r} is not a module of {args.env}: "
-                           f"{', '.join(f'{i}={n}' for i, n in enumerate(module_names))}")
+        return P.protocol(env).pretrain_module
+    names = list(envs.make(env)[0].module_names)
+    if text.isdigit() and int(text) < len(names):
+        return int(text)
+    if text in names:
+        return names.index(text)
+    parser.error(f"--pretrain-module {text!r} is not a module of {env}: "
+                 f"{', '.join(f'{i}={n}' for i, n in enumerate(names))}")
+
+
+def against_folder(parser: argparse.ArgumentParser, spec: SweepSpec) -> SweepSpec:
+    """`spec` as it goes on in its `--out`: resumed when the folder holds the same record, refused (exit 2,
+    nothing written) when it holds another, unchanged when it holds none."""
+    if spec.resumed or not os.path.exists(os.path.join(spec.out, "config.json")):
+        return spec
+    record = read_record(spec.out)
+    try:
+        there = sweep_spec.from_record((record or {}).get("spec"), **{k: getattr(spec, k) for k in sweep_spec.RUNTIME})
+    except sweep_spec.SpecError as e:
+        parser.error(f"--out {spec.out} already holds a run folder whose config.json is no sweep record this version "
+                     f"reads ({e}); give another --out")
+    differ = sweep_spec.differences(there, spec)
+    if differ:
+        parser.error(f"--out {spec.out} already holds another sweep: {'; '.join(differ)} differ; give another --out, "
+                     f"or resume that one (--resume {spec.out})")
+    return dataclasses.replace(spec, resumed=True)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -233,6 +292,7 @@ def check_env_flags(args: argparse.Namespace, module_names: Sequence[str]) -> No
 def run(argv: Sequence[str] | None = None) -> Any:
     """Check the flags, set the device count, run the sweep; returns the finished `orchestrate.Sweep`."""
     args = parse_flags(argv)
+    parser = args._parser
     from gracias_jax.grid import use_host_devices
 
     use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
@@ -241,18 +301,15 @@ def run(argv: Sequence[str] | None = None) -> Any:
 
         jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU hosts; GPUs/TPUs use their own
         jax.distributed.initialize()
-    import envs
     from experiments.orchestrate import Sweep
     from gracias_jax.checkpoint import CheckpointError
 
-    resolve_domain(args)
-    check_env_flags(args, envs.make(args.env)[0].module_names)
-
-    sweep = Sweep(args)
+    spec = against_folder(parser, build_spec(args))  # before anything in --out is written
+    sweep = Sweep(spec)
     try:
         sweep.run()
     except CheckpointError as e:  # exit 2 like a bad flag: the folder's checkpoints cannot be resumed as they are
-        args._parser.exit(2, f"{args._parser.prog}: error: --resume {args.out}: {e}\n")
+        parser.exit(2, f"{parser.prog}: error: --resume {spec.out}: {e}\n")
     return sweep
 
 

@@ -1,12 +1,12 @@
 """The resolved plan of one sweep: environment, reward settings, devices and every agent's config.
 
-Built once from the checked command line (`experiments.sweep.parse_args`), before anything
-compiles; config.json records it, so that a run folder says what ran even if it was interrupted.
+Built once from the sweep's spec (`experiments.sweep_spec.SweepSpec`, itself built from the checked
+command line or a folder's record), before anything compiles; config.json records both, so that a run
+folder says what ran even if it was interrupted.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import datetime
 import sys
@@ -18,12 +18,13 @@ import numpy as np
 import envs
 from experiments import presets as P
 from experiments.runs import FAST_COMPILE, stack_settings
+from experiments.sweep_spec import SweepSpec
 from gracias_jax.config import TrainConfig, make_config
 
 
 @dataclasses.dataclass
 class SweepPlan:
-    args: argparse.Namespace
+    spec: SweepSpec
     preset: P.Preset
     env: Any
     module_names: tuple[str, ...]
@@ -38,40 +39,40 @@ class SweepPlan:
     started: str
 
 
-def make_plan(args: argparse.Namespace) -> SweepPlan:
+def make_plan(spec: SweepSpec) -> SweepPlan:
     """Resolve the preset, the environment, the devices and every config (no compiling)."""
-    preset = P.PRESETS[args.preset]
-    env, _ = envs.make(args.env, **args.env_overrides)
+    preset = P.PRESETS[spec.preset]
+    env, _ = envs.make(spec.env, **spec.env_overrides)
     module_names = tuple(env.module_names)
     pretrain_modules: tuple[int, ...] = ()
     if preset.pretrain == "one":
-        pretrain_modules = (args.pretrain_index,)
+        pretrain_modules = (spec.pretrain_module,)
     elif preset.pretrain == "all":
         pretrain_modules = tuple(range(len(module_names)))
-    if not any(a in P.MRL_AGENTS for a in args.agents):
+    if not any(a in P.MRL_AGENTS for a in spec.agents):
         pretrain_modules = ()  # nothing would use them
-    setting_params = [envs.reward_settings(args.env, k, **args.env_overrides) for k in args.settings]
+    setting_params = [envs.reward_settings(spec.env, k, **spec.env_overrides) for k in spec.settings]
     # One process: the first --devices devices. Several (--distributed): every device of every host.
-    devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: args.devices]
-    if jax.process_count() == 1 and len(devices) < args.devices:
-        print(f"note: {args.devices} devices asked for, JAX has {len(devices)} (it was started before "
+    devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: spec.devices]
+    if jax.process_count() == 1 and len(devices) < spec.devices:
+        print(f"note: {spec.devices} devices asked for, JAX has {len(devices)} (it was started before "
               "the sweep could set the count); using those", file=sys.stderr)
-    configs = {a: _config(args, a, pretrain_modules, len(module_names)) for a in args.agents}
-    pretrain_configs = {m: _config(args, "solo", pretrain_modules, len(module_names), solo_module=m)
+    configs = {a: _config(spec, a, pretrain_modules, len(module_names)) for a in spec.agents}
+    pretrain_configs = {m: _config(spec, "solo", pretrain_modules, len(module_names), solo_module=m)
                         for m in pretrain_modules}
-    return SweepPlan(args, preset, env, module_names, pretrain_modules, setting_params,
+    return SweepPlan(spec, preset, env, module_names, pretrain_modules, setting_params,
                      stack_settings(setting_params), devices, jax.process_index() == 0, configs, pretrain_configs,
-                     FAST_COMPILE if args.fast_compile else None,
+                     FAST_COMPILE if spec.fast_compile else None,
                      datetime.datetime.now().isoformat(timespec="seconds"))
 
 
-def _config(args: argparse.Namespace, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,
+def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,
             solo_module: int | None = None) -> TrainConfig:
-    fields = dict(args.overrides, train_steps_per_epoch=args.steps_per_epoch, test_episodes=args.test_episodes)
+    fields = dict(spec.overrides, train_steps_per_epoch=spec.steps_per_epoch, test_episodes=spec.test_episodes)
     if agent == "solo":
-        return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=args.pretrain_epochs)
+        return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=spec.pretrain_epochs)
     fields = P.agent_config(agent, fields)
-    fields.update(num_epochs=args.num_epochs)
+    fields.update(num_epochs=spec.num_epochs)
     if agent in P.MRL_AGENTS and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))
     return make_config(**fields)
@@ -79,11 +80,11 @@ def _config(args: argparse.Namespace, agent: str, pretrain_modules: tuple[int, .
 
 def config_record(plan: SweepPlan, summary: dict[str, Any]) -> dict[str, Any]:
     """config.json: the plan, as plain JSON (`summary` is what summary.md is redrawn from)."""
-    a = plan.args
+    a = plan.spec
     return jsonable(dict(
         command=a.command,
         started=plan.started,
-        args={k: v for k, v in vars(a).items() if not k.startswith("_")},
+        spec=a.record(),  # what `--resume` rebuilds the sweep from, and what a sweep into this folder must match
         preset=dataclasses.asdict(plan.preset),
         env=a.env,
         module_names=plan.module_names,

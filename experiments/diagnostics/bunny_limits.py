@@ -95,22 +95,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = parse(argv)
     from experiments import sweep
 
-    args = sweep.parse_args(["--resume", a.run_dir, "--quiet"])
-    if args.env != "bunny_world":
-        args._parser.error(f"{a.run_dir} is a {args.env} sweep; this diagnostic reads Bunny World's state")
+    flags = sweep.parse_flags(["--resume", a.run_dir, "--quiet"])
+    if flags.resumed_spec.env != "bunny_world":
+        flags._parser.error(f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny World's state")
     from gracias_jax.grid import use_host_devices
 
-    use_host_devices(args.devices)
+    use_host_devices(flags.devices)
     import jax
     import jax.numpy as jnp
 
-    import envs
     from experiments import presets as P
     from experiments.grid_runner import GridRunner
     from experiments.sweep_plan import make_plan
     from gracias_jax.agent import joint_action
 
-    sweep.check_env_flags(args, envs.make(args.env)[0].module_names)
+    args = sweep.build_spec(flags)
     plan = make_plan(args)
     agents = [x for x in finished_agents(a.run_dir, args.num_epochs) if x in plan.configs]
     env, params = plan.env, plan.setting_params[0]
