@@ -15,7 +15,10 @@ Every flag is checked before JAX compiles anything; a bad one exits with code 2.
 The flags that need no domain are checked before JAX starts (`parse_flags`); the
 device count is set then (it must be set before JAX initialises), and only then is
 the domain imported (importing gymnax starts JAX) and what depends on it checked:
-its reward settings, its protocol's defaults, `--env-set` (`resolve_domain`).
+its reward settings, its protocol's defaults, `--env-set` (`build_spec`). What comes out is a frozen
+`experiments.sweep_spec.SweepSpec`: every later step reads it (never the argparse Namespace), config.json
+records it, `--resume DIR` rebuilds the sweep from that record, and a sweep into a folder that holds
+another record is refused naming the differing fields, before anything there is written.
 `--env` takes a built-in name, a name added by `envs.register`, any importable
 module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`.
 """
@@ -66,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--settings", type=cli.setting_list(None, "the domain"),
                         help="reward settings, e.g. 1,5 or all (default: the preset's); checked against the domain's")
     parser.add_argument("--agents", type=cli.agent_list(tuple(P.AGENTS)), help=f"comma-separated, from {', '.join(P.AGENTS)}")
-    parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>)")
+    parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>); one that holds a "
+                                      "sweep is resumed if its record is this command's, else refused")
     parser.add_argument("--devices", type=cli.positive("--devices"), default=os.cpu_count() or 1,
                         help="CPU devices to split the runs over (default: one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress display (CI); compiled without callbacks")
@@ -95,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "sweep can --resume (0: no checkpoints; default 10)")
     parser.add_argument("--resume", metavar="DIR",
                         help="continue the sweep that wrote DIR (a killed one, or a finished one: nothing reruns) "
-                             "with its own flags; only --quiet and --devices may be given beside it")
+                             "from its record (DIR/config.json's spec); only --quiet, --devices, --distributed and "
+                             "--cache-dir may be given beside it")
     parser.add_argument("--distributed", action="store_true",
                         help="several hosts: call jax.distributed.initialize() first (the cluster is detected on "
                              "SLURM, Open MPI and Cloud TPU; elsewhere set JAX_COORDINATOR_ADDRESS, "

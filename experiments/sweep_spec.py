@@ -85,7 +85,8 @@ class SweepSpec:
         if problem:
             raise SpecError(f"{problem[0]}: {problem[1]}")
         if typed_set(self.set) != self.set:
-            raise SpecError(f"set must be sorted KEY -> value pairs typed by TrainConfig (typed_set), got {self.set!r}.")
+            raise SpecError(f"set must be sorted KEY -> value pairs typed by TrainConfig (typed_set), "
+                            f"got {self.set!r}.")
 
     # -------------------------------------------------------------------------------- what follows
 
@@ -131,12 +132,15 @@ def identity(spec: SweepSpec) -> dict[str, Any]:
 def from_record(record: Any, **runtime: Any) -> SweepSpec:
     """The spec that `record` (config.json's "spec") describes, with `runtime` (RUNTIME and this process's
     fields) taken from the command at hand where given; a SpecError naming the field if it does not parse."""
+    if record is None:
+        raise SpecError("spec is missing (a folder of another command, or of a version before the record).")
     if not isinstance(record, dict):
         raise SpecError(f"spec must be a JSON object of the sweep's fields, got {type(record).__name__}.")
     names = [f.name for f in dataclasses.fields(SweepSpec) if f.name not in _PROCESS]
     unknown = sorted(set(record) - set(names))
     if unknown:
-        raise SpecError(f"spec.{unknown[0]} is not a field of this version's sweep record (fields: {', '.join(names)}).")
+        raise SpecError(f"spec.{unknown[0]} is not a field of this version's sweep record "
+                        f"(fields: {', '.join(names)}).")
     values: dict[str, Any] = {}
     for name in names:
         if name in runtime:

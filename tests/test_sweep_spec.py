@@ -88,7 +88,8 @@ def test_the_same_command_into_its_own_folder_resumes(tiny, capsys):
 @pytest.mark.parametrize("flags, named", [
     (["--set", "module_lr=0.001"], "set.module_lr (unset there, 0.001 here)"),  # same grid shape: once "resumed"
     (["--seeds", "1"], "seeds (2 there, 1 here)"),  # another grid shape: once refused after rewriting config.json
-    (["--episodes", "30", "--agents", "gmq,ddqn"], "agents (gmq there, gmq,ddqn here); episodes (20 there, 30 here); pretrain_episodes (20 there, 30 here)"),
+    (["--episodes", "30", "--agents", "gmq,ddqn"],
+     "agents (gmq there, gmq,ddqn here); episodes (20 there, 30 here); pretrain_episodes (20 there, 30 here)"),
     (["--env-set", "max_steps_in_episode=150"], "env_set.max_steps_in_episode (unset there, 150 here)"),
 ])
 def test_another_sweep_into_the_folder_is_refused_and_writes_nothing(tiny, flags, named, capsys, monkeypatch):
@@ -134,7 +135,7 @@ def test_a_folder_without_a_sweep_record_is_refused_as_out(tmp_path, capsys):
     (folder / "config.json").write_text(json.dumps({"env": "qbert", "argv": ["--steps", "100"]}))
     last = _refused(TINY + ["--out", str(folder)], capsys)
     assert f"--out {folder} already holds a run folder whose config.json is no sweep record" in last, last
-    assert "spec must be a JSON object" in last
+    assert "spec is missing" in last
     assert sorted(os.listdir(folder)) == ["config.json"]
 
 

@@ -97,7 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     flags = sweep.parse_flags(["--resume", a.run_dir, "--quiet"])
     if flags.resumed_spec.env != "bunny_world":
-        flags._parser.error(f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny World's state")
+        flags._parser.error(f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny "
+                            "World's state")
     from gracias_jax.grid import use_host_devices
 
     use_host_devices(flags.devices)
