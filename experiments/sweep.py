@@ -36,7 +36,7 @@ from typing import Any, Sequence
 from experiments import cli
 from experiments import presets as P
 from experiments import sweep_spec
-from experiments.sweep_spec import RESERVED_KEYS, SweepSpec  # noqa: F401 - RESERVED_KEYS: where it was
+from experiments.sweep_spec import SweepSpec
 
 
 # ------------------------------------------------------------------------------------------------
@@ -214,17 +214,21 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
     elif settings == ():  # "all"
         settings = tuple(range(1, num_settings + 1))
     episodes = args.episodes or preset.budget(args.env)
-    spec = SweepSpec(
-        preset=args.preset, env=args.env, agents=tuple(args.agents), settings=tuple(settings), episodes=episodes,
-        seeds=args.seeds, seed=args.seed, steps_per_epoch=args.steps_per_epoch or protocol.steps_per_epoch,
-        test_episodes=args.test_episodes or protocol.test_episodes, set=args.typed_set,
-        env_set=tuple(sorted(dict(args.env_set).items())),
-        pretrain_module=_pretrain_index(parser, args.env, args.pretrain_module),
-        pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
-        gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
-        out=args.out, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
-        cache_dir=args.cache_dir, command=args.command,
-        debug_kill_after_checkpoints=args.debug_kill_after_checkpoints)
+    pretrain_module = _pretrain_index(parser, args.env, args.pretrain_module)
+    try:
+        spec = SweepSpec(
+            preset=args.preset, env=args.env, agents=tuple(args.agents), settings=tuple(settings), episodes=episodes,
+            seeds=args.seeds, seed=args.seed, steps_per_epoch=args.steps_per_epoch or protocol.steps_per_epoch,
+            test_episodes=args.test_episodes or protocol.test_episodes, set=args.typed_set,
+            env_set=tuple(sorted(dict(args.env_set).items())),
+            pretrain_module=pretrain_module,
+            pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
+            gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
+            out=args.out, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
+            cache_dir=args.cache_dir, command=args.command,
+            debug_kill_after_checkpoints=args.debug_kill_after_checkpoints)
+    except sweep_spec.SpecError as e:  # what the flags' own checks let through, e.g. a domain's odd budget
+        parser.error(str(e))
     _check_domain(parser, spec)
     return spec
 
