@@ -156,3 +156,11 @@ def test_resume_rebuilds_the_run_from_the_record_not_from_argv(tiny, tmp_path, c
         assert f.read() == metrics
     with open(os.path.join(folder, "config.json")) as f:
         assert json.load(f)["spec"]["out"] == folder  # where it now is
+
+
+def test_resume_refuses_a_folder_of_the_replayed_argv_era_naming_the_spec(tmp_path, capsys):
+    """config.json before the record: the command's argv under "args", no "spec"."""
+    (tmp_path / "config.json").write_text(json.dumps({"env": "racetrack", "args": {"argv": TINY}}))
+    last = _refused(["--resume", str(tmp_path)], capsys)
+    assert f"--resume {tmp_path}: its sweep record (config.json) does not parse: spec is missing" in last, last
+    assert sorted(os.listdir(tmp_path)) == ["config.json"]
