@@ -278,6 +278,10 @@ class MOGymnasium(ModularEnvironment):
         """One game's flat, scaled observation (arrays returned carry a leading `num_envs` axis)."""
         return spaces.Box(-jnp.inf, jnp.inf, (self.info["obs_dim"],), jnp.float32)
 
+    def get_obs(self, state: MOState, params: Any = None, key: Any = None) -> Observation:
+        """The observation of `state`'s games (gymnax's hook; what `reset` and `step` return)."""
+        return observation(state.obs, self.num_objectives)
+
     def reset_seeds(self, key: jax.Array) -> jax.Array:
         """The per-game seeds `reset(key, ...)` passes to `game.reset(seed=...)` (int32 [num_envs])."""
         return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)

@@ -58,9 +58,7 @@ class HostBatchedGames(BatchedGames):
 
     def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
-        from envs.mo_gymnasium import observation
-
-        obs = observation(runner.env_state.obs, self.env.num_modules)
+        obs = self.env.get_obs(runner.env_state)  # the env's own hook: gracias_jax imports no env
         w, action = jax.vmap(agent.act, (None, 0, 0, None))(
             runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
         _, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)

@@ -288,7 +288,7 @@ def test_cnn_actor_sows_its_pre_tanh_outputs_for_the_penalty():
     env, _ = envs.make("qbert", num_envs=GAMES, num_threads=1)
     agent = atari.make_qbert_agent(gj.make_config(actor_preactivation_l2=0.01), env)
     env.close()
-    assert agent.arbitrator.preactivation_l2 == 0.01
+    assert agent.arbitrator.learner.preactivation_l2 == 0.01
 
 
 @pytest.mark.parametrize("agent, num_nets, arbitrator", [("gmq", 4, "NoneType"), ("arbiq", 4, "QState")])

@@ -132,7 +132,7 @@ def test_preactivation_penalty_keeps_the_weights_off_the_corners():
     assert final["plain"] > 0.99
     assert start + 0.05 < final["penalised"] < 0.95
     config = gj.make_config(**TINY, actor_preactivation_l2=0.1)
-    assert gj.train.make_train_step(config, Chain())[0].arbitrator.preactivation_l2 == 0.1
+    assert gj.train.make_train_step(config, Chain())[0].arbitrator.learner.preactivation_l2 == 0.1
     with pytest.raises(ValueError, match="actor_preactivation_l2 must be a finite number >= 0"):
         gj.make_config(actor_preactivation_l2=-1.0)
 
