@@ -130,8 +130,8 @@ def test_a_domain_without_draw_or_agent_position_gets_a_note_not_a_failure():
     class Blind(TreasureGrid):
         agent_position = envs.ModularEnvironment.agent_position  # the base's: not implemented
 
-    args = types.SimpleNamespace(env=EXAMPLE, map_episodes=10, gif_frames=100)
-    views = AgentViews(types.SimpleNamespace(args=args, env=Blind()))
+    spec = types.SimpleNamespace(env=EXAMPLE, map_episodes=10, gif_frames=100)  # the SweepSpec fields it reads
+    views = AgentViews(types.SimpleNamespace(spec=spec, env=Blind()))
     assert views.notes == [
         "No arbitrator weight maps: examples.treasure_grid's environment has no agent_position(state) "
         "(envs.core.ModularEnvironment), so positions are unknown.",
