@@ -97,6 +97,7 @@ class Preset:
 # The pre-trained experiments run on the incomparable settings: paper 5.4 has GM-Q "suffer from the
 # reward scale incomparability" there.
 _BASELINES = ("gracias", "gmq", "arbiq", "ddqn")
+_PAPER_MRL = ("gracias", "gmq", "arbiq")  # the paper's modular agents; TD3 / SAC arbitrators by --agents
 _PRETRAINED = ("gracias", "gmq", "arbiq", "ddqn", "gracias_lfs")
 
 PRESETS: dict[str, Preset] = {
@@ -116,7 +117,8 @@ PRESETS: dict[str, Preset] = {
                "learns; DDQN and GRACIAS-LFS learn from scratch.",
                _PRETRAINED, "incomparable", pretrain="all"),
         Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
-               "five) for every MRL agent.", MRL_AGENTS, "all"),
+               "five) for the paper's three MRL agents (add GRACIAS's other arbitrators with --agents).",
+               _PAPER_MRL, "all"),
     )
 }
 
