@@ -183,12 +183,14 @@ def write(a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndar
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
+    colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4)  # axhline does not advance the cycle
     for label in results:
         if label.endswith("(learnt)"):
-            ax.axhline(results[label]["return"].mean(), ls="--", lw=1.2, label=label, color=None)
+            ax.axhline(results[label]["return"].mean(), ls="--", lw=1.2, label=label, color=next(colours))
     for prefix in dict.fromkeys(l.split(" modules: ")[0] for l in results if " modules: " in l):
         values = np.array([results[f"{prefix} modules: constant w_pred/w_food = {r:g}"]["return"] for r in ratios])
-        ax.errorbar(ratios, values.mean(1), yerr=values.std(1), marker="o", capsize=3, label=f"{prefix} modules, constant w")
+        ax.errorbar(ratios, values.mean(1), yerr=values.std(1), marker="o", capsize=3, color=next(colours),
+                    label=f"{prefix} modules, constant w")
     ax.set_xscale("log")
     ax.set_xlabel("w_avoid_predator / w_collect_food (constant)")
     ax.set_ylabel("mean greedy test return")
