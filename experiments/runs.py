@@ -1,12 +1,10 @@
 """One agent's grid of (reward setting x seed) runs: compiled in chunks of epochs, checkpointed, guarded.
 
-`gracias_jax.grid.make_grid` takes (keys [R], params [S]); the sweep also
-needs per-run data beyond those (the pre-trained module of *that* run's
-setting and seed, and a run index for the progress display), so the grid is
-flattened here to one run axis, and each run gets a dict of inputs (key, env
-params, run id, pre-trained modules). Runs are `jax.vmap`-ped, and the run
-axis is sharded over the devices with `jax.shard_map` (one CPU device per core,
-or several GPUs; with `jax.distributed.initialize`, the devices of every host).
+The runs are laid out as `gracias_jax.grid` lays out `make_grid`'s (`flatten_runs`: one run axis,
+setting-major; `pad_runs`: equal slices per device; `shard_runs`: each device on its own slice, one CPU
+device per core, or several GPUs; with `jax.distributed.initialize`, the devices of every host). The sweep
+also needs per-run data beyond (keys, params) (the pre-trained module of *that* run's setting and seed,
+and a run index for the progress display), so each run gets a dict of inputs.
 
 `run_grid` drives the epochs from the host in chunks of `checkpoint_every`
 epochs (one compiled call each), so that it can save the whole state (learners,
@@ -34,7 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
-from gracias_jax.grid import run_keys
+from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs
 from gracias_jax.loop import is_healthy
 from gracias_jax.train import make_epoch_fns
 
@@ -76,20 +74,15 @@ def stack_settings(settings: list[Any]) -> Any:
 
 
 def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, Any] | None = None) -> dict[str, Any]:
-    """Per-run inputs for S settings x R seeds, flattened setting-major to [S * R, ...].
+    """Per-run inputs for S settings x R seeds, flattened setting-major to [S * R, ...] by
+    `gracias_jax.grid.flatten_runs` (seed r gets the same key on every setting).
 
-    Seed r gets the same key on every setting (as in `gracias_jax.grid`); keys
-    are raw key data (uint32), so that they cross hosts and checkpoints as plain
-    arrays. `pretrained` maps module index -> params already flat [S * R, ...].
+    Keys are raw key data (uint32), so that they cross hosts and checkpoints as
+    plain arrays. `pretrained` maps module index -> params already flat [S * R, ...].
     """
-    num_settings = jax.tree.leaves(params)[0].shape[0]
-    keys = jax.random.key_data(run_keys(seed, num_seeds))
-    return dict(
-        key=jnp.tile(keys, (num_settings, 1)),
-        params=jax.tree.map(lambda x: jnp.repeat(x, num_seeds, axis=0), params),
-        run_id=jnp.arange(num_settings * num_seeds, dtype=jnp.int32),
-        pretrained=dict(pretrained or {}),
-    )
+    keys, flat_params = flatten_runs(jax.random.key_data(run_keys(seed, num_seeds)), params)
+    return dict(key=keys, params=flat_params, run_id=jnp.arange(keys.shape[0], dtype=jnp.int32),
+                pretrained=dict(pretrained or {}))
 
 
 def _is_key(x: Any) -> bool:
@@ -222,22 +215,6 @@ def check_memory(carry: Any, metrics: Any, num_devices: int, temp_per_device: in
 # Driving the chunks
 
 
-def _shard(fn: Callable, mesh: Mesh, replicated_argnums: tuple[int, ...] = ()) -> Callable:
-    """`fn` over the run axis of its arguments, split over the mesh (arguments in `replicated_argnums` are not)."""
-    if mesh.size == 1:
-        return fn
-
-    def specs(n):
-        return tuple(P() if i in replicated_argnums else P("runs") for i in range(n))
-
-    # check_vma=False (as in gracias_jax.grid): runs never communicate, and the trainer's lax.cond
-    # mixes per-run and constant branches, which shard_map's varying-axes check refuses.
-    def sharded(*args):
-        return jax.shard_map(fn, mesh=mesh, in_specs=specs(len(args)), out_specs=P("runs"), check_vma=False)(*args)
-
-    return sharded
-
-
 def _to_devices(tree: Any, sharding: NamedSharding) -> Any:
     """Host arrays (the same on every process) -> global arrays split over the mesh's run axis."""
     if jax.process_count() == 1:
@@ -271,19 +248,18 @@ def run_grid(
     devices = list(devices or jax.devices())[: max(1, total)]
     mesh = Mesh(np.array(devices), ("runs",))
     sharding = NamedSharding(mesh, P("runs"))
-    pad = -total % len(devices)  # equal slices per device: pad with copies of run 0, run_id -1
+    inputs, pad = pad_runs(inputs, len(devices))  # equal slices per device: copies of run 0, run_id -1
     if pad:
-        inputs = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), inputs)
         inputs["run_id"] = inputs["run_id"].at[total:].set(-1)
     inputs = jax.tree.map(np.asarray, inputs)
     every = min(checkpoint_every or runs.num_epochs, runs.num_epochs)
 
     replicated = NamedSharding(mesh, P())
-    init = jax.jit(_shard(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
+    init = jax.jit(shard_runs(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
     chunks: dict[int, Any] = {}
 
     def jitted_chunk(length: int):
-        return jax.jit(_shard(runs.chunk(length), mesh, replicated_argnums=(2,)),
+        return jax.jit(shard_runs(runs.chunk(length), mesh, replicated_argnums=(2,)),
                        in_shardings=(sharding, sharding, replicated), out_shardings=sharding)
 
     inputs_shape = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), inputs)

@@ -38,6 +38,41 @@ def run_keys(seed: int, num_seeds: int, impl: str = "threefry2x32") -> jax.Array
     return jax.vmap(lambda s: jax.random.fold_in(base, s))(jnp.arange(num_seeds))
 
 
+def flatten_runs(keys: jax.Array, params: Any) -> tuple[jax.Array, Any]:
+    """(keys [R, ...], params [S, ...]) -> both [S * R, ...], setting-major: flat run s * R + r is (setting s,
+    seed r), so that seed r has the same key on every setting."""
+    num_settings, num_seeds = jax.tree.leaves(params)[0].shape[0], keys.shape[0]
+    flat_keys = jnp.tile(keys, (num_settings,) + (1,) * (keys.ndim - 1))
+    return flat_keys, jax.tree.map(lambda x: jnp.repeat(x, num_seeds, axis=0), params)
+
+
+def pad_runs(tree: Any, num_devices: int) -> tuple[Any, int]:
+    """Pad the run axis of every leaf to a multiple of `num_devices` with copies of run 0 (shard_map needs
+    equal slices); returns (padded tree, how many copies). Callers drop the copies' outputs."""
+    total = jax.tree.leaves(tree)[0].shape[0]
+    pad = -total % num_devices
+    if pad:
+        tree = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), tree)
+    return tree, pad
+
+
+def shard_runs(fn: Callable, mesh: Mesh, replicated_argnums: tuple[int, ...] = ()) -> Callable:
+    """`fn` over the run axis (axis 0) of its arguments, each device on its own slice of runs; the arguments
+    in `replicated_argnums` go whole to every device. One device: `fn` itself."""
+    if mesh.size == 1:
+        return fn
+
+    def specs(n: int) -> tuple[P, ...]:
+        return tuple(P() if i in replicated_argnums else P("runs") for i in range(n))
+
+    # check_vma=False: runs never communicate, and the trainer's lax.cond mixes per-run and constant
+    # branches, which shard_map's varying-axes check refuses.
+    def sharded(*args):
+        return jax.shard_map(fn, mesh=mesh, in_specs=specs(len(args)), out_specs=P("runs"), check_vma=False)(*args)
+
+    return sharded
+
+
 def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = None) -> Callable[[jax.Array, Any], Any]:
     """`grid(keys [R], params [S, ...]) -> outputs [S, R, ...]`, one jitted call.
 
@@ -47,25 +82,13 @@ def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = Non
     section 5). What holds: the same grid on the same devices gives the same numbers every time.
     """
     devices = list(devices or jax.devices())
-    runs = jax.vmap(train)  # over the flattened run axis
-
-    if len(devices) > 1:
-        mesh = Mesh(np.array(devices), ("runs",))
-        # check_vma=False: runs never communicate, and lax.cond inside would otherwise need pcasts.
-        runs = jax.shard_map(runs, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"), check_vma=False)
-    runs = jax.jit(runs)
+    runs = jax.jit(shard_runs(jax.vmap(train), Mesh(np.array(devices), ("runs",))))
 
     def grid(keys: jax.Array, params: Any) -> Any:
-        num_settings = jax.tree.leaves(params)[0].shape[0]
-        num_seeds = keys.shape[0]
-        flat_keys = jnp.tile(keys, (num_settings,) + (1,) * (keys.ndim - 1))
-        flat_params = jax.tree.map(lambda x: jnp.repeat(x, num_seeds, axis=0), params)
-        total = num_settings * num_seeds
-        pad = -total % len(devices)  # shard_map needs equal slices: pad with copies of run 0
-        if pad:
-            flat_keys = jnp.concatenate([flat_keys, jnp.repeat(flat_keys[:1], pad, axis=0)])
-            flat_params = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]), flat_params)
+        num_settings, num_seeds = jax.tree.leaves(params)[0].shape[0], keys.shape[0]
+        (flat_keys, flat_params), _ = pad_runs(flatten_runs(keys, params), len(devices))
         out = runs(flat_keys, flat_params)
+        total = num_settings * num_seeds
         return jax.tree.map(lambda x: x[:total].reshape((num_settings, num_seeds) + x.shape[1:]), out)
 
     return grid
