@@ -196,7 +196,7 @@ def verdict(higher: np.ndarray, lower: np.ndarray) -> str:
     return "yes" if diff > 0 else "no"
 
 
-def _pm(values: np.ndarray) -> str:
+def plus_minus(values: np.ndarray) -> str:
     if values.size == 0:
         return "-"
     std = values.std(ddof=1) if values.size > 1 else 0.0
@@ -208,7 +208,7 @@ def final_table_markdown(table: Table) -> str:
     lines = ["| agent | " + " | ".join(f"setting {s}" for s in settings) + " |",
              "|---|" + "---|" * len(settings)]
     for a in agents:
-        cells = [_pm(final_returns(table, a, s)) for s in settings]
+        cells = [plus_minus(final_returns(table, a, s)) for s in settings]
         lines.append(f"| {LABELS.get(a, a)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

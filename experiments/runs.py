@@ -32,7 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
-from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs
+from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
 from gracias_jax.loop import is_healthy
 from gracias_jax.train import make_epoch_fns
 
@@ -314,7 +314,7 @@ def run_grid(
                 on_checkpoint(done)
     carry = _to_host(dict(learners=carry["runners"].learners, diverged_at=carry["diverged_at"]))  # not the replay
     learners = jax.tree.map(lambda x: x[:total], carry["learners"])
-    metrics = {k: v[:total].reshape((num_settings, num_seeds) + v.shape[1:]) for k, v in metrics.items()}
-    diverged_at = carry["diverged_at"][:total].reshape(num_settings, num_seeds)
+    metrics = unflatten_runs(metrics, num_settings, num_seeds)
+    diverged_at = unflatten_runs(carry["diverged_at"], num_settings, num_seeds)
     return GridResult(metrics, learners, diverged_at, compile_s, run_s, resumed_at)
 

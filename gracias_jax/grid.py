@@ -73,6 +73,12 @@ def shard_runs(fn: Callable, mesh: Mesh, replicated_argnums: tuple[int, ...] = (
     return sharded
 
 
+def unflatten_runs(tree: Any, num_settings: int, num_seeds: int) -> Any:
+    """The inverse of `flatten_runs` on outputs: leaves [S * R + pad, ...] -> [S, R, ...], the padding dropped."""
+    total = num_settings * num_seeds
+    return jax.tree.map(lambda x: x[:total].reshape((num_settings, num_seeds) + x.shape[1:]), tree)
+
+
 def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = None) -> Callable[[jax.Array, Any], Any]:
     """`grid(keys [R], params [S, ...]) -> outputs [S, R, ...]`, one jitted call.
 
@@ -87,8 +93,6 @@ def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = Non
     def grid(keys: jax.Array, params: Any) -> Any:
         num_settings, num_seeds = jax.tree.leaves(params)[0].shape[0], keys.shape[0]
         (flat_keys, flat_params), _ = pad_runs(flatten_runs(keys, params), len(devices))
-        out = runs(flat_keys, flat_params)
-        total = num_settings * num_seeds
-        return jax.tree.map(lambda x: x[:total].reshape((num_settings, num_seeds) + x.shape[1:]), out)
+        return unflatten_runs(runs(flat_keys, flat_params), num_settings, num_seeds)
 
     return grid

@@ -12,12 +12,10 @@ from experiments.diagnostics import bunny_limits
 from experiments.figures import is_png
 
 
-def per_seed(table: str, label: str) -> list[str]:
-    for line in table.splitlines():
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if cells[0] == label:
-            return cells[2].split(" / ")
-    raise AssertionError(f"no row {label!r} in:\n{table}")
+def table_rows(table: str) -> dict[str, list[str]]:
+    """limits.md's rows: label -> per-seed returns, in the table's order."""
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in table.splitlines() if line.startswith("| ")]
+    return {c[0]: c[2].split(" / ") for c in cells[1:]}  # after the header (the |---| line is left out above)
 
 
 def test_every_row_is_written_and_played_from_the_same_start_states(tmp_path, monkeypatch):
@@ -29,12 +27,12 @@ def test_every_row_is_written_and_played_from_the_same_start_states(tmp_path, mo
                        "--out", str(out)]) == 0
     assert bunny_limits.main([str(out), "--episodes", "8", "--ratios", "3", "--distances", "3"]) == 0
 
-    table = (out / "limits.md").read_text()
-    labels = [line.split("|")[1].strip() for line in table.splitlines() if line.startswith("| GM-Q")]
-    assert labels == ["GM-Q (learnt)", "GM-Q modules: collect_food alone", "GM-Q modules: avoid_predator alone",
-                      "GM-Q modules: constant w_pred/w_food = 0.01", "GM-Q modules: constant w_pred/w_food = 1",
-                      "GM-Q modules: constant w_pred/w_food = 100",
-                      "GM-Q modules: rule: avoid_predator within 3, else collect_food"]
-    learnt = per_seed(table, "GM-Q (learnt)")
-    assert len(learnt) == 2 and learnt == per_seed(table, "GM-Q modules: constant w_pred/w_food = 1")
+    rows = table_rows((out / "limits.md").read_text())
+    assert [label for label in rows if label.startswith("GM-Q")] == [
+        "GM-Q (learnt)", "GM-Q modules: collect_food alone", "GM-Q modules: avoid_predator alone",
+        "GM-Q modules: constant w_pred/w_food = 0.01", "GM-Q modules: constant w_pred/w_food = 1",
+        "GM-Q modules: constant w_pred/w_food = 100",
+        "GM-Q modules: rule: avoid_predator within 3, else collect_food"]
+    learnt = rows["GM-Q (learnt)"]
+    assert len(learnt) == 2 and learnt == rows["GM-Q modules: constant w_pred/w_food = 1"]
     assert is_png(str(out / "figures" / "limits.png"))

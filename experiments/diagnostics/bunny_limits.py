@@ -46,7 +46,7 @@ def finished_agents(run_dir: str, num_epochs: int) -> list[str]:
     from experiments import report
 
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
-    agents = list(dict.fromkeys(table["agent"]))
+    agents = report.agents_of(table)
     done = [a for a in agents if np.all(table["epoch"][table["agent"] == a].max() == num_epochs)]
     missing = sorted(set(agents) - set(done))
     if missing:

@@ -27,7 +27,7 @@ def table_rows(specs: Sequence[str]) -> tuple[list[int], dict[str, dict[int, tup
     for spec in specs:
         path, _, rename = spec.partition("=")
         table = report.read_csv(os.path.join(path, "metrics.csv"))
-        agents = list(dict.fromkeys(table["agent"]))
+        agents = report.agents_of(table)
         for agent in agents:
             label = LABELS.get(agent, agent)
             name = label if not rename else rename if len(agents) == 1 else f"{label}, {rename}"
@@ -45,7 +45,6 @@ def table_rows(specs: Sequence[str]) -> tuple[list[int], dict[str, dict[int, tup
 
 def markdown(specs: Sequence[str]) -> str:
     settings, rows = table_rows(specs)
-    pm = lambda x: f"{x.mean():.1f} ± {x.std(ddof=1) if x.size > 1 else 0:.1f}"  # noqa: E731
     lines = ["| agent | " + " | ".join(f"setting {s}: final | setting {s}: mean over the run | setting {s}: "
                                        "w at a corner" for s in settings) + " |",
              "|---" * (1 + 3 * len(settings)) + "|"]
@@ -56,7 +55,7 @@ def markdown(specs: Sequence[str]) -> str:
                 cells += ["", "", ""]
                 continue
             final, mean, corner = v[s]
-            cells += [pm(final), pm(mean), "" if np.all(np.isnan(corner)) else f"{100 * np.nanmean(corner):.0f}%"]
+            cells += [report.plus_minus(final), report.plus_minus(mean), "" if np.all(np.isnan(corner)) else f"{100 * np.nanmean(corner):.0f}%"]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
