@@ -295,6 +295,7 @@ class BunnyWorld(ModularEnvironment):
 
     module_names = ("collect_food", "avoid_predator")
     params_class = EnvParams
+    num_actions = 5
 
     def __init__(self, walls: Any = None):
         super().__init__()
@@ -313,13 +314,6 @@ class BunnyWorld(ModularEnvironment):
         if self._walls is not None:
             params = params.replace(walls=jnp.asarray(self._walls))
         return params
-
-    @property
-    def num_actions(self) -> int:
-        return 5
-
-    def action_space(self, params: EnvParams | None = None) -> spaces.Discrete:
-        return spaces.Discrete(5)
 
     def observation_space(self, params: EnvParams | None = None) -> spaces.Box:
         """The space of `Observation.full` (and `.arbitrator`); each module sees 8 of these numbers."""

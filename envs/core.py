@@ -17,7 +17,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from flax import struct
-from gymnax.environments import environment
+from gymnax.environments import environment, spaces
 
 
 @struct.dataclass
@@ -28,10 +28,21 @@ class Observation:
 
 
 class ModularEnvironment(environment.Environment):
-    """A gymnax environment with N reward modules."""
+    """A gymnax environment with N reward modules and `num_actions` discrete actions.
+
+    A domain declares `module_names`, `params_class` and `num_actions` (class attributes) and writes
+    `reset_env`, `step_env` and `observation_space`; `default_params` is `params_class()` unless the
+    domain overrides it (Bunny World: walls given to the constructor)."""
 
     module_names: tuple[str, ...] = ()
     params_class: type = environment.EnvParams
+
+    @property
+    def default_params(self) -> Any:
+        return self.params_class()
+
+    def action_space(self, params: Any = None) -> spaces.Discrete:
+        return spaces.Discrete(self.num_actions)
 
     @property
     def num_modules(self) -> int:

@@ -89,16 +89,8 @@ def validate(params: Any, prefix: str = "") -> None:
 
 
 def checked_values(params_class: type, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """`values` with each checked field's value checked and normalised (others untouched)."""
-    known = checks(params_class)
-    out = dict(values)
-    for name, value in values.items():
-        if name in known:
-            try:
-                out[name] = fields.check_value(name, known[name], value)
-            except fields.FieldError as e:
-                raise fields.FieldError(f"{prefix}{e}") from None
-    return out
+    """`values` with each checked field's value (declared or implied by its default) checked and normalised."""
+    return fields.checked_values(params_class, values, prefix, checks(params_class))
 
 
 def parse_overrides(params_class: type, texts: dict[str, str]) -> dict[str, Any]:

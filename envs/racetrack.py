@@ -302,14 +302,7 @@ class Racetrack(ModularEnvironment):
 
     module_names = ("finish_race", "avoid_collision")
     params_class = EnvParams
-
-    @property
-    def default_params(self) -> EnvParams:
-        return EnvParams()
-
-    @property
-    def num_actions(self) -> int:
-        return 9
+    num_actions = 9
 
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[Observation, EnvState]:
         check_params(self, params)
@@ -380,9 +373,6 @@ class Racetrack(ModularEnvironment):
 
     def agent_position(self, state: EnvState) -> jax.Array:
         return state.position
-
-    def action_space(self, params: EnvParams | None = None) -> spaces.Discrete:
-        return spaces.Discrete(self.num_actions)
 
     def observation_space(self, params: EnvParams | None = None) -> spaces.Box:
         """The space of each observation array (full, arbitrator and every module's)."""

@@ -51,14 +51,7 @@ def _is_trap(cell: jax.Array) -> jax.Array:
 class TreasureGrid(ModularEnvironment):
     module_names = ("find_treasure", "avoid_traps")
     params_class = EnvParams
-
-    @property
-    def default_params(self) -> EnvParams:
-        return EnvParams()
-
-    @property
-    def num_actions(self) -> int:
-        return len(MOVES)
+    num_actions = len(MOVES)
 
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[Observation, EnvState]:
         start = jnp.stack([jnp.int32(0), jax.random.randint(key, (), 0, SIZE, jnp.int32)])

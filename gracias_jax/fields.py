@@ -170,9 +170,11 @@ def validate(obj: Any, prefix: str = "") -> None:
             raise FieldError(f"{prefix}{e}") from None
 
 
-def checked_values(cls: Any, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """`values` (field -> value) with each declared field's value checked and normalised; others untouched."""
-    declared = checks(cls)
+def checked_values(cls: Any, values: dict[str, Any], prefix: str = "",
+                   declared: dict[str, Check] | None = None) -> dict[str, Any]:
+    """`values` (field -> value) with each checked field's value checked and normalised; others untouched.
+    The checks are `cls`'s declared ones (`checks(cls)`) unless `declared` gives them."""
+    declared = checks(cls) if declared is None else declared
     out = dict(values)
     for name, value in values.items():
         if name in declared:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from flax import struct
-from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_params
 
@@ -33,17 +32,7 @@ class ChainParams:
 class Chain(ModularEnvironment):
     module_names = ("goal", "edge")
     params_class = ChainParams
-
-    @property
-    def default_params(self) -> ChainParams:
-        return ChainParams()
-
-    @property
-    def num_actions(self) -> int:
-        return 3
-
-    def action_space(self, params=None):
-        return spaces.Discrete(3)
+    num_actions = 3
 
     def _obs(self, state: ChainState) -> Observation:
         x = jnp.stack([state.position / 10.0, state.time / 30.0]).astype(jnp.float32)

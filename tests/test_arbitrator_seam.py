@@ -16,6 +16,7 @@ import pytest
 
 import gracias_jax as gj
 from gracias_jax import arbitrators
+from gracias_jax.arbitrators.base import Traits
 from gracias_jax.agent import joint_action
 from gracias_jax.loop import run_steps
 from tests.chain_env import Chain
@@ -26,12 +27,9 @@ from tests.test_learners import GAMMA, Hop, HopParams, mlp, trees_equal
 # splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's checkpoints must carry it) ----
 
 @dataclass(frozen=True)
-class FirstFeature:
+class FirstFeature(Traits):  # learns, free w, explores itself: the default traits
+    label = "first feature"
     num_modules: int
-    label: str = "first feature"
-    one_hot: bool = False
-    learns: bool = True
-    explores_actions: bool = False
 
     def init(self, key: jax.Array) -> dict[str, jax.Array]:
         return dict(updates=jnp.zeros((), jnp.int32), key=key)

@@ -9,7 +9,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import struct
-from gymnax.environments import spaces
 
 import gracias_jax as gj
 from envs.core import ModularEnvironment, Observation
@@ -273,17 +272,7 @@ class Hop(ModularEnvironment):
 
     module_names = ("a", "b")
     params_class = HopParams
-
-    @property
-    def default_params(self) -> HopParams:
-        return HopParams()
-
-    @property
-    def num_actions(self) -> int:
-        return 1
-
-    def action_space(self, params=None):
-        return spaces.Discrete(1)
+    num_actions = 1
 
     def _obs(self, state: HopState) -> Observation:
         x = jnp.stack([1.0, state.time]).astype(jnp.float32)

@@ -44,6 +44,16 @@ class Arbitrator(Protocol):
     def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[Any, jax.Array]: ...
 
 
+class Traits:
+    """The usual answers to the `Arbitrator` traits: a learnt, free w that explores itself. An
+    arbitrator that inherits these names only its `label` and what differs, as class attributes."""
+
+    label = "arbitrator"
+    one_hot = False
+    learns = True
+    explores_actions = False
+
+
 def exploration_draws(key: jax.Array, num_modules: int) -> tuple[jax.Array, jax.Array]:
     """(coin, u [K + 1]): the uniform draws one acting step explores with, shared by every arbitrator and
     the agent's epsilon-greedy action so that an exploring step draws once (`coin < epsilon` explores)."""

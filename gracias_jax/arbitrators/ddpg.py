@@ -10,7 +10,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax.arbitrators.base import ArbitratorMinibatch, exploration_draws
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits, exploration_draws
 from gracias_jax.learners import learning_rates, DDPGBatch, DDPGLearner, DDPGState
 from gracias_jax.networks import normalize_weights
 
@@ -25,13 +25,10 @@ def noisy_weights(w: jax.Array, key: jax.Array, epsilon: jax.Array, weight_noise
 
 
 @dataclass(frozen=True)
-class DDPG:
+class DDPG(Traits):
+    label = "DDPG"
     learner: DDPGLearner
     weight_noise: float
-    label: str = "DDPG"
-    one_hot: bool = False
-    learns: bool = True
-    explores_actions: bool = False
 
     def init(self, key: jax.Array) -> DDPGState:
         return self.learner.init(key)

@@ -9,16 +9,15 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
 
 
 @dataclass(frozen=True)
-class EqualWeights:
+class EqualWeights(Traits):
+    label = "equal weights"
+    learns = False
+    explores_actions = True
     num_modules: int
-    label: str = "equal weights"
-    one_hot: bool = False
-    learns: bool = False
-    explores_actions: bool = True
 
     def init(self, key: jax.Array) -> None:
         return None

@@ -11,17 +11,15 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax.arbitrators.base import ArbitratorMinibatch, exploration_draws
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits, exploration_draws
 from gracias_jax.learners import learning_rates, QBatch, QLearner, QState
 
 
 @dataclass(frozen=True)
-class IndexDQN:
+class IndexDQN(Traits):
+    label = "DQN over module indices"
+    one_hot = True
     q: QLearner  # one net: phi_AR(s) -> Q over the K module indices
-    label: str = "DQN over module indices"
-    one_hot: bool = True
-    learns: bool = True
-    explores_actions: bool = False
 
     @property
     def num_modules(self) -> int:

@@ -17,7 +17,7 @@ update), so it keeps the seam's `update(state, batch, discount)`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -26,10 +26,10 @@ import optax
 from flax import struct
 
 from gracias_jax import losses
-from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
 from gracias_jax.arbitrators.td3 import init_twin_critics, twin_q
-from gracias_jax.learners import Schedule, learning_rates
-from gracias_jax.networks import MLP, Critic
+from gracias_jax.learners import DDPGLearner, learning_rates
+from gracias_jax.networks import MLP
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clip on the actor's log-std
 
@@ -52,53 +52,30 @@ def squash(u: jax.Array) -> jax.Array:
 
 
 @dataclass(frozen=True)
-class SAC:
-    obs_dim: int
-    num_modules: int
-    hidden: Sequence[int]
-    learning_rate: Schedule | float  # the critics' and log alpha's
-    actor_learning_rate: Schedule | float
-    tau: float
+class SAC(Traits):
+    label = "SAC"
+    learner: DDPGLearner  # the Gaussian actor (obs -> [2K]: mean, log-std), the critic module, optimisers, tau
     initial_alpha: float
     target_entropy: float
-    actor_network: Any = None  # a flax module: obs -> [2K] (mean, log-std); None = MLP(hidden, 2K)
-    critic_network: Any = None  # a flax module: (obs, w) -> Q; None = Critic(hidden)
-    obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
-    label: str = "SAC"
-    one_hot: bool = False
-    learns: bool = True
-    explores_actions: bool = False
 
     @property
-    def actor(self) -> Any:
-        return self.actor_network if self.actor_network is not None else MLP(tuple(self.hidden), 2 * self.num_modules)
-
-    @property
-    def critic(self) -> Any:
-        return self.critic_network if self.critic_network is not None else Critic(tuple(self.hidden))
-
-    @property
-    def optimizer(self) -> optax.GradientTransformation:
-        """The critics' and log alpha's."""
-        return optax.adam(self.learning_rate)
-
-    @property
-    def actor_optimizer(self) -> optax.GradientTransformation:
-        return optax.adam(self.actor_learning_rate)
+    def num_modules(self) -> int:
+        return self.learner.num_modules
 
     def init(self, key: jax.Array) -> SACState:
         k_actor, k_critics, k_update = jax.random.split(key, 3)
-        obs = jnp.zeros(tuple(self.obs_shape) or (self.obs_dim,), jnp.float32)
-        actor = self.actor.init(k_actor, obs)
-        critics = init_twin_critics(self.critic, k_critics, obs, self.num_modules)
+        base = self.learner
+        obs = jnp.zeros(tuple(base.obs_shape) or (base.obs_dim,), jnp.float32)
+        actor = base.actor.init(k_actor, obs)
+        critics = init_twin_critics(base.critic, k_critics, obs, self.num_modules)
         log_alpha = jnp.asarray(np.log(self.initial_alpha), jnp.float32)
-        return SACState(actor, critics, critics, log_alpha, self.actor_optimizer.init(actor),
-                        self.optimizer.init(critics), self.optimizer.init(log_alpha),
+        return SACState(actor, critics, critics, log_alpha, base.actor_optimizer.init(actor),
+                        base.optimizer.init(critics), base.optimizer.init(log_alpha),
                         k_update)
 
     def distribution(self, actor: Any, obs: Any) -> tuple[jax.Array, jax.Array]:
         """(mean, log-std clipped to [-20, 2]) of u, each [..., K]."""
-        out = self.actor.apply(actor, obs)
+        out = self.learner.actor.apply(actor, obs)
         k = self.num_modules
         return out[..., :k], jnp.clip(out[..., k:], LOG_STD_MIN, LOG_STD_MAX)
 
@@ -117,29 +94,29 @@ class SAC:
                    ) -> tuple[jax.Array, jax.Array]:
         """(mean of alpha * log pi(w | s) - min Q(s, w), log pi [B]) with w ~ pi(. | s) drawn with `key`."""
         w, log_prob = self.sample(actor, obs, key)
-        q = twin_q(self.critic, critics, obs, w)
+        q = twin_q(self.learner.critic, critics, obs, w)
         return jax.vmap(losses.sac_actor_loss, (0, 0, None))(log_prob, q, alpha).mean(), log_prob
 
     def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[SACState, jax.Array]:
-        b = batch
+        b, base = batch, self.learner
         key, k_next, k_actor = jax.random.split(state.key, 3)
         alpha = jnp.exp(state.log_alpha)
         with jax.named_scope("sac_targets"):
             next_w, next_log_prob = self.sample(state.actor, b.next_obs, k_next)
-            q_next = twin_q(self.critic, state.target_critics, b.next_obs, next_w)
+            q_next = twin_q(base.critic, state.target_critics, b.next_obs, next_w)
 
         def critic_loss(critics):
-            q = twin_q(self.critic, critics, b.obs, b.weights)
+            q = twin_q(base.critic, critics, b.obs, b.weights)
             return jax.vmap(losses.sac_critic_loss, (0, 0, 0, 0, 0, None))(
                 q, b.reward, discount, q_next, next_log_prob, alpha).mean()
 
         with jax.named_scope("sac_critic"):
             loss, grads = jax.value_and_grad(critic_loss)(state.critics)
-            step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critics)
+            step, critic_opt = base.optimizer.update(grads, state.critic_opt, state.critics)
             critics = optax.apply_updates(state.critics, step)
         with jax.named_scope("sac_actor"):
             grads, log_prob = jax.grad(self.actor_loss, has_aux=True)(state.actor, critics, alpha, b.obs, k_actor)
-            step, actor_opt = self.actor_optimizer.update(grads, state.actor_opt, state.actor)
+            step, actor_opt = base.actor_optimizer.update(grads, state.actor_opt, state.actor)
             actor = optax.apply_updates(state.actor, step)
 
         def alpha_loss(log_alpha):
@@ -147,9 +124,9 @@ class SAC:
 
         with jax.named_scope("sac_alpha"):
             grad = jax.grad(alpha_loss)(state.log_alpha)
-            step, alpha_opt = self.optimizer.update(grad, state.alpha_opt, state.log_alpha)
+            step, alpha_opt = base.optimizer.update(grad, state.alpha_opt, state.log_alpha)
             log_alpha = optax.apply_updates(state.log_alpha, step)
-        target_critics = optax.incremental_update(critics, state.target_critics, self.tau)
+        target_critics = optax.incremental_update(critics, state.target_critics, base.tau)
         return SACState(actor, critics, target_critics, log_alpha, actor_opt, critic_opt, alpha_opt, key), loss
 
 
@@ -163,6 +140,7 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
                          "(one input -> [2K]: mean, then log-std).")
     _, critic_lr, actor_lr = learning_rates(config)
     target_entropy = -float(num_modules) if config.sac_target_entropy is None else config.sac_target_entropy
-    return SAC(obs_dim, num_modules, config.arbitrator_hidden, critic_lr, critic_lr if actor_lr is None else actor_lr,
-               config.tau, config.sac_initial_alpha, target_entropy, actor_network=nets.get("gaussian_actor"),
-               critic_network=nets.get("critic"), obs_shape=obs_shape)
+    actor = nets["gaussian_actor"] if nets else MLP(tuple(config.arbitrator_hidden), 2 * num_modules)  # mean, log-std
+    learner = DDPGLearner(obs_dim, num_modules, config.arbitrator_hidden, critic_lr, config.tau, actor_network=actor,
+                          critic_network=nets.get("critic"), obs_shape=obs_shape, actor_learning_rate=actor_lr)
+    return SAC(learner, config.sac_initial_alpha, target_entropy)

@@ -25,7 +25,7 @@ import optax
 from flax import struct
 
 from gracias_jax import losses
-from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
 from gracias_jax.arbitrators.ddpg import noisy_weights
 from gracias_jax.learners import DDPGLearner, learning_rates
 from gracias_jax.networks import normalize_weights
@@ -61,16 +61,13 @@ def smoothed_weights(w: jax.Array, noise: jax.Array, noise_clip: float, normaliz
 
 
 @dataclass(frozen=True)
-class TD3:
+class TD3(Traits):
+    label = "TD3"
     learner: DDPGLearner  # the actor, the critic module, their optimisers, tau, normalize
     weight_noise: float  # exploration, as DDPG
     target_noise: float
     noise_clip: float
     policy_delay: int
-    label: str = "TD3"
-    one_hot: bool = False
-    learns: bool = True
-    explores_actions: bool = False
 
     def init(self, key: jax.Array) -> TD3State:
         k_actor, k_critics, k_noise = jax.random.split(key, 3)
