@@ -16,14 +16,8 @@ UP, DOWN, LEFT, RIGHT, STAY = range(5)
 
 ENV, PARAMS = envs.make("bunny_world")
 # Deterministic dynamics: the chosen action always executes, no Gaussian noise, greedy predator.
-DET = PARAMS.replace(
-    action_success_prob=1.0,
-    stay_slip_prob=0.0,
-    opposite_slip_prob=0.0,
-    other_slip_prob=0.0,
-    noise_variance=0.0,
-    predator_chase_prob=1.0,
-)
+DET = PARAMS.replace(action_success_prob=1.0, stay_slip_prob=0.0, opposite_slip_prob=0.0, other_slip_prob=0.0,
+                     noise_variance=0.0, predator_chase_prob=1.0)
 KEY = jax.random.PRNGKey(0)
 FAR_PREDATOR = (45.0, 5.0)
 
@@ -387,22 +381,12 @@ def test_vmapped_batch_matches_single_envs(batch):
 # Input checks
 
 
-def test_bad_inputs_raise_helpful_errors():
+def test_bad_inputs_raise_helpful_errors():  # the checks every domain shares: tests/test_env_core.py
     state = make_state((20.0, 30.0), food=[(5.0, 5.0)])
     with pytest.raises(ValueError, match="integer"):
-        ENV.step_env(KEY, state, 1.0, PARAMS)
-    with pytest.raises(ValueError, match="integer"):
-        ENV.step(KEY, state, jnp.float32(1.0), PARAMS)
+        ENV.step_env(KEY, state, 1.0, PARAMS)  # step_env checks too, not only gymnax's step
     with pytest.raises(ValueError, match="out of range"):
         ENV.step_env(KEY, state, 7, PARAMS)
-    with jax.disable_jit(), pytest.raises(ValueError, match="out of range"):
-        ENV.step(KEY, state, jnp.int32(-1), PARAMS)
-    with pytest.raises(ValueError, match="scalar action"):
-        ENV.step_env(KEY, state, jnp.zeros(3, jnp.int32), PARAMS)
-    with pytest.raises(ValueError, match="vmap"):
-        ENV.step(KEY, state, jnp.int32(0), envs.reward_settings("bunny_world"))
-    with pytest.raises(ValueError, match="EnvParams"):
-        ENV.step_env(KEY, state, 0, gymnax_env.EnvParams())
     with pytest.raises(ValueError, match="EnvParams"):
         ENV.reset_env(KEY, gymnax_env.EnvParams())
     with pytest.raises(ValueError, match="valid keys.*capture_radius"):

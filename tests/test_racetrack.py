@@ -14,14 +14,8 @@ from envs.racetrack import REWARD_SETTINGS, EnvState, render
 
 ENV, DEFAULT = envs.make("racetrack")
 # Noise switched off: every action is executed as chosen.
-DET = DEFAULT.replace(
-    noise_p_chosen=1.0,
-    noise_p_left45=0.0,
-    noise_p_right45=0.0,
-    noise_p_left90=0.0,
-    noise_p_right90=0.0,
-    noise_p_none=0.0,
-)
+DET = DEFAULT.replace(noise_p_chosen=1.0, noise_p_left45=0.0, noise_p_right45=0.0, noise_p_left90=0.0,
+                      noise_p_right90=0.0, noise_p_none=0.0)
 KEY = jax.random.PRNGKey(0)
 SCALE = 20.0 / (2.0 * math.pi)
 R = math.sqrt(0.5)
@@ -313,26 +307,6 @@ def test_vmap_matches_single_env_and_stays_on_track():
 
 
 # --- API checks -----------------------------------------------------------------------------
-
-
-def test_bad_inputs_raise_helpful_errors():
-    state = make_state((20.0, 45.0), (0.0, 0.0))
-    with pytest.raises(ValueError, match="integer"):
-        ENV.step(KEY, state, 1.0, DEFAULT)
-    with pytest.raises(ValueError, match="integer"):
-        ENV.step(KEY, state, jnp.float32(4), DEFAULT)
-    with pytest.raises(ValueError, match="out of range"):
-        ENV.step(KEY, state, 9, DEFAULT)
-    with pytest.raises(ValueError, match="out of range"):
-        ENV.step(KEY, state, jnp.int32(-1), DEFAULT)
-    with pytest.raises(ValueError, match="scalar action"):
-        ENV.step(KEY, state, jnp.array([4, 4]), DEFAULT)
-    with pytest.raises(ValueError, match="vmap"):
-        ENV.step(KEY, state, 4, envs.reward_settings("racetrack"))
-    with pytest.raises(ValueError, match="EnvParams"):
-        ENV.step(KEY, state, 4, object())
-    with pytest.raises(ValueError, match="foo"):
-        envs.make("racetrack", foo=1)
 
 
 def test_render_writes_png(tmp_path):

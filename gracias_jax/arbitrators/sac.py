@@ -27,7 +27,7 @@ from flax import struct
 
 from gracias_jax import losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
-from gracias_jax.arbitrators.td3 import init_twin_critics, twin_q
+from gracias_jax.arbitrators.td3 import init_actor_and_twins, twin_q
 from gracias_jax.learners import DDPGLearner, learning_rates
 from gracias_jax.networks import MLP
 
@@ -63,11 +63,8 @@ class SAC(Traits):
         return self.learner.num_modules
 
     def init(self, key: jax.Array) -> SACState:
-        k_actor, k_critics, k_update = jax.random.split(key, 3)
         base = self.learner
-        obs = jnp.zeros(tuple(base.obs_shape) or (base.obs_dim,), jnp.float32)
-        actor = base.actor.init(k_actor, obs)
-        critics = init_twin_critics(base.critic, k_critics, obs, self.num_modules)
+        actor, critics, k_update = init_actor_and_twins(base, key)
         log_alpha = jnp.asarray(np.log(self.initial_alpha), jnp.float32)
         return SACState(actor, critics, critics, log_alpha, base.actor_optimizer.init(actor),
                         base.optimizer.init(critics), base.optimizer.init(log_alpha),

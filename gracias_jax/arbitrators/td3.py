@@ -48,10 +48,14 @@ def twin_q(critic: Any, critics: Any, obs: Any, w: jax.Array) -> jax.Array:
     return jax.vmap(critic.apply, (0, None, None), -1)(critics, obs, w)
 
 
-def init_twin_critics(critic: Any, key: jax.Array, obs: Any, num_modules: int) -> Any:
-    """Two independent inits of one critic module, stacked along a leading axis of 2."""
-    w = jnp.zeros((num_modules,), jnp.float32)
-    return jax.vmap(lambda k: critic.init(k, obs, w))(jax.random.split(key, 2))
+def init_actor_and_twins(learner: DDPGLearner, key: jax.Array) -> tuple[Any, Any, jax.Array]:
+    """(actor params, twin critic params stacked along a leading axis of 2, a key left over): the
+    learner's actor and two independent inits of its critic module (TD3's and SAC's)."""
+    k_actor, k_critics, k_rest = jax.random.split(key, 3)
+    obs = jnp.zeros(tuple(learner.obs_shape) or (learner.obs_dim,), jnp.float32)
+    w = jnp.zeros((learner.num_modules,), jnp.float32)
+    critics = jax.vmap(lambda k: learner.critic.init(k, obs, w))(jax.random.split(k_critics, 2))
+    return learner.actor.init(k_actor, obs), critics, k_rest
 
 
 def smoothed_weights(w: jax.Array, noise: jax.Array, noise_clip: float, normalize: bool) -> jax.Array:
@@ -70,11 +74,8 @@ class TD3(Traits):
     policy_delay: int
 
     def init(self, key: jax.Array) -> TD3State:
-        k_actor, k_critics, k_noise = jax.random.split(key, 3)
         base = self.learner
-        obs = jnp.zeros(tuple(base.obs_shape) or (base.obs_dim,), jnp.float32)
-        actor = base.actor.init(k_actor, obs)
-        critics = init_twin_critics(base.critic, k_critics, obs, base.num_modules)
+        actor, critics, k_noise = init_actor_and_twins(base, key)
         return TD3State(actor, critics, actor, critics, base.actor_optimizer.init(actor), base.optimizer.init(critics),
                         jnp.zeros((), jnp.int32), k_noise)
 
