@@ -16,6 +16,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 from gymnax.environments import environment, spaces
 
@@ -90,6 +91,25 @@ class ModularEnvironment(environment.Environment):
                     f"{self.name}: action {value} is out of range; valid actions are "
                     f"0..{self.num_actions - 1}."
                 )
+
+
+def check_batched_actions(env: Any, action: Any, params: Any, action_names: tuple[str, ...] = ()) -> None:
+    """`check_inputs` of an env that steps its `num_envs` games in one call (Qbert, MO-Gymnasium): params
+    unbatched, one integer action per game, each in range when concrete (not a tracer)."""
+    check_params(env, params)
+    if action is None:
+        return
+    tracer = isinstance(action, jax.core.Tracer)
+    action = action if tracer else jnp.asarray(action)
+    if not jnp.issubdtype(action.dtype, jnp.integer):
+        raise ValueError(f"{env.name}: actions must be integers, one per game, got dtype {action.dtype}.")
+    if action.shape != (env.num_envs,):
+        raise ValueError(f"{env.name}: step takes one action per game, shape ({env.num_envs},), got {action.shape}. "
+                         "This env is already batched (num_envs); do not jax.vmap it.")
+    if not tracer and (int(action.min()) < 0 or int(action.max()) >= env.num_actions):
+        names = f" ({', '.join(action_names)})" if action_names else ""
+        raise ValueError(f"{env.name}: actions must be in 0..{env.num_actions - 1}{names}, got "
+                         f"{np.asarray(action).tolist()}.")
 
 
 def check_params(env: ModularEnvironment, params: Any) -> None:

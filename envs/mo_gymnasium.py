@@ -47,7 +47,7 @@ from flax import struct
 from gymnax.environments import spaces
 from jax.experimental import io_callback
 
-from envs.core import ModularEnvironment, Observation, check_params
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
 from envs.protocol import Protocol
 from gracias_jax.fields import FLOATS, bounded
 
@@ -310,17 +310,7 @@ class MOGymnasium(ModularEnvironment):
 
     def check_inputs(self, action: Any, params: Any) -> None:
         """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
-        check_params(self, params)
-        if action is None:
-            return
-        tracer = isinstance(action, jax.core.Tracer)
-        action = action if tracer else jnp.asarray(action)
-        if not jnp.issubdtype(action.dtype, jnp.integer) or action.shape != (self.num_envs,):
-            raise ValueError(f"{self.name}: step takes one integer action per game, shape ({self.num_envs},), got "
-                             f"{action.dtype} {action.shape}; this env is already batched (num_envs).")
-        if not tracer and (int(action.min()) < 0 or int(action.max()) >= self.num_actions):
-            raise ValueError(f"{self.name}: actions must be in 0..{self.num_actions - 1}, got "
-                             f"{np.asarray(action).tolist()}.")
+        check_batched_actions(self, action, params)
 
     def close(self) -> None:
         self.games.close()

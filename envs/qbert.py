@@ -50,7 +50,7 @@ import numpy as np
 from flax import struct
 from gymnax.environments import spaces
 
-from envs.core import ModularEnvironment, Observation, check_params
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
 from envs.protocol import Protocol
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
 from gracias_jax.fields import Check, FieldError, bounded, check_value
@@ -332,26 +332,8 @@ class Qbert(ModularEnvironment):
         return state, reward, terminated, truncated, info
 
     def check_inputs(self, action: Any, params: Any) -> None:
-        """Trace-time checks: params unbatched, action int [num_envs] in range when concrete."""
-        check_params(self, params)
-        if action is None:
-            return
-        tracer = isinstance(action, jax.core.Tracer)
-        action = action if tracer else jnp.asarray(action)
-        if not jnp.issubdtype(action.dtype, jnp.integer):
-            raise ValueError(f"Qbert: actions must be integers in [0, 5), got dtype {action.dtype}.")
-        if action.shape != (self.num_envs,):
-            raise ValueError(
-                f"Qbert: step takes one action per game, shape ({self.num_envs},), got {action.shape}. "
-                "This env is already batched (num_envs); do not jax.vmap it."
-            )
-        if not tracer:
-            bad = np.asarray(action)
-            if bad.min() < 0 or bad.max() >= self.num_actions:
-                raise ValueError(
-                    f"Qbert: actions must be in 0..{self.num_actions - 1} "
-                    f"({', '.join(ACTION_NAMES)}), got {bad.tolist()}."
-                )
+        """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
+        check_batched_actions(self, action, params, ACTION_NAMES)
 
     def close(self) -> None:
         """Stop the C++ games (the object is unusable afterwards)."""

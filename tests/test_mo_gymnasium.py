@@ -168,3 +168,15 @@ def test_vmap_is_refused():
     with pytest.raises(ValueError, match="cannot be jax.vmap-ped"):
         jax.vmap(env.reset, (0, None))(jax.random.split(jax.random.PRNGKey(0), 2), params)
     env.close()
+
+
+def test_bad_actions_are_named():
+    env, params = envs.make("mo:deep-sea-treasure-v0", num_envs=2)
+    _, state = env.reset(jax.random.PRNGKey(0), params)
+    with pytest.raises(ValueError, match=r"one action per game, shape \(2,\)"):
+        env.step(jax.random.PRNGKey(0), state, jnp.array(1), params)
+    with pytest.raises(ValueError, match="integers"):
+        env.step(jax.random.PRNGKey(0), state, jnp.array([0.0, 1.0]), params)
+    with pytest.raises(ValueError, match=r"actions must be in 0\.\.3, got \[0, 4\]"):
+        env.step(jax.random.PRNGKey(0), state, jnp.array([0, 4]), params)
+    env.close()
