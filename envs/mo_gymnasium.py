@@ -224,6 +224,7 @@ class MOGymnasium(ModularEnvironment):
     """`num_envs` games of one MO-Gymnasium id; module i is objective i. Built per id by `domain(id)`."""
 
     params_class = MOParams
+    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run (gracias_jax.host_games)
     env_id: str = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None) -> None:

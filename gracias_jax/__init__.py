@@ -14,7 +14,8 @@ from typing import Any
 
 _EXPORTS = {
     "AGENTS": "config", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
-    "make_train": "train", "make_epoch_fns": "train", "make_train_step": "train",
+    "make_trainer": "loop", "Trainer": "loop",
+    "make_train": "train", "make_epoch_fns": "train", "make_train_step": "train",  # deprecated aliases
     "Learners": "agent",
 }
 
@@ -22,7 +23,7 @@ __all__ = list(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:
-    """`gracias_jax.make_train` and `gracias_jax.train` alike, imported on first access."""
+    """`gracias_jax.make_trainer` and `gracias_jax.train` alike, imported on first access."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
     elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:

@@ -72,6 +72,7 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -82,9 +83,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from gracias_jax.agent import Agent, Learners, check_pretrained, make_learners, module_rewards_for
+from gracias_jax.agent import Agent, Learners, make_learners, module_rewards_for
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_loop
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_trainer
 from gracias_jax.networks import squash_weights
 
 FRAME = (84, 84)  # one greyscale frame
@@ -444,12 +445,20 @@ class BatchedGames:
     env: Any
     test_env: Any = None
     max_test_steps: int | None = QBERT_MAX_TEST_STEPS
+    test_episodes: int = 0  # the games a test env built here plays (when `test_env` is None)
     report_updates: bool = True
     epsilon_after_epoch: bool = True
 
     @property
     def num_games(self) -> int:
         return self.env.num_envs
+
+    @functools.cached_property
+    def test_games(self) -> Any:
+        """`test_env`, or one built on first use (a train_step alone never starts the test games)."""
+        if self.test_env is not None:
+            return self.test_env
+        return type(self.env)(num_envs=self.test_episodes, sticky_actions=getattr(self.env, "sticky_actions", 0.0))
 
     def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
         k_env, k_init, key = jax.random.split(key, 3)
@@ -484,11 +493,11 @@ class BatchedGames:
         return runner.replace(env_state=env_state), step, stats
 
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
-        return self.test_env.reset(key, env_params)
+        return self.test_games.reset(key, env_params)
 
     def test_step(self, key: jax.Array, state: Any, action: jax.Array,
                   env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
-        obs, state, r, terminated, truncated, _ = self.test_env.step(key, state, action, env_params)
+        obs, state, r, terminated, truncated, _ = self.test_games.step(key, state, action, env_params)
         return obs, state, r, terminated, truncated
 
 
@@ -511,43 +520,37 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards)
 
 
-def make_qbert_loop(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
-    max_test_steps: int = QBERT_MAX_TEST_STEPS, global_reward_scale: float = 1.0, conv=NATURE_CONV,
-    dense: int = NATURE_DENSE, verbose: bool = True,
-) -> tuple[Agent, Callable, Callable, Callable]:
-    """(agent, init, train_step, epoch) of `loop.make_loop` on Qbert (`FrameReplay`, `BatchedGames`).
+def check_vector_steps(config: TrainConfig, num_games: int) -> None:
+    """An epoch must be whole vector steps of `num_games` env steps (ALE and host games alike)."""
+    if config.train_steps_per_epoch % num_games:
+        raise ValueError(f"train_steps_per_epoch {config.train_steps_per_epoch} must be a multiple of the env's "
+                         f"num_envs {num_games} (one vector step = {num_games} env steps).")
+
+
+def ale_seams(
+    config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = QBERT_MAX_TEST_STEPS,
+    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
+) -> tuple[Agent, FrameReplay, BatchedGames]:
+    """The "ale" family of `loop.make_trainer`: CNN learners, `FrameReplay`, `BatchedGames`.
 
     `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
     stay in game points). Prints the replay memory estimate unless `verbose=False`. `test_env`
     is built (`num_envs = test_episodes`) when the epoch first needs it and none was given.
     """
     c, e = config, env.num_envs
-    check_pretrained(c, pretrained)
-    if c.train_steps_per_epoch % e:
-        raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
-                         f"num_envs {e} (one vector step = {e} env steps).")
+    check_vector_steps(c, e)
     agent = make_qbert_agent(config, env, conv, dense)
     memory = FrameReplay(agent, ring_steps(c.buffer_size, e), global_reward_scale)
     if verbose:
         print(describe_replay(c.buffer_size, e, env.num_modules, memory.num_weights, agent.num_modules), flush=True)
-    games = BatchedGames(env, test_env, max_test_steps)
-    init, train_step, epoch = make_loop(agent, memory, games, pretrained)
-    return agent, init, train_step, epoch
+    return agent, memory, BatchedGames(env, test_env, max_test_steps, c.test_episodes)
 
 
-def make_qbert_train_step(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, *,
-    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
-
-    `train_step` is one vector step (one action in each of the env's E games) with one update
-    of every learner; `t` counts vector steps (unbatched). Options as `make_qbert_loop`.
-    """
-    agent, init, train_step, _ = make_qbert_loop(config, env, None, pretrained, global_reward_scale=global_reward_scale,
-                                                 conv=conv, dense=dense, verbose=verbose)
-    return agent, init, train_step
+def make_qbert_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None,
+                          **options: Any) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, pretrained=..., **options)`; (agent, init, train_step)."""
+    t = make_trainer(config, env, pretrained=pretrained, **options)
+    return t.agent, t.init, t.train_step
 
 
 def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
@@ -582,34 +585,14 @@ def _mb(n: int) -> str:
 
 
 
-def make_qbert_epoch_fns(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
-    max_test_steps: int = QBERT_MAX_TEST_STEPS, **kwargs: Any,
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init, epoch(runner, params, epoch_index) -> (runner, metrics)).
-
-    One epoch: `train_steps_per_epoch / E` vector steps with learning, then greedy test games
-    on `test_env` (built here with `num_envs = test_episodes` when not given). Keyword options
-    as `make_qbert_loop` (`max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`).
-    """
-    if test_env is None:
-        test_env = type(env)(num_envs=config.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
-    agent, init, _, epoch = make_qbert_loop(config, env, test_env, pretrained, max_test_steps=max_test_steps, **kwargs)
-    return agent, init, epoch
+def make_qbert_epoch_fns(config: TrainConfig, env: Any, test_env: Any = None,
+                         pretrained: dict[int, Any] | None = None, **options: Any) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options)`; (agent, init, epoch)."""
+    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options)
+    return t.agent, t.init, t.epoch
 
 
-def make_qbert_train(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, **kwargs: Any,
-) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
-    """A pure `train(key, env_params) -> (learners, metrics)`, metrics leaves [num_epochs, ...].
-
-    Keyword options: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`.
-    """
-    _, init, epoch = make_qbert_epoch_fns(config, env, test_env, pretrained, **kwargs)
-
-    def train(key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
-        runner = init(key, env_params)
-        runner, metrics = jax.lax.scan(lambda r, i: epoch(r, env_params, i), runner, jnp.arange(config.num_epochs))
-        return runner.learners, metrics
-
-    return train
+def make_qbert_train(config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None,
+                     **options: Any) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options).train`."""
+    return make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options).train

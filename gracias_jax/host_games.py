@@ -2,12 +2,12 @@
 
     env, params = envs.make("mo:resource-gathering-v0", num_envs=4)
     test_env, _ = envs.make("mo:resource-gathering-v0", num_envs=config.test_episodes)
-    agent, init, epoch = make_host_epoch_fns(config, env, test_env)
+    trainer = gj.make_trainer(config, env, test_env=test_env)
 
 Such an env steps E games per call on the host (one `io_callback` per vector step), like
 Qbert's ALE games, but its observations are small flat vectors and it auto-resets in the same
 step (the true last observation in `info["final_observation"]`), like the pure-JAX domains. So
-the trainer (`gracias_jax.loop.make_loop`) gets:
+the trainer (`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
 
 * `GamesReplay` (the replay seam): `train.FlatReplay`'s store, written E transitions per vector step;
 * `HostBatchedGames` (the env-batching seam): `atari.BatchedGames` (E games per run, one update of
@@ -27,10 +27,10 @@ import jax
 import jax.numpy as jnp
 
 from gracias_jax import replay
-from gracias_jax.agent import Agent, check_pretrained, make_agent
-from gracias_jax.atari import BatchedGames, QbertRunner
+from gracias_jax.agent import Agent, make_agent
+from gracias_jax.atari import BatchedGames, QbertRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import Step, make_loop
+from gracias_jax.loop import Step, make_trainer
 from gracias_jax.train import FlatReplay
 
 
@@ -72,30 +72,33 @@ class HostBatchedGames(BatchedGames):
         return runner.replace(env_state=env_state), step, stats
 
 
-def make_host_loop(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
-                   ) -> tuple[Agent, Callable, Callable, Callable]:
-    """(agent, init, train_step, epoch) of `loop.make_loop` on a host-batched env (`GamesReplay`,
-    `HostBatchedGames`); test games on `test_env` (its `num_envs` games, each run to the episode cap)."""
+def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, GamesReplay, HostBatchedGames]:
+    """The "host" family of `loop.make_trainer`: MLP learners, `GamesReplay`, `HostBatchedGames`; test
+    games on `test_env` (its `num_envs` games, each run to the episode cap)."""
     c, e = config, env.num_envs
-    check_pretrained(c, pretrained)
-    if c.train_steps_per_epoch % e:
-        raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
-                         f"num_envs {e} (one vector step = {e} env steps).")
+    if test_env is None:
+        raise ValueError(f"{env.name} plays its test games on a test_env of its own (num_envs = test_episodes).")
+    check_vector_steps(c, e)
     if c.buffer_size < e:
         raise ValueError(f"buffer_size {c.buffer_size} must be at least num_envs {e} (one vector step's transitions).")
     example_obs, _ = jax.eval_shape(env.reset, jax.random.PRNGKey(0), env.default_params)
     example_obs = jax.tree.map(lambda x: jnp.zeros(x.shape[1:], x.dtype), example_obs)
     agent = make_agent(config, env, example_obs)
-    games = HostBatchedGames(env, test_env, env.episode_cap)
-    init, train_step, epoch = make_loop(agent, GamesReplay(agent, c.buffer_size), games, pretrained)
-    return agent, init, train_step, epoch
+    return agent, GamesReplay(agent, c.buffer_size), HostBatchedGames(env, test_env, env.episode_cap)
+
+
+def make_host_loop(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
+                   ) -> tuple[Agent, Callable, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=...)`; (agent, init, train_step, epoch)."""
+    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained)
+    return t.agent, t.init, t.train_step, t.epoch
 
 
 def make_host_epoch_fns(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
                         **unused: Any) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> runner, epoch(runner, params, epoch_index) -> (runner, metrics))."""
-    agent, init, _, epoch = make_host_loop(config, env, test_env, pretrained)
-    return agent, init, epoch
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=...)`; (agent, init, epoch)."""
+    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained)
+    return t.agent, t.init, t.epoch
 
 
 def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:

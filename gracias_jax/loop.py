@@ -1,4 +1,11 @@
-"""The one trainer of every domain: `make_loop(agent, memory, batching)`.
+"""The one trainer of every domain: `make_trainer(config, env) -> Trainer`.
+
+    trainer = make_trainer(config, env)                      # any domain: vector, ALE or host games
+    learners, metrics = jax.jit(trainer.train)(key, env_params)
+    runner = trainer.init(key, env_params); runner, metrics = trainer.epoch(runner, env_params, 0)
+
+Which seams an env trains on is its own `trainer_family` class attribute, looked up in `FAMILIES`
+(absent: "vector"), so this package imports no env.
 
 What differs between the vector envs and Qbert's pixels sits behind two seams:
 
@@ -17,6 +24,8 @@ The learning rule (`update`: the modules' `QLearner`, then the arbitrator's own 
 
 from __future__ import annotations
 
+import importlib
+from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
 import jax
@@ -26,6 +35,7 @@ from flax import struct
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
 from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.config import TrainConfig
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
 
@@ -117,11 +127,67 @@ class BatchingSeam(Protocol):
 # The trainer: init, train_step, epoch (train steps, then test games), for any pair of seams
 
 
+@dataclass(frozen=True)
+class Trainer:
+    """One agent's run on one env, as pure functions (every domain alike; `make_trainer` builds it).
+
+    * `init(key, env_params) -> runner`: new learners, an empty replay, new games;
+    * `train_step(runner, env_params, t) -> (runner, step_stats)`: one vector step (one action in
+      each of the batching seam's games) and one update of every learner; `t` counts vector steps
+      and must not be batched (it decides epsilon and whether learning has started);
+    * `epoch(runner, env_params, epoch_index) -> (runner, metrics)`: `train_steps_per_epoch / E`
+      train steps, then `evaluate`;
+    * `evaluate(learners, env_params, key) -> metrics`: the greedy test games;
+    * `train(key, env_params) -> (learners, metrics)`: the whole run, metrics leaves [num_epochs, ...].
+    """
+
+    agent: Agent
+    init: Callable[[jax.Array, Any], Any]
+    train_step: Callable[[Any, Any, jax.Array], tuple[Any, dict[str, jax.Array]]]
+    epoch: Callable[[Any, Any, jax.Array], tuple[Any, dict[str, jax.Array]]]
+    evaluate: Callable[[Learners, Any, jax.Array], dict[str, jax.Array]]
+
+    def train(self, key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
+        """The whole run as one pure, jittable (and, on vector envs, vmappable) function."""
+        runner = self.init(key, env_params)
+        epochs = jnp.arange(self.agent.config.num_epochs)
+        runner, metrics = jax.lax.scan(lambda r, i: self.epoch(r, env_params, i), runner, epochs)
+        return runner.learners, metrics
+
+
+# An env's `trainer_family` (absent: "vector") -> the (module, function) that builds its agent and
+# seams: `seams(config, env, test_env, **options) -> (agent, ReplaySeam, BatchingSeam)`. Imported on
+# use, so a vector run never loads the CNNs, and this package never imports an env.
+FAMILIES = {
+    "vector": ("gracias_jax.train", "vector_seams"),  # pure-JAX gymnax envs: FlatReplay, VmapRuns
+    "ale": ("gracias_jax.atari", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
+    "host": ("gracias_jax.host_games", "host_seams"),  # host-stepped flat games (MO-Gymnasium): GamesReplay, HostBatchedGames
+}
+
+
+def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrained: dict[int, Any] | None = None,
+                 **options: Any) -> Trainer:
+    """The `Trainer` of `config.agent` on `env`, for every domain.
+
+    `test_env`: the env of the test games (ALE and host families; ALE builds one with
+    `num_envs = test_episodes` when it is first needed and none was given; vector envs test on
+    vmapped copies of `env`). `pretrained` maps module index -> one module's parameters (as saved
+    by `gracias_jax.checkpoint.save_module`); they replace the random initialisation. `options` are
+    the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`).
+    """
+    family = getattr(env, "trainer_family", "vector")
+    if family not in FAMILIES:
+        raise ValueError(f"{type(env).__name__}.trainer_family is {family!r}; known: {sorted(FAMILIES)}.")
+    pretrained = check_pretrained(config, pretrained)
+    module, name = FAMILIES[family]
+    agent, memory, batching = getattr(importlib.import_module(module), name)(config, env, test_env, **options)
+    return make_loop(agent, memory, batching, pretrained)
+
+
 def make_loop(
     agent: Agent, memory: ReplaySeam, batching: BatchingSeam, pretrained: dict[int, Any] | None = None
-) -> tuple[Callable, Callable, Callable]:
-    """(init(key, params) -> runner, train_step(runner, params, t) -> (runner, step_stats),
-    epoch(runner, params, epoch_index) -> (runner, metrics)) for `agent` on the two seams.
+) -> Trainer:
+    """The `Trainer` of `agent` on the two seams (`make_trainer` picks them from the env).
 
     `train_step` is one vector step (one action in each of the `batching.num_games` games) with
     one update of every learner; `t` counts vector steps and must not be batched (it decides
@@ -222,7 +288,7 @@ def make_loop(
         )
         return runner, metrics
 
-    return init, train_step, epoch
+    return Trainer(agent, init, train_step, epoch, evaluate)
 
 
 def run_steps(train_step: Callable, runner: Any, env_params: Any, steps: jax.Array) -> tuple[Any, dict[str, jax.Array]]:

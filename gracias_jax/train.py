@@ -1,8 +1,8 @@
-"""`make_train(config, env)`: the whole run as one pure, jittable function.
+"""The vector domains' side of the one trainer (`gracias_jax.make_trainer`): `FlatReplay`, `VmapRuns`.
 
-    train = make_train(config, env)
-    learners, metrics = jax.jit(train)(key, env_params)
-    grid = jax.jit(jax.vmap(jax.vmap(train, in_axes=(0, None)), in_axes=(None, 0)))
+    trainer = gj.make_trainer(config, env)
+    learners, metrics = jax.jit(trainer.train)(key, env_params)
+    grid = jax.jit(jax.vmap(jax.vmap(trainer.train, in_axes=(0, None)), in_axes=(None, 0)))
 
 Every agent (`gracias_jax.agent`) is N Double-DQN "modules" plus an arbitrator
 that picks weights w over them; the executed action is argmax_a sum_i w_i Q_i(phi_i(s), a).
@@ -10,22 +10,16 @@ that picks weights w over them; the executed action is argmax_a sum_i w_i Q_i(ph
 One epoch is `train_steps_per_epoch` env steps, each with one update of every
 learner, then `test_episodes` greedy episodes run side by side.
 
-One trainer serves every domain (`gracias_jax.loop.make_loop`: one `init`,
-`train_step`, `update`, epoch and test loop; the agents are `gracias_jax.agent`);
-this module holds the vector domains' side of its two seams:
+The trainer (`gracias_jax.loop`: one `init`, `train_step`, `update`, epoch and
+test loop) takes two seams; a pure-JAX env (no `trainer_family`) gets these:
 
 * **Replay** (`add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
-  one independent minibatch per learner): `FlatReplay` here, a flat store of
-  every transition's module inputs, rewards and arbitrator fields
-  (`gracias_jax.replay`); `gracias_jax.atari.FrameReplay`, a ring of single
-  frames whose stacks are rebuilt at sampling time.
-* **Env batching** (reset, act-and-step, test games): `VmapRuns` here, one env
-  per run and one game per env (runs are vmapped from outside);
-  `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run
-  (one update per vector step of E env steps), test games on a second env.
+  one independent minibatch per learner): `FlatReplay`, a flat store of every
+  transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
+* **Env batching** (reset, act-and-step, test games): `VmapRuns`, one env per run
+  and one game per env (runs are vmapped from outside).
 
-The learning rule (`gracias_jax.loop.update`) and acting (`Agent.act`,
-`joint_action`) exist once, for all domains.
+The pixel and host-stepped domains' seams are `gracias_jax.atari` and `gracias_jax.host_games`.
 """
 
 from __future__ import annotations
@@ -38,9 +32,9 @@ import jax.numpy as jnp
 from flax import struct
 
 from gracias_jax import replay
-from gracias_jax.agent import Agent, Learners, check_pretrained, make_agent
+from gracias_jax.agent import Agent, Learners, make_agent
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_loop
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_trainer
 
 
 @struct.dataclass
@@ -162,53 +156,33 @@ class VmapRuns:
             jax.random.split(key, self.test_episodes), state, action, env_params)
 
 
-def make_vector_loop(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-) -> tuple[Agent, Callable, Callable, Callable]:
-    """(agent, init, train_step, epoch) of `make_loop` on a vector env (`FlatReplay`, `VmapRuns`)."""
-    check_pretrained(config, pretrained)
+def vector_seams(config: TrainConfig, env: Any, test_env: Any = None) -> tuple[Agent, FlatReplay, VmapRuns]:
+    """The "vector" family of `loop.make_trainer`: MLP learners, `FlatReplay`, `VmapRuns`."""
+    if test_env is not None:
+        raise ValueError(f"{env.name} tests on vmapped copies of itself: give no test_env.")
     example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
     agent = make_agent(config, env, example_obs)
-    init, train_step, epoch = make_loop(agent, FlatReplay(agent, config.buffer_size),
-                                        VmapRuns(env, config.test_episodes), pretrained)
-    return agent, init, train_step, epoch
+    return agent, FlatReplay(agent, config.buffer_size), VmapRuns(env, config.test_episodes)
 
 
-def make_train_step(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> Runner, train_step(runner, params, t) -> (Runner, step_stats)).
-
-    `train_step` is one env step with learning: act, step, store, one update of every
-    learner. `t` is the global step count; it must not be batched (it decides
-    epsilon and whether learning has started, the same for every run of a grid).
-    `pretrained` maps module index -> one module's parameters (as saved by
-    `gracias_jax.checkpoint.save_module`); they replace the random initialisation.
-    """
-    agent, init, train_step, _ = make_vector_loop(config, env, pretrained)
-    return agent, init, train_step
+# The factories below are the trainer's surface before `make_trainer` (issue 22): one-line aliases.
 
 
-def make_epoch_fns(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> Runner, epoch(runner, params, epoch_index) -> (Runner, metrics)).
-
-    One epoch: `train_steps_per_epoch` calls of `train_step`, then the test episodes.
-    """
-    agent, init, _, epoch = make_vector_loop(config, env, pretrained)
-    return agent, init, epoch
+def make_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+                    ) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, pretrained=...)`; (agent, init, train_step)."""
+    t = make_trainer(config, env, pretrained=pretrained)
+    return t.agent, t.init, t.train_step
 
 
-def make_train(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
-    """A pure `train(key, env_params) -> (learners, metrics)`; metrics leaves are [num_epochs, ...]."""
-    _, init, epoch = make_epoch_fns(config, env, pretrained)
+def make_epoch_fns(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+                   ) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, pretrained=...)`; (agent, init, epoch)."""
+    t = make_trainer(config, env, pretrained=pretrained)
+    return t.agent, t.init, t.epoch
 
-    def train(key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
-        runner = init(key, env_params)
-        runner, metrics = jax.lax.scan(lambda r, e: epoch(r, env_params, e), runner, jnp.arange(config.num_epochs))
-        return runner.learners, metrics
 
-    return train
+def make_train(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
+               ) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
+    """Deprecated: `make_trainer(config, env, pretrained=...).train`, a pure `train(key, env_params)`."""
+    return make_trainer(config, env, pretrained=pretrained).train
