@@ -50,11 +50,11 @@ def main() -> None:
         for arbitrator in args.arbitrators:
             config = gj.make_config(agent="gracias", arbitrator=arbitrator, learning_starts=32,
                                     epsilon_decay_steps=args.steps)
-            _, init, train_step = gj.make_train_step(config, env)
+            trainer = gj.make_trainer(config, env)
 
-            def fused(key, p, init=init, train_step=train_step):
-                runner = init(key, p)
-                runner, stats = jax.lax.scan(lambda r, t: train_step(r, p, t), runner, jnp.arange(args.steps))
+            def fused(key, p, trainer=trainer):
+                runner = trainer.init(key, p)
+                runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, p, t), runner, jnp.arange(args.steps))
                 return stats["module_loss"].sum()
 
             grids[arbitrator] = make_grid(fused)

@@ -14,7 +14,7 @@ With `--train`, the same for full learning instead (`gracias_jax.atari`):
     python benchmarks/qbert_throughput.py --train --num-envs 1,4,16 --steps 20 --repeats 3
 
 Each timed repeat is one compiled `lax.scan` of `steps` vector steps of
-`make_qbert_train_step` (acting with the 4 Nature-CNN modules and the CNN DDPG
+`make_trainer(...).train_step` (acting with the 4 Nature-CNN modules and the CNN DDPG
 arbitrator, ALE stepping, frame-ring writes, and one update of every learner
 per vector step: 4 Double-DQN modules + DDPG, batch `--batch-size`), learning
 from the first step. Alongside, the same scan with learning switched off
@@ -145,17 +145,17 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
     config = gj.make_config(**{**atari.QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
                                "buffer_size": max(10_000, 2 * batch_size * num_envs),
                                "learning_starts": 0 if learn else 10**9, "train_steps_per_epoch": num_envs})
-    _, init, train_step = atari.make_qbert_train_step(config, env, verbose=False)
+    trainer = gj.make_trainer(config, env, verbose=False)
 
     def play(runner, t0):
         def body(runner, t):
-            runner, stats = train_step(runner, params, t)
+            runner, stats = trainer.train_step(runner, params, t)
             return runner, stats["updates"]
 
         return jax.lax.scan(body, runner, t0 + jnp.arange(steps))
 
     play = jax.jit(play, donate_argnums=0)
-    runner = jax.jit(init)(jax.random.PRNGKey(seed), params)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(seed), params)
     offset = -(-batch_size // num_envs)  # learning needs a batch of env steps first: start past that
     for i in range(repeats + 1):  # the first compiles and warms up
         start, cpu = time.perf_counter(), time.process_time()

@@ -24,11 +24,11 @@ STEPS = 1000
 def bench(name: str, config: gj.TrainConfig) -> float:
     env, _ = envs.make("racetrack")
     settings = envs.reward_settings("racetrack")
-    _, init, train_step = gj.make_train_step(config, env)
+    trainer = gj.make_trainer(config, env)
 
     def fused(key, params):
-        runner = init(key, params)
-        runner, stats = jax.lax.scan(lambda r, t: train_step(r, params, t), runner, jnp.arange(STEPS))
+        runner = trainer.init(key, params)
+        runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, params, t), runner, jnp.arange(STEPS))
         return stats["module_loss"].sum()
 
     grid, keys = make_grid(fused), run_keys(0, 5)

@@ -91,17 +91,16 @@ def main() -> None:
     keys = jnp.tile(run_keys(0, seeds), settings)
     config = gj.make_config(agent=args.agent, learning_starts=32, train_steps_per_epoch=args.steps,
                             test_episodes=max(args.test_episodes, 1))
+    trainer = gj.make_trainer(config, env)
     if args.test_episodes:
-        _, init, epoch = gj.make_epoch_fns(config, env)
 
         def fused(key, params):
-            return epoch(init(key, params), params, jnp.int32(0))[1]["test_return"]
+            return trainer.epoch(trainer.init(key, params), params, jnp.int32(0))[1]["test_return"]
     else:
-        _, init, train_step = gj.make_train_step(config, env)
 
         def fused(key, params):
-            runner = init(key, params)
-            runner, stats = jax.lax.scan(lambda r, t: train_step(r, params, t), runner, jnp.arange(args.steps))
+            runner = trainer.init(key, params)
+            runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, params, t), runner, jnp.arange(args.steps))
             return stats["module_loss"].sum()
 
     compiled = jax.jit(jax.vmap(fused)).lower(keys, params).compile()

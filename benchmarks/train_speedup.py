@@ -46,11 +46,11 @@ def worker(args: argparse.Namespace) -> None:
     seeds, num_settings = (args.runs, 1) if args.runs < 25 else (5, 5)
     params = jax.tree.map(lambda x: x[:num_settings], envs.reward_settings(args.env, **env_set))
     config = gj.make_config(agent=args.agent, learning_starts=32, epsilon_decay_steps=args.steps)
-    _, init, train_step = gj.make_train_step(config, env)
+    trainer = gj.make_trainer(config, env)
 
     def fused(key, params):
-        runner = init(key, params)
-        runner, stats = jax.lax.scan(lambda r, t: train_step(r, params, t), runner, jnp.arange(args.steps))
+        runner = trainer.init(key, params)
+        runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, params, t), runner, jnp.arange(args.steps))
         return stats["module_loss"].sum()
 
     grid, keys = make_grid(fused), run_keys(0, seeds)

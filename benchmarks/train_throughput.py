@@ -1,7 +1,7 @@
 """Env-steps/s of GRACIAS with full learning (one update of every learner per env step, batch 32).
 
 For each domain it times:
-* the fused scan (`make_train_step` under `lax.scan`), jit(vmap) over 1, 5 and 25 runs
+* the fused scan (`Trainer.train_step` under `lax.scan`), jit(vmap) over 1, 5 and 25 runs
   (25 = 5 seeds x 5 reward settings) on one XLA device, and 25 runs split over one host
   device per core (a fresh subprocess: the device count is fixed when JAX starts);
 * the baseline: the same `train_step`, jitted, driven one env step at a time from a Python
@@ -43,11 +43,11 @@ def worker(args: argparse.Namespace) -> list[dict]:
         env, _ = envs.make(name)
         settings = envs.reward_settings(name)
         config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=args.steps)
-        _, init, train_step = gj.make_train_step(config, env)
+        trainer = gj.make_trainer(config, env)
 
         def fused(key, params):
-            runner = init(key, params)
-            runner, stats = jax.lax.scan(lambda r, t: train_step(r, params, t), runner, jnp.arange(args.steps))
+            runner = trainer.init(key, params)
+            runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, params, t), runner, jnp.arange(args.steps))
             return stats["module_loss"].sum()
 
         grid = make_grid(fused)
@@ -69,8 +69,8 @@ def worker(args: argparse.Namespace) -> list[dict]:
                              first_call_s=compile_s))
         if args.devices == 1:  # the Python-loop baseline
             params = jax.tree.map(lambda x: x[0], settings)
-            step = jax.jit(train_step)
-            runner = jax.jit(init)(jax.random.PRNGKey(0), params)
+            step = jax.jit(trainer.train_step)
+            runner = jax.jit(trainer.init)(jax.random.PRNGKey(0), params)
             runner, _ = step(runner, params, jnp.int32(0))  # compile
             jax.block_until_ready(runner)
             times = []

@@ -1,5 +1,5 @@
 """The arbitrator seam (`gracias_jax.arbitrators`): the rules it moved, stated as tests, and an
-arbitrator defined only here that trains through `make_train` and the sweep without a line of the
+arbitrator defined only here that trains through `make_trainer` and the sweep without a line of the
 library changed (the proof that the seam is open)."""
 
 from __future__ import annotations
@@ -58,11 +58,11 @@ def test_an_unknown_arbitrator_is_refused_in_one_line_that_lists_the_known_ones(
         gj.make_config(agent="gmq", arbitrator="first_feature")
 
 
-def test_an_arbitrator_defined_in_a_test_trains_through_make_train():
+def test_an_arbitrator_defined_in_a_test_trains_through_make_trainer():
     env = Chain()
     config = gj.make_config(agent="gracias", arbitrator="first_feature", num_epochs=2, train_steps_per_epoch=40,
                             learning_starts=10, batch_size=4, buffer_size=64, test_episodes=2, module_hidden=(8,))
-    learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), env.default_params)
+    learners, metrics = jax.jit(gj.make_trainer(config, env).train)(jax.random.PRNGKey(0), env.default_params)
     assert int(learners.arbitrator["updates"]) == 80 - 10  # one update per step from learning_starts on
     w = np.asarray(metrics["weights"])  # both w_i are the position / 10, which starts at 0.5
     assert np.all((w > 0) & (w <= 1)) and np.all(w[:, 0] == w[:, 1])
@@ -116,7 +116,8 @@ def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exp
     env = Chain()
     config = gj.make_config(agent=name, epsilon_start=1.0, epsilon_end=0.25, epsilon_decay_steps=DECAY,
                             learning_starts=10 * STEPS, buffer_size=STEPS, module_hidden=(8,), arbitrator_hidden=(8,))
-    agent, init, train_step = gj.train.make_train_step(config, env)
+    trainer = gj.make_trainer(config, env)
+    agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     runners = jax.vmap(init, (0, None))(jax.random.split(jax.random.PRNGKey(1), RUNS), env.default_params)
     step_all = jax.vmap(train_step, (0, None, None))
     runners, _ = jax.jit(lambda r: run_steps(step_all, r, env.default_params, jnp.arange(STEPS)))(runners)
@@ -138,7 +139,8 @@ def hop_runner(agent: str, learning_starts: int, batch_size: int):
     config = gj.make_config(agent=agent, module_hidden=(8,), arbitrator_hidden=(8,), batch_size=batch_size,
                             buffer_size=64, learning_starts=learning_starts, epsilon_start=0.0, epsilon_end=0.0,
                             module_gamma=GAMMA, arbitrator_gamma=GAMMA)
-    agent_, init, train_step = gj.train.make_train_step(config, Hop())
+    trainer = gj.make_trainer(config, Hop())
+    agent_, init, train_step = trainer.agent, trainer.init, trainer.train_step
     params = HopParams(terminal=0.0)  # truncated: the targets bootstrap
     return agent_, jax.jit(init)(jax.random.PRNGKey(0), params), jax.jit(train_step), params
 

@@ -300,7 +300,7 @@ def test_gracias_trains_with_the_arbitrator_under_jit(name):
     env = Chain()
     c = gj.make_config(agent="gracias", arbitrator=name, num_epochs=1, train_steps_per_epoch=16, learning_starts=8,
                        batch_size=8, buffer_size=64, test_episodes=1, module_hidden=(8,), arbitrator_hidden=(8,))
-    learners, metrics = jax.jit(gj.make_train(c, env))(jax.random.PRNGKey(0), env.default_params)
+    learners, metrics = jax.jit(gj.make_trainer(c, env).train)(jax.random.PRNGKey(0), env.default_params)
     assert type(learners.arbitrator).__name__ == f"{name.upper()}State"
     for key, value in metrics.items():
         assert np.all(np.isfinite(np.asarray(value))), key

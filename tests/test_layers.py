@@ -28,8 +28,8 @@ import jax.extend
 loaded = sorted(m for m in ("gracias_jax.loop", "gracias_jax.train", "gracias_jax.agent") if m in sys.modules)
 print("imports", rolled(2), loaded)
 from tests.chain_env import Chain
-gracias_jax.make_train(gracias_jax.make_config(num_epochs=1, train_steps_per_epoch=8, learning_starts=4,
-                       batch_size=4, buffer_size=16, test_episodes=1), Chain())
+gracias_jax.make_trainer(gracias_jax.make_config(num_epochs=1, train_steps_per_epoch=8, learning_starts=4,
+                         batch_size=4, buffer_size=16, test_episodes=1), Chain())
 print("trainer", rolled(4))
 """
 

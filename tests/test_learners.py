@@ -308,7 +308,8 @@ def hop():
     config = gj.make_config(agent="gracias", module_hidden=(8,), arbitrator_hidden=(8,), batch_size=4,
                             buffer_size=64, learning_starts=LEARNING_STARTS, epsilon_start=0.0, epsilon_end=0.0,
                             module_gamma=GAMMA, arbitrator_gamma=GAMMA)
-    agent, init, train_step = gj.train.make_train_step(config, env)
+    trainer = gj.make_trainer(config, env)
+    agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     return env, agent, jax.jit(init), jax.jit(train_step)
 
 

@@ -50,7 +50,7 @@ def test_gracias_beats_a_car_that_never_moves_on_racetrack():
 
     config = gj.make_config(agent="gracias", num_epochs=8, train_steps_per_epoch=1000, learning_starts=500,
                             epsilon_decay_steps=5000)
-    _, metrics = jax.jit(jax.vmap(gj.make_train(config, env), in_axes=(0, None)))(run_keys(0, 2), params)
+    _, metrics = jax.jit(jax.vmap(gj.make_trainer(config, env).train, in_axes=(0, None)))(run_keys(0, 2), params)
     test_return = np.asarray(metrics["test_return"])  # [seed, epoch]
     assert np.all(np.isfinite(test_return))
     final = test_return[:, -4:].mean(1)  # the second half of the run: one bad epoch must not decide it

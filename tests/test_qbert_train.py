@@ -298,7 +298,7 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
     test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
     config = gj.make_config(agent=agent, num_epochs=3, train_steps_per_epoch=8, test_episodes=2,
                             buffer_size=32, batch_size=4, learning_starts=4)
-    train = atari.make_qbert_train(config, env, test_env, max_test_steps=5, verbose=False)
+    train = gj.make_trainer(config, env, test_env=test_env, max_test_steps=5, verbose=False).train
     learners, metrics = jax.eval_shape(train, jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
@@ -309,7 +309,7 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
 
 
 def test_fused_train_runs_in_one_jit():
-    """make_qbert_train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call;
+    """make_trainer(...).train: init, 2 epochs of acting, ALE, replay, DDQN updates and test games, one call;
     the run is the reference "qbert/ddqn" of this CPU's file under tests/data/references/, bit for bit."""
     from tests import trainer_references as refs
 
@@ -317,7 +317,8 @@ def test_fused_train_runs_in_one_jit():
     env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
     test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
     config = gj.make_config(**spec["config"])
-    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"], verbose=False))
+    trainer = gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"], verbose=False)
+    train = jax.jit(trainer.train)
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()

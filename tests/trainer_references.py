@@ -113,7 +113,7 @@ def vector_run(domain: str, agent: str) -> dict[str, Any]:
 
     env, params = envs.make(domain, **VECTOR_ENV)
     config = gj.make_config(agent=agent, **VECTOR_CONFIG)
-    learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), params)
+    learners, metrics = jax.jit(gj.make_trainer(config, env).train)(jax.random.PRNGKey(0), params)
     return record(learners, metrics)
 
 
@@ -127,8 +127,8 @@ def qbert_run(name: str) -> dict[str, Any]:
     test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
     config = gj.make_config(**{**atari.QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
         gj.make_config(**spec["config"])
-    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"],
-                                           verbose=False))
+    train = jax.jit(gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"],
+                                    verbose=False).train)
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
