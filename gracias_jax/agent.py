@@ -59,6 +59,7 @@ class Agent:
     arbitrator: Arbitrator
     module_obs: Callable[[Any], jax.Array]  # Observation -> [K, D]
     module_rewards: Callable[[jax.Array, jax.Array], jax.Array]  # (r, info["module_rewards"]) -> [K]
+    param_rng: str | None = None  # the PRNG the parameters are drawn with ("rbg": XLA's); None: the key's own
 
     @property
     def num_modules(self) -> int:
@@ -143,6 +144,9 @@ def make_learners(
 
 
 def init_learners(agent: Agent, k_modules: jax.Array, k_arbitrator: jax.Array, pretrained: dict[int, Any]) -> Learners:
+    if agent.param_rng is not None:  # reseed from the keys: the same layout of keys for every agent
+        k_modules, k_arbitrator = (jax.random.wrap_key_data(jax.random.bits(k, (4,), jnp.uint32), impl=agent.param_rng)
+                                   for k in (k_modules, k_arbitrator))
     modules = agent.modules.init(k_modules)
     for index, params in pretrained.items():
         modules = agent.modules.with_params(modules, index, params)

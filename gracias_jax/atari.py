@@ -1,15 +1,15 @@
-"""Qbert (pixel frames, one batched ALE env) on the one trainer: `make_qbert_train(config, env)`.
+"""Qbert (pixel frames, one batched ALE env) on the one trainer: the "ale" `trainer_family`.
 
     env, params = envs.make("qbert", num_envs=4)
-    train = make_qbert_train(config, env)                    # prints the replay memory estimate
-    learners, metrics = jax.jit(train)(key, params)          # metrics leaves [num_epochs, ...]
+    trainer = gj.make_trainer(config, env)                   # prints the replay memory estimate
+    learners, metrics = jax.jit(trainer.train)(key, params)  # metrics leaves [num_epochs, ...]
 
-The same shape as `gracias_jax.make_train`, for agents gracias, gmq, arbiq,
+The same `Trainer` as every domain's, for agents gracias, gmq, arbiq,
 ddqn (and solo): acting, ALE stepping (XLA FFI, inside the compiled program),
 replay writes, updates and the test games all run in one `lax.scan`. The
 trainer itself (`init`, `train_step`, `update`, the epoch and test loop, acting)
-is `gracias_jax.loop.make_loop`; this module holds only what is pixel-specific
-and plugs it into the trainer's two seams:
+is `gracias_jax.loop`; this module holds only what is pixel-specific
+and plugs it into the trainer's two seams (`ale_seams`):
 
 * `FrameReplay` (the replay seam) over a `FrameRing` of single frames, and
 * `BatchedGames` (the env-batching seam): one batched ALE env, E games per run,
@@ -17,8 +17,9 @@ and plugs it into the trainer's two seams:
 
 plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
 the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
-`make_qbert_train_step`, `make_qbert_epoch_fns` and `make_qbert_train` are the
-entry points (`make_qbert_loop` underneath).
+`make_trainer`'s options here: `max_test_steps`, `global_reward_scale`, `conv`,
+`dense`, `verbose`. (`make_qbert_train_step`, `make_qbert_epoch_fns` and
+`make_qbert_train` are deprecated aliases of it.)
 
 What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.train`):
 
@@ -61,13 +62,11 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
   every game has finished once, or `max_test_steps` steps; `test_return` is
   the mean score of those first games (an unfinished game counts with its
   score so far; `test_finished` is the fraction that finished).
-* **Metrics.** Besides the vector domains' ones: `updates` (learning updates in
-  the epoch) and `test_finished`; `epsilon` is the one after the epoch's last
-  step (the vector domains report the one of that step).
+* **Metrics.** Besides the vector domains' ones: `test_finished`.
 * **CPU speed.** Convolutions are `SliceConv` (im2col by slices + one matmul),
   because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
-  Q-learners forward s' apart from s; parameters are drawn with the "rbg"
-  PRNG (faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
+  Q-learners forward s' apart from s; the agent draws its parameters with the
+  "rbg" PRNG (`Agent.param_rng`: faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
 """
 
 from __future__ import annotations
@@ -446,8 +445,6 @@ class BatchedGames:
     test_env: Any = None
     max_test_steps: int | None = QBERT_MAX_TEST_STEPS
     test_episodes: int = 0  # the games a test env built here plays (when `test_env` is None)
-    report_updates: bool = True
-    epsilon_after_epoch: bool = True
 
     @property
     def num_games(self) -> int:
@@ -460,22 +457,11 @@ class BatchedGames:
             return self.test_env
         return type(self.env)(num_envs=self.test_episodes, sticky_actions=getattr(self.env, "sticky_actions", 0.0))
 
-    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        k_env, k_init, key = jax.random.split(key, 3)
-        # Parameters are drawn with XLA's RngBitGenerator ("rbg"), seeded from `key`: threefry
-        # over the ~10M CNN parameters doubles the compile time of `init` (12 s vs 6.6 s here).
-        k_mod, k_arb = jax.random.split(jax.random.key(jax.random.randint(k_init, (), 0, 2**31 - 1), impl="rbg"))
-        return k_env, k_mod, k_arb, key
-
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.env.reset(key, env_params)
 
     def runner(self, learners: Learners, memory: FrameRing, obs: Any, env_state: Any, key: jax.Array) -> QbertRunner:
         return QbertRunner(learners, memory, env_state, key)
-
-    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        key, k_act, k_update = jax.random.split(key, 3)
-        return key, k_act, k_act, k_update  # ALE draws its own randomness: the env key is the acting one
 
     def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
@@ -483,7 +469,7 @@ class BatchedGames:
         w, action = jax.vmap(agent.act, (None, 0, 0, None))(
             runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
-        step = Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
+        step = self.transition(obs, w, action, r, terminated, next_obs, info)
         done = terminated | truncated
         stats = dict(
             done=done.sum().astype(jnp.float32),
@@ -491,6 +477,12 @@ class BatchedGames:
             episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
         )
         return runner.replace(env_state=env_state), step, stats
+
+    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
+                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
+        """What the replay stores of a vector step: ALE's next observation is the new game's first
+        after an auto-reset, so the reset step is marked (the ring never samples it)."""
+        return Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
 
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.test_games.reset(key, env_params)
@@ -502,7 +494,7 @@ class BatchedGames:
 
 
 # --------------------------------------------------------------------------------------------
-# The Qbert trainer: `loop.make_loop` on the two seams above
+# The Qbert agent and seams: `loop.make_trainer` on an env whose `trainer_family` is "ale"
 
 
 def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
@@ -517,7 +509,9 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
-    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards)
+    # The ~10M CNN parameters are drawn with XLA's RngBitGenerator: threefry over them doubles the
+    # compile time of `init` (12 s vs 6.6 s on the 2-core CPU).
+    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards, param_rng="rbg")
 
 
 def check_vector_steps(config: TrainConfig, num_games: int) -> None:

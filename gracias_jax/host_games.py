@@ -51,25 +51,12 @@ class GamesReplay(FlatReplay):
 
 @dataclass(frozen=True)
 class HostBatchedGames(BatchedGames):
-    """`BatchedGames` on a host env with flat observations (`env_state.obs`) and same-step auto-reset."""
+    """`BatchedGames` on a host env with flat observations (`env.get_obs`) and same-step auto-reset."""
 
-    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        return tuple(jax.random.split(key, 4))  # MLP parameters: no need for Qbert's "rbg" draws
-
-    def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
-                     epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
-        obs = self.env.get_obs(runner.env_state)  # the env's own hook: gracias_jax imports no env
-        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
-            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
-        _, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
-        step = Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
-        done = terminated | truncated
-        stats = dict(
-            done=done.sum().astype(jnp.float32),
-            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
-            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
-        )
-        return runner.replace(env_state=env_state), step, stats
+    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
+                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
+        """The game's true last observation is each transition's next one (`next_obs` is after the auto-reset)."""
+        return Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
 
 
 def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, GamesReplay, HostBatchedGames]:

@@ -7,7 +7,7 @@
 Which seams an env trains on is its own `trainer_family` class attribute, looked up in `FAMILIES`
 (absent: "vector"), so this package imports no env.
 
-What differs between the vector envs and Qbert's pixels sits behind two seams:
+What differs between the domains sits behind two seams:
 
 * **Replay** (`ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
   one independent minibatch per learner): `gracias_jax.train.FlatReplay`, a flat store of
@@ -17,7 +17,16 @@ What differs between the vector envs and Qbert's pixels sits behind two seams:
 * **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
   `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
   outside); `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run (one
-  update per vector step of E env steps), test games on a second env.
+  update per vector step of E env steps), test games on a second env;
+  `gracias_jax.host_games.HostBatchedGames`, the same for E host-stepped games (MO-Gymnasium).
+
+The rest is the same for every domain (one layout, so no domain replays another's streams):
+
+* **Keys.** `init`: k_env, k_modules, k_arbitrator, carry = split(key, 4); every train step:
+  carry, k_act, k_env, k_update = split(carry, 4); every epoch's test games: carry, k_test = split(carry).
+* **Epsilon.** An epoch's `epsilon` metric is the one its last train step acted with.
+* **Losses.** `module_loss` and `arbitrator_loss` are the epoch's summed losses / max(updates, 1),
+  and `updates` (learning updates in the epoch, float32) is reported for every domain.
 
 The learning rule (`update`: the modules' `QLearner`, then the arbitrator's own `update`) exists once, here.
 """
@@ -28,6 +37,7 @@ import importlib
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
+import chex
 import jax
 import jax.numpy as jnp
 import optax
@@ -88,12 +98,14 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
     with jax.named_scope("module_update"):
         modules, module_loss = agent.modules.update(learners.modules, QBatch(
             batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs))
+    chex.assert_shape(module_loss, (agent.num_modules,))  # one loss per module (the epoch sums them per step)
     arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
     if agent.arbitrator.learns:
         b = batch.arbitrator
         with jax.named_scope("arbitrator_update"):
             arbitrator, arbitrator_loss = agent.arbitrator.update(
                 arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated))
+    chex.assert_rank(arbitrator_loss, 0)
     return Learners(modules, arbitrator), module_loss, arbitrator_loss
 
 
@@ -102,20 +114,14 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
 
 
 class BatchingSeam(Protocol):
-    """How acting is batched: `train.VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games).
-
-    The key layout (`init_keys`, `step_keys`) and the epsilon reported are each domain's as its
-    trainer had them before the two trainers merged, so that earlier runs replay bit for bit."""
+    """How acting is batched: `train.VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games),
+    `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same for every domain."""
 
     num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
     max_test_steps: int | None  # None: every test episode runs to its end
-    report_updates: bool  # add the epoch's `updates` count to the metrics (and average the losses over it)
-    epsilon_after_epoch: bool  # report epsilon after the epoch's last step (else at that step)
 
-    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (env, modules, arbitrator, carry)
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # (obs, env_state)
     def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Any: ...
-    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]: ...  # (carry, act, env, update)
     def act_and_step(self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
                      env_params: Any) -> tuple[Any, Step, dict[str, jax.Array]]: ...
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # test games' (obs, state)
@@ -136,7 +142,8 @@ class Trainer:
       each of the batching seam's games) and one update of every learner; `t` counts vector steps
       and must not be batched (it decides epsilon and whether learning has started);
     * `epoch(runner, env_params, epoch_index) -> (runner, metrics)`: `train_steps_per_epoch / E`
-      train steps, then `evaluate`;
+      train steps, then `evaluate`; `epsilon` is the one the epoch's last train step acted with, the
+      losses are summed over the epoch / max(`updates`, 1) (the same on every domain);
     * `evaluate(learners, env_params, key) -> metrics`: the greedy test games;
     * `train(key, env_params) -> (learners, metrics)`: the whole run, metrics leaves [num_epochs, ...].
     """
@@ -202,7 +209,7 @@ def make_loop(
     no_update = lambda learners: (learners, jnp.zeros((agent.num_modules,)), jnp.zeros(()))  # noqa: E731
 
     def init(key: jax.Array, env_params: Any) -> Any:
-        k_env, k_modules, k_arbitrator, key = batching.init_keys(key)
+        k_env, k_modules, k_arbitrator, key = jax.random.split(key, 4)
         obs, env_state = batching.reset(k_env, env_params)
         learners = init_learners(agent, k_modules, k_arbitrator, pretrained)
         return batching.runner(learners, memory.init(obs), obs, env_state, key)
@@ -213,7 +220,7 @@ def make_loop(
         return update(agent, learners, batch)
 
     def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
-        key, k_act, k_env, k_update = batching.step_keys(runner.key)
+        key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
         env_steps = t * e  # before this step
         runner, step, stats = batching.act_and_step(agent, runner, k_act, k_env, epsilon(env_steps), env_params)
         with jax.named_scope("replay_add"):
@@ -265,7 +272,6 @@ def make_loop(
         return metrics
 
     vector_steps = c.train_steps_per_epoch // e
-    first_update = -(-start_after // e)  # the first train step that updates (ceil)
 
     def epoch(runner: Any, env_params: Any, epoch_index: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         ts = epoch_index * vector_steps + jnp.arange(vector_steps)
@@ -273,16 +279,9 @@ def make_loop(
         key, k_test = jax.random.split(runner.key)
         runner = runner.replace(key=key)
         env_steps = (ts[-1] + 1) * e
-        # Each domain divides the summed losses by the count of updates as its trainer did before the
-        # two merged, the float32 sum of the step stats (Qbert) or the int count: XLA:CPU may round the
-        # two quotients apart in the last bit (it can turn x / float into x * (1 / float)), and the
-        # references pin both (tests/test_references.py, tests/test_qbert_train.py).
-        if batching.report_updates:
-            metrics = dict(**train_metrics(totals, jnp.maximum(totals["updates"], 1.0)), updates=totals["updates"])
-        else:
-            metrics = train_metrics(totals, jnp.clip(ts[-1] + 1 - first_update, 1, vector_steps))
+        metrics = dict(**train_metrics(totals, jnp.maximum(totals["updates"], 1.0)), updates=totals["updates"])
         metrics.update(
-            epsilon=epsilon(env_steps if batching.epsilon_after_epoch else env_steps - e),
+            epsilon=epsilon(env_steps - e),  # the epsilon the epoch's last train step acted with
             env_steps=env_steps.astype(jnp.float32),
             **evaluate(runner.learners, env_params, k_test),
         )

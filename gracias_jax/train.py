@@ -103,11 +103,6 @@ class VmapRuns:
     test_episodes: int
     num_games: int = 1
     max_test_steps: int | None = None
-    report_updates: bool = False
-    epsilon_after_epoch: bool = False
-
-    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        return tuple(jax.random.split(key, 4))
 
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.env.reset(key, env_params)
@@ -115,10 +110,6 @@ class VmapRuns:
     def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Runner:
         zero = jnp.zeros((), jnp.float32)
         return Runner(learners, memory, env_state, obs, zero, zero, key)
-
-    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        key, k_act, k_env, k_update = jax.random.split(key, 4)
-        return key, k_act, k_env, k_update
 
     def act_and_step(self, agent: Agent, runner: Runner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
                      env_params: Any) -> tuple[Runner, Step, dict[str, jax.Array]]:

@@ -155,7 +155,7 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
 def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     """The smoke run's every metric and its final learners and replay, bit for bit, as recorded on the
-    Qbert trainer before it merged with the vector one (tests/trainer_references.py says how to rerecord;
+    one trainer's key layout (issue 22; tests/trainer_references.py says how to rerecord;
     `GRACIAS_WRITE_REFERENCES=1` rewrites the file, then this test fails to say so)."""
     from tests import trainer_references as refs
 

@@ -1,8 +1,8 @@
-"""The trainer gives bit for bit the numbers it gave before the vector and Qbert trainers merged
-(issue 16): every metric of every epoch and a checksum of the final learners, against
-this CPU's file under tests/data/references/. One run per vector domain here (the others of that file are
-compared by `python -m tests.trainer_references`); Qbert's are pinned in tests/test_qbert_train.py
-(the fused DDQN run and the smoke run)."""
+"""The trainer gives bit for bit the numbers it was recorded with (issue 16; recorded once more for
+issue 22's one key layout, epsilon and loss division): every metric of every epoch and a checksum of
+the final learners, against this CPU's file under tests/data/references/. One run per vector domain
+here (the others of that file are compared by `python -m tests.trainer_references`); Qbert's are
+pinned in tests/test_qbert_train.py (the fused DDQN run and the smoke run)."""
 
 from __future__ import annotations
 

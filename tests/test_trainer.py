@@ -11,6 +11,7 @@ import jax.extend
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 import gracias_jax as gj
@@ -132,7 +133,7 @@ def test_preactivation_penalty_keeps_the_weights_off_the_corners():
     assert final["plain"] > 0.99
     assert start + 0.05 < final["penalised"] < 0.95
     config = gj.make_config(**TINY, actor_preactivation_l2=0.1)
-    assert gj.train.make_train_step(config, Chain())[0].arbitrator.learner.preactivation_l2 == 0.1
+    assert gj.make_trainer(config, Chain()).agent.arbitrator.learner.preactivation_l2 == 0.1
     with pytest.raises(ValueError, match="actor_preactivation_l2 must be a finite number >= 0"):
         gj.make_config(actor_preactivation_l2=-1.0)
 
@@ -190,7 +191,7 @@ def test_bad_config_is_refused_before_compiling(bad, message):
 
 def test_frozen_modules_need_parameters():
     with pytest.raises(ValueError, match="no pre-trained parameters"):
-        gj.make_train(gj.make_config(frozen_modules=(True, False), **TINY), Chain())
+        gj.make_trainer(gj.make_config(frozen_modules=(True, False), **TINY), Chain())
 
 
 # --- the compiled run ------------------------------------------------------------------------
@@ -205,7 +206,7 @@ def chain():
 def test_jit_equals_eager(chain, agent):
     env, params = chain
     config = gj.make_config(agent=agent, **{**TINY, "num_epochs": 1, "train_steps_per_epoch": 16})
-    train = gj.make_train(config, env)
+    train = gj.make_trainer(config, env).train
     key = jax.random.PRNGKey(3)
     jitted = jax.jit(train)(key, params)
     with jax.disable_jit():
@@ -215,7 +216,7 @@ def test_jit_equals_eager(chain, agent):
 
 def test_grid_equals_runs_one_by_one(chain):
     env, params = chain
-    train = gj.make_train(gj.make_config(agent="gracias", **TINY), env)
+    train = gj.make_trainer(gj.make_config(agent="gracias", **TINY), env).train
     settings = jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]),
                             params, params.replace(finish_reward=2.0))
     keys = run_keys(0, 2)
@@ -234,7 +235,7 @@ def test_grid_equals_runs_one_by_one(chain):
 def test_seeds_give_distinct_initial_parameters(chain):
     env, params = chain
     config = gj.make_config(agent="gracias", **TINY)
-    _, init, _ = gj.make_epoch_fns(config, env)
+    init = gj.make_trainer(config, env).init
     a, b = (jax.jit(init)(k, params) for k in run_keys(0, 2))
     for name, x, y in [("modules", a.learners.modules.params, b.learners.modules.params),
                        ("actor", a.learners.arbitrator.actor, b.learners.arbitrator.actor)]:
@@ -246,18 +247,41 @@ def test_seeds_give_distinct_initial_parameters(chain):
     assert not np.allclose(kernel[0], kernel[1])
 
 
+def test_one_trainer_for_every_env_family(chain):
+    """`make_trainer` picks the seams by the env's `trainer_family` (none: the vector domains'),
+    refuses an unknown family, reports `updates` and the epsilon the epoch's last step acted with,
+    and the deprecated factories still return their tuples."""
+    env, params = chain
+    config = gj.make_config(agent="ddqn", **TINY)
+    trainer = gj.make_trainer(config, env)
+    assert isinstance(trainer, gj.Trainer) and type(trainer.agent.modules).__name__ == "QLearner"
+    runner, metrics = jax.jit(trainer.epoch)(jax.jit(trainer.init)(jax.random.PRNGKey(0), params), params, 0)
+    assert float(metrics["updates"]) == TINY["train_steps_per_epoch"] - TINY["learning_starts"]  # one per step from 8 on
+    schedule = optax.linear_schedule(config.epsilon_start, config.epsilon_end, config.epsilon_decay_steps)
+    assert float(metrics["epsilon"]) == pytest.approx(float(schedule(TINY["train_steps_per_epoch"] - 1)), rel=1e-6)
+    assert set(trainer.evaluate(runner.learners, params, jax.random.PRNGKey(1))) <= set(metrics)
+    assert [len(f(config, env)) for f in (gj.make_train_step, gj.make_epoch_fns)] == [3, 3]
+    assert callable(gj.make_train(config, env))
+
+    class Odd(Chain):
+        trainer_family = "odd"
+
+    with pytest.raises(ValueError, match="trainer_family is 'odd'; known: \\['ale', 'host', 'vector'\\]"):
+        gj.make_trainer(config, Odd())
+
+
 def test_pretrained_frozen_module_is_loaded_and_never_changes(chain, tmp_path):
     env, params = chain
     solo = gj.make_config(agent="solo", solo_module=0, **TINY)
-    solo_learners, _ = jax.jit(gj.make_train(solo, env))(jax.random.PRNGKey(0), params)
+    solo_learners, _ = jax.jit(gj.make_trainer(solo, env).train)(jax.random.PRNGKey(0), params)
     path = save_module(str(tmp_path / "goal"), solo_learners.modules.params, env="chain", module="goal")
     loaded, meta = load_module(path)
     assert meta == {"env": "chain", "module": "goal"}
     config = gj.make_config(agent="gracias", frozen_modules=(True, False), **TINY)
-    learners, _ = jax.jit(gj.make_train(config, env, pretrained={0: loaded}))(jax.random.PRNGKey(1), params)
+    learners, _ = jax.jit(gj.make_trainer(config, env, pretrained={0: loaded}).train)(jax.random.PRNGKey(1), params)
     for saved, final in zip(jax.tree.leaves(solo_learners.modules.params), jax.tree.leaves(learners.modules.params)):
         np.testing.assert_array_equal(final[0], saved[0])  # frozen module: bit-identical
-    untouched = gj.make_epoch_fns(config, env, {0: loaded})[1](jax.random.PRNGKey(1), params)
+    untouched = gj.make_trainer(config, env, pretrained={0: loaded}).init(jax.random.PRNGKey(1), params)
     moved = [not np.allclose(a[1], b[1]) for a, b in zip(jax.tree.leaves(learners.modules.params),
                                                          jax.tree.leaves(untouched.learners.modules.params))]
     assert any(moved)  # the other module learned

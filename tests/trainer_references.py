@@ -2,9 +2,11 @@
 
 `tests/data/references/<cpu>.json` holds, for every agent on Racetrack and Bunny World and
 for short Qbert runs, the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
-final learners (parameters, targets, optimiser states). They were recorded on the trainers
-before the vector and Qbert trainers became one (issue 16), so a refactor of the trainer that
-changes any number, even in the last bit, fails `tests/test_references.py`.
+final learners (parameters, targets, optimiser states). First recorded on the trainers before
+the vector and Qbert trainers became one (issue 16); recorded once more when every domain took
+one key layout, one epsilon convention and one loss division (issue 22 item 4: Qbert's and the
+host games' random streams changed then). A refactor of the trainer that changes any number, even
+in the last bit, fails `tests/test_references.py`.
 
     python -m tests.trainer_references --write          # record (only on purpose: say why)
     python -m tests.trainer_references                  # compare every run (about 5 minutes)
