@@ -1,5 +1,8 @@
 """gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan.
 
+`make_trainer(config, env) -> Trainer` (`gracias_jax.loop`) is the one trainer of every domain;
+`make_train`, `make_epoch_fns`, `make_train_step` are its deprecated aliases.
+
 Importing the package imports nothing else: the names below and the submodules
 (`gracias_jax.train`, `gracias_jax.atari`, ...) load on first use, so `envs` can import
 `gracias_jax.fields` without the trainer, and no import changes JAX (the CPU Threefry lowering

@@ -540,13 +540,6 @@ def ale_seams(
     return agent, memory, BatchedGames(env, test_env, max_test_steps, c.test_episodes)
 
 
-def make_qbert_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None,
-                          **options: Any) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, pretrained=..., **options)`; (agent, init, train_step)."""
-    t = make_trainer(config, env, pretrained=pretrained, **options)
-    return t.agent, t.init, t.train_step
-
-
 def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
     """`runner` (e.g. restored from a checkpoint) with new games in `env`, for a resumed run.
 
@@ -577,6 +570,15 @@ def describe_replay(buffer_size: int, num_envs: int, num_env_modules: int, num_w
 def _mb(n: int) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
 
+
+# The factories below are the Qbert trainer's surface before `make_trainer` (issue 22): one-line aliases.
+
+
+def make_qbert_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None,
+                          **options: Any) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, pretrained=..., **options)`; (agent, init, train_step)."""
+    t = make_trainer(config, env, pretrained=pretrained, **options)
+    return t.agent, t.init, t.train_step
 
 
 def make_qbert_epoch_fns(config: TrainConfig, env: Any, test_env: Any = None,
