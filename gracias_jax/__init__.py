@@ -1,5 +1,8 @@
 """gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan.
 
+`make_trainer(config, env) -> Trainer` (`gracias_jax.loop`) is the one trainer of every domain;
+`make_train`, `make_epoch_fns`, `make_train_step` are its deprecated aliases.
+
 Importing the package imports nothing else: the names below and the submodules
 (`gracias_jax.train`, `gracias_jax.atari`, ...) load on first use, so `envs` can import
 `gracias_jax.fields` without the trainer, and no import changes JAX (the CPU Threefry lowering
@@ -14,7 +17,8 @@ from typing import Any
 
 _EXPORTS = {
     "AGENTS": "config", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
-    "make_train": "train", "make_epoch_fns": "train", "make_train_step": "train",
+    "make_trainer": "loop", "Trainer": "loop",
+    "make_train": "train", "make_epoch_fns": "train", "make_train_step": "train",  # deprecated aliases
     "Learners": "agent",
 }
 
@@ -22,7 +26,7 @@ __all__ = list(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:
-    """`gracias_jax.make_train` and `gracias_jax.train` alike, imported on first access."""
+    """`gracias_jax.make_trainer` and `gracias_jax.train` alike, imported on first access."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
     elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:

@@ -1,15 +1,15 @@
-"""Qbert (pixel frames, one batched ALE env) on the one trainer: `make_qbert_train(config, env)`.
+"""Qbert (pixel frames, one batched ALE env) on the one trainer: the "ale" `trainer_family`.
 
     env, params = envs.make("qbert", num_envs=4)
-    train = make_qbert_train(config, env)                    # prints the replay memory estimate
-    learners, metrics = jax.jit(train)(key, params)          # metrics leaves [num_epochs, ...]
+    trainer = gj.make_trainer(config, env)                   # prints the replay memory estimate
+    learners, metrics = jax.jit(trainer.train)(key, params)  # metrics leaves [num_epochs, ...]
 
-The same shape as `gracias_jax.make_train`, for agents gracias, gmq, arbiq,
+The same `Trainer` as every domain's, for agents gracias, gmq, arbiq,
 ddqn (and solo): acting, ALE stepping (XLA FFI, inside the compiled program),
 replay writes, updates and the test games all run in one `lax.scan`. The
 trainer itself (`init`, `train_step`, `update`, the epoch and test loop, acting)
-is `gracias_jax.loop.make_loop`; this module holds only what is pixel-specific
-and plugs it into the trainer's two seams:
+is `gracias_jax.loop`; this module holds only what is pixel-specific
+and plugs it into the trainer's two seams (`ale_seams`):
 
 * `FrameReplay` (the replay seam) over a `FrameRing` of single frames, and
 * `BatchedGames` (the env-batching seam): one batched ALE env, E games per run,
@@ -17,8 +17,9 @@ and plugs it into the trainer's two seams:
 
 plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
 the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
-`make_qbert_train_step`, `make_qbert_epoch_fns` and `make_qbert_train` are the
-entry points (`make_qbert_loop` underneath).
+`make_trainer`'s options here: `max_test_steps`, `global_reward_scale`, `conv`,
+`dense`, `verbose`. (`make_qbert_train_step`, `make_qbert_epoch_fns` and
+`make_qbert_train` are deprecated aliases of it.)
 
 What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.train`):
 
@@ -61,17 +62,16 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
   every game has finished once, or `max_test_steps` steps; `test_return` is
   the mean score of those first games (an unfinished game counts with its
   score so far; `test_finished` is the fraction that finished).
-* **Metrics.** Besides the vector domains' ones: `updates` (learning updates in
-  the epoch) and `test_finished`; `epsilon` is the one after the epoch's last
-  step (the vector domains report the one of that step).
+* **Metrics.** Besides the vector domains' ones: `test_finished`.
 * **CPU speed.** Convolutions are `SliceConv` (im2col by slices + one matmul),
   because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
-  Q-learners forward s' apart from s; parameters are drawn with the "rbg"
-  PRNG (faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
+  Q-learners forward s' apart from s; the agent draws its parameters with the
+  "rbg" PRNG (`Agent.param_rng`: faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -82,9 +82,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from gracias_jax.agent import Agent, Learners, check_pretrained, make_learners, module_rewards_for
+from gracias_jax.agent import Agent, Learners, make_learners, module_rewards_for
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_loop
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_trainer
 from gracias_jax.networks import squash_weights
 
 FRAME = (84, 84)  # one greyscale frame
@@ -444,19 +444,18 @@ class BatchedGames:
     env: Any
     test_env: Any = None
     max_test_steps: int | None = QBERT_MAX_TEST_STEPS
-    report_updates: bool = True
-    epsilon_after_epoch: bool = True
+    test_episodes: int = 0  # the games a test env built here plays (when `test_env` is None)
 
     @property
     def num_games(self) -> int:
         return self.env.num_envs
 
-    def init_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        k_env, k_init, key = jax.random.split(key, 3)
-        # Parameters are drawn with XLA's RngBitGenerator ("rbg"), seeded from `key`: threefry
-        # over the ~10M CNN parameters doubles the compile time of `init` (12 s vs 6.6 s here).
-        k_mod, k_arb = jax.random.split(jax.random.key(jax.random.randint(k_init, (), 0, 2**31 - 1), impl="rbg"))
-        return k_env, k_mod, k_arb, key
+    @functools.cached_property
+    def test_games(self) -> Any:
+        """`test_env`, or one built on first use (a train_step alone never starts the test games)."""
+        if self.test_env is not None:
+            return self.test_env
+        return type(self.env)(num_envs=self.test_episodes, sticky_actions=getattr(self.env, "sticky_actions", 0.0))
 
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.env.reset(key, env_params)
@@ -464,17 +463,13 @@ class BatchedGames:
     def runner(self, learners: Learners, memory: FrameRing, obs: Any, env_state: Any, key: jax.Array) -> QbertRunner:
         return QbertRunner(learners, memory, env_state, key)
 
-    def step_keys(self, key: jax.Array) -> tuple[jax.Array, ...]:
-        key, k_act, k_update = jax.random.split(key, 3)
-        return key, k_act, k_act, k_update  # ALE draws its own randomness: the env key is the acting one
-
     def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
         obs = self.env.get_obs(runner.env_state)  # the env's own views of its current frames
         w, action = jax.vmap(agent.act, (None, 0, 0, None))(
             runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
-        step = Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
+        step = self.transition(obs, w, action, r, terminated, next_obs, info)
         done = terminated | truncated
         stats = dict(
             done=done.sum().astype(jnp.float32),
@@ -483,17 +478,23 @@ class BatchedGames:
         )
         return runner.replace(env_state=env_state), step, stats
 
+    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
+                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
+        """What the replay stores of a vector step: ALE's next observation is the new game's first
+        after an auto-reset, so the reset step is marked (the ring never samples it)."""
+        return Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
+
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
-        return self.test_env.reset(key, env_params)
+        return self.test_games.reset(key, env_params)
 
     def test_step(self, key: jax.Array, state: Any, action: jax.Array,
                   env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
-        obs, state, r, terminated, truncated, _ = self.test_env.step(key, state, action, env_params)
+        obs, state, r, terminated, truncated, _ = self.test_games.step(key, state, action, env_params)
         return obs, state, r, terminated, truncated
 
 
 # --------------------------------------------------------------------------------------------
-# The Qbert trainer: `loop.make_loop` on the two seams above
+# The Qbert agent and seams: `loop.make_trainer` on an env whose `trainer_family` is "ale"
 
 
 def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
@@ -508,46 +509,35 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
-    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards)
+    # The ~10M CNN parameters are drawn with XLA's RngBitGenerator: threefry over them doubles the
+    # compile time of `init` (12 s vs 6.6 s on the 2-core CPU).
+    return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards, param_rng="rbg")
 
 
-def make_qbert_loop(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
-    max_test_steps: int = QBERT_MAX_TEST_STEPS, global_reward_scale: float = 1.0, conv=NATURE_CONV,
-    dense: int = NATURE_DENSE, verbose: bool = True,
-) -> tuple[Agent, Callable, Callable, Callable]:
-    """(agent, init, train_step, epoch) of `loop.make_loop` on Qbert (`FrameReplay`, `BatchedGames`).
+def check_vector_steps(config: TrainConfig, num_games: int) -> None:
+    """An epoch must be whole vector steps of `num_games` env steps (ALE and host games alike)."""
+    if config.train_steps_per_epoch % num_games:
+        raise ValueError(f"train_steps_per_epoch {config.train_steps_per_epoch} must be a multiple of the env's "
+                         f"num_envs {num_games} (one vector step = {num_games} env steps).")
+
+
+def ale_seams(
+    config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = QBERT_MAX_TEST_STEPS,
+    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
+) -> tuple[Agent, FrameReplay, BatchedGames]:
+    """The "ale" family of `loop.make_trainer`: CNN learners, `FrameReplay`, `BatchedGames`.
 
     `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
     stay in game points). Prints the replay memory estimate unless `verbose=False`. `test_env`
     is built (`num_envs = test_episodes`) when the epoch first needs it and none was given.
     """
     c, e = config, env.num_envs
-    check_pretrained(c, pretrained)
-    if c.train_steps_per_epoch % e:
-        raise ValueError(f"train_steps_per_epoch {c.train_steps_per_epoch} must be a multiple of the env's "
-                         f"num_envs {e} (one vector step = {e} env steps).")
+    check_vector_steps(c, e)
     agent = make_qbert_agent(config, env, conv, dense)
     memory = FrameReplay(agent, ring_steps(c.buffer_size, e), global_reward_scale)
     if verbose:
         print(describe_replay(c.buffer_size, e, env.num_modules, memory.num_weights, agent.num_modules), flush=True)
-    games = BatchedGames(env, test_env, max_test_steps)
-    init, train_step, epoch = make_loop(agent, memory, games, pretrained)
-    return agent, init, train_step, epoch
-
-
-def make_qbert_train_step(
-    config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None, *,
-    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init(key, params) -> QbertRunner, train_step(runner, params, t) -> (runner, stats)).
-
-    `train_step` is one vector step (one action in each of the env's E games) with one update
-    of every learner; `t` counts vector steps (unbatched). Options as `make_qbert_loop`.
-    """
-    agent, init, train_step, _ = make_qbert_loop(config, env, None, pretrained, global_reward_scale=global_reward_scale,
-                                                 conv=conv, dense=dense, verbose=verbose)
-    return agent, init, train_step
+    return agent, memory, BatchedGames(env, test_env, max_test_steps, c.test_episodes)
 
 
 def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
@@ -581,35 +571,24 @@ def _mb(n: int) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
 
 
-
-def make_qbert_epoch_fns(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, *,
-    max_test_steps: int = QBERT_MAX_TEST_STEPS, **kwargs: Any,
-) -> tuple[Agent, Callable, Callable]:
-    """(agent, init, epoch(runner, params, epoch_index) -> (runner, metrics)).
-
-    One epoch: `train_steps_per_epoch / E` vector steps with learning, then greedy test games
-    on `test_env` (built here with `num_envs = test_episodes` when not given). Keyword options
-    as `make_qbert_loop` (`max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`).
-    """
-    if test_env is None:
-        test_env = type(env)(num_envs=config.test_episodes, sticky_actions=getattr(env, "sticky_actions", 0.0))
-    agent, init, _, epoch = make_qbert_loop(config, env, test_env, pretrained, max_test_steps=max_test_steps, **kwargs)
-    return agent, init, epoch
+# The factories below are the Qbert trainer's surface before `make_trainer` (issue 22): one-line aliases.
 
 
-def make_qbert_train(
-    config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None, **kwargs: Any,
-) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
-    """A pure `train(key, env_params) -> (learners, metrics)`, metrics leaves [num_epochs, ...].
+def make_qbert_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None,
+                          **options: Any) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, pretrained=..., **options)`; (agent, init, train_step)."""
+    t = make_trainer(config, env, pretrained=pretrained, **options)
+    return t.agent, t.init, t.train_step
 
-    Keyword options: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`.
-    """
-    _, init, epoch = make_qbert_epoch_fns(config, env, test_env, pretrained, **kwargs)
 
-    def train(key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
-        runner = init(key, env_params)
-        runner, metrics = jax.lax.scan(lambda r, i: epoch(r, env_params, i), runner, jnp.arange(config.num_epochs))
-        return runner.learners, metrics
+def make_qbert_epoch_fns(config: TrainConfig, env: Any, test_env: Any = None,
+                         pretrained: dict[int, Any] | None = None, **options: Any) -> tuple[Agent, Callable, Callable]:
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options)`; (agent, init, epoch)."""
+    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options)
+    return t.agent, t.init, t.epoch
 
-    return train
+
+def make_qbert_train(config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None,
+                     **options: Any) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
+    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options).train`."""
+    return make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options).train

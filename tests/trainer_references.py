@@ -2,9 +2,11 @@
 
 `tests/data/references/<cpu>.json` holds, for every agent on Racetrack and Bunny World and
 for short Qbert runs, the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
-final learners (parameters, targets, optimiser states). They were recorded on the trainers
-before the vector and Qbert trainers became one (issue 16), so a refactor of the trainer that
-changes any number, even in the last bit, fails `tests/test_references.py`.
+final learners (parameters, targets, optimiser states). First recorded on the trainers before
+the vector and Qbert trainers became one (issue 16); recorded once more when every domain took
+one key layout, one epsilon convention and one loss division (issue 22 item 4: Qbert's and the
+host games' random streams changed then). A refactor of the trainer that changes any number, even
+in the last bit, fails `tests/test_references.py`.
 
     python -m tests.trainer_references --write          # record (only on purpose: say why)
     python -m tests.trainer_references                  # compare every run (about 5 minutes)
@@ -113,7 +115,7 @@ def vector_run(domain: str, agent: str) -> dict[str, Any]:
 
     env, params = envs.make(domain, **VECTOR_ENV)
     config = gj.make_config(agent=agent, **VECTOR_CONFIG)
-    learners, metrics = jax.jit(gj.make_train(config, env))(jax.random.PRNGKey(0), params)
+    learners, metrics = jax.jit(gj.make_trainer(config, env).train)(jax.random.PRNGKey(0), params)
     return record(learners, metrics)
 
 
@@ -127,8 +129,8 @@ def qbert_run(name: str) -> dict[str, Any]:
     test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
     config = gj.make_config(**{**atari.QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
         gj.make_config(**spec["config"])
-    train = jax.jit(atari.make_qbert_train(config, env, test_env, max_test_steps=spec["max_test_steps"],
-                                           verbose=False))
+    train = jax.jit(gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"],
+                                    verbose=False).train)
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
