@@ -375,6 +375,7 @@ def domain(env_id: str) -> types.SimpleNamespace:
         ENV_CLASS=env_class, ENV_KWARGS=ENV_KWARGS, REWARD_SETTINGS=reward_settings(m), render=render,
         check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
+        HOST_GAMES="mo_gymnasium",  # games on the host: the sweep runs them one after another (experiments.host_domains)
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one.

@@ -53,6 +53,7 @@ from gymnax.environments import spaces
 from envs.core import ModularEnvironment, Observation, check_params
 from envs.protocol import Protocol
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
+from gracias_jax.atari import QBERT_CONFIG
 from gracias_jax.fields import Check, FieldError, bounded, check_value
 
 INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
@@ -122,9 +123,15 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
     )
 )
 
-# What the claims report reads (experiments.report): setting 1 comparable, setting 2 (the death penalty
-# x5) where GM-Q should suffer. Qbert's budget is in env steps (`python -m experiments.qbert --steps`).
-PROTOCOL = Protocol(comparable=1, incomparable=2)
+# The paper's protocol (appendix E): 30M env steps per run in 40k-step epochs (750 epochs, counted as 7500
+# "episodes" by the sweep's 10 per epoch; `--steps` sets it in env steps), each followed by 20 greedy test
+# games; the DQN/DDPG defaults of `gracias_jax.atari.QBERT_CONFIG`. Setting 1 comparable, setting 2 (the
+# death penalty x5) where GM-Q should suffer (experiments.report).
+PROTOCOL = Protocol(episodes=7500, from_paper=True, train_steps_per_epoch=40_000, test_episodes=20, comparable=1,
+                    incomparable=2, config={k: v for k, v in QBERT_CONFIG.items()
+                                            if k not in ("num_epochs", "train_steps_per_epoch", "test_episodes")})
+# Its games are ALE's, stepped on the host: the sweep runs them one after another (experiments.host_domains).
+HOST_GAMES = "ale"
 
 ENV_KWARGS = ("num_envs", "sticky_actions", "num_threads", "noop_max", "max_episode_frames")
 # What the constructor's arguments accept (checked before any ALE game is built).

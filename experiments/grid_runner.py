@@ -12,7 +12,6 @@ from typing import Any
 import jax
 import numpy as np
 
-from experiments import runs as grid_runs  # by module: tests replace grid_runs.run_grid
 from experiments.progress import Progress
 from experiments.runs import GridResult, flat_inputs, make_runs
 from experiments.sweep_plan import SweepPlan
@@ -37,7 +36,8 @@ class GridRunner:
         settings = 1 if once else len(a.settings)
         runs = settings * a.seeds
         progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
-        batch = make_runs(config, plan.env, template or None, progress.on_epoch if progress else None)
+        batch = make_runs(config, plan.env, template or None, progress.on_epoch if progress else None,
+                          **plan.runs_options)
         params = jax.tree.map(lambda x: x[:1], plan.params) if once else plan.params
         inputs = flat_inputs(a.seed, a.seeds, params, pretrained)
         if not a.quiet:
@@ -54,10 +54,9 @@ class GridRunner:
                 progress.reset(first_epoch)
 
         checkpoints = os.path.join(a.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
-        result = grid_runs.run_grid(batch, inputs, settings, a.seeds, plan.devices, on_start=on_start,
-                                    compiler_options=plan.compiler_options, checkpoint_dir=checkpoints,
-                                    checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint,
-                                    label=label)
+        result = plan.seam(batch, inputs, settings, a.seeds, plan.devices, on_start=on_start,
+                           compiler_options=plan.compiler_options, checkpoint_dir=checkpoints,
+                           checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint, label=label)
         if progress and result.resumed_at < config.num_epochs:
             progress.finish()
         steps = runs * config.num_epochs * config.train_steps_per_epoch

@@ -80,6 +80,9 @@ class Sweep:
         except BaseException:
             self._write_results()  # what finished, even on Ctrl-C
             raise
+        finally:
+            for games in self.plan.host_envs:
+                games.close()
         self._write_results()
         print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
               f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),

@@ -66,6 +66,9 @@ class Runs:
     init: Callable[[dict[str, Any]], Any]  # inputs [B] -> carry [B]
     chunk: Callable[[int], Callable[[Any, dict[str, Any], jax.Array], tuple[Any, dict[str, jax.Array]]]]
     num_epochs: int
+    # (carry, inputs, first_epoch) -> carry with new games: a resumed run of a domain whose games live on the
+    # host (their state is not in the checkpoint); None for the vector domains, whose games are in the carry.
+    restart: Callable[[Any, dict[str, Any], jax.Array], Any] | None = None
 
 
 def stack_settings(settings: list[Any]) -> Any:
@@ -89,9 +92,24 @@ def _is_key(x: Any) -> bool:
     return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
+def one_run(f: Callable, in_axes: Any = 0) -> Callable:
+    """`jax.vmap(f, in_axes)` for a batch of exactly one run, without vmap: host games (ALE, MO-Gymnasium) step
+    through host callbacks, which vmap cannot batch."""
+    def call(*args: Any) -> Any:
+        axes = in_axes if isinstance(in_axes, tuple) else (in_axes,) * len(args)
+        args = [a if ax is None else jax.tree.map(lambda x: x[0], a) for a, ax in zip(args, axes, strict=True)]
+        return jax.tree.map(lambda x: x[None], f(*args))
+
+    return call
+
+
+EpochFns = Callable[[TrainConfig, Any, dict[str, Any] | None], tuple[Any, Callable, Callable]]
+Restart = Callable[[Any, Any, jax.Array], Any]  # (runner, env_params, key) -> the runner with new games
+
+
 def make_runs(
     config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
-    guard: bool = True,
+    guard: bool = True, epoch_fns: EpochFns = make_epoch_fns, restart: Restart | None = None,
 ) -> Runs:
     """The batched init and chunk functions of a batch of runs with `config` on `env`.
 
@@ -103,8 +121,13 @@ def make_runs(
     device when sharded). `template` gives one example of each pre-trained module
     (it satisfies `make_epoch_fns`'s check that frozen modules have parameters);
     each run's own pre-trained parameters come in `inputs["pretrained"]`.
+
+    `epoch_fns` builds one run's (agent, init, epoch) (the vector trainer's by default). With `restart` (a
+    host-games domain's new games for a resumed run) the batch is one run, called without vmap (`one_run`),
+    and `Runs.restart` is set.
     """
-    agent, init_one, epoch = make_epoch_fns(config, env, template)
+    agent, init_one, epoch = epoch_fns(config, env, template)
+    batch = jax.vmap if restart is None else one_run
 
     def init_run(inputs: dict[str, Any]) -> Any:
         runner = init_one(jax.random.wrap_key_data(inputs["key"]), inputs["params"])
@@ -130,7 +153,7 @@ def make_runs(
                                   for x, impl in zip(leaves, key_impls, strict=True)])
 
     def init(inputs: dict[str, Any]) -> Any:
-        runners = raw_keys(jax.vmap(init_run)(inputs))
+        runners = raw_keys(batch(init_run)(inputs))
         return dict(runners=runners, diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
 
     def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
@@ -146,7 +169,7 @@ def make_runs(
     def chunk(length: int):
         def run_chunk(carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array):
             def body(carry, e):
-                runners, diverged_at, metrics = jax.vmap(guarded_epoch, in_axes=(0, 0, 0, None))(
+                runners, diverged_at, metrics = batch(guarded_epoch, in_axes=(0, 0, 0, None))(
                     carry["runners"], carry["diverged_at"], inputs["params"], e)
                 if on_epoch is not None:
                     jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
@@ -159,7 +182,14 @@ def make_runs(
 
         return run_chunk
 
-    return Runs(agent, init, chunk, config.num_epochs)
+    def new_games(carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array) -> dict[str, Any]:
+        def one(runner: Any, params: Any, key: jax.Array) -> Any:
+            return restart(runner, params, jax.random.fold_in(jax.random.wrap_key_data(key), first_epoch))
+
+        runners = batch(one)(typed_keys(carry["runners"]), inputs["params"], inputs["key"])
+        return dict(carry, runners=raw_keys(runners))
+
+    return Runs(agent, init, chunk, config.num_epochs, new_games if restart is not None else None)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -234,7 +264,7 @@ def run_grid(
     runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int, devices: list | None = None,
     on_start: Callable[[int], None] | None = None, compiler_options: dict[str, Any] | None = None,
     checkpoint_dir: str | None = None, checkpoint_every: int | None = None,
-    on_checkpoint: Callable[[int], None] | None = None, label: str = "grid",
+    on_checkpoint: Callable[[int], None] | None = None, label: str = "grid", compiled: dict[Any, Any] | None = None,
 ) -> GridResult:
     """Run every epoch of every run of `inputs`, in chunks of `checkpoint_every` epochs; outputs [S, R, ...].
 
@@ -242,6 +272,8 @@ def run_grid(
     that finds a checkpoint there continues from it (the same numbers as had it
     never stopped). `on_start(first_epoch)` is called between compiling and
     running (to start a progress clock); `on_checkpoint(epoch)` after each save.
+    `compiled` keeps the compiled programs for the next call with the same shapes
+    (the host seam's runs, one call each). A resumed run of `runs.restart` gets new games.
     Raises `GridMemoryError` before allocating when the grid will not fit.
     """
     total = num_settings * num_seeds
@@ -255,8 +287,10 @@ def run_grid(
     every = min(checkpoint_every or runs.num_epochs, runs.num_epochs)
 
     replicated = NamedSharding(mesh, P())
-    init = jax.jit(shard_runs(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
-    chunks: dict[int, Any] = {}
+    chunks: dict[Any, Any] = {} if compiled is None else compiled
+    if "init" not in chunks:
+        chunks["init"] = jax.jit(shard_runs(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
+    init = chunks["init"]
 
     def jitted_chunk(length: int):
         return jax.jit(shard_runs(runs.chunk(length), mesh, replicated_argnums=(2,)),
@@ -296,6 +330,8 @@ def run_grid(
         compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
         device_inputs = _to_devices(inputs, sharding)
         carry = _to_devices(carry, sharding) if saved is not None else init(device_inputs)
+        if saved is not None and runs.restart is not None:
+            carry = jax.jit(runs.restart)(carry, device_inputs, np.int32(done))
     resumed_at = done
     if on_start is not None:
         on_start(done)

@@ -43,7 +43,7 @@ from experiments.sweep_spec import SweepSpec
 # Command line (pure Python: runs before JAX is imported)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     presets = "\n".join(f"  {p.name:15s} {p.description}" for p in P.PRESETS.values())
     parser = argparse.ArgumentParser(
         prog="python -m experiments.sweep",
@@ -51,16 +51,16 @@ def build_parser() -> argparse.ArgumentParser:
                     "report.",
         epilog=f"presets:\n{presets}\n\nagents: {', '.join(P.AGENTS)} (gracias_lfs: GRACIAS learning from "
                "scratch, for the pre-trained presets)",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=argparse.RawDescriptionHelpFormatter, add_help=add_help,
+        allow_abbrev=False,  # --steps (Qbert's) is not --steps-per-epoch
     )
     parser.add_argument("--preset", choices=tuple(P.PRESETS), default="default",
                         help="which experiment (default: default)")
     parser.add_argument("--env", default="racetrack",
                         help="domain: racetrack (default), bunny_world, a name added by envs.register, any importable "
                              "module that exports a domain (e.g. examples.treasure_grid, docs/own_domain.md), or "
-                             "mo:<gym id> (an MO-Gymnasium id, through `python -m experiments.mo`, see its --help). --env qbert runs "
-                             "`python -m experiments.qbert` with the other flags (see its --help: --steps, --agents, "
-                             "--settings, --seeds)")
+                             "mo:<gym id> (an MO-Gymnasium id). Qbert and MO-Gymnasium add flags of their own "
+                             "(`--env qbert --help`, `--env mo:<id> --help`)")
     parser.add_argument("--episodes", type=cli.positive("--episodes"),
                         help="training episodes per run, a multiple of 10 (default: the preset's; paper: "
                              "Racetrack 2000, Bunny World 4000)")
@@ -125,18 +125,29 @@ def parse_args(argv: Sequence[str] | None = None) -> SweepSpec:
 def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The checks that need no domain (pure Python: JAX not started). `build_spec` does the rest.
 
-    With `--resume DIR` the spec comes from DIR/config.json instead (`resumed_spec`), parsed here, so that a
-    record that does not parse is refused before JAX starts.
+    The flags a domain adds (Qbert's, MO-Gymnasium's: `experiments.host_domains`) are left for `build_spec`,
+    which knows the domain; so is --help, which lists them. With `--resume DIR` the spec comes from
+    DIR/config.json instead (`resumed_spec`), parsed here, so that a record that does not parse is refused
+    before JAX starts.
     """
-    parser = build_parser()
+    parser = build_parser(add_help=False)
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
-    args._parser = parser
+    args, _ = parser.parse_known_args(argv)
+    args._parser, args.argv = parser, argv
     args.resumed_spec = None
     if args.resume:
         args.resumed_spec = _resumed_spec(parser, argv, args)
         args.out = args.resume
         return args
+    _check_flags(parser, args)
+    args.out = args.out or os.path.join(
+        "runs", f"{args.preset}-{args.env.replace(':', '_')}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    args.command = cli.command_line("python -m experiments.sweep", argv)
+    return args
+
+
+def _check_flags(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The flags' checks that need no domain; sets args.agents, args.seeds, args.typed_set."""
     preset = P.PRESETS[args.preset]
     args.agents = args.agents or preset.agents
     args.seeds = args.seeds or preset.seeds
@@ -156,20 +167,38 @@ def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
         make_config(**given, **dict(args.typed_set))
     except ValueError as e:
         parser.error(f"--set: {e}")
-    args.out = args.out or os.path.join(
-        "runs", f"{args.preset}-{args.env.replace(':', '_')}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
-    args.command = cli.command_line("python -m experiments.sweep", argv)
-    return args
+
+
+def _domain_flags(args: argparse.Namespace) -> tuple[argparse.ArgumentParser, argparse.Namespace, Any]:
+    """Every flag parsed again, strictly, with the flags of the domain (a host-games one's); exit 2 on one
+    that neither knows. Returns (parser, args, the domain's host entry or None). Imports the domain."""
+    from experiments import host_domains
+
+    parser = build_parser()
+    try:
+        host = host_domains.of(args.env)
+    except ValueError as e:
+        parser.error(f"--env {args.env}: {e}")
+    if host is not None:
+        host.add_flags(parser)
+    full = parser.parse_args(args.argv)
+    full._parser, full.argv, full.resumed_spec, full.out, full.command = (
+        parser, args.argv, None, args.out, args.command)
+    _check_flags(parser, full)  # again: the domain's shortcuts (--buffer-size) add to --set
+    return parser, full, host
 
 
 def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argparse.Namespace) -> SweepSpec:
     """The spec recorded in `--resume DIR`'s config.json, with this command's RUNTIME flags."""
-    cli.refuse_beside_resume(parser, argv, "sweep", RESUME_MAY_CHANGE)
+    cli.refuse_beside_resume(parser, argv, "sweep", RESUME_MAY_CHANGE + ("--env",))
     record = read_record(args.resume)
     if record is None:
         parser.error(f"--resume {args.resume}: no sweep record there ({os.path.join(args.resume, 'config.json')} "
                      "is missing or not JSON); give the --out folder of a sweep")
     given = {a.split("=")[0] for a in argv}
+    there = (record.get("spec") or {}).get("env") if isinstance(record.get("spec"), dict) else None
+    if "--env" in given and args.env != there:  # `experiments.qbert --resume DIR` names its domain
+        parser.error(f"--resume {args.resume}: that folder holds a sweep on {there}, not on {args.env}")
     runtime = dict(out=args.resume, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
                    resumed=True)
     if "--cache-dir" in given:
@@ -197,17 +226,26 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
 
     Imports the domain, which starts JAX: run it after the device count is set. Nothing compiles.
     """
-    parser = args._parser
     if args.resumed_spec is not None:
         spec = args.resumed_spec
-        _check_domain(parser, spec)
+        _check_domain(args._parser, spec)
         return spec
+    parser, args, host = _domain_flags(args)
     preset = P.PRESETS[args.preset]
     try:
         protocol = P.protocol(args.env)
         num_settings = P.num_settings(args.env)
     except ValueError as e:
         parser.error(f"--env {args.env}: {e}")
+    domain_set: tuple[tuple[str, Any], ...] = ()
+    if host is not None:
+        if preset.pretrain != "none":
+            parser.error(f"--preset {args.preset}: the pre-trained presets do not run on {args.env} (games on the "
+                         "host) yet")
+        problem = host.resolve(args, protocol)
+        if problem:
+            parser.error(problem)
+        domain_set = tuple(sorted((k, getattr(args, k)) for k in host.recorded))
     settings = args.settings
     if settings is None:
         settings = preset.settings_of(args.env)
@@ -220,7 +258,7 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
             preset=args.preset, env=args.env, agents=tuple(args.agents), settings=tuple(settings), episodes=episodes,
             seeds=args.seeds, seed=args.seed, steps_per_epoch=args.steps_per_epoch or protocol.steps_per_epoch,
             test_episodes=args.test_episodes or protocol.test_episodes, set=args.typed_set,
-            env_set=tuple(sorted(dict(args.env_set).items())),
+            env_set=tuple(sorted(dict(args.env_set).items())), domain_set=domain_set,
             pretrain_module=pretrain_module,
             pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
             gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
@@ -322,58 +360,8 @@ def run(argv: Sequence[str] | None = None) -> Any:
     return sweep
 
 
-def resumed_env(argv: Sequence[str]) -> str | None:
-    """The "env" recorded in the config.json of the folder that `--resume DIR` names, or None (no --resume, no
-    readable record: the sweep's own --resume reports what is wrong)."""
-    argv = list(argv)
-    for i, a in enumerate(argv):
-        resumed = a.split("=", 1)[1] if a.startswith("--resume=") else argv[i + 1] if a == "--resume" and i + 1 < len(argv) else None
-        if resumed is not None:
-            try:
-                with open(os.path.join(resumed, "config.json")) as f:
-                    return str(json.load(f).get("env", ""))
-            except (OSError, ValueError, AttributeError):
-                return None
-    return None
-
-
-def qbert_argv(argv: Sequence[str]) -> list[str] | None:
-    """The flags for `experiments.qbert` when `--env qbert` is asked for (its own trainer and flags), or when
-    `--resume DIR` names a Qbert run's folder; else None."""
-    argv = list(argv)
-    for i, a in enumerate(argv):
-        if a == "--env=qbert" or (a == "--env" and argv[i + 1:i + 2] == ["qbert"]):
-            return argv[:i] + argv[i + (1 if "=" in a else 2):]
-    return argv if resumed_env(argv) == "qbert" else None
-
-
-def mo_argv(argv: Sequence[str]) -> list[str] | None:
-    """`argv` itself when it asks for an MO-Gymnasium domain (`--env mo:<id>`: its own driver, `experiments.mo`,
-    which takes --env too) or resumes one's folder; else None."""
-    argv = list(argv)
-    for i, a in enumerate(argv):
-        if a.startswith("--env=mo:") or (a == "--env" and argv[i + 1:i + 2] and argv[i + 1].startswith("mo:")):
-            return argv
-    return argv if (resumed_env(argv) or "").startswith("mo:") else None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags.
-
-    `--env qbert` runs the Qbert experiment (`python -m experiments.qbert`, the
-    paper's 30M steps by default, `--steps` to override) with the other flags.
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    mo = mo_argv(argv)
-    if mo is not None:  # MO-Gymnasium: host-stepped games, the runs of experiments.qbert_runs
-        from experiments import mo as mo_experiment
-
-        return mo_experiment.main(mo)
-    qbert = qbert_argv(argv)
-    if qbert is not None:
-        from experiments import qbert as qbert_experiment
-
-        return qbert_experiment.main(qbert)
+    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags."""
     return run(argv).exit_code
 
 

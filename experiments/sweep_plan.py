@@ -10,13 +10,16 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import sys
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import numpy as np
 
 import envs
+from experiments import host_domains
 from experiments import presets as P
+from experiments import runs as grid_runs
+from experiments.host_grid import run_host_grid
 from experiments.runs import FAST_COMPILE, stack_settings
 from experiments.sweep_spec import SweepSpec
 from gracias_jax.config import TrainConfig, make_config
@@ -37,12 +40,24 @@ class SweepPlan:
     pretrain_configs: dict[int, TrainConfig]  # module index -> its solo config
     compiler_options: dict[str, Any] | None
     started: str
+    # How the grids' runs execute: `runs.make_runs` options and the seam that runs them (the vector one,
+    # or a host-games domain's, runs one after another: `experiments.host_domains`).
+    runs_options: dict[str, Any]
+    seam: Callable[..., Any]
+    host_envs: tuple[Any, ...]  # the host games to close at the end
 
 
 def make_plan(spec: SweepSpec) -> SweepPlan:
     """Resolve the preset, the environment, the devices and every config (no compiling)."""
     preset = P.PRESETS[spec.preset]
-    env, _ = envs.make(spec.env, **spec.env_overrides)
+    host = host_domains.of(spec.env)
+    if host is None:
+        env, _ = envs.make(spec.env, **spec.env_overrides)
+        runs_options, seam, host_envs = {}, vector_seam, ()
+    else:
+        env, test_env = host.make_envs(spec.env, spec.domain_flags, spec.env_overrides, spec.test_episodes)
+        runs_options = dict(epoch_fns=host.epoch_fns(spec.domain_flags, env, test_env), restart=host.restart(env))
+        seam, host_envs = run_host_grid, (env, test_env)
     module_names = tuple(env.module_names)
     pretrain_modules: tuple[int, ...] = ()
     if preset.pretrain == "one":
@@ -63,7 +78,13 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     return SweepPlan(spec, preset, env, module_names, pretrain_modules, setting_params,
                      stack_settings(setting_params), devices, jax.process_index() == 0, configs, pretrain_configs,
                      FAST_COMPILE if spec.fast_compile else None,
-                     datetime.datetime.now().isoformat(timespec="seconds"))
+                     datetime.datetime.now().isoformat(timespec="seconds"), runs_options, seam, host_envs)
+
+
+def vector_seam(*args: Any, **kwargs: Any) -> Any:
+    """The vector domains' seam: every run of the grid in one compiled call per chunk (`runs.run_grid`, looked up
+    when called: tests replace it)."""
+    return grid_runs.run_grid(*args, **kwargs)
 
 
 def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,

@@ -23,6 +23,8 @@ RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # deci
 # outputs go and how the run is shown, spread and cached, never what it computes.
 RUNTIME = ("out", "quiet", "devices", "distributed", "cache_dir", "command")
 _PROCESS = ("resumed", "debug_kill_after_checkpoints")  # this process's, not recorded
+PAIRS = ("set", "env_set", "domain_set")  # KEY -> value fields: JSON objects in the record
+_ADDED = {"domain_set": {}}  # fields added since records were first written: what an older record means
 
 
 class SpecError(FieldError):
@@ -43,6 +45,8 @@ class SweepSpec:
     test_episodes: int = bounded(kind=int, lo=1)
     set: tuple[tuple[str, Any], ...] = dataclasses.field()  # --set, typed by TrainConfig's fields (`typed_set`)
     env_set: tuple[tuple[str, str], ...] = dataclasses.field()  # --env-set as given, by key (typed: env_overrides)
+    # A host-games domain's own flags (experiments.host_domains), by dest, sorted; () for a vector domain.
+    domain_set: tuple[tuple[str, Any], ...] = dataclasses.field()
     pretrain_module: int = bounded(kind=int, lo=0)  # index; used by the pretrained-one preset only
     pretrain_episodes: int = bounded(kind=int, lo=P.EPISODES_PER_EPOCH)
     map_episodes: int = bounded(kind=int, lo=0)
@@ -73,7 +77,7 @@ class SweepSpec:
         names = self.agents
         if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in P.AGENTS for a in names):
             raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(P.AGENTS)}, got {names!r}.")
-        for name in ("set", "env_set"):
+        for name in PAIRS:
             pairs = getattr(self, name)
             if not isinstance(pairs, tuple) or not all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str)
                                                        for p in pairs):
@@ -105,6 +109,10 @@ class SweepSpec:
         return {**P.protocol(self.env).config, **dict(self.set)}
 
     @property
+    def domain_flags(self) -> dict[str, Any]:
+        return dict(self.domain_set)
+
+    @property
     def env_overrides(self) -> dict[str, Any]:
         """--env-set typed by the domain's params fields. Imports the domain (starts JAX)."""
         import envs
@@ -120,7 +128,7 @@ class SweepSpec:
             if f.name in _PROCESS:
                 continue
             value = getattr(self, f.name)
-            out[f.name] = {k: _plain(v) for k, v in value} if f.name in ("set", "env_set") else _plain(value)
+            out[f.name] = {k: _plain(v) for k, v in value} if f.name in PAIRS else _plain(value)
         return out
 
 
@@ -145,10 +153,10 @@ def from_record(record: Any, **runtime: Any) -> SweepSpec:
     for name in names:
         if name in runtime:
             continue
-        if name not in record:
+        if name not in record and name not in _ADDED:
             raise SpecError(f"spec.{name} is missing.")
-        value = record[name]
-        if name in ("set", "env_set"):
+        value = record.get(name, _ADDED.get(name))
+        if name in PAIRS:
             if not isinstance(value, dict):
                 raise SpecError(f"spec.{name} must be a JSON object of KEY -> value, got {value!r}.")
             value = tuple(sorted((str(k), _tuples(v)) for k, v in value.items()))
@@ -161,11 +169,11 @@ def from_record(record: Any, **runtime: Any) -> SweepSpec:
 
 
 def differences(there: SweepSpec, here: SweepSpec) -> list[str]:
-    """'field (A there, B here)' for each number-changing field that differs; --set and --env-set by key."""
+    """'field (A there, B here)' for each number-changing field that differs; the PAIRS fields by key."""
     a, b = identity(there), identity(here)
     out = []
     for name in a:
-        if name in ("set", "env_set"):
+        if name in PAIRS:
             for key in sorted(set(a[name]) | set(b[name])):
                 x, y = a[name].get(key, "unset"), b[name].get(key, "unset")
                 if x != y:

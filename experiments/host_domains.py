@@ -1,0 +1,176 @@
+"""What the sweep needs of a domain whose games live on the host (ALE's, MO-Gymnasium's): its own flags,
+its games, its trainer and how a resumed run gets new games. Every other part of its sweep (grid runner,
+metric rows, checkpoints, NaN/Inf guard, summary) is the vector domains'; only the grid's runs go one
+after another (`experiments.host_grid`).
+
+A domain declares that it is one by exporting `HOST_GAMES` (envs/qbert.py: "ale", envs/mo_gymnasium.py:
+"mo_gymnasium"), the key of its entry in `HOST_DOMAINS`, the one table here; a domain without it is a
+vector domain. Its flags are added to the sweep's parser once the domain is known (`add_flags`), checked
+(`resolve`: one line, exit 2) and recorded in the sweep's spec (`SweepSpec.domain_set`), so that
+`--resume` and the "another sweep in this folder" refusal work as for every domain.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any, Callable
+
+from experiments import cli
+from experiments.presets import EPISODES_PER_EPOCH
+
+
+@dataclasses.dataclass(frozen=True)
+class HostDomain:
+    # (parser) -> None: the domain's own flags; each one recorded (its dest, in `recorded`) or a shortcut.
+    add_flags: Callable[[argparse.ArgumentParser], None]
+    recorded: tuple[str, ...]  # the dests of the flags that go into SweepSpec.domain_set
+    # (args, protocol) -> a one-line problem or None; may fill args.episodes / args.steps_per_epoch.
+    resolve: Callable[[argparse.Namespace, Any], str | None]
+    # (env name, domain_set, env_overrides, test_episodes) -> (train env, test env)
+    make_envs: Callable[[str, dict[str, Any], dict[str, Any], int], tuple[Any, Any]]
+    # (domain_set, env, test_env) -> one run's (config, env, pretrained) -> (agent, init, epoch)
+    epoch_fns: Callable[[dict[str, Any], Any, Any], Callable[..., Any]]
+    # (test env) -> (runner, env_params, key) -> the runner with new games
+    restart: Callable[[Any], Callable[..., Any]]
+
+
+class SetShortcut(argparse.Action):
+    """`--buffer-size N` as `--set buffer_size=N`: recorded with --set."""
+
+    def __init__(self, option_strings: list[str], dest: str, key: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, "set", **kwargs)
+        self.key = key
+
+    def __call__(self, parser: Any, namespace: Any, value: Any, option_string: Any = None) -> None:
+        namespace.set = [*namespace.set, (self.key, str(value))]
+
+
+def _num_envs_flag(group: Any, default: int, what: str) -> None:
+    group.add_argument("--num-envs", type=cli.positive("--num-envs"), default=default,
+                       help=f"{what} per run, stepped together by one host call; one update of every learner per "
+                            f"vector step (default {default})")
+
+
+def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
+    """--steps-per-epoch (default `default` rounded up to whole vector steps), checked against --num-envs."""
+    e = args.num_envs
+    if args.steps_per_epoch is None:
+        args.steps_per_epoch = -(-default // e) * e
+    if args.steps_per_epoch % e:
+        return f"--steps-per-epoch {args.steps_per_epoch} must be a multiple of --num-envs {e} (one vector step)"
+    return None
+
+
+# ------------------------------------------------------------------------------------------------ Qbert
+
+
+def _qbert_flags(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
+    g.add_argument("--steps", type=cli.positive("--steps"),
+                   help="env steps per run, all its games together, instead of --episodes: "
+                        "steps / steps-per-epoch epochs (default: the paper's 30,000,000)")
+    g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"),
+                   help="the same as --steps-per-epoch (default the paper's 40,000)")
+    _num_envs_flag(g, 4, "ALE games")
+    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=27_000,
+                   help="bound on a test epoch's steps (default 27000, ALE's episode cap)")
+    g.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0,
+                   help="ALE repeat_action_probability (default 0)")
+    g.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True),
+                   default=1.0, help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
+    g.add_argument("--num-threads", type=cli.positive("--num-threads", allow_zero=True), default=0,
+                   help="ALE worker threads (0: ALE's default)")
+    for flag, key in (("--buffer-size", "buffer_size"), ("--batch-size", "batch_size"),
+                      ("--learning-starts", "learning_starts")):
+        g.add_argument(flag, action=SetShortcut, key=key, type=cli.positive(flag, allow_zero=key == "learning_starts"),
+                       help=f"the same as --set {key}=N")
+
+
+def _qbert_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
+    problem = _epoch_steps(args, protocol.steps_per_epoch)
+    if problem or args.steps is None:
+        return problem
+    if args.episodes is not None:
+        return "--steps and --episodes both set the run's length; give one"
+    if args.steps < args.steps_per_epoch:
+        return f"--steps {args.steps} is less than one epoch (--steps-per-epoch {args.steps_per_epoch})"
+    args.episodes = args.steps // args.steps_per_epoch * EPISODES_PER_EPOCH  # whole epochs
+    return None
+
+
+def _qbert_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], test_episodes: int) -> tuple[Any, Any]:
+    import envs
+
+    games = dict(sticky_actions=flags["sticky_actions"], num_threads=flags["num_threads"])
+    return (envs.make(name, num_envs=flags["num_envs"], **games, **overrides)[0],
+            envs.make(name, num_envs=test_episodes, **games, **overrides)[0])
+
+
+def _qbert_epoch_fns(flags: dict[str, Any], env: Any, test_env: Any) -> Callable[..., Any]:
+    from gracias_jax import atari
+
+    def epoch_fns(config: Any, _env: Any, pretrained: Any) -> Any:
+        return atari.make_qbert_epoch_fns(config, env, test_env, pretrained, max_test_steps=flags["max_test_steps"],
+                                          global_reward_scale=flags["global_reward_scale"])
+
+    return epoch_fns
+
+
+def _qbert_restart(env: Any) -> Callable[..., Any]:
+    from gracias_jax import atari
+
+    return lambda runner, params, key: atari.restart_games(runner, env, params, key)
+
+
+# ------------------------------------------------------------------------------------------------ MO-Gymnasium
+
+
+def _mo_flags(parser: argparse.ArgumentParser) -> None:
+    _num_envs_flag(parser.add_argument_group("MO-Gymnasium (--env mo:<id>)"), 4, "games")
+
+
+def _mo_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
+    if "num_envs" in dict(args.env_set):
+        return "--env-set num_envs: use --num-envs"
+    cap = dict(args.env_set).get("max_episode_steps")  # the epochs hold 10 episodes of the episode cap
+    default = protocol.steps_per_epoch if cap is None or not cap.isdigit() else EPISODES_PER_EPOCH * int(cap)
+    return _epoch_steps(args, default)
+
+
+def _mo_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], test_episodes: int) -> tuple[Any, Any]:
+    import envs
+
+    return (envs.make(name, num_envs=flags["num_envs"], **overrides)[0],
+            envs.make(name, num_envs=test_episodes, **overrides)[0])
+
+
+def _mo_epoch_fns(flags: dict[str, Any], env: Any, test_env: Any) -> Callable[..., Any]:
+    from gracias_jax import host_games
+
+    return lambda config, _env, pretrained: host_games.make_host_epoch_fns(config, env, test_env, pretrained)
+
+
+def _mo_restart(env: Any) -> Callable[..., Any]:
+    from gracias_jax import host_games
+
+    return lambda runner, params, key: host_games.restart_games(runner, env, params, key)
+
+
+HOST_DOMAINS: dict[str, HostDomain] = {
+    "ale": HostDomain(_qbert_flags, ("num_envs", "max_test_steps", "sticky_actions", "global_reward_scale",
+                                     "num_threads"), _qbert_resolve, _qbert_envs, _qbert_epoch_fns, _qbert_restart),
+    "mo_gymnasium": HostDomain(_mo_flags, ("num_envs",), _mo_resolve, _mo_envs, _mo_epoch_fns, _mo_restart),
+}
+
+
+def of(env: str) -> HostDomain | None:
+    """The host entry of domain `env` (its `HOST_GAMES`), or None for a vector domain. Imports the domain."""
+    import envs
+
+    kind = getattr(envs.domain(env), "HOST_GAMES", None)
+    if kind is None:
+        return None
+    if kind not in HOST_DOMAINS:
+        raise ValueError(f"{env}: HOST_GAMES is {kind!r}; the sweep runs host games of {', '.join(HOST_DOMAINS)}")
+    return HOST_DOMAINS[kind]

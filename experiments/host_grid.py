@@ -1,0 +1,87 @@
+"""The host seam of a grid: its runs one after another, for the domains whose games live on the host.
+
+ALE's and MO-Gymnasium's games are stepped by host callbacks, which `jax.vmap` cannot batch, so each
+(setting, seed) run is `experiments.runs.run_grid` on a batch of one (`runs.make_runs(..., restart=...)`):
+the same chunks of `checkpoint_every` epochs (one compiled call each, a scan over epochs, reused by every
+run), the same NaN/Inf guard inside it, the same checkpoints, under OUT/checkpoints/<label>/run<i>/.
+A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint.
+
+A finished run keeps only what the sweep reads (learners, metrics, diverged_at) in
+OUT/checkpoints/<label>/run<i>/final/, not its replay, and drops its resumable state.
+The runs come back as one `GridResult`, [S, R, ...], as the vector seam's.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments import runs as grid_runs
+from experiments.runs import GridResult, Runs
+from gracias_jax import checkpoint
+from gracias_jax.grid import unflatten_runs
+
+
+def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int,
+                  devices: list | None = None, checkpoint_dir: str | None = None, label: str = "grid",
+                  **options: Any) -> GridResult:
+    """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s."""
+    compiled: dict[Any, Any] = {}  # one compile for every run of the grid
+    done: list[GridResult] = []
+    for i in range(num_settings * num_seeds):
+        one = jax.tree.map(lambda x: x[i:i + 1], inputs)
+        where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
+        result = _finished(runs, one, where, label) if where else None
+        if result is None:
+            result = grid_runs.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
+                                        checkpoint_dir=where and os.path.join(where, "state"), label=label,
+                                        compiled=compiled, **options)
+            if where:
+                _keep_final(where, result, runs.num_epochs)
+        done.append(result)
+    return _together(done, num_settings, num_seeds)
+
+
+def _keep_final(where: str, result: GridResult, num_epochs: int) -> None:
+    state = dict(learners=result.learners, metrics=result.metrics, diverged_at=result.diverged_at)
+    checkpoint.save_state(os.path.join(where, "final"), num_epochs, state,
+                          dict(compile_s=result.compile_s, run_s=result.run_s))
+    shutil.rmtree(os.path.join(where, "state"), ignore_errors=True)
+
+
+def _finished(runs: Runs, one: dict[str, Any], where: str, label: str) -> GridResult | None:
+    """The kept result of run `where` if it finished in an earlier command, else None."""
+    final = os.path.join(where, "final")
+    if not os.path.isdir(final):
+        return None
+    saved = checkpoint.restore_latest_state(final, _final_shape(runs, one), name=f"run {label} ({where})")
+    if saved is None:
+        return None
+    epoch, state, meta = saved
+    return GridResult({k: np.asarray(v) for k, v in state["metrics"].items()}, state["learners"],
+                      np.asarray(state["diverged_at"]), meta.get("compile_s", 0.0), meta.get("run_s", 0.0), epoch)
+
+
+def _final_shape(runs: Runs, one: dict[str, Any]) -> dict[str, Any]:
+    carry = jax.eval_shape(runs.init, one)
+    _, metrics = jax.eval_shape(runs.chunk(1), carry, one, jax.ShapeDtypeStruct((), jnp.int32))
+    return dict(learners=carry["runners"].learners, diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),
+                metrics={k: jax.ShapeDtypeStruct((1, 1, runs.num_epochs) + v.shape[2:], v.dtype)
+                         for k, v in metrics.items()})
+
+
+def _together(results: list[GridResult], num_settings: int, num_seeds: int) -> GridResult:
+    """One run's results ([1, 1, ...], setting-major) as the grid's ([S, R, ...])."""
+    flat: Callable[..., Any] = lambda *xs: np.concatenate([np.asarray(x).reshape((1,) + np.shape(x)[2:])  # noqa: E731
+                                                           for x in xs])
+    metrics = {k: flat(*(r.metrics[k] for r in results)) for k in results[0].metrics}
+    diverged = flat(*(r.diverged_at for r in results))
+    learners = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *(r.learners for r in results))
+    return GridResult(unflatten_runs(metrics, num_settings, num_seeds), learners,
+                      unflatten_runs(diverged, num_settings, num_seeds), sum(r.compile_s for r in results),
+                      sum(r.run_s for r in results), min(r.resumed_at for r in results))
