@@ -63,8 +63,11 @@ def _grid(n: int) -> tuple[int, int]:
 
 
 def _steps_note(table: Table) -> str:
-    steps = int(np.min(table["env_steps"]))  # epoch 1's cumulative env steps = steps per epoch
-    episodes = float(np.mean(table["train_episodes"]))
+    kept = np.isfinite(table["env_steps"])  # a diverged run's rows are NaN from its epoch on
+    if not kept.any():
+        return "training epoch"
+    steps = int(np.min(table["env_steps"][kept]))  # epoch 1's cumulative env steps = steps per epoch
+    episodes = float(np.mean(table["train_episodes"][kept]))
     return f"training epoch ({steps} env steps, {episodes:.1f} episodes on average)"
 
 

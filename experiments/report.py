@@ -21,6 +21,9 @@ KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
 FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
 
 
+HOST_GAMES_COLUMNS = ("test_finished", "updates")  # share of test games that finished; learner updates so far
+
+
 def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.ndarray],
                   module_names: Sequence[str], diverged: set[tuple[int, int]] = frozenset(),
                   solo_module: int | None = None) -> Table:
@@ -52,6 +55,9 @@ def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.nda
     for i, name in enumerate(module_names):
         table[f"w_{name}"] = nan if single else flat(weights[..., i])
     table.update(saturation_columns(metrics, module_names, single, flat))
+    for name in HOST_GAMES_COLUMNS:  # what the host-games trainers add (their test games may not finish)
+        if name in metrics:
+            table[name] = flat(metrics[name])
     bad = np.array([(si, ri) in diverged for si, ri in zip(s.reshape(-1), r.reshape(-1))], bool)
     table["diverged"] = bad.astype(np.int64)
     return table
@@ -105,7 +111,7 @@ INT_COLUMNS = ("setting", "seed", "epoch", "diverged")
 
 
 def table_from_rows(rows: Sequence[dict[str, Any]]) -> Table:
-    """A table from one dict per row (the Qbert runs append rows epoch by epoch); columns in first-row order."""
+    """A table from one dict per row (e.g. rows read back from metrics.csv); columns in first-row order."""
     if not rows:
         return {}
     columns = list(rows[0])
@@ -154,7 +160,7 @@ def curves(table: Table, agent: str, setting: int, column: str = "test_return",
            include_diverged: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(epochs [E], values [R, E]) of one (agent, setting), one row per seed."""
     sel = (table["agent"] == agent) & (table["setting"] == setting)
-    if not include_diverged:  # the whole run: the sweep marks all its rows, a Qbert run only its last one
+    if not include_diverged:  # the whole run: the sweep marks all its rows, the former Qbert command only its last one
         bad_seeds = np.unique(table["seed"][sel & (table["diverged"] != 0)])
         sel &= ~np.isin(table["seed"], bad_seeds)
     seeds = np.unique(table["seed"][sel])
@@ -304,7 +310,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
     if meta.get("description"):
         lines += [meta["description"], ""]
-    budget = meta.get("budget") or f"{meta['episodes']} training episodes"  # Qbert's is in env steps
+    budget = meta.get("budget") or f"{meta['episodes']} training episodes"  # folders of the former Qbert command: in env steps
     lines += [
         f"- command: `{meta['command']}`",
         f"- started: {meta['started']}; devices: {meta['devices']}",

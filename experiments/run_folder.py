@@ -1,7 +1,7 @@
 """What every run folder holds, for every domain: config.json, metrics.csv, summary.md, figures/.
 
-The sweep (Racetrack, Bunny World) and the Qbert experiment both write through here, so a Qbert
-folder has the same files as a Racetrack one. A finished folder can be redrawn from its
+The sweep writes every domain's folder through here (Racetrack, Bunny World, Qbert, MO-Gymnasium), so a
+Qbert folder has the same files as a Racetrack one. A finished folder can be redrawn from its
 metrics.csv and config.json alone:
 
     python -m experiments.run_folder RUN_DIR     # figures/*.png and summary.md again
@@ -46,7 +46,7 @@ def draw_figures(out: str, table: Table, env: str, title: str) -> list[str]:
 
 
 def figure_title(meta: dict[str, Any]) -> str:
-    """'sensitivity (racetrack)'; just 'qbert' for the Qbert experiment (it has no presets)."""
+    """'sensitivity (racetrack)'; just the env where the preset has its name (folders of the former Qbert command)."""
     return meta["env"] if meta["preset"] == meta["env"] else f"{meta['preset']} ({meta['env']})"
 
 

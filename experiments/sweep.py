@@ -5,8 +5,11 @@
     python -m experiments.sweep --preset sensitivity --episodes 500 --seeds 3 --out runs/sens
     python -m experiments.sweep --preset pretrained-one --pretrain-module avoid_collision
 
+    python -m experiments.sweep --env qbert --steps 400000 --agents gracias,ddqn   # Qbert's flags: --env qbert --help
+
 Each agent's grid of (reward setting x seed) runs is one compiled call, split
-over one CPU device per core. Outputs, in one folder per run (`--out`):
+over one CPU device per core; on a domain whose games live on the host (Qbert's ALE games,
+MO-Gymnasium's) its runs go one after another (`experiments.host_grid`), through the same code. Outputs, in one folder per run (`--out`):
 config.json, metrics.csv, figures/*.png, figures/rollout_<agent>.gif (one
 greedy episode per agent), summary.md (and, for the pre-trained presets,
 modules/ with the pre-trained module checkpoints).
@@ -20,7 +23,8 @@ its reward settings, its protocol's defaults, `--env-set` (`build_spec`). What c
 records it, `--resume DIR` rebuilds the sweep from that record, and a sweep into a folder that holds
 another record is refused naming the differing fields, before anything there is written.
 `--env` takes a built-in name, a name added by `envs.register`, any importable
-module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`.
+module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`. A host-games domain adds flags of
+its own (`experiments.host_domains`), parsed once the domain is known and recorded in the spec.
 """
 
 from __future__ import annotations

@@ -28,8 +28,8 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
         assert figures.is_png(os.path.join(out, "figures", name)), name
     with open(os.path.join(out, "config.json")) as f:
         record = json.load(f)
-    assert record["env"] == "mo:deep-sea-treasure-v0" and record["weights"] == [1.0, 0.5]
-    assert record["module_names"] == ["objective_0", "objective_1"] and record["episode_cap"] == 100
+    assert record["env"] == "mo:deep-sea-treasure-v0" and record["env_params"]["setting 1"]["weights"] == [1.0, 0.5]
+    assert record["module_names"] == ["objective_0", "objective_1"] and record["spec"]["domain_set"] == {"num_envs": 2}
     rows = report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
     assert [(r["setting"], r["epoch"], r["env_steps"]) for r in rows] == [(1, 1, 40), (1, 2, 80), (2, 1, 40), (2, 2, 80)]
     # setting 2 scales objective 0's module reward by 10: the same trajectory (same keys, epsilon ~1), larger losses
@@ -41,7 +41,6 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
     before = open(os.path.join(out, "metrics.csv")).read()
     assert sweep.main(["--resume", out]) == 0  # finished: nothing reruns
     assert open(os.path.join(out, "metrics.csv")).read() == before
-    assert sweep.qbert_argv(["--resume", out]) is None and sweep.mo_argv(["--env", "racetrack"]) is None
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -51,6 +50,8 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
     (["--env", "mo:deep-sea-treasure-v0", "--settings", "4"], "has settings 1..3"),
     (["--env", "mo:deep-sea-treasure-v0", "--env-set", "weights=(1, 1, 1)"], "weights has 3 entries"),
     (["--env", "mo:deep-sea-treasure-v0", "--num-envs", "3", "--steps-per-epoch", "100"], "multiple of --num-envs 3"),
+    (["--env", "mo:deep-sea-treasure-v0", "--env-set", "num_envs=3"], "use --num-envs"),
+    (["--env", "mo:deep-sea-treasure-v0", "--preset", "pretrained-one"], "pre-trained presets do not run"),
 ])
 def test_unsupported_ids_and_bad_flags_exit_2_in_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_:

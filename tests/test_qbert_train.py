@@ -1,4 +1,4 @@
-"""The Qbert trainer (gracias_jax.atari, experiments.qbert): a smoke training run, the frame ring
+"""The Qbert trainer (gracias_jax.atari, `experiments.sweep --env qbert`): a smoke sweep, the frame ring
 (exact stacks, reset steps never sampled, frames stored once), the CNNs and every agent's shapes."""
 
 from __future__ import annotations
@@ -25,45 +25,68 @@ from gracias_jax import atari  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
-SMOKE = ["--steps", "3000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES), "--test-episodes", "2",
-         "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8", "--learning-starts", "2900",
-         "--agents", "gracias", "--num-threads", "1", "--set", "epsilon_decay_steps=1000",
-         "--set", "target_update_period=50"]
+SMOKE = ["--env", "qbert", "--steps", "3000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES),
+         "--test-episodes", "2", "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8",
+         "--learning-starts", "2900", "--agents", "gracias", "--settings", "1", "--seeds", "1", "--num-threads", "1",
+         "--set", "epsilon_decay_steps=1000", "--set", "target_update_period=50", "--quiet", "--map-episodes", "0",
+         "--gif-frames", "0"]
 
 
-class Killed(Exception):
-    """Stands in for the SIGKILL of --debug-kill-after-checkpoints."""
+class Killed(BaseException):
+    """Stands in for the SIGKILL of --debug-kill-after-checkpoints (not an Exception: the sweep would catch it
+    as an agent's failure and go on)."""
 
 
-def _raise_killed():
+def _raise_killed(pid, sig):
     raise Killed
+
+
+def _saved(state_dir: str) -> dict:
+    """A run's latest checkpoint, read without a template (orbax's own structure): its replay ring and its
+    metrics so far."""
+    import orbax.checkpoint as ocp
+
+    with ocp.CheckpointManager(os.path.abspath(state_dir)) as manager:
+        state = manager.restore(manager.latest_step(), args=ocp.args.Composite(state=ocp.args.StandardRestore()))
+    ring = state["state"]["carry"]["runners"]["memory"]
+    return dict(memory=atari.FrameRing(**{k: jnp.asarray(v[0]) for k, v in ring.items()}),  # the batch of one run
+                metrics={k: np.asarray(v[0]) for k, v in state["state"]["metrics"].items()})
 
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
-    """4 games x 750 vector steps of GRACIAS (the last 25 with updates) through the CLI, killed after
-    the checkpoint of epoch 2 and resumed (`killed`: what the folder held in between)."""
-    from experiments import qbert as cli
-    from experiments import qbert_runs
+    """4 games x 750 vector steps of GRACIAS (the last 25 with updates) through `experiments.sweep --env qbert`,
+    killed after the checkpoint of epoch 2 and resumed (`killed`: what the folder held in between, and the
+    checkpoint's replay; `restarts`: how often the resumed run built new games)."""
+    from experiments import sweep
 
     out = str(tmp_path_factory.mktemp("qbert"))
+    state_dir = os.path.join(out, "checkpoints", "gracias", "run0", "state")
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(qbert_runs, "_kill_self", _raise_killed)
+        patch.setattr(os, "kill", _raise_killed)
         with pytest.raises(Killed):
-            cli.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
-    run_dir = os.path.join(out, "checkpoints", qbert_runs.run_name("gracias", 1, 0))
-    with open(os.path.join(out, "metrics.csv")) as f:
-        killed = dict(csv_text=f.read(), checkpoint_steps=sorted(os.listdir(run_dir)))
-    result = cli.run(["--resume", out])
+            sweep.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
+    killed = dict(_saved(state_dir), checkpoint_steps=sorted(os.listdir(state_dir)),
+                  csv=os.path.exists(os.path.join(out, "metrics.csv")))
+    restarts = []
+    with pytest.MonkeyPatch.context() as patch:
+        restart = atari.restart_games
+        patch.setattr(atari, "restart_games", lambda *a: restarts.append(1) or restart(*a))
+        result = sweep.run(["--resume", out, "--quiet"])
     assert result.exit_code == 0
-    result.killed = killed
+    result.killed, result.restarts = killed, len(restarts)
     return result
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+def _rows(out):
+    from experiments import report
+
+    return report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
+
+
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_smoke_training_writes_finite_metrics(smoke):
-    with open(os.path.join(smoke.out, "metrics.csv")) as f:
-        rows = list(csv.DictReader(f))
+    rows = _rows(smoke.out)
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
     assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0, 3000.0]
     last = rows[-1]
@@ -78,10 +101,10 @@ def test_smoke_training_writes_finite_metrics(smoke):
     assert all(0.0 <= w <= 1.0 for w in weights)
     with open(os.path.join(smoke.out, "config.json")) as f:
         config = json.load(f)
-    assert config["config"]["gracias"]["buffer_size"] == 2000 and config["num_envs"] == SMOKE_GAMES
+    assert config["agents"]["gracias"]["buffer_size"] == 2000 and config["spec"]["domain_set"]["num_envs"] == SMOKE_GAMES
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_smoke_run_writes_the_sweeps_summary_and_figures(smoke):
     """The run folder of every domain: summary.md with the final returns and problems, and the figures."""
     from experiments.figures import is_png
@@ -90,76 +113,76 @@ def test_smoke_run_writes_the_sweeps_summary_and_figures(smoke):
         assert is_png(os.path.join(smoke.out, "figures", name)), name
     with open(os.path.join(smoke.out, "summary.md")) as f:
         summary = f.read()
-    assert summary.startswith("# Qbert (paper G.3)")
-    assert "| GRACIAS |" in summary and "3,000 env steps per run = 3 epochs x 1000 env steps" in summary
-    assert "None: every run finished" in summary and "![weights.png](figures/weights.png)" in summary
+    assert summary.startswith("# Sweep `default` on qbert")
+    assert "| GRACIAS |" in summary and "3 epochs x 1000 env steps" in summary
+    assert "![weights.png](figures/weights.png)" in summary
     with open(os.path.join(smoke.out, "config.json")) as f:
-        assert json.load(f)["summary"]["figures"][0] == "figures/learning_curves.png"  # what run_folder redraws
+        assert "figures/learning_curves.png" in json.load(f)["summary"]["figures"]  # what run_folder redraws
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
-def test_killed_run_resumes_from_its_checkpoint(smoke):
-    from experiments import qbert as cli
-    from experiments.qbert_runs import run_name
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
+def test_killed_sweep_resumes_with_new_games_and_finishes(smoke):
+    from experiments import sweep
 
-    name = run_name("gracias", 1, 0)
     assert smoke.killed["checkpoint_steps"] == ["2"]  # the latest only
-    first_rows = smoke.killed["csv_text"].splitlines()
-    assert len(first_rows) == 3  # header + epochs 1, 2: the kill came after the checkpoint of epoch 2
-    with open(os.path.join(smoke.out, "metrics.csv")) as f:
-        assert f.read().splitlines()[:3] == first_rows  # the finished epochs are kept as written
-    # The run went on from the checkpoint (a rerun from scratch would give the same rows: determinism) with
-    # new games: observation 500 begins an episode in every game, so transition 499 is never sampled.
-    memory = smoke.last_runner.memory
-    assert int(memory.count) == 750 and memory.steps == 504
-    assert np.asarray(memory.start[500]).all()
-    assert not np.asarray(atari.is_transition(memory, jnp.int32(499), jnp.arange(SMOKE_GAMES))).any()
-    assert not os.path.exists(os.path.join(smoke.out, "checkpoints", name))  # finished: state dropped
-    assert os.listdir(os.path.join(smoke.out, "learners", name)) == ["3"]  # final learners kept
+    assert not smoke.killed["csv"]  # the sweep writes an agent's rows when its grid is done
+    saved = smoke.killed["metrics"]["test_return"]  # epochs 1, 2 in the checkpoint, NaN after
+    assert np.isfinite(saved[:2]).all() and np.isnan(saved[2:]).all()
+    rows = _rows(smoke.out)
+    assert [r["test_return"] for r in rows[:2]] == pytest.approx(saved[:2].tolist(), rel=1e-5)  # kept as saved
+    assert smoke.restarts == 1  # the run went on from its checkpoint, with new ALE games
+    run = os.path.join(smoke.out, "checkpoints", "gracias", "run0")
+    assert os.listdir(run) == ["final"]  # finished: the resumable state (and its replay) dropped
     path = os.path.join(smoke.out, "metrics.csv")
     with open(path) as f:
         written = f.read()
-    again = cli.run(["--resume", smoke.out])  # a finished folder: nothing reruns
-    assert again.last_runner is None and [r["epoch"] for r in again.rows] == [1, 2, 3]
+    again = sweep.run(["--resume", smoke.out, "--quiet"])  # a finished folder: nothing reruns
+    assert again.results["gracias"].resumed_at == 3
     with open(path) as f:
         assert f.read() == written
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_resume_refuses_other_flags(smoke, capsys):
-    from experiments import qbert as cli
+    from experiments import qbert as alias
+    from experiments import sweep
 
-    with pytest.raises(SystemExit) as exit_info:
-        cli.main(["--resume", smoke.out, "--steps", "4000"])
+    for main, argv in ((sweep.main, ["--resume", smoke.out, "--steps", "4000"]),
+                       (alias.main, ["--resume", smoke.out, "--num-envs", "2"])):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 2
+        assert "cannot change" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # a sweep into the folder with another record
+        sweep.main([*SMOKE, "--num-envs", "2", "--out", smoke.out])
     assert exit_info.value.code == 2
-    assert "--steps cannot change" in capsys.readouterr().err
+    assert "domain_set.num_envs (4 there, 2 here)" in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path, capsys):
-    from experiments import qbert as cli
-    from experiments.qbert_runs import read_rows
+def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path):
+    from experiments import sweep
 
-    result = cli.run(["--steps", "300", "--epoch-steps", "100", "--num-envs", "2", "--test-episodes", "1",
-                      "--max-test-steps", "5", "--buffer-size", "200", "--batch-size", "4",
-                      "--learning-starts", "100", "--agents", "arbiq", "--seeds", "2", "--num-threads", "1",
-                      "--set", "arbitrator_lr=1e38", "--out", str(tmp_path)])
+    result = sweep.run(["--env", "qbert", "--steps", "300", "--epoch-steps", "100", "--num-envs", "2",
+                        "--test-episodes", "1", "--max-test-steps", "5", "--buffer-size", "200", "--batch-size", "4",
+                        "--learning-starts", "100", "--agents", "arbiq", "--settings", "1", "--seeds", "2",
+                        "--num-threads", "1", "--set", "arbitrator_lr=1e38", "--quiet", "--out", str(tmp_path)])
     assert result.exit_code == 0
-    rows = read_rows(str(tmp_path / "metrics.csv"))
-    assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, 1, 0), (0, 2, 1), (1, 1, 0), (1, 2, 1)]
-    assert len(result.problems) == 2 and "arbiq-setting1-seed0" in result.problems[0]
-    assert "NaN/Inf in epoch 2" in capsys.readouterr().err
-    assert not (tmp_path / "learners").exists()  # a diverged run leaves no final learners
+    rows = _rows(str(tmp_path))
+    assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, e, 1) for e in (1, 2, 3)] + \
+        [(1, e, 1) for e in (1, 2, 3)]  # a diverged run: every row diverged=1, NaN from its epoch on
+    assert [math.isnan(r["test_return"]) for r in rows[:3]] == [False, True, True]
+    assert len(result.problems) == 2 and "setting 1, seed 0" in result.problems[0]
+    assert "NaN/Inf in epoch 1" in result.problems[0]  # 0-based: the second epoch
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_smoke_run_is_bit_identical_to_its_reference(smoke):
-    """The smoke run's every metric and its final learners and replay, bit for bit, as recorded on the
-    Qbert trainer before it merged with the vector one (tests/trainer_references.py says how to rerecord;
-    `GRACIAS_WRITE_REFERENCES=1` rewrites the file, then this test fails to say so)."""
+    """The smoke sweep's every metric and its final learners, bit for bit, as recorded (tests/trainer_references.py
+    says how to rerecord; `GRACIAS_WRITE_REFERENCES=1` rewrites the file, then this test fails to say so)."""
     from tests import trainer_references as refs
 
-    got = refs.smoke_record(smoke.rows, smoke.last_runner)
+    got = refs.smoke_record(_rows(smoke.out), smoke.results["gracias"].learners)
     if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
         os.makedirs(os.path.dirname(refs.SMOKE_PATH), exist_ok=True)
         with open(refs.SMOKE_PATH, "w") as f:
@@ -172,21 +195,20 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     assert expected["devices"] == jax.device_count(), "the reference holds for its device count only"
     got["metrics"] = {k: v for k, v in got["metrics"].items() if k in expected["run"]["metrics"]}
     assert refs.differences(expected["run"], got) == []
-    assert expected["run"]["memory"] == got["memory"], "the replay memory differs (checksum)"
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
-    memory = smoke.last_runner.memory
+    memory = smoke.killed["memory"]
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
     assert atari.ring_nbytes(memory) == estimate["total"]
     assert memory.frames.nbytes == estimate["frames"] == memory.steps * SMOKE_GAMES * 84 * 84
     assert memory.frames.dtype == jnp.uint8
 
 
-@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert run through the CLI
+@pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_reset_steps_are_stored_but_never_sampled(smoke):
-    memory = smoke.last_runner.memory
+    memory = smoke.killed["memory"]
     n = int(atari.available(memory))
     tau = int(memory.count) - 1 - np.arange(n)
     resets = ~np.asarray(atari.is_transition(memory, jnp.asarray(tau)[:, None], jnp.arange(SMOKE_GAMES)[None]))
@@ -331,11 +353,19 @@ def test_fused_train_runs_in_one_jit():
 
 
 def test_cli_refuses_bad_flags_before_compiling(capsys):
-    from experiments import qbert as cli
+    from experiments import qbert as alias
+    from experiments import sweep
 
-    with pytest.raises(SystemExit) as exit_info:
-        cli.main(["--epoch-steps", "1001", "--num-envs", "4"])
+    for argv, message in ((["--epoch-steps", "1001", "--num-envs", "4"], "multiple of --num-envs"),
+                          (["--steps", "500", "--epoch-steps", "1000"], "less than one epoch"),
+                          (["--steps", "5000", "--episodes", "10"], "give one"),
+                          (["--sticky-actions", "2"], "--sticky-actions"),
+                          (["--agents", "gracias,solo"], "--agents")):
+        with pytest.raises(SystemExit) as exit_info:
+            alias.main(argv + ["--out", "/nonexistent/never-written"])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err.strip().splitlines()[-1]
+    with pytest.raises(SystemExit) as exit_info:  # a Qbert flag on a vector domain
+        sweep.main(["--env", "racetrack", "--num-envs", "4"])
     assert exit_info.value.code == 2
-    assert "multiple of --num-envs" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli.main(["--agents", "gracias,solo"])
+    assert "unrecognized arguments: --num-envs 4" in capsys.readouterr().err

@@ -249,26 +249,19 @@ def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkey
     assert json.loads((out / "config.json").read_text())["agents"]["ddqn"]["agent"] == "ddqn"
 
 
-def test_env_qbert_hands_the_other_flags_to_the_qbert_experiment(monkeypatch):
-    import experiments.qbert
+def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
+    from experiments import sweep_spec
+    from tests.optional import require
 
-    seen = []
-    monkeypatch.setattr(experiments.qbert, "main", lambda argv: seen.append(argv) or 0)
-    assert sweep.main(["--env", "qbert", "--steps", "2000", "--agents", "gracias"]) == 0
-    assert sweep.main(["--steps", "100", "--env=qbert"]) == 0
-    assert seen == [["--steps", "2000", "--agents", "gracias"], ["--steps", "100"]]
-    assert sweep.qbert_argv(["--env", "racetrack", "--seeds", "2"]) is None
-
-
-def test_resume_of_a_qbert_folder_goes_to_the_qbert_experiment(tmp_path):
-    qbert_run, racetrack_run = tmp_path / "q", tmp_path / "r"
-    qbert_run.mkdir(), racetrack_run.mkdir()
-    (qbert_run / "config.json").write_text(json.dumps({"env": "qbert", "argv": ["--steps", "100"]}))
-    (racetrack_run / "config.json").write_text(json.dumps({"env": "racetrack", "args": {}}))
-    assert sweep.qbert_argv(["--resume", str(qbert_run)]) == ["--resume", str(qbert_run)]
-    assert sweep.qbert_argv([f"--resume={qbert_run}"]) == [f"--resume={qbert_run}"]
-    assert sweep.qbert_argv(["--resume", str(racetrack_run)]) is None
-    assert sweep.qbert_argv(["--resume", str(tmp_path / "missing")]) is None
+    require("ale_py", "pip install '.[atari]'")
+    spec = sweep.parse_args(["--env", "qbert", "--steps", "2000", "--epoch-steps", "1000", "--agents", "gracias",
+                             "--buffer-size", "500", "--settings", "1", "--out", "/nonexistent/never-written"])
+    assert (spec.env, spec.num_epochs, spec.steps_per_epoch, spec.test_episodes) == ("qbert", 2, 1000, 20)
+    assert dict(spec.set)["buffer_size"] == 500 and spec.domain_flags["num_envs"] == 4
+    assert spec.overrides["learning_starts"] == 50_000  # the domain's defaults (its PROTOCOL.config)
+    runtime = {k: getattr(spec, k) for k in sweep_spec.RUNTIME}
+    assert sweep_spec.from_record(spec.record(), **runtime) == spec  # what --resume rebuilds
+    assert sweep.parse_args(["--env", "racetrack", "--out", "/nonexistent/never-written"]).domain_set == ()
 
 
 def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):

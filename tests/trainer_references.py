@@ -100,11 +100,11 @@ def require(path: str = PATH) -> None:
 NOT_PINNED = ("agent", "wall_s")  # the smoke rows' columns that are not numbers of the run
 
 
-def smoke_record(rows: list[dict[str, Any]], runner: Any) -> dict[str, Any]:
-    """The JSON form of tests/test_qbert_train.py's smoke run: its metrics.csv rows (without the wall
-    time) and checksums of its final learners and replay memory."""
+def smoke_record(rows: list[dict[str, Any]], learners: Any) -> dict[str, Any]:
+    """The JSON form of tests/test_qbert_train.py's smoke sweep: its metrics.csv rows (without the wall
+    time) and a checksum of its final learners."""
     metrics = {k: [float(r[k]) for r in rows] for k in rows[0] if k not in NOT_PINNED}
-    return dict(metrics=metrics, learners=checksum(runner.learners), memory=checksum(runner.memory))
+    return dict(metrics=metrics, learners=checksum(learners))
 
 
 def vector_run(domain: str, agent: str) -> dict[str, Any]:
