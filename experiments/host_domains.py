@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from typing import Any, Callable
 
 from experiments import cli
@@ -95,7 +96,11 @@ def _qbert_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
         return "--steps and --episodes both set the run's length; give one"
     if args.steps < args.steps_per_epoch:
         return f"--steps {args.steps} is less than one epoch (--steps-per-epoch {args.steps_per_epoch})"
-    args.episodes = args.steps // args.steps_per_epoch * EPISODES_PER_EPOCH  # whole epochs
+    epochs = args.steps // args.steps_per_epoch
+    if epochs * args.steps_per_epoch != args.steps:
+        print(f"note: --steps {args.steps} is not a multiple of --steps-per-epoch {args.steps_per_epoch}; running "
+              f"{epochs} epochs = {epochs * args.steps_per_epoch} steps", file=sys.stderr)
+    args.episodes = epochs * EPISODES_PER_EPOCH
     return None
 
 
