@@ -67,15 +67,17 @@ def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
 
 
 def _qbert_flags(parser: argparse.ArgumentParser) -> None:
+    from gracias_jax.atari import QBERT_MAX_TEST_STEPS, QBERT_NUM_ENVS
+
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
     g.add_argument("--steps", type=cli.positive("--steps"),
-                   help="env steps per run, all its games together, instead of --episodes: "
-                        "steps / steps-per-epoch epochs (default: the paper's 30,000,000)")
-    g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"),
+                   help="env steps per run, all its games together, instead of --episodes: steps / steps-per-epoch "
+                        "epochs (default: the preset's budget; the paper's 30,000,000 for the paper's presets)")
+    g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"), metavar="N",
                    help="the same as --steps-per-epoch (default the paper's 40,000)")
-    _num_envs_flag(g, 4, "ALE games")
-    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=27_000,
-                   help="bound on a test epoch's steps (default 27000, ALE's episode cap)")
+    _num_envs_flag(g, QBERT_NUM_ENVS, "ALE games")
+    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=QBERT_MAX_TEST_STEPS,
+                   help=f"bound on a test epoch's steps (default {QBERT_MAX_TEST_STEPS}, ALE's episode cap)")
     g.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0,
                    help="ALE repeat_action_probability (default 0)")
     g.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True),
@@ -84,7 +86,8 @@ def _qbert_flags(parser: argparse.ArgumentParser) -> None:
                    help="ALE worker threads (0: ALE's default)")
     for flag, key in (("--buffer-size", "buffer_size"), ("--batch-size", "batch_size"),
                       ("--learning-starts", "learning_starts")):
-        g.add_argument(flag, action=SetShortcut, key=key, type=cli.positive(flag, allow_zero=key == "learning_starts"),
+        g.add_argument(flag, action=SetShortcut, key=key, metavar="N",
+                       type=cli.positive(flag, allow_zero=key == "learning_starts"),
                        help=f"the same as --set {key}=N")
 
 
