@@ -104,7 +104,7 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument("--resume", metavar="DIR",
                         help="continue the sweep that wrote DIR (a killed one, or a finished one: nothing reruns) "
                              "from its record (DIR/config.json's spec); only --quiet, --devices, --distributed and "
-                             "--cache-dir may be given beside it")
+                             "--cache-dir may be given beside it (and --env, naming the domain of that record)")
     parser.add_argument("--distributed", action="store_true",
                         help="several hosts: call jax.distributed.initialize() first (the cluster is detected on "
                              "SLURM, Open MPI and Cloud TPU; elsewhere set JAX_COORDINATOR_ADDRESS, "
