@@ -56,14 +56,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gracias_jax import atari
     from gracias_jax.config import make_config
     from gracias_jax.learners import DDPGBatch
-    from gracias_jax.loop import run_steps
+    from gracias_jax.loop import make_trainer, run_steps
 
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)
     fill_steps = args.fill * games
     config = make_config(**{**atari.QBERT_CONFIG, "agent": "gracias", "buffer_size": fill_steps,
                             "learning_starts": 10 * fill_steps, "batch_size": args.batch_size})
-    agent, init, train_step = atari.make_qbert_train_step(config, env, verbose=False)
+    trainer = make_trainer(config, env, verbose=False)
+    agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     runner = jax.jit(init)(jax.random.PRNGKey(args.seed), params)
     runner, _ = jax.jit(lambda r: run_steps(train_step, r, params, jnp.arange(args.fill)))(runner)
     memory = runner.memory

@@ -69,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from experiments.diagnostics.bunny_policies import episode_stats, greedy_move, heuristic_policies
     from gracias_jax.config import make_config
     from gracias_jax.grid import run_keys
-    from gracias_jax.train import make_train, make_train_step
+    from gracias_jax.loop import make_trainer
 
     print("variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "
           "food / step | length")
@@ -86,10 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for module in (env.module_names.index(m) for m in args.modules):
             config = make_config(agent="solo", solo_module=module, num_epochs=args.epochs,
                                  train_steps_per_epoch=1000, **config_over)
-            agent, _, _ = make_train_step(config, env)
+            trainer = make_trainer(config, env)
+            agent = trainer.agent
             start = time.perf_counter()
-            learners, _ = jax.jit(jax.vmap(make_train(config, env), in_axes=(0, None)))(run_keys(0, args.seeds),
-                                                                                          params)
+            learners, _ = jax.jit(jax.vmap(trainer.train, in_axes=(0, None)))(run_keys(0, args.seeds), params)
             learners = jax.block_until_ready(learners)  # dispatch is asynchronous: time the training itself
             seconds = time.perf_counter() - start
 
