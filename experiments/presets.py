@@ -104,7 +104,8 @@ PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
         Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
-               "about five minutes on 2 cores, long enough for GM-Q's loss under incomparable scales to show.",
+               "about six minutes on 2 cores (380 s on a 2-core AMD EPYC), long enough for GM-Q's loss under "
+               "incomparable scales to show.",
                _BASELINES, "all", seeds=3, quick=True),
         Preset("incomparable", "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
                _BASELINES, "incomparable"),

@@ -15,7 +15,9 @@ one scan over every epoch: the epoch is the same compiled computation.
 A run whose losses, parameters or test results stop being finite is stopped
 inside the compiled call: from that epoch on its state is frozen at the last
 good one, its metrics are NaN and `diverged_at` records the epoch; the other
-runs of the grid are unaffected.
+runs of the grid are unaffected. Once every run of the grid has stopped, no
+further chunk runs (a Qbert run, a grid of one, would otherwise play its
+remaining epochs for NaN rows).
 """
 
 from __future__ import annotations
@@ -344,6 +346,8 @@ def run_grid(
         for k, v in _to_host(new).items():
             metrics[k][:, done:done + length] = v
         done += length
+        if np.all(_to_host(carry["diverged_at"])[:total] >= 0):
+            done = runs.num_epochs  # every run was stopped: its later epochs would only be frozen NaN rows
         if checkpoint_dir is not None:
             checkpoint.save_state(checkpoint_dir, done, dict(carry=_to_host(carry), metrics=metrics),
                                   dict(epoch=done, num_epochs=runs.num_epochs, compile_s=compile_s, run_s=run_s))

@@ -93,7 +93,7 @@ def chain_runs():
 
 
 @pytest.mark.slow
-def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
+def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_path):
     env, runs = chain_runs
     good, absurd = env.default_params, env.default_params.replace(time_penalty=-1e20)  # finite returns, but every squared TD error overflows
     result = run_grid(runs, flat_inputs(0, 2, stack_settings([good, absurd])), 2, 2, jax.devices()[:1])
@@ -110,6 +110,12 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs):
     alone = run_grid(runs, flat_inputs(0, 2, stack_settings([good])), 1, 2, jax.devices()[:1])
     for name, value in alone.metrics.items():  # the diverged runs did not disturb the others
         np.testing.assert_array_equal(result.metrics[name][0], value[0], err_msg=name)
+
+    saved = []  # a grid whose every run has stopped runs no further chunk: epochs 3-4 are not played
+    stopped = run_grid(runs, flat_inputs(0, 1, stack_settings([absurd])), 1, 1, jax.devices()[:1],
+                       checkpoint_dir=str(tmp_path / "absurd"), checkpoint_every=1, on_checkpoint=saved.append)
+    assert saved == [1, 4] and stopped.diverged_at[0, 0] == 1  # after epoch 2 (index 1) it saves as finished
+    np.testing.assert_array_equal(stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0])
 
 
 def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> GridResult:
