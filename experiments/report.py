@@ -21,7 +21,10 @@ KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
 FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
 
 
-HOST_GAMES_COLUMNS = ("test_finished", "updates")  # share of test games that finished; learner updates so far
+# Columns written when the trainer reports them: `updates` (learning updates in the epoch; every trainer
+# since issue 22) and `test_finished` (share of test games that finished; trainers with a test-step cap:
+# Qbert, MO-Gymnasium). Folders written before either existed lack them.
+OPTIONAL_COLUMNS = ("test_finished", "updates")
 
 
 def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.ndarray],
@@ -55,7 +58,7 @@ def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.nda
     for i, name in enumerate(module_names):
         table[f"w_{name}"] = nan if single else flat(weights[..., i])
     table.update(saturation_columns(metrics, module_names, single, flat))
-    for name in HOST_GAMES_COLUMNS:  # what the host-games trainers add (their test games may not finish)
+    for name in OPTIONAL_COLUMNS:
         if name in metrics:
             table[name] = flat(metrics[name])
     bad = np.array([(si, ri) in diverged for si, ri in zip(s.reshape(-1), r.reshape(-1))], bool)
