@@ -29,7 +29,8 @@ from typing import Any
 
 from envs.protocol import Protocol
 
-BUILTIN = {"bunny_world": "envs.bunny_world", "racetrack": "envs.racetrack", "qbert": "envs.qbert"}
+BUILTIN = {"bunny_world": "envs.bunny_world", "racetrack": "envs.racetrack", "qbert": "envs.qbert",
+           "qbert_ram": "envs.qbert_ram"}
 MO_PREFIX = "mo:"
 MO_MODULE = "envs.mo_gymnasium"
 

@@ -70,9 +70,7 @@ def _qbert_flags(parser: argparse.ArgumentParser) -> None:
     from gracias_jax.atari import QBERT_MAX_TEST_STEPS, QBERT_NUM_ENVS
 
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
-    g.add_argument("--steps", type=cli.positive("--steps"),
-                   help="env steps per run, all its games together, instead of --episodes: steps / steps-per-epoch "
-                        "epochs (default: the preset's budget; the paper's 30,000,000 for the paper's presets)")
+    _steps_flag(g, "the paper's 30,000,000 for the paper's presets")
     g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"), metavar="N",
                    help="the same as --steps-per-epoch (default the paper's 40,000)")
     _num_envs_flag(g, QBERT_NUM_ENVS, "ALE games")
@@ -91,10 +89,16 @@ def _qbert_flags(parser: argparse.ArgumentParser) -> None:
                        help=f"the same as --set {key}=N")
 
 
-def _qbert_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
-    problem = _epoch_steps(args, protocol.steps_per_epoch)
-    if problem or args.steps is None:
-        return problem
+def _steps_flag(group: Any, paper: str) -> None:
+    group.add_argument("--steps", type=cli.positive("--steps"),
+                       help="env steps per run, all its games together, instead of --episodes: steps / "
+                            f"steps-per-epoch epochs (default: the preset's budget; {paper})")
+
+
+def _run_steps(args: argparse.Namespace) -> str | None:
+    """--steps as whole epochs of --steps-per-epoch (recorded as their episodes, 10 per epoch)."""
+    if args.steps is None:
+        return None
     if args.episodes is not None:
         return "--steps and --episodes both set the run's length; give one"
     if args.steps < args.steps_per_epoch:
@@ -105,6 +109,10 @@ def _qbert_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
               f"{epochs} epochs = {epochs * args.steps_per_epoch} steps", file=sys.stderr)
     args.episodes = epochs * EPISODES_PER_EPOCH
     return None
+
+
+def _qbert_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
+    return _epoch_steps(args, protocol.steps_per_epoch) or _run_steps(args)
 
 
 def _qbert_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], test_episodes: int) -> tuple[Any, Any]:
@@ -129,7 +137,9 @@ def _qbert_restart(env: Any) -> Callable[..., Any]:
 
 
 def _mo_flags(parser: argparse.ArgumentParser) -> None:
-    _num_envs_flag(parser.add_argument_group("MO-Gymnasium (--env mo:<id>)"), 4, "games")
+    g = parser.add_argument_group("host games (--env mo:<id>, --env qbert_ram)")
+    _num_envs_flag(g, 4, "games")
+    _steps_flag(g, "the domain's PROTOCOL")
 
 
 def _mo_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
@@ -137,7 +147,7 @@ def _mo_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
         return "--env-set num_envs: use --num-envs"
     cap = dict(args.env_set).get("max_episode_steps")  # the epochs hold 10 episodes of the episode cap
     default = protocol.steps_per_epoch if cap is None or not cap.isdigit() else EPISODES_PER_EPOCH * int(cap)
-    return _epoch_steps(args, default)
+    return _epoch_steps(args, default) or _run_steps(args)
 
 
 def _mo_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], test_episodes: int) -> tuple[Any, Any]:

@@ -4,7 +4,10 @@ ALE's and MO-Gymnasium's games are stepped by host callbacks, which `jax.vmap` c
 (setting, seed) run is `experiments.runs.run_grid` on a batch of one (`runs.make_runs(..., restart=...)`):
 the same chunks of `checkpoint_every` epochs (one compiled call each, a scan over epochs, reused by every
 run), the same NaN/Inf guard inside it, the same checkpoints, under OUT/checkpoints/<label>/run<i>/.
-A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint.
+A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint, unless the
+env can save it (`snapshot()` / `restore(blob)`, as `envs.qbert_ram`'s): then each checkpoint also writes the
+games as they are (OUT/checkpoints/<label>/run<i>/state/games/epoch-<n>.pkl), and a resumed run continues
+on the very same games (the same numbers as an uninterrupted run).
 
 A finished run keeps only what the sweep reads (learners, metrics, diverged_at) in
 OUT/checkpoints/<label>/run<i>/final/, not its replay, and drops its resumable state.
@@ -29,8 +32,10 @@ from gracias_jax.grid import unflatten_runs
 
 def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int,
                   devices: list | None = None, checkpoint_dir: str | None = None, label: str = "grid",
+                  games: Any = None, on_checkpoint: Callable[[int], None] | None = None,
                   **options: Any) -> GridResult:
-    """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s."""
+    """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s.
+    `games`: the training env, whose games each checkpoint also saves if it can (`snapshot`)."""
     compiled: dict[Any, Any] = {}  # one compile for every run of the grid
     done: list[GridResult] = []
     for i in range(num_settings * num_seeds):
@@ -38,13 +43,57 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
         where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
         result = _finished(runs, one, where, label) if where else None
         if result is None:
+            saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and hasattr(
+                games, "snapshot") else None
             result = grid_runs.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
                                         checkpoint_dir=where and os.path.join(where, "state"), label=label,
-                                        compiled=compiled, **options)
+                                        compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
+                                        restore_games=saved and saved.restore, **options)
             if where:
                 _keep_final(where, result, runs.num_epochs)
         done.append(result)
     return _together(done, num_settings, num_seeds)
+
+
+class GameSnapshots:
+    """The host games of one run at each of its checkpoints: the latest only, named by its epoch, written after
+    the checkpoint itself (a run killed in between finds no snapshot of that epoch and gets new games)."""
+
+    def __init__(self, games: Any, folder: str) -> None:
+        self.games, self.folder = games, folder
+
+    def path(self, epoch: int) -> str:
+        return os.path.join(self.folder, f"epoch-{epoch}.pkl")
+
+    def save(self, epoch: int) -> None:
+        os.makedirs(self.folder, exist_ok=True)
+        with open(self.path(epoch) + ".tmp", "wb") as f:
+            f.write(self.games.snapshot())
+        os.replace(self.path(epoch) + ".tmp", self.path(epoch))  # complete or absent, never half written
+        for name in os.listdir(self.folder):
+            if name != os.path.basename(self.path(epoch)):
+                os.remove(os.path.join(self.folder, name))
+
+    def restore(self, epoch: int) -> bool:
+        """Put back the games of checkpoint `epoch`; False (the run gets new games) if none was saved."""
+        if not os.path.exists(self.path(epoch)):
+            return False
+        with open(self.path(epoch), "rb") as f:
+            self.games.restore(f.read())
+        return True
+
+
+def _after(saved: GameSnapshots | None, then: Callable[[int], None] | None) -> Callable[[int], None] | None:
+    """The checkpoint callback: save the games first, then `then` (the sweep's progress)."""
+    if saved is None:
+        return then
+
+    def on_checkpoint(epoch: int) -> None:
+        saved.save(epoch)
+        if then is not None:
+            then(epoch)
+
+    return on_checkpoint
 
 
 def _keep_final(where: str, result: GridResult, num_epochs: int) -> None:

@@ -84,9 +84,48 @@ def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[s
 
 def record_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array,
                    compiler_options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One greedy episode of `agent` on `env_params` (see `make_recorder`), up to `max_steps_in_episode`."""
+    """One greedy episode of `agent` on `env_params` (see `make_recorder`), up to `max_steps_in_episode`;
+    on host games that show a screen (`env.screen`), `record_host_episode`'s."""
+    if hasattr(env, "screen"):
+        return record_host_episode(agent, env, learners, env_params, key)
     horizon = int(env_params.max_steps_in_episode)
     return make_recorder(agent, env, horizon, compiler_options)(learners, env_params, key)
+
+
+def record_host_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array,
+                        max_frames: int = MAX_FRAMES) -> dict[str, Any]:
+    """One greedy episode of game 0 of a host-games env (its `num_envs` games all play; game 0 is recorded)
+    up to its first end or `env.episode_cap` steps, one jitted act and one env step per Python step.
+
+    The states are the console's screens (`env.screen(0)`, drawn by the domain's `draw`). At most about
+    2 * `max_frames` of them are kept (every s-th step, s doubling as the episode grows), so a long game
+    holds no more than a few hundred screens; `state_at(t)` is the newest kept screen at or before step t.
+    """
+    act = jax.jit(jax.vmap(agent.act, (None, 0, 0, None)))
+    step = jax.jit(env.step)
+    k_reset, key = jax.random.split(key)
+    obs, state = env.reset(k_reset, env_params)
+    kept, stride, w_all, rewards = {0: env.screen(0)}, 1, [], []
+    for t in range(1, int(env.episode_cap) + 1):
+        key, k_act, k_env = jax.random.split(key, 3)
+        w, action = act(learners, obs, jax.random.split(k_act, env.num_envs), 0.0)
+        obs, state, reward, terminated, truncated, _ = step(k_env, state, action, env_params)
+        w_all.append(np.asarray(w)[0])
+        rewards.append(float(np.asarray(reward)[0]))
+        done = bool(np.asarray(terminated | truncated)[0])
+        if t % stride == 0 and not done:  # after the end, game 0 shows the next episode's first screen
+            kept[t] = env.screen(0)
+        if len(kept) > 2 * max_frames:
+            stride *= 2
+            kept = {i: x for i, x in kept.items() if i % stride == 0}
+        if done:
+            break
+    length, steps = len(rewards), sorted(kept)
+
+    def state_at(t: int) -> np.ndarray:
+        return kept[max(i for i in steps if i <= t)]
+
+    return dict(state_at=state_at, w=np.stack(w_all), rewards=np.asarray(rewards, np.float32), length=length)
 
 
 def frame_indices(num_states: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -126,6 +165,7 @@ def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode
     from PIL import Image  # a matplotlib dependency
 
     length, w, rewards = episode["length"], episode["w"], episode["rewards"]
+    state_at = episode.get("state_at") or (lambda t: jax.tree.map(lambda x: x[t], episode["states"]))
     returns = np.concatenate([[0.0], np.cumsum(rewards)])  # return so far at each state
     labels = bar_labels(agent, env)
 
@@ -148,7 +188,7 @@ def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode
         for bar, height in zip(bars, w[min(t, length - 1)]):
             bar.set_height(float(height))
         _remove_drawing(world)
-        envs.draw(env_name, world, jax.tree.map(lambda x: x[t], episode["states"]), params)
+        envs.draw(env_name, world, state_at(t), params)
         heading.set_text(f"{title}  step {t}/{length}  return {returns[t]:.1f}".strip())
         if background is not None and world.get_legend() is not None:
             world.get_legend().remove()  # the first frame's legend is in the background: the same key every frame
@@ -169,7 +209,7 @@ def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode
 def _drawing(ax: Any, legend: bool = True) -> list[Any]:
     """What `envs.draw` put on `ax`: its patches, lines, collections, texts (and legend)."""
     key = ax.get_legend() if legend else None
-    return [*ax.patches, *ax.lines, *ax.collections, *ax.texts, *([key] if key is not None else [])]
+    return [*ax.patches, *ax.lines, *ax.collections, *ax.texts, *ax.images, *([key] if key is not None else [])]
 
 
 def _remove_drawing(ax: Any) -> None:

@@ -267,6 +267,7 @@ def run_grid(
     on_start: Callable[[int], None] | None = None, compiler_options: dict[str, Any] | None = None,
     checkpoint_dir: str | None = None, checkpoint_every: int | None = None,
     on_checkpoint: Callable[[int], None] | None = None, label: str = "grid", compiled: dict[Any, Any] | None = None,
+    restore_games: Callable[[int], bool] | None = None,
 ) -> GridResult:
     """Run every epoch of every run of `inputs`, in chunks of `checkpoint_every` epochs; outputs [S, R, ...].
 
@@ -275,7 +276,8 @@ def run_grid(
     never stopped). `on_start(first_epoch)` is called between compiling and
     running (to start a progress clock); `on_checkpoint(epoch)` after each save.
     `compiled` keeps the compiled programs for the next call with the same shapes
-    (the host seam's runs, one call each). A resumed run of `runs.restart` gets new games.
+    (the host seam's runs, one call each). A resumed run of `runs.restart` gets new games, unless
+    `restore_games(epoch)` put back the games of that epoch's checkpoint (and returned True).
     Raises `GridMemoryError` before allocating when the grid will not fit.
     """
     total = num_settings * num_seeds
@@ -332,7 +334,7 @@ def run_grid(
         compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
         device_inputs = _to_devices(inputs, sharding)
         carry = _to_devices(carry, sharding) if saved is not None else init(device_inputs)
-        if saved is not None and runs.restart is not None:
+        if saved is not None and runs.restart is not None and not (restore_games and restore_games(done)):
             carry = jax.jit(runs.restart)(carry, device_inputs, np.int32(done))
     resumed_at = done
     if on_start is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import sys
 from typing import Any, Callable
 
@@ -58,7 +59,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
         env, test_env = host.make_envs(spec.env, spec.domain_flags, spec.env_overrides, spec.test_episodes)
         runs_options = dict(test_env=test_env, trainer_options=host.trainer_options(spec.domain_flags),
                             restart=host.restart(env))
-        seam, host_envs = run_host_grid, (env, test_env)
+        seam, host_envs = functools.partial(run_host_grid, games=env), (env, test_env)
     module_names = tuple(env.module_names)
     pretrain_modules: tuple[int, ...] = ()
     if preset.pretrain == "one":

@@ -1,0 +1,359 @@
+"""Qbert on the console's 128 bytes of RAM: `--env qbert_ram`, the Qbert domain an MLP agent learns on a CPU.
+
+    env, params = envs.make("qbert_ram", num_envs=4)              # 4 ALE games on the host
+    obs, state = env.reset(key, params)                           # obs.full float32 [4, 128]
+    obs, state, r, terminated, truncated, info = env.step(key, state, actions, params)   # actions int [4]
+
+The same domain as `envs.qbert` (paper G.3) but for what the agent sees: the paper's five actions
+(NOOP and the four hops), the module rewards decomposed from the unclipped score and the lives
+(`envs.qbert_rewards`, the same pure functions) under the five settings of Table 3, the global reward
+the game score, FIRE and up to `noop_max - 1` no-op frames after every reset, 108k frames per episode
+(truncation), sticky actions off by default. Only the observation differs (a deviation from the paper,
+docs/deviations.md): every module, the arbitrator and DDQN see the same RAM vector, as the paper feeds
+the whole screen to every module, either
+
+* ``observation="bytes"`` (default): the 128 bytes scaled to [0, 1] (x / 255), or
+* ``observation="bits"``: the 1024 bits of the 128 bytes, each 0 or 1.
+
+**Host games, like MO-Gymnasium's** (the "host" trainer family, `gracias_jax.host_games`): one env owns
+`num_envs` `ale_py.ALEInterface` games, stepped one after another in one `io_callback` per vector
+step; the MLP learners of the vector domains. ALE's own vector env (the pixel domain's XLA FFI path)
+returns screens only, never RAM. A game whose episode ended is reset in the same step: the returned
+observation is the new episode's first, `info["final_observation"]` the true last one.
+
+The reset follows ALE's vector env (`ale_py.AtariVectorEnv`, the pixel domain's) frame for frame:
+`reset_game`, one FIRE frame, then a uniform draw k in 0..noop_max-1 and k - 1 single no-op frames;
+an agent step is 4 frames with the score summed and no max-pooling (nothing is drawn). The no-op
+draws come from a numpy generator seeded per game (ALE's vector env uses its own C++ generator), so
+the two domains play the same games only with `noop_max=0`; tests/test_qbert_ram.py checks them
+equal score for score, life for life, event for event, there.
+"""
+
+from __future__ import annotations
+
+import pickle
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from gymnax.environments import spaces
+from jax.experimental import io_callback
+
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
+from envs.protocol import Protocol
+from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, REWARD_SETTINGS, EnvParams, require_ale
+from envs.qbert_rewards import BONUS_LOOKBACK, decompose, module_rewards
+from gracias_jax.fields import Check, FieldError, check_value
+
+RAM_BYTES = 128
+FRAMESKIP = 4  # emulator frames per agent step, as the pixel domain's
+OBSERVATIONS = {"bytes": RAM_BYTES, "bits": 8 * RAM_BYTES}  # observation -> its length
+ENV_KWARGS = ("num_envs", "sticky_actions", "noop_max", "max_episode_frames", "observation")
+CONSTRUCTOR_CHECKS = dict(
+    num_envs=Check(int, lo=1),
+    sticky_actions=Check(float, lo=0, hi=1),
+    noop_max=Check(int, lo=0),
+    max_episode_frames=Check(int, lo=1),
+    observation=Check(str, choices=tuple(OBSERVATIONS)),
+)
+
+# Chosen before any run, from what the domain and the budget are (docs/qbert.md, "Qbert on RAM"): the pixel
+# domain's DQN/DDPG values (Nature DQN, Lillicrap et al.: gamma 0.99, Adam 1e-4, batch 32, tau 0.001, one
+# update per vector step of 4 games) with the replay, warm-up and exploration scaled to a run of 1-2M env
+# steps instead of 50M (buffer 200k, 20k steps before learning, epsilon 1 -> 0.1 over 250k steps), a target
+# copy every 2,500 updates (10k env steps), and the paper's Table 5-6 MLPs (64-64-32 modules and DDQN,
+# 64-128-64 arbitrator), the sizes of every other MLP domain here.
+RAM_CONFIG: dict[str, Any] = dict(
+    learning_starts=20_000,
+    buffer_size=200_000,
+    batch_size=32,
+    epsilon_start=1.0,
+    epsilon_end=0.1,
+    epsilon_decay_steps=250_000,
+    module_lr=1e-4,
+    module_gamma=0.99,
+    target_update_period=2_500,
+    arbitrator_lr=1e-4,
+    arbitrator_gamma=0.99,
+    tau=0.001,
+    module_hidden=(64, 64, 32),
+    arbitrator_hidden=(64, 128, 64),
+)
+
+# 1M env steps per run (25 epochs of the paper's 40k steps; counted as 250 "episodes" by the sweep's 10
+# per epoch; `--steps` sets it in env steps), 10 greedy test games after each epoch; setting 1 comparable,
+# setting 2 (the death penalty x5) where GM-Q should suffer, as on the pixel domain.
+PROTOCOL = Protocol(episodes=250, train_steps_per_epoch=40_000, test_episodes=10, comparable=1, incomparable=2,
+                    default_preset_episodes=20, config=RAM_CONFIG,
+                    budget_note="Qbert on RAM at 1M env steps x 3 seeds: docs/results.md, \"Qbert\".")
+
+
+@struct.dataclass
+class RamState:
+    """All [num_envs, ...] but `token`."""
+
+    token: jax.Array  # uint32: threads the host calls in order
+    obs: jax.Array  # float32 [E, D]: the current observations (RAM, encoded)
+    lives: jax.Array  # int32 [E]: lives at the current observation
+    score_history: jax.Array  # int32 [E, BONUS_LOOKBACK]: the episode's recent scores, oldest first
+    episode_return: jax.Array  # float32 [E]: game score so far this episode
+    episode_length: jax.Array  # int32 [E]: steps so far this episode
+
+
+class RamGames:
+    """`n` ALE Q*bert games on the host; `reset` and `step` are the bodies of the env's host calls."""
+
+    def __init__(self, n: int, sticky_actions: float, noop_max: int, max_episode_frames: int,
+                 observation: str) -> None:
+        ale_py = require_ale()
+        from ale_py import roms
+
+        ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
+        self.rom = roms.get_rom_path("qbert")
+        self.sticky_actions, self.noop_max, self.max_frames = sticky_actions, noop_max, max_episode_frames
+        self.bits = observation == "bits"
+        self.games = [self._console(ale_py, seed=i) for i in range(n)]
+        minimal = self.games[0].getMinimalActionSet()
+        self.actions = [minimal[i] for i in MINIMAL_ACTION_INDEX]
+        self.fire, self.noop = minimal[1], minimal[0]
+        self.rngs = [np.random.default_rng(i) for i in range(n)]
+        self.frames = np.zeros(n, np.int64)  # frames played this episode (the truncation clock)
+        self.ram = np.zeros(RAM_BYTES, np.uint8)
+        self.step_ram, self.step_tail = np.zeros((n, 2, RAM_BYTES), np.uint8), np.zeros((n, 5), np.int32)
+
+    def _console(self, ale_py: Any, seed: int) -> Any:
+        ale = ale_py.ALEInterface()
+        ale.setFloat("repeat_action_probability", self.sticky_actions)
+        ale.setInt("random_seed", seed)
+        ale.loadROM(self.rom)
+        return ale
+
+    def encode(self, ale: Any) -> np.ndarray:
+        ale.getRAM(self.ram)
+        return self.encode_many(self.ram[None])[0]
+
+    def new_episode(self, i: int) -> None:
+        """ALE's vector-env reset: reset_game, a FIRE frame, then k - 1 no-op frames, k uniform in 0..noop_max-1."""
+        ale = self.games[i]
+        ale.reset_game()
+        ale.act(self.fire)
+        for _ in range(int(self.rngs[i].integers(max(self.noop_max, 1))) - 1):
+            ale.act(self.noop)
+            if ale.game_over():
+                ale.reset_game()
+        self.frames[i] = 0
+
+    def reset(self, token: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(token + 1, float32 [E, D + 1]: the first observations and the lives)."""
+        for i, (ale, seed) in enumerate(zip(self.games, np.asarray(seeds).tolist())):
+            ale.setInt("random_seed", int(seed))
+            ale.loadROM(self.rom)  # applies the seed (sticky actions), as ALE's seeded reset does
+            self.rngs[i] = np.random.default_rng(int(seed))
+            self.new_episode(i)
+        out = np.stack([np.append(self.encode(ale), ale.lives()) for ale in self.games]).astype(np.float32)
+        return np.asarray(token + 1, np.uint32), out
+
+    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(token + 1, float32 [E, 2D + 5]: the observations to act on next, the true last ones, the score,
+        the lives at the last one and at the next one, terminated, truncated). One packed output: each output
+        of a host call costs about 0.2 ms per call (envs/mo_gymnasium.py)."""
+        ram, tail = self.step_ram, self.step_tail  # uint8 [E, 2, 128]: next, last; int32 [E, 5]
+        for i, (ale, a) in enumerate(zip(self.games, actions.tolist())):
+            action, score = self.actions[a], 0
+            for _ in range(FRAMESKIP):  # ALE's vector env: stop at game over or the episode's frame cap
+                score += ale.act(action)
+                self.frames[i] += 1
+                if ale.game_over() or self.frames[i] >= self.max_frames:
+                    break
+            terminated = ale.game_over()
+            truncated = not terminated and self.frames[i] >= self.max_frames
+            ale.getRAM(ram[i, 1])
+            last_lives = ale.lives()
+            if terminated or truncated:
+                self.new_episode(i)
+                ale.getRAM(ram[i, 0])
+            else:
+                ram[i, 0] = ram[i, 1]
+            tail[i] = score, last_lives, ale.lives(), terminated, truncated
+        encoded = self.encode_many(ram.reshape(-1, RAM_BYTES)).reshape(len(self.games), -1)
+        return np.asarray(token + 1, np.uint32), np.concatenate([encoded, tail], axis=1, dtype=np.float32)
+
+    def encode_many(self, ram: np.ndarray) -> np.ndarray:
+        """uint8 [n, 128] -> float32 [n, D]: bytes / 255, or the bits."""
+        if self.bits:
+            return np.unpackbits(ram, axis=-1).astype(np.float32)
+        return ram.astype(np.float32) * np.float32(1 / 255)
+
+    def screen(self, i: int) -> np.ndarray:
+        """Game `i`'s screen as the console shows it, uint8 RGB [210, 160, 3] (for the rollout GIFs)."""
+        return self.games[i].getScreenRGB()
+
+
+def _no_vmap(name: str):
+    """Wrap a host call so that jax.vmap raises instead of stepping the same games twice."""
+
+    def decorate(fn):
+        wrapped = jax.custom_batching.custom_vmap(fn)
+
+        @wrapped.def_vmap
+        def _rule(axis_size, in_batched, *args):
+            raise ValueError(f"QbertRAM.{name} cannot be jax.vmap-ped: one env already steps a batch of num_envs "
+                             "ALE games on the host. Build it with num_envs = (runs x games).")
+
+        return wrapped
+
+    return decorate
+
+
+class QbertRAM(ModularEnvironment):
+    """`num_envs` ALE Q*bert games observed through their RAM, with the paper's four reward modules."""
+
+    module_names = ("life", "color_transition", "disc", "green")
+    params_class = EnvParams
+    num_actions = len(ACTION_NAMES)
+    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run, MLP learners (gracias_jax.host_games)
+
+    def __init__(self, num_envs: int = 1, sticky_actions: float = 0.0, noop_max: int = 30,
+                 max_episode_frames: int = 108_000, observation: str = "bytes") -> None:
+        given = dict(num_envs=num_envs, sticky_actions=sticky_actions, noop_max=noop_max,
+                     max_episode_frames=max_episode_frames, observation=observation)
+        try:
+            given = {name: check_value(name, CONSTRUCTOR_CHECKS[name], v) for name, v in given.items()}
+        except FieldError as e:
+            raise FieldError(f"qbert_ram: {e}") from None
+        self.num_envs, self.sticky_actions = int(given["num_envs"]), float(given["sticky_actions"])
+        self.observation = given["observation"]
+        self.episode_cap = -(-int(given["max_episode_frames"]) // FRAMESKIP)  # agent steps (27,000 by default)
+        self.games = RamGames(self.num_envs, self.sticky_actions, int(given["noop_max"]),
+                              int(given["max_episode_frames"]), self.observation)
+        e, d = self.num_envs, OBSERVATIONS[self.observation]
+        token = jax.ShapeDtypeStruct((), jnp.uint32)
+        first = jax.ShapeDtypeStruct((e, d + 1), jnp.float32)
+        packed = jax.ShapeDtypeStruct((e, 2 * d + 5), jnp.float32)  # RamGames.step's layout
+
+        @_no_vmap("reset")
+        def host_reset(token_in, seeds):
+            token_out, x = io_callback(self.games.reset, (token, first), token_in, seeds, ordered=False)
+            return token_out, x[:, :d], x[:, d].astype(jnp.int32)
+
+        @_no_vmap("step")
+        def host_step(token_in, actions):
+            token_out, x = io_callback(self.games.step, (token, packed), token_in, actions, ordered=False)
+            ints = x[:, 2 * d:2 * d + 3].astype(jnp.int32)  # score, lives at the last obs, lives at the next
+            return token_out, x[:, :d], x[:, d:2 * d], ints[:, 0], ints[:, 1], ints[:, 2], x[:, -2] > 0.5, \
+                x[:, -1] > 0.5
+
+        self._host_reset, self._host_step = host_reset, host_step
+
+    @property
+    def name(self) -> str:
+        return "qbert_ram"
+
+    def observation_space(self, params: Any = None) -> spaces.Box:
+        """One game's encoded RAM (arrays returned carry a leading `num_envs` axis)."""
+        return spaces.Box(0.0, 1.0, (OBSERVATIONS[self.observation],), jnp.float32)
+
+    def get_obs(self, state: RamState, params: Any = None, key: Any = None) -> Observation:
+        return observation(state.obs)
+
+    def reset_seeds(self, key: jax.Array) -> jax.Array:
+        """The per-game seeds `reset(key, ...)` gives ALE and the no-op draws (int32 [num_envs])."""
+        return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
+
+    def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[Observation, RamState]:
+        params = self.default_params if params is None else params
+        check_params(self, params)
+        token, obs, lives = self._host_reset(jnp.zeros((), jnp.uint32), self.reset_seeds(key))
+        n = self.num_envs
+        state = RamState(token, obs, lives, jnp.zeros((n, BONUS_LOOKBACK), jnp.int32), jnp.zeros(n, jnp.float32),
+                         jnp.zeros(n, jnp.int32))
+        return observation(obs), state
+
+    def step(self, key: jax.Array, state: RamState, action: jax.Array, params: EnvParams | None = None):
+        """Step all games once (`key` unused: ALE's per-game RNG, seeded at `reset`, draws the sticky actions);
+        the gymnax 1.0 six-tuple, every array batched; `info["events"]` are the score's `QbertEvents`."""
+        params = self.default_params if params is None else params
+        self.check_inputs(action, params)
+        token, obs, last, score, last_lives, next_lives, terminated, truncated = self._host_step(
+            state.token, jnp.asarray(action, jnp.int32))
+        events = decompose(score, state.score_history, state.lives, last_lives, terminated)
+        reward = score.astype(jnp.float32)
+        done = terminated | truncated
+        history = jnp.concatenate([state.score_history[:, 1:], score[:, None]], axis=1)
+        episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
+        info = dict(module_rewards=module_rewards(events, params), events=events, lives=last_lives,
+                    episode_return=episode_return, episode_length=episode_length, terminated=terminated,
+                    truncated=truncated, final_observation=observation(last))
+        state = RamState(token, obs, jnp.where(done, next_lives, last_lives),
+                         jnp.where(done[:, None], 0, history),  # a new episode starts with no history
+                         jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length))
+        return observation(obs), state, reward, terminated, truncated, info
+
+    def check_inputs(self, action: Any, params: Any) -> None:
+        """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
+        check_batched_actions(self, action, params, ACTION_NAMES)
+
+    def snapshot(self) -> bytes:
+        """Everything the host games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
+        checkpointed run resumes on the very same games (`experiments.host_grid`)."""
+        g = self.games
+        return pickle.dumps(dict(consoles=[ale.cloneState(include_rng=True) for ale in g.games],
+                                 rngs=[rng.bit_generator.state for rng in g.rngs], frames=g.frames.copy()))
+
+    def restore(self, blob: bytes) -> None:
+        """The games of `snapshot()`."""
+        saved, g = pickle.loads(blob), self.games
+        if len(saved["consoles"]) != len(g.games):
+            raise ValueError(f"qbert_ram: a snapshot of {len(saved['consoles'])} games cannot restore {len(g.games)}.")
+        for ale, console, rng, state in zip(g.games, saved["consoles"], g.rngs, saved["rngs"]):
+            ale.act(g.noop)  # measured: a console that has not run a frame since its reset restores inexactly
+            ale.restoreState(console)
+            rng.bit_generator.state = state
+        g.frames[:] = saved["frames"]
+
+    def screen(self, index: int = 0) -> np.ndarray:
+        """Game `index`'s current screen, uint8 RGB [210, 160, 3] (what `draw` shows in the rollout GIFs)."""
+        return self.games.screen(index)
+
+    def close(self) -> None:
+        for ale in self.games.games:
+            del ale
+        self.games.games = []
+
+
+def observation(ram: jax.Array) -> Observation:
+    """Every module, the arbitrator and the monolithic agent see the one RAM vector (as the paper's screen)."""
+    return Observation(full=ram, arbitrator=ram, modules=(ram,) * len(QbertRAM.module_names))
+
+
+def draw(ax: Any, screen: Any, params: Any) -> None:
+    """A host rollout's state is the console's RGB screen (`QbertRAM.screen`): draw it as the player sees it."""
+    del params
+    ax.imshow(np.asarray(screen), interpolation="nearest")
+    ax.set_axis_off()
+
+
+def render(state: RamState, params: Any, path: str, env_index: int = 0) -> str:
+    """Save game `env_index`'s observation (its 128 RAM bytes as a 8 x 16 grid, or its bits) to a PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    del params
+    obs = np.asarray(state.obs)[env_index]
+    fig = Figure(figsize=(5, 3), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.imshow(obs.reshape(8, -1), cmap="gray", vmin=0, vmax=1, interpolation="nearest", aspect="auto")
+    ax.set_title(f"qbert_ram game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
+                 f"score {float(np.asarray(state.episode_return)[env_index]):g}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+ENV_CLASS = QbertRAM
+
+__all__ = ["ENV_CLASS", "ENV_KWARGS", "EnvParams", "PROTOCOL", "QbertRAM", "RAM_CONFIG", "REWARD_SETTINGS",
+           "RamState", "draw", "observation", "render"]
