@@ -56,6 +56,9 @@ DEFAULT_EPISODE_CAP = 1000  # steps, for ids registered without a time limit (e.
 DEFAULT_EPISODES = 200  # training episodes per run by default (no paper budget for these envs)
 SCALE_UP = 10.0  # the factor of settings 2..M+1 on one objective's module reward
 ENV_KWARGS = ("num_envs", "max_episode_steps")
+# Ids whose `env.unwrapped.pareto_front(gamma=1.0)` is every undiscounted return a policy can reach that is
+# not dominated (checked for these; `optimum` says None for every other id).
+KNOWN_FRONTS = ("deep-sea-treasure-v0", "deep-sea-treasure-concave-v0")
 
 
 class UnsupportedEnv(ValueError):
@@ -349,6 +352,30 @@ def render(state: MOState, params: Any, path: str, env_index: int = 0) -> str:
 
 
 @functools.lru_cache(maxsize=None)
+def true_front(env_id: str) -> tuple[tuple[float, ...], ...] | None:
+    """The env's own undiscounted Pareto front (`env.unwrapped.pareto_front(gamma=1.0)`, MO-Gymnasium 1.3) for an
+    id of `KNOWN_FRONTS`, None for any other id."""
+    if env_id not in KNOWN_FRONTS:
+        return None
+    game = _make(env_id)
+    try:
+        return tuple(tuple(float(x) for x in point) for point in game.unwrapped.pareto_front(gamma=1.0))
+    finally:
+        game.close()
+
+
+def optimum(env_id: str, params: MOParams) -> float | None:
+    """The best undiscounted global return (`params.weights @ r` summed over an episode) any policy of `env_id`
+    reaches: the front's best point. None where the front is unknown, or for a weight below 0 (a dominated
+    return can then score more than every point of the front)."""
+    points = true_front(env_id)
+    w = np.asarray(params.weights, np.float64)
+    if points is None or np.any(w < 0):
+        return None
+    return max(float(w @ np.asarray(p)) for p in points)
+
+
+@functools.lru_cache(maxsize=None)
 def domain(env_id: str) -> types.SimpleNamespace:
     """What a domain module exports (`envs/__init__.py`), for MO-Gymnasium id `env_id`; refuses an id this
     adapter cannot run (`UnsupportedEnv`, one line) before anything is built or compiled."""
@@ -366,6 +393,7 @@ def domain(env_id: str) -> types.SimpleNamespace:
         ENV_CLASS=env_class, ENV_KWARGS=ENV_KWARGS, REWARD_SETTINGS=reward_settings(m), render=render,
         check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
+        optimum=functools.partial(optimum, env_id),  # (params) -> the best global return, or None (unknown)
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one.

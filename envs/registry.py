@@ -17,6 +17,8 @@ module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
 * `draw(ax, state, params)` (optional): a state onto a matplotlib Axes; without it the sweep draws no GIFs;
 * `map_layout(params)` (optional): `((x0, x1, y0, y1), [(x0, y0, x1, y1), ...])`, the extent of the
   arbitrator weight map and the walls drawn over it; without it the map spans the visited positions.
+* `optimum(params)` (optional): the best undiscounted global return any policy reaches with these params, or
+  None where unknown; summary.md reports every agent's final return beside it (Deep Sea Treasure's).
 
 `mo:<gym id>` resolves to `importlib.import_module("envs.mo_gymnasium").domain(gym_id)`, which
 returns such an object (the MO-Gymnasium adapter's own module, issue 21 item 4).
@@ -29,7 +31,8 @@ from typing import Any
 
 from envs.protocol import Protocol
 
-BUILTIN = {"bunny_world": "envs.bunny_world", "racetrack": "envs.racetrack", "qbert": "envs.qbert"}
+BUILTIN = {"bunny_world": "envs.bunny_world", "racetrack": "envs.racetrack", "qbert": "envs.qbert",
+           "deep_sea_treasure": "envs.deep_sea_treasure"}  # the pure-JAX port of mo:deep-sea-treasure-v0
 MO_PREFIX = "mo:"
 MO_MODULE = "envs.mo_gymnasium"
 
