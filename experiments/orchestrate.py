@@ -31,6 +31,18 @@ from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 
 
+def optimum_by_setting(env: str, settings: Any, setting_params: Any) -> dict[str, float]:
+    """{setting (as text, a JSON key): the best undiscounted global return any policy reaches} for the settings
+    whose optimum the domain knows (its optional `optimum(params)`; Deep Sea Treasure's); {} for the others."""
+    import envs
+
+    known = getattr(envs.domain(env), "optimum", None)
+    if known is None:
+        return {}
+    values = {str(k): known(p) for k, p in zip(settings, setting_params)}
+    return {k: float(v) for k, v in values.items() if v is not None}
+
+
 class Sweep:
     """One sweep: its plan, its grids' results as they come in, and the run folder they go to."""
 
@@ -164,7 +176,7 @@ class Sweep:
                     budget_episodes=protocol.episodes, budget_from_paper=protocol.from_paper,
                     budget_note=protocol.budget_note, comparable=protocol.comparable,
                     incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
-                    views_notes=self.views.notes,
+                    views_notes=self.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
                     once_per_seed=[n for n, c in plan.configs.items() if self.grids.once_per_seed(c)])
 
     def _pretrain_markdown(self) -> str:

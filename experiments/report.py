@@ -308,6 +308,28 @@ def budget_markdown(meta: dict[str, Any]) -> list[str]:
     return ["## Budget", "", " ".join(filter(None, [text, meta.get("budget_note", "")])), ""]
 
 
+def optimum_markdown(table: Table, optimum: dict[str, float]) -> list[str]:
+    """'## Against the optimum': per setting with a known optimum (meta["optimum"], keyed by the setting as text),
+    the best undiscounted return any policy reaches, each agent's final return beside it and as a share of it."""
+    settings = [s for s in settings_of(table) if str(s) in optimum]
+    if not settings:
+        return []
+    lines = ["## Against the optimum", "",
+             "The best undiscounted return of the global reward any policy reaches (from the env's known Pareto "
+             "front), and each agent's final test return as a share of it (shown where the optimum is above 0). "
+             "A test return above the optimum would be a bug.", "",
+             "| agent | " + " | ".join(f"setting {s}" for s in settings) + " |", "|---|" + "---|" * len(settings),
+             "| optimum | " + " | ".join(f"{optimum[str(s)]:.4g}" for s in settings) + " |"]
+    for a in agents_of(table):
+        cells = []
+        for s in settings:
+            final, best = final_returns(table, a, s), optimum[str(s)]
+            share = f" ({final.mean() / best:.0%})" if final.size and best > 0 else ""
+            cells.append(plus_minus(final) + share)
+        lines.append(f"| {LABELS.get(a, a)} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     """summary.md: what ran, the final-return table, the paper's claims, failures and figures."""
     lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
@@ -337,6 +359,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             + ", ".join(f"{LABELS.get(a, a)} {_episodes(table, a):.0f}" for a in agents_of(table)) + ".",
             "",
         ]
+        lines += optimum_markdown(table, meta.get("optimum") or {})
         if "ddqn" in agents_of(table) and len(settings_of(table)) > 1:
             how = ("so it was trained once per seed and those runs are reported on every setting (its rows, "
                    "figures and table entries repeat them)" if "ddqn" in meta.get("once_per_seed", ())

@@ -36,8 +36,13 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
     by = {(r["setting"], r["epoch"]): r for r in rows}
     assert by[2, 2]["loss_objective_0"] > 10 * by[1, 2]["loss_objective_0"]
     assert by[2, 2]["loss_objective_1"] == pytest.approx(by[1, 2]["loss_objective_1"], rel=1e-5)
+    # the known optimum of weights (1, 0.5): 23.7 - 0.5 * 19 = 14.2 on both settings (the global reward is the same);
+    # no test game's return may exceed it (each test game counts its first episode only)
+    assert record["summary"]["optimum"] == {"1": pytest.approx(14.2), "2": pytest.approx(14.2)}
+    assert max(r["test_return"] for r in rows) <= 14.2 + 1e-4
     with open(os.path.join(out, "summary.md")) as f:
-        assert "on mo:deep-sea-treasure-v0" in f.read()
+        summary = f.read()
+    assert "on mo:deep-sea-treasure-v0" in summary and "| optimum | 14.2 | 14.2 |" in summary
     before = open(os.path.join(out, "metrics.csv")).read()
     assert sweep.main(["--resume", out]) == 0  # finished: nothing reruns
     assert open(os.path.join(out, "metrics.csv")).read() == before
