@@ -132,6 +132,11 @@ def front(concave: bool = False) -> list[tuple[float, int]]:
     return sorted((float(sea[c]), -n) for c, n in steps.items() if sea[c] > 0)
 
 
+def true_front(params: EnvParams) -> list[tuple[float, int]]:
+    """The undiscounted Pareto front of `params`'s map (the front preset draws the agents' returns against it)."""
+    return front(bool(params.concave))
+
+
 def optimum(params: EnvParams) -> float | None:
     """The best undiscounted global return (`weights @ [treasure, time]`) any policy reaches within the time
     limit; None for a weight below 0 (then a dominated, longer episode can score more: the front does not say)."""

@@ -394,6 +394,7 @@ def domain(env_id: str) -> types.SimpleNamespace:
         check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
         optimum=functools.partial(optimum, env_id),  # (params) -> the best global return, or None (unknown)
+        true_front=None if env_id not in KNOWN_FRONTS else (lambda params: true_front(env_id)),  # (params) -> points
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one.

@@ -19,6 +19,8 @@ module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
   arbitrator weight map and the walls drawn over it; without it the map spans the visited positions.
 * `optimum(params)` (optional): the best undiscounted global return any policy reaches with these params, or
   None where unknown; summary.md reports every agent's final return beside it (Deep Sea Treasure's).
+* `true_front(params)` (optional): the undiscounted Pareto front, a list of vector returns; `--preset front`
+  draws the agents' returns against it.
 
 `mo:<gym id>` resolves to `importlib.import_module("envs.mo_gymnasium").domain(gym_id)`, which
 returns such an object (the MO-Gymnasium adapter's own module, issue 21 item 4).

@@ -21,7 +21,7 @@ from typing import Any
 import jax
 
 from experiments import presets as P
-from experiments import report, run_folder
+from experiments import front, report, run_folder
 from experiments.agent_views import AgentViews
 from experiments.grid_runner import GridRunner
 from experiments.runs import GridResult
@@ -56,6 +56,7 @@ class Sweep:
         self.plan: SweepPlan = make_plan(spec)
         self.grids = GridRunner(self.plan, self.problems)
         self.views = AgentViews(self.plan)
+        self.front = front.FrontRecorder(self.plan) if self.plan.preset.settings == front.FRONT else None
         self.tables: list[report.Table] = []
         self.pretrain_tables: list[report.Table] = []
         self.table_figures: list[str] = []  # drawn from metrics.csv at the end
@@ -116,6 +117,8 @@ class Sweep:
                                                     self.plan.module_names, diverged))
             self.views.weight_map(name, agent, result, diverged)
             self.views.rollout_gif(name, agent, result, diverged)
+            if self.front is not None:  # --preset front: the final policies' vector returns
+                self.front.add(name, agent, result, diverged)
         except checkpoint.CheckpointError:
             raise
         except Exception as e:  # noqa: BLE001 - keep every other agent's results
@@ -177,6 +180,7 @@ class Sweep:
                     budget_note=protocol.budget_note, comparable=protocol.comparable,
                     incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
                     views_notes=self.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
+                    front=None if self.front is None else self.front.record,
                     once_per_seed=[n for n, c in plan.configs.items() if self.grids.once_per_seed(c)])
 
     def _pretrain_markdown(self) -> str:
@@ -203,6 +207,9 @@ class Sweep:
                 meta = self._meta()
                 self.table_figures[:] = run_folder.draw_figures(self.out, report.concat(self.tables), self.spec.env,
                                                                 run_folder.figure_title(meta))
+                if self.front is not None and front.plot(os.path.join(self.out, "figures", "front.png"),
+                                                         self.front.record, P.LABELS, run_folder.figure_title(meta)):
+                    self.table_figures.append(os.path.join("figures", "front.png"))
         except Exception as e:  # noqa: BLE001
             self._fail("figures", e)
         self.views.save_maps()

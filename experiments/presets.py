@@ -62,11 +62,27 @@ def protocol(env: str) -> Any:
     return envs.protocol(env)
 
 
-def num_settings(env: str) -> int:
-    """How many reward settings the domain declares (`REWARD_SETTINGS`); imports it like `protocol`."""
+def num_settings(env: str, preset: str | None = None) -> int:
+    """How many reward settings the domain declares (`REWARD_SETTINGS`), or, for `--preset front`, how many
+    preference vectors it has (`experiments.front`); imports it like `protocol`."""
     import envs
 
+    if preset is not None and PRESETS[preset].settings == "front":
+        from experiments import front
+
+        return len(front.preferences(front.num_objectives(env)))
     return len(envs.domain(env).REWARD_SETTINGS)
+
+
+def setting_params(preset: str, env: str, k: int, overrides: dict[str, Any]) -> Any:
+    """Setting k's env params under `preset`: the domain's reward setting k, or preference k (`--preset front`)."""
+    import envs
+
+    if PRESETS[preset].settings == "front":
+        from experiments import front
+
+        return front.setting_params(env, k, overrides)
+    return envs.reward_settings(env, k, **overrides)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +92,7 @@ class Preset:
     name: str
     description: str
     agents: tuple[str, ...]
-    settings: str  # "all" | "comparable" | "incomparable": resolved by the domain's protocol (`settings_of`)
+    settings: str  # "all" | "comparable" | "incomparable" (the domain's protocol) | "front" (preference vectors)
     seeds: int = 5
     quick: bool = False  # the domain's small budget (Protocol.quick_episodes) instead of its full one
     pretrain: str = "none"  # none | one (one module pre-trained, frozen) | all (every module)
@@ -87,8 +103,8 @@ class Preset:
 
     def settings_of(self, env: str) -> tuple[int, ...]:
         """This preset's reward settings on `env`, 1-based."""
-        n = num_settings(env)
-        if self.settings == "all":
+        n = num_settings(env, self.name)
+        if self.settings in ("all", "front"):
             return tuple(range(1, n + 1))
         p = protocol(env)
         return (p.comparable,) if self.settings == "comparable" else (p.incomparable_setting(n),)
@@ -120,6 +136,11 @@ PRESETS: dict[str, Preset] = {
         Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
                "five) for the paper's three MRL agents (add GRACIAS's other arbitrators with --agents).",
                _PAPER_MRL, "all"),
+        Preset("front", "A preference front (MO domains: mo:<id>, deep_sea_treasure): each setting is a preference "
+               "vector, the global reward's weights (11 evenly spaced for two objectives), every module at its own "
+               "scale; per agent the final policies' mean vector returns, their hypervolume and the true front "
+               "where known (experiments/front.py).",
+               _BASELINES, "front", seeds=3),
     )
 }
 

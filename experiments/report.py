@@ -360,13 +360,17 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             "",
         ]
         lines += optimum_markdown(table, meta.get("optimum") or {})
-        if "ddqn" in agents_of(table) and len(settings_of(table)) > 1:
+        if meta.get("front"):  # --preset front (experiments/front.py): its section instead of the paper's claims
+            from experiments import front
+
+            lines += front.markdown(meta["front"], LABELS)
+        if "ddqn" in agents_of(table) and len(settings_of(table)) > 1 and not meta.get("front"):
             how = ("so it was trained once per seed and those runs are reported on every setting (its rows, "
                    "figures and table entries repeat them)" if "ddqn" in meta.get("once_per_seed", ())
                    else "its runs are the same on every setting")
             lines += ["DDQN learns from the global reward only, which no reward setting changes, and every setting "
                       f"gets the same seed keys: {how}.", ""]
-        lines += [
+        lines += [] if meta.get("front") else [
             "## The paper's claims at this budget",
             "",
             "Means over seeds; 'unclear' where the difference is within two standard errors of the "

@@ -55,7 +55,7 @@ def redraw(run_dir: str) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
     with open(os.path.join(run_dir, "config.json")) as f:
         meta = json.load(f)["summary"]
-    kept = [f for f in meta.get("figures", []) if "weight_map" in f]  # drawn from rollouts, not from the table
+    kept = [f for f in meta.get("figures", []) if "weight_map" in f or f.endswith("front.png")]  # not from the table
     meta["figures"] = draw_figures(run_dir, table, meta["env"], figure_title(meta)) + kept
     return write_summary(run_dir, table, meta)
 

@@ -238,7 +238,13 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
     preset = P.PRESETS[args.preset]
     try:
         protocol = P.protocol(args.env)
-        num_settings = P.num_settings(args.env)
+        if preset.settings == "front":
+            from experiments import front
+
+            problem = front.problem(args.env, dict(args.env_set))
+            if problem:
+                parser.error(problem)
+        num_settings = P.num_settings(args.env, args.preset)
     except ValueError as e:
         parser.error(f"--env {args.env}: {e}")
     domain_set: tuple[tuple[str, Any], ...] = ()
@@ -281,12 +287,13 @@ def _check_domain(parser: argparse.ArgumentParser, spec: SweepSpec) -> None:
     from gracias_jax.config import make_config
 
     try:
-        num_settings = P.num_settings(spec.env)
+        num_settings = P.num_settings(spec.env, spec.preset)
     except ValueError as e:
         parser.error(f"--env {spec.env}: {e}")
     if max(spec.settings) > num_settings:
         parser.error(f"reward setting(s) {[s for s in spec.settings if s > num_settings]} out of range: "
-                     f"{spec.env} has settings 1..{num_settings}")
+                     f"{spec.env} has settings 1..{num_settings}"
+                     + (" (preference vectors of --preset front)" if P.PRESETS[spec.preset].settings == "front" else ""))
     try:
         make_config(num_epochs=spec.num_epochs, train_steps_per_epoch=spec.steps_per_epoch,
                     test_episodes=spec.test_episodes, **spec.overrides)
@@ -294,7 +301,7 @@ def _check_domain(parser: argparse.ArgumentParser, spec: SweepSpec) -> None:
         parser.error(f"--set: {e}")
     try:
         for k in spec.settings:  # each setting's params checked by field and relation (envs.check)
-            envs.reward_settings(spec.env, k, **spec.env_overrides)
+            P.setting_params(spec.preset, spec.env, k, spec.env_overrides)
     except (ValueError, TypeError) as e:
         parser.error(f"--env-set: {e}")
     names = envs.make(spec.env)[0].module_names

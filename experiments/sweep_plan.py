@@ -67,7 +67,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
         pretrain_modules = tuple(range(len(module_names)))
     if not any(a in P.MRL_AGENTS for a in spec.agents):
         pretrain_modules = ()  # nothing would use them
-    setting_params = [envs.reward_settings(spec.env, k, **spec.env_overrides) for k in spec.settings]
+    setting_params = [P.setting_params(spec.preset, spec.env, k, spec.env_overrides) for k in spec.settings]
     # One process: the first --devices devices. Several (--distributed): every device of every host.
     devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: spec.devices]
     if jax.process_count() == 1 and len(devices) < spec.devices:

@@ -1,0 +1,240 @@
+"""`--preset front`: a sweep over preference vectors, the multi-objective community's way of reporting a method.
+
+On a domain whose global reward is a linear scalarisation `weights @ r` (MO-Gymnasium's `mo:<id>`, the pure-JAX
+`deep_sea_treasure`), setting k of this preset is preference vector k as the global reward's `weights`
+(`preferences`: 11 evenly spaced for two objectives, a simplex grid of step 1/5 for three) with every module
+at its own scale (setting 1's `module_scales`). The modules learn one objective each whatever the preference;
+the arbitrator and DDQN learn the preference's scalarised reward. After each agent's grid the final greedy
+policy of every (preference, seed) plays `test_episodes` games with fresh keys, and its mean vector return
+is kept (`FrontRecorder`); summary.md then gives, per agent, those mean vector returns, the hypervolume of
+each seed's points across preferences (the reference point stated), and figures/front.png draws them against
+the env's true front where it is known (the domain's optional `true_front(params)`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from typing import Any
+
+import numpy as np
+
+FRONT = "front"  # the preset's name (experiments.presets.PRESETS)
+DIVISIONS = {2: 10}  # preference grid steps per objective count: 1/10 for two (11 vectors), else 1/5
+# Reference points of the hypervolume as the MO literature uses them for an env: Deep Sea Treasure's is
+# (0, -25) (MORL-Baselines' Deep Sea Treasure examples; below every point of the front, time -19 at worst).
+REFERENCE_POINTS = {"deep_sea_treasure": ((0.0, -25.0), "Deep Sea Treasure's standard reference point in the "
+                                         "MO-RL literature, as MORL-Baselines' examples use it")}
+for _id in ("mo:deep-sea-treasure-v0", "mo:deep-sea-treasure-concave-v0"):
+    REFERENCE_POINTS[_id] = REFERENCE_POINTS["deep_sea_treasure"]
+
+
+def preferences(num_objectives: int) -> tuple[tuple[float, ...], ...]:
+    """Every weight vector on the simplex whose entries are multiples of 1/D (D = DIVISIONS, default 5),
+    the first objective's weight falling: (1, 0), (0.9, 0.1), ..., (0, 1) for two objectives."""
+    d = DIVISIONS.get(num_objectives, 5)
+    rows = [c for c in itertools.product(range(d + 1), repeat=num_objectives) if sum(c) == d]
+    return tuple(tuple(round(x / d, 10) for x in c) for c in sorted(rows, reverse=True))
+
+
+def num_objectives(env: str) -> int | None:
+    """The length of the global reward's `weights` (None: the domain has no such field, no front preset)."""
+    import envs
+
+    params = envs.make(env)[0].default_params
+    weights = getattr(params, "weights", None)
+    return None if weights is None else len(weights)
+
+
+def problem(env: str, env_set: dict[str, Any]) -> str | None:
+    """Why `--preset front` cannot run on `env` with these `--env-set` keys, or None."""
+    m = num_objectives(env)
+    if m is None:
+        return (f"--preset front needs a domain whose global reward is weights @ r (a 'weights' params field: "
+                f"mo:<id>, deep_sea_treasure); {env} has none")
+    if "weights" in env_set:
+        return "--preset front sets the global reward's weights itself (one preference per setting); drop --env-set weights"
+    return None
+
+
+def setting_params(env: str, k: int, overrides: dict[str, Any]) -> Any:
+    """Setting k of the front preset: setting 1's params (every module at its own scale) with preference k's
+    weights, checked as every setting is (`envs.check`)."""
+    import envs
+
+    prefs = preferences(num_objectives(env))
+    if not 1 <= k <= len(prefs):
+        raise ValueError(f"--preset front on {env} has settings 1..{len(prefs)} (one per preference), got {k}.")
+    params = envs.reward_settings(env, 1, **overrides).replace(weights=prefs[k - 1])
+    envs.check(env, params)
+    return params
+
+
+def hypervolume(points: np.ndarray, reference: np.ndarray) -> float:
+    """The volume dominated by `points` [n, M] (every objective maximised) and bounded below by `reference`;
+    points not strictly above the reference in every objective add nothing. Exact, by slicing the last
+    objective (fine for the few dozen points of a preference front)."""
+    points = np.asarray(points, np.float64).reshape(-1, len(reference))
+    points = points[np.all(points > reference, axis=1)]
+    if len(points) == 0:
+        return 0.0
+    if points.shape[1] == 1:
+        return float(points[:, 0].max() - reference[0])
+    levels = np.unique(points[:, -1])[::-1]  # from the top down: each slab between two levels
+    volume = 0.0
+    for top, below in zip(levels, list(levels[1:]) + [reference[-1]]):
+        above = points[points[:, -1] >= top][:, :-1]
+        volume += (top - below) * hypervolume(above, reference[:-1])
+    return float(volume)
+
+
+class FrontRecorder:
+    """The mean vector returns of every agent's final greedy policies, per (preference, seed): what summary.md's
+    front section and figures/front.png are drawn from (kept in the summary meta, so a redraw has them)."""
+
+    def __init__(self, plan: Any) -> None:
+        import envs
+
+        self.plan = plan
+        a = plan.spec
+        domain = envs.domain(a.env)
+        true = getattr(domain, "true_front", None)
+        reference = REFERENCE_POINTS.get(a.env)
+        self.record: dict[str, Any] = dict(
+            objectives=list(plan.module_names),
+            preferences={str(k): list(p.weights) for k, p in zip(a.settings, plan.setting_params)},
+            true_front=None if true is None else [list(map(float, x)) for x in true(plan.setting_params[0])],
+            reference_point=None if reference is None else list(reference[0]),
+            reference_note="" if reference is None else reference[1],
+            test_episodes=a.test_episodes, agents={})
+
+    def add(self, name: str, agent: Any, result: Any, diverged: set[tuple[int, int]]) -> None:
+        """Play the final greedy policies of agent `name`'s grid; keep their mean vector returns [S, R, M]."""
+        a = self.plan.spec
+        returns = vector_returns(self.plan, agent, result.learners)  # [S * R, M]
+        returns = returns.reshape(len(a.settings), a.seeds, -1)
+        self.record["agents"][name] = {
+            str(k): [None if (s, r) in diverged else [float(x) for x in returns[s, r]] for r in range(a.seeds)]
+            for s, k in enumerate(a.settings)}
+
+
+def vector_returns(plan: Any, agent: Any, learners: Any) -> np.ndarray:
+    """[runs, M]: each run's mean undiscounted vector return (`info["reward_vector"]` summed over an episode) over
+    `test_episodes` greedy games from fresh keys, to the episode's end or its time limit."""
+    import jax
+    import jax.numpy as jnp
+
+    from experiments.runs import flat_inputs
+
+    a = plan.spec
+    inputs = flat_inputs(a.seed + 3_000_017, a.seeds, plan.params)  # fresh keys, not the training ones
+    test_env = plan.runs_options.get("test_env")
+    if test_env is None:  # a vector domain: every run at once, its games vmapped
+        env, games = plan.env, a.test_episodes
+        horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
+        reset = lambda key, params: jax.vmap(env.reset, (0, None))(jax.random.split(key, games), params)  # noqa: E731
+        step = lambda key, s, act, params: jax.vmap(env.step, (0, 0, 0, None))(  # noqa: E731
+            jax.random.split(key, games), s, act, params)
+    else:  # host games: the test env's games, one run after another
+        env, games, horizon = test_env, test_env.num_envs, test_env.episode_cap
+        reset, step = env.reset, env.step
+
+    def play(learners: Any, params: Any, key: jax.Array) -> jax.Array:
+        k_reset, key = jax.random.split(key)
+        obs, state = reset(k_reset, params)
+
+        def body(carry, key):
+            obs, state, alive, total = carry
+            k_act, k_env = jax.random.split(key)
+            _, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, k_act, 0.0)
+            obs, state, _, terminated, truncated, info = step(k_env, state, action, params)
+            total = total + info["reward_vector"] * alive[:, None]
+            return (obs, state, alive & ~(terminated | truncated), total), None
+
+        m = len(plan.module_names)
+        carry = (obs, state, jnp.ones((games,), bool), jnp.zeros((games, m), jnp.float32))
+        (_, _, _, total), _ = jax.lax.scan(body, carry, jax.random.split(key, horizon))
+        return total.mean(axis=0)
+
+    if test_env is None:
+        return np.asarray(jax.jit(jax.vmap(play))(learners, inputs["params"], inputs["key"]))
+    one = jax.jit(play)
+    runs = inputs["key"].shape[0]
+    return np.stack([np.asarray(one(jax.tree.map(lambda x: x[i], learners),
+                                    jax.tree.map(lambda x: x[i], inputs["params"]), inputs["key"][i]))
+                     for i in range(runs)])
+
+
+def _seed_points(per_setting: dict[str, list], seed: int) -> np.ndarray:
+    rows = [v[seed] for v in per_setting.values() if v[seed] is not None]
+    return np.asarray(rows, np.float64)
+
+
+def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
+    """summary.md's '## Preference front' from a `FrontRecorder.record`."""
+    prefs, agents, names = record["preferences"], record["agents"], record["objectives"]
+    if not agents:
+        return []
+    vec = lambda x: "(" + ", ".join(f"{v:.3g}" for v in x) + ")"  # noqa: E731
+    lines = ["## Preference front", "",
+             f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every module "
+             "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
+             f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
+             "(diverged runs left out).", "",
+             "| setting | weights | " + " | ".join(labels.get(a, a) for a in agents) + " |",
+             "|---|---|" + "---|" * len(agents)]
+    for k, w in prefs.items():
+        cells = []
+        for a in agents:
+            rows = [x for x in agents[a][k] if x is not None]
+            cells.append(vec(np.mean(rows, axis=0)) if rows else "-")
+        lines.append(f"| {k} | {vec(w)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    ref = record["reference_point"]
+    if ref is None:
+        lines += ["No hypervolume: no standard reference point is known for this env (experiments/front.py, "
+                  "REFERENCE_POINTS).", ""]
+    else:
+        ref = np.asarray(ref, np.float64)
+        parts = []
+        for a in agents:
+            seeds = len(next(iter(agents[a].values())))
+            hv = np.asarray([hypervolume(_seed_points(agents[a], r), ref) for r in range(seeds)])
+            parts.append(f"{labels.get(a, a)} {hv.mean():.4g}" + (f" ± {hv.std(ddof=1):.2g}" if hv.size > 1 else ""))
+        text = (f"Hypervolume of each seed's points across the preferences (mean ± std over seeds), reference point "
+                f"{vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + ".")
+        if record["true_front"] is not None:
+            text += f" The true front's: {hypervolume(np.asarray(record['true_front']), ref):.4g}."
+        lines += [text, ""]
+    if record["true_front"] is None:
+        lines += ["The env's true front is not known here: the figure shows the agents' points alone.", ""]
+    return lines
+
+
+def plot(path: str, record: dict[str, Any], labels: dict[str, str], title: str) -> str | None:
+    """figures/front.png: every (preference, seed) point of each agent, the true front where known (2 objectives)."""
+    if len(record["objectives"]) != 2 or not record["agents"]:
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    if record["true_front"] is not None:
+        true = np.asarray(sorted(record["true_front"]))
+        ax.plot(true[:, 0], true[:, 1], "k--", marker="*", markersize=9, label="true front", zorder=1)
+    for marker, (a, per_setting) in zip("osD^vP", record["agents"].items()):
+        points = np.asarray([x for v in per_setting.values() for x in v if x is not None], np.float64)
+        if len(points):
+            ax.scatter(points[:, 0], points[:, 1], marker=marker, alpha=0.6, label=labels.get(a, a), zorder=2)
+    if record["reference_point"] is not None:
+        ax.scatter(*record["reference_point"], marker="x", color="grey", label="reference point", zorder=1)
+    ax.set_xlabel(f"{record['objectives'][0]} return")
+    ax.set_ylabel(f"{record['objectives'][1]} return")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path)
+    return path
