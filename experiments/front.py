@@ -13,6 +13,7 @@ the env's true front where it is known (the domain's optional `true_front(params
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 from typing import Any
@@ -37,6 +38,7 @@ def preferences(num_objectives: int) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(round(x / d, 10) for x in c) for c in sorted(rows, reverse=True))
 
 
+@functools.lru_cache(maxsize=None)
 def num_objectives(env: str) -> int | None:
     """The length of the global reward's `weights` (None: the domain has no such field, no front preset)."""
     import envs
@@ -206,7 +208,9 @@ def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
         if record["true_front"] is not None:
             text += f" The true front's: {hypervolume(np.asarray(record['true_front']), ref):.4g}."
         lines += [text, ""]
-    if record["true_front"] is None:
+    if len(names) != 2:
+        lines += [f"No front figure: figures/front.png draws two objectives, this env has {len(names)}.", ""]
+    elif record["true_front"] is None:
         lines += ["The env's true front is not known here: the figure shows the agents' points alone.", ""]
     return lines
 
