@@ -136,7 +136,8 @@ def test_td3_explores_exactly_as_ddpg(td3):
     act, act_ddpg = (jax.jit(jax.vmap(a.act, (None, None, 0, None))) for a in (arb, ddpg))
     for epsilon in (0.0, 0.3, 1.0):
         w = act(state, obs, keys, epsilon)
-        np.testing.assert_array_equal(w, act_ddpg(ddpg_state, obs, keys, epsilon))
+        # the same noise and clip; to 1e-6, not bit for bit: two compiled programs
+        np.testing.assert_allclose(w, act_ddpg(ddpg_state, obs, keys, epsilon), rtol=0, atol=1e-6)
     greedy = act(state, obs, keys, 0.0)
     np.testing.assert_allclose(greedy, np.broadcast_to(actor_w(state.actor, np.asarray(obs)), (256, K)), rtol=1e-5)
     assert np.all((w >= 0) & (w <= 1)) and np.mean(w == 1) > 0.1  # epsilon 1: noise reached the clip

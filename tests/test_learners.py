@@ -230,7 +230,8 @@ def test_gracias_acts_on_the_actors_weights_and_noisy_weights_stay_in_the_unit_b
     actor = agent.arbitrator.learner.weights(learners.arbitrator.actor, obs.arbitrator)
     q = agent.modules.q_values(learners.modules.params, agent.module_obs(obs))
     w, action = act(learners, obs, keys, 0.0)
-    np.testing.assert_array_equal(w, np.broadcast_to(actor, w.shape))  # epsilon 0: exactly the actor's w
+    # epsilon 0: the actor's w, to 1e-6 (the vmapped, jitted act and the eager actor are two compiled programs)
+    np.testing.assert_allclose(w, np.broadcast_to(actor, w.shape), rtol=0, atol=1e-6)
     np.testing.assert_array_equal(action, np.full(256, joint_action(actor, q)))
     noisy, action = act(learners, obs, keys, 1.0)
     assert np.all((noisy >= 0) & (noisy <= 1))

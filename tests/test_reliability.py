@@ -109,13 +109,16 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_
 
     alone = run_grid(runs, flat_inputs(0, 2, stack_settings([good])), 1, 2, jax.devices()[:1])
     for name, value in alone.metrics.items():  # the diverged runs did not disturb the others
-        np.testing.assert_array_equal(result.metrics[name][0], value[0], err_msg=name)
+        # to 1e-5: a grid of 2 runs and one of 4 are two compiled programs (bit-identical on the CPUs measured,
+        # not guaranteed on every one); a disturbance (a NaN, a shifted key) is O(1)
+        np.testing.assert_allclose(result.metrics[name][0], value[0], rtol=1e-5, atol=1e-6, err_msg=name)
 
     saved = []  # a grid whose every run has stopped runs no further chunk: epochs 3-4 are not played
     stopped = run_grid(runs, flat_inputs(0, 1, stack_settings([absurd])), 1, 1, jax.devices()[:1],
                        checkpoint_dir=str(tmp_path / "absurd"), checkpoint_every=1, on_checkpoint=saved.append)
     assert saved == [1, 4] and stopped.diverged_at[0, 0] == 1  # after epoch 2 (index 1) it saves as finished
-    np.testing.assert_array_equal(stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0])
+    np.testing.assert_allclose(stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0],
+                               rtol=1e-5, atol=1e-6)  # NaN where NaN; a grid of 1 run vs one of 4: two programs
 
 
 def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> GridResult:
@@ -233,8 +236,9 @@ def one_host():
 def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers(one_host):
     one, two, four = one_host[1], one_host[2], one_host[4]
     for name in one:
-        # Any number of devices >= 2 gives bit-identical numbers, whatever the runs per device (3, or 2 with padding).
-        np.testing.assert_array_equal(two[name], four[name], err_msg=name)
+        # Any number of devices >= 2 gives the same numbers, whatever the runs per device (3, or 2 with padding):
+        # bit-identical on the CPUs measured, but 3 and 2 runs per device are two compiled programs, so to 1e-5.
+        np.testing.assert_allclose(two[name], four[name], rtol=1e-5, atol=1e-6, err_msg=name)
         # XLA compiles the single-device program differently, so its float32 rounding differs (~1e-7
         # relative after the first updates, growing with training; docs/reliability.md): epoch 1 agrees to 1e-4.
         np.testing.assert_allclose(one[name][:, :, 0], four[name][:, :, 0], rtol=1e-4, atol=1e-5, err_msg=name)
@@ -251,5 +255,5 @@ def test_two_processes_with_two_devices_each_give_the_four_device_numbers(one_ho
         assert p.returncode == 0, err[-3000:]
     for out, _ in outputs:  # every process gathers every run's metrics
         metrics = _arrays(json.loads(out.split("RESULT", 1)[1]))
-        for name, value in one_host[4].items():
-            np.testing.assert_array_equal(metrics[name], value, err_msg=name)
+        for name, value in one_host[4].items():  # bit-identical on the CPUs measured; each process compiles its own
+            np.testing.assert_allclose(metrics[name], value, rtol=1e-5, atol=1e-6, err_msg=name)
