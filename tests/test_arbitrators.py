@@ -4,6 +4,8 @@ from the key the state carries. Then acting, and one tiny compiled run of each o
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -282,6 +284,55 @@ def test_sac_w_stays_in_the_unit_box_with_finite_log_prob_at_the_clipped_extreme
     assert np.mean(w[..., 0] == 1.0) > 0.3  # float32's tanh saturated: the corner itself, still inside
     _, log_prob = jax.jit(arb.sample)(params, jnp.tile(obs[:1], (4096, 1)), jax.random.PRNGKey(8))
     assert np.all(np.isfinite(log_prob))
+
+
+# --- every arbitrator that carries a PRNG key advances it ---------------------------------------
+
+def _is_key(path: tuple, leaf: Any) -> bool:
+    """A carried key: a leaf named `key` (a field or a dict entry), or a typed PRNG key array."""
+    name = getattr(path[-1], "name", getattr(path[-1], "key", None)) if path else None
+    return name == "key" or jax.dtypes.issubdtype(getattr(leaf, "dtype", np.float32), jax.dtypes.prng_key)
+
+
+def _key_data(leaf: jax.Array) -> np.ndarray:
+    return np.asarray(jax.random.key_data(leaf) if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key) else leaf)
+
+
+def carried_keys(state: Any) -> list[np.ndarray]:
+    return [_key_data(x) for p, x in jax.tree_util.tree_leaves_with_path(state) if _is_key(p, x)]
+
+
+def with_keys(state: Any, like: Any) -> Any:
+    """`state` with the carried keys of `like`, every other leaf its own."""
+    return jax.tree_util.tree_map_with_path(lambda p, x, y: y if _is_key(p, x) else x, state, like)
+
+
+def others(state: Any) -> list[np.ndarray]:
+    return [np.asarray(x) for p, x in jax.tree_util.tree_leaves_with_path(state) if not _is_key(p, x)]
+
+
+@pytest.mark.parametrize("name", arbitrators.names())  # the whole table: an arbitrator registered later too
+def test_an_arbitrator_that_carries_a_key_draws_each_update_from_a_new_one(name):
+    """An update that handed back the key it was given would draw the same noise on every update (a
+    persistent bias the losses do not show). So: the carried key changes on every update (k0, k1, k2
+    all differ), and an update's draws come from the key it is handed: the second update, given k1,
+    is another update than the same step given k0 again. TD3 and SAC draw in `update`, so for them
+    the second part must hold (an update that ignored its key would skip it otherwise)."""
+    arb = arbitrators.make(name, config(name), K, D)
+    state0 = arb.init(jax.random.PRNGKey(0))
+    if not carried_keys(state0):  # DDPG, Arbi-Q, equal weights: nothing to advance
+        assert name not in ("td3", "sac"), f"{name} carries no key"
+        return
+    batch, discount = batch_and_discount(3)
+    update = jax.jit(lambda state: arb.update(state, batch, discount)[0])
+    state1 = update(state0)
+    state2 = update(state1)
+    k0, k1, k2 = map(carried_keys, (state0, state1, state2))
+    for a, b, what in ((k0, k1, "first"), (k1, k2, "second"), (k0, k2, "first and second")):
+        assert all(not np.array_equal(x, y) for x, y in zip(a, b)), f"{name}: the {what} update kept its key"
+    replayed = update(with_keys(state1, state0))  # the second step, drawing from k0 again
+    draws = any(not np.array_equal(x, y) for x, y in zip(others(state2), others(replayed)))
+    assert draws or name not in ("td3", "sac"), f"{name}'s update does not draw from the key it carries"
 
 
 # --- the seam's checks and one compiled run each ---------------------------------------------
