@@ -9,6 +9,11 @@ The rules, in the order they are checked (each failure names its rule):
 * `module_names`: a non-empty tuple of distinct strings, one per module reward;
 * `num_actions`: an integer >= 1;
 * `params`: `params` is one unbatched `env.params_class`;
+* "no Python `if` on a traced value": `reset` and `step` trace under `jax.jit` (no `if`, `int()`,
+  `float()` or numpy call on a value computed from the key, state, action or params: `jnp.where`,
+  `jax.lax.cond`); the error names the env's own line that did it;
+* `array state`: every leaf of the state (and of the observation and info) is an array: no strings or
+  Python objects;
 * `observation`: `reset` and `step` return an `envs.core.Observation` whose `full`, `arbitrator` and one
   `modules[i]` per module are finite numeric arrays of fixed shape (1-D float vectors on a pure-JAX env:
   the networks are MLPs), the same after a step as after a reset;
@@ -35,7 +40,12 @@ terminated vs truncated) are not checked on it, since those games live outside J
 from __future__ import annotations
 
 import functools
-from typing import Any, Sequence
+import os
+import re
+import sys
+import sysconfig
+import traceback
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -57,10 +67,63 @@ def _fail(env: Any, rule: str, problem: str, fix: str) -> EnvCheckError:
     return EnvCheckError(f"{name} breaks the rule '{rule}': {problem}; {fix}.")
 
 
-RULES = ("module_names", "num_actions", "params", "observation", "step outputs", "module_rewards",
-         "final_observation", "jit equals eager", "vmap over keys", "auto-reset", "terminated vs truncated",
-         "action range")
+RULES = ("module_names", "num_actions", "params", "no Python `if` on a traced value", "array state", "observation",
+         "step outputs", "module_rewards", "final_observation", "jit equals eager", "vmap over keys", "auto-reset",
+         "terminated vs truncated", "action range")
 SKIPPABLE = ("jit equals eager", "vmap over keys")  # the costly ones, which a domain's own tests may do better
+
+# What JAX raises when Python asks a traced value for a concrete bool, int or numpy array (an `if`, `int()`,
+# `np.asarray`): TracerBoolConversionError is a ConcretizationTypeError.
+TRACER_ERRORS = (jax.errors.ConcretizationTypeError, jax.errors.TracerIntegerConversionError,
+                 jax.errors.TracerArrayConversionError)
+TRACED_RULE = "no Python `if` on a traced value"
+_TRACER_FIXES = {
+    jax.errors.TracerBoolConversionError: "branch with jnp.where(cond, x, y) or jax.lax.cond(cond, f, g, ...), "
+                                          "not a Python if / and / or / not",
+    jax.errors.TracerIntegerConversionError: "index with the traced value itself (jnp.asarray(table)[i], "
+                                             "jnp.take), not int() or a Python list",
+    jax.errors.TracerArrayConversionError: "compute with jnp, not numpy, on traced values",
+}
+_OTHER_TRACER_FIX = ("keep traced values in jnp: no int() / float() / bool() of them, and branch with jnp.where "
+                     "or jax.lax.cond")
+_LIBRARIES = ("jax", "jaxlib", "numpy", "flax", "gymnax")  # whose frames are not the env author's
+
+
+def _library_dirs() -> tuple[str, ...]:
+    dirs = [os.path.dirname(os.path.abspath(m.__file__)) + os.sep for m in map(sys.modules.get, _LIBRARIES)
+            if m is not None and getattr(m, "__file__", None)]
+    return tuple(dirs) + (os.path.abspath(sysconfig.get_paths()["stdlib"]) + os.sep,)
+
+
+def _user_line(error: BaseException) -> str:
+    """' at FILE:LINE (`source`)' of the deepest traceback frame outside JAX, numpy, flax, gymnax, the standard
+    library and this file: the env's own line that raised; '' when the traceback has none."""
+    skip, here = _library_dirs(), os.path.abspath(__file__)
+    for frame in reversed(traceback.extract_tb(error.__traceback__)):
+        path = os.path.abspath(frame.filename)
+        if path != here and not path.startswith(skip):
+            shown = os.path.relpath(path) if path.startswith(os.getcwd() + os.sep) else path
+            return f" at {shown}:{frame.lineno}" + (f" (`{frame.line.strip()}`)" if frame.line else "")
+    return ""
+
+
+def _traced(env: Any, fn: Callable[..., Any], *args: Any) -> Any:
+    """`fn(*args)` (a jitted call), with JAX's tracer errors turned into the rule they break."""
+    try:
+        return fn(*args)
+    except TRACER_ERRORS as e:
+        fix = next((f for cls, f in _TRACER_FIXES.items() if isinstance(e, cls)), _OTHER_TRACER_FIX)
+        raise _fail(env, TRACED_RULE, f"reset or step asked a traced value for a concrete value{_user_line(e)}: "
+                                      f"{type(e).__name__} under jax.jit (the trainer jits and vmaps the env)",
+                    fix) from None  # the env's line is in the message; JAX's own stays in __context__
+    except TypeError as e:
+        if "not a valid JAX type" not in str(e):
+            raise
+        what = re.search(r"value of type (<class '[^']+'>) at output component (\S+),", str(e))
+        where = f": a {what.group(1)} at {what.group(2)}" if what else f"{_user_line(e)}: {str(e).splitlines()[0]}"
+        raise _fail(env, "array state", f"reset or step returned a leaf that is not an array{where}",
+                    "keep only arrays in the state, the observation and info (jnp.int32 codes for labels; "
+                    "no Python objects, no numpy RNGs)") from None
 
 
 def check_env(env: ModularEnvironment, params: Any = None, key: jax.Array | None = None,
@@ -89,7 +152,7 @@ def check_env(env: ModularEnvironment, params: Any = None, key: jax.Array | None
     k_reset, k_step, k_rest = jax.random.split(key, 3)
     action = jnp.zeros(batch, jnp.int32)
     if games is None:  # reset and step compiled as one program (the eager run below compares with it)
-        reset, step = _jit(_reset_then_step, compiler_options)(env, k_reset, k_step, action, params)
+        reset, step = _traced(env, _jit(_reset_then_step, compiler_options), env, k_reset, k_step, action, params)
     else:  # host-side games: their own calls, in order
         reset = env.reset(k_reset, params)
         step = env.step(k_step, reset[1], action, params)
@@ -292,8 +355,8 @@ def _check_rollout(env: ModularEnvironment, key: jax.Array, params: Any, compile
         cap = min(int(params.max_steps_in_episode), ROLLOUT_CAP)
         params = params.replace(max_steps_in_episode=cap)
     steps = 2 * cap + 2
-    terminated, truncated, same, time = (np.asarray(x) for x in _jit(_rollout, compiler_options)(
-        (env, steps), key, params))
+    terminated, truncated, same, time = (np.asarray(x) for x in _traced(env, _jit(_rollout, compiler_options),
+                                                                        (env, steps), key, params))
     length = 0
     for t in range(steps):
         length += 1

@@ -11,6 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from flax import struct
+
 import envs
 from envs import registry
 from envs.protocol import EPISODES_PER_EPOCH, Protocol
@@ -189,6 +191,47 @@ class HostRandom(TreasureGrid):
         return obs, state, reward + np.float32(np.random.default_rng().random()), done, info  # not from the key
 
 
+class PythonIf(TreasureGrid):
+    def step_env(self, key, state, action, params):
+        obs, state, reward, done, info = super().step_env(key, state, action, params)
+        # the commonest first-domain mistake: a Python branch on a traced value
+        if reward > 0:
+            reward = 2.0 * reward
+        return obs, state, reward, done, info
+
+
+class NumpyOfTraced(TreasureGrid):
+    def step_env(self, key, state, action, params):
+        obs, state, reward, done, info = super().step_env(key, state, action, params)
+        return obs, state, jnp.float32(np.asarray(reward)), done, info
+
+
+class ListIndexedByAction(TreasureGrid):
+    def step_env(self, key, state, action, params):
+        obs, state, reward, done, info = super().step_env(key, state, action, params)
+        return obs, state, reward * [1.0, 1.0, 2.0, 2.0][action], done, info
+
+
+@struct.dataclass
+class LabelledState(treasure_grid.EnvState):
+    label: str = "start"
+
+
+class StringInState(TreasureGrid):
+    def reset_env(self, key, params):
+        obs, state = super().reset_env(key, params)
+        return obs, LabelledState(time=state.time, position=state.position)
+
+
+def test_a_python_if_on_a_traced_value_is_named_with_its_line_and_the_fix():
+    with pytest.raises(envs.EnvCheckError) as e:
+        envs.check_env(PythonIf())
+    message = str(e.value)
+    assert "breaks the rule 'no Python `if` on a traced value'" in message and "\n" not in message
+    assert "tests/test_domains.py:" in message and "(`if reward > 0:`)" in message  # the env's own line, not JAX's
+    assert "TracerBoolConversionError" in message and "jnp.where" in message and "jax.lax.cond" in message
+
+
 class NeverTruncated(TreasureGrid):
     def is_truncated(self, state, params):
         return jnp.zeros((), bool)
@@ -206,6 +249,9 @@ class TruncatedEarly(TreasureGrid):
     (HostRandom(), "jit equals eager", "use jnp.where / lax.cond and the key you are given"),
     (NeverTruncated(), "terminated vs truncated", "reached its time limit max_steps_in_episode=12 without ending"),
     (TruncatedEarly(), "terminated vs truncated", "step 3 of an episode is truncated, before the time limit"),
+    (NumpyOfTraced(), "no Python `if` on a traced value", "TracerArrayConversionError under jax.jit"),
+    (ListIndexedByAction(), "no Python `if` on a traced value", "jnp.asarray(table)[i]"),
+    (StringInState(), "array state", "a <class 'str'> at [1].label"),
 ])
 def test_a_broken_env_is_told_the_rule_it_breaks_and_the_fix(env, rule, fix):
     with pytest.raises(envs.EnvCheckError) as e:
