@@ -122,7 +122,8 @@ def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exp
     executed, greedy = greedy_choice(agent, runners.learners, runners.memory.data)
     # GRACIAS's w: "differs" means more than 1e-5, far below its exploration noise (width 0.1+) and far above
     # the float32 ulps by which the scan's w and the w recomputed here (two compiled programs) may differ
-    differs = np.any(np.abs(executed - greedy) > 1e-5, axis=-1) if executed.ndim == 3 else executed != greedy  # [RUNS, STEPS]
+    differs = (np.any(np.abs(executed - greedy) > 1e-5, axis=-1) if executed.ndim == 3
+               else executed != greedy)  # [RUNS, STEPS]
     epsilon = np.asarray(optax.linear_schedule(1.0, 0.25, DECAY)(np.arange(STEPS)))
     expected = epsilon * share_if_exploring
     if name == "gracias":
