@@ -13,8 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from flax import struct
 
 import gracias_jax as gj
+from envs.core import ModularEnvironment, Observation
 from gracias_jax import arbitrators
 from gracias_jax.arbitrators.base import Traits
 from gracias_jax.agent import joint_action
@@ -176,3 +178,89 @@ def test_arbiq_learns_on_the_index_of_the_module_that_acted():
     np.testing.assert_allclose(stats["arbitrator_loss"], 0.5 * (y - net(a.params, x0)[acted]) ** 2, rtol=1e-4)
     other = 1 - acted  # the loss on the index that did not act is another number
     assert abs(0.5 * (y - net(a.params, x0)[other]) ** 2 - float(stats["arbitrator_loss"])) > 1e-3
+
+
+# --- the corner metrics (w_corner, w0_<module>, w1_<module>) by hand, on a scripted w ------------------
+
+@struct.dataclass
+class TimedState:
+    time: jax.Array
+    length: jax.Array  # 2 or 5, drawn at reset: the test games end at different steps
+
+
+@struct.dataclass
+class TimedParams:
+    max_steps_in_episode: int = 50
+
+
+class Timed(ModularEnvironment):
+    """Nothing to learn: one action, zero rewards; the arbitrator sees the step t of the episode."""
+
+    module_names = ("a", "b")
+    params_class = TimedParams
+    num_actions = 1
+
+    def _obs(self, state: TimedState) -> Observation:
+        x = jnp.stack([state.time.astype(jnp.float32), 0.0])
+        return Observation(full=x, arbitrator=x, modules=(x, x))
+
+    def reset_env(self, key, params):
+        state = TimedState(jnp.zeros((), jnp.int32), jnp.where(jax.random.bernoulli(key), 2, 5))
+        return self._obs(state), state
+
+    def step_env(self, key, state, action, params):
+        state = state.replace(time=state.time + 1)
+        return (self._obs(state), state, jnp.float32(0.0), state.time >= state.length,
+                {"module_rewards": jnp.zeros(2, jnp.float32)})
+
+
+# w at step t (rows t = 0..4; then 0.3 everywhere): the corner band is 0.01 (gracias_jax.loop.CORNER)
+SCRIPT = np.array([[0.0, 1.0],  # exactly at 0 and at 1: a corner
+                   [0.995, 0.005],  # just inside the band at 1 and at 0: a corner
+                   [0.985, 0.0],  # 0.985 just outside the band: no corner, though w_b is at 0
+                   [0.5, 1.0],  # mixed: no corner, w_b at 1
+                   [1.0, 1.0],  # both at 1: a corner
+                   [0.3, 0.3]], np.float32)
+
+
+@dataclass(frozen=True)
+class Scripted(Traits):
+    label = "scripted"
+
+    def init(self, key: jax.Array) -> dict[str, jax.Array]:
+        return {}
+
+    def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
+        return jnp.asarray(SCRIPT)[jnp.minimum(obs[0].astype(jnp.int32), len(SCRIPT) - 1)]
+
+    def update(self, state: Any, batch: Any, discount: jax.Array) -> tuple[Any, jax.Array]:
+        return state, jnp.zeros(())
+
+
+arbitrators.register("scripted_w", lambda config, num_modules, obs_dim, nets, obs_shape: Scripted())
+
+
+def test_the_corner_metrics_count_the_scripted_w_of_live_test_steps_only():
+    """A game of length L counts its steps t = 0..L-1 (SCRIPT's first L rows); a game that ended (L = 2)
+    while the others play on (L = 5) counts nothing more. By hand, per game: corners 2 (L = 2) or 3
+    (t = 0, 1, 4); w_a at 0 once (t = 0); w_b at 0 once or twice (t = 1, 2); w_a at 1 once or twice
+    (t = 1, 4); w_b at 1 once or three times (t = 0, 3, 4). Each share is over all live steps."""
+    from experiments.report import saturation_columns
+
+    n, env = 8, Timed()
+    config = gj.make_config(agent="gracias", arbitrator="scripted_w", test_episodes=n, module_hidden=(4,),
+                            batch_size=4, buffer_size=8)
+    trainer = gj.make_trainer(config, env)
+    learners = trainer.init(jax.random.PRNGKey(0), env.default_params).learners
+    metrics = jax.device_get(jax.jit(trainer.evaluate)(learners, env.default_params, jax.random.PRNGKey(3)))
+    steps = round(float(metrics["test_length"]) * n)  # 2 n2 + 5 n5 live steps
+    n5 = (steps - 2 * n) // 3
+    n2 = n - n5
+    assert 0 < n5 < n and 2 * n2 + 5 * n5 == steps, f"both lengths must occur, got {steps} steps in {n} games"
+    np.testing.assert_allclose(metrics["w_corner"], (2 * n2 + 3 * n5) / steps, rtol=1e-6)
+    np.testing.assert_allclose(metrics["w_at0"], [(n2 + n5) / steps, (n2 + 2 * n5) / steps], rtol=1e-6)
+    np.testing.assert_allclose(metrics["w_at1"], [(n2 + 2 * n5) / steps, (n2 + 3 * n5) / steps], rtol=1e-6)
+    columns = saturation_columns({k: np.asarray(v)[None] for k, v in metrics.items()}, env.module_names, False,
+                                 lambda x: np.asarray(x).reshape(-1))  # the metrics.csv columns
+    np.testing.assert_allclose([columns[c][0] for c in ("w_corner", "w0_a", "w0_b", "w1_a", "w1_b")],
+                               [metrics["w_corner"], *metrics["w_at0"], *metrics["w_at1"]])
