@@ -30,12 +30,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--devices", type=int, default=None)
     args = parser.parse_args(argv)
 
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grid import shard_runs, use_host_devices
 
     use_host_devices(args.devices)
     import jax
     import numpy as np
-    from jax.sharding import Mesh, PartitionSpec as P
+    from jax.sharding import Mesh
 
     import envs
     from experiments.progress import Progress
@@ -58,10 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         def fn(inputs):  # every epoch in one chunk, from the first
             return batch.chunk(args.epochs)(batch.init(inputs), inputs, jax.numpy.int32(0))
 
-        if len(devices) > 1:
-            fn = jax.shard_map(fn, mesh=Mesh(np.array(devices), ("runs",)), in_specs=P("runs"), out_specs=P("runs"),
-                               check_vma=False)
-        return jax.jit(fn).lower(inputs).compile()
+        # the sweep's sharding of the run axis (each device on its own slice; one device: fn itself)
+        return jax.jit(shard_runs(fn, Mesh(np.array(devices), ("runs",)))).lower(inputs).compile()
 
     programs = {"without callback": compiled(None), "with callback": compiled(progress.on_epoch)}
     times: dict[str, list[float]] = {k: [] for k in programs}
