@@ -298,8 +298,10 @@ def _key_data(leaf: jax.Array) -> np.ndarray:
     return np.asarray(jax.random.key_data(leaf) if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key) else leaf)
 
 
-def carried_keys(state: Any) -> list[np.ndarray]:
-    return [_key_data(x) for p, x in jax.tree_util.tree_leaves_with_path(state) if _is_key(p, x)]
+def carried_keys(state: Any) -> list[Any]:
+    """The key leaves' data (or, on an abstract state from `jax.eval_shape`, their shapes)."""
+    return [x if isinstance(x, jax.ShapeDtypeStruct) else _key_data(x)
+            for p, x in jax.tree_util.tree_leaves_with_path(state) if _is_key(p, x)]
 
 
 def with_keys(state: Any, like: Any) -> Any:
@@ -319,12 +321,12 @@ def test_an_arbitrator_that_carries_a_key_draws_each_update_from_a_new_one(name)
     is another update than the same step given k0 again. TD3 and SAC draw in `update`, so for them
     the second part must hold (an update that ignored its key would skip it otherwise)."""
     arb = arbitrators.make(name, config(name), K, D)
-    state0 = arb.init(jax.random.PRNGKey(0))
-    if not carried_keys(state0):  # DDPG, Arbi-Q, equal weights: nothing to advance
+    if not carried_keys(jax.eval_shape(arb.init, jax.random.PRNGKey(0))):  # DDPG, Arbi-Q, equal w: nothing to advance
         assert name not in ("td3", "sac"), f"{name} carries no key"
         return
     batch, discount = batch_and_discount(3)
     update = jax.jit(lambda state: arb.update(state, batch, discount)[0])
+    state0 = jax.jit(arb.init)(jax.random.PRNGKey(0))
     state1 = update(state0)
     state2 = update(state1)
     k0, k1, k2 = map(carried_keys, (state0, state1, state2))
