@@ -33,10 +33,18 @@ from gracias_jax.grid import unflatten_runs
 def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int,
                   devices: list | None = None, checkpoint_dir: str | None = None, label: str = "grid",
                   games: Any = None, on_checkpoint: Callable[[int], None] | None = None,
-                  **options: Any) -> GridResult:
+                  on_start: Callable[[int], None] | None = None, **options: Any) -> GridResult:
     """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s.
-    `games`: the training env, whose games each checkpoint also saves if it can (`snapshot`)."""
+    `games`: the training env, whose games each checkpoint also saves if it can (`snapshot`). `on_start`
+    (the progress clock) is called once, by the first run that trains: the grid's clock, not each run's."""
     compiled: dict[Any, Any] = {}  # one compile for every run of the grid
+    started: list[int] = []
+
+    def start_once(first_epoch: int) -> None:
+        if on_start is not None and not started:
+            on_start(first_epoch)
+        started.append(first_epoch)
+
     done: list[GridResult] = []
     for i in range(num_settings * num_seeds):
         one = jax.tree.map(lambda x: x[i:i + 1], inputs)
@@ -48,7 +56,7 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
             result = grid_runs.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
                                         checkpoint_dir=where and os.path.join(where, "state"), label=label,
                                         compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
-                                        restore_games=saved and saved.restore, **options)
+                                        restore_games=saved and saved.restore, on_start=start_once, **options)
             if where:
                 _keep_final(where, result, runs.num_epochs)
         done.append(result)

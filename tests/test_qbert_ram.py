@@ -130,3 +130,28 @@ def test_killed_ram_sweep_resumes_on_the_same_games(tmp_path):
         whole_rows, cut_rows = a.read(), b.read()
     assert whole_rows.count("\n") == 4  # a header and 3 epochs
     assert cut_rows == whole_rows
+
+
+def test_a_greedy_game_is_recorded_from_the_consoles_screen(tmp_path):
+    """The rollout GIF of a host domain: one greedy game of game 0, its screens kept sparsely (at most about
+    2 x max_frames), drawn beside w."""
+    from PIL import Image
+
+    import gracias_jax as gj
+    from experiments import rollout
+
+    env, params = envs.make("qbert_ram", num_envs=2, max_episode_frames=400)  # 100 steps at most
+    test_env, _ = envs.make("qbert_ram", num_envs=1, max_episode_frames=400)
+    trainer = gj.make_trainer(gj.make_config(agent="gmq", buffer_size=100, train_steps_per_epoch=2), env,
+                              test_env=test_env)
+    learners = jax.jit(trainer.init)(jax.random.PRNGKey(0), params).learners
+    episode = rollout.record_host_episode(trainer.agent, env, learners, params, jax.random.PRNGKey(1), max_frames=5)
+    length = episode["length"]
+    assert 1 <= length <= 100 and episode["w"].shape == (length, 4) and episode["rewards"].shape == (length,)
+    screens = {id(episode["state_at"](t)) for t in range(length + 1)}
+    assert len(screens) <= 2 * 5 + 1  # sparse: not one screen per step
+    assert episode["state_at"](length).shape == (210, 160, 3)
+    path = rollout.draw_rollout_gif("qbert_ram", env, params, trainer.agent, episode, str(tmp_path / "g.gif"),
+                                    "GM-Q", max_frames=5)
+    with Image.open(path) as gif:
+        assert gif.n_frames <= 5 and gif.size[0] > 160
