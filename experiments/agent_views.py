@@ -60,7 +60,7 @@ class AgentViews:
         self.maps[f"{name}_visits"] = np.stack(visits)
         path = os.path.join(a.out, "figures", f"weight_map_{name}.png")
         title = (f"{P.LABELS.get(name, name)} on {a.env}: mean arbitrator weight per position "
-                 f"(final greedy policy, {a.map_episodes} episodes x {a.seeds} seeds)")
+                 f"(final greedy policy, {P.plural(a.map_episodes, 'episode')} x {P.plural(a.seeds, 'seed')})")
         if plan.primary:
             weight_map.plot_weight_map(path, maps, plan.module_names, bounds, title, walls)
         self.figures.append(os.path.relpath(path, a.out))

@@ -12,8 +12,9 @@ PATH_FLAGS = ("--out", "--resume", "--cache-dir")  # flags whose value is a path
 
 
 def command_line(prog: str, argv: Sequence[str], root: str = REPO_ROOT) -> str:
-    """`prog argv` as one shell line, with the paths of `PATH_FLAGS` relative to the repository root,
-    so that a run folder's config.json and summary.md name no machine's directories."""
+    """`prog argv` as one shell line, with the paths of `PATH_FLAGS` inside the repository relative to its
+    root, so that a run folder's config.json and summary.md name no machine's directories; a path outside
+    the repository is kept as the user typed it (relative to the root it would read `../../elsewhere/run1`)."""
     words, after_flag = [], False
     for word in argv:
         flag, eq, value = word.partition("=")
@@ -29,7 +30,10 @@ def command_line(prog: str, argv: Sequence[str], root: str = REPO_ROOT) -> str:
 def _relative(path: str, root: str) -> str:
     if not path or path.startswith("~"):  # "": no cache; "~/...": already names no machine
         return path
-    return os.path.relpath(os.path.abspath(path), root)
+    full, root = os.path.abspath(path), os.path.abspath(root)
+    if os.path.commonpath([full, root]) != root:  # outside the repository: as typed
+        return path
+    return os.path.relpath(full, root)
 
 
 def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:

@@ -138,7 +138,8 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
                color=COLORS.get(agent, "k"), label=LABELS.get(agent, agent), alpha=0.85)
     ax.set_xticks(x, [f"setting {s}" for s in settings])
     ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set_ylabel(f"final test return (last {SMOOTHING} epochs)")
+    epochs = len(np.unique(table["epoch"]))  # final_returns averages the last SMOOTHING epochs, or all of fewer
+    ax.set_ylabel(f"final test return (last {min(SMOOTHING, epochs)} epochs)")
     _legend(ax)
     ax.grid(axis="y", alpha=0.3)
     ax.set_title(title, fontsize=10)

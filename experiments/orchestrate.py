@@ -154,7 +154,10 @@ class Sweep:
             pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
                         f"(setting, seed), saved under modules/, frozen in "
                         f"{', '.join(x for x in a.agents if x in P.MRL_AGENTS)}")
-        return dict(preset=a.preset, env=a.env, description=plan.preset.description, command=a.command,
+        # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
+        description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
+                                        a.steps_per_epoch)
+        return dict(preset=a.preset, env=a.env, description=description, command=a.command,
                     started=plan.started, devices=len(plan.devices), episodes=a.episodes, num_epochs=a.num_epochs,
                     train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
                     settings=list(a.settings), pretrain=pretrain, timing=self.grids.timing, problems=self.problems,

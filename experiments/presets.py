@@ -17,7 +17,7 @@ per epoch (`train_episodes` in metrics.csv).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, Sequence
 
 ENVS = ("racetrack", "bunny_world")  # the built-in sweep domains; --env takes any other (envs/registry.py)
 EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
@@ -80,6 +80,9 @@ class Preset:
     seeds: int = 5
     quick: bool = False  # the domain's small budget (Protocol.quick_episodes) instead of its full one
     pretrain: str = "none"  # none | one (one module pre-trained, frozen) | all (every module)
+    # summary.md's first words for this preset, true on any domain and budget (`run_description` adds the run's
+    # own agents, domain, settings, seeds and budget); `description` (--help) may speak of the default domain.
+    lead: str = ""
 
     def budget(self, env: str) -> int:
         p = protocol(env)
@@ -106,22 +109,42 @@ PRESETS: dict[str, Preset] = {
         Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
                "about six minutes on 2 cores (380 s on a 2-core AMD EPYC), long enough for GM-Q's loss under "
                "incomparable scales to show.",
-               _BASELINES, "all", seeds=3, quick=True),
+               _BASELINES, "all", seeds=3, quick=True, lead="A small grid (the default preset)"),
         Preset("incomparable", "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
-               _BASELINES, "incomparable"),
+               _BASELINES, "incomparable", lead="The experiment of paper 5.2 (figure 3): incomparable module reward scales"),
         Preset("comparable", "Paper 5.3, figure 4 (appendix F: figure 6): comparable module reward scales (setting 1).",
-               _BASELINES, "comparable"),
+               _BASELINES, "comparable", lead="The experiment of paper 5.3 (figure 4): comparable module reward scales"),
         Preset("pretrained-one", "Paper 5.4, figure 5 (appendix F: figure 7): one module pre-trained and frozen; "
                "DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, "incomparable", pretrain="one"),
+               _PRETRAINED, "incomparable", pretrain="one",
+               lead="The experiment of paper 5.4 (figure 5): one module pre-trained and frozen, DDQN and GRACIAS-LFS "
+                    "from scratch"),
         Preset("pretrained-all", "Paper appendix D, figure 4: every module pre-trained and frozen, only the arbitrator "
                "learns; DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, "incomparable", pretrain="all"),
+               _PRETRAINED, "incomparable", pretrain="all",
+               lead="The experiment of paper appendix D: every module pre-trained and frozen, only the arbitrator "
+                    "learns; DDQN and GRACIAS-LFS from scratch"),
         Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
                "five) for the paper's three MRL agents (add GRACIAS's other arbitrators with --agents).",
-               _PAPER_MRL, "all"),
+               _PAPER_MRL, "all", lead="The experiment of paper 5.5 (figure 6, appendix C): the agents across the "
+                                        "domain's reward settings"),
     )
 }
+
+
+def plural(n: int, word: str) -> str:
+    """'1 seed', '3 seeds'."""
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def run_description(preset: str, env: str, agents: Sequence[str], settings: Sequence[int], seeds: int,
+                    num_epochs: int, steps_per_epoch: int) -> str:
+    """summary.md's first paragraph: the preset's lead and this run's own grid, so that every word is true of
+    the run (a user's domain, another budget or seed count), unlike the --help text written for the default."""
+    who = ", ".join(LABELS.get(a, a) for a in agents)
+    where = f"setting{'s' if len(settings) > 1 else ''} {', '.join(map(str, settings))}"
+    return (f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {plural(seeds, 'seed')}, "
+            f"{plural(num_epochs, 'epoch')} of {steps_per_epoch:,} training env steps per run.")
 
 
 def num_epochs(episodes: int) -> int:

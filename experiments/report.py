@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from experiments.presets import GRACIAS_AGENTS, LABELS
+from experiments.presets import GRACIAS_AGENTS, LABELS, plural
 
 Table = dict[str, np.ndarray]
 KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
@@ -175,6 +175,14 @@ def curves(table: Table, agent: str, setting: int, column: str = "test_return",
     return epochs, values
 
 
+def final_window_words(table: Table) -> str:
+    """What `final_returns` averaged, in words: 'its last 15 epochs', or all of a shorter run's epochs."""
+    epochs = len(np.unique(table["epoch"])) if table else 0
+    if epochs >= FINAL_WINDOW:
+        return f"its last {FINAL_WINDOW} epochs"
+    return f"all its {plural(epochs, 'epoch')} (the run is shorter than the {FINAL_WINDOW}-epoch window)"
+
+
 def final_returns(table: Table, agent: str, setting: int, window: int = FINAL_WINDOW) -> np.ndarray:
     """Per seed: the mean test return over the last `window` epochs (fewer if the run is shorter)."""
     _, values = curves(table, agent, setting)
@@ -304,7 +312,7 @@ def budget_markdown(meta: dict[str, Any]) -> list[str]:
     run_s = sum(t["run_s"] for t in meta.get("timing", {}).values())
     if run_s > 0:
         text += (f" At its measured speed {whose} budget for the same grid would take about "
-                 f"{run_s * paper / episodes / 60:.0f} min of training here ({meta['devices']} devices).")
+                 f"{run_s * paper / episodes / 60:.0f} min of training here ({plural(meta['devices'], 'device')}).")
     return ["## Budget", "", " ".join(filter(None, [text, meta.get("budget_note", "")])), ""]
 
 
@@ -318,7 +326,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
         f"- command: `{meta['command']}`",
         f"- started: {meta['started']}; devices: {meta['devices']}",
         f"- budget: {budget} = {meta['num_epochs']} epochs x {meta['train_steps_per_epoch']} env steps, "
-        f"{meta['test_episodes']} greedy test episodes per epoch; {meta['seeds']} seeds; settings "
+        f"{meta['test_episodes']} greedy test episodes per epoch; {plural(meta['seeds'], 'seed')}; settings "
         f"{', '.join(map(str, meta['settings']))}",
     ]
     if meta.get("pretrain"):
@@ -328,7 +336,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
         lines += [
             "## Final test return",
             "",
-            f"Mean ± std over seeds of each run's mean test return over its last {FINAL_WINDOW} epochs "
+            f"Mean ± std (ddof=1) over seeds of each run's mean test return over {final_window_words(table)} "
             "(greedy policy, mean of the epoch's test episodes). Diverged runs are left out.",
             "",
             final_table_markdown(table),
@@ -338,11 +346,16 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             "",
         ]
         if "ddqn" in agents_of(table) and len(settings_of(table)) > 1:
-            how = ("so it was trained once per seed and those runs are reported on every setting (its rows, "
-                   "figures and table entries repeat them)" if "ddqn" in meta.get("once_per_seed", ())
-                   else "its runs are the same on every setting")
-            lines += ["DDQN learns from the global reward only, which no reward setting changes, and every setting "
-                      f"gets the same seed keys: {how}.", ""]
+            if "ddqn" in meta.get("once_per_seed", ()):
+                lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
+                          "setting gets the same seed keys: so it was trained once per seed and those runs are "
+                          "reported on every setting (its rows, figures and table entries repeat them).", ""]
+            elif "once_per_seed" in meta:  # this domain's settings differ beyond the module rewards
+                lines += ["DDQN trained on each setting: this domain's reward settings differ beyond the module "
+                          "rewards.", ""]
+            else:  # folders written before once_per_seed was recorded (the paper's domains)
+                lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
+                          "setting gets the same seed keys: its runs are the same on every setting.", ""]
         lines += [
             "## The paper's claims at this budget",
             "",

@@ -333,5 +333,36 @@ def test_recorded_commands_name_paths_relative_to_the_repository_root():
         "--cache-dir", "", "--set", "module_lr=1e-3", "--env", "racetrack"])
     assert line == ("python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
                     "--set module_lr=1e-3 --env racetrack")
-    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out ../elsewhere/r"
+    # outside the repository: as the user typed it, not ../elsewhere/r (nor ../../x/run1 from a user's own folder)
+    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out /elsewhere/r"
+    assert cli.command_line("p", ["--out=/elsewhere/r"], root="/repo") == "p --out=/elsewhere/r"
+    assert cli.command_line("p", ["--out", "/repo/runs/r"], root="/repo") == "p --out runs/r"
+    outside = os.path.relpath(os.path.join(os.path.dirname(root), "x", "run1"))
+    assert cli.command_line("p", ["--out", outside]) == f"p --out {outside}"
     assert cli.command_line("p", ["--cache-dir", "~/.cache/x"]) == "p --cache-dir '~/.cache/x'"
+
+
+def test_summary_describes_its_own_run_on_a_users_domain(tmp_path):
+    """Every sentence is true of the run: no word of Racetrack on another domain, what the final return
+    averaged when the run is shorter than 15 epochs, '1 seed', and the description from the run's own grid."""
+    from experiments import presets
+
+    rows = [dict(agent=a, setting=1, seed=0, epoch=e, env_steps=50.0 * e, train_episodes=1.0,
+                 train_episodes_total=float(e), test_return=float(e), diverged=0)
+            for a in ("gracias", "ddqn") for e in (1, 2, 3)]
+    table = report.table_from_rows(rows)
+    for preset, env in (("default", "examples.treasure_grid"), ("comparable", "mo:deep-sea-treasure-v0")):
+        description = presets.run_description(preset, env, ["gracias", "ddqn"], [1], 1, 3, 50)
+        meta = dict(preset=preset, env=env, description=description, command="c", started="s", devices=1,
+                    episodes=30, num_epochs=3, train_steps_per_epoch=50, test_episodes=2, seeds=1, settings=[1],
+                    comparable=1, incomparable=1, budget_episodes=30, budget_from_paper=False, budget_note="")
+        text = open(report.write_summary(str(tmp_path / "summary.md"), table, meta)).read()
+        assert "racetrack" not in text.lower() and "380 s" not in text
+        assert f"on setting 1 of {env}, 1 seed, 3 epochs of 50 training env steps per run." in text
+        assert "; 1 seed; settings 1" in text and "1 seeds" not in text
+        assert "over all its 3 epochs (the run is shorter than the 15-epoch window)" in text
+        assert "last 15 epochs" not in text
+        np.testing.assert_allclose(report.final_returns(table, "gracias", 1), [2.0])  # what that sentence says
+    many = report.table_from_rows([dict(r, epoch=e) for r in rows[:1] for e in range(1, 21)])
+    assert report.final_window_words(many) == "its last 15 epochs"
+    assert presets.plural(1, "seed") == "1 seed" and presets.plural(2, "seed") == "2 seeds"
