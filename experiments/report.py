@@ -9,6 +9,7 @@ from a finished run folder alone (`python -m experiments.run_folder RUN_DIR`).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 from typing import Any, Sequence
 
@@ -201,16 +202,65 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if values.size else float("nan")
 
 
+# The one rule behind every verdict (summary.md, docs/results.md, the README's claims table via
+# experiments/diagnostics/claims.py). Stated in words in docs/results.md ("How the claims are judged").
+CONFIRMED, NOT_CONFIRMED, UNCLEAR = "confirmed", "not confirmed", "unclear"
+NOISE_SE = 2.0  # a difference counts when it exceeds this many standard errors
+RULE_WORDS = (
+    "Each claim is a comparison of per-seed numbers (final return: each run's mean test return over its last 15 "
+    "epochs, or all of a shorter run's; "
+    "speed: the mean test return over the whole run, the area under the learning curve per epoch) between two "
+    "agents or settings, judged per reward setting by one rule: the difference of the seed means counts when it "
+    "exceeds two standard errors of the difference (sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd, ddof=1). "
+    "'A above B' (A is better, B is slower or suboptimal, GM-Q degrades) is confirmed when A is above by more "
+    "than 2 SE, not confirmed when below by more than 2 SE, unclear in between. 'A as good as B' (GRACIAS is "
+    "good in every setting: as good as the best modular agent there; DDQN eventually comparable) is confirmed "
+    "unless A is below B by more than 2 SE. A claim over several settings is confirmed when every setting "
+    "confirms it; otherwise the verdict says which settings say what.")
+
+
+def difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(mean(a) - mean(b), its standard error from the seed spreads, ddof=1); SE NaN with fewer than 2 seeds."""
+    if a.size < 2 or b.size < 2:
+        return float(a.mean() - b.mean()) if a.size and b.size else float("nan"), float("nan")
+    se = float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
+    return float(a.mean() - b.mean()), se
+
+
+def side(a: np.ndarray, b: np.ndarray) -> int | None:
+    """+1: a above b by more than NOISE_SE standard errors; -1: below by more; 0: within; None: no SE (< 2 seeds).
+    Equal constant samples (SE 0, difference 0) are within."""
+    d, se = difference(a, b)
+    if not np.isfinite(se):
+        return None
+    if abs(d) <= NOISE_SE * se:
+        return 0
+    return 1 if d > 0 else -1
+
+
+def above(a: np.ndarray, b: np.ndarray) -> str:
+    """The verdict on the claim 'a is above b' (b slower, suboptimal, degraded)."""
+    return {1: CONFIRMED, -1: NOT_CONFIRMED, 0: UNCLEAR, None: UNCLEAR}[side(a, b)]
+
+
+def as_good_as(a: np.ndarray, b: np.ndarray) -> str:
+    """The verdict on the claim 'a is as good as b': confirmed unless a is below b by more than the noise."""
+    return {1: CONFIRMED, 0: CONFIRMED, -1: NOT_CONFIRMED, None: UNCLEAR}[side(a, b)]
+
+
+def in_ses(a: np.ndarray, b: np.ndarray) -> str:
+    """'+1.3 SE': the difference a - b in standard errors, for the tables' text."""
+    d, se = difference(a, b)
+    if not np.isfinite(se):
+        return "no SE"
+    return "0.0 SE" if se == 0 and d == 0 else f"{d / se:+.1f} SE" if se > 0 else ("+inf SE" if d > 0 else "-inf SE")
+
+
 def verdict(higher: np.ndarray, lower: np.ndarray) -> str:
-    """Is `higher` above `lower`? 'yes' / 'no', or 'unclear' within 2 standard errors of seed noise."""
+    """Is `higher` above `lower`? The rule's verdict on that claim (`above`)."""
     if not higher.size or not lower.size:
         return "-"
-    diff = higher.mean() - lower.mean()
-    var = lambda x: x.var(ddof=1) / x.size if x.size > 1 else 0.0
-    se = float(np.sqrt(var(higher) + var(lower)))
-    if abs(diff) <= 2 * se:
-        return "unclear (within seed noise)"
-    return "yes" if diff > 0 else "no"
+    return above(higher, lower)
 
 
 def plus_minus(values: np.ndarray) -> str:
@@ -230,73 +280,129 @@ def final_table_markdown(table: Table) -> str:
     return "\n".join(lines)
 
 
-def claims_markdown(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> str:
-    """The paper's qualitative claims (DESIGN section 4), with what this run measured for each.
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims as this run tests it, judged by the rule (`above` / `as_good_as`)."""
 
-    `comparable` / `incomparable`: the domain's settings of paper 5.3 / 5.2 (its PROTOCOL); None reads
-    them from the domain (which imports it)."""
+    key: str  # which claim: good, gmq_degrades, arbiq_suboptimal, arbiq_slower, ddqn_slower, ddqn_comparable, ...
+    agent: str  # the GRACIAS it is about (gracias, gracias_td3, gracias_sac)
+    claim: str  # the paper's words
+    measured: str  # the numbers per setting, with the difference in standard errors
+    verdict: str  # confirmed / not confirmed / unclear, or which settings say what
+    settings: tuple[int, ...] = ()
+    verdicts: tuple[str, ...] = ()  # per setting
+    margins: tuple[str, ...] = ()  # per setting: the difference the verdict judged, in SE ("best": GRACIAS is)
+
+
+MODULAR_RIVALS = ("gracias", "gracias_td3", "gracias_sac", "gmq", "arbiq")  # "good": as good as the best of these
+
+
+def claims(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> list[Claim]:
+    """The paper's qualitative claims (DESIGN section 4) that this run's agents and settings can test.
+
+    `comparable`: the domain's setting of paper 5.3 (its PROTOCOL); None reads it from the domain (which
+    imports it). `incomparable` is kept for callers that pass it; GM-Q's degradation is tested on every
+    other setting of the run."""
     agents, settings = set(agents_of(table)), settings_of(table)
-    fin = lambda a, s: final_returns(table, a, s)
-    auc = lambda a, s: mean_returns(table, a, s)
-    rows = []
-    # Every GRACIAS present (the paper's DDPG arbitrator, TD3, SAC) is checked against the baselines on its own.
-    variants = [a for a in GRACIAS_AGENTS if a in agents]
-    baselines = [a for a in ("gmq", "arbiq") if a in agents]
-    if len(settings) > 1 and baselines:
-        for g in variants:
-            spread = {a: max(_mean(fin(a, s)) for s in settings) - min(_mean(fin(a, s)) for s in settings)
-                      for a in [g] + baselines}
-            text = ", ".join(f"{LABELS[a]} {v:.1f}" for a, v in spread.items())
-            holds = "yes" if all(spread[g] <= v for v in spread.values()) else "no"
-            rows.append((f"{LABELS[g]} is robust across reward settings (smallest spread of the mean final return "
-                         "over settings)", text, holds))
-    comp, incomp = comparable, incomparable
-    if comp is None or incomp is None:
-        from experiments.presets import num_settings, protocol  # imports the domain (and JAX)
+    fin = lambda a, k: final_returns(table, a, k)
+    auc = lambda a, k: mean_returns(table, a, k)
+    out: list[Claim] = []
+    variants = [a for a in GRACIAS_AGENTS if a in agents]  # each GRACIAS present is judged on its own
+    for g in variants:  # GRACIAS is good in every setting: as good as the best modular agent there
+        rivals = [a for a in MODULAR_RIVALS if a in agents and a != g]
+        if not rivals:
+            continue
+        texts, verdicts, margins = [], [], []
+        for k in settings:
+            best = max([g] + rivals, key=lambda a: _mean(fin(a, k)))
+            if best == g:
+                texts.append(f"{k}: {_mean(fin(g, k)):.1f}, the best")
+                verdicts.append(CONFIRMED)
+                margins.append("best")
+            else:
+                margins.append(in_ses(fin(g, k), fin(best, k)))
+                texts.append(f"{k}: {_mean(fin(g, k)):.1f} vs {LABELS[best]} {_mean(fin(best, k)):.1f} "
+                             f"({margins[-1]})")
+                verdicts.append(as_good_as(fin(g, k), fin(best, k)))
+        out.append(Claim("good", g, f"{LABELS[g]} is good in every reward setting (final return as good as the best "
+                         f"of {', '.join(LABELS[a] for a in [g] + rivals)} in each)",
+                         "setting: " + "; ".join(texts), tally(settings, verdicts), tuple(settings), tuple(verdicts),
+                         tuple(margins)))
+    comp = comparable
+    if comp is None and "gmq" in agents:
+        from experiments.presets import protocol  # imports the domain (and JAX)
 
-        p = protocol(env)
-        comp, incomp = p.comparable, p.incomparable_setting(num_settings(env))
-    if "gmq" in agents and comp in settings and incomp in settings:
-        text = (f"final GM-Q, setting {comp}: {_mean(fin('gmq', comp)):.1f}; "
-                f"setting {incomp}: {_mean(fin('gmq', incomp)):.1f}")
-        rows.append((f"GM-Q degrades under incomparable scales (setting {incomp} below setting {comp})", text,
-                     verdict(fin("gmq", comp), fin("gmq", incomp))))
-    pairs = (("arbiq", "Arbi-Q is suboptimal (final return below {g})", fin, False),
-             ("arbiq", "Arbi-Q is slower (mean return over the run below {g})", auc, False),
-             ("ddqn", "DDQN is slower (mean return over the run below {g})", auc, False),
-             ("ddqn", "DDQN is eventually comparable (final return not clearly below {g})", fin, True))
+        comp = protocol(env).comparable
+    others = [k for k in settings if k != comp]
+    if "gmq" in agents and comp in settings and others:
+        texts = [f"{comp}: {_mean(fin('gmq', comp)):.1f}"]
+        texts += [f"{k}: {_mean(fin('gmq', k)):.1f} ({in_ses(fin('gmq', comp), fin('gmq', k))})" for k in others]
+        verdicts = [above(fin("gmq", comp), fin("gmq", k)) for k in others]
+        margins = [in_ses(fin("gmq", comp), fin("gmq", k)) for k in others]
+        out.append(Claim("gmq_degrades", "gmq", f"GM-Q degrades under incomparable scales (final return below its "
+                         f"setting {comp}'s)", "final GM-Q, setting " + "; ".join(texts), tally(others, verdicts),
+                         tuple(others), tuple(verdicts), tuple(margins)))
+    # (key, rival, words, measure, kind): kind "above": GRACIAS above the rival; "as_good": the rival as good.
+    pairs = [("arbiq_suboptimal", "arbiq", "Arbi-Q is suboptimal (final return below {g}'s)", fin, "above"),
+             ("arbiq_slower", "arbiq", "Arbi-Q is slower (mean return over the run below {g}'s)", auc, "above"),
+             ("ddqn_slower", "ddqn", "DDQN is slower (mean return over the run below {g}'s)", auc, "above"),
+             ("ddqn_comparable", "ddqn", "DDQN is eventually comparable (final return as good as {g}'s)", fin,
+              "as_good")]
     if env == "qbert":
-        pairs += (("gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards (final return "
-                   "below {g}; paper 5.3)", fin, False),)
-    checks = [(g, other, claim.format(g=LABELS[g]), measure, inverted)
-              for g in variants for other, claim, measure, inverted in pairs]
-    checks.append(("gracias", "gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return over the run above "
-                   "GRACIAS-LFS)", auc, False))
-    for g, other, claim, measure, inverted in checks:
+        pairs.append(("gmq_qbert", "gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards "
+                      "(final return below {g}'s; paper 5.3)", fin, "above"))
+    checks = [(key, g, other, words, measure, kind) for g in variants for key, other, words, measure, kind in pairs]
+    checks.append(("pretrained_faster", "gracias", "gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return "
+                   "over the run above GRACIAS-LFS's)", auc, "above"))
+    for key, variant, other, words, measure, kind in checks:
+        g = variant
+        if key.startswith("ddqn") and g == "gracias" and "gracias_lfs" in agents:
+            g = "gracias_lfs"  # DDQN learns from scratch: against GRACIAS from scratch, not a pre-trained one
         if not {g, other} <= agents:
             continue
-        texts, verdicts = [], []
-        for s in settings:
-            mine, o = measure(g, s), measure(other, s)
-            texts.append(f"{s}: {_mean(o):.1f} vs {_mean(mine):.1f}")
-            v = verdict(mine, o)
-            verdicts.append(("no" if v == "yes" else "yes") if inverted else v)
-        text = f"setting: {LABELS[other]} vs {LABELS[g]}: " + "; ".join(texts)
-        rows.append((claim, text, _tally(settings, verdicts)))
+        texts, verdicts, margins = [], [], []
+        for k in settings:
+            mine, theirs = measure(g, k), measure(other, k)
+            if kind == "above":  # GRACIAS above the rival
+                margins.append(in_ses(mine, theirs))
+                verdicts.append(above(mine, theirs))
+            else:  # the rival as good as GRACIAS
+                margins.append(in_ses(theirs, mine))
+                verdicts.append(as_good_as(theirs, mine))
+            texts.append(f"{k}: {_mean(theirs):.1f} vs {_mean(mine):.1f} ({margins[-1]})")
+        out.append(Claim(key, variant, words.format(g=LABELS[g]),
+                         f"setting: {LABELS[other]} vs {LABELS[g]}: " + "; ".join(texts), tally(settings, verdicts),
+                         tuple(settings), tuple(verdicts), tuple(margins)))
+    return out
+
+
+def claims_markdown(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> str:
+    """summary.md's table of `claims`: the paper's words, what this run measured, the rule's verdict."""
+    rows = claims(table, env, comparable, incomparable)
     if not rows:
         return "_No claim of the paper is testable with these agents and settings._"
-    lines = ["| the paper's claim | measured here | holds here? |", "|---|---|---|"]
-    lines += [f"| {c} | {t} | {h} |" for c, t, h in rows]
+    lines = ["| the paper's claim | measured here | verdict |", "|---|---|---|"]
+    lines += [f"| {c.claim} | {c.measured} | {c.verdict} |" for c in rows]
     return "\n".join(lines)
 
 
-def _tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
-    """'yes' / 'no' / 'unclear' when every setting agrees, else which settings say what."""
-    words = [v.split(" ")[0] for v in verdicts]
-    if len(set(words)) == 1:
+def tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
+    """One verdict when every setting agrees, else which settings say what ('confirmed in 2, 3; unclear in 1')."""
+    if not verdicts:
+        return "-"
+    if len(set(verdicts)) == 1:
         return verdicts[0]
-    return "; ".join(f"{w} in {', '.join(str(s) for s, x in zip(settings, words) if x == w)}"
-                     for w in dict.fromkeys(words))
+    return "; ".join(f"{w} in {', '.join(str(k) for k, x in zip(settings, verdicts) if x == w)}"
+                     for w in dict.fromkeys(verdicts))
+
+
+CLAIMS_HEADING = "## The paper's claims at this budget"
+
+
+def claims_section(table: Table, meta: dict[str, Any]) -> list[str]:
+    """summary.md's claims section (also rewritten into published folders by experiments.diagnostics.claims)."""
+    return [CLAIMS_HEADING, "", RULE_WORDS + " At small budgets and few seeds these say little.", "",
+            claims_markdown(table, meta["env"], meta.get("comparable"), meta.get("incomparable")), ""]
 
 
 def budget_markdown(meta: dict[str, Any]) -> list[str]:
@@ -356,15 +462,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             else:  # folders written before once_per_seed was recorded (the paper's domains)
                 lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
                           "setting gets the same seed keys: its runs are the same on every setting.", ""]
-        lines += [
-            "## The paper's claims at this budget",
-            "",
-            "Means over seeds; 'unclear' where the difference is within two standard errors of the "
-            "seed-to-seed noise. At small budgets these say little.",
-            "",
-            claims_markdown(table, meta["env"], meta.get("comparable"), meta.get("incomparable")),
-            "",
-        ]
+        lines += claims_section(table, meta)
     lines += budget_markdown(meta)
     if meta.get("pretrain_table"):
         lines += ["## Pre-trained modules", "", meta["pretrain_table"], ""]

@@ -243,3 +243,7 @@ def test_the_example_runs_through_the_sweep_and_writes_its_run_folder(tmp_path, 
     assert "No rollout GIFs: examples.treasure_grid exports no draw(ax, state, params)" in summary
     assert "trained 20 of the domain's default 500 episodes" in summary  # its PROTOCOL.episodes, not a paper's
     assert "| GRACIAS |" in summary and "None: every run finished" in summary
+    # every sentence is of this run (issue 28 item 4): no word of Racetrack, '1 seed', the epochs averaged
+    assert "racetrack" not in summary.lower() and "1 seeds" not in summary and "; 1 seed;" in summary
+    assert f"on settings 1, 2 of {EXAMPLE}, 1 seed, 2 epochs of 50 training env steps per run" in summary
+    assert "over all its 2 epochs" in summary and "over its last 15 epochs (greedy" not in summary

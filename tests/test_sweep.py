@@ -205,9 +205,9 @@ def test_qbert_summary_tests_the_papers_qbert_claims():
               ("gmq", 1): [50.0, 55.0, 60.0], ("gmq", 2): [10.0, 12.0, 14.0]}
     claims = report.claims_markdown(report.table_from_rows(_qbert_rows(finals)), "qbert")
     gmq_fails = next(line for line in claims.splitlines() if "GM-Q does not learn a good policy on Qbert" in line)
-    assert gmq_fails.endswith("| yes |") and "1: 55.0 vs 110.0; 2: 12.0 vs 110.0" in gmq_fails
+    assert gmq_fails.endswith("| confirmed |") and "1: 55.0 vs 110.0 (+6.2 SE); 2: 12.0 vs 110.0" in gmq_fails
     degrades = next(line for line in claims.splitlines() if "incomparable scales" in line)
-    assert "(setting 2 below setting 1)" in degrades and degrades.endswith("| yes |")
+    assert "(final return below its setting 1's)" in degrades and degrades.endswith("| confirmed |")
     assert "GM-Q does not learn a good policy on Qbert" not in report.claims_markdown(
         report.table_from_rows(_qbert_rows(finals)), "racetrack")
 
@@ -219,9 +219,9 @@ def test_running_average_is_a_trailing_mean_of_15():
 
 
 def test_verdict_says_unclear_within_seed_noise():
-    assert report.verdict(np.array([10.0, 11, 12]), np.array([0.0, 1, 2])) == "yes"
-    assert report.verdict(np.array([0.0, 1, 2]), np.array([10.0, 11, 12])) == "no"
-    assert report.verdict(np.array([0.0, 10, 5]), np.array([1.0, 9, 6])).startswith("unclear")
+    assert report.verdict(np.array([10.0, 11, 12]), np.array([0.0, 1, 2])) == "confirmed"
+    assert report.verdict(np.array([0.0, 1, 2]), np.array([10.0, 11, 12])) == "not confirmed"
+    assert report.verdict(np.array([0.0, 10, 5]), np.array([1.0, 9, 6])) == "unclear"
 
 
 def test_progress_counts_epochs_of_all_runs_and_ignores_padding():
@@ -361,7 +361,7 @@ def test_summary_describes_its_own_run_on_a_users_domain(tmp_path):
         assert f"on setting 1 of {env}, 1 seed, 3 epochs of 50 training env steps per run." in text
         assert "; 1 seed; settings 1" in text and "1 seeds" not in text
         assert "over all its 3 epochs (the run is shorter than the 15-epoch window)" in text
-        assert "last 15 epochs" not in text
+        assert "over its last 15 epochs (greedy" not in text
         np.testing.assert_allclose(report.final_returns(table, "gracias", 1), [2.0])  # what that sentence says
     many = report.table_from_rows([dict(r, epoch=e) for r in rows[:1] for e in range(1, 21)])
     assert report.final_window_words(many) == "its last 15 epochs"

@@ -1,0 +1,92 @@
+"""The one rule behind every verdict (experiments.report.claims), on synthetic numbers, and the published
+verdicts: README.md's claims table and each docs/results/*/summary.md claims section are the rule's output."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from experiments import report
+from experiments.diagnostics import claims as published
+
+
+def _table(finals: dict[tuple[str, int], list[float]], epochs: int = 2) -> report.Table:
+    """Rows whose every epoch's test return is the seed's final value (final = mean over the run)."""
+    return report.table_from_rows([
+        dict(agent=a, setting=k, seed=r, epoch=e, test_return=v, diverged=0)
+        for (a, k), values in finals.items() for r, v in enumerate(values) for e in range(1, epochs + 1)])
+
+
+def _claim(table: report.Table, key: str, agent: str = "gracias") -> report.Claim:
+    return next(c for c in report.claims(table, "racetrack", comparable=1) if c.key == key and c.agent == agent)
+
+
+def test_the_rule_counts_a_difference_beyond_two_standard_errors_with_ddof_1():
+    a, b = np.array([10.0, 12.0, 14.0]), np.array([0.0, 1.0, 2.0])
+    d, se = report.difference(a, b)
+    assert d == 11.0 and se == pytest.approx(np.sqrt(4.0 / 3 + 1.0 / 3))  # sample variances 4 and 1
+    assert report.above(a, b) == "confirmed" and report.above(b, a) == "not confirmed"
+    close = b + np.array([3.0, -1.0, 1.5])  # mean 2.17 above b's 1.0, within 2 SE
+    assert report.above(close, b) == "unclear"
+    assert report.as_good_as(b, close) == "confirmed" and report.as_good_as(b, a) == "not confirmed"
+    assert report.above(np.array([1.0]), np.array([0.0])) == "unclear"  # one seed: no standard error
+    assert report.in_ses(a, b) == f"{11.0 / se:+.1f} SE"
+
+
+def test_a_uniformly_poor_agent_with_the_smallest_spread_is_not_good_in_every_setting():
+    """The former criterion (smallest spread of the final return over settings) crowned such an agent."""
+    finals = {}
+    for k, (good, degrading) in enumerate([(100.0, 100.0), (95.0, 40.0), (105.0, 10.0)], start=1):
+        finals[("gracias", k)] = [good - 5, good, good + 5]  # best or tied everywhere, spread 10
+        finals[("gmq", k)] = [degrading - 5, degrading, degrading + 5]  # best in 1, far below in 2-3
+        finals[("arbiq", k)] = [-201.0, -200.0, -199.0]  # uniformly poor: spread 0, the smallest
+    table = _table(finals)
+    spreads = {a: np.ptp([np.mean(finals[(a, k)]) for k in (1, 2, 3)]) for a in ("gracias", "gmq", "arbiq")}
+    assert min(spreads, key=spreads.get) == "arbiq"  # what the old rule would have called robust
+    good = _claim(table, "good")
+    assert good.verdict == "confirmed" and good.margins == ("best", "best", "best")
+    # the same numbers with the poor agent's under GRACIAS's name: the claim is not confirmed in any setting
+    swap = {"gracias": "arbiq", "arbiq": "gracias", "gmq": "gmq"}
+    poor = _claim(_table({(swap[a], k): v for (a, k), v in finals.items()}), "good")
+    assert poor.verdict == "not confirmed" and poor.verdicts == ("not confirmed",) * 3
+    degrades = _claim(table, "gmq_degrades", "gmq")
+    assert degrades.verdict == "confirmed" and degrades.settings == (2, 3)
+    assert _claim(table, "arbiq_suboptimal").verdict == "confirmed"
+
+
+def test_a_claim_over_settings_says_which_settings_say_what():
+    finals = {("gracias", 1): [0.0, 1.0, 2.0], ("arbiq", 1): [0.5, 1.0, 1.5],  # within noise
+              ("gracias", 2): [10.0, 11.0, 12.0], ("arbiq", 2): [0.0, 1.0, 2.0]}  # far above
+    assert _claim(_table(finals), "arbiq_suboptimal").verdict == "unclear in 1; confirmed in 2"
+    assert report.tally((1, 2), ("confirmed", "confirmed")) == "confirmed"
+
+
+def test_ddqn_is_judged_against_gracias_from_scratch_when_a_run_has_it():
+    finals = {("gracias", 5): [90.0, 91.0, 92.0], ("gracias_lfs", 5): [0.0, 1.0, 2.0],
+              ("ddqn", 5): [40.0, 41.0, 42.0]}
+    slower = _claim(_table(finals), "ddqn_slower")
+    assert "DDQN vs GRACIAS-LFS" in slower.measured and slower.verdict == "not confirmed"
+
+
+def test_the_readme_and_docs_results_hold_the_rules_table():
+    table = published.readme_table()
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for doc in ("README.md", os.path.join("docs", "results.md")):
+        with open(os.path.join(root, doc)) as f:
+            assert table in f.read(), f"{doc}: run python -m experiments.diagnostics.claims --readme and paste it"
+    with open(os.path.join(root, "docs", "results.md")) as f:
+        assert report.RULE_WORDS in f.read()
+
+
+def test_every_published_summary_states_the_rules_verdicts(tmp_path):
+    import shutil
+
+    for name in published.all_folders():
+        copy = tmp_path / name
+        copy.mkdir()
+        for f in ("summary.md", "metrics.csv", "config.json"):
+            if os.path.isfile(os.path.join(published.RESULTS, name, f)):
+                shutil.copy(os.path.join(published.RESULTS, name, f), copy / f)
+        assert not published.rewrite_claims(str(copy)), f"{name}: python -m experiments.diagnostics.claims --write-summaries"
