@@ -205,7 +205,7 @@ def test_qbert_summary_tests_the_papers_qbert_claims():
               ("gmq", 1): [50.0, 55.0, 60.0], ("gmq", 2): [10.0, 12.0, 14.0]}
     claims = report.claims_markdown(report.table_from_rows(_qbert_rows(finals)), "qbert")
     gmq_fails = next(line for line in claims.splitlines() if "GM-Q does not learn a good policy on Qbert" in line)
-    assert gmq_fails.endswith("| confirmed |") and "1: 55.0 vs 110.0 (+6.2 SE); 2: 12.0 vs 110.0" in gmq_fails
+    assert gmq_fails.endswith("| confirmed |") and "1: 55.0 vs 110.0 (+8.5 SE); 2: 12.0 vs 110.0" in gmq_fails
     degrades = next(line for line in claims.splitlines() if "incomparable scales" in line)
     assert "(final return below its setting 1's)" in degrades and degrades.endswith("| confirmed |")
     assert "GM-Q does not learn a good policy on Qbert" not in report.claims_markdown(
