@@ -77,7 +77,9 @@ class TrainConfig:
     td3_target_noise: float = bounded(0.1, lo=0)
     td3_noise_clip: float = bounded(0.25, lo=0)
     td3_policy_delay: int = bounded(2, kind=int, lo=1)
-    # SAC's own (Haarnoja et al. 2018, learned temperature): initial alpha 1, target entropy -K.
+    # SAC's own (Haarnoja et al. 2018, learned temperature): initial alpha 1, target entropy -K on w in [0,1]^K
+    # (-0.31K on SAC's [-1,1] scale); -K(1 + log 2), the [-1,1] default carried over, measured no better
+    # (docs/deviations.md, issue 28 item 5).
     sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
     sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
 

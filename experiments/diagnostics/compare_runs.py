@@ -104,8 +104,8 @@ def markdown(specs: Sequence[str], se: bool = False) -> str:
                 cells += [""] * (3 + len(extra))
                 continue
             final, mean, corner, w, far = v[s]
-            share = f"{100 * np.nanmean(corner):.{1 if se else 0}f}%"
-            cells += [spread(final), spread(mean), "" if np.all(np.isnan(corner)) else share]
+            share = "" if np.all(np.isnan(corner)) else f"{100 * np.nanmean(corner):.{1 if se else 0}f}%"
+            cells += [spread(final), spread(mean), share]
             if se:
                 cells += ["" if np.all(np.isnan(x)) else " / ".join(f"{y:.2f}" for y in x) for x in (w, far)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
