@@ -205,9 +205,9 @@ def test_qbert_summary_tests_the_papers_qbert_claims():
               ("gmq", 1): [50.0, 55.0, 60.0], ("gmq", 2): [10.0, 12.0, 14.0]}
     claims = report.claims_markdown(report.table_from_rows(_qbert_rows(finals)), "qbert")
     gmq_fails = next(line for line in claims.splitlines() if "GM-Q does not learn a good policy on Qbert" in line)
-    assert gmq_fails.endswith("| yes |") and "1: 55.0 vs 110.0; 2: 12.0 vs 110.0" in gmq_fails
+    assert gmq_fails.endswith("| confirmed |") and "1: 55.0 vs 110.0 (+8.5 SE); 2: 12.0 vs 110.0" in gmq_fails
     degrades = next(line for line in claims.splitlines() if "incomparable scales" in line)
-    assert "(setting 2 below setting 1)" in degrades and degrades.endswith("| yes |")
+    assert "(final return below its setting 1's)" in degrades and degrades.endswith("| confirmed |")
     assert "GM-Q does not learn a good policy on Qbert" not in report.claims_markdown(
         report.table_from_rows(_qbert_rows(finals)), "racetrack")
 
@@ -219,9 +219,9 @@ def test_running_average_is_a_trailing_mean_of_15():
 
 
 def test_verdict_says_unclear_within_seed_noise():
-    assert report.verdict(np.array([10.0, 11, 12]), np.array([0.0, 1, 2])) == "yes"
-    assert report.verdict(np.array([0.0, 1, 2]), np.array([10.0, 11, 12])) == "no"
-    assert report.verdict(np.array([0.0, 10, 5]), np.array([1.0, 9, 6])).startswith("unclear")
+    assert report.verdict(np.array([10.0, 11, 12]), np.array([0.0, 1, 2])) == "confirmed"
+    assert report.verdict(np.array([0.0, 1, 2]), np.array([10.0, 11, 12])) == "not confirmed"
+    assert report.verdict(np.array([0.0, 10, 5]), np.array([1.0, 9, 6])) == "unclear"
 
 
 def test_progress_counts_epochs_of_all_runs_and_ignores_padding():
@@ -333,5 +333,36 @@ def test_recorded_commands_name_paths_relative_to_the_repository_root():
         "--cache-dir", "", "--set", "module_lr=1e-3", "--env", "racetrack"])
     assert line == ("python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
                     "--set module_lr=1e-3 --env racetrack")
-    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out ../elsewhere/r"
+    # outside the repository: as the user typed it, not ../elsewhere/r (nor ../../x/run1 from a user's own folder)
+    assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out /elsewhere/r"
+    assert cli.command_line("p", ["--out=/elsewhere/r"], root="/repo") == "p --out=/elsewhere/r"
+    assert cli.command_line("p", ["--out", "/repo/runs/r"], root="/repo") == "p --out runs/r"
+    outside = os.path.relpath(os.path.join(os.path.dirname(root), "x", "run1"))
+    assert cli.command_line("p", ["--out", outside]) == f"p --out {outside}"
     assert cli.command_line("p", ["--cache-dir", "~/.cache/x"]) == "p --cache-dir '~/.cache/x'"
+
+
+def test_summary_describes_its_own_run_on_a_users_domain(tmp_path):
+    """Every sentence is true of the run: no word of Racetrack on another domain, what the final return
+    averaged when the run is shorter than 15 epochs, '1 seed', and the description from the run's own grid."""
+    from experiments import presets
+
+    rows = [dict(agent=a, setting=1, seed=0, epoch=e, env_steps=50.0 * e, train_episodes=1.0,
+                 train_episodes_total=float(e), test_return=float(e), diverged=0)
+            for a in ("gracias", "ddqn") for e in (1, 2, 3)]
+    table = report.table_from_rows(rows)
+    for preset, env in (("default", "examples.treasure_grid"), ("comparable", "mo:deep-sea-treasure-v0")):
+        description = presets.run_description(preset, env, ["gracias", "ddqn"], [1], 1, 3, 50)
+        meta = dict(preset=preset, env=env, description=description, command="c", started="s", devices=1,
+                    episodes=30, num_epochs=3, train_steps_per_epoch=50, test_episodes=2, seeds=1, settings=[1],
+                    comparable=1, incomparable=1, budget_episodes=30, budget_from_paper=False, budget_note="")
+        text = open(report.write_summary(str(tmp_path / "summary.md"), table, meta)).read()
+        assert "racetrack" not in text.lower() and "380 s" not in text
+        assert f"on setting 1 of {env}, 1 seed, 3 epochs of 50 training env steps per run." in text
+        assert "; 1 seed; settings 1" in text and "1 seeds" not in text
+        assert "over all its 3 epochs (the run is shorter than the 15-epoch window)" in text
+        assert "over its last 15 epochs (greedy" not in text
+        np.testing.assert_allclose(report.final_returns(table, "gracias", 1), [2.0])  # what that sentence says
+    many = report.table_from_rows([dict(r, epoch=e) for r in rows[:1] for e in range(1, 21)])
+    assert report.final_window_words(many) == "its last 15 epochs"
+    assert presets.plural(1, "seed") == "1 seed" and presets.plural(2, "seed") == "2 seeds"
