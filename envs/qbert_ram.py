@@ -318,8 +318,7 @@ class QbertRAM(ModularEnvironment):
         return self.games.screen(index)
 
     def close(self) -> None:
-        for ale in self.games.games:
-            del ale
+        """Drop the consoles (the object is unusable afterwards)."""
         self.games.games = []
 
 
