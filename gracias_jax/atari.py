@@ -18,7 +18,7 @@ and plugs it into the trainer's two seams (`ale_seams`):
 plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
 the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
 `make_trainer`'s options here: `max_test_steps`, `global_reward_scale`, `conv`,
-`dense`, `verbose`. (`make_qbert_train_step`, `make_qbert_epoch_fns` and
+`dense`, `lax_conv`, `verbose`. (`make_qbert_train_step`, `make_qbert_epoch_fns` and
 `make_qbert_train` are deprecated aliases of it.)
 
 What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.train`):
@@ -67,6 +67,8 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
   because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
   Q-learners forward s' apart from s; the agent draws its parameters with the
   "rbg" PRNG (`Agent.param_rng`: faster compiles). Measured numbers: docs/qbert.md, "Training on Qbert".
+  `lax_conv=True` (a `make_trainer` option) uses `nn.Conv` instead, for the GPU comparison
+  (`benchmarks/gpu_check.sh`); the same parameters, so a checkpoint loads under either.
 """
 
 from __future__ import annotations
@@ -200,10 +202,11 @@ class NatureQNet(nn.Module):
     num_actions: int
     dense: int = NATURE_DENSE
     conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+    lax_conv: bool = False  # `NatureTorso`'s: nn.Conv instead of SliceConv, same parameters
 
     @nn.compact
     def __call__(self, frames: jax.Array) -> jax.Array:
-        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv))(frames)))
+        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv), self.lax_conv)(frames)))
         return nn.Dense(self.num_actions)(x)
 
 
@@ -214,10 +217,11 @@ class CNNActor(nn.Module):
     normalize: bool = False
     dense: int = NATURE_DENSE
     conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+    lax_conv: bool = False
 
     @nn.compact
     def __call__(self, frames: jax.Array) -> jax.Array:
-        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv))(frames)))
+        x = nn.relu(nn.Dense(self.dense)(NatureTorso(tuple(self.conv), self.lax_conv)(frames)))
         return squash_weights(self, nn.Dense(self.num_modules)(x), self.normalize)
 
 
@@ -226,10 +230,11 @@ class CNNCritic(nn.Module):
 
     dense: int = NATURE_DENSE
     conv: Sequence[tuple[int, int, int]] = NATURE_CONV
+    lax_conv: bool = False
 
     @nn.compact
     def __call__(self, frames: jax.Array, w: jax.Array) -> jax.Array:
-        x = jnp.concatenate([NatureTorso(tuple(self.conv))(frames), w.astype(jnp.float32)], axis=-1)
+        x = jnp.concatenate([NatureTorso(tuple(self.conv), self.lax_conv)(frames), w.astype(jnp.float32)], axis=-1)
         x = nn.relu(nn.Dense(self.dense)(x))
         return nn.Dense(1)(x)[..., 0]
 
@@ -497,15 +502,18 @@ class BatchedGames:
 # The Qbert agent and seams: `loop.make_trainer` on an env whose `trainer_family` is "ale"
 
 
-def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE) -> Agent:
-    """`agent.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game."""
+def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE,
+                     lax_conv: bool = False) -> Agent:
+    """`agent.Agent` with CNN learners: its `act` picks a* = argmax_a sum_i w_i Q_i for one game.
+    `lax_conv`: every torso uses `nn.Conv` instead of `SliceConv` (same parameters)."""
     c = config
     module_rewards = module_rewards_for(c, env)
     k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
-    shape, conv = FRAME + (STACK,), tuple(conv)
-    nets = dict(module=NatureQNet(env.num_actions, dense, conv), actor=CNNActor(k, c.normalize_weights, dense, conv),
-                critic=CNNCritic(dense, conv), index=NatureQNet(k, dense, conv),
-                gaussian_actor=NatureQNet(2 * k, dense, conv))  # SAC: the same CNN, mean and log-std of w's [2K]
+    shape, conv, lc = FRAME + (STACK,), tuple(conv), lax_conv
+    nets = dict(module=NatureQNet(env.num_actions, dense, conv, lc),
+                actor=CNNActor(k, c.normalize_weights, dense, conv, lc), critic=CNNCritic(dense, conv, lc),
+                index=NatureQNet(k, dense, conv, lc),
+                gaussian_actor=NatureQNet(2 * k, dense, conv, lc))  # SAC: the same CNN, mean and log-std of w's [2K]
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
@@ -523,17 +531,19 @@ def check_vector_steps(config: TrainConfig, num_games: int) -> None:
 
 def ale_seams(
     config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = QBERT_MAX_TEST_STEPS,
-    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, verbose: bool = True,
+    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, lax_conv: bool = False,
+    verbose: bool = True,
 ) -> tuple[Agent, FrameReplay, BatchedGames]:
     """The "ale" family of `loop.make_trainer`: CNN learners, `FrameReplay`, `BatchedGames`.
 
     `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
-    stay in game points). Prints the replay memory estimate unless `verbose=False`. `test_env`
+    stay in game points). `lax_conv=True`: `nn.Conv` torsos instead of `SliceConv` (for GPUs).
+    Prints the replay memory estimate unless `verbose=False`. `test_env`
     is built (`num_envs = test_episodes`) when the epoch first needs it and none was given.
     """
     c, e = config, env.num_envs
     check_vector_steps(c, e)
-    agent = make_qbert_agent(config, env, conv, dense)
+    agent = make_qbert_agent(config, env, conv, dense, lax_conv)
     memory = FrameReplay(agent, ring_steps(c.buffer_size, e), global_reward_scale)
     if verbose:
         print(describe_replay(c.buffer_size, e, env.num_modules, memory.num_weights, agent.num_modules), flush=True)

@@ -180,7 +180,7 @@ def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrai
     `num_envs = test_episodes` when it is first needed and none was given; vector envs test on
     vmapped copies of `env`). `pretrained` maps module index -> one module's parameters (as saved
     by `gracias_jax.checkpoint.save_module`); they replace the random initialisation. `options` are
-    the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `verbose`).
+    the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
     """
     family = getattr(env, "trainer_family", "vector")
     if family not in FAMILIES:

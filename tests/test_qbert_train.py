@@ -290,6 +290,16 @@ def test_slice_conv_equals_lax_conv():
     assert y.shape == (3, 7 * 7 * 64)
 
 
+def test_nature_qnet_lax_conv_gives_the_same_q_values():
+    """`lax_conv` reaches the Q-network (make_trainer's option for the GPU check): same parameters, same Q."""
+    x = jax.random.randint(jax.random.PRNGKey(2), (2, 84, 84, 4), 0, 256).astype(jnp.uint8)
+    fast, lax_conv = atari.NatureQNet(5), atari.NatureQNet(5, lax_conv=True)
+    params = jax.jit(fast.init)(jax.random.PRNGKey(3), x)
+    q = jax.jit(fast.apply)(params, x)
+    np.testing.assert_allclose(q, jax.jit(lax_conv.apply)(params, x), rtol=1e-4, atol=1e-5)
+    assert q.shape == (2, 5)
+
+
 def test_nature_network_sizes():
     key, frames = jax.random.PRNGKey(0), jnp.zeros((2, 84, 84, 4), jnp.uint8)
     params = jax.eval_shape(atari.NatureQNet(5).init, key, frames[0])
