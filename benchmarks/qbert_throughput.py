@@ -18,13 +18,15 @@ Each timed repeat is one compiled `lax.scan` of `steps` vector steps of
 arbitrator, ALE stepping, frame-ring writes, and one update of every learner
 per vector step: 4 Double-DQN modules + DDPG, batch `--batch-size`), learning
 from the first step. Alongside, the same scan with learning switched off
-(acting + ALE + replay writes only) shows where the time goes.
+(acting + ALE + replay writes only) shows where the time goes. `--lax-conv` builds every
+torso with `nn.Conv` instead of `SliceConv` (the GPU comparison: benchmarks/gpu_check.sh).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import math
 import os
 import platform
 import statistics
@@ -79,7 +81,8 @@ def time_sizes(args: argparse.Namespace, timers, progress) -> list[tuple[int, tu
 def machine_line(args: argparse.Namespace, load_before: float, what: str, after: str = "after") -> str:
     import ale_py
 
-    return (f"Machine: {cpu_name()}, {os.cpu_count()} cores, {jax.devices()[0].platform.upper()} "
+    device = jax.devices()[0]
+    return (f"Machine: {cpu_name()}, {os.cpu_count()} cores, {device.platform.upper()} {device.device_kind} "
             f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
             f"{datetime.date.today().isoformat()}. {what}, ALE threads {args.num_threads or 'default'}. "
             f"1-min load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} {after}.")
@@ -134,7 +137,7 @@ def time_jitted(num_envs: int, steps: int, repeats: int, seed: int, num_threads:
 
 
 def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int, agent: str,
-                  batch_size: int, learn: bool):
+                  batch_size: int, learn: bool, lax_conv: bool = False):
     """A generator: each next() times one compiled scan of `steps` vector steps with learning (or
     with learning switched off), in env-steps/s."""
     import envs
@@ -145,7 +148,7 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
     config = gj.make_config(**{**atari.QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
                                "buffer_size": max(10_000, 2 * batch_size * num_envs),
                                "learning_starts": 0 if learn else 10**9, "train_steps_per_epoch": num_envs})
-    trainer = gj.make_trainer(config, env, verbose=False)
+    trainer = gj.make_trainer(config, env, verbose=False, lax_conv=lax_conv)
 
     def play(runner, t0):
         def body(runner, t):
@@ -165,23 +168,39 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
     env.close()
 
 
+def not_timed():
+    """Stands in for the acting-only timer under --no-acting (one compile fewer per size)."""
+    while True:
+        yield math.nan, math.nan
+
+
+def _num(x: float, fmt: str) -> str:
+    return "not timed" if math.isnan(x) else format(x, fmt)
+
+
 def train_main(args: argparse.Namespace) -> None:
     load_before = os.getloadavg()[0]
-    timers = lambda n: tuple(time_training(n, args.steps, args.repeats, args.seed, args.num_threads,  # noqa: E731
-                                           args.agent, args.batch_size, learn) for learn in (True, False))
+
+    def timers(n):
+        timer = lambda learn: time_training(n, args.steps, args.repeats, args.seed, args.num_threads,  # noqa: E731
+                                            args.agent, args.batch_size, learn, args.lax_conv)
+        return timer(True), not_timed() if args.no_acting else timer(False)
+
     progress = lambda n, learn, act: (  # noqa: E731
         f"num_envs={n}: learning {learn[0]:.1f} env-steps/s ({learn[0] / n:.2f} vector steps/s), "
-        f"acting only {act[0]:.0f} env-steps/s")
+        f"acting only {_num(act[0], '.0f')} env-steps/s")
     rows = [(n, *learn, *act) for n, learn, act in time_sizes(args, timers, progress)]
     print()
-    print(machine_line(args, load_before, f"Agent {args.agent}, batch {args.batch_size}, {args.steps} vector "
-                                          f"steps x {args.repeats} repeats"))
+    conv = "lax.conv (nn.Conv)" if args.lax_conv else "SliceConv"
+    print(machine_line(args, load_before, f"Agent {args.agent}, batch {args.batch_size}, convolutions {conv}, "
+                                          f"{args.steps} vector steps x {args.repeats} repeats"))
     print()
     print("| games per run (E) | learning: env-steps/s | updates/s (per learner) | learning, per CPU s "
           "| acting + ALE + replay only: env-steps/s | per CPU s |")
     print("|---:|---:|---:|---:|---:|---:|")
     for n, wall, cpu, act_wall, act_cpu in rows:
-        print(f"| {n} | {wall:,.1f} | {wall / n:,.2f} | {cpu:,.1f} | {act_wall:,.0f} | {act_cpu:,.0f} |")
+        print(f"| {n} | {wall:,.1f} | {wall / n:,.2f} | {cpu:,.1f} | {_num(act_wall, ',.0f')} "
+              f"| {_num(act_cpu, ',.0f')} |")
     print()
     learners = {"gracias": "4 modules + the DDPG arbitrator", "arbiq": "4 modules + the DQN arbitrator",
                 "gmq": "4 modules", "ddqn": "one network"}[args.agent]
@@ -200,7 +219,13 @@ def main() -> None:
     parser.add_argument("--agent", default="gracias", choices=("gracias", "gmq", "arbiq", "ddqn"),
                         help="--train: which agent (default gracias)")
     parser.add_argument("--batch-size", type=int, default=32, help="--train: minibatch per learner (default 32)")
+    parser.add_argument("--lax-conv", action="store_true",
+                        help="--train: nn.Conv torsos instead of SliceConv (same parameters; for GPUs)")
+    parser.add_argument("--no-acting", action="store_true",
+                        help="--train: skip the acting-only scan (half the compiles)")
     args = parser.parse_args()
+    if (args.lax_conv or args.no_acting) and not args.train:
+        parser.error("--lax-conv and --no-acting time training: add --train")
     if args.train:
         return train_main(args)
 
