@@ -134,3 +134,22 @@ def _leaf_at(tree: Any, path: tuple) -> Any:
     for key in path:
         tree = getattr(tree, key.name) if hasattr(key, "name") else tree[key.idx]
     return tree
+
+
+HOST_BATCH = "one env already steps a batch of num_envs games on the host. Build it with num_envs = (runs x games)."
+
+
+def no_vmap(what: str, fix: str = HOST_BATCH):
+    """Decorate a host call (ALE's FFI, an `io_callback`) so that `jax.vmap` raises "`what` cannot be
+    jax.vmap-ped: `fix`" instead of handing one batch of host games a batch of handles or stepping them twice."""
+
+    def decorate(fn):
+        wrapped = jax.custom_batching.custom_vmap(fn)
+
+        @wrapped.def_vmap
+        def _rule(axis_size, in_batched, *args):
+            raise ValueError(f"{what} cannot be jax.vmap-ped: {fix}")
+
+        return wrapped
+
+    return decorate

@@ -47,7 +47,7 @@ from flax import struct
 from gymnax.environments import spaces
 from jax.experimental import io_callback
 
-from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
 from gracias_jax.fields import FLOATS, bounded
 
@@ -207,22 +207,6 @@ class HostGames:
             game.close()
 
 
-def _no_vmap(name: str):
-    """Wrap a host call so that jax.vmap raises instead of stepping the same Python games twice."""
-
-    def decorate(fn):
-        wrapped = jax.custom_batching.custom_vmap(fn)
-
-        @wrapped.def_vmap
-        def _rule(axis_size, in_batched, *args):
-            raise ValueError(f"MO-Gymnasium env {name} cannot be jax.vmap-ped: one env already steps a batch of "
-                             "num_envs games on the host. Build it with num_envs = (runs x games).")
-
-        return wrapped
-
-    return decorate
-
-
 class MOGymnasium(ModularEnvironment):
     """`num_envs` games of one MO-Gymnasium id; module i is objective i. Built per id by `domain(id)`."""
 
@@ -248,11 +232,11 @@ class MOGymnasium(ModularEnvironment):
         packed = jax.ShapeDtypeStruct((e, 2 * d + m + 2), jnp.float32)  # HostGames.step's layout
         io = io_callback
 
-        @_no_vmap("reset")
+        @no_vmap(f"MO-Gymnasium env {self.name}.reset")
         def host_reset(token_in, seeds):
             return io(self.games.reset, (token, obs), token_in, seeds, ordered=False)
 
-        @_no_vmap("step")
+        @no_vmap(f"MO-Gymnasium env {self.name}.step")
         def host_step(token_in, actions):
             token_out, x = io(self.games.step, (token, packed), token_in, actions, ordered=False)
             return token_out, x[:, :d], x[:, d:2 * d], x[:, 2 * d:2 * d + m], x[:, -2] > 0.5, x[:, -1] > 0.5

@@ -50,7 +50,7 @@ import numpy as np
 from flax import struct
 from gymnax.environments import spaces
 
-from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
 from gracias_jax.atari import QBERT_CONFIG
@@ -62,6 +62,8 @@ INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
 ACTION_NAMES = ("NOOP", "UP", "RIGHT", "LEFT", "DOWN")
 MINIMAL_ACTION_INDEX = (0, 2, 3, 4, 5)
 
+ALE_BATCH = ("one Qbert env already steps a batch of num_envs ALE games in C++. Build it with num_envs = "
+             "(runs x envs) and reshape.")
 FRAME_SHAPE = (84, 84, 4)  # height, width, stacked frames (newest last)
 
 
@@ -169,24 +171,6 @@ def require_ale() -> Any:
     return ale_py
 
 
-def _no_vmap(name: str):
-    """Wrap an FFI call so that jax.vmap raises instead of feeding C++ a batch of handles."""
-
-    def decorate(fn):
-        wrapped = jax.custom_batching.custom_vmap(fn)
-
-        @wrapped.def_vmap
-        def _rule(axis_size, in_batched, *args):
-            raise ValueError(
-                f"Qbert.{name} cannot be jax.vmap-ped: one Qbert env already steps a batch of "
-                "num_envs ALE games in C++. Build it with num_envs = (runs x envs) and reshape."
-            )
-
-        return wrapped
-
-    return decorate
-
-
 class Qbert(ModularEnvironment):
     """A batch of `num_envs` ALE Q*bert games with the paper's four reward modules."""
 
@@ -236,12 +220,12 @@ class Qbert(ModularEnvironment):
         )
         self._handle, xla_reset, xla_step = self.vector_env.xla()
 
-        @_no_vmap("reset")
+        @no_vmap("Qbert.reset", ALE_BATCH)
         def _reset(handle, seeds):
             handle, (frames, info) = xla_reset(handle, seed=seeds)
             return handle, frames, info["lives"]
 
-        @_no_vmap("step")
+        @no_vmap("Qbert.step", ALE_BATCH)
         def _step(handle, ale_actions):
             handle, (frames, score, terminated, truncated, info) = xla_step(handle, ale_actions)
             return handle, frames, score, terminated, truncated, info["lives"]

@@ -41,7 +41,7 @@ from flax import struct
 from gymnax.environments import spaces
 from jax.experimental import io_callback
 
-from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params
+from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
 from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, REWARD_SETTINGS, EnvParams, require_ale
 from envs.qbert_rewards import BONUS_LOOKBACK, decompose, module_rewards
@@ -191,22 +191,6 @@ class RamGames:
         return self.games[i].getScreenRGB()
 
 
-def _no_vmap(name: str):
-    """Wrap a host call so that jax.vmap raises instead of stepping the same games twice."""
-
-    def decorate(fn):
-        wrapped = jax.custom_batching.custom_vmap(fn)
-
-        @wrapped.def_vmap
-        def _rule(axis_size, in_batched, *args):
-            raise ValueError(f"QbertRAM.{name} cannot be jax.vmap-ped: one env already steps a batch of num_envs "
-                             "ALE games on the host. Build it with num_envs = (runs x games).")
-
-        return wrapped
-
-    return decorate
-
-
 class QbertRAM(ModularEnvironment):
     """`num_envs` ALE Q*bert games observed through their RAM, with the paper's four reward modules."""
 
@@ -233,12 +217,12 @@ class QbertRAM(ModularEnvironment):
         first = jax.ShapeDtypeStruct((e, d + 1), jnp.float32)
         packed = jax.ShapeDtypeStruct((e, 2 * d + 5), jnp.float32)  # RamGames.step's layout
 
-        @_no_vmap("reset")
+        @no_vmap("QbertRAM.reset")
         def host_reset(token_in, seeds):
             token_out, x = io_callback(self.games.reset, (token, first), token_in, seeds, ordered=False)
             return token_out, x[:, :d], x[:, d].astype(jnp.int32)
 
-        @_no_vmap("step")
+        @no_vmap("QbertRAM.step")
         def host_step(token_in, actions):
             token_out, x = io_callback(self.games.step, (token, packed), token_in, actions, ordered=False)
             ints = x[:, 2 * d:2 * d + 3].astype(jnp.int32)  # score, lives at the last obs, lives at the next
