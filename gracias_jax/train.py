@@ -25,7 +25,7 @@ The pixel and host-stepped domains' seams are `gracias_jax.atari` and `gracias_j
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -34,7 +34,7 @@ from flax import struct
 from gracias_jax import replay
 from gracias_jax.agent import Agent, Learners, make_agent
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_trainer
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step
 
 
 @struct.dataclass
@@ -155,25 +155,3 @@ def vector_seams(config: TrainConfig, env: Any, test_env: Any = None) -> tuple[A
     agent = make_agent(config, env, example_obs)
     return agent, FlatReplay(agent, config.buffer_size), VmapRuns(env, config.test_episodes)
 
-
-# The factories below are the trainer's surface before `make_trainer` (issue 22): one-line aliases.
-
-
-def make_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-                    ) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, pretrained=...)`; (agent, init, train_step)."""
-    t = make_trainer(config, env, pretrained=pretrained)
-    return t.agent, t.init, t.train_step
-
-
-def make_epoch_fns(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-                   ) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, pretrained=...)`; (agent, init, epoch)."""
-    t = make_trainer(config, env, pretrained=pretrained)
-    return t.agent, t.init, t.epoch
-
-
-def make_train(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None
-               ) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
-    """Deprecated: `make_trainer(config, env, pretrained=...).train`, a pure `train(key, env_params)`."""
-    return make_trainer(config, env, pretrained=pretrained).train

@@ -249,8 +249,7 @@ def test_seeds_give_distinct_initial_parameters(chain):
 
 def test_one_trainer_for_every_env_family(chain):
     """`make_trainer` picks the seams by the env's `trainer_family` (none: the vector domains'),
-    refuses an unknown family, reports `updates` and the epsilon the epoch's last step acted with,
-    and the deprecated factories still return their tuples."""
+    refuses an unknown family, and reports `updates` and the epsilon the epoch's last step acted with."""
     env, params = chain
     config = gj.make_config(agent="ddqn", **TINY)
     trainer = gj.make_trainer(config, env)
@@ -260,8 +259,6 @@ def test_one_trainer_for_every_env_family(chain):
     schedule = optax.linear_schedule(config.epsilon_start, config.epsilon_end, config.epsilon_decay_steps)
     assert float(metrics["epsilon"]) == pytest.approx(float(schedule(TINY["train_steps_per_epoch"] - 1)), rel=1e-6)
     assert set(trainer.evaluate(runner.learners, params, jax.random.PRNGKey(1))) <= set(metrics)
-    assert [len(f(config, env)) for f in (gj.make_train_step, gj.make_epoch_fns)] == [3, 3]
-    assert callable(gj.make_train(config, env))
 
     class Odd(Chain):
         trainer_family = "odd"
