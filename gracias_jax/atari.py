@@ -18,8 +18,7 @@ and plugs it into the trainer's two seams (`ale_seams`):
 plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
 the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
 `make_trainer`'s options here: `max_test_steps`, `global_reward_scale`, `conv`,
-`dense`, `verbose`. (`make_qbert_train_step`, `make_qbert_epoch_fns` and
-`make_qbert_train` are deprecated aliases of it.)
+`dense`, `verbose`.
 
 What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.train`):
 
@@ -74,7 +73,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import flax.linen as nn
 import jax
@@ -84,7 +83,7 @@ from flax import struct
 
 from gracias_jax.agent import Agent, Learners, make_learners, module_rewards_for
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step, make_trainer
+from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step
 from gracias_jax.networks import squash_weights
 
 FRAME = (84, 84)  # one greyscale frame
@@ -375,11 +374,6 @@ def stacks(ring: FrameRing, tau: jax.Array, env: jax.Array) -> tuple[jax.Array, 
     return stack(0), stack(1)
 
 
-def ring_nbytes(ring: FrameRing) -> int:
-    return sum(x.nbytes for x in jax.tree.leaves(ring))
-
-
-
 @dataclass(frozen=True)
 class FrameReplay:
     """The replay seam on pixels (`train.ReplaySeam`): a `FrameRing` of `steps` vector steps.
@@ -569,26 +563,3 @@ def describe_replay(buffer_size: int, num_envs: int, num_env_modules: int, num_w
 
 def _mb(n: int) -> str:
     return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
-
-
-# The factories below are the Qbert trainer's surface before `make_trainer` (issue 22): one-line aliases.
-
-
-def make_qbert_train_step(config: TrainConfig, env: Any, pretrained: dict[int, Any] | None = None,
-                          **options: Any) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, pretrained=..., **options)`; (agent, init, train_step)."""
-    t = make_trainer(config, env, pretrained=pretrained, **options)
-    return t.agent, t.init, t.train_step
-
-
-def make_qbert_epoch_fns(config: TrainConfig, env: Any, test_env: Any = None,
-                         pretrained: dict[int, Any] | None = None, **options: Any) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options)`; (agent, init, epoch)."""
-    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options)
-    return t.agent, t.init, t.epoch
-
-
-def make_qbert_train(config: TrainConfig, env: Any, test_env: Any = None, pretrained: dict[int, Any] | None = None,
-                     **options: Any) -> Callable[[jax.Array, Any], tuple[Learners, dict[str, jax.Array]]]:
-    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=..., **options).train`."""
-    return make_trainer(config, env, test_env=test_env, pretrained=pretrained, **options).train

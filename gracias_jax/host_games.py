@@ -21,7 +21,7 @@ games are Python objects), as Qbert's do.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -30,7 +30,7 @@ from gracias_jax import replay
 from gracias_jax.agent import Agent, make_agent
 from gracias_jax.atari import BatchedGames, QbertRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import Step, make_trainer
+from gracias_jax.loop import Step
 from gracias_jax.train import FlatReplay
 
 
@@ -74,31 +74,8 @@ def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, Gam
     return agent, GamesReplay(agent, c.buffer_size), HostBatchedGames(env, test_env, env.episode_cap)
 
 
-def make_host_loop(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
-                   ) -> tuple[Agent, Callable, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=...)`; (agent, init, train_step, epoch)."""
-    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained)
-    return t.agent, t.init, t.train_step, t.epoch
-
-
-def make_host_epoch_fns(config: TrainConfig, env: Any, test_env: Any, pretrained: dict[int, Any] | None = None,
-                        **unused: Any) -> tuple[Agent, Callable, Callable]:
-    """Deprecated: `make_trainer(config, env, test_env=..., pretrained=...)`; (agent, init, epoch)."""
-    t = make_trainer(config, env, test_env=test_env, pretrained=pretrained)
-    return t.agent, t.init, t.epoch
-
-
 def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
     """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not
     checkpointed. The replay needs no mending: each transition stores its own next observation."""
     _, env_state = env.reset(key, env_params)
     return runner.replace(env_state=env_state)
-
-
-def replay_bytes(agent: Agent, env: Any, buffer_size: int) -> int:
-    """Bytes of the replay store, from the layout alone (nothing is allocated)."""
-    def build() -> replay.Replay:
-        return GamesReplay(agent, buffer_size).init(env.reset(jax.random.PRNGKey(0), env.default_params)[0])
-
-    example = jax.eval_shape(build)
-    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(example))

@@ -201,7 +201,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.killed["memory"]
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
-    assert atari.ring_nbytes(memory) == estimate["total"]
+    assert sum(x.nbytes for x in jax.tree.leaves(memory)) == estimate["total"]
     assert memory.frames.nbytes == estimate["frames"] == memory.steps * SMOKE_GAMES * 84 * 84
     assert memory.frames.dtype == jnp.uint8
 
