@@ -38,11 +38,6 @@ def arbitrator_name(config: TrainConfig) -> str:
     return AGENT_ARBITRATOR.get(config.agent, config.arbitrator)
 
 
-def arbitrator_learns(config: TrainConfig, num_modules: int) -> bool:
-    """Whether the arbitrator of `config` learns (stores and updates anything), asked before building the run."""
-    return arbitrators.make(arbitrator_name(config), config, num_modules, 1).learns
-
-
 @struct.dataclass
 class Learners:
     modules: QState

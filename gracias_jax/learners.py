@@ -21,7 +21,6 @@ from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
@@ -242,7 +241,3 @@ def learning_rates(c: Any) -> tuple[Schedule | float, Schedule | float, Schedule
     actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
                                                               c.arbitrator_lr_exponent)
     return module_lr, arbitrator_lr, actor_lr
-
-
-def count_params(params: Any) -> int:
-    return int(sum(np.prod(x.shape) for x in jax.tree.leaves(params)))

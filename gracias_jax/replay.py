@@ -55,7 +55,3 @@ def sample_indices(memory: Replay, key: jax.Array, shape: tuple[int, ...]) -> ja
 
 def gather(memory: Replay, indices: jax.Array) -> Any:
     return jax.tree.map(lambda buf: buf[indices], memory.data)
-
-
-def nbytes(memory: Replay) -> int:
-    return sum(x.nbytes for x in jax.tree.leaves(memory.data))

@@ -293,7 +293,7 @@ def test_slice_conv_equals_lax_conv():
 def test_nature_network_sizes():
     key, frames = jax.random.PRNGKey(0), jnp.zeros((2, 84, 84, 4), jnp.uint8)
     params = jax.eval_shape(atari.NatureQNet(5).init, key, frames[0])
-    assert gj.learners.count_params(params) == 1_686_693  # Mnih et al. 2015 with 5 actions
+    assert sum(x.size for x in jax.tree.leaves(params)) == 1_686_693  # Mnih et al. 2015 with 5 actions
     critic = jax.eval_shape(atari.CNNCritic().init, key, frames[0], jnp.zeros(4))
     assert critic["params"]["Dense_0"]["kernel"].shape == (3136 + 4, 512)  # w joins after the torso
     actor = atari.CNNActor(4)
