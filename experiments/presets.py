@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-ENVS = ("racetrack", "bunny_world")  # the built-in sweep domains; --env takes any other (envs/registry.py)
 EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
 # The agents the sweep runs, by CLI name -> the TrainConfig fields that make it. "gracias_lfs" is GRACIAS

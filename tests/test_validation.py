@@ -222,7 +222,7 @@ def test_every_domains_and_presets_defaults_are_accepted():
     gj.make_config()
     gj.make_config(**LOW_LR_PRESET)
     gj.make_config(**QBERT_CONFIG)
-    for env in P.ENVS + ("deep_sea_treasure",):
+    for env in ("racetrack", "bunny_world", "deep_sea_treasure"):
         for preset in P.PRESETS:
             if (P.PRESETS[preset].settings == "front") != (env == "deep_sea_treasure"):
                 continue  # the front preset needs an MO domain (tests/test_front.py: the others are refused)
