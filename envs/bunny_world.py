@@ -161,8 +161,8 @@ ENV_KWARGS = ("walls",)
 # setting 2 is where GM-Q fails; 5.4: AvoidPredator (module 1) is the pre-trained one.
 # The modules' rate, chosen by whether each module learns its own sub-task alone
 # (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
-# AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules meet issue 12's bar
-# on every seed (1e-3 misses it on one seed of three). --set module_lr=1e-2 gives the paper's back.
+# AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules learn theirs
+# on every seed (1e-3 misses on one seed of three). --set module_lr=1e-2 gives the paper's back.
 PROTOCOL = Protocol(episodes=4000, from_paper=True, default_preset_episodes=100, typical_episode_length=300,
                     train_steps_per_epoch=3000, comparable=1, incomparable=2, pretrain_module=1,
                     config={"module_lr": 3e-4})

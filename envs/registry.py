@@ -23,7 +23,7 @@ module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
   draws the agents' returns against it.
 
 `mo:<gym id>` resolves to `importlib.import_module("envs.mo_gymnasium").domain(gym_id)`, which
-returns such an object (the MO-Gymnasium adapter's own module, issue 21 item 4).
+returns such an object (the MO-Gymnasium adapter).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def domain(name: str) -> Any:
         raise ValueError(f"environment name must be a non-empty string, got {name!r}.")
     if name.startswith(MO_PREFIX):
         found = _import(MO_MODULE, f"MO-Gymnasium domains ({MO_PREFIX}<gym id>) need the module {MO_MODULE}, "
-                                   "which is not in this checkout (issue 21 item 4)").domain(name[len(MO_PREFIX):])
+                                   "which cannot be imported").domain(name[len(MO_PREFIX):])
     else:
         path = _registered.get(name, name)
         if name not in _registered and "." not in name:

@@ -22,7 +22,7 @@ FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the 
 
 
 # Columns written when the trainer reports them: `updates` (learning updates in the epoch; every trainer
-# since issue 22) and `test_finished` (share of test games that finished; trainers with a test-step cap:
+# now) and `test_finished` (share of test games that finished; trainers with a test-step cap:
 # Qbert, MO-Gymnasium). Folders written before either existed lack them.
 OPTIONAL_COLUMNS = ("test_finished", "updates")
 

@@ -376,7 +376,7 @@ def stacks(ring: FrameRing, tau: jax.Array, env: jax.Array) -> tuple[jax.Array, 
 
 @dataclass(frozen=True)
 class FrameReplay:
-    """The replay seam on pixels (`train.ReplaySeam`): a `FrameRing` of `steps` vector steps.
+    """The replay seam on pixels (`loop.ReplaySeam`): a `FrameRing` of `steps` vector steps.
 
     Every learner's input is the stacked screen, so one (tau, game) draw per minibatch row gives
     the module inputs and the arbitrator's alike; module rewards are picked from the env's at
@@ -431,7 +431,7 @@ class QbertRunner:
 
 @dataclass(frozen=True)
 class BatchedGames:
-    """The env-batching seam on ALE (`train.BatchingSeam`): one env steps its E games at once (one
+    """The env-batching seam on ALE (`loop.BatchingSeam`): one env steps its E games at once (one
     vector step; one update of every learner per vector step), test games on `test_env` (built
     with `num_envs = test_episodes`) until each has finished once or `max_test_steps` steps."""
 

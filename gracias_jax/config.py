@@ -3,7 +3,7 @@
 Defaults are the paper's Tables 5 (module Double-DQN) and 6 (arbitrator DDPG).
 Its learning rates (modules 1e-2 > arbitrator 1e-3: the two-timescale condition
 of section 4.4) were measured to learn here, and faster than the authors' code's
-lower rates; `LOW_LR_PRESET` holds those for comparison (README, "Measured").
+lower rates; `LOW_LR_PRESET` holds those for comparison (docs/deviations.md, "Learning rates").
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ LR_SCHEDULES = ("constant", "two_timescale")
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Everything `make_train` needs besides the environment.
+    """Everything `make_trainer` needs besides the environment.
 
-    The run is step-based inside the scan (see README, "Protocol"): every epoch
+    The run is step-based inside the scan (docs/deviations.md, "Step-based epochs"): every epoch
     is `train_steps_per_epoch` learning env steps followed by `test_episodes`
     greedy episodes (no exploration, no learning), run in parallel. Each field
     declares its type and range (`gracias_jax.fields.bounded`); `make_config`

@@ -7,8 +7,8 @@ few small kernels). A GRACIAS training step makes about 8 random calls per run; 
 docs/benchmarks.md). Registering the unrolled lowering for the CPU too changes only the code XLA
 runs: the bits are the same (tests/test_trainer.py checks the Threefry-2x32 known-answer vector).
 
-Importing `gracias_jax` changes nothing in JAX. Building a trainer (`gracias_jax.make_trainer`
-and its deprecated aliases) calls `unroll_threefry_on_cpu()`, which registers the lowering once for
+Importing `gracias_jax` changes nothing in JAX. Building a trainer (`gracias_jax.make_trainer`)
+calls `unroll_threefry_on_cpu()`, which registers the lowering once for
 the process (JAX has no way to scope a lowering rule); programs lowered before that keep theirs.
 To leave JAX's own lowering alone, set `GRACIAS_JAX_UNROLL_THREEFRY=0` before building a trainer.
 The rule uses JAX internals (checked for jax 0.10): a JAX without them keeps its own lowering and

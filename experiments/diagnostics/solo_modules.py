@@ -11,10 +11,10 @@ a vmapped grid over seeds, then tests each seed's greedy policy:
   states (a module that ignores the state scores about 0.25), how many distinct greedy actions it
   uses there, the share of its ReLU units that are zero on every one of those states (dead: they pass
   no gradient and never recover), and food eaten per step in 256 greedy episodes, against the
-  "walk to the closest food" heuristic of `envs.bunny_world` (issue 12 asks for >= 80% toward the
+  "walk to the closest food" heuristic of `envs.bunny_world` (the bar: >= 80% toward the
   food and >= half the heuristic's food per step);
 * AvoidPredator: mean episode length (survival, up to the 1000-step cap) in the same episodes,
-  against the greedy "flee" heuristic (issue 12 asks for >= half of it).
+  against the greedy "flee" heuristic (the bar: >= half of it).
 
 Variants change the module learning rate (the paper's 1e-2 against 1e-3 and the Bunny World
 protocol's 3e-4) and the observation
