@@ -201,7 +201,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.killed["memory"]
     estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
-    assert atari.ring_nbytes(memory) == estimate["total"]
+    assert sum(x.nbytes for x in jax.tree.leaves(memory)) == estimate["total"]
     assert memory.frames.nbytes == estimate["frames"] == memory.steps * SMOKE_GAMES * 84 * 84
     assert memory.frames.dtype == jnp.uint8
 
@@ -303,7 +303,7 @@ def test_nature_qnet_lax_conv_gives_the_same_q_values():
 def test_nature_network_sizes():
     key, frames = jax.random.PRNGKey(0), jnp.zeros((2, 84, 84, 4), jnp.uint8)
     params = jax.eval_shape(atari.NatureQNet(5).init, key, frames[0])
-    assert gj.learners.count_params(params) == 1_686_693  # Mnih et al. 2015 with 5 actions
+    assert sum(x.size for x in jax.tree.leaves(params)) == 1_686_693  # Mnih et al. 2015 with 5 actions
     critic = jax.eval_shape(atari.CNNCritic().init, key, frames[0], jnp.zeros(4))
     assert critic["params"]["Dense_0"]["kernel"].shape == (3136 + 4, 512)  # w joins after the torso
     actor = atari.CNNActor(4)
