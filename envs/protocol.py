@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Mapping
 
-from experiments.presets import EPISODES_PER_EPOCH  # defined there: presets must not import envs (it starts JAX)
+EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
 
 def _positive_multiple(episodes: int) -> int:

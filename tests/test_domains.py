@@ -15,9 +15,10 @@ from flax import struct
 
 import envs
 from envs import registry
-from envs.protocol import Protocol
+from envs.protocol import EPISODES_PER_EPOCH, Protocol
 from examples import treasure_grid
 from examples.treasure_grid import TreasureGrid
+from experiments import presets as P
 from experiments import sweep
 
 EXAMPLE = "examples.treasure_grid"
@@ -69,6 +70,7 @@ def test_mo_names_resolve_through_envs_mo_gymnasium(fresh_registry, monkeypatch)
 
 
 def test_the_domains_protocols_are_what_the_presets_read():
+    assert EPISODES_PER_EPOCH == P.EPISODES_PER_EPOCH
     race, bunny = envs.protocol("racetrack"), envs.protocol("bunny_world")
     assert (race.episodes, race.quick_episodes, race.steps_per_epoch, race.incomparable, race.pretrain_module) \
         == (2000, 400, 1000, 5, 1)
