@@ -79,7 +79,7 @@ class TrainConfig:
     td3_policy_delay: int = bounded(2, kind=int, lo=1)
     # SAC's own (Haarnoja et al. 2018, learned temperature): initial alpha 1, target entropy -K on w in [0,1]^K
     # (-0.31K on SAC's [-1,1] scale); -K(1 + log 2), the [-1,1] default carried over, measured no better
-    # (docs/deviations.md, issue 28 item 5).
+    # (docs/deviations.md, "Arbitrators").
     sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
     sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
 
