@@ -33,7 +33,7 @@ Choices the paper leaves open, all of them `EnvParams` fields:
   particle it has won, and the predator does not move on that step. The paper says only that food
   is "distributed over the entire space"; the authors' grid version had a pellet on almost every
   free cell.
-* Defaults, measured (`python -m experiments.diagnostics.bunny_policies`, 2048 episodes, README):
+* Defaults, measured (`python -m experiments.diagnostics.bunny_policies`, 2048 episodes, docs/deviations.md):
   predator speed, food count and eat radius were chosen so that the heuristic policies separate:
   greedy flee survives to the cap in most episodes (but starves: -1 per step), greedy food-seeking
   is caught in most, and "seek food, flee while the predator is within 3" is rarely caught, often
@@ -157,7 +157,7 @@ REWARD_SETTINGS = (
 ENV_KWARGS = ("walls",)
 
 # How the sweep runs Bunny World (envs/protocol.py). 1000-step cap; a random policy is caught after ~140
-# steps, the heuristics live 380-870 (README), so an epoch of 10 episodes is 3000 steps. Paper 5.2:
+# steps, the heuristics live 380-870 (docs/deviations.md), so an epoch of 10 episodes is 3000 steps. Paper 5.2:
 # setting 2 is where GM-Q fails; 5.4: AvoidPredator (module 1) is the pre-trained one.
 # The modules' rate, chosen by whether each module learns its own sub-task alone
 # (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of

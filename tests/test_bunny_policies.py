@@ -38,7 +38,7 @@ def test_episode_stats_match_a_python_loop_of_steps():
 
 
 def test_default_domain_rewards_eating_while_fleeing():
-    """The property the defaults were chosen for (README table, 2048 episodes): flee survives, food-greedy
+    """The property the defaults were chosen for (docs/deviations.md table, 2048 episodes): flee survives, food-greedy
     is caught, food-or-flee wins and earns far more than either. 128 episodes, one compile."""
     policies = heuristic_policies(PARAMS)
     run = jax.jit(lambda key: {name: episode_stats(ENV, PARAMS, p, key, 128) for name, p in policies.items()})

@@ -197,7 +197,7 @@ def test_replay_samples_only_stored_items_and_reaches_every_slot():
 # --- acting ----------------------------------------------------------------------------------
 
 def test_all_zero_weights_act_as_equal_weights():
-    """The zero-weight rule (README, deviations): w = 0 is GM-Q's joint action, not action 0."""
+    """The zero-weight rule (docs/deviations.md): w = 0 is GM-Q's joint action, not action 0."""
     q = np.random.default_rng(2).normal(size=(20, 3, 7)).astype(np.float32)  # 20 states, 3 modules, 7 actions
     act = jax.jit(jax.vmap(joint_action, (None, 0)))
     zero = act(jnp.zeros(3), q)

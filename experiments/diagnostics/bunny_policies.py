@@ -1,4 +1,4 @@
-"""Bunny World's heuristic policies: what the domain rewards, measured (the README's table).
+"""Bunny World's heuristic policies: what the domain rewards, measured (the table in docs/deviations.md).
 
     python -m experiments.diagnostics.bunny_policies                 # 2048 episodes, seed 0
     python -m experiments.diagnostics.bunny_policies --episodes 256 --seed 1
