@@ -63,10 +63,13 @@ class Progress:
         elapsed = now - self.start
         epochs = int(self.done.sum())
         total = self.num_runs * self.num_epochs
-        complete = int(self.done.min()) if self.num_runs else 0  # epochs every run has finished
+        # Epochs every started run has finished: where runs go one after another (host-stepped games), the
+        # run in progress, not the runs still waiting at epoch 0.
+        started = self.done > 0
+        complete = int(self.done[started].min()) if started.any() else 0
         recent = np.nan
-        if complete:  # mean over runs of their last 5 complete epochs
-            recent = float(np.nanmean(self.returns[:, max(0, complete - 5):complete]))
+        if complete:  # mean over the started runs of their last 5 complete epochs
+            recent = float(np.nanmean(self.returns[started, max(0, complete - 5):complete]))
         new = epochs - self.first
         rate = new * self.steps_per_epoch / max(elapsed, 1e-9)
         eta = elapsed / new * (total - epochs) if new else float("nan")

@@ -234,6 +234,19 @@ def test_progress_counts_epochs_of_all_runs_and_ignores_padding():
     assert "epoch 1/4" in line and "3/12" in line and "test return -20.0" in line and "env-steps/s" in line
 
 
+def test_progress_of_runs_one_after_another_shows_the_run_in_progress():
+    """Host-stepped grids train run 0, then run 1: the line follows run 1, not the runs still at epoch 0."""
+    stream = io.StringIO()
+    progress = Progress("gracias", num_runs=3, num_epochs=4, steps_per_epoch=100, stream=stream, interval=0.0)
+    for e in range(4):
+        progress.on_epoch(np.array([0]), np.int32(e), np.array([10.0 * e]))
+    progress.on_epoch(np.array([1]), np.int32(0), np.array([50.0]))
+    progress.on_epoch(np.array([1]), np.int32(1), np.array([70.0]))
+    line = stream.getvalue().strip().splitlines()[-1]
+    assert "epoch 2/4" in line and "6/12" in line, line
+    assert "test return 32.5" in line, line  # epochs 0-1 of runs 0 and 1: (0 + 10 + 50 + 70) / 4
+
+
 def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
     import experiments.runs
 
