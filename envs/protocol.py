@@ -43,6 +43,9 @@ class Protocol:
     # What longer runs of this domain have shown: summary.md quotes it under a sweep that trained less
     # than `episodes`, so a small run says what it cannot show.
     budget_note: str = ""
+    # The paper's claims about this domain alone that summary.md checks besides the general ones
+    # (experiments.report.claims: "gmq_qbert", GM-Q does not learn a good policy on Qbert, paper 5.3).
+    paper_claims: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("episodes", "typical_episode_length", "test_episodes", "comparable"):

@@ -130,6 +130,7 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
 # games; the DQN/DDPG defaults of `gracias_jax.atari.QBERT_CONFIG`. Setting 1 comparable, setting 2 (the
 # death penalty x5) where GM-Q should suffer (experiments.report).
 PROTOCOL = Protocol(episodes=7500, from_paper=True, train_steps_per_epoch=40_000, test_episodes=20, comparable=1,
+                    paper_claims=("gmq_qbert",),
                     incomparable=2, config={k: v for k, v in QBERT_CONFIG.items()
                                             if k not in ("num_epochs", "train_steps_per_epoch", "test_episodes")})
 

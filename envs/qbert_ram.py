@@ -86,7 +86,7 @@ RAM_CONFIG: dict[str, Any] = dict(
 # per epoch; `--steps` sets it in env steps), 10 greedy test games after each epoch; setting 1 comparable,
 # setting 2 (the death penalty x5) where GM-Q should suffer, as on the pixel domain.
 PROTOCOL = Protocol(episodes=250, train_steps_per_epoch=40_000, test_episodes=10, comparable=1, incomparable=2,
-                    default_preset_episodes=20, config=RAM_CONFIG,
+                    default_preset_episodes=20, config=RAM_CONFIG, paper_claims=("gmq_qbert",),
                     budget_note="Qbert on RAM at 1M env steps x 3 seeds: docs/results.md, \"Qbert\".")
 
 

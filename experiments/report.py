@@ -297,6 +297,12 @@ class Claim:
 MODULAR_RIVALS = ("gracias", "gracias_td3", "gracias_sac", "gmq", "arbiq")  # "good": as good as the best of these
 
 
+def _protocol(env: str) -> Any:
+    from experiments.presets import protocol  # imports the domain (and JAX)
+
+    return protocol(env)
+
+
 def claims(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> list[Claim]:
     """The paper's qualitative claims (DESIGN section 4) that this run's agents and settings can test.
 
@@ -330,9 +336,7 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
                          tuple(margins)))
     comp = comparable
     if comp is None and "gmq" in agents:
-        from experiments.presets import protocol  # imports the domain (and JAX)
-
-        comp = protocol(env).comparable
+        comp = _protocol(env).comparable
     others = [k for k in settings if k != comp]
     if "gmq" in agents and comp in settings and others:
         texts = [f"{comp}: {_mean(fin('gmq', comp)):.1f}"]
@@ -348,7 +352,7 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
              ("ddqn_slower", "ddqn", "DDQN is slower (mean return over the run below {g}'s)", auc, "above"),
              ("ddqn_comparable", "ddqn", "DDQN is eventually comparable (final return as good as {g}'s)", fin,
               "as_good")]
-    if env == "qbert":
+    if "gmq" in agents and variants and "gmq_qbert" in _protocol(env).paper_claims:  # the domain says it is Qbert
         pairs.append(("gmq_qbert", "gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards "
                       "(final return below {g}'s; paper 5.3)", fin, "above"))
     checks = [(key, g, other, words, measure, kind) for g in variants for key, other, words, measure, kind in pairs]

@@ -90,3 +90,14 @@ def test_every_published_summary_states_the_rules_verdicts(tmp_path):
             if os.path.isfile(os.path.join(published.RESULTS, name, f)):
                 shutil.copy(os.path.join(published.RESULTS, name, f), copy / f)
         assert not published.rewrite_claims(str(copy)), f"{name}: python -m experiments.diagnostics.claims --write-summaries"
+
+
+def test_a_domain_names_its_own_claims_in_its_protocol():
+    """GM-Q on Qbert (paper 5.3) is judged on both Qbert domains, which say so in PROTOCOL.paper_claims,
+    and on no other."""
+    finals = {("gracias", 1): [300.0, 310.0, 320.0], ("gmq", 1): [150.0, 160.0, 170.0]}
+    table = _table(finals)
+    for env in ("qbert", "qbert_ram"):
+        claim = next(c for c in report.claims(table, env, comparable=1) if c.key == "gmq_qbert")
+        assert claim.verdict == "confirmed" and "GM-Q does not learn a good policy on Qbert" in claim.claim
+    assert not [c for c in report.claims(table, "racetrack", comparable=1) if c.key == "gmq_qbert"]
