@@ -142,10 +142,10 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
     with learning switched off), in env-steps/s."""
     import envs
     import gracias_jax as gj
-    from gracias_jax import atari
+    from envs.qbert import QBERT_CONFIG
 
     env, params = envs.make("qbert", num_envs=num_envs, num_threads=num_threads)
-    config = gj.make_config(**{**atari.QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
+    config = gj.make_config(**{**QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
                                "buffer_size": max(10_000, 2 * batch_size * num_envs),
                                "learning_starts": 0 if learn else 10**9, "train_steps_per_epoch": num_envs})
     trainer = gj.make_trainer(config, env, verbose=False, lax_conv=lax_conv)

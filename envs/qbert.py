@@ -53,7 +53,6 @@ from gymnax.environments import spaces
 from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
 from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
-from gracias_jax.atari import QBERT_CONFIG
 from gracias_jax.fields import Check, FieldError, bounded, check_value
 
 INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
@@ -125,9 +124,36 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
     )
 )
 
+# Qbert run defaults (`TrainConfig` fields): the paper gives the protocol (30M steps, 40k-step
+# epochs, 20 test episodes) and the module network (Mnih et al. 2015) but no Qbert
+# hyper-parameters. The DQN ones are Nature DQN's (gamma 0.99, 1M replay, 50k steps before
+# learning, epsilon 1 -> 0.1 over 1M steps, target copy every 10k updates; 4 games per run and
+# one update per vector step = Nature's one update per 4 steps), with Adam as in the paper's
+# Tables 5-6 at 1e-4 (Nature used RMSProp 2.5e-4). The DDPG ones are Lillicrap et al.'s
+# (gamma 0.99, tau 0.001, actor lr 1e-4), with that one rate for the critic too (actor_lr
+# sets the actor's apart; Lillicrap's critic rate is 1e-3).
+QBERT_CONFIG: dict[str, Any] = dict(
+    num_epochs=750,
+    train_steps_per_epoch=40_000,
+    test_episodes=20,
+    learning_starts=50_000,
+    buffer_size=1_000_000,
+    batch_size=32,
+    epsilon_start=1.0,
+    epsilon_end=0.1,
+    epsilon_decay_steps=1_000_000,
+    module_lr=1e-4,
+    module_gamma=0.99,
+    target_update_period=10_000,
+    arbitrator_lr=1e-4,
+    arbitrator_gamma=0.99,
+    tau=0.001,
+)
+QBERT_NUM_ENVS = 4  # ALE games per run
+
 # The paper's protocol (appendix E): 30M env steps per run in 40k-step epochs (750 epochs, counted as 7500
 # "episodes" by the sweep's 10 per epoch; `--steps` sets it in env steps), each followed by 20 greedy test
-# games; the DQN/DDPG defaults of `gracias_jax.atari.QBERT_CONFIG`. Setting 1 comparable, setting 2 (the
+# games; the DQN/DDPG defaults of `QBERT_CONFIG`. Setting 1 comparable, setting 2 (the
 # death penalty x5) where GM-Q should suffer (experiments.report).
 PROTOCOL = Protocol(episodes=7500, from_paper=True, train_steps_per_epoch=40_000, test_episodes=20, comparable=1,
                     incomparable=2, config={k: v for k, v in QBERT_CONFIG.items()
@@ -424,6 +450,8 @@ __all__ = [
     "Qbert",
     "REWARD_SETTINGS",
     "PROTOCOL",
+    "QBERT_CONFIG",
+    "QBERT_NUM_ENVS",
     "observation",
     "render",
     "require_ale",

@@ -67,7 +67,8 @@ def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
 
 
 def _qbert_flags(parser: argparse.ArgumentParser) -> None:
-    from gracias_jax.atari import QBERT_MAX_TEST_STEPS, QBERT_NUM_ENVS
+    from envs.qbert import QBERT_NUM_ENVS
+    from gracias_jax.atari import QBERT_MAX_TEST_STEPS
 
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
     _steps_flag(g, "the paper's 30,000,000 for the paper's presets")

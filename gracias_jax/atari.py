@@ -15,8 +15,8 @@ and plugs it into the trainer's two seams (`ale_seams`):
 * `BatchedGames` (the env-batching seam): one batched ALE env, E games per run,
   test games on a second env;
 
-plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`),
-the run defaults (`QBERT_CONFIG`) and the replay estimate (`replay_bytes`).
+plus the Nature CNN and its `SliceConv`, the Qbert agent (`make_qbert_agent`)
+and the replay estimate (`replay_bytes`); the run defaults are `envs.qbert.QBERT_CONFIG`.
 `make_trainer`'s options here: `max_test_steps`, `global_reward_scale`, `conv`,
 `dense`, `lax_conv`, `verbose`.
 
@@ -92,34 +92,6 @@ FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
 NATURE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))  # (features, kernel, stride), Mnih et al. 2015
 NATURE_DENSE = 512
-
-# Qbert run defaults (experiments/qbert.py): the paper gives the protocol (30M steps, 40k-step
-# epochs, 20 test episodes) and the module network (Mnih et al. 2015) but no Qbert
-# hyper-parameters. The DQN ones are Nature DQN's (gamma 0.99, 1M replay, 50k steps before
-# learning, epsilon 1 -> 0.1 over 1M steps, target copy every 10k updates; 4 games per run and
-# one update per vector step = Nature's one update per 4 steps), with Adam as in the paper's
-# Tables 5-6 at 1e-4 (Nature used RMSProp 2.5e-4). The DDPG ones are Lillicrap et al.'s
-# (gamma 0.99, tau 0.001, actor lr 1e-4), with that one rate for the critic too (actor_lr
-# sets the actor's apart; Lillicrap's critic rate is 1e-3).
-QBERT_CONFIG: dict[str, Any] = dict(
-    num_epochs=750,
-    train_steps_per_epoch=40_000,
-    test_episodes=20,
-    learning_starts=50_000,
-    buffer_size=1_000_000,
-    batch_size=32,
-    epsilon_start=1.0,
-    epsilon_end=0.1,
-    epsilon_decay_steps=1_000_000,
-    module_lr=1e-4,
-    module_gamma=0.99,
-    target_update_period=10_000,
-    arbitrator_lr=1e-4,
-    arbitrator_gamma=0.99,
-    tau=0.001,
-)
-QBERT_NUM_ENVS = 4
-
 QBERT_MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 
 

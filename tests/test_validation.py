@@ -24,7 +24,6 @@ from experiments import presets as P
 from experiments import qbert as qbert_experiment
 from experiments import sweep
 from gracias_jax import checkpoint, fields
-from gracias_jax.atari import QBERT_CONFIG
 from gracias_jax.config import LOW_LR_PRESET, TrainConfig
 
 NAN, INF = float("nan"), float("inf")
@@ -221,7 +220,7 @@ def test_every_domains_and_presets_defaults_are_accepted():
         envs.check("qbert", qbert.EnvParams(**row))
     gj.make_config()
     gj.make_config(**LOW_LR_PRESET)
-    gj.make_config(**QBERT_CONFIG)
+    gj.make_config(**qbert.QBERT_CONFIG)
     for env in ("racetrack", "bunny_world", "deep_sea_treasure"):
         for preset in P.PRESETS:
             if (P.PRESETS[preset].settings == "front") != (env == "deep_sea_treasure"):

@@ -122,12 +122,12 @@ def vector_run(domain: str, agent: str) -> dict[str, Any]:
 def qbert_run(name: str) -> dict[str, Any]:
     import envs
     import gracias_jax as gj
-    from gracias_jax import atari
+    from envs.qbert import QBERT_CONFIG
 
     spec = QBERT_RUNS[name]
     env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
     test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
-    config = gj.make_config(**{**atari.QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
+    config = gj.make_config(**{**QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
         gj.make_config(**spec["config"])
     train = jax.jit(gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"],
                                     verbose=False).train)

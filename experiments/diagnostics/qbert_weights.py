@@ -53,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import numpy as np
 
     import envs
+    from envs.qbert import QBERT_CONFIG
     from gracias_jax import atari
     from gracias_jax.config import make_config
     from gracias_jax.learners import DDPGBatch
@@ -61,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)
     fill_steps = args.fill * games
-    config = make_config(**{**atari.QBERT_CONFIG, "agent": "gracias", "buffer_size": fill_steps,
+    config = make_config(**{**QBERT_CONFIG, "agent": "gracias", "buffer_size": fill_steps,
                             "learning_starts": 10 * fill_steps, "batch_size": args.batch_size})
     trainer = make_trainer(config, env, verbose=False)
     agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
