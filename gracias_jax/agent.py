@@ -121,9 +121,9 @@ def make_learners(
 ) -> tuple[QLearner, Arbitrator]:
     """(the K module Q-learners, the arbitrator of `config`).
 
-    `nets` swaps flax modules in for the MLPs of `gracias_jax.networks` (e.g. the Nature CNNs
-    of `gracias_jax.atari`): "module" (one input -> Q [A]) and the arbitrator's own (DDPG's
-    "actor" and "critic", Arbi-Q's "index": one input -> Q over module indices [K], ...);
+    `nets` swaps flax modules in for the MLPs of `gracias_jax.networks` (e.g. its Nature CNNs):
+    "module" (one input -> Q [A]) and the arbitrator's own (DDPG's "actor" and "critic", Arbi-Q's
+    "index": one input -> Q over module indices [K], ...);
     `obs_shape` is then one input's shape, and `module_hidden` / `arbitrator_hidden` are not used.
     """
     c, k, nets = config, num_modules, nets or {}

@@ -10,7 +10,7 @@
 
 Both default to the MLPs of `gracias_jax.networks`; a `network` (QLearner) or
 `actor_network` / `critic_network` (DDPGLearner) field swaps in another flax
-module with the same call signature, e.g. the Nature CNN of `gracias_jax.atari`,
+module with the same call signature, e.g. the Nature CNN of `gracias_jax.networks`,
 and `obs_shape` then gives one input's shape (default `(obs_dim,)`).
 """
 

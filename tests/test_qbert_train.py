@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
 import gracias_jax as gj  # noqa: E402
-from gracias_jax import atari  # noqa: E402
+from gracias_jax import atari, networks  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
@@ -282,7 +282,7 @@ def test_frames_are_stored_once_whatever_the_number_of_modules():
 
 def test_slice_conv_equals_lax_conv():
     x = jax.random.randint(jax.random.PRNGKey(0), (3, 84, 84, 4), 0, 256).astype(jnp.uint8)
-    fast, lax_conv = atari.NatureTorso(), atari.NatureTorso(lax_conv=True)
+    fast, lax_conv = networks.NatureTorso(), networks.NatureTorso(lax_conv=True)
     params = jax.jit(fast.init)(jax.random.PRNGKey(1), x)
     assert jax.tree.structure(params) == jax.tree.structure(jax.eval_shape(lax_conv.init, jax.random.PRNGKey(1), x))
     y = jax.jit(fast.apply)(params, x)
@@ -293,7 +293,7 @@ def test_slice_conv_equals_lax_conv():
 def test_nature_qnet_lax_conv_gives_the_same_q_values():
     """`lax_conv` reaches the Q-network (make_trainer's option for the GPU check): same parameters, same Q."""
     x = jax.random.randint(jax.random.PRNGKey(2), (2, 84, 84, 4), 0, 256).astype(jnp.uint8)
-    fast, lax_conv = atari.NatureQNet(5), atari.NatureQNet(5, lax_conv=True)
+    fast, lax_conv = networks.NatureQNet(5), networks.NatureQNet(5, lax_conv=True)
     params = jax.jit(fast.init)(jax.random.PRNGKey(3), x)
     q = jax.jit(fast.apply)(params, x)
     np.testing.assert_allclose(q, jax.jit(lax_conv.apply)(params, x), rtol=1e-4, atol=1e-5)
@@ -302,18 +302,18 @@ def test_nature_qnet_lax_conv_gives_the_same_q_values():
 
 def test_nature_network_sizes():
     key, frames = jax.random.PRNGKey(0), jnp.zeros((2, 84, 84, 4), jnp.uint8)
-    params = jax.eval_shape(atari.NatureQNet(5).init, key, frames[0])
+    params = jax.eval_shape(networks.NatureQNet(5).init, key, frames[0])
     assert sum(x.size for x in jax.tree.leaves(params)) == 1_686_693  # Mnih et al. 2015 with 5 actions
-    critic = jax.eval_shape(atari.CNNCritic().init, key, frames[0], jnp.zeros(4))
+    critic = jax.eval_shape(networks.CNNCritic().init, key, frames[0], jnp.zeros(4))
     assert critic["params"]["Dense_0"]["kernel"].shape == (3136 + 4, 512)  # w joins after the torso
-    actor = atari.CNNActor(4)
+    actor = networks.CNNActor(4)
     assert jax.eval_shape(actor.apply, jax.eval_shape(actor.init, key, frames), frames).shape == (2, 4)
 
 
 def test_cnn_actor_sows_its_pre_tanh_outputs_for_the_penalty():
     key = jax.random.PRNGKey(0)
     frames = jax.random.randint(key, (2, 84, 84, 4), 0, 256).astype(jnp.uint8)
-    actor = atari.CNNActor(4)
+    actor = networks.CNNActor(4)
     w, sown = jax.jit(lambda p: actor.apply(p, frames, mutable=["intermediates"]))(jax.jit(actor.init)(key, frames))
     z = sown["intermediates"]["preactivation"][0]
     np.testing.assert_allclose(w, (np.tanh(z) + 1) / 2, rtol=1e-6)

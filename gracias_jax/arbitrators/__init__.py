@@ -6,7 +6,7 @@
 
 A builder returns an object with the `Arbitrator` interface (`gracias_jax.arbitrators.base`):
 `init`, `act`, `update`, and `label`, `one_hot`, `learns`, `explores_actions`. `nets` swaps in
-flax modules for the MLPs (Qbert's CNNs, `gracias_jax.atari`); `obs_shape` is then one input's shape.
+flax modules for the MLPs (the Nature CNNs of `gracias_jax.networks`); `obs_shape` is then one input's shape.
 
 | name  | agent   | w                     | learns with                                   |
 |-------|---------|-----------------------|-----------------------------------------------|
