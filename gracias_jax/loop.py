@@ -12,7 +12,7 @@ What differs between the domains sits behind two seams:
 * **Replay** (`ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
   one independent minibatch per learner): `gracias_jax.train.FlatReplay`, a flat store of
   every transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
-  `gracias_jax.atari.FrameReplay`, a ring of single frames whose stacks are rebuilt at
+  `gracias_jax.frame_replay.FrameReplay`, a ring of single frames whose stacks are rebuilt at
   sampling time.
 * **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
   `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
@@ -81,7 +81,7 @@ class Minibatch:
 
 
 class ReplaySeam(Protocol):
-    """Where transitions live: `train.FlatReplay` (vector domains), `atari.FrameReplay` (pixels)."""
+    """Where transitions live: `train.FlatReplay` (vector domains), `frame_replay.FrameReplay` (pixels)."""
 
     def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
     def add(self, memory: Any, step: Step) -> Any: ...

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
 import gracias_jax as gj  # noqa: E402
-from gracias_jax import atari, networks  # noqa: E402
+from gracias_jax import atari, frame_replay, networks  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
@@ -48,7 +48,8 @@ def _saved(state_dir: str) -> dict:
     with ocp.CheckpointManager(os.path.abspath(state_dir)) as manager:
         state = manager.restore(manager.latest_step(), args=ocp.args.Composite(state=ocp.args.StandardRestore()))
     ring = state["state"]["carry"]["runners"]["memory"]
-    return dict(memory=atari.FrameRing(**{k: jnp.asarray(v[0]) for k, v in ring.items()}),  # the batch of one run
+    ring = {k: jnp.asarray(v[0]) for k, v in ring.items()}  # the batch of one run
+    return dict(memory=frame_replay.FrameRing(**ring),
                 metrics={k: np.asarray(v[0]) for k, v in state["state"]["metrics"].items()})
 
 
@@ -200,7 +201,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_replay_estimate_matches_the_allocated_bytes(smoke):
     memory = smoke.killed["memory"]
-    estimate = atari.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
+    estimate = frame_replay.replay_bytes(2000, SMOKE_GAMES, num_env_modules=4, num_weights=4)
     assert sum(x.nbytes for x in jax.tree.leaves(memory)) == estimate["total"]
     assert memory.frames.nbytes == estimate["frames"] == memory.steps * SMOKE_GAMES * 84 * 84
     assert memory.frames.dtype == jnp.uint8
@@ -209,27 +210,27 @@ def test_replay_estimate_matches_the_allocated_bytes(smoke):
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_reset_steps_are_stored_but_never_sampled(smoke):
     memory = smoke.killed["memory"]
-    n = int(atari.available(memory))
+    n = int(frame_replay.available(memory))
     tau = int(memory.count) - 1 - np.arange(n)
-    resets = ~np.asarray(atari.is_transition(memory, jnp.asarray(tau)[:, None], jnp.arange(SMOKE_GAMES)[None]))
+    resets = ~np.asarray(frame_replay.is_transition(memory, jnp.asarray(tau)[:, None], jnp.arange(SMOKE_GAMES)[None]))
     assert resets.sum() >= 1, "the smoke run should contain at least one ALE reset step"
-    t, e = jax.jit(lambda m, k: atari.sample(m, k, (64, 64)))(memory, jax.random.PRNGKey(1))
-    assert np.asarray(atari.is_transition(memory, t, e)).all()
+    t, e = jax.jit(lambda m, k: frame_replay.sample(m, k, (64, 64)))(memory, jax.random.PRNGKey(1))
+    assert np.asarray(frame_replay.is_transition(memory, t, e)).all()
 
 
 def test_sampler_is_uniform_over_real_transitions():
     """A ring where every other transition of game 0 is a reset step: those are never drawn."""
     steps, games = 24, 2
     frames = jnp.zeros((games, 84, 84, 4), jnp.uint8)
-    ring = atari.ring_init(steps, frames, num_env_modules=4, num_weights=None)
+    ring = frame_replay.ring_init(steps, frames, num_env_modules=4, num_weights=None)
     zeros = jnp.zeros((games,))
-    add = jax.jit(lambda ring, reset: atari.ring_add(ring, frames, reset, jnp.zeros(games, jnp.int32), zeros,
+    add = jax.jit(lambda ring, reset: frame_replay.ring_add(ring, frames, reset, jnp.zeros(games, jnp.int32), zeros,
                                                      jnp.zeros((games, 4)), jnp.zeros(games, bool), None))
     for t in range(40):  # wraps around the ring
         ring = add(ring, jnp.array([t % 2 == 1, False]))  # game 0's obs t+1 starts an episode when t is odd
-    tau, env = jax.jit(lambda ring, key: atari.sample(ring, key, (20_000,)))(ring, jax.random.PRNGKey(0))
+    tau, env = jax.jit(lambda ring, key: frame_replay.sample(ring, key, (20_000,)))(ring, jax.random.PRNGKey(0))
     tau, env = np.asarray(tau), np.asarray(env)
-    assert np.all((tau >= 40 - (steps - atari.STACK)) & (tau < 40))  # only intact transitions
+    assert np.all((tau >= 40 - (steps - frame_replay.STACK)) & (tau < 40))  # only intact transitions
     assert not np.any((env == 0) & (tau % 2 == 1))  # no reset step
     counts = np.bincount(((tau - 20) * games + env)[~((env == 0) & (tau % 2 == 1))], minlength=40)
     real = counts[counts > 0]
@@ -251,30 +252,30 @@ def test_ring_rebuilds_exactly_the_stacks_ale_returned():
             state, ring = carry
             action = jax.random.randint(key, (GAMES,), 0, env.num_actions)
             _, state, r, term, _, info = env.step(key, state, action, params)
-            ring = atari.ring_add(ring, state.frames, info["is_reset_step"], action, r, info["module_rewards"],
+            ring = frame_replay.ring_add(ring, state.frames, info["is_reset_step"], action, r, info["module_rewards"],
                                   term, None)
             return (state, ring), (state.frames, info["is_reset_step"])
 
-        ring = atari.ring_init(capacity, first, env.num_modules, None)
+        ring = frame_replay.ring_init(capacity, first, env.num_modules, None)
         (_, ring), (frames, reset) = jax.lax.scan(body, (state, ring), jax.random.split(key, steps))
         return ring, jnp.concatenate([first[None], frames]), reset
 
     ring, obs, reset = play(jax.random.PRNGKey(0))  # obs[t] = observation t, t = 0..steps
     env.close()
-    n = int(atari.available(ring))
-    assert n == capacity - atari.STACK
+    n = int(frame_replay.available(ring))
+    assert n == capacity - frame_replay.STACK
     tau = jnp.asarray(steps - 1 - np.arange(n))[:, None].repeat(GAMES, 1)
     game = jnp.broadcast_to(jnp.arange(GAMES), tau.shape)
     assert int(reset[steps - n:].sum()) >= 2  # resets inside the window (and ALE zero-pads after them)
-    o, o_next = jax.jit(atari.stacks)(ring, tau, game)
+    o, o_next = jax.jit(frame_replay.stacks)(ring, tau, game)
     np.testing.assert_array_equal(o, obs[tau, game])
     np.testing.assert_array_equal(o_next, obs[tau + 1, game])
 
 
 def test_frames_are_stored_once_whatever_the_number_of_modules():
-    four = atari.replay_bytes(50_000, 4, num_env_modules=4, num_weights=4)  # GRACIAS: 4 modules + arbitrator
-    one = atari.replay_bytes(50_000, 4, num_env_modules=4, num_weights=None)  # DDQN: one network
-    slots = atari.ring_steps(50_000, 4) * 4
+    four = frame_replay.replay_bytes(50_000, 4, num_env_modules=4, num_weights=4)  # GRACIAS: 4 modules + arbitrator
+    one = frame_replay.replay_bytes(50_000, 4, num_env_modules=4, num_weights=None)  # DDQN: one network
+    slots = frame_replay.ring_steps(50_000, 4) * 4
     assert four["frames"] == one["frames"] == slots * 84 * 84  # one 84x84 frame per transition, shared
     assert four["total"] - one["total"] == slots * 4 * 4  # only the executed w (4 floats) differs
     assert four["total"] / slots < 84 * 84 + 64  # everything but the frame: under 64 bytes a transition
