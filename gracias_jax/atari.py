@@ -12,7 +12,7 @@ is `gracias_jax.loop`; this module holds only what is pixel-specific
 and plugs it into the trainer's two seams (`ale_seams`):
 
 * `FrameReplay` (the replay seam, `gracias_jax.frame_replay`) over a `FrameRing` of single frames, and
-* `BatchedGames` (the env-batching seam): one batched ALE env, E games per run,
+* `BatchedGames` (the env-batching seam, `gracias_jax.batched_games`): one batched ALE env, E games per run,
   test games on a second env;
 
 plus the Qbert agent on `gracias_jax.networks`' Nature CNNs (`make_qbert_agent`);
@@ -30,22 +30,9 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
   Arbi-Q's arbitrator and the monolithic DDQN are the same CNN Q-net. Frames
   are uint8 everywhere; the networks cast them to float and divide by 255.
   `config.module_hidden` / `arbitrator_hidden` are not used.
-* **One run per env, E games per run.** The env steps `E = env.num_envs` games
-  at once; one *vector step* is one action in each of the E games, and each
-  learner takes **one gradient step per vector step** (so E env steps per
-  update: E = 4 is Nature DQN's "update every 4 steps"). Counts in `config`
-  (`train_steps_per_epoch`, `learning_starts`, `epsilon_decay_steps`,
-  `buffer_size`) are env steps summed over the E games;
-  `train_steps_per_epoch` must be a multiple of E. Runs cannot be vmapped (the
-  ALE games live in C++): run seeds one after another (the compiled `train`
-  is reused; `reset(key)` reseeds the games).
+* **One run per env, E games per run** (`gracias_jax.batched_games`).
 * **Replay: a frame ring, every frame stored once** (`gracias_jax.frame_replay`); ALE's reset
   steps are stored but never sampled.
-* **Test games.** A second `Qbert` env with `num_envs = test_episodes` plays
-  greedy games (epsilon 0, no noise on w, no learning) after each epoch until
-  every game has finished once, or `max_test_steps` steps; `test_return` is
-  the mean score of those first games (an unfinished game counts with its
-  score so far; `test_finished` is the fraction that finished).
 * **Metrics.** Besides the vector domains' ones: `test_finished`.
 * **CPU speed.** Convolutions are `SliceConv` (im2col by slices + one matmul),
   because XLA:CPU runs `lax.conv`'s backward naively inside loops; the CNN
@@ -57,92 +44,19 @@ What differs from the vector domains (`FlatReplay`, `VmapRuns` in `gracias_jax.t
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
-from gracias_jax.agent import Agent, Learners, make_learners, module_rewards_for
+from gracias_jax.agent import Agent, make_learners, module_rewards_for
+from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, FrameRing, describe_replay, ring_steps
-from gracias_jax.loop import Step
+from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, describe_replay, ring_steps
 from gracias_jax.networks import NATURE_CONV, NATURE_DENSE, CNNActor, CNNCritic, NatureQNet
 
 QBERT_MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
-
-
-# --------------------------------------------------------------------------------------------
-# Env batching: one batched ALE env, E games per run
-
-
-@struct.dataclass
-class QbertRunner:
-    learners: Learners
-    memory: FrameRing
-    env_state: Any  # envs.qbert.QbertState (its frames are the current observations)
-    key: jax.Array
-
-
-@dataclass(frozen=True)
-class BatchedGames:
-    """The env-batching seam on ALE (`loop.BatchingSeam`): one env steps its E games at once (one
-    vector step; one update of every learner per vector step), test games on `test_env` (built
-    with `num_envs = test_episodes`) until each has finished once or `max_test_steps` steps."""
-
-    env: Any
-    test_env: Any = None
-    max_test_steps: int | None = QBERT_MAX_TEST_STEPS
-    test_episodes: int = 0  # the games a test env built here plays (when `test_env` is None)
-
-    @property
-    def num_games(self) -> int:
-        return self.env.num_envs
-
-    @functools.cached_property
-    def test_games(self) -> Any:
-        """`test_env`, or one built on first use (a train_step alone never starts the test games)."""
-        if self.test_env is not None:
-            return self.test_env
-        return type(self.env)(num_envs=self.test_episodes, sticky_actions=getattr(self.env, "sticky_actions", 0.0))
-
-    def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
-        return self.env.reset(key, env_params)
-
-    def runner(self, learners: Learners, memory: FrameRing, obs: Any, env_state: Any, key: jax.Array) -> QbertRunner:
-        return QbertRunner(learners, memory, env_state, key)
-
-    def act_and_step(self, agent: Agent, runner: QbertRunner, k_act: jax.Array, k_env: jax.Array,
-                     epsilon: jax.Array, env_params: Any) -> tuple[QbertRunner, Step, dict[str, jax.Array]]:
-        obs = self.env.get_obs(runner.env_state)  # the env's own views of its current frames
-        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
-            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
-        next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
-        step = self.transition(obs, w, action, r, terminated, next_obs, info)
-        done = terminated | truncated
-        stats = dict(
-            done=done.sum().astype(jnp.float32),
-            episode_return=jnp.where(done, info["episode_return"], 0.0).sum(),
-            episode_length=jnp.where(done, info["episode_length"], 0).sum().astype(jnp.float32),
-        )
-        return runner.replace(env_state=env_state), step, stats
-
-    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
-                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
-        """What the replay stores of a vector step: ALE's next observation is the new game's first
-        after an auto-reset, so the reset step is marked (the ring never samples it)."""
-        return Step(obs, w, action, r, info["module_rewards"], terminated, next_obs, info["is_reset_step"])
-
-    def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
-        return self.test_games.reset(key, env_params)
-
-    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
-        obs, state, r, terminated, truncated, _ = self.test_games.step(key, state, action, env_params)
-        return obs, state, r, terminated, truncated
 
 
 # --------------------------------------------------------------------------------------------
@@ -168,14 +82,6 @@ def make_qbert_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int
     # compile time of `init` (12 s vs 6.6 s on the 2-core CPU).
     return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards, param_rng="rbg")
 
-
-def check_vector_steps(config: TrainConfig, num_games: int) -> None:
-    """An epoch must be whole vector steps of `num_games` env steps (ALE and host games alike)."""
-    if config.train_steps_per_epoch % num_games:
-        raise ValueError(f"train_steps_per_epoch {config.train_steps_per_epoch} must be a multiple of the env's "
-                         f"num_envs {num_games} (one vector step = {num_games} env steps).")
-
-
 def ale_seams(
     config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = QBERT_MAX_TEST_STEPS,
     global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, lax_conv: bool = False,
@@ -197,7 +103,7 @@ def ale_seams(
     return agent, memory, BatchedGames(env, test_env, max_test_steps, c.test_episodes)
 
 
-def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
+def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array) -> GamesRunner:
     """`runner` (e.g. restored from a checkpoint) with new games in `env`, for a resumed run.
 
     ALE's emulator state lives in C++ and is not checkpointed, so a resumed run resets its

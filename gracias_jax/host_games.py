@@ -4,18 +4,18 @@
     test_env, _ = envs.make("mo:resource-gathering-v0", num_envs=config.test_episodes)
     trainer = gj.make_trainer(config, env, test_env=test_env)
 
-Such an env steps E games per call on the host (one `io_callback` per vector step), like
-Qbert's ALE games, but its observations are small flat vectors and it auto-resets in the same
-step (the true last observation in `info["final_observation"]`), like the pure-JAX domains. So
-the trainer (`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
+Such an env steps E games per call on the host (one `io_callback` per vector step), like the
+ALE games, but its observations are small flat vectors and it auto-resets in the same step (the
+true last observation in `info["final_observation"]`), like the pure-JAX domains. So the trainer
+(`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
 
 * `GamesReplay` (the replay seam): `train.FlatReplay`'s store, written E transitions per vector step;
-* `HostBatchedGames` (the env-batching seam): `atari.BatchedGames` (E games per run, one update of
-  every learner per vector step, test games on a second env), acting on the flat observation held in
-  the env state and storing the final observation as each transition's next one;
+* `HostBatchedGames` (the env-batching seam): `batched_games.BatchedGames` (E games per run, one
+  update of every learner per vector step, test games on a second env), acting on the flat
+  observation held in the env state and storing the final observation as each transition's next one;
 
 and the MLP learners of the vector domains (`agent.make_agent`). Runs go one after another (the
-games are Python objects), as Qbert's do.
+games are Python objects), as the ALE games' do.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import jax.numpy as jnp
 
 from gracias_jax import replay
 from gracias_jax.agent import Agent, make_agent
-from gracias_jax.atari import BatchedGames, QbertRunner, check_vector_steps
+from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
 from gracias_jax.loop import Step
 from gracias_jax.train import FlatReplay
@@ -74,7 +74,7 @@ def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, Gam
     return agent, GamesReplay(agent, c.buffer_size), HostBatchedGames(env, test_env, env.episode_cap)
 
 
-def restart_games(runner: QbertRunner, env: Any, env_params: Any, key: jax.Array) -> QbertRunner:
+def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array) -> GamesRunner:
     """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not
     checkpointed. The replay needs no mending: each transition stores its own next observation."""
     _, env_state = env.reset(key, env_params)

@@ -16,8 +16,8 @@ What differs between the domains sits behind two seams:
   sampling time.
 * **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
   `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
-  outside); `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run (one
-  update per vector step of E env steps), test games on a second env;
+  outside); `gracias_jax.batched_games.BatchedGames`, one batched ALE env playing E games per run
+  (one update per vector step of E env steps), test games on a second env;
   `gracias_jax.host_games.HostBatchedGames`, the same for E host-stepped games (MO-Gymnasium).
 
 The rest is the same for every domain (one layout, so no domain replays another's streams):
@@ -114,8 +114,9 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
 
 
 class BatchingSeam(Protocol):
-    """How acting is batched: `train.VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games),
-    `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same for every domain."""
+    """How acting is batched: `train.VmapRuns` (vector domains), `batched_games.BatchedGames` (one ALE
+    env, E games), `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same
+    for every domain."""
 
     num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
     max_test_steps: int | None  # None: every test episode runs to its end
