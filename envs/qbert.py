@@ -202,7 +202,7 @@ class Qbert(ModularEnvironment):
 
     module_names = ("life", "color_transition", "disc", "green")
     params_class = EnvParams
-    trainer_family = "ale"  # gracias_jax.make_trainer: pixel frame ring, E games per run (gracias_jax.atari)
+    trainer_family = "ale"  # gracias_jax.make_trainer: pixel frame ring, E games per run (gracias_jax.ale)
 
     def __init__(
         self,

@@ -68,15 +68,15 @@ def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
 
 def _qbert_flags(parser: argparse.ArgumentParser) -> None:
     from envs.qbert import QBERT_NUM_ENVS
-    from gracias_jax.atari import QBERT_MAX_TEST_STEPS
+    from gracias_jax.ale import MAX_TEST_STEPS
 
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
     _steps_flag(g, "the paper's 30,000,000 for the paper's presets")
     g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"), metavar="N",
                    help="the same as --steps-per-epoch (default the paper's 40,000)")
     _num_envs_flag(g, QBERT_NUM_ENVS, "ALE games")
-    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=QBERT_MAX_TEST_STEPS,
-                   help=f"bound on a test epoch's steps (default {QBERT_MAX_TEST_STEPS}, ALE's episode cap)")
+    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=MAX_TEST_STEPS,
+                   help=f"bound on a test epoch's steps (default {MAX_TEST_STEPS}, ALE's episode cap)")
     g.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0,
                    help="ALE repeat_action_probability (default 0)")
     g.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True),
@@ -129,9 +129,9 @@ def _qbert_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
 
 
 def _qbert_restart(env: Any) -> Callable[..., Any]:
-    from gracias_jax import atari
+    from gracias_jax import ale
 
-    return lambda runner, params, key: atari.restart_games(runner, env, params, key)
+    return lambda runner, params, key: ale.restart_games(runner, env, params, key)
 
 
 # ------------------------------------------------------------------------------------------------ MO-Gymnasium

@@ -3,7 +3,7 @@
 `make_trainer(config, env) -> Trainer` (`gracias_jax.loop`) is the one trainer of every domain.
 
 Importing the package imports nothing else: the names below and the submodules
-(`gracias_jax.train`, `gracias_jax.atari`, ...) load on first use, so `envs` can import
+(`gracias_jax.train`, `gracias_jax.ale`, ...) load on first use, so `envs` can import
 `gracias_jax.fields` without the trainer, and no import changes JAX (the CPU Threefry lowering
 is switched on when a trainer is built: `gracias_jax/cpu_rng.py`).
 """

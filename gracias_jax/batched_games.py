@@ -71,7 +71,7 @@ class BatchedGames:
 
     def act_and_step(self, agent: Agent, runner: GamesRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[GamesRunner, Step, dict[str, jax.Array]]:
-        obs = self.env.get_obs(runner.env_state)  # the env's own views of its current frames
+        obs = self.env.get_obs(runner.env_state)  # the env's own views of its current observations
         w, action = jax.vmap(agent.act, (None, 0, 0, None))(
             runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)

@@ -165,10 +165,10 @@ class Trainer:
 
 # An env's `trainer_family` (absent: "vector") -> the (module, function) that builds its agent and
 # seams: `seams(config, env, test_env, **options) -> (agent, ReplaySeam, BatchingSeam)`. Imported on
-# use, so a vector run never loads the CNNs, and this package never imports an env.
+# use, so a vector run never loads the frame ring, and this package never imports an env.
 FAMILIES = {
     "vector": ("gracias_jax.train", "vector_seams"),  # pure-JAX gymnax envs: FlatReplay, VmapRuns
-    "ale": ("gracias_jax.atari", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
+    "ale": ("gracias_jax.ale", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
     "host": ("gracias_jax.host_games", "host_seams"),  # host-stepped flat games (MO-Gymnasium): GamesReplay, HostBatchedGames
 }
 

@@ -19,7 +19,7 @@ test loop) takes two seams; a pure-JAX env (no `trainer_family`) gets these:
 * **Env batching** (reset, act-and-step, test games): `VmapRuns`, one env per run
   and one game per env (runs are vmapped from outside).
 
-The pixel and host-stepped domains' seams are `gracias_jax.atari` and `gracias_jax.host_games`.
+The pixel and host-stepped domains' seams are `gracias_jax.ale` and `gracias_jax.host_games`.
 """
 
 from __future__ import annotations

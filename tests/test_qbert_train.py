@@ -1,4 +1,4 @@
-"""The Qbert trainer (gracias_jax.atari, `experiments.sweep --env qbert`): a smoke sweep, the frame ring
+"""The Qbert trainer (gracias_jax.ale, `experiments.sweep --env qbert`): a smoke sweep, the frame ring
 (exact stacks, reset steps never sampled, frames stored once), the CNNs and every agent's shapes."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
 import gracias_jax as gj  # noqa: E402
-from gracias_jax import atari, frame_replay, networks  # noqa: E402
+from gracias_jax import ale, frame_replay, networks  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
@@ -70,8 +70,8 @@ def smoke(tmp_path_factory):
                   csv=os.path.exists(os.path.join(out, "metrics.csv")))
     restarts = []
     with pytest.MonkeyPatch.context() as patch:
-        restart = atari.restart_games
-        patch.setattr(atari, "restart_games", lambda *a: restarts.append(1) or restart(*a))
+        restart = ale.restart_games
+        patch.setattr(ale, "restart_games", lambda *a: restarts.append(1) or restart(*a))
         result = sweep.run(["--resume", out, "--quiet"])
     assert result.exit_code == 0
     result.killed, result.restarts = killed, len(restarts)
@@ -319,7 +319,7 @@ def test_cnn_actor_sows_its_pre_tanh_outputs_for_the_penalty():
     z = sown["intermediates"]["preactivation"][0]
     np.testing.assert_allclose(w, (np.tanh(z) + 1) / 2, rtol=1e-6)
     env, _ = envs.make("qbert", num_envs=GAMES, num_threads=1)
-    agent = atari.make_qbert_agent(gj.make_config(actor_preactivation_l2=0.01), env)
+    agent = ale.make_cnn_agent(gj.make_config(actor_preactivation_l2=0.01), env)
     env.close()
     assert agent.arbitrator.learner.preactivation_l2 == 0.01
 
