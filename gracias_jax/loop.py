@@ -12,12 +12,12 @@ What differs between the domains sits behind two seams:
 * **Replay** (`ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
   one independent minibatch per learner): `gracias_jax.train.FlatReplay`, a flat store of
   every transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
-  `gracias_jax.atari.FrameReplay`, a ring of single frames whose stacks are rebuilt at
+  `gracias_jax.frame_replay.FrameReplay`, a ring of single frames whose stacks are rebuilt at
   sampling time.
 * **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
   `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
-  outside); `gracias_jax.atari.BatchedGames`, one batched ALE env playing E games per run (one
-  update per vector step of E env steps), test games on a second env;
+  outside); `gracias_jax.batched_games.BatchedGames`, one batched ALE env playing E games per run
+  (one update per vector step of E env steps), test games on a second env;
   `gracias_jax.host_games.HostBatchedGames`, the same for E host-stepped games (MO-Gymnasium).
 
 The rest is the same for every domain (one layout, so no domain replays another's streams):
@@ -81,7 +81,7 @@ class Minibatch:
 
 
 class ReplaySeam(Protocol):
-    """Where transitions live: `train.FlatReplay` (vector domains), `atari.FrameReplay` (pixels)."""
+    """Where transitions live: `train.FlatReplay` (vector domains), `frame_replay.FrameReplay` (pixels)."""
 
     def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
     def add(self, memory: Any, step: Step) -> Any: ...
@@ -114,8 +114,9 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
 
 
 class BatchingSeam(Protocol):
-    """How acting is batched: `train.VmapRuns` (vector domains), `atari.BatchedGames` (one ALE env, E games),
-    `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same for every domain."""
+    """How acting is batched: `train.VmapRuns` (vector domains), `batched_games.BatchedGames` (one ALE
+    env, E games), `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same
+    for every domain."""
 
     num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
     max_test_steps: int | None  # None: every test episode runs to its end
@@ -164,10 +165,10 @@ class Trainer:
 
 # An env's `trainer_family` (absent: "vector") -> the (module, function) that builds its agent and
 # seams: `seams(config, env, test_env, **options) -> (agent, ReplaySeam, BatchingSeam)`. Imported on
-# use, so a vector run never loads the CNNs, and this package never imports an env.
+# use, so a vector run never loads the frame ring, and this package never imports an env.
 FAMILIES = {
     "vector": ("gracias_jax.train", "vector_seams"),  # pure-JAX gymnax envs: FlatReplay, VmapRuns
-    "ale": ("gracias_jax.atari", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
+    "ale": ("gracias_jax.ale", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
     "host": ("gracias_jax.host_games", "host_seams"),  # host-stepped flat games (MO-Gymnasium): GamesReplay, HostBatchedGames
 }
 
