@@ -43,7 +43,7 @@ from jax.experimental import io_callback
 
 from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
-from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, REWARD_SETTINGS, EnvParams, require_ale
+from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, QBERT_CONFIG, REWARD_SETTINGS, EnvParams, require_ale
 from envs.qbert_rewards import BONUS_LOOKBACK, decompose, module_rewards
 from gracias_jax.fields import Check, FieldError, check_value
 
@@ -65,22 +65,15 @@ CONSTRUCTOR_CHECKS = dict(
 # steps instead of 50M (buffer 200k, 20k steps before learning, epsilon 1 -> 0.1 over 250k steps), a target
 # copy every 2,500 updates (10k env steps), and the paper's Table 5-6 MLPs (64-64-32 modules and DDQN,
 # 64-128-64 arbitrator), the sizes of every other MLP domain here.
-RAM_CONFIG: dict[str, Any] = dict(
-    learning_starts=20_000,
-    buffer_size=200_000,
-    batch_size=32,
-    epsilon_start=1.0,
-    epsilon_end=0.1,
-    epsilon_decay_steps=250_000,
-    module_lr=1e-4,
-    module_gamma=0.99,
-    target_update_period=2_500,
-    arbitrator_lr=1e-4,
-    arbitrator_gamma=0.99,
-    tau=0.001,
-    module_hidden=(64, 64, 32),
-    arbitrator_hidden=(64, 128, 64),
-)
+RAM_CONFIG: dict[str, Any] = {
+    **{k: v for k, v in QBERT_CONFIG.items() if k not in ("num_epochs", "train_steps_per_epoch", "test_episodes")},
+    "learning_starts": 20_000,
+    "buffer_size": 200_000,
+    "epsilon_decay_steps": 250_000,
+    "target_update_period": 2_500,
+    "module_hidden": (64, 64, 32),
+    "arbitrator_hidden": (64, 128, 64),
+}
 
 # 1M env steps per run (25 epochs of the paper's 40k steps; counted as 250 "episodes" by the sweep's 10
 # per epoch; `--steps` sets it in env steps), 10 greedy test games after each epoch; setting 1 comparable,
