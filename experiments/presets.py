@@ -149,6 +149,13 @@ PRESETS: dict[str, Preset] = {
                "where known (experiments/front.py).",
                _BASELINES, "front", seeds=3, lead="A preference front (the front preset): each setting is a "
                                                   "preference vector, the global reward's weights"),
+        Preset("front-pretrained", "The front preset with every module pre-trained alone and frozen first: the "
+               "modules' rewards do not depend on the preference, so only the arbitrator learns it (experiments/"
+               "front.py); compare with --preset front at the same budget.",
+               _PAPER_MRL, "front", seeds=3, pretrain="all",
+               lead="A preference front with every module pre-trained alone and frozen (the front-pretrained "
+                    "preset): each setting is a preference vector, the global reward's weights; only the "
+                    "arbitrator learns it"),
     )
 }
 
