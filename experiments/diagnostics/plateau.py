@@ -1,0 +1,68 @@
+"""Where each agent's learning curve goes flat, per sweep folder: the rule behind "until the curve is flat".
+
+    python -m experiments.diagnostics.plateau RUN_DIR [RUN_DIR ...] [--band 0.5]
+
+Per agent and reward setting, on the seed-mean test-return curve (metrics.csv): the rolling mean over the
+final window (15 epochs, as the final return), and
+
+- `flat from`: the first epoch from which every later rolling mean stays within `--band` of the last one
+  (return units; default 0.5, a fifteenth of Deep Sea Treasure's 7.1 optimum at weights (1, 1));
+- `slope, last half`: the least-squares slope of each seed's curve over the run's second half, in return per
+  100 epochs, mean ± standard error over seeds (ddof=1). A curve that still rises has a slope well above 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Sequence
+
+import numpy as np
+
+from experiments import report
+from experiments.presets import LABELS
+
+
+def flat_from(curve: np.ndarray, band: float, window: int = report.FINAL_WINDOW) -> int:
+    """The first epoch (1-based, the end of its window) from which the rolling mean stays within `band` of
+    the final rolling mean."""
+    window = min(window, len(curve))
+    rolling = np.convolve(curve, np.ones(window) / window, mode="valid")  # rolling[i] ends at epoch i + window
+    outside = np.nonzero(np.abs(rolling - rolling[-1]) > band)[0]
+    return window + (int(outside[-1]) + 1 if len(outside) else 0)
+
+
+def last_half_slope(curves: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error over seeds of each seed's slope over the second half, per 100 epochs."""
+    half = curves[:, curves.shape[1] // 2:]
+    x = np.arange(half.shape[1])
+    slopes = np.array([np.polyfit(x, y, 1)[0] * 100 for y in half])
+    se = slopes.std(ddof=1) / np.sqrt(len(slopes)) if len(slopes) > 1 else float("nan")
+    return float(slopes.mean()), float(se)
+
+
+def markdown(run_dir: str, band: float) -> str:
+    table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
+    lines = [f"{run_dir}: band {band}", "", "| agent | setting | epochs | final | flat from epoch | slope, last half "
+             "(per 100 epochs) |", "|---|---|---|---|---|---|"]
+    for agent in report.agents_of(table):
+        for k in report.settings_of(table):
+            _, curves = report.curves(table, agent, k)  # [seeds, epochs]
+            mean = np.nanmean(curves, axis=0)
+            slope, se = last_half_slope(curves)
+            lines.append(f"| {LABELS.get(agent, agent)} | {k} | {curves.shape[1]} | "
+                         f"{report.plus_minus(report.final_returns(table, agent, k))} | "
+                         f"{flat_from(mean, band)} | {slope:+.2f} ± {se:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="sweep folders (each with metrics.csv)")
+    parser.add_argument("--band", type=float, default=0.5, help="return units (default 0.5)")
+    args = parser.parse_args(argv)
+    print("\n\n".join(markdown(d, args.band) for d in args.runs))
+
+
+if __name__ == "__main__":
+    main()
