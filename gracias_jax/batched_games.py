@@ -28,7 +28,7 @@ from flax import struct
 
 from gracias_jax.agent import Agent, Learners
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import Step
+from gracias_jax.replay import Step
 
 
 @struct.dataclass

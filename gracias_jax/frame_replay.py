@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from gracias_jax.agent import Agent
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step
+from gracias_jax.replay import ArbitratorMinibatch, Minibatch, Step
 
 FRAME = (84, 84)  # one greyscale frame
 STACK = 4  # frames per observation (newest last)
@@ -172,7 +172,7 @@ def stacks(ring: FrameRing, tau: jax.Array, env: jax.Array) -> tuple[jax.Array, 
 
 @dataclass(frozen=True)
 class FrameReplay:
-    """The replay seam on pixels (`loop.ReplaySeam`): a `FrameRing` of `steps` vector steps.
+    """The replay seam on pixels (`replay.ReplaySeam`): a `FrameRing` of `steps` vector steps.
 
     Every learner's input is the stacked screen, so one (tau, game) draw per minibatch row gives
     the module inputs and the arbitrator's alike; module rewards are picked from the env's at

@@ -9,7 +9,8 @@ ALE games, but its observations are small flat vectors and it auto-resets in the
 true last observation in `info["final_observation"]`), like the pure-JAX domains. So the trainer
 (`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
 
-* `GamesReplay` (the replay seam): `train.FlatReplay`'s store, written E transitions per vector step;
+* `FlatReplay` (the replay seam, `gracias_jax.flat_replay`) with `batched=True`: the vector domains'
+  store, written E transitions per vector step;
 * `HostBatchedGames` (the env-batching seam): `batched_games.BatchedGames` (E games per run, one
   update of every learner per vector step, test games on a second env), acting on the flat
   observation held in the env state and storing the final observation as each transition's next one;
@@ -26,27 +27,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax import replay
 from gracias_jax.agent import Agent, make_agent
 from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import Step
-from gracias_jax.train import FlatReplay
-
-
-@dataclass(frozen=True)
-class GamesReplay(FlatReplay):
-    """`FlatReplay` over E games: every vector step writes its E transitions, sampling is uniform over all."""
-
-    def init(self, first_obs: Any) -> replay.Replay:
-        return super().init(jax.tree.map(lambda x: x[0], first_obs))
-
-    def add(self, memory: replay.Replay, step: Step) -> replay.Replay:
-        items = jax.vmap(self.item)(step)
-        e = jax.tree.leaves(items)[0].shape[0]
-        slots = (memory.position + jnp.arange(e)) % self.capacity
-        data = jax.tree.map(lambda buf, x: buf.at[slots].set(x), memory.data, items)
-        return replay.Replay(data, (memory.position + e) % self.capacity, jnp.minimum(memory.size + e, self.capacity))
+from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.replay import Step
 
 
 @dataclass(frozen=True)
@@ -59,8 +44,8 @@ class HostBatchedGames(BatchedGames):
         return Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
 
 
-def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, GamesReplay, HostBatchedGames]:
-    """The "host" family of `loop.make_trainer`: MLP learners, `GamesReplay`, `HostBatchedGames`; test
+def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, FlatReplay, HostBatchedGames]:
+    """The "host" family of `loop.make_trainer`: MLP learners, a batched `FlatReplay`, `HostBatchedGames`; test
     games on `test_env` (its `num_envs` games, each run to the episode cap)."""
     c, e = config, env.num_envs
     if test_env is None:
@@ -71,7 +56,7 @@ def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, Gam
     example_obs, _ = jax.eval_shape(env.reset, jax.random.PRNGKey(0), env.default_params)
     example_obs = jax.tree.map(lambda x: jnp.zeros(x.shape[1:], x.dtype), example_obs)
     agent = make_agent(config, env, example_obs)
-    return agent, GamesReplay(agent, c.buffer_size), HostBatchedGames(env, test_env, env.episode_cap)
+    return agent, FlatReplay(agent, c.buffer_size, batched=True), HostBatchedGames(env, test_env, env.episode_cap)
 
 
 def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array) -> GamesRunner:

@@ -9,9 +9,9 @@ Which seams an env trains on is its own `trainer_family` class attribute, looked
 
 What differs between the domains sits behind two seams:
 
-* **Replay** (`ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
-  one independent minibatch per learner): `gracias_jax.train.FlatReplay`, a flat store of
-  every transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
+* **Replay** (`gracias_jax.replay.ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size)
+  -> Minibatch`, one independent minibatch per learner): `gracias_jax.flat_replay.FlatReplay`, a flat
+  store of every transition's module inputs, rewards and arbitrator fields (one or E per step);
   `gracias_jax.frame_replay.FrameReplay`, a ring of single frames whose stacks are rebuilt at
   sampling time.
 * **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
@@ -41,51 +41,12 @@ import chex
 import jax
 import jax.numpy as jnp
 import optax
-from flax import struct
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
-from gracias_jax.arbitrators.base import ArbitratorMinibatch
 from gracias_jax.config import TrainConfig
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
-
-
-# --------------------------------------------------------------------------------------------
-# The replay seam: what a step hands to the memory, and what a learner draws from it
-
-
-@struct.dataclass
-class Step:
-    """One env step as the replay stores it (a leading [E] axis on every field for batched games)."""
-
-    obs: Any  # the observation acted on
-    weights: jax.Array  # the executed w [K]
-    action: jax.Array
-    reward: jax.Array  # the global reward
-    module_rewards: jax.Array  # the env's module rewards [M]
-    terminated: jax.Array
-    next_obs: Any  # the observation the step led to, before any auto-reset
-    is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
-
-
-@struct.dataclass
-class Minibatch:
-    """One independent minibatch per learner: row i of every module field [K, B, ...] is module i's."""
-
-    obs: jax.Array  # module i's input phi_i(s)
-    action: jax.Array
-    reward: jax.Array  # module i's reward
-    terminated: jax.Array  # float 0/1
-    next_obs: jax.Array
-    arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
-
-
-class ReplaySeam(Protocol):
-    """Where transitions live: `train.FlatReplay` (vector domains), `frame_replay.FrameReplay` (pixels)."""
-
-    def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
-    def add(self, memory: Any, step: Step) -> Any: ...
-    def sample(self, memory: Any, key: jax.Array, batch_size: int) -> Minibatch: ...
+from gracias_jax.replay import Minibatch, ReplaySeam, Step
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,21 +1,62 @@
-"""A uniform replay memory that lives inside jit: a ring buffer of pytrees.
+"""The replay interface every trainer family uses, and the ring buffer its flat stores are built on.
 
-One store per run holds each transition once, with every module's reward
-beside it; each learner draws its own independent minibatch indices from it.
-That is the same distribution as N + 1 separate buffers with identical
-contents (every learner stores every transition, paper Alg. 1), at 1/(N + 1)
-of the memory. Written here rather than taken from flashbax because the whole
-thing is a ring index and a gather, and the trainer needs independent index
-draws per learner from one store.
+`ReplaySeam` is what the trainer (`gracias_jax.loop`) asks of a memory: `init(first_obs)`, `add(memory,
+Step)` (one vector step's ring write) and `sample(memory, key, batch_size) -> Minibatch` (one
+independent minibatch per learner). Two implement it: `gracias_jax.flat_replay.FlatReplay` (the vector
+and host families: every transition's module inputs on this file's ring) and
+`gracias_jax.frame_replay.FrameReplay` (pixels: a ring of single frames). Another sampling rule (a
+prioritised replay) is one more class with these three methods.
+
+The ring: one store per run holds each transition once, with every module's reward beside it; each
+learner draws its own independent minibatch indices from it. That is the same distribution as N + 1
+separate buffers with identical contents (every learner stores every transition, paper Alg. 1), at
+1/(N + 1) of the memory. Written here rather than taken from flashbax because the whole thing is a ring
+index and a gather, and the trainer needs independent index draws per learner from one store.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
 from flax import struct
+
+from gracias_jax.arbitrators.base import ArbitratorMinibatch
+
+
+@struct.dataclass
+class Step:
+    """One env step as the replay stores it (a leading [E] axis on every field for batched games)."""
+
+    obs: Any  # the observation acted on
+    weights: jax.Array  # the executed w [K]
+    action: jax.Array
+    reward: jax.Array  # the global reward
+    module_rewards: jax.Array  # the env's module rewards [M]
+    terminated: jax.Array
+    next_obs: Any  # the observation the step led to, before any auto-reset
+    is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
+
+
+@struct.dataclass
+class Minibatch:
+    """One independent minibatch per learner: row i of every module field [K, B, ...] is module i's."""
+
+    obs: jax.Array  # module i's input phi_i(s)
+    action: jax.Array
+    reward: jax.Array  # module i's reward
+    terminated: jax.Array  # float 0/1
+    next_obs: jax.Array
+    arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
+
+
+class ReplaySeam(Protocol):
+    """Where transitions live: `flat_replay.FlatReplay` (vector and host games), `frame_replay.FrameReplay` (pixels)."""
+
+    def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
+    def add(self, memory: Any, step: Step) -> Any: ...
+    def sample(self, memory: Any, key: jax.Array, batch_size: int) -> Minibatch: ...
 
 
 @struct.dataclass
@@ -40,6 +81,15 @@ def add(memory: Replay, item: Any) -> Replay:
         position=(memory.position + 1) % capacity,
         size=jnp.minimum(memory.size + 1, capacity),
     )
+
+
+def add_many(memory: Replay, items: Any) -> Replay:
+    """Write E transitions (every leaf [E, ...]: one vector step of E games) in E consecutive slots."""
+    capacity = jax.tree.leaves(memory.data)[0].shape[0]
+    e = jax.tree.leaves(items)[0].shape[0]
+    slots = (memory.position + jnp.arange(e)) % capacity
+    data = jax.tree.map(lambda buf, x: buf.at[slots].set(x), memory.data, items)
+    return Replay(data, (memory.position + e) % capacity, jnp.minimum(memory.size + e, capacity))
 
 
 def sample_indices(memory: Replay, key: jax.Array, shape: tuple[int, ...]) -> jax.Array:

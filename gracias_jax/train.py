@@ -1,4 +1,4 @@
-"""The vector domains' side of the one trainer (`gracias_jax.make_trainer`): `FlatReplay`, `VmapRuns`.
+"""The vector domains' side of the one trainer (`gracias_jax.make_trainer`): `VmapRuns` over a `FlatReplay`.
 
     trainer = gj.make_trainer(config, env)
     learners, metrics = jax.jit(trainer.train)(key, env_params)
@@ -13,9 +13,8 @@ learner, then `test_episodes` greedy episodes run side by side.
 The trainer (`gracias_jax.loop`: one `init`, `train_step`, `update`, epoch and
 test loop) takes two seams; a pure-JAX env (no `trainer_family`) gets these:
 
-* **Replay** (`add(memory, Step)`, `sample(memory, key, batch_size) -> Minibatch`,
-  one independent minibatch per learner): `FlatReplay`, a flat store of every
-  transition's module inputs, rewards and arbitrator fields (`gracias_jax.replay`);
+* **Replay** (`gracias_jax.replay.ReplaySeam`): `FlatReplay` (`gracias_jax.flat_replay`), a flat
+  store of every transition's module inputs, rewards and arbitrator fields;
 * **Env batching** (reset, act-and-step, test games): `VmapRuns`, one env per run
   and one game per env (runs are vmapped from outside).
 
@@ -34,7 +33,8 @@ from flax import struct
 from gracias_jax import replay
 from gracias_jax.agent import Agent, Learners, make_agent
 from gracias_jax.config import TrainConfig
-from gracias_jax.loop import ArbitratorMinibatch, Minibatch, Step
+from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.replay import Step
 
 
 @struct.dataclass
@@ -48,50 +48,6 @@ class Runner:
     episode_return: jax.Array
     episode_length: jax.Array
     key: jax.Array
-
-
-@dataclass(frozen=True)
-class FlatReplay:
-    """Vector domains: one flat store (`gracias_jax.replay`) of every transition's module inputs and
-    rewards (already per module) and, for arbitrated agents, the arbitrator's fields."""
-
-    agent: Agent
-    capacity: int
-
-    def item(self, step: Step) -> dict[str, jax.Array]:
-        agent = self.agent
-        item = dict(
-            module_obs=agent.module_obs(step.obs), next_module_obs=agent.module_obs(step.next_obs),
-            action=step.action.astype(jnp.int32), module_rewards=agent.module_rewards(step.reward, step.module_rewards),
-            terminated=step.terminated.astype(jnp.float32),
-        )
-        if agent.arbitrator.learns:
-            item.update(arb_obs=step.obs.arbitrator, next_arb_obs=step.next_obs.arbitrator, reward=step.reward,
-                        weights=step.weights)
-        return item
-
-    def init(self, first_obs: Any) -> replay.Replay:
-        example = Step(obs=first_obs, weights=jnp.zeros((self.agent.num_modules,)), action=jnp.zeros((), jnp.int32),
-                       reward=jnp.zeros((), jnp.float32), module_rewards=jnp.zeros((self.agent.env.num_modules,)),
-                       terminated=jnp.zeros((), bool), next_obs=first_obs)
-        return replay.init(self.item(example), self.capacity)
-
-    def add(self, memory: replay.Replay, step: Step) -> replay.Replay:
-        return replay.add(memory, self.item(step))
-
-    def sample(self, memory: replay.Replay, key: jax.Array, batch_size: int) -> Minibatch:
-        k = self.agent.num_modules
-        index = replay.sample_indices(memory, key, (k + 1, batch_size))  # one draw for every learner
-        data, rows, module = memory.data, index[:k], jnp.arange(k)[:, None]
-        arbitrator = None
-        if self.agent.arbitrator.learns:
-            b = replay.gather(memory, index[k])
-            arbitrator = ArbitratorMinibatch(b["arb_obs"], b["weights"], b["reward"], b["terminated"],
-                                             b["next_arb_obs"])
-        return Minibatch(  # module i reads its own phi_i and r_i from its own minibatch
-            obs=data["module_obs"][rows, module], action=data["action"][rows],
-            reward=data["module_rewards"][rows, module], terminated=data["terminated"][rows],
-            next_obs=data["next_module_obs"][rows, module], arbitrator=arbitrator)
 
 
 @dataclass(frozen=True)
