@@ -1,13 +1,14 @@
-"""What the sweep needs of a domain whose games live on the host (ALE's, MO-Gymnasium's): its own flags,
-its games, its trainer and how a resumed run gets new games. Every other part of its sweep (grid runner,
-metric rows, checkpoints, NaN/Inf guard, summary) is the vector domains'; only the grid's runs go one
-after another (`experiments.host_grid`).
+"""The command line of a domain whose games live outside JAX (ALE's, MO-Gymnasium's): its own flags, its
+games and its trainer's options. Every other part of its sweep (grid runner, metric rows, checkpoints,
+NaN/Inf guard, summary) is the vector domains'; only the grid's runs go one after another
+(`experiments.host_grid`), and a resumed run gets new games (its `TrainerFamily.restart`).
 
-A domain's env class declares how it trains (`trainer_family`, read by `gracias_jax.make_trainer`: Qbert's
-"ale", MO-Gymnasium's "host"); a family of host games is the key of its entry in `HOST_DOMAINS`, the one
-table here, and a domain without one ("vector") runs its grid vmapped. Its flags are added to the sweep's parser once the domain is known (`add_flags`), checked
-(`resolve`: one line, exit 2) and recorded in the sweep's spec (`SweepSpec.domain_set`), so that
-`--resume` and the "another sweep in this folder" refusal work as for every domain.
+The domain's trainer family (`gracias_jax.families`, named by its env class's `trainer_family`) says
+which: a family whose runs are vmapped (every pure-JAX domain) adds nothing here (`of` is None); any other
+gets `HOST_GAMES`, or its own entry in `FLAGS` (ALE's). The flags are added to the sweep's parser once
+the domain is known (`add_flags`), checked (`resolve`: one line, exit 2) and recorded in the sweep's spec
+(`SweepSpec.domain_set`), so that `--resume` and the "another sweep in this folder" refusal work as for
+every domain.
 """
 
 from __future__ import annotations
@@ -15,10 +16,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from experiments import cli
 from experiments.presets import EPISODES_PER_EPOCH
+
+if TYPE_CHECKING:
+    from gracias_jax.loop import TrainerFamily
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,8 +36,6 @@ class HostDomain:
     make_envs: Callable[[str, dict[str, Any], dict[str, Any], int], tuple[Any, Any]]
     # (domain_set) -> the domain's options of `gracias_jax.make_trainer`
     trainer_options: Callable[[dict[str, Any]], dict[str, Any]]
-    # (test env) -> (runner, env_params, key) -> the runner with new games
-    restart: Callable[[Any], Callable[..., Any]]
 
 
 class SetShortcut(argparse.Action):
@@ -128,12 +130,6 @@ def _qbert_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
     return dict(max_test_steps=flags["max_test_steps"], global_reward_scale=flags["global_reward_scale"])
 
 
-def _qbert_restart(env: Any) -> Callable[..., Any]:
-    from gracias_jax import ale
-
-    return lambda runner, params, key: ale.restart_games(runner, env, params, key)
-
-
 # ------------------------------------------------------------------------------------------------ MO-Gymnasium
 
 
@@ -162,29 +158,24 @@ def _mo_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
     return {}  # the host games' trainer has no options of its own
 
 
-def _mo_restart(env: Any) -> Callable[..., Any]:
-    from gracias_jax import host_games
+HOST_GAMES = HostDomain(_mo_flags, ("num_envs",), _mo_resolve, _mo_envs, _mo_trainer_options)
 
-    return lambda runner, params, key: host_games.restart_games(runner, env, params, key)
-
-
-HOST_DOMAINS: dict[str, HostDomain] = {
+# A family's own command line, where it has more than HOST_GAMES (by `TrainerFamily.name`).
+FLAGS: dict[str, HostDomain] = {
     "ale": HostDomain(_qbert_flags, ("num_envs", "max_test_steps", "sticky_actions", "global_reward_scale",
-                                     "num_threads"), _qbert_resolve, _qbert_envs, _qbert_trainer_options,
-                     _qbert_restart),
-    "host": HostDomain(_mo_flags, ("num_envs",), _mo_resolve, _mo_envs, _mo_trainer_options, _mo_restart),
+                                     "num_threads"), _qbert_resolve, _qbert_envs, _qbert_trainer_options),
 }
 
 
-def of(env: str) -> HostDomain | None:
-    """The host entry of domain `env` (its env class's `trainer_family`), or None for a vector domain.
-    Imports the domain."""
+def family(env: str) -> TrainerFamily:
+    """The trainer family of domain `env` (ValueError, naming the known ones, for an unknown one). Imports the domain."""
     import envs
+    from gracias_jax import families
 
-    family = getattr(envs.domain(env).ENV_CLASS, "trainer_family", "vector")
-    if family == "vector":
-        return None
-    if family not in HOST_DOMAINS:
-        raise ValueError(f"{env}: trainer_family {family!r} has no entry in experiments.host_domains.HOST_DOMAINS "
-                         f"(host games of {', '.join(HOST_DOMAINS)}): add one there")
-    return HOST_DOMAINS[family]
+    return families.of(envs.domain(env).ENV_CLASS)
+
+
+def of(env: str) -> HostDomain | None:
+    """The command line of domain `env`: None when its family's runs are vmapped. Imports the domain."""
+    f = family(env)
+    return None if f.vmapped else FLAGS.get(f.name, HOST_GAMES)

@@ -34,8 +34,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
+from gracias_jax.families import make_trainer
 from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
-from gracias_jax.loop import is_healthy, make_trainer
+from gracias_jax.loop import is_healthy
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}

@@ -41,8 +41,8 @@ class SweepPlan:
     pretrain_configs: dict[int, TrainConfig]  # module index -> its solo config
     compiler_options: dict[str, Any] | None
     started: str
-    # How the grids' runs execute: `runs.make_runs` options and the seam that runs them (the vector one,
-    # or a host-games domain's, runs one after another: `experiments.host_domains`).
+    # How the grids' runs execute: `runs.make_runs` options and the seam that runs them (the vector one, or,
+    # for a trainer family whose games live outside JAX, one run after another: `experiments.host_domains`).
     runs_options: dict[str, Any]
     seam: Callable[..., Any]
     host_envs: tuple[Any, ...]  # the host games to close at the end
@@ -51,14 +51,15 @@ class SweepPlan:
 def make_plan(spec: SweepSpec) -> SweepPlan:
     """Resolve the preset, the environment, the devices and every config (no compiling)."""
     preset = P.PRESETS[spec.preset]
-    host = host_domains.of(spec.env)
-    if host is None:
+    family = host_domains.family(spec.env)
+    if family.vmapped:
         env, _ = envs.make(spec.env, **spec.env_overrides)
         runs_options, seam, host_envs = {}, vector_seam, ()
     else:
+        host = host_domains.of(spec.env)
         env, test_env = host.make_envs(spec.env, spec.domain_flags, spec.env_overrides, spec.test_episodes)
         runs_options = dict(test_env=test_env, trainer_options=host.trainer_options(spec.domain_flags),
-                            restart=host.restart(env))
+                            restart=lambda runner, params, key: family.restart(runner, env, params, key))
         seam, host_envs = functools.partial(run_host_grid, games=env), (env, test_env)
     module_names = tuple(env.module_names)
     pretrain_modules: tuple[int, ...] = ()
@@ -74,8 +75,8 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     if jax.process_count() == 1 and len(devices) < spec.devices:
         print(f"note: {spec.devices} devices asked for, JAX has {len(devices)} (it was started before "
               "the sweep could set the count); using those", file=sys.stderr)
-    if host is not None:
-        devices = devices[:1]  # host games: the runs go one after another on one device
+    if not family.vmapped:
+        devices = devices[:1]  # games outside JAX: the runs go one after another on one device
     configs = {a: _config(spec, a, pretrain_modules, len(module_names)) for a in spec.agents}
     pretrain_configs = {m: _config(spec, "solo", pretrain_modules, len(module_names), solo_module=m)
                         for m in pretrain_modules}

@@ -1,6 +1,6 @@
 """gracias-jax: modular deep RL (GRACIAS, AAMAS 2021) with the whole run in one jitted scan.
 
-`make_trainer(config, env) -> Trainer` (`gracias_jax.loop`) is the one trainer of every domain.
+`make_trainer(config, env) -> Trainer` (`gracias_jax.families`) is the one trainer of every domain.
 
 Importing the package imports nothing else: the names below and the submodules
 (`gracias_jax.train`, `gracias_jax.ale`, ...) load on first use, so `envs` can import
@@ -16,7 +16,7 @@ from typing import Any
 
 _EXPORTS = {
     "AGENTS": "config", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
-    "make_trainer": "loop", "Trainer": "loop",
+    "make_trainer": "families", "Trainer": "loop", "TrainerFamily": "loop",
     "Learners": "agent",
 }
 

@@ -34,6 +34,7 @@ from gracias_jax.agent import Agent, make_learners, module_rewards_for
 from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
 from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, describe_replay, ring_steps
+from gracias_jax.loop import TrainerFamily
 from gracias_jax.networks import NATURE_CONV, NATURE_DENSE, CNNActor, CNNCritic, NatureQNet
 
 MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
@@ -65,7 +66,7 @@ def ale_seams(
     global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, lax_conv: bool = False,
     verbose: bool = True,
 ) -> tuple[Agent, FrameReplay, BatchedGames]:
-    """The "ale" family of `loop.make_trainer`: CNN learners, `FrameReplay`, `BatchedGames`.
+    """The "ale" family's seams: CNN learners, `FrameReplay`, `BatchedGames`.
 
     `global_reward_scale` multiplies the global reward the arbitrator / DDQN learns from (metrics
     stay in game points). `lax_conv=True`: `nn.Conv` torsos instead of `SliceConv` (for GPUs).
@@ -95,3 +96,6 @@ def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array
     memory = memory.replace(frames=memory.frames.at[slot].set(env_state.frames[..., -1]),
                             start=memory.start.at[slot].set(True))
     return runner.replace(memory=memory, env_state=env_state)
+
+
+FAMILY = TrainerFamily("ale", ale_seams, restart_games)

@@ -31,6 +31,7 @@ from gracias_jax.agent import Agent, make_agent
 from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
 from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.loop import TrainerFamily
 from gracias_jax.replay import Step
 
 
@@ -45,7 +46,7 @@ class HostBatchedGames(BatchedGames):
 
 
 def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, FlatReplay, HostBatchedGames]:
-    """The "host" family of `loop.make_trainer`: MLP learners, a batched `FlatReplay`, `HostBatchedGames`; test
+    """The "host" family's seams: MLP learners, a batched `FlatReplay`, `HostBatchedGames`; test
     games on `test_env` (its `num_envs` games, each run to the episode cap)."""
     c, e = config, env.num_envs
     if test_env is None:
@@ -64,3 +65,6 @@ def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array
     checkpointed. The replay needs no mending: each transition stores its own next observation."""
     _, env_state = env.reset(key, env_params)
     return runner.replace(env_state=env_state)
+
+
+FAMILY = TrainerFamily("host", host_seams, restart_games)

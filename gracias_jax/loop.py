@@ -1,11 +1,11 @@
-"""The one trainer of every domain: `make_trainer(config, env) -> Trainer`.
+"""The one trainer of every domain: `make_loop(agent, replay, batching) -> Trainer`.
 
-    trainer = make_trainer(config, env)                      # any domain: vector, ALE or host games
+    trainer = gj.make_trainer(config, env)                   # any domain: vector, ALE or host games (`families`)
     learners, metrics = jax.jit(trainer.train)(key, env_params)
     runner = trainer.init(key, env_params); runner, metrics = trainer.epoch(runner, env_params, 0)
 
-Which seams an env trains on is its own `trainer_family` class attribute, looked up in `FAMILIES`
-(absent: "vector"), so this package imports no env.
+Which seams an env trains on is its own `trainer_family` class attribute, a `TrainerFamily` or its
+name in `gracias_jax.families` (absent: "vector"), so this package imports no env.
 
 What differs between the domains sits behind two seams:
 
@@ -33,7 +33,6 @@ The learning rule (`update`: the modules' `QLearner`, then the arbitrator's own 
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol
 
@@ -43,7 +42,6 @@ import jax.numpy as jnp
 import optax
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
-from gracias_jax.config import TrainConfig
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
 from gracias_jax.replay import Minibatch, ReplaySeam, Step
@@ -124,33 +122,28 @@ class Trainer:
         return runner.learners, metrics
 
 
-# An env's `trainer_family` (absent: "vector") -> the (module, function) that builds its agent and
-# seams: `seams(config, env, test_env, **options) -> (agent, ReplaySeam, BatchingSeam)`. Imported on
-# use, so a vector run never loads the frame ring, and this package never imports an env.
-FAMILIES = {
-    "vector": ("gracias_jax.train", "vector_seams"),  # pure-JAX gymnax envs: FlatReplay, VmapRuns
-    "ale": ("gracias_jax.ale", "ale_seams"),  # one batched ALE env (Qbert): FrameReplay, BatchedGames
-    "host": ("gracias_jax.host_games", "host_seams"),  # host-stepped flat games (MO-Gymnasium): GamesReplay, HostBatchedGames
-}
+Seams = Callable[..., tuple[Agent, ReplaySeam, BatchingSeam]]  # (config, env, test_env, **options)
+Restart = Callable[[Any, Any, Any, jax.Array], Any]  # (runner, env, env_params, key) -> the runner with new games
 
 
-def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrained: dict[int, Any] | None = None,
-                 **options: Any) -> Trainer:
-    """The `Trainer` of `config.agent` on `env`, for every domain.
+@dataclass(frozen=True)
+class TrainerFamily:
+    """What the envs of one family train on, and what a sweep needs to know of them (`gracias_jax.families`).
 
-    `test_env`: the env of the test games (ALE and host families; ALE builds one with
-    `num_envs = test_episodes` when it is first needed and none was given; vector envs test on
-    vmapped copies of `env`). `pretrained` maps module index -> one module's parameters (as saved
-    by `gracias_jax.checkpoint.save_module`); they replace the random initialisation. `options` are
-    the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
+    `seams(config, env, test_env, **options) -> (agent, ReplaySeam, BatchingSeam)`: the agent and the two
+    seams of `make_loop`; `options` are the family's own `make_trainer` options. `restart`, for games
+    that live outside JAX (ALE's C++, the host's Python): `restart(runner, env, env_params, key)` gives a
+    resumed run new games, since a checkpoint cannot hold them; such a family's runs go one after another.
     """
-    family = getattr(env, "trainer_family", "vector")
-    if family not in FAMILIES:
-        raise ValueError(f"{type(env).__name__}.trainer_family is {family!r}; known: {sorted(FAMILIES)}.")
-    pretrained = check_pretrained(config, pretrained)
-    module, name = FAMILIES[family]
-    agent, memory, batching = getattr(importlib.import_module(module), name)(config, env, test_env, **options)
-    return make_loop(agent, memory, batching, pretrained)
+
+    name: str
+    seams: Seams
+    restart: Restart | None = None
+
+    @property
+    def vmapped(self) -> bool:
+        """Whether a grid's runs are one vmapped call (games inside JAX) or go one after another."""
+        return self.restart is None
 
 
 def make_loop(

@@ -34,6 +34,7 @@ from gracias_jax import replay
 from gracias_jax.agent import Agent, Learners, make_agent
 from gracias_jax.config import TrainConfig
 from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.loop import TrainerFamily
 from gracias_jax.replay import Step
 
 
@@ -104,10 +105,12 @@ class VmapRuns:
 
 
 def vector_seams(config: TrainConfig, env: Any, test_env: Any = None) -> tuple[Agent, FlatReplay, VmapRuns]:
-    """The "vector" family of `loop.make_trainer`: MLP learners, `FlatReplay`, `VmapRuns`."""
+    """The "vector" family's seams: MLP learners, `FlatReplay`, `VmapRuns`."""
     if test_env is not None:
         raise ValueError(f"{env.name} tests on vmapped copies of itself: give no test_env.")
     example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
     agent = make_agent(config, env, example_obs)
     return agent, FlatReplay(agent, config.buffer_size), VmapRuns(env, config.test_episodes)
 
+
+FAMILY = TrainerFamily("vector", vector_seams)  # pure-JAX games: a grid's runs are vmapped

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -20,7 +21,7 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
 import gracias_jax as gj  # noqa: E402
-from gracias_jax import ale, frame_replay, networks  # noqa: E402
+from gracias_jax import ale, families, frame_replay, networks  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
@@ -70,8 +71,8 @@ def smoke(tmp_path_factory):
                   csv=os.path.exists(os.path.join(out, "metrics.csv")))
     restarts = []
     with pytest.MonkeyPatch.context() as patch:
-        restart = ale.restart_games
-        patch.setattr(ale, "restart_games", lambda *a: restarts.append(1) or restart(*a))
+        counted = dataclasses.replace(ale.FAMILY, restart=lambda *a: restarts.append(1) or ale.restart_games(*a))
+        patch.setitem(families._TABLE, "ale", counted)
         result = sweep.run(["--resume", out, "--quiet"])
     assert result.exit_code == 0
     result.killed, result.restarts = killed, len(restarts)

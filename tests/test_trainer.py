@@ -248,8 +248,8 @@ def test_seeds_give_distinct_initial_parameters(chain):
 
 
 def test_one_trainer_for_every_env_family(chain):
-    """`make_trainer` picks the seams by the env's `trainer_family` (none: the vector domains'),
-    refuses an unknown family, and reports `updates` and the epsilon the epoch's last step acted with."""
+    """`make_trainer` picks the seams by the env's `trainer_family` (none: the vector domains'; others:
+    tests/test_trainer_family.py), and reports `updates` and the epsilon the epoch's last step acted with."""
     env, params = chain
     config = gj.make_config(agent="ddqn", **TINY)
     trainer = gj.make_trainer(config, env)
@@ -259,12 +259,6 @@ def test_one_trainer_for_every_env_family(chain):
     schedule = optax.linear_schedule(config.epsilon_start, config.epsilon_end, config.epsilon_decay_steps)
     assert float(metrics["epsilon"]) == pytest.approx(float(schedule(TINY["train_steps_per_epoch"] - 1)), rel=1e-6)
     assert set(trainer.evaluate(runner.learners, params, jax.random.PRNGKey(1))) <= set(metrics)
-
-    class Odd(Chain):
-        trainer_family = "odd"
-
-    with pytest.raises(ValueError, match="trainer_family is 'odd'; known: \\['ale', 'host', 'vector'\\]"):
-        gj.make_trainer(config, Odd())
 
 
 def test_pretrained_frozen_module_is_loaded_and_never_changes(chain, tmp_path):

@@ -56,8 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from envs.qbert import QBERT_CONFIG
     from gracias_jax import frame_replay
     from gracias_jax.config import make_config
+    from gracias_jax.families import make_trainer
     from gracias_jax.learners import DDPGBatch
-    from gracias_jax.loop import make_trainer, run_steps
+    from gracias_jax.loop import run_steps
 
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)

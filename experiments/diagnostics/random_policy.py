@@ -22,8 +22,9 @@ import numpy as np
 
 import envs
 import gracias_jax as gj
+from gracias_jax import families
 from gracias_jax.agent import Agent
-from gracias_jax.loop import FAMILIES, make_loop
+from gracias_jax.loop import make_loop
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,16 +38,12 @@ class UniformRandom(Agent):
 def random_test_returns(env_name: str, epochs: int, seed: int = 0, **env_kwargs: Any) -> np.ndarray:
     """Test returns [epochs] of the uniform random policy: each the mean over one test epoch's games (the
     domain's `test_episodes`), as a sweep's `test_return`; every epoch on fresh games."""
-    import importlib
-
     protocol = envs.protocol(env_name)
     config = gj.make_config(**{**protocol.config, "agent": "gmq", "test_episodes": protocol.test_episodes})
     env, params = envs.make(env_name, **env_kwargs)
-    family = getattr(env, "trainer_family", "vector")
-    test_env = None if family == "vector" else envs.make(env_name, **{**env_kwargs,
-                                                                         "num_envs": protocol.test_episodes})[0]
-    module, name = FAMILIES[family]
-    agent, memory, batching = getattr(importlib.import_module(module), name)(config, env, test_env)
+    family = families.of(env)
+    test_env = None if family.vmapped else envs.make(env_name, **{**env_kwargs, "num_envs": protocol.test_episodes})[0]
+    agent, memory, batching = family.seams(config, env, test_env)
     random_agent = UniformRandom(**{f.name: getattr(agent, f.name) for f in dataclasses.fields(agent)})
     trainer = make_loop(random_agent, memory, batching)
     learners = jax.jit(trainer.init)(jax.random.PRNGKey(seed), params).learners  # unused by the random act

@@ -68,8 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from envs.bunny_world import closest_food
     from experiments.diagnostics.bunny_policies import episode_stats, greedy_move, heuristic_policies
     from gracias_jax.config import make_config
+    from gracias_jax.families import make_trainer
     from gracias_jax.grid import run_keys
-    from gracias_jax.loop import make_trainer
 
     print("variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "
           "food / step | length")
