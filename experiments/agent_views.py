@@ -17,6 +17,7 @@ from experiments import presets as P
 from experiments import rollout, weight_map
 from experiments.runs import GridResult, flat_inputs
 from experiments.sweep_plan import SweepPlan
+from gracias_jax.agents import label_of
 from gracias_jax.grid import run_keys
 
 
@@ -59,7 +60,7 @@ class AgentViews:
         self.maps[f"{name}_mean_weight"] = np.stack([maps[k] for k in a.settings])
         self.maps[f"{name}_visits"] = np.stack(visits)
         path = os.path.join(a.out, "figures", f"weight_map_{name}.png")
-        title = (f"{P.LABELS.get(name, name)} on {a.env}: mean arbitrator weight per position "
+        title = (f"{label_of(name)} on {a.env}: mean arbitrator weight per position "
                  f"(final greedy policy, {P.plural(a.map_episodes, 'episode')} x {P.plural(a.seeds, 'seed')})")
         if plan.primary:
             weight_map.plot_weight_map(path, maps, plan.module_names, bounds, title, walls)

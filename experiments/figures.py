@@ -19,12 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.presets import LABELS  # noqa: E402
 from experiments.report import Table, agents_of, curves, final_returns, settings_of  # noqa: E402
+from gracias_jax.agents import AGENTS, label_of  # noqa: E402
 
 SMOOTHING = 15  # the paper's running average
-COLORS = {"gracias": "tab:red", "gmq": "tab:blue", "arbiq": "tab:green", "ddqn": "tab:purple",
-          "gracias_lfs": "tab:orange", "gracias_td3": "tab:brown", "gracias_sac": "tab:pink"}
 SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:gray",
                   "tab:olive", "tab:cyan")  # cycled past ten settings
 
@@ -42,6 +40,11 @@ def running_average(values: np.ndarray, window: int = SMOOTHING) -> np.ndarray:
     hi = np.arange(1, n + 1)
     lo = np.maximum(hi - window, 0)
     return (csum[..., hi] - csum[..., lo]) / (hi - lo)
+
+
+def color_of(agent: str) -> str:
+    """The agent's colour (`gracias_jax.agents`); black for a name the table does not know."""
+    return AGENTS[agent].color if agent in AGENTS else "k"
 
 
 def _band(ax: plt.Axes, epochs: np.ndarray, values: np.ndarray, color: str, label: str) -> None:
@@ -89,7 +92,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
         ax = axes.flat[i]
         for agent in agents:
             epochs, values = curves(table, agent, setting)
-            _band(ax, epochs, values, COLORS.get(agent, "k"), LABELS.get(agent, agent))
+            _band(ax, epochs, values, color_of(agent), label_of(agent))
         _style_curve_panel(ax, f"setting {setting}", table)
     for ax in axes.flat[len(settings):]:
         ax.axis("off")
@@ -111,7 +114,7 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
         for j, setting in enumerate(settings):
             epochs, values = curves(table, agent, setting)
             _band(ax, epochs, values, SETTING_COLORS[j % len(SETTING_COLORS)], f"setting {setting}")
-        _style_curve_panel(ax, LABELS.get(agent, agent), table)
+        _style_curve_panel(ax, label_of(agent), table)
     for ax in axes.flat[len(agents):]:
         ax.axis("off")
     _legend(axes.flat[0])
@@ -135,7 +138,7 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
         lo = np.array([mean[k] - f.min() if f.size else 0.0 for k, f in enumerate(finals)])
         hi = np.array([f.max() - mean[k] if f.size else 0.0 for k, f in enumerate(finals)])
         ax.bar(x + (i - (len(agents) - 1) / 2) * width, mean, width, yerr=[lo, hi], capsize=2,
-               color=COLORS.get(agent, "k"), label=LABELS.get(agent, agent), alpha=0.85)
+               color=color_of(agent), label=label_of(agent), alpha=0.85)
     ax.set_xticks(x, [f"setting {s}" for s in settings])
     ax.axhline(0.0, color="0.5", lw=0.6)
     epochs = len(np.unique(table["epoch"]))  # final_returns averages the last SMOOTHING epochs, or all of fewer
@@ -182,7 +185,7 @@ def plot_weights(table: Table, path: str, title: str) -> str:
                 epochs, values = curves(table, agent, setting, "w_corner")
                 if values.size and np.isfinite(values).any():
                     ax.plot(epochs, np.nanmean(values, 0), color="k", lw=1.0, ls="--", label="share of steps at a corner")
-            ax.set_title(f"{LABELS.get(agent, agent)}, setting {setting}", fontsize=10)
+            ax.set_title(f"{label_of(agent)}, setting {setting}", fontsize=10)
             ax.set_xlabel(_steps_note(table), fontsize=8)
             ax.set_ylabel("mean w / share of steps")
             ax.set_ylim(-0.05, 1.05)

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from gracias_jax.agents import label_of
+
 FRONT = "front"  # the preset's name (experiments.presets.PRESETS)
 DIVISIONS = {2: 10}  # preference grid steps per objective count: 1/10 for two (11 vectors), else 1/5
 # Reference points of the hypervolume as the MO literature uses them for an env: Deep Sea Treasure's is
@@ -172,7 +174,7 @@ def _seed_points(per_setting: dict[str, list], seed: int) -> np.ndarray:
     return np.asarray(rows, np.float64)
 
 
-def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
+def markdown(record: dict[str, Any]) -> list[str]:
     """summary.md's '## Preference front' from a `FrontRecorder.record`."""
     prefs, agents, names = record["preferences"], record["agents"], record["objectives"]
     if not agents:
@@ -183,7 +185,7 @@ def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
              "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
              f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
              "(diverged runs left out).", "",
-             "| setting | weights | " + " | ".join(labels.get(a, a) for a in agents) + " |",
+             "| setting | weights | " + " | ".join(label_of(a) for a in agents) + " |",
              "|---|---|" + "---|" * len(agents)]
     for k, w in prefs.items():
         cells = []
@@ -202,7 +204,7 @@ def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
         for a in agents:
             seeds = len(next(iter(agents[a].values())))
             hv = np.asarray([hypervolume(_seed_points(agents[a], r), ref) for r in range(seeds)])
-            parts.append(f"{labels.get(a, a)} {hv.mean():.4g}" + (f" ± {hv.std(ddof=1):.2g}" if hv.size > 1 else ""))
+            parts.append(f"{label_of(a)} {hv.mean():.4g}" + (f" ± {hv.std(ddof=1):.2g}" if hv.size > 1 else ""))
         text = (f"Hypervolume of each seed's points across the preferences (mean ± std over seeds), reference point "
                 f"{vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + ".")
         if record["true_front"] is not None:
@@ -215,7 +217,7 @@ def markdown(record: dict[str, Any], labels: dict[str, str]) -> list[str]:
     return lines
 
 
-def plot(path: str, record: dict[str, Any], labels: dict[str, str], title: str) -> str | None:
+def plot(path: str, record: dict[str, Any], title: str) -> str | None:
     """figures/front.png: every (preference, seed) point of each agent, the true front where known (2 objectives)."""
     if len(record["objectives"]) != 2 or not record["agents"]:
         return None
@@ -231,7 +233,7 @@ def plot(path: str, record: dict[str, Any], labels: dict[str, str], title: str) 
     for marker, (a, per_setting) in zip("osD^vP", record["agents"].items()):
         points = np.asarray([x for v in per_setting.values() for x in v if x is not None], np.float64)
         if len(points):
-            ax.scatter(points[:, 0], points[:, 1], marker=marker, alpha=0.6, label=labels.get(a, a), zorder=2)
+            ax.scatter(points[:, 0], points[:, 1], marker=marker, alpha=0.6, label=label_of(a), zorder=2)
     if record["reference_point"] is not None:
         ax.scatter(*record["reference_point"], marker="x", color="grey", label="reference point", zorder=1)
     ax.set_xlabel(f"{record['objectives'][0]} return")

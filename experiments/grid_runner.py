@@ -15,6 +15,7 @@ import numpy as np
 from experiments.progress import Progress
 from experiments.runs import GridResult, flat_inputs, make_runs
 from experiments.sweep_plan import SweepPlan
+from gracias_jax.agents import AGENTS
 from gracias_jax.config import TrainConfig
 
 
@@ -93,7 +94,7 @@ class GridRunner:
 def trains_once_per_seed(config: TrainConfig) -> bool:
     """DDQN learns from the global reward alone, which no reward setting changes (they set module
     rewards only), and seed r has the same key on every setting: one run per seed stands for all."""
-    return config.agent == "ddqn"
+    return AGENTS[config.agent].modules == "full"
 
 
 def on_every_setting(result: GridResult, num_settings: int) -> GridResult:

@@ -28,6 +28,7 @@ from experiments.runs import GridResult
 from experiments.sweep_plan import SweepPlan, config_record, make_plan
 from experiments.sweep_spec import SweepSpec
 from gracias_jax import checkpoint
+from gracias_jax.agents import AGENTS
 from gracias_jax.config import TrainConfig
 
 
@@ -168,7 +169,7 @@ class Sweep:
             names = ", ".join(plan.module_names[m] for m in plan.pretrain_modules)
             pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
                         f"(setting, seed), saved under modules/, frozen in "
-                        f"{', '.join(x for x in a.agents if x in P.MRL_AGENTS)}")
+                        f"{', '.join(x for x in a.agents if AGENTS[x].takes_pretrained)}")
         # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
         description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
                                         a.steps_per_epoch)
@@ -211,7 +212,7 @@ class Sweep:
                 self.table_figures[:] = run_folder.draw_figures(self.out, report.concat(self.tables), self.spec.env,
                                                                 run_folder.figure_title(meta))
                 if self.front is not None and front.plot(os.path.join(self.out, "figures", "front.png"),
-                                                         self.front.record, P.LABELS, run_folder.figure_title(meta)):
+                                                         self.front.record, run_folder.figure_title(meta)):
                     self.table_figures.append(os.path.join("figures", "front.png"))
         except Exception as e:  # noqa: BLE001
             self._fail("figures", e)

@@ -19,36 +19,18 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Sequence
 
-EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
+from gracias_jax.agents import AGENTS, label_of
 
-# The agents the sweep runs, by CLI name -> the TrainConfig fields that make it. "gracias_lfs" is GRACIAS
-# "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D); gracias_td3 and
-# gracias_sac are GRACIAS with another arbitrator (`gracias_jax.arbitrators`).
-AGENTS: dict[str, dict[str, str]] = {
-    "gracias": {"agent": "gracias"},
-    "gracias_td3": {"agent": "gracias", "arbitrator": "td3"},
-    "gracias_sac": {"agent": "gracias", "arbitrator": "sac"},
-    "gmq": {"agent": "gmq"},
-    "arbiq": {"agent": "arbiq"},
-    "ddqn": {"agent": "ddqn"},
-    "gracias_lfs": {"agent": "gracias"},
-}
-LABELS = {"gracias": "GRACIAS", "gracias_td3": "GRACIAS (TD3)", "gracias_sac": "GRACIAS (SAC)", "gmq": "GM-Q",
-          "arbiq": "Arbi-Q", "ddqn": "DDQN", "gracias_lfs": "GRACIAS-LFS"}
-# GRACIAS with each of its arbitrators (not GRACIAS-LFS, which only differs in the pre-trained presets).
-GRACIAS_AGENTS = tuple(a for a, fields in AGENTS.items() if fields["agent"] == "gracias" and a != "gracias_lfs")
+EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
 
 def agent_config(name: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    """TrainConfig fields of sweep agent `name` over `overrides` (--set): the agent's own fields win, and
-    `arbitrator` (GRACIAS's) is left out for the agents that fix their own (GM-Q, Arbi-Q, DDQN)."""
-    fields = {**overrides, **AGENTS[name]}
-    if fields["agent"] != "gracias":
+    """TrainConfig fields of sweep agent `name` (`gracias_jax.agents`) over `overrides` (--set): the agent's
+    own fields win, and `arbitrator` (GRACIAS's) is left out for the agents that fix their own."""
+    fields = {**overrides, **AGENTS[name].config_fields}
+    if AGENTS[fields["agent"]].arbitrator is not None:
         fields.pop("arbitrator", None)
     return fields
-
-
-MRL_AGENTS = ("gracias", "gracias_td3", "gracias_sac", "gmq", "arbiq")  # built from modules: pre-training applies
 
 
 def protocol(env: str) -> Any:
@@ -169,7 +151,7 @@ def run_description(preset: str, env: str, agents: Sequence[str], settings: Sequ
                     num_epochs: int, steps_per_epoch: int) -> str:
     """summary.md's first paragraph: the preset's lead and this run's own grid, so that every word is true of
     the run (a user's domain, another budget or seed count), unlike the --help text written for the default."""
-    who = ", ".join(LABELS.get(a, a) for a in agents)
+    who = ", ".join(label_of(a) for a in agents)
     where = f"setting{'s' if len(settings) > 1 else ''} {', '.join(map(str, settings))}"
     return (f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {plural(seeds, 'seed')}, "
             f"{plural(num_epochs, 'epoch')} of {steps_per_epoch:,} training env steps per run.")

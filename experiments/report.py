@@ -15,7 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from experiments.presets import GRACIAS_AGENTS, LABELS, plural
+from experiments.presets import plural
+from gracias_jax.agents import AGENTS, label_of
 
 Table = dict[str, np.ndarray]
 KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
@@ -276,7 +277,7 @@ def final_table_markdown(table: Table) -> str:
              "|---|" + "---|" * len(settings)]
     for a in agents:
         cells = [plus_minus(final_returns(table, a, s)) for s in settings]
-        lines.append(f"| {LABELS.get(a, a)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label_of(a)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -294,7 +295,9 @@ class Claim:
     margins: tuple[str, ...] = ()  # per setting: the difference the verdict judged, in SE ("best": GRACIAS is)
 
 
-MODULAR_RIVALS = ("gracias", "gracias_td3", "gracias_sac", "gmq", "arbiq")  # "good": as good as the best of these
+# "good": as good as the best of the agents built from the env's modules (not GRACIAS-LFS, DDQN)
+MODULAR_RIVALS = tuple(n for n, a in AGENTS.items() if a.takes_pretrained)
+GRACIAS_VARIANTS = tuple(n for n in MODULAR_RIVALS if AGENTS[n].trains_as == "gracias")  # GRACIAS, each arbitrator
 
 
 def _protocol(env: str) -> Any:
@@ -313,7 +316,7 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
     fin = lambda a, k: final_returns(table, a, k)
     auc = lambda a, k: mean_returns(table, a, k)
     out: list[Claim] = []
-    variants = [a for a in GRACIAS_AGENTS if a in agents]  # each GRACIAS present is judged on its own
+    variants = [a for a in GRACIAS_VARIANTS if a in agents]  # each GRACIAS present is judged on its own
     for g in variants:  # GRACIAS is good in every setting: as good as the best modular agent there
         rivals = [a for a in MODULAR_RIVALS if a in agents and a != g]
         if not rivals:
@@ -327,11 +330,11 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
                 margins.append("best")
             else:
                 margins.append(in_ses(fin(g, k), fin(best, k)))
-                texts.append(f"{k}: {_mean(fin(g, k)):.1f} vs {LABELS[best]} {_mean(fin(best, k)):.1f} "
+                texts.append(f"{k}: {_mean(fin(g, k)):.1f} vs {label_of(best)} {_mean(fin(best, k)):.1f} "
                              f"({margins[-1]})")
                 verdicts.append(as_good_as(fin(g, k), fin(best, k)))
-        out.append(Claim("good", g, f"{LABELS[g]} is good in every reward setting (final return as good as the best "
-                         f"of {', '.join(LABELS[a] for a in [g] + rivals)} in each)",
+        out.append(Claim("good", g, f"{label_of(g)} is good in every reward setting (final return as good as the best "
+                         f"of {', '.join(label_of(a) for a in [g] + rivals)} in each)",
                          "setting: " + "; ".join(texts), tally(settings, verdicts), tuple(settings), tuple(verdicts),
                          tuple(margins)))
     comp = comparable
@@ -374,8 +377,8 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
                 margins.append(in_ses(theirs, mine))
                 verdicts.append(as_good_as(theirs, mine))
             texts.append(f"{k}: {_mean(theirs):.1f} vs {_mean(mine):.1f} ({margins[-1]})")
-        out.append(Claim(key, variant, words.format(g=LABELS[g]),
-                         f"setting: {LABELS[other]} vs {LABELS[g]}: " + "; ".join(texts), tally(settings, verdicts),
+        out.append(Claim(key, variant, words.format(g=label_of(g)),
+                         f"setting: {label_of(other)} vs {label_of(g)}: " + "; ".join(texts), tally(settings, verdicts),
                          tuple(settings), tuple(verdicts), tuple(margins)))
     return out
 
@@ -444,7 +447,7 @@ def optimum_markdown(table: Table, optimum: dict[str, float]) -> list[str]:
             final, best = final_returns(table, a, s), optimum[str(s)]
             share = f" ({final.mean() / best:.0%})" if final.size and best > 0 else ""
             cells.append(plus_minus(final) + share)
-        lines.append(f"| {LABELS.get(a, a)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label_of(a)} | " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -474,14 +477,14 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             final_table_markdown(table),
             "",
             "Training episodes finished per run (mean over runs): "
-            + ", ".join(f"{LABELS.get(a, a)} {_episodes(table, a):.0f}" for a in agents_of(table)) + ".",
+            + ", ".join(f"{label_of(a)} {_episodes(table, a):.0f}" for a in agents_of(table)) + ".",
             "",
         ]
         lines += optimum_markdown(table, meta.get("optimum") or {})
         if meta.get("front"):  # --preset front (experiments/front.py): its section instead of the paper's claims
             from experiments import front
 
-            lines += front.markdown(meta["front"], LABELS)
+            lines += front.markdown(meta["front"])
         if "ddqn" in agents_of(table) and len(settings_of(table)) > 1 and not meta.get("front"):
             if "ddqn" in meta.get("once_per_seed", ()):
                 lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
@@ -501,7 +504,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     if timing:
         lines += ["## Time", "", "| agent | runs | compile (s) | run (s) | env-steps/s |", "|---|---|---|---|---|"]
         for a, t in timing.items():
-            lines.append(f"| {LABELS.get(a, a)} | {t['runs']} | {_seconds(t.get('compile_s'))} | {t['run_s']:.1f} | "
+            lines.append(f"| {label_of(a)} | {t['runs']} | {_seconds(t.get('compile_s'))} | {t['run_s']:.1f} | "
                          f"{t['steps_per_s']:,.0f} |")
         if meta.get("rollouts"):
             lines.append(f"| rollout GIFs | {len(meta['rollouts'])} | | {meta.get('rollout_s', float('nan')):.1f} | |")

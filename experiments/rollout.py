@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from experiments.presets import LABELS
+from gracias_jax.agents import label_of
 from experiments.runs import FAST_COMPILE
 from gracias_jax.agent import Agent
 
@@ -220,7 +220,7 @@ def _remove_drawing(ax: Any) -> None:
 
 
 def rollout_title(agent_name: str, env_name: str, setting: int, seed: int) -> str:
-    return f"{LABELS.get(agent_name, agent_name)} on {env_name}, setting {setting}, seed {seed}, greedy:"
+    return f"{label_of(agent_name)} on {env_name}, setting {setting}, seed {seed}, greedy:"
 
 
 def rollout_setting(settings: Sequence[int]) -> int:

@@ -41,6 +41,7 @@ from experiments import cli
 from experiments import presets as P
 from experiments import sweep_spec
 from experiments.sweep_spec import SweepSpec
+from gracias_jax.agents import SWEEP_AGENTS
 
 
 # ------------------------------------------------------------------------------------------------
@@ -53,7 +54,7 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
         prog="python -m experiments.sweep",
         description="Run the paper's experiments (GRACIAS, GM-Q, Arbi-Q, DDQN) and write metrics, figures and a "
                     "report.",
-        epilog=f"presets:\n{presets}\n\nagents: {', '.join(P.AGENTS)} (gracias_lfs: GRACIAS learning from "
+        epilog=f"presets:\n{presets}\n\nagents: {', '.join(SWEEP_AGENTS)} (gracias_lfs: GRACIAS learning from "
                "scratch, for the pre-trained presets)",
         formatter_class=argparse.RawDescriptionHelpFormatter, add_help=add_help,
         allow_abbrev=False,  # --steps (Qbert's) is not --steps-per-epoch
@@ -72,7 +73,7 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=cli.positive("--seed", allow_zero=True), default=0, help="base seed (default 0)")
     parser.add_argument("--settings", type=cli.setting_list(None, "the domain"),
                         help="reward settings, e.g. 1,5 or all (default: the preset's); checked against the domain's")
-    parser.add_argument("--agents", type=cli.agent_list(tuple(P.AGENTS)), help=f"comma-separated, from {', '.join(P.AGENTS)}")
+    parser.add_argument("--agents", type=cli.agent_list(SWEEP_AGENTS), help=f"comma-separated, from {', '.join(SWEEP_AGENTS)}")
     parser.add_argument("--out", help="output folder (default: runs/<preset>-<env>-<timestamp>); one that holds a "
                                       "sweep is resumed if its record is this command's, else refused")
     parser.add_argument("--devices", type=cli.positive("--devices"), default=os.cpu_count() or 1,

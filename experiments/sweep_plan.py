@@ -23,6 +23,7 @@ from experiments import runs as grid_runs
 from experiments.host_grid import run_host_grid
 from experiments.runs import FAST_COMPILE, stack_settings
 from experiments.sweep_spec import SweepSpec
+from gracias_jax.agents import AGENTS
 from gracias_jax.config import TrainConfig, make_config
 
 
@@ -66,7 +67,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
         pretrain_modules = (spec.pretrain_module,)
     elif preset.pretrain == "all":
         pretrain_modules = tuple(range(len(module_names)))
-    if not any(a in P.MRL_AGENTS for a in spec.agents):
+    if not any(AGENTS[a].takes_pretrained for a in spec.agents):
         pretrain_modules = ()  # nothing would use them
     setting_params = [P.setting_params(spec.preset, spec.env, k, spec.env_overrides) for k in spec.settings]
     # One process: the first --devices devices. Several (--distributed): every device of every host.
@@ -98,7 +99,7 @@ def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_
         return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=spec.pretrain_epochs)
     fields = P.agent_config(agent, fields)
     fields.update(num_epochs=spec.num_epochs)
-    if agent in P.MRL_AGENTS and pretrain_modules:
+    if AGENTS[agent].takes_pretrained and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))
     return make_config(**fields)
 

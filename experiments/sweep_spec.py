@@ -14,6 +14,7 @@ import dataclasses
 from typing import Any
 
 from experiments import presets as P
+from gracias_jax.agents import AGENTS, SWEEP_AGENTS
 from gracias_jax import fields
 from gracias_jax.fields import INTS, FieldError, bounded
 
@@ -36,7 +37,7 @@ class SweepSpec:
     # What changes the numbers: compared field by field with the record of the folder it writes into.
     preset: str = bounded(kind=str, choices=tuple(P.PRESETS))
     env: str = bounded(kind=str)
-    agents: tuple[str, ...] = dataclasses.field()  # names from presets.AGENTS (no `bounded` kind for these three)
+    agents: tuple[str, ...] = dataclasses.field()  # names from gracias_jax.agents.SWEEP_AGENTS (no `bounded` kind for these three)
     settings: tuple[int, ...] = bounded(kind=INTS, lo=1)
     episodes: int = bounded(kind=int, lo=P.EPISODES_PER_EPOCH)
     seeds: int = bounded(kind=int, lo=1)
@@ -75,8 +76,8 @@ class SweepSpec:
         if not self.settings:
             raise SpecError("settings must name at least one reward setting, got ().")
         names = self.agents
-        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in P.AGENTS for a in names):
-            raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(P.AGENTS)}, got {names!r}.")
+        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in SWEEP_AGENTS for a in names):
+            raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(SWEEP_AGENTS)}, got {names!r}.")
         for name in PAIRS:
             pairs = getattr(self, name)
             if not isinstance(pairs, tuple) or not all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str)
@@ -208,7 +209,7 @@ def cross_check(preset: str, agents: tuple[str, ...], episodes: int | None, pret
             return name, str(e) if name == "episodes" else str(e).replace("--episodes", "--pretrain-episodes")
     if gif_frames == 1:
         return "gif_frames", "--gif-frames must be 0 (no GIFs) or at least 2 (the first and the last state)"
-    if "gracias_lfs" in agents and P.PRESETS[preset].pretrain == "none":
+    if any(AGENTS[a].from_scratch for a in agents) and P.PRESETS[preset].pretrain == "none":
         return "agents", ("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
                           "pretrained-one and pretrained-all presets")
     reserved = sorted(set(set_keys) & set(RESERVED_KEYS))

@@ -15,7 +15,7 @@ import importlib.util
 from typing import Any
 
 _EXPORTS = {
-    "AGENTS": "config", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
+    "AGENTS": "agents", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
     "make_trainer": "loop", "Trainer": "loop",
     "Learners": "agent",
 }

@@ -3,14 +3,7 @@
     agent = make_agent(config, env, example_obs)
     w, action = agent.act(learners, obs, key, epsilon)   # one state; epsilon = 0 is greedy
 
-| agent   | modules (input, reward)       | arbitrator (`gracias_jax.arbitrators`)              |
-|---------|-------------------------------|-----------------------------------------------------|
-| gracias | env modules (phi_i, r_i)      | `config.arbitrator`: ddpg (default), td3, sac, ... |
-| arbiq   | env modules (phi_i, r_i)      | arbiq: DQN over module indices, w one-hot           |
-| gmq     | env modules (phi_i, r_i)      | equal: w = 1, epsilon-greedy on Q_joint             |
-| ddqn    | one net (full obs, global r)  | equal: w = 1, epsilon-greedy                        |
-| solo    | module i alone (phi_i, r_i)   | equal: w = 1, epsilon-greedy (pre-training)         |
-
+Which modules and which arbitrator each agent has is its entry in `gracias_jax.agents.AGENTS`.
 The executed action is argmax_a sum_i w_i Q_i(phi_i(s), a) (`joint_action`); the arbitrator
 decides w (and explores on it), or, if it `explores_actions`, the agent is epsilon-greedy on actions.
 """
@@ -25,17 +18,15 @@ import jax.numpy as jnp
 from flax import struct
 
 from gracias_jax import arbitrators
+from gracias_jax.agents import AGENTS
 from gracias_jax.arbitrators.base import Arbitrator, exploration_draws
 from gracias_jax.config import TrainConfig
 from gracias_jax.learners import QLearner, QState, learning_rates
 from gracias_jax.networks import stack_module_obs
 
-# The arbitrator each agent uses; "gracias" takes `config.arbitrator`.
-AGENT_ARBITRATOR = {"arbiq": "arbiq", "gmq": "equal", "ddqn": "equal", "solo": "equal"}
-
-
 def arbitrator_name(config: TrainConfig) -> str:
-    return AGENT_ARBITRATOR.get(config.agent, config.arbitrator)
+    """The agent's own arbitrator, or GRACIAS's choice (`config.arbitrator`)."""
+    return AGENTS[config.agent].arbitrator or config.arbitrator
 
 
 @struct.dataclass
@@ -84,10 +75,10 @@ def joint_action(w: jax.Array, q: jax.Array) -> jax.Array:
 
 def module_rewards_for(config: TrainConfig, env: Any) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """(global r, the env's module rewards r_1..r_M) -> the reward of each of the agent's K modules."""
-    c = config
-    if c.agent == "ddqn":
+    c, source = config, AGENTS[config.agent].modules
+    if source == "full":
         return lambda r, rs: r[None]
-    if c.agent == "solo":
+    if source == "one":
         if not 0 <= c.solo_module < env.num_modules:
             raise ValueError(f"solo_module {c.solo_module} is not a module of {env.name} (0..{env.num_modules - 1}).")
         return lambda r, rs: rs[c.solo_module][None]
@@ -102,11 +93,11 @@ def check_frozen_modules(config: TrainConfig, env: Any, num_modules: int) -> Non
 
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
     """Pick the learners and their inputs/rewards for `config.agent` on `env`."""
-    c = config
+    c, source = config, AGENTS[config.agent].modules
     module_rewards = module_rewards_for(c, env)
-    if c.agent == "ddqn":
+    if source == "full":
         module_obs = lambda obs: obs.full[None]
-    elif c.agent == "solo":
+    elif source == "one":
         module_obs = lambda obs: obs.modules[c.solo_module][None]
     else:
         module_obs = lambda obs: stack_module_obs(obs.modules)

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gracias_jax.agent import Agent, make_learners, module_rewards_for
+from gracias_jax.agents import AGENTS
 from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
 from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, describe_replay, ring_steps
@@ -46,7 +47,7 @@ def make_cnn_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int =
     `SliceConv` (same parameters)."""
     c = config
     module_rewards = module_rewards_for(c, env)
-    k = 1 if c.agent in ("ddqn", "solo") else env.num_modules
+    k = AGENTS[c.agent].num_nets(env.num_modules)
     shape, conv, lc = FRAME + (STACK,), tuple(conv), lax_conv
     nets = dict(module=NatureQNet(env.num_actions, dense, conv, lc),
                 actor=CNNActor(k, c.normalize_weights, dense, conv, lc), critic=CNNCritic(dense, conv, lc),

@@ -11,9 +11,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from gracias_jax.agents import AGENTS, LIBRARY_AGENTS
 from gracias_jax.fields import BOOLS, INTS, bounded, checked_values, validate
 
-AGENTS = ("gracias", "gmq", "arbiq", "ddqn", "solo")
 LR_SCHEDULES = ("constant", "two_timescale")
 
 
@@ -28,7 +28,7 @@ class TrainConfig:
     checks them, then the relations between fields (`_check_relations`).
     """
 
-    agent: str = bounded("gracias", kind=str, choices=AGENTS)  # solo: one module on its own reward
+    agent: str = bounded("gracias", kind=str, choices=LIBRARY_AGENTS)  # `gracias_jax.agents`
     # GRACIAS's arbitrator, by name (`gracias_jax.arbitrators`): ddpg (the paper's), td3, sac, or one
     # registered with `gracias_jax.arbitrators.register`. The other agents fix their own.
     arbitrator: str = bounded("ddpg", kind=str)
@@ -138,7 +138,11 @@ def _check_relations(c: TrainConfig) -> None:
         arbitrators.check_name(c.arbitrator)
     except ValueError as e:
         fail(str(e))
-    if c.agent != "gracias" and c.arbitrator != "ddpg":
-        fail(f"arbitrator {c.arbitrator!r} applies to agent 'gracias'; agent {c.agent!r} has its own.")
-    if c.agent in ("ddqn", "solo") and any(c.frozen_modules):
-        fail(f"agent {c.agent!r} has a single learner; frozen_modules applies to gracias, gmq and arbiq.")
+    agent = AGENTS[c.agent]
+    if agent.arbitrator is not None and c.arbitrator != "ddpg":
+        choosers = ", ".join(repr(a) for a in LIBRARY_AGENTS if AGENTS[a].arbitrator is None)
+        fail(f"arbitrator {c.arbitrator!r} applies to agent {choosers}; agent {c.agent!r} has its own.")
+    if agent.modules != "env" and any(c.frozen_modules):
+        modular = [a for a in LIBRARY_AGENTS if AGENTS[a].modules == "env"]
+        fail(f"agent {c.agent!r} has a single learner; frozen_modules applies to {', '.join(modular[:-1])} and "
+             f"{modular[-1]}.")

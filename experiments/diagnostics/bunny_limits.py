@@ -105,10 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import jax
     import jax.numpy as jnp
 
-    from experiments import presets as P
     from experiments.grid_runner import GridRunner
     from experiments.sweep_plan import make_plan
     from gracias_jax.agent import joint_action
+    from gracias_jax.agents import label_of
 
     args = sweep.build_spec(flags)
     plan = make_plan(args)
@@ -135,9 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = own(learners)
             learnt.append(float(out["ret"].mean()))
             corner.append(float(out["corner"].sum() / out["length"].sum()))
-        add(f"{P.LABELS.get(name, name)} (learnt)", learnt)
+        add(f"{label_of(name)} (learnt)", learnt)
         if agent.arbitrator.learns and not agent.arbitrator.one_hot:
-            results[f"{P.LABELS.get(name, name)} (learnt)"]["corner"] = np.asarray(corner)
+            results[f"{label_of(name)} (learnt)"]["corner"] = np.asarray(corner)
         if not modular:
             continue
 
@@ -153,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         per_seed = np.stack([np.asarray(table(jax.tree.map(lambda x: x[r], result.learners), jnp.asarray(rows)))
                              for r in seeds])  # [seeds, rows]
         for i, row_name in enumerate(names):
-            add(f"{P.LABELS.get(name, name)} modules: {row_name}", list(per_seed[:, i]))
+            add(f"{label_of(name)} modules: {row_name}", list(per_seed[:, i]))
         print(f"{name}: done ({len(names) + 1} rows x {args.seeds} seeds x {a.episodes} episodes)", flush=True)
 
     write(a, args, results, ratios, names)

@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from experiments import report
-from experiments.presets import LABELS
+from gracias_jax.agents import label_of
 
 
 def weight_columns(table: report.Table) -> list[str]:
@@ -74,7 +74,7 @@ def table_rows(specs: Sequence[str]) -> tuple[list[int], dict[str, dict[int, tup
         table = report.read_csv(os.path.join(path, "metrics.csv"))
         agents = report.agents_of(table)
         for agent in agents:
-            label = LABELS.get(agent, agent)
+            label = label_of(agent)
             name = label if not rename else rename if len(agents) == 1 else f"{label}, {rename}"
             for s in report.settings_of(table):
                 final, mean = report.final_returns(table, agent, s), report.mean_returns(table, agent, s)
