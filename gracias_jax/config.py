@@ -11,22 +11,20 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from gracias_jax import arbitrators
 from gracias_jax.agents import AGENTS, LIBRARY_AGENTS
+from gracias_jax.arbitrators.ddpg import DDPGFields
+from gracias_jax.arbitrators.sac import SACFields
+from gracias_jax.arbitrators.td3 import TD3Fields
 from gracias_jax.fields import BOOLS, INTS, bounded, checked_values, validate
 
 LR_SCHEDULES = ("constant", "two_timescale")
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """Everything `make_trainer` needs besides the environment.
-
-    The run is step-based inside the scan (docs/deviations.md, "Step-based epochs"): every epoch
-    is `train_steps_per_epoch` learning env steps followed by `test_episodes`
-    greedy episodes (no exploration, no learning), run in parallel. Each field
-    declares its type and range (`gracias_jax.fields.bounded`); `make_config`
-    checks them, then the relations between fields (`_check_relations`).
-    """
+class _Shared:
+    """`TrainConfig`'s first fields: the agent, the protocol, replay, exploration, the modules and what
+    the arbitrators share."""
 
     agent: str = bounded("gracias", kind=str, choices=LIBRARY_AGENTS)  # `gracias_jax.agents`
     # GRACIAS's arbitrator, by name (`gracias_jax.arbitrators`): ddpg (the paper's), td3, sac, or one
@@ -68,20 +66,21 @@ class TrainConfig:
     arbitrator_hidden: tuple[int, ...] = bounded((64, 128, 64), kind=INTS, lo=1)
     tau: float = bounded(0.01, lo=0, hi=1, paper=0.01)  # soft target update of the DDPG actor and critic
     normalize_weights: bool = bounded(False, kind=bool)  # w / sum(w), paper 4.1's optional constraint
-    # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
-    # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
-    actor_preactivation_l2: float = bounded(0.0, lo=0)
 
-    # TD3's own constants (Fujimoto et al. 2018: target noise 0.2, clip 0.5 on actions in [-1, 1], policy
-    # delay 2), scaled to w in [0, 1], half the width: noise 0.1, clip 0.25 (docs/deviations.md).
-    td3_target_noise: float = bounded(0.1, lo=0)
-    td3_noise_clip: float = bounded(0.25, lo=0)
-    td3_policy_delay: int = bounded(2, kind=int, lo=1)
-    # SAC's own (Haarnoja et al. 2018, learned temperature): initial alpha 1, target entropy -K on w in [0,1]^K
-    # (-0.31K on SAC's [-1,1] scale); -K(1 + log 2), the [-1,1] default carried over, measured no better
-    # (docs/deviations.md, "Arbitrators").
-    sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
-    sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
+
+# Each arbitrator's own constants are declared beside it and come between these two classes, in the
+# order config.json has always recorded them.
+@dataclasses.dataclass(frozen=True)
+class TrainConfig(SACFields, TD3Fields, DDPGFields, _Shared):
+    """Everything `make_trainer` needs besides the environment: `_Shared`'s fields, then each arbitrator's
+    own (`DDPGFields`, `TD3Fields`, `SACFields`), then these.
+
+    The run is step-based inside the scan (docs/deviations.md, "Step-based epochs"): every epoch
+    is `train_steps_per_epoch` learning env steps followed by `test_episodes`
+    greedy episodes (no exploration, no learning), run in parallel. Each field
+    declares its type and range (`gracias_jax.fields.bounded`); `make_config`
+    checks them, then the relations between fields (`_check_relations`).
+    """
 
     # Learning-rate schedules. "two_timescale": lr / (1 + t / lr_decay_steps) ** exponent with
     # module_lr_exponent < arbitrator_lr_exponent <= 1, which satisfies the paper's Assumption 1.
@@ -132,8 +131,6 @@ def _check_relations(c: TrainConfig) -> None:
             "(paper Assumption 1: rates sum to infinity, squares converge, arbitrator/module -> 0); "
             f"got {c.module_lr_exponent} and {c.arbitrator_lr_exponent}."
         )
-    from gracias_jax import arbitrators  # here, not at the top: the table imports the learners
-
     try:
         arbitrators.check_name(c.arbitrator)
     except ValueError as e:

@@ -7,14 +7,17 @@
 A builder returns an object with the `Arbitrator` interface (`gracias_jax.arbitrators.base`):
 `init`, `act`, `update`, and `label`, `one_hot`, `learns`, `explores_actions`. `nets` swaps in
 flax modules for the MLPs (the Nature CNNs of `gracias_jax.networks`); `obs_shape` is then one input's shape.
+An arbitrator's own constants are a frozen dataclass of fields beside it (`ddpg.DDPGFields`, `td3.TD3Fields`,
+`sac.SACFields`), a base of `gracias_jax.config.TrainConfig`. Which agent has which arbitrator:
+`gracias_jax.agents`.
 
-| name  | agent   | w                     | learns with                                   |
-|-------|---------|-----------------------|-----------------------------------------------|
-| ddpg  | gracias | free in [0,1]^K       | DDPG (the paper's)                            |
-| td3   | gracias | free in [0,1]^K       | TD3: twin critics, target smoothing, delays   |
-| sac   | gracias | free in [0,1]^K       | SAC: squashed Gaussian, learned temperature   |
-| arbiq | arbiq   | one-hot module choice | Double-DQN over module indices                |
-| equal | gmq, ddqn, solo | w = 1         | nothing                                       |
+| name  | w                     | learns with                                   |
+|-------|-----------------------|-----------------------------------------------|
+| ddpg  | free in [0,1]^K       | DDPG (the paper's)                            |
+| td3   | free in [0,1]^K       | TD3: twin critics, target smoothing, delays   |
+| sac   | free in [0,1]^K       | SAC: squashed Gaussian, learned temperature   |
+| arbiq | one-hot module choice | Double-DQN over module indices                |
+| equal | w = 1                 | nothing                                       |
 """
 
 from __future__ import annotations

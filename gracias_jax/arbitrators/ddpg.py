@@ -11,8 +11,18 @@ import jax
 import jax.numpy as jnp
 
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits, exploration_draws
+from gracias_jax.fields import bounded
 from gracias_jax.learners import learning_rates, DDPGBatch, DDPGLearner, DDPGState
 from gracias_jax.networks import normalize_weights
+
+
+@dataclass(frozen=True)
+class DDPGFields:
+    """DDPG's own constant, a field of `TrainConfig` (so `--set` takes it and config.json records it)."""
+
+    # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
+    # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
+    actor_preactivation_l2: float = bounded(0.0, lo=0)
 
 
 def noisy_weights(w: jax.Array, key: jax.Array, epsilon: jax.Array, weight_noise: float, normalize: bool) -> jax.Array:

@@ -28,10 +28,23 @@ from flax import struct
 from gracias_jax import losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
 from gracias_jax.arbitrators.td3 import init_actor_and_twins, twin_q
+from gracias_jax.fields import bounded
 from gracias_jax.learners import DDPGLearner, learning_rates
 from gracias_jax.networks import MLP
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clip on the actor's log-std
+
+
+@dataclass(frozen=True)
+class SACFields:
+    """SAC's own constants, fields of `TrainConfig` (so `--set` takes them and config.json records them).
+
+    Haarnoja et al. 2018, learned temperature: initial alpha 1, target entropy -K on w in [0,1]^K (-0.31K on
+    SAC's [-1,1] scale); -K(1 + log 2), the [-1,1] default carried over, measured no better
+    (docs/deviations.md, "Arbitrators")."""
+
+    sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
+    sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
 
 
 @struct.dataclass

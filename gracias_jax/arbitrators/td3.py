@@ -27,8 +27,21 @@ from flax import struct
 from gracias_jax import losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
 from gracias_jax.arbitrators.ddpg import noisy_weights
+from gracias_jax.fields import bounded
 from gracias_jax.learners import DDPGLearner, learning_rates
 from gracias_jax.networks import normalize_weights
+
+
+@dataclass(frozen=True)
+class TD3Fields:
+    """TD3's own constants, fields of `TrainConfig` (so `--set` takes them and config.json records them).
+
+    Fujimoto et al. 2018: target noise 0.2, clip 0.5 on actions in [-1, 1], policy delay 2; scaled to w in
+    [0, 1], half the width: noise 0.1, clip 0.25 (docs/deviations.md)."""
+
+    td3_target_noise: float = bounded(0.1, lo=0)
+    td3_noise_clip: float = bounded(0.25, lo=0)
+    td3_policy_delay: int = bounded(2, kind=int, lo=1)
 
 
 @struct.dataclass
