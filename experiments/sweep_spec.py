@@ -14,8 +14,8 @@ import dataclasses
 from typing import Any
 
 from experiments import presets as P
-from gracias_jax.agents import AGENTS, SWEEP_AGENTS
 from gracias_jax import fields
+from gracias_jax.agents import AGENTS, SWEEP_AGENTS
 from gracias_jax.fields import INTS, FieldError, bounded
 
 RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # decided by the sweep itself
@@ -37,7 +37,7 @@ class SweepSpec:
     # What changes the numbers: compared field by field with the record of the folder it writes into.
     preset: str = bounded(kind=str, choices=tuple(P.PRESETS))
     env: str = bounded(kind=str)
-    agents: tuple[str, ...] = dataclasses.field()  # names from gracias_jax.agents.SWEEP_AGENTS (no `bounded` kind for these three)
+    agents: tuple[str, ...] = dataclasses.field()  # of SWEEP_AGENTS (no `bounded` kind for these three)
     settings: tuple[int, ...] = bounded(kind=INTS, lo=1)
     episodes: int = bounded(kind=int, lo=P.EPISODES_PER_EPOCH)
     seeds: int = bounded(kind=int, lo=1)
@@ -76,7 +76,8 @@ class SweepSpec:
         if not self.settings:
             raise SpecError("settings must name at least one reward setting, got ().")
         names = self.agents
-        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in SWEEP_AGENTS for a in names):
+        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in SWEEP_AGENTS
+                                                                for a in names):
             raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(SWEEP_AGENTS)}, got {names!r}.")
         for name in PAIRS:
             pairs = getattr(self, name)
