@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from experiments import report
-from experiments.presets import LABELS
+from gracias_jax.agents import label_of
 
 
 def flat_from(curve: np.ndarray, band: float, window: int = report.FINAL_WINDOW) -> int:
@@ -50,7 +50,7 @@ def markdown(run_dir: str, band: float) -> str:
             _, curves = report.curves(table, agent, k)  # [seeds, epochs]
             mean = np.nanmean(curves, axis=0)
             slope, se = last_half_slope(curves)
-            lines.append(f"| {LABELS.get(agent, agent)} | {k} | {curves.shape[1]} | "
+            lines.append(f"| {label_of(agent)} | {k} | {curves.shape[1]} | "
                          f"{report.plus_minus(report.final_returns(table, agent, k))} | "
                          f"{flat_from(mean, band)} | {slope:+.2f} ± {se:.2f} |")
     return "\n".join(lines)
