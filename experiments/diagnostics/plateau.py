@@ -1,12 +1,12 @@
 """Where each agent's learning curve goes flat, per sweep folder: the rule behind "until the curve is flat".
 
-    python -m experiments.diagnostics.plateau RUN_DIR [RUN_DIR ...] [--band 0.5]
+    python -m experiments.diagnostics.plateau RUN_DIR [RUN_DIR ...] [--band B]
 
 Per agent and reward setting, on the seed-mean test-return curve (metrics.csv): the rolling mean over the
 final window (15 epochs, as the final return), and
 
-- `flat from`: the first epoch from which every later rolling mean stays within `--band` of the last one
-  (return units; default 0.5, a fifteenth of Deep Sea Treasure's 7.1 optimum at weights (1, 1));
+- `flat from`: the first epoch from which every later rolling mean stays within a band of the last one: 5% of
+  the setting's optimum where the folder records one (Deep Sea Treasure), else `--band` (return units);
 - `slope, last half`: the least-squares slope of each seed's curve over the run's second half, in return per
   100 epochs, mean ± standard error over seeds (ddof=1). A curve that still rises has a slope well above 0.
 """
@@ -14,6 +14,7 @@ final window (15 epochs, as the final return), and
 from __future__ import annotations
 
 import argparse
+import json
 import os
 from typing import Sequence
 
@@ -41,10 +42,23 @@ def last_half_slope(curves: np.ndarray) -> tuple[float, float]:
     return float(slopes.mean()), float(se)
 
 
-def markdown(run_dir: str, band: float) -> str:
+def bands(run_dir: str, settings: Sequence[int], band: float | None) -> dict[int, float]:
+    """Per setting: 5% of the optimum config.json records (summary.optimum), else `band`."""
+    with open(os.path.join(run_dir, "config.json")) as f:
+        optimum = (json.load(f).get("summary") or {}).get("optimum") or {}
+    out = {k: 0.05 * abs(optimum[str(k)]) if str(k) in optimum else band for k in settings}
+    missing = [k for k, b in out.items() if b is None]
+    if missing:
+        raise SystemExit(f"{run_dir}: no optimum recorded for setting(s) {missing}; give --band (return units)")
+    return out
+
+
+def markdown(run_dir: str, band: float | None) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
-    lines = [f"{run_dir}: band {band}", "", "| agent | setting | epochs | final | flat from epoch | slope, last half "
-             "(per 100 epochs) |", "|---|---|---|---|---|---|"]
+    band_of = bands(run_dir, report.settings_of(table), band)
+    lines = [f"{run_dir}: bands {', '.join(f'setting {k}: {b:.3g}' for k, b in band_of.items())}", "",
+             "| agent | setting | epochs | final | flat from epoch | slope, last half (per 100 epochs) |",
+             "|---|---|---|---|---|---|"]
     for agent in report.agents_of(table):
         for k in report.settings_of(table):
             _, curves = report.curves(table, agent, k)  # [seeds, epochs]
@@ -52,14 +66,14 @@ def markdown(run_dir: str, band: float) -> str:
             slope, se = last_half_slope(curves)
             lines.append(f"| {label_of(agent)} | {k} | {curves.shape[1]} | "
                          f"{report.plus_minus(report.final_returns(table, agent, k))} | "
-                         f"{flat_from(mean, band)} | {slope:+.2f} ± {se:.2f} |")
+                         f"{flat_from(mean, band_of[k])} | {slope:+.2f} ± {se:.2f} |")
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="sweep folders (each with metrics.csv)")
-    parser.add_argument("--band", type=float, default=0.5, help="return units (default 0.5)")
+    parser.add_argument("--band", type=float, help="return units, where the folder records no optimum")
     args = parser.parse_args(argv)
     print("\n\n".join(markdown(d, args.band) for d in args.runs))
 
