@@ -6,7 +6,8 @@ Per agent and reward setting, on the seed-mean test-return curve (metrics.csv): 
 final window (15 epochs, as the final return), and
 
 - `flat from`: the first epoch from which every later rolling mean stays within a band of the last one: 5% of
-  the setting's optimum where the folder records one (Deep Sea Treasure), else `--band` (return units);
+  the setting's optimum where the folder records one (Deep Sea Treasure), else `--band` (return units; "-"
+  without one);
 - `slope, last half`: the least-squares slope of each seed's curve over the run's second half, in return per
   100 epochs, mean ± standard error over seeds (ddof=1). A curve that still rises has a slope well above 0.
 """
@@ -43,20 +44,17 @@ def last_half_slope(curves: np.ndarray) -> tuple[float, float]:
 
 
 def bands(run_dir: str, settings: Sequence[int], band: float | None) -> dict[int, float]:
-    """Per setting: 5% of the optimum config.json records (summary.optimum), else `band`."""
+    """Per setting: 5% of the optimum config.json records (summary.optimum), else `band` (None: no band)."""
     with open(os.path.join(run_dir, "config.json")) as f:
         optimum = (json.load(f).get("summary") or {}).get("optimum") or {}
-    out = {k: 0.05 * abs(optimum[str(k)]) if str(k) in optimum else band for k in settings}
-    missing = [k for k, b in out.items() if b is None]
-    if missing:
-        raise SystemExit(f"{run_dir}: no optimum recorded for setting(s) {missing}; give --band (return units)")
-    return out
+    return {k: 0.05 * abs(optimum[str(k)]) if str(k) in optimum else band for k in settings}
 
 
 def markdown(run_dir: str, band: float | None) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
     band_of = bands(run_dir, report.settings_of(table), band)
-    lines = [f"{run_dir}: bands {', '.join(f'setting {k}: {b:.3g}' for k, b in band_of.items())}", "",
+    shown = ", ".join(f"setting {k}: {'none' if b is None else f'{b:.3g}'}" for k, b in band_of.items())
+    lines = [f"{run_dir}: bands {shown}", "",
              "| agent | setting | epochs | final | flat from epoch | slope, last half (per 100 epochs) |",
              "|---|---|---|---|---|---|"]
     for agent in report.agents_of(table):
@@ -66,7 +64,7 @@ def markdown(run_dir: str, band: float | None) -> str:
             slope, se = last_half_slope(curves)
             lines.append(f"| {label_of(agent)} | {k} | {curves.shape[1]} | "
                          f"{report.plus_minus(report.final_returns(table, agent, k))} | "
-                         f"{flat_from(mean, band_of[k])} | {slope:+.2f} ± {se:.2f} |")
+                         f"{'-' if band_of[k] is None else flat_from(mean, band_of[k])} | {slope:+.2f} ± {se:.2f} |")
     return "\n".join(lines)
 
 
