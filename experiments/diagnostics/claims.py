@@ -57,7 +57,10 @@ def folder_meta(folder: str) -> dict:
 
 
 def rewrite_claims(folder: str) -> bool:
-    """Replace summary.md's claims section by the rule's (`report.claims_section`); True if it changed."""
+    """Replace summary.md's claims section by the rule's (`report.claims_section`); True if it changed. A
+    preference front's summary has none (the paper's claims compare agents on one reward)."""
+    if folder_meta(folder).get("front"):
+        return False
     path = os.path.join(folder, "summary.md")
     with open(path) as f:
         lines = f.read().split("\n")
