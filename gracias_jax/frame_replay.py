@@ -177,7 +177,8 @@ class FrameReplay:
     Every learner's input is the stacked screen, so one (tau, game) draw per minibatch row gives
     the module inputs and the arbitrator's alike; module rewards are picked from the env's at
     sampling time (`agent.module_rewards`), and the global reward the arbitrator / DDQN learns
-    from is scaled by `global_reward_scale`.
+    from is scaled by `global_reward_scale`. `sample` is `minibatch(ring, draw(...))`, as `FlatReplay`'s: a
+    prioritised replay replaces `draw`.
     """
 
     agent: Agent
@@ -196,9 +197,17 @@ class FrameReplay:
                         step.terminated, step.weights if self.num_weights else None)
 
     def sample(self, ring: FrameRing, key: jax.Array, batch_size: int) -> Minibatch:
+        rows = self.agent.num_modules + (self.agent.arbitrator.learns)  # one independent minibatch per learner
+        return self.minibatch(ring, self.draw(ring, key, (rows, batch_size)))
+
+    def draw(self, ring: FrameRing, key: jax.Array, shape: tuple[int, ...]) -> tuple[jax.Array, jax.Array]:
+        """(tau, game) [rows, B], uniform over the stored transitions: one row per module, then the arbitrator's."""
+        return sample(ring, key, shape)
+
+    def minibatch(self, ring: FrameRing, index: tuple[jax.Array, jax.Array]) -> Minibatch:
+        """Row i of `index` is module i's minibatch, row K the arbitrator's (if it learns)."""
         k = self.agent.num_modules
-        rows = k + (self.agent.arbitrator.learns)  # one independent minibatch per learner
-        tau, game = sample(ring, key, (rows, batch_size))
+        tau, game = index
         obs, next_obs = stacks(ring, tau, game)
         slot = tau % ring.steps
         action, terminated = ring.action[slot, game], ring.terminated[slot, game].astype(jnp.float32)
