@@ -23,7 +23,7 @@ import time
 import jax
 
 import envs
-from experiments.runs import flat_inputs, make_runs, run_grid
+from gracias_jax.chunked_grid import flat_inputs, make_runs, run_grid
 from gracias_jax.config import make_config
 
 

@@ -274,7 +274,7 @@ class QbertRAM(ModularEnvironment):
 
     def snapshot(self) -> bytes:
         """Everything the host games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
-        checkpointed run resumes on the very same games (`experiments.host_grid`)."""
+        checkpointed run resumes on the very same games (`gracias_jax.host_grid`)."""
         g = self.games
         return pickle.dumps(dict(consoles=[ale.cloneState(include_rng=True) for ale in g.games],
                                  rngs=[rng.bit_generator.state for rng in g.rngs], frames=g.frames.copy()))

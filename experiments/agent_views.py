@@ -15,9 +15,9 @@ import envs
 from envs.core import ModularEnvironment
 from experiments import presets as P
 from experiments import rollout, weight_map
-from experiments.runs import GridResult, flat_inputs
-from experiments.sweep_plan import SweepPlan
+from experiments.sweep.plan import SweepPlan
 from gracias_jax.agents import label_of
+from gracias_jax.chunked_grid import GridResult, flat_inputs
 from gracias_jax.grid import run_keys
 
 

@@ -1,7 +1,7 @@
 """The command line of a domain whose games live outside JAX (ALE's, MO-Gymnasium's): its own flags, its
 games and its trainer's options. Every other part of its sweep (grid runner, metric rows, checkpoints,
 NaN/Inf guard, summary) is the vector domains'; only the grid's runs go one after another
-(`experiments.host_grid`), and a resumed run gets new games (its `TrainerFamily.restart`).
+(`gracias_jax.host_grid`), and a resumed run gets new games (its `TrainerFamily.restart`).
 
 The domain's trainer family (`gracias_jax.families`, named by its env class's `trainer_family`) says
 which: a family whose runs are vmapped (every pure-JAX domain) adds nothing here (`of` is None); any other
@@ -39,14 +39,14 @@ class HostDomain:
 
 
 class SetShortcut(argparse.Action):
-    """`--buffer-size N` as `--set buffer_size=N`: recorded with --set."""
+    """`--buffer-size N` as `--set buffer_size=N`: recorded with --set (the sweep's parse stage adds it there)."""
 
     def __init__(self, option_strings: list[str], dest: str, key: str, **kwargs: Any) -> None:
-        super().__init__(option_strings, "set", **kwargs)
+        super().__init__(option_strings, "set_shortcuts", **kwargs)
         self.key = key
 
     def __call__(self, parser: Any, namespace: Any, value: Any, option_string: Any = None) -> None:
-        namespace.set = [*namespace.set, (self.key, str(value))]
+        namespace.set_shortcuts = [*(getattr(namespace, "set_shortcuts", None) or []), (self.key, str(value))]
 
 
 def _num_envs_flag(group: Any, default: int, what: str) -> None:

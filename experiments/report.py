@@ -3,7 +3,7 @@
 A table is a dict of equal-length numpy columns, one row per (agent, setting,
 seed, epoch). It is built from the trainer's metrics, written to and read back
 from CSV with the standard library, so figures and reports can be redrawn
-from a finished run folder alone (`python -m experiments.run_folder RUN_DIR`).
+from a finished run folder alone (`python -m experiments.sweep.write RUN_DIR`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""One agent's grid of (reward setting x seed) runs: compiled in chunks of epochs, checkpointed, guarded.
+"""One agent's grid of (reward setting x seed) runs, compiled in chunks of epochs, checkpointed, guarded: what
+`python -m experiments.sweep` runs each agent's grid with (`make_runs`, then `run_grid`).
 
 The runs are laid out as `gracias_jax.grid` lays out `make_grid`'s (`flatten_runs`: one run axis,
 setting-major; `pad_runs`: equal slices per device; `shard_runs`: each device on its own slice, one CPU
-device per core, or several GPUs; with `jax.distributed.initialize`, the devices of every host). The sweep
+device per core, or several GPUs; with `jax.distributed.initialize`, the devices of every host). A sweep
 also needs per-run data beyond (keys, params) (the pre-trained module of *that* run's setting and seed,
 and a run index for the progress display), so each run gets a dict of inputs.
 

@@ -1,7 +1,7 @@
 """The host seam of a grid: its runs one after another, for the domains whose games live on the host.
 
 ALE's and MO-Gymnasium's games are stepped by host callbacks, which `jax.vmap` cannot batch, so each
-(setting, seed) run is `experiments.runs.run_grid` on a batch of one (`runs.make_runs(..., restart=...)`):
+(setting, seed) run is `chunked_grid.run_grid` on a batch of one (`chunked_grid.make_runs(..., restart=...)`):
 the same chunks of `checkpoint_every` epochs (one compiled call each, a scan over epochs, reused by every
 run), the same NaN/Inf guard inside it, the same checkpoints, under OUT/checkpoints/<label>/run<i>/.
 A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint, unless the
@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import runs as grid_runs
-from experiments.runs import GridResult, Runs
+from gracias_jax import chunked_grid
+from gracias_jax.chunked_grid import GridResult, Runs
 from gracias_jax import checkpoint
 from gracias_jax.grid import unflatten_runs
 
@@ -53,7 +53,7 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
         if result is None:
             saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and hasattr(
                 games, "snapshot") else None
-            result = grid_runs.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
+            result = chunked_grid.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
                                         checkpoint_dir=where and os.path.join(where, "state"), label=label,
                                         compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
                                         restore_games=saved and saved.restore, on_start=start_once, **options)

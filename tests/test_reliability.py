@@ -20,7 +20,8 @@ import pytest
 from flax import struct
 
 from experiments import report, sweep
-from experiments.runs import GridMemoryError, GridResult, check_memory, flat_inputs, make_runs, run_grid, stack_settings
+from gracias_jax.chunked_grid import (GridMemoryError, GridResult, check_memory, flat_inputs, make_runs, run_grid,
+                                      stack_settings)
 from gracias_jax.config import make_config
 from tests.chain_env import Chain
 
@@ -134,7 +135,7 @@ def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_mod
 
 
 def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
-    import experiments.runs
+    import gracias_jax.chunked_grid
 
     def one_run_diverges(runs, inputs, num_settings, num_seeds, *args, **kwargs):  # nothing compiles
         result = fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
@@ -142,7 +143,7 @@ def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
         result.metrics["test_return"][1, 0, 1:] = np.nan
         return result
 
-    monkeypatch.setattr(experiments.runs, "run_grid", one_run_diverges)
+    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", one_run_diverges)
     out = tmp_path / "nan"
     assert sweep.main([*SMALL, "--devices", "1", "--checkpoint-every", "0", "--cache-dir", "",
                        "--out", str(out)]) == 0
@@ -186,7 +187,7 @@ def test_memory_estimate_counts_the_replay_and_splits_over_accelerators():
 GRID = textwrap.dedent("""
     import json, sys
     import jax, numpy as np
-    from experiments.runs import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
+    from gracias_jax.chunked_grid import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
     from gracias_jax.config import make_config
     from tests.chain_env import Chain
 

@@ -15,7 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from experiments import report, run_folder, sweep
+from experiments import report, sweep
+from experiments.sweep import write
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
 
@@ -89,6 +90,20 @@ def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monke
     assert message in capsys.readouterr().err
 
 
+def test_parse_and_plan_type_env_set_once_and_build_each_setting_once(monkeypatch):
+    import envs
+    from experiments.sweep.plan import make_plan
+
+    made, typed = [], []
+    make, parse_overrides = envs.make, envs.parse_overrides
+    monkeypatch.setattr(envs, "make", lambda name, **kw: made.append(name) or make(name, **kw))
+    monkeypatch.setattr(envs, "parse_overrides", lambda name, texts: typed.append(texts) or parse_overrides(name, texts))
+    plan = make_plan(sweep.parse_args(TINY + ["--env-set", "max_steps_in_episode=150", "--out", "/nonexistent/x"]))
+    assert typed == [{"max_steps_in_episode": "150"}]
+    assert made == ["racetrack"] * (1 + 2)  # the env, and each of the two settings' params
+    assert [int(p.max_steps_in_episode) for p in plan.setting_params] == [150, 150]
+
+
 @pytest.mark.slow
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
@@ -131,7 +146,7 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
 
     (out / "summary.md").unlink()
     (out / "figures/learning_curves.png").unlink()
-    assert run_folder.main([str(out)]) == 0  # redrawn from metrics.csv and config.json alone
+    assert write.main([str(out)]) == 0  # redrawn from metrics.csv and config.json alone
     assert is_png(str(out / "figures/learning_curves.png"))
     assert (out / "summary.md").read_text().split("## Time")[0] == summary.split("## Time")[0]
 
@@ -248,12 +263,12 @@ def test_progress_of_runs_one_after_another_shows_the_run_in_progress():
 
 
 def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
-    import experiments.runs
+    import gracias_jax.chunked_grid
 
     def boom(*args, **kwargs):
         raise RuntimeError("out of memory (simulated)")
 
-    monkeypatch.setattr(experiments.runs, "run_grid", boom)  # nothing compiles
+    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", boom)  # nothing compiles
     out = tmp_path / "fail"
     assert sweep.main(TINY + ["--agents", "gmq,ddqn", "--out", str(out)]) == 1
     summary = (out / "summary.md").read_text()
@@ -263,7 +278,7 @@ def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkey
 
 
 def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
-    from experiments import sweep_spec
+    from experiments.sweep import parse
     from tests.optional import require
 
     require("ale_py", "pip install '.[atari]'")
@@ -272,8 +287,8 @@ def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
     assert (spec.env, spec.num_epochs, spec.steps_per_epoch, spec.test_episodes) == ("qbert", 2, 1000, 20)
     assert dict(spec.set)["buffer_size"] == 500 and spec.domain_flags["num_envs"] == 4
     assert spec.overrides["learning_starts"] == 50_000  # the domain's defaults (its PROTOCOL.config)
-    runtime = {k: getattr(spec, k) for k in sweep_spec.RUNTIME}
-    assert sweep_spec.from_record(spec.record(), **runtime) == spec  # what --resume rebuilds
+    runtime = {k: getattr(spec, k) for k in parse.RUNTIME}
+    assert parse.from_record(spec.record(), **runtime) == spec  # what --resume rebuilds
     assert sweep.parse_args(["--env", "racetrack", "--out", "/nonexistent/never-written"]).domain_set == ()
 
 
@@ -297,7 +312,7 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
 
 
 def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, monkeypatch):
-    import experiments.runs
+    import gracias_jax.chunked_grid
     from tests.test_reliability import fake_grid_result
 
     grids = []
@@ -306,7 +321,7 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
         grids.append((label, num_settings, len(inputs["run_id"])))
         return fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
 
-    monkeypatch.setattr(experiments.runs, "run_grid", record)
+    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", record)
     out = tmp_path / "once"
     assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0",
                               "--out", str(out)]) == 0
@@ -325,7 +340,7 @@ def test_settings_that_differ_beyond_module_rewards_train_ddqn_on_each():
     from types import SimpleNamespace
 
     import envs
-    from experiments.grid_runner import GridRunner
+    from experiments.sweep.train import GridRunner
     from gracias_jax.config import make_config
 
     settings = [envs.reward_settings("bunny_world", k) for k in (1, 5)]

@@ -1,4 +1,4 @@
-"""The sweep's typed record (experiments/sweep_spec.py): built once from the command line, written to
+"""The sweep's typed record (experiments/sweep/parse.py): built once from the command line, written to
 config.json, read back by `--resume DIR`, and compared with the record of a folder a sweep writes into.
 
 One tiny GM-Q sweep (a module-scoped fixture: one compile) is the folder every refusal below is tried on.
@@ -14,7 +14,8 @@ import shutil
 
 import pytest
 
-from experiments import sweep, sweep_spec
+from experiments import sweep
+from experiments.sweep import parse
 
 TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
         "--settings", "1,5", "--agents", "gmq", "--map-episodes", "0", "--gif-frames", "0",
@@ -62,17 +63,17 @@ def _refused(argv: list[str], capsys) -> str:
 def test_the_spec_is_frozen_and_its_record_round_trips():
     spec = sweep.parse_args([*TINY, "--set", "module_hidden=(8,)", "--set", "module_lr=1e-3", "--env-set",
                              "max_steps_in_episode=150", "--out", "/nonexistent/x"])
-    assert isinstance(spec, sweep_spec.SweepSpec)
+    assert isinstance(spec, parse.SweepSpec)
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seeds = 3  # type: ignore[misc]
     record = json.loads(json.dumps(spec.record()))  # as config.json holds it
     assert record["set"] == {"learning_starts": 32, "module_hidden": [8], "module_lr": 0.001}
     assert record["env_set"] == {"max_steps_in_episode": "150"} and record["settings"] == [1, 5]
-    assert sweep_spec.from_record(record) == spec
+    assert parse.from_record(record) == spec
     assert spec.env_overrides == {"max_steps_in_episode": 150} and spec.num_epochs == 2
     same = sweep.parse_args([*TINY, "--set", "module_lr=0.001", "--set", "module_hidden=(8,)", "--env-set",
                              "max_steps_in_episode=150", "--out", "/elsewhere", "--devices", "1"])
-    assert sweep_spec.differences(spec, same) == []  # the same numbers, however spelt; out and devices may differ
+    assert parse.differences(spec, same) == []  # the same numbers, however spelt; out and devices may differ
 
 
 def test_the_same_command_into_its_own_folder_resumes(tiny, capsys):

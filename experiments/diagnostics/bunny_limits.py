@@ -105,8 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import jax
     import jax.numpy as jnp
 
-    from experiments.grid_runner import GridRunner
-    from experiments.sweep_plan import make_plan
+    from experiments.sweep.train import GridRunner
+    from experiments.sweep.plan import make_plan
     from gracias_jax.agent import joint_action
     from gracias_jax.agents import label_of
 

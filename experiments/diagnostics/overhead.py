@@ -39,7 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import envs
     from experiments.progress import Progress
-    from experiments.runs import flat_inputs, make_runs, stack_settings
+    from gracias_jax.chunked_grid import flat_inputs, make_runs, stack_settings
     from gracias_jax.config import make_config
 
     env, _ = envs.make(args.env)

@@ -1,30 +1,18 @@
-"""Every experiment of the paper in one command: `python -m experiments.sweep [--preset NAME] ...`.
+"""Stage 1 of a sweep, parse: the command line (or a folder's record) as a frozen `SweepSpec`.
 
-    python -m experiments.sweep                                  # small default grid, minutes on 2 cores
-    python -m experiments.sweep --preset incomparable --env bunny_world
-    python -m experiments.sweep --preset sensitivity --episodes 500 --seeds 3 --out runs/sens
-    python -m experiments.sweep --preset pretrained-one --pretrain-module avoid_collision
+Every flag is checked once, before JAX compiles anything; a bad one exits with code 2. The flags that need
+no domain are checked before JAX starts (`parse_flags`: the device count is set after it, before JAX
+initialises); then the domain is imported (importing gymnax starts JAX), the flags it adds are parsed
+(a host-games domain's: `experiments.host_domains`) and what it decides is resolved: its reward settings,
+budget and epoch length (`build_spec`). What needs the domain's env built (the settings' params,
+`--env-set`, the configs with its defaults) is checked where they are built, in the plan (`plan.make_plan`).
 
-    python -m experiments.sweep --env qbert --steps 400000 --agents gracias,ddqn   # Qbert's flags: --env qbert --help
-
-Each agent's grid of (reward setting x seed) runs is one compiled call, split
-over one CPU device per core; on a domain whose games live on the host (Qbert's ALE games,
-MO-Gymnasium's) its runs go one after another (`experiments.host_grid`), through the same code. Outputs, in one folder per run (`--out`):
-config.json, metrics.csv, figures/*.png, figures/rollout_<agent>.gif (one
-greedy episode per agent), summary.md (and, for the pre-trained presets,
-modules/ with the pre-trained module checkpoints).
-
-Every flag is checked before JAX compiles anything; a bad one exits with code 2.
-The flags that need no domain are checked before JAX starts (`parse_flags`); the
-device count is set then (it must be set before JAX initialises), and only then is
-the domain imported (importing gymnax starts JAX) and what depends on it checked:
-its reward settings, its protocol's defaults, `--env-set` (`build_spec`). What comes out is a frozen
-`experiments.sweep_spec.SweepSpec`: every later step reads it (never the argparse Namespace), config.json
-records it, `--resume DIR` rebuilds the sweep from that record, and a sweep into a folder that holds
-another record is refused naming the differing fields, before anything there is written.
-`--env` takes a built-in name, a name added by `envs.register`, any importable
-module that exports a domain (`docs/own_domain.md`), or `mo:<gym id>`. A host-games domain adds flags of
-its own (`experiments.host_domains`), parsed once the domain is known and recorded in the spec.
+The spec is what every later stage reads (never the argparse Namespace), config.json records it under
+"spec", `--resume DIR` rebuilds the sweep from that record, and a sweep into a folder that holds another
+record is refused naming the differing fields, before anything there is written (`against_folder`).
+The record is pure Python (`gracias_jax.fields` imports jax but does not start it): one that does not
+parse is refused before JAX starts. A spec never holds a "default"; what follows from its fields
+(`num_epochs`, the domain's config defaults, the typed `--env-set` values) is a property.
 """
 
 from __future__ import annotations
@@ -32,20 +20,239 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import functools
 import json
 import os
 import sys
+import types
 from typing import Any, Sequence
 
 from experiments import cli
 from experiments import presets as P
-from experiments import sweep_spec
-from experiments.sweep_spec import SweepSpec
-from gracias_jax.agents import SWEEP_AGENTS
+from gracias_jax import fields
+from gracias_jax.agents import AGENTS, SWEEP_AGENTS
+from gracias_jax.fields import INTS, FieldError, bounded
+
+# ------------------------------------------------------------------------------------------------
+# The spec and its record
+
+RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # decided by the sweep itself
+
+# The fields that may differ between a folder's record and the command that goes on with it: where the
+# outputs go and how the run is shown, spread and cached, never what it computes.
+RUNTIME = ("out", "quiet", "devices", "distributed", "cache_dir", "command")
+_PROCESS = ("resumed", "debug_kill_after_checkpoints")  # this process's, not recorded
+PAIRS = ("set", "env_set", "domain_set")  # KEY -> value fields: JSON objects in the record
+_ADDED = {"domain_set": {}}  # fields added since records were first written: what an older record means
+
+
+class SpecError(FieldError):
+    """A sweep record that does not parse or does not fit; one line naming the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    # What changes the numbers: compared field by field with the record of the folder it writes into.
+    preset: str = bounded(kind=str, choices=tuple(P.PRESETS))
+    env: str = bounded(kind=str)
+    agents: tuple[str, ...] = dataclasses.field()  # of SWEEP_AGENTS (no `bounded` kind for these three)
+    settings: tuple[int, ...] = bounded(kind=INTS, lo=1)
+    episodes: int = bounded(kind=int, lo=P.EPISODES_PER_EPOCH)
+    seeds: int = bounded(kind=int, lo=1)
+    seed: int = bounded(kind=int, lo=0)
+    steps_per_epoch: int = bounded(kind=int, lo=1)
+    test_episodes: int = bounded(kind=int, lo=1)
+    set: tuple[tuple[str, Any], ...] = dataclasses.field()  # --set, typed by TrainConfig's fields (`typed_set`)
+    env_set: tuple[tuple[str, str], ...] = dataclasses.field()  # --env-set as given, by key (typed: env_overrides)
+    # A host-games domain's own flags (experiments.host_domains), by dest, sorted; () for a vector domain.
+    domain_set: tuple[tuple[str, Any], ...] = dataclasses.field()
+    pretrain_module: int = bounded(kind=int, lo=0)  # index; used by the pretrained-one preset only
+    pretrain_episodes: int = bounded(kind=int, lo=P.EPISODES_PER_EPOCH)
+    map_episodes: int = bounded(kind=int, lo=0)
+    gif_frames: int = bounded(kind=int, lo=0)
+    fast_compile: bool = bounded(kind=bool)  # other XLA fusions: other float rounding
+    checkpoint_every: int = bounded(kind=int, lo=0)
+    # RUNTIME: recorded, not compared.
+    out: str = bounded(kind=str)
+    quiet: bool = bounded(kind=bool)
+    devices: int = bounded(kind=int, lo=1)
+    distributed: bool = bounded(kind=bool)
+    cache_dir: str = dataclasses.field()  # "" turns the cache off
+    command: str = bounded(kind=str)
+    # This process's: not recorded.
+    resumed: bool = False  # go on from the folder's checkpoints, write nothing before they are all read
+    debug_kill_after_checkpoints: int = 0
+
+    def __post_init__(self) -> None:
+        for name, check in fields.checks(self).items():
+            try:
+                fields.check_value(name, check, getattr(self, name))
+            except FieldError as e:
+                raise SpecError(str(e)) from None
+        if not isinstance(self.cache_dir, str):
+            raise SpecError(f"cache_dir must be a path or '' (no cache), got {self.cache_dir!r}.")
+        if not self.settings:
+            raise SpecError("settings must name at least one reward setting, got ().")
+        names = self.agents
+        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in SWEEP_AGENTS
+                                                                for a in names):
+            raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(SWEEP_AGENTS)}, got {names!r}.")
+        for name in PAIRS:
+            pairs = getattr(self, name)
+            if not isinstance(pairs, tuple) or not all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str)
+                                                       for p in pairs):
+                raise SpecError(f"{name} must be KEY -> value pairs, got {pairs!r}.")
+        if not all(isinstance(v, str) for _, v in self.env_set):
+            raise SpecError(f"env_set must map keys to the texts given to --env-set, got {dict(self.env_set)!r}.")
+        problem = cross_check(self.preset, self.agents, self.episodes, self.pretrain_episodes, self.gif_frames,
+                              [k for k, _ in self.set])
+        if problem:
+            raise SpecError(f"{problem[0]}: {problem[1]}")
+        if typed_set(self.set) != self.set:
+            raise SpecError(f"set must be sorted KEY -> value pairs typed by TrainConfig (typed_set), "
+                            f"got {self.set!r}.")
+
+    # -------------------------------------------------------------------------------- what follows
+
+    @property
+    def num_epochs(self) -> int:
+        return P.num_epochs(self.episodes)
+
+    @property
+    def pretrain_epochs(self) -> int:
+        return P.num_epochs(self.pretrain_episodes)
+
+    @property
+    def overrides(self) -> dict[str, Any]:
+        """TrainConfig fields of every agent: the domain's measured defaults (its PROTOCOL.config), then --set.
+        Imports the domain (starts JAX)."""
+        return {**P.protocol(self.env).config, **dict(self.set)}
+
+    @property
+    def domain_flags(self) -> dict[str, Any]:
+        return dict(self.domain_set)
+
+    @functools.cached_property
+    def env_overrides(self) -> dict[str, Any]:
+        """--env-set typed by the domain's params fields, once (the plan builds the env and every setting from
+        it). Imports the domain (starts JAX)."""
+        import envs
+
+        return types.MappingProxyType(envs.parse_overrides(self.env, dict(self.env_set)))
+
+    # -------------------------------------------------------------------------------- the record
+
+    def record(self) -> dict[str, Any]:
+        """config.json's "spec": plain JSON (tuples as lists, --set and --env-set as objects)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name in _PROCESS:
+                continue
+            value = getattr(self, f.name)
+            out[f.name] = {k: _plain(v) for k, v in value} if f.name in PAIRS else _plain(value)
+        return out
+
+
+def identity(spec: SweepSpec) -> dict[str, Any]:
+    """The recorded fields that change the numbers."""
+    return {k: v for k, v in spec.record().items() if k not in RUNTIME}
+
+
+def from_record(record: Any, **runtime: Any) -> SweepSpec:
+    """The spec that `record` (config.json's "spec") describes, with `runtime` (RUNTIME and this process's
+    fields) taken from the command at hand where given; a SpecError naming the field if it does not parse."""
+    if record is None:
+        raise SpecError("spec is missing (a folder of another command, or of a version before the record).")
+    if not isinstance(record, dict):
+        raise SpecError(f"spec must be a JSON object of the sweep's fields, got {type(record).__name__}.")
+    names = [f.name for f in dataclasses.fields(SweepSpec) if f.name not in _PROCESS]
+    unknown = sorted(set(record) - set(names))
+    if unknown:
+        raise SpecError(f"spec.{unknown[0]} is not a field of this version's sweep record "
+                        f"(fields: {', '.join(names)}).")
+    values: dict[str, Any] = {}
+    for name in names:
+        if name in runtime:
+            continue
+        if name not in record and name not in _ADDED:
+            raise SpecError(f"spec.{name} is missing.")
+        value = record.get(name, _ADDED.get(name))
+        if name in PAIRS:
+            if not isinstance(value, dict):
+                raise SpecError(f"spec.{name} must be a JSON object of KEY -> value, got {value!r}.")
+            value = tuple(sorted((str(k), _tuples(v)) for k, v in value.items()))
+        values[name] = _tuples(value)
+    try:
+        values["set"] = typed_set(values["set"])
+        return SweepSpec(**values, **runtime)
+    except SpecError as e:
+        raise SpecError(f"spec.{e}") from None
+
+
+def differences(there: SweepSpec, here: SweepSpec) -> list[str]:
+    """'field (A there, B here)' for each number-changing field that differs; the PAIRS fields by key."""
+    a, b = identity(there), identity(here)
+    out = []
+    for name in a:
+        if name in PAIRS:
+            for key in sorted(set(a[name]) | set(b[name])):
+                x, y = a[name].get(key, "unset"), b[name].get(key, "unset")
+                if x != y:
+                    out.append(f"{name}.{key} ({x} there, {y} here)")
+        elif a[name] != b[name]:
+            out.append(f"{name} ({_show(a[name])} there, {_show(b[name])} here)")
+    return out
+
+
+def typed_set(pairs: Any) -> tuple[tuple[str, Any], ...]:
+    """--set KEY -> value pairs with each TrainConfig field's value checked and normalised (ints of float
+    fields as floats, lists as tuples), sorted by key: equal numbers give equal specs. Unknown keys stay
+    as they are, for `make_config` to refuse with its list of valid keys."""
+    from gracias_jax.config import TrainConfig  # imports jax, but does not start it
+
+    values = {k: _tuples(v) for k, v in dict(pairs).items()}
+    try:
+        return tuple(sorted(fields.checked_values(TrainConfig, values).items()))
+    except FieldError as e:
+        raise SpecError(f"set.{e}") from None
+
+
+def cross_check(preset: str, agents: tuple[str, ...], episodes: int | None, pretrain_episodes: int | None,
+                gif_frames: int, set_keys: list[str]) -> tuple[str, str] | None:
+    """(field, why) for what no single field's range says (the command line and a record both go through
+    here); None if fine."""
+    for name, n in (("episodes", episodes), ("pretrain_episodes", pretrain_episodes)):
+        try:
+            if n is not None:
+                P.num_epochs(n)
+        except ValueError as e:
+            return name, str(e) if name == "episodes" else str(e).replace("--episodes", "--pretrain-episodes")
+    if gif_frames == 1:
+        return "gif_frames", "--gif-frames must be 0 (no GIFs) or at least 2 (the first and the last state)"
+    if any(AGENTS[a].from_scratch for a in agents) and P.PRESETS[preset].pretrain == "none":
+        return "agents", ("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
+                          "pretrained-one and pretrained-all presets")
+    reserved = sorted(set(set_keys) & set(RESERVED_KEYS))
+    if reserved:
+        return "set", f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)"
+    return None
+
+
+def _plain(x: Any) -> Any:
+    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _tuples(x: Any) -> Any:
+    """JSON's lists back as the spec's (and TrainConfig's) tuples."""
+    return tuple(_tuples(v) for v in x) if isinstance(x, list) else x
+
+
+def _show(x: Any) -> str:
+    return ",".join(map(str, x)) if isinstance(x, list) else str(x)
 
 
 # ------------------------------------------------------------------------------------------------
-# Command line (pure Python: runs before JAX is imported)
+# The command line (pure Python until `build_spec`)
 
 
 def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
@@ -122,75 +329,60 @@ RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed", "--cache-dir")  # 
 
 
 def parse_args(argv: Sequence[str] | None = None) -> SweepSpec:
-    """Parse and validate every flag (exit code 2 with a clear message on a bad one) into the sweep's spec:
+    """Parse and check every flag (exit code 2 with a clear message on a bad one) into the sweep's spec:
     `parse_flags`, then `build_spec` (which imports the domain and so starts JAX)."""
     return build_spec(parse_flags(argv))
 
 
 def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """The checks that need no domain (pure Python: JAX not started). `build_spec` does the rest.
+    """The flags that need no domain, parsed and checked (pure Python: JAX not started). `build_spec` does the rest.
 
-    The flags a domain adds (Qbert's, MO-Gymnasium's: `experiments.host_domains`) are left for `build_spec`,
-    which knows the domain; so is --help, which lists them. With `--resume DIR` the spec comes from
-    DIR/config.json instead (`resumed_spec`), parsed here, so that a record that does not parse is refused
+    The flags a domain adds (Qbert's, MO-Gymnasium's: `experiments.host_domains`) are left in `args.rest` for
+    `build_spec`, which knows the domain; so is --help, which lists them. With `--resume DIR` the spec comes from
+    DIR/config.json instead (`args.resumed_spec`), parsed here, so that a record that does not parse is refused
     before JAX starts.
     """
     parser = build_parser(add_help=False)
     argv = list(sys.argv[1:] if argv is None else argv)
-    args, _ = parser.parse_known_args(argv)
-    args._parser, args.argv = parser, argv
+    args, rest = parser.parse_known_args(argv)
+    args._parser, args.argv, args.rest = parser, argv, rest
     args.resumed_spec = None
     if args.resume:
         args.resumed_spec = _resumed_spec(parser, argv, args)
         args.out = args.resume
         return args
-    _check_flags(parser, args)
+    preset = P.PRESETS[args.preset]
+    args.agents = args.agents or preset.agents
+    args.seeds = args.seeds or preset.seeds
+    problem = cross_check(args.preset, args.agents, args.episodes, args.pretrain_episodes, args.gif_frames,
+                          [k for k, _ in args.set])
+    if problem:
+        parser.error(problem[1])
+    if args.pretrain_module is not None and preset.pretrain != "one":
+        parser.error("--pretrain-module applies to --preset pretrained-one only")
+    args.typed_set = _typed_flags(parser, "--set", args.set)
+    from gracias_jax.config import make_config  # imports jax, but does not start it
+
+    try:  # --set alone here; the plan builds every agent's config with the domain's defaults (its PROTOCOL.config)
+        given = {k: v for k, v in (("train_steps_per_epoch", args.steps_per_epoch),
+                                   ("test_episodes", args.test_episodes)) if v is not None}
+        make_config(**given, **dict(args.typed_set))
+    except ValueError as e:
+        parser.error(f"--set: {e}")
     args.out = args.out or os.path.join(
         "runs", f"{args.preset}-{args.env.replace(':', '_')}-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}")
     args.command = cli.command_line("python -m experiments.sweep", argv)
     return args
 
 
-def _check_flags(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """The flags' checks that need no domain; sets args.agents, args.seeds, args.typed_set."""
-    preset = P.PRESETS[args.preset]
-    args.agents = args.agents or preset.agents
-    args.seeds = args.seeds or preset.seeds
-    problem = sweep_spec.cross_check(args.preset, args.agents, args.episodes, args.pretrain_episodes,
-                                     args.gif_frames, [k for k, _ in args.set])
-    if problem:
-        parser.error(problem[1])
-    if args.pretrain_module is not None and preset.pretrain != "one":
-        parser.error("--pretrain-module applies to --preset pretrained-one only")
-    from gracias_jax import fields  # imports jax, but does not start it
-    from gracias_jax.config import TrainConfig, make_config
+def _typed_flags(parser: argparse.ArgumentParser, flag: str, pairs: list[tuple[str, str]]) -> tuple:
+    """KEY=VALUE texts of TrainConfig fields, typed and checked (`typed_set`); exit 2 naming the flag."""
+    from gracias_jax.config import TrainConfig  # imports jax, but does not start it
 
-    try:  # --set alone here; with the domain's defaults (its PROTOCOL.config) again in build_spec
-        args.typed_set = sweep_spec.typed_set(fields.parse_overrides(TrainConfig, dict(args.set)))
-        given = {k: v for k, v in (("train_steps_per_epoch", args.steps_per_epoch),
-                                   ("test_episodes", args.test_episodes)) if v is not None}
-        make_config(**given, **dict(args.typed_set))
-    except ValueError as e:
-        parser.error(f"--set: {e}")
-
-
-def _domain_flags(args: argparse.Namespace) -> tuple[argparse.ArgumentParser, argparse.Namespace, Any]:
-    """Every flag parsed again, strictly, with the flags of the domain (a host-games one's); exit 2 on one
-    that neither knows. Returns (parser, args, the domain's host entry or None). Imports the domain."""
-    from experiments import host_domains
-
-    parser = build_parser()
     try:
-        host = host_domains.of(args.env)
+        return typed_set(fields.parse_overrides(TrainConfig, dict(pairs)))
     except ValueError as e:
-        parser.error(f"--env {args.env}: {e}")
-    if host is not None:
-        host.add_flags(parser)
-    full = parser.parse_args(args.argv)
-    full._parser, full.argv, full.resumed_spec, full.out, full.command = (
-        parser, args.argv, None, args.out, args.command)
-    _check_flags(parser, full)  # again: the domain's shortcuts (--buffer-size) add to --set
-    return parser, full, host
+        parser.error(f"{flag}: {e}")
 
 
 def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argparse.Namespace) -> SweepSpec:
@@ -209,8 +401,8 @@ def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argpar
     if "--cache-dir" in given:
         runtime["cache_dir"] = args.cache_dir
     try:
-        return sweep_spec.from_record(record.get("spec"), **runtime)
-    except sweep_spec.SpecError as e:
+        return from_record(record.get("spec"), **runtime)
+    except SpecError as e:
         parser.error(f"--resume {args.resume}: its sweep record (config.json) does not parse: {e} "
                      "(resume it with the version that wrote it, or start it again with another --out)")
 
@@ -225,17 +417,45 @@ def read_record(folder: str) -> dict[str, Any] | None:
     return record if isinstance(record, dict) else None
 
 
-def build_spec(args: argparse.Namespace) -> SweepSpec:
-    """The sweep's spec: what the domain decides (its settings, budget, epoch length, config defaults;
-    `PROTOCOL`) resolved, and everything checked against the domain (exit 2 on a bad flag).
+def _domain_flags(args: argparse.Namespace) -> tuple[argparse.ArgumentParser, Any]:
+    """The flags the domain adds (a host-games one's), parsed from `args.rest` into `args`; exit 2 on one that
+    neither knows. --help lists every flag. Returns (the parser of every flag, the domain's host entry or None).
+    Imports the domain."""
+    from experiments import host_domains
 
-    Imports the domain, which starts JAX: run it after the device count is set. Nothing compiles.
-    """
+    parser = build_parser()  # every flag: its usage line and --help name the domain's too
+    try:
+        host = host_domains.of(args.env)
+    except ValueError as e:
+        parser.error(f"--env {args.env}: {e}")
+    if host is not None:
+        host.add_flags(parser)
+    if {"-h", "--help"} & set(args.argv):
+        parser.parse_args(args.argv)  # prints the help and exits 0
+    args.set_shortcuts = []
+    if host is not None:
+        own = argparse.ArgumentParser(prog=parser.prog, usage=parser.format_usage()[len("usage: "):], add_help=False,
+                                      allow_abbrev=False)
+        host.add_flags(own)
+        own.parse_args(args.rest, namespace=args)  # the flags parsed above are kept (argparse sets no default)
+    elif args.rest:
+        parser.error(f"unrecognized arguments: {' '.join(args.rest)}")
+    if args.set_shortcuts:  # the domain's shortcuts for --set KEY=N (--buffer-size N)
+        both = sorted({k for k, _ in args.set_shortcuts} & {k for k, _ in args.set})
+        if both:
+            parser.error(f"--set {', '.join(both)} is also given by its own flag; give one")
+        args.typed_set = typed_set({**dict(args.typed_set), **dict(_typed_flags(parser, "--set",
+                                                                                args.set_shortcuts))})
+    return parser, host
+
+
+def build_spec(args: argparse.Namespace) -> SweepSpec:
+    """The sweep's spec: the domain's flags parsed and what the domain decides (its settings, budget, epoch
+    length; `PROTOCOL`) resolved (exit 2 on a bad flag). Imports the domain, which starts JAX: run it after the
+    device count is set. Builds no env and compiles nothing."""
     if args.resumed_spec is not None:
-        spec = args.resumed_spec
-        _check_domain(args._parser, spec)
-        return spec
-    parser, args, host = _domain_flags(args)
+        return args.resumed_spec
+    parser, host = _domain_flags(args)
     preset = P.PRESETS[args.preset]
     try:
         protocol = P.protocol(args.env)
@@ -263,63 +483,32 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
     elif settings == ():  # "all"
         settings = tuple(range(1, num_settings + 1))
     episodes = args.episodes or preset.budget(args.env)
-    pretrain_module = _pretrain_index(parser, args.env, args.pretrain_module)
     try:
-        spec = SweepSpec(
+        return SweepSpec(
             preset=args.preset, env=args.env, agents=tuple(args.agents), settings=tuple(settings), episodes=episodes,
             seeds=args.seeds, seed=args.seed, steps_per_epoch=args.steps_per_epoch or protocol.steps_per_epoch,
             test_episodes=args.test_episodes or protocol.test_episodes, set=args.typed_set,
             env_set=tuple(sorted(dict(args.env_set).items())), domain_set=domain_set,
-            pretrain_module=pretrain_module,
+            pretrain_module=_pretrain_index(parser, args.env, args.pretrain_module, protocol),
             pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
             gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
             out=args.out, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
             cache_dir=args.cache_dir, command=args.command,
             debug_kill_after_checkpoints=args.debug_kill_after_checkpoints)
-    except sweep_spec.SpecError as e:  # what the flags' own checks let through, e.g. a domain's odd budget
+    except SpecError as e:  # what the flags' own checks let through, e.g. a domain's odd budget
         parser.error(str(e))
-    _check_domain(parser, spec)
-    return spec
 
 
-def _check_domain(parser: argparse.ArgumentParser, spec: SweepSpec) -> None:
-    """What needs the domain: its settings, the configs with its defaults, `--env-set`, the pre-trained module."""
-    import envs
-    from gracias_jax.config import make_config
-
-    try:
-        num_settings = P.num_settings(spec.env, spec.preset)
-    except ValueError as e:
-        parser.error(f"--env {spec.env}: {e}")
-    if max(spec.settings) > num_settings:
-        parser.error(f"reward setting(s) {[s for s in spec.settings if s > num_settings]} out of range: "
-                     f"{spec.env} has settings 1..{num_settings}"
-                     + (" (preference vectors of --preset front)" if P.PRESETS[spec.preset].settings == "front" else ""))
-    try:
-        make_config(num_epochs=spec.num_epochs, train_steps_per_epoch=spec.steps_per_epoch,
-                    test_episodes=spec.test_episodes, **spec.overrides)
-    except ValueError as e:
-        parser.error(f"--set: {e}")
-    try:
-        for k in spec.settings:  # each setting's params checked by field and relation (envs.check)
-            P.setting_params(spec.preset, spec.env, k, spec.env_overrides)
-    except (ValueError, TypeError) as e:
-        parser.error(f"--env-set: {e}")
-    names = envs.make(spec.env)[0].module_names
-    if spec.pretrain_module >= len(names):
-        parser.error(f"pretrain module {spec.pretrain_module} is not a module of {spec.env}: "
-                     f"{', '.join(f'{i}={n}' for i, n in enumerate(names))}")
-
-
-def _pretrain_index(parser: argparse.ArgumentParser, env: str, text: str | None) -> int:
-    """--pretrain-module (a name or an index) as the module's index; the domain's own choice without it."""
+def _pretrain_index(parser: argparse.ArgumentParser, env: str, text: str | None, protocol: Any) -> int:
+    """--pretrain-module (a name or an index) as the module's index; the domain's own choice without it. The
+    names are the env class's `module_names`; the plan checks the index against the env it builds."""
     import envs
 
     if text is None:
-        return P.protocol(env).pretrain_module
-    names = list(envs.make(env)[0].module_names)
-    if text.isdigit() and int(text) < len(names):
+        return protocol.pretrain_module
+    if text.isdigit():
         return int(text)
+    names = list(envs.domain(env).ENV_CLASS.module_names)
     if text in names:
         return names.index(text)
     parser.error(f"--pretrain-module {text!r} is not a module of {env}: "
@@ -333,49 +522,12 @@ def against_folder(parser: argparse.ArgumentParser, spec: SweepSpec) -> SweepSpe
         return spec
     record = read_record(spec.out)
     try:
-        there = sweep_spec.from_record((record or {}).get("spec"), **{k: getattr(spec, k) for k in sweep_spec.RUNTIME})
-    except sweep_spec.SpecError as e:
+        there = from_record((record or {}).get("spec"), **{k: getattr(spec, k) for k in RUNTIME})
+    except SpecError as e:
         parser.error(f"--out {spec.out} already holds a run folder whose config.json is no sweep record this version "
                      f"reads ({e}); give another --out")
-    differ = sweep_spec.differences(there, spec)
+    differ = differences(there, spec)
     if differ:
         parser.error(f"--out {spec.out} already holds another sweep: {'; '.join(differ)} differ; give another --out, "
                      f"or resume that one (--resume {spec.out})")
     return dataclasses.replace(spec, resumed=True)
-
-
-# ------------------------------------------------------------------------------------------------
-# The sweep
-
-
-def run(argv: Sequence[str] | None = None) -> Any:
-    """Check the flags, set the device count, run the sweep; returns the finished `orchestrate.Sweep`."""
-    args = parse_flags(argv)
-    parser = args._parser
-    from gracias_jax.grid import use_host_devices
-
-    use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
-    if args.distributed:
-        import jax
-
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU hosts; GPUs/TPUs use their own
-        jax.distributed.initialize()
-    from experiments.orchestrate import Sweep
-    from gracias_jax.checkpoint import CheckpointError
-
-    spec = against_folder(parser, build_spec(args))  # before anything in --out is written
-    sweep = Sweep(spec)
-    try:
-        sweep.run()
-    except CheckpointError as e:  # exit 2 like a bad flag: the folder's checkpoints cannot be resumed as they are
-        parser.exit(2, f"{parser.prog}: error: --resume {spec.out}: {e}\n")
-    return sweep
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run a sweep; exit code 0, 1 if some agent failed (the others' results are written), 2 for bad flags."""
-    return run(argv).exit_code
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,60 +1,50 @@
-"""The body of `experiments.sweep`: pre-train, train every agent, write the run folder.
+"""Stage 3 of a sweep, train: the modules pre-trained alone (the pre-trained presets), then each agent's grid.
 
-The pieces, each doing one thing: `sweep_plan` resolves what runs, `grid_runner` runs each
-agent's grid (checkpoints, progress, the NaN/Inf guard's problems), `agent_views` draws the weight
-maps and GIFs, `run_folder` writes config.json, metrics.csv, summary.md and figures/; `Sweep`
-strings them together and keeps going when one agent fails.
-
-Imported only after the command line is checked and the device count is set
-(importing it starts JAX).
+`Sweep.run` trains one labelled grid after another (`GridRunner`: progress display, checkpoints under
+OUT/checkpoints/<label>/, time per grid, the runs the NaN/Inf guard stopped), draws each agent's weight map,
+GIF and front (`experiments.agent_views`, `experiments.front`), and hands what has finished to the write stage
+(`experiments.sweep.write`) after every agent. One agent that fails is named in summary.md and the others go
+on; a checkpoint that cannot be resumed (`CheckpointError`) stops the sweep writing nothing. The grids run
+in `gracias_jax.chunked_grid` (vmapped, in compiled chunks of epochs) or, for games outside JAX, one run after
+another (`gracias_jax.host_grid`): the plan's `seam`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import signal
 import sys
 import time
 import traceback
 from typing import Any
 
 import jax
+import numpy as np
 
-from experiments import presets as P
-from experiments import front, report, run_folder
+from experiments import front, report
 from experiments.agent_views import AgentViews
-from experiments.grid_runner import GridRunner
-from experiments.runs import GridResult
-from experiments.sweep_plan import SweepPlan, config_record, make_plan
-from experiments.sweep_spec import SweepSpec
+from experiments.progress import Progress
+from experiments.sweep import write
+from experiments.sweep.plan import SweepPlan
 from gracias_jax import checkpoint
 from gracias_jax.agents import AGENTS
+from gracias_jax.chunked_grid import GridResult, flat_inputs, make_runs
 from gracias_jax.config import TrainConfig
-
-
-def optimum_by_setting(env: str, settings: Any, setting_params: Any) -> dict[str, float]:
-    """{setting (as text, a JSON key): the best undiscounted global return any policy reaches} for the settings
-    whose optimum the domain knows (its optional `optimum(params)`; Deep Sea Treasure's); {} for the others."""
-    import envs
-
-    known = getattr(envs.domain(env), "optimum", None)
-    if known is None:
-        return {}
-    values = {str(k): known(p) for k, p in zip(settings, setting_params)}
-    return {k: float(v) for k, v in values.items() if v is not None}
 
 
 class Sweep:
     """One sweep: its plan, its grids' results as they come in, and the run folder they go to."""
 
-    def __init__(self, spec: SweepSpec) -> None:
+    def __init__(self, plan: SweepPlan) -> None:
+        spec = plan.spec
         if spec.cache_dir:
             jax.config.update("jax_compilation_cache_dir", os.path.expanduser(spec.cache_dir))
         self.spec = spec
         self.out = spec.out
         self.t0 = time.perf_counter()
         self.problems: list[str] = []
-        self.plan: SweepPlan = make_plan(spec)
+        self.plan = plan
         self.grids = GridRunner(self.plan, self.problems)
         self.views = AgentViews(self.plan)
         self.front = front.FrontRecorder(self.plan) if self.plan.preset.settings == front.FRONT else None
@@ -71,8 +61,6 @@ class Sweep:
     def results(self) -> dict[str, GridResult]:
         return self.grids.results
 
-    # -------------------------------------------------------------------------------- running
-
     def run(self) -> int:
         a = self.spec
         os.makedirs(os.path.join(self.out, "figures"), exist_ok=True)
@@ -80,7 +68,7 @@ class Sweep:
         # nothing until it has read every checkpoint: one it refuses (CheckpointError) leaves the folder as
         # the interrupted sweep left it, finished agents' results included.
         if not a.resumed:
-            self._write()
+            write.progress(self)
         failed = False
         try:
             pretrained = self._pretrain() if self.plan.pretrain_modules else {}
@@ -88,16 +76,16 @@ class Sweep:
             for name in a.agents:
                 failed = not self._train_agent(name, pretrained) or failed
                 if not a.resumed:
-                    self._write()
+                    write.progress(self)
         except checkpoint.CheckpointError:
             raise  # a refused --resume writes nothing (see above)
         except BaseException:
-            self._write_results()  # what finished, even on Ctrl-C
+            write.results(self)  # what finished, even on Ctrl-C
             raise
         finally:
             for games in self.plan.host_envs:
                 games.close()
-        self._write_results()
+        write.results(self)
         print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
               f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),
               file=sys.stderr)
@@ -123,7 +111,7 @@ class Sweep:
         except checkpoint.CheckpointError:
             raise
         except Exception as e:  # noqa: BLE001 - keep every other agent's results
-            self._fail(name, e)
+            self.fail(name, e)
             return False
         return True
 
@@ -138,7 +126,7 @@ class Sweep:
             except checkpoint.CheckpointError:
                 raise  # the whole --resume is refused (Sweep.run)
             except Exception as e:  # noqa: BLE001 - report and carry on with what can still run
-                self._fail(label, e)
+                self.fail(label, e)
                 continue
             diverged = self.grids.diverged(label, result)
             self.pretrain_tables.append(report.metrics_table(label, a.settings, result.metrics,
@@ -154,67 +142,100 @@ class Sweep:
             report.write_csv(report.concat(self.pretrain_tables), os.path.join(self.out, "pretrain_metrics.csv"))
         return out
 
-    def _fail(self, label: str, error: BaseException) -> None:
+    def fail(self, label: str, error: BaseException) -> None:
         self.problems.append(f"{label}: failed with {type(error).__name__}: {error}".replace("\n", " ")[:500])
         print(f"[{label}] FAILED:\n{traceback.format_exc()}", file=sys.stderr)
 
-    # -------------------------------------------------------------------------------- writing
 
-    def _meta(self) -> dict[str, Any]:
-        """What summary.md says about the sweep (also kept in config.json, to redraw it)."""
-        a, plan = self.spec, self.plan
-        protocol = P.protocol(a.env)
-        pretrain = ""
-        if plan.pretrain_modules:
-            names = ", ".join(plan.module_names[m] for m in plan.pretrain_modules)
-            pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
-                        f"(setting, seed), saved under modules/, frozen in "
-                        f"{', '.join(x for x in a.agents if AGENTS[x].takes_pretrained)}")
-        # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
-        description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
-                                        a.steps_per_epoch)
-        return dict(preset=a.preset, env=a.env, description=description, command=a.command,
-                    started=plan.started, devices=len(plan.devices), episodes=a.episodes, num_epochs=a.num_epochs,
-                    train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
-                    settings=list(a.settings), pretrain=pretrain, timing=self.grids.timing, problems=self.problems,
-                    figures=self.table_figures + self.views.figures, rollouts=self.views.rollouts,
-                    rollout_note=self.views.rollout_note(), rollout_s=self.views.rollout_s,
-                    wall_s=time.perf_counter() - self.t0, pretrain_table=self._pretrain_markdown(),
-                    budget_episodes=protocol.episodes, budget_from_paper=protocol.from_paper,
-                    budget_note=protocol.budget_note, comparable=protocol.comparable,
-                    incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
-                    views_notes=self.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
-                    front=None if self.front is None else self.front.record,
-                    once_per_seed=[n for n, c in plan.configs.items() if self.grids.once_per_seed(c)])
+class GridRunner:
+    """Runs a sweep's grids one after another; keeps their results, times and problems."""
 
-    def _pretrain_markdown(self) -> str:
-        if not self.pretrain_tables:
-            return ""
-        table = report.concat(self.pretrain_tables)
-        return ("Each module alone, acting greedily on its own Q (global test return, last epochs):\n\n"
-                + report.final_table_markdown(table))
+    def __init__(self, plan: SweepPlan, problems: list[str]) -> None:
+        self.plan = plan
+        self.problems = problems  # shared with the sweep: summary.md lists them
+        self.results: dict[str, GridResult] = {}  # label -> the grid's metrics and final learners
+        self.timing: dict[str, dict[str, float]] = {}
+        self.checkpoints_saved = 0
 
-    def _write(self) -> None:
-        """metrics.csv, summary.md and config.json of what has finished (not the figures)."""
-        if not self.plan.primary:
-            return
-        table = report.concat(self.tables)
-        meta = self._meta()
-        run_folder.write_metrics(self.out, table)
-        run_folder.write_summary(self.out, table, meta)
-        run_folder.write_config(self.out, config_record(self.plan, meta))
+    def run(self, label: str, config: TrainConfig, pretrained: dict[int, Any]) -> tuple[Any, GridResult]:
+        """Every (setting, seed) run of `config`, from its checkpoint if there is one; returns (agent, result)."""
+        plan, a = self.plan, self.plan.spec
+        template = {m: jax.tree.map(lambda x: x[0], p) for m, p in pretrained.items()}  # one example each
+        once = self.once_per_seed(config) and not pretrained
+        settings = 1 if once else len(a.settings)
+        runs = settings * a.seeds
+        progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
+        batch = make_runs(config, plan.env, template or None, progress.on_epoch if progress else None,
+                          **plan.runs_options)
+        params = jax.tree.map(lambda x: x[:1], plan.params) if once else plan.params
+        inputs = flat_inputs(a.seed, a.seeds, params, pretrained)
+        if not a.quiet:
+            what = (f"{a.seeds} seeds, once for all {len(a.settings)} settings: no setting changes the global reward"
+                    if once else f"{len(a.settings)} settings x {a.seeds} seeds")
+            print(f"[{label}] compiling {runs} runs ({what}) on {min(len(plan.devices), runs)} device(s) ...",
+                  file=sys.stderr, flush=True)
 
-    def _write_results(self) -> None:
-        """Figures, weight maps, metrics.csv, summary.md and config.json of what has finished."""
-        try:
-            if self.plan.primary:
-                meta = self._meta()
-                self.table_figures[:] = run_folder.draw_figures(self.out, report.concat(self.tables), self.spec.env,
-                                                                run_folder.figure_title(meta))
-                if self.front is not None and front.plot(os.path.join(self.out, "figures", "front.png"),
-                                                         self.front.record, run_folder.figure_title(meta)):
-                    self.table_figures.append(os.path.join("figures", "front.png"))
-        except Exception as e:  # noqa: BLE001
-            self._fail("figures", e)
-        self.views.save_maps()
-        self._write()
+        def on_start(first_epoch: int) -> None:
+            if first_epoch:
+                print(f"[{label}] resuming at epoch {first_epoch}/{config.num_epochs} from its checkpoint",
+                      file=sys.stderr, flush=True)
+            if progress:
+                progress.reset(first_epoch)
+
+        checkpoints = os.path.join(a.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
+        result = plan.seam(batch, inputs, settings, a.seeds, plan.devices, on_start=on_start,
+                           compiler_options=plan.compiler_options, checkpoint_dir=checkpoints,
+                           checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint, label=label)
+        if progress and result.resumed_at < config.num_epochs:
+            progress.finish()
+        steps = runs * config.num_epochs * config.train_steps_per_epoch
+        if once:
+            result = on_every_setting(result, len(a.settings))
+        self.results[label] = result
+        self.timing[label] = dict(runs=runs, compile_s=result.compile_s, run_s=result.run_s,
+                                  steps_per_s=steps / max(result.run_s, 1e-9))
+        return batch.agent, result
+
+    def once_per_seed(self, config: TrainConfig) -> bool:
+        """Whether `config`'s runs train once per seed and stand for every setting of this sweep: DDQN
+        (`trains_once_per_seed`), when the settings differ in module-reward fields only."""
+        return (trains_once_per_seed(config) and len(self.plan.setting_params) > 1
+                and all("_module_" in name for name in differing_fields(self.plan.setting_params)))
+
+    def diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
+        """The (setting index, seed) runs the guard stopped, each named in `problems`."""
+        bad = {(int(s), int(r)) for s, r in np.argwhere(result.diverged_at >= 0)}
+        for s, r in sorted(bad):
+            epoch = int(result.diverged_at[s, r])
+            self.problems.append(
+                f"{label}, setting {self.plan.spec.settings[s]}, seed {r}: a loss, parameter or test metric became "
+                f"NaN/Inf in epoch {epoch}; that run was stopped there (its epochs before {epoch} are kept, later "
+                "rows are NaN with diverged=1; left out of the summary and figures), the other runs finished")
+        return bad
+
+    def _on_checkpoint(self, epoch: int) -> None:
+        self.checkpoints_saved += 1
+        if self.plan.spec.debug_kill_after_checkpoints == self.checkpoints_saved:  # for the kill-and-resume test
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def trains_once_per_seed(config: TrainConfig) -> bool:
+    """DDQN learns from the global reward alone, which no reward setting changes (they set module
+    rewards only), and seed r has the same key on every setting: one run per seed stands for all."""
+    return AGENTS[config.agent].modules == "full"
+
+
+def on_every_setting(result: GridResult, num_settings: int) -> GridResult:
+    """A one-setting `result` ([1, R, ...]) as the same runs on each of `num_settings` settings."""
+    tile = lambda x: np.repeat(np.asarray(x), num_settings, axis=0)  # noqa: E731 - [1, R] -> [S, R]
+    flat = lambda x: np.tile(np.asarray(x), (num_settings,) + (1,) * (np.ndim(x) - 1))  # [R] -> [S * R], setting-major  # noqa: E731
+    return dataclasses.replace(result, metrics={k: tile(v) for k, v in result.metrics.items()},
+                               learners=jax.tree.map(flat, result.learners), diverged_at=tile(result.diverged_at))
+
+
+def differing_fields(params: list[Any]) -> list[str]:
+    """The env params fields whose values differ between the reward settings `params`."""
+    first = params[0]
+    return [f.name for f in dataclasses.fields(first)
+            if any(not np.array_equal(np.asarray(getattr(first, f.name)), np.asarray(getattr(p, f.name)))
+                   for p in params[1:])]

@@ -1,21 +1,143 @@
-"""What every run folder holds, for every domain: config.json, metrics.csv, summary.md, figures/.
+"""Stage 4 of a sweep, write: the run folder, the same files for every domain (Racetrack, Bunny World, Qbert,
+MO-Gymnasium): config.json (the spec, the plan, every config, versions; `summary` redraws summary.md),
+metrics.csv, summary.md and figures/. `progress(sweep)` writes what has finished after every agent (so an
+interrupted sweep's folder says what it was and what finished), `results(sweep)` the figures too, at the end or
+when the sweep is stopped. A finished folder can be redrawn from its metrics.csv and config.json alone:
 
-The sweep writes every domain's folder through here (Racetrack, Bunny World, Qbert, MO-Gymnasium), so a
-Qbert folder has the same files as a Racetrack one. A finished folder can be redrawn from its
-metrics.csv and config.json alone:
-
-    python -m experiments.run_folder RUN_DIR     # figures/*.png and summary.md again
+    python -m experiments.sweep.write RUN_DIR     # figures/*.png and summary.md again
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
-from typing import Any, Callable, Sequence
+import time
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-from experiments import figures, report
+import jax
+import numpy as np
+
+from experiments import figures, front, report
+from experiments import presets as P
 from experiments.report import Table
+from gracias_jax.agents import AGENTS
+
+if TYPE_CHECKING:
+    from experiments.sweep.plan import SweepPlan
+    from experiments.sweep.train import Sweep
+
+
+def summary_meta(sweep: Sweep) -> dict[str, Any]:
+    """What summary.md says about the sweep (also kept in config.json, to redraw it)."""
+    a, plan = sweep.spec, sweep.plan
+    protocol = P.protocol(a.env)
+    pretrain = ""
+    if plan.pretrain_modules:
+        names = ", ".join(plan.module_names[m] for m in plan.pretrain_modules)
+        pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
+                    f"(setting, seed), saved under modules/, frozen in "
+                    f"{', '.join(x for x in a.agents if AGENTS[x].takes_pretrained)}")
+    # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
+    description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
+                                    a.steps_per_epoch)
+    return dict(preset=a.preset, env=a.env, description=description, command=a.command,
+                started=plan.started, devices=len(plan.devices), episodes=a.episodes, num_epochs=a.num_epochs,
+                train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
+                settings=list(a.settings), pretrain=pretrain, timing=sweep.grids.timing, problems=sweep.problems,
+                figures=sweep.table_figures + sweep.views.figures, rollouts=sweep.views.rollouts,
+                rollout_note=sweep.views.rollout_note(), rollout_s=sweep.views.rollout_s,
+                wall_s=time.perf_counter() - sweep.t0, pretrain_table=_pretrain_markdown(sweep),
+                budget_episodes=protocol.episodes, budget_from_paper=protocol.from_paper,
+                budget_note=protocol.budget_note, comparable=protocol.comparable,
+                incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
+                views_notes=sweep.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
+                front=None if sweep.front is None else sweep.front.record,
+                once_per_seed=[n for n, c in plan.configs.items() if sweep.grids.once_per_seed(c)])
+
+
+def _pretrain_markdown(sweep: Sweep) -> str:
+    if not sweep.pretrain_tables:
+        return ""
+    table = report.concat(sweep.pretrain_tables)
+    return ("Each module alone, acting greedily on its own Q (global test return, last epochs):\n\n"
+            + report.final_table_markdown(table))
+
+
+def progress(sweep: Sweep) -> None:
+    """metrics.csv, summary.md and config.json of what has finished (not the figures)."""
+    if not sweep.plan.primary:
+        return
+    table = report.concat(sweep.tables)
+    meta = summary_meta(sweep)
+    write_metrics(sweep.out, table)
+    write_summary(sweep.out, table, meta)
+    write_config(sweep.out, config_record(sweep.plan, meta))
+
+
+def results(sweep: Sweep) -> None:
+    """Figures, weight maps, metrics.csv, summary.md and config.json of what has finished."""
+    try:
+        if sweep.plan.primary:
+            meta = summary_meta(sweep)
+            sweep.table_figures[:] = draw_figures(sweep.out, report.concat(sweep.tables), sweep.spec.env,
+                                                  figure_title(meta))
+            if sweep.front is not None and front.plot(os.path.join(sweep.out, "figures", "front.png"),
+                                                      sweep.front.record, figure_title(meta)):
+                sweep.table_figures.append(os.path.join("figures", "front.png"))
+    except Exception as e:  # noqa: BLE001
+        sweep.fail("figures", e)
+    sweep.views.save_maps()
+    progress(sweep)
+
+
+def optimum_by_setting(env: str, settings: Any, setting_params: Any) -> dict[str, float]:
+    """{setting (as text, a JSON key): the best undiscounted global return any policy reaches} for the settings
+    whose optimum the domain knows (its optional `optimum(params)`; Deep Sea Treasure's); {} for the others."""
+    import envs
+
+    known = getattr(envs.domain(env), "optimum", None)
+    if known is None:
+        return {}
+    values = {str(k): known(p) for k, p in zip(settings, setting_params)}
+    return {k: float(v) for k, v in values.items() if v is not None}
+
+
+def config_record(plan: SweepPlan, summary: dict[str, Any]) -> dict[str, Any]:
+    """config.json: the plan, as plain JSON (`summary` is what summary.md is redrawn from)."""
+    a = plan.spec
+    return jsonable(dict(
+        command=a.command,
+        started=plan.started,
+        spec=a.record(),  # what `--resume` rebuilds the sweep from, and what a sweep into this folder must match
+        preset=dataclasses.asdict(plan.preset),
+        env=a.env,
+        module_names=plan.module_names,
+        protocol=P.protocol_record(a.env, a.episodes, a.steps_per_epoch, a.test_episodes),
+        seeds={"base_seed": a.seed, "num_seeds": a.seeds,
+               "keys": "jax.random.fold_in(PRNGKey(base_seed), seed); the same key on every setting"},
+        env_params={f"setting {k}": jsonable(p) for k, p in zip(a.settings, plan.setting_params)},
+        agents={name: dataclasses.asdict(c) for name, c in plan.configs.items()},
+        pretrain={plan.module_names[m]: dict(config=dataclasses.asdict(c), episodes=a.pretrain_episodes)
+                  for m, c in plan.pretrain_configs.items()},
+        devices=[str(d) for d in plan.devices],
+        versions={"jax": jax.__version__, "python": sys.version.split()[0]},
+        summary=summary,
+    ))
+
+
+def jsonable(x: Any) -> Any:
+    """Dataclasses, tuples and arrays as JSON's dicts, lists and numbers."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.ndarray, jax.Array, np.generic)):
+        return np.asarray(x).tolist()
+    return x
 
 
 def write_config(out: str, record: dict[str, Any], default: Callable[[Any], Any] | None = None) -> str:
@@ -63,7 +185,7 @@ def redraw(run_dir: str) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) != 1 or not os.path.isfile(os.path.join(argv[0], "metrics.csv")):
-        print("usage: python -m experiments.run_folder RUN_DIR (a folder with metrics.csv and config.json)",
+        print("usage: python -m experiments.sweep.write RUN_DIR (a folder with metrics.csv and config.json)",
               file=sys.stderr)
         return 2
     print(redraw(argv[0]))

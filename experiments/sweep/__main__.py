@@ -1,0 +1,5 @@
+import sys
+
+from experiments.sweep import main
+
+sys.exit(main())
