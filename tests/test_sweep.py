@@ -79,6 +79,7 @@ def test_a_bad_module_name_fails_before_any_compile(capsys, monkeypatch):
     (["--env-set", "num_pellets=3"], "--env-set: Unknown racetrack override(s) ['num_pellets']"),
     (["--env", "bunny_world", "--env-set", "food_module_time_penalty=0"],
      "--env-set: bunny_world: food_module_time_penalty is fixed by the paper's reward settings"),
+    (["--preset", "pretrained-one", "--pretrain-module", "7"], "pretrain module 7 (--pretrain-module, or the"),
 ])
 def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monkeypatch):
     import jax.stages

@@ -102,7 +102,8 @@ def _configs(spec: SweepSpec, preset: P.Preset, module_names: tuple[str, ...]
              ) -> tuple[tuple[int, ...], dict[str, TrainConfig], dict[int, TrainConfig]]:
     """(the pre-trained modules, every agent's config, each pre-trained module's solo config)."""
     if spec.pretrain_module >= len(module_names):
-        raise PlanError(f"pretrain module {spec.pretrain_module} is not a module of {spec.env}: "
+        raise PlanError(f"pretrain module {spec.pretrain_module} (--pretrain-module, or the domain's "
+                        f"PROTOCOL.pretrain_module) is not a module of {spec.env}: "
                         f"{', '.join(f'{i}={n}' for i, n in enumerate(module_names))}")
     pretrain_modules: tuple[int, ...] = ()
     if preset.pretrain == "one":
