@@ -15,7 +15,6 @@ import envs
 from envs.core import ModularEnvironment
 from experiments import presets as P
 from experiments import rollout, weight_map
-from experiments.sweep.plan import SweepPlan
 from gracias_jax.agents import label_of
 from gracias_jax.chunked_grid import GridResult, flat_inputs
 from gracias_jax.grid import run_keys
@@ -24,7 +23,7 @@ from gracias_jax.grid import run_keys
 class AgentViews:
     """Draws the weight maps and GIFs of a sweep's agents; keeps their paths for summary.md."""
 
-    def __init__(self, plan: SweepPlan) -> None:
+    def __init__(self, plan: Any) -> None:  # an experiments.sweep.plan.SweepPlan (read, not imported: a view)
         self.plan = plan
         self.figures: list[str] = []  # weight maps, relative to the run folder
         self.maps: dict[str, np.ndarray] = {}  # for weight_maps.npz

@@ -26,7 +26,10 @@ from gracias_jax.agents import AGENTS
 
 if TYPE_CHECKING:
     from experiments.sweep.plan import SweepPlan
-    from experiments.sweep.train import Sweep
+
+# The sweep so far, an `experiments.sweep.train.Sweep` (its spec, plan, tables, grids, views, problems and
+# `fail`); not imported, since the train stage calls this one.
+Sweep = Any
 
 
 def summary_meta(sweep: Sweep) -> dict[str, Any]:
