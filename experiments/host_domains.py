@@ -177,5 +177,9 @@ def family(env: str) -> TrainerFamily:
 
 def of(env: str) -> HostDomain | None:
     """The command line of domain `env`: None when its family's runs are vmapped. Imports the domain."""
-    f = family(env)
+    return command_line(family(env))
+
+
+def command_line(f: TrainerFamily) -> HostDomain | None:
+    """The command line of family `f`'s domains: None when its runs are vmapped."""
     return None if f.vmapped else FLAGS.get(f.name, HOST_GAMES)

@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 import jax
 
+import envs
 from experiments import host_domains
 from experiments import presets as P
 from experiments.sweep.parse import SweepSpec
@@ -56,8 +57,6 @@ class SweepPlan:
 def make_plan(spec: SweepSpec) -> SweepPlan:
     """Check the spec against the domain while building its env, settings and configs (`PlanError`; host games
     opened for it are closed again), take the devices. Compiles nothing."""
-    import envs
-
     preset = P.PRESETS[spec.preset]
     num_settings = P.num_settings(spec.env, spec.preset)
     if max(spec.settings) > num_settings:
@@ -74,7 +73,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
         env, _ = envs.make(spec.env, **overrides)
         runs_options, seam, host_envs = {}, vector_seam, ()
     else:  # games outside JAX: the runs go one after another on one device
-        host = host_domains.of(spec.env)
+        host = host_domains.command_line(family)
         env, test_env = host.make_envs(spec.env, spec.domain_flags, dict(overrides), spec.test_episodes)
         runs_options = dict(test_env=test_env, trainer_options=host.trainer_options(spec.domain_flags),
                             restart=lambda runner, params, key: family.restart(runner, env, params, key))
