@@ -204,49 +204,24 @@ def _mean(values: np.ndarray) -> float:
 
 
 # The one rule behind every verdict (summary.md, docs/results.md, the README's claims table via
-# experiments/diagnostics/claims.py). Stated in words in docs/results.md ("How the claims are judged").
-CONFIRMED, NOT_CONFIRMED, UNCLEAR = "confirmed", "not confirmed", "unclear"
-NOISE_SE = 2.0  # a difference counts when it exceeds this many standard errors
+# experiments/diagnostics/claims.py): experiments/verdicts.py, stated in words in docs/results.md.
+from experiments.verdicts import (CONFIRMED, NOISE_SE, NOT_CONFIRMED, UNCLEAR, above,  # noqa: E402,F401
+                                  as_good_as, difference, equivalence_margin, side)
+
 RULE_WORDS = (
     "Each claim is a comparison of per-seed numbers (final return: each run's mean test return over its last 15 "
     "epochs, or all of a shorter run's; "
     "speed: the mean test return over the whole run, the area under the learning curve per epoch) between two "
-    "agents or settings, judged per reward setting by one rule: the difference of the seed means counts when it "
-    "exceeds two standard errors of the difference (sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd, ddof=1). "
-    "'A above B' (A is better, B is slower or suboptimal, GM-Q degrades) is confirmed when A is above by more "
-    "than 2 SE, not confirmed when below by more than 2 SE, unclear in between. 'A as good as B' (GRACIAS is "
-    "good in every setting: as good as the best modular agent there; DDQN eventually comparable) is confirmed "
-    "unless A is below B by more than 2 SE. A claim over several settings is confirmed when every setting "
+    "agents or settings, judged per reward setting. 'A above B' (A is better, B is slower or suboptimal, GM-Q "
+    "degrades) is confirmed when the difference of the seed means exceeds two standard errors of the difference "
+    "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd, ddof=1), not confirmed when A is below by more than two, "
+    "unclear in between. 'A as good as B' (GRACIAS is good in every setting: as good as the best modular agent "
+    "there; DDQN eventually comparable) is a test of equivalence, not the absence of a difference: confirmed when "
+    "B's lead over A plus two standard errors is below the margin, a tenth of the setting's return range (the "
+    "span of every agent's seed-mean test-return curve in that setting), so the difference is shown to be small; "
+    "not confirmed when A is below B by more than two standard errors; unclear otherwise (few seeds give wide "
+    "errors, and then the verdict says so). A claim over several settings is confirmed when every setting "
     "confirms it; otherwise the verdict says which settings say what.")
-
-
-def difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """(mean(a) - mean(b), its standard error from the seed spreads, ddof=1); SE NaN with fewer than 2 seeds."""
-    if a.size < 2 or b.size < 2:
-        return float(a.mean() - b.mean()) if a.size and b.size else float("nan"), float("nan")
-    se = float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
-    return float(a.mean() - b.mean()), se
-
-
-def side(a: np.ndarray, b: np.ndarray) -> int | None:
-    """+1: a above b by more than NOISE_SE standard errors; -1: below by more; 0: within; None: no SE (< 2 seeds).
-    Equal constant samples (SE 0, difference 0) are within."""
-    d, se = difference(a, b)
-    if not np.isfinite(se):
-        return None
-    if abs(d) <= NOISE_SE * se:
-        return 0
-    return 1 if d > 0 else -1
-
-
-def above(a: np.ndarray, b: np.ndarray) -> str:
-    """The verdict on the claim 'a is above b' (b slower, suboptimal, degraded)."""
-    return {1: CONFIRMED, -1: NOT_CONFIRMED, 0: UNCLEAR, None: UNCLEAR}[side(a, b)]
-
-
-def as_good_as(a: np.ndarray, b: np.ndarray) -> str:
-    """The verdict on the claim 'a is as good as b': confirmed unless a is below b by more than the noise."""
-    return {1: CONFIRMED, 0: CONFIRMED, -1: NOT_CONFIRMED, None: UNCLEAR}[side(a, b)]
 
 
 def in_ses(a: np.ndarray, b: np.ndarray) -> str:
@@ -255,6 +230,15 @@ def in_ses(a: np.ndarray, b: np.ndarray) -> str:
     if not np.isfinite(se):
         return "no SE"
     return "0.0 SE" if se == 0 and d == 0 else f"{d / se:+.1f} SE" if se > 0 else ("+inf SE" if d > 0 else "-inf SE")
+
+
+def equivalence_bound(a: np.ndarray, b: np.ndarray, margin: float) -> str:
+    """' (bound 45.1 vs margin 30.2)': b's lead over a plus two standard errors, against the margin of
+    `as_good_as` (the claim is confirmed when the bound is below the margin)."""
+    d, se = difference(b, a)
+    if not np.isfinite(se):
+        return ""
+    return f" (bound {d + NOISE_SE * se:.1f} vs margin {margin:.1f})"
 
 
 def verdict(higher: np.ndarray, lower: np.ndarray) -> str:
@@ -315,6 +299,8 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
     agents, settings = set(agents_of(table)), settings_of(table)
     fin = lambda a, k: final_returns(table, a, k)
     auc = lambda a, k: mean_returns(table, a, k)
+    margin = {k: equivalence_margin([np.nanmean(curves(table, a, k)[1], axis=0) for a in agents
+                                     if (table["agent"] == a).any()]) for k in settings}
     out: list[Claim] = []
     variants = [a for a in GRACIAS_VARIANTS if a in agents]  # each GRACIAS present is judged on its own
     for g in variants:  # GRACIAS is good in every setting: as good as the best modular agent there
@@ -329,10 +315,10 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
                 verdicts.append(CONFIRMED)
                 margins.append("best")
             else:
-                margins.append(in_ses(fin(g, k), fin(best, k)))
+                margins.append(in_ses(fin(g, k), fin(best, k)) + equivalence_bound(fin(g, k), fin(best, k), margin[k]))
                 texts.append(f"{k}: {_mean(fin(g, k)):.1f} vs {label_of(best)} {_mean(fin(best, k)):.1f} "
                              f"({margins[-1]})")
-                verdicts.append(as_good_as(fin(g, k), fin(best, k)))
+                verdicts.append(as_good_as(fin(g, k), fin(best, k), margin[k]))
         out.append(Claim("good", g, f"{label_of(g)} is good in every reward setting (final return as good as the best "
                          f"of {', '.join(label_of(a) for a in [g] + rivals)} in each)",
                          "setting: " + "; ".join(texts), tally(settings, verdicts), tuple(settings), tuple(verdicts),
@@ -374,8 +360,8 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
                 margins.append(in_ses(mine, theirs))
                 verdicts.append(above(mine, theirs))
             else:  # the rival as good as GRACIAS
-                margins.append(in_ses(theirs, mine))
-                verdicts.append(as_good_as(theirs, mine))
+                margins.append(in_ses(theirs, mine) + equivalence_bound(theirs, mine, margin[k]))
+                verdicts.append(as_good_as(theirs, mine, margin[k]))
             texts.append(f"{k}: {_mean(theirs):.1f} vs {_mean(mine):.1f} ({margins[-1]})")
         out.append(Claim(key, variant, words.format(g=label_of(g)),
                          f"setting: {label_of(other)} vs {label_of(g)}: " + "; ".join(texts), tally(settings, verdicts),

@@ -107,7 +107,9 @@ def readme_table(results: str = RESULTS) -> str:
         meta = folder_meta(os.path.join(results, name))
         sources.append(f"`{name}` ({meta['episodes']} episodes x {meta['seeds']} seeds)")
     lines += ["", "In brackets: per reward setting, the difference the verdict judged, in standard errors of the "
-              "difference (ddof=1; positive: the claim's direction; 'best': GRACIAS is the best agent there). "
+              "difference (ddof=1; positive: the claim's direction; 'best': GRACIAS is the best agent there); for an "
+              "'as good as' claim also the bound it is judged by: the rival's lead plus two standard errors, "
+              "against the equivalence margin (a tenth of the setting's return range). "
               "Computed by `python -m experiments.diagnostics.claims --readme` from docs/results/: "
               + ", ".join(sources) + "."]
     return "\n".join(lines)
