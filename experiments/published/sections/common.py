@@ -258,3 +258,19 @@ def claim(folder: str, key: str, agent: str = "gracias", part: str = "verdict") 
         if c.key == key and c.agent == agent:
             return getattr(c, part)
     raise ValueError(f"{folder} tests no claim {key!r} for {agent!r}")
+
+
+@generator
+def verdict_words() -> str:
+    """The definitions of the verdict words (experiments.verdicts.WORDS), one bullet each."""
+    from experiments.verdicts import WORDS
+
+    return "\n".join(f"- **{word}**: {meaning}." for word, meaning in WORDS.items())
+
+
+@generator
+def trend(folder: str, agent: str, setting: int | None = None) -> str:
+    """'still rising', 'flat' or 'falling': the last-half slope rule of experiments.verdicts.trend."""
+    from experiments import verdicts
+
+    return verdicts.trend(curve(folder, agent, setting))
