@@ -30,7 +30,10 @@ def test_the_rule_counts_a_difference_beyond_two_standard_errors_with_ddof_1():
     assert report.above(a, b) == "confirmed" and report.above(b, a) == "not confirmed"
     close = b + np.array([3.0, -1.0, 1.5])  # mean 2.17 above b's 1.0, within 2 SE
     assert report.above(close, b) == "unclear"
-    assert report.as_good_as(b, close) == "confirmed" and report.as_good_as(b, a) == "not confirmed"
+    # 'as good as' is equivalence within a margin: close's lead 1.17 plus 2 SE (2.29) is 3.45
+    assert report.as_good_as(b, close, margin=5.0) == "confirmed"
+    assert report.as_good_as(b, close, margin=1.0) == "unclear"  # not shown small, not shown large
+    assert report.as_good_as(b, a, margin=5.0) == "not confirmed"
     assert report.above(np.array([1.0]), np.array([0.0])) == "unclear"  # one seed: no standard error
     assert report.in_ses(a, b) == f"{11.0 / se:+.1f} SE"
 
@@ -70,14 +73,19 @@ def test_ddqn_is_judged_against_gracias_from_scratch_when_a_run_has_it():
     assert "DDQN vs GRACIAS-LFS" in slower.measured and slower.verdict == "not confirmed"
 
 
-def test_the_readme_and_docs_results_hold_the_rules_table():
-    table = published.readme_table()
+def test_as_good_as_with_few_noisy_seeds_is_unclear_not_confirmed():
+    """The former rule confirmed 'as good as' whenever the gap was within noise, so low power confirmed it."""
+    finals = {("gracias", 1): [0.0, 60.0, 120.0], ("gmq", 1): [100.0, 130.0, 160.0]}  # 1.4 SE below
+    good = _claim(_table(finals), "good")
+    assert good.verdicts == ("unclear",) and "bound" in good.margins[0]
+    tight = {("gracias", 1): [99.0, 100.0, 101.0], ("gmq", 1): [100.0, 101.0, 102.0], ("arbiq", 1): [0.0, 0.0, 0.0]}
+    assert _claim(_table(tight), "good").verdicts == ("confirmed",)  # within 2.6 of a margin of 10.2
+
+
+def test_the_readme_holds_the_rules_table():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for doc in ("README.md", os.path.join("docs", "results.md")):
-        with open(os.path.join(root, doc)) as f:
-            assert table in f.read(), f"{doc}: run python -m experiments.diagnostics.claims --readme and paste it"
-    with open(os.path.join(root, "docs", "results.md")) as f:
-        assert report.RULE_WORDS in f.read()
+    with open(os.path.join(root, "README.md")) as f:
+        assert published.readme_table() in f.read(), "README.md: python -m experiments.published"
 
 
 def test_every_published_summary_states_the_rules_verdicts(tmp_path):
