@@ -145,11 +145,9 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
 PROTOCOL = Protocol(
     episodes=2000, from_paper=True, default_preset_episodes=400, typical_episode_length=100,
     train_steps_per_epoch=1000, comparable=1, incomparable=5, pretrain_module=1, budget_note=(
-        "On Racetrack's full-budget grid (docs/results.md: 2000 episodes x 5 seeds, every setting) GM-Q's "
-        "loss under incomparable scales shows from about 300 episodes (its mean test return over "
-        "episodes 250-300: -65 in setting 1, -190 in settings 3 and 5), GRACIAS passes -100 only "
-        "after 500-1200 episodes and overtakes GM-Q in settings 2-5 after about 1000, and Arbi-Q stays "
-        "below GRACIAS throughout: GRACIAS's robustness needs 1000-2000 episodes to show."))
+        "What Racetrack's full-budget grid (every setting, the paper's episodes and seeds) shows over training, "
+        "setting by setting, is in docs/results.md (\"Racetrack, all five reward settings\"), computed from its "
+        "run folder docs/results/sensitivity-racetrack: a short run shows less than the paper's budget can."))
 
 
 def map_layout(params: "EnvParams") -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
