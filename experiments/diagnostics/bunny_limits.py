@@ -189,7 +189,7 @@ def write(a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndar
             ax.axhline(results[label]["return"].mean(), ls="--", lw=1.2, label=label, color=next(colours))
     for prefix in dict.fromkeys(l.split(" modules: ")[0] for l in results if " modules: " in l):
         values = np.array([results[f"{prefix} modules: constant w_pred/w_food = {r:g}"]["return"] for r in ratios])
-        ax.errorbar(ratios, values.mean(1), yerr=values.std(1), marker="o", capsize=3, color=next(colours),
+        ax.errorbar(ratios, values.mean(1), yerr=values.std(1, ddof=1), marker="o", capsize=3, color=next(colours),
                     label=f"{prefix} modules, constant w")
     ax.set_xscale("log")
     ax.set_xlabel("w_avoid_predator / w_collect_food (constant)")
