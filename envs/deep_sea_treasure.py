@@ -34,7 +34,7 @@ from flax import struct
 from gymnax.environments import environment, spaces
 
 from envs.core import ModularEnvironment, Observation
-from envs.mo_gymnasium import reward_settings, scaling
+from envs.mo_gymnasium import MO_CONFIG, MO_EXPLORATION_FRACTION, reward_settings, scaling
 from envs.protocol import Protocol
 from gracias_jax.fields import FLOATS, bounded
 
@@ -151,5 +151,6 @@ def optimum(params: EnvParams) -> float | None:
 ENV_CLASS = DeepSeaTreasure
 # As the mo: adapter's: setting 1 every module at its own scale, setting k + 1 objective k's module reward x10.
 REWARD_SETTINGS = reward_settings(2)
+# The MO domains' discount (0.99, MORL-Baselines' default) and exploration (a tenth of the run), as the adapter's.
 PROTOCOL = Protocol(episodes=200, typical_episode_length=TIME_LIMIT, comparable=1, incomparable=2,
-                    pretrain_module=0)
+                    pretrain_module=0, config=dict(MO_CONFIG), exploration_fraction=MO_EXPLORATION_FRACTION)

@@ -59,6 +59,16 @@ ENV_KWARGS = ("num_envs", "max_episode_steps")
 # Ids whose `env.unwrapped.pareto_front(gamma=1.0)` is every undiscounted return a policy can reach that is
 # not dominated (checked for these; `optimum` says None for every other id).
 KNOWN_FRONTS = ("deep-sea-treasure-v0", "deep-sea-treasure-concave-v0")
+# Ids whose `env.unwrapped.pareto_front(gamma)` gives the discounted front (MO-Gymnasium 1.3; minecart's is its
+# own approximation, resource-gathering's the expected returns of its six candidate policies).
+DISCOUNTED_FRONTS = KNOWN_FRONTS + ("minecart-v0", "resource-gathering-v0")
+# The MO domains' discount and exploration (their PROTOCOL; the pure-JAX deep_sea_treasure's too). The discount is
+# MORL-Baselines' benchmark default, gamma = 0.99 (Felten et al. 2023, "A Toolkit for Reliable Benchmarking and
+# Research in Multi-Objective Reinforcement Learning"), whose evaluation (morl_baselines/common/evaluation.py)
+# scores discounted vector returns; the paper's 0.9 (its Tables 5, 6) is for its own domains. Epsilon falls to its end value over a tenth of the run's training env steps.
+MO_DISCOUNT = 0.99
+MO_CONFIG = dict(module_gamma=MO_DISCOUNT, arbitrator_gamma=MO_DISCOUNT)
+MO_EXPLORATION_FRACTION = 0.1
 
 
 class UnsupportedEnv(ValueError):
@@ -381,7 +391,8 @@ def domain(env_id: str) -> types.SimpleNamespace:
         true_front=None if env_id not in KNOWN_FRONTS else (lambda params: true_front(env_id)),  # (params) -> points
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
-        # (objective 0's module reward x10) is the incomparable one.
+        # (objective 0's module reward x10) is the incomparable one; the MO discount and exploration (MO_CONFIG).
         PROTOCOL=Protocol(episodes=DEFAULT_EPISODES, typical_episode_length=info["episode_cap"],
-                          comparable=1, incomparable=2, pretrain_module=0),
+                          comparable=1, incomparable=2, pretrain_module=0, config=dict(MO_CONFIG),
+                          exploration_fraction=MO_EXPLORATION_FRACTION),
     )

@@ -38,8 +38,14 @@ class Protocol:
     comparable: int = 1  # the reward setting (1-based) whose module scales are comparable (paper 5.3)
     incomparable: int | None = None  # the setting where GM-Q should suffer (paper 5.2); None: the last setting
     pretrain_module: int = 0  # the module (0-based index) that the pretrained-one preset pre-trains (paper 5.4)
-    # TrainConfig fields this domain sets by default (measured values); the sweep's `--set KEY=VALUE` wins.
+    # TrainConfig fields this domain sets by default (measured values, or its literature's: the MO domains'
+    # discount); the sweep's `--set KEY=VALUE` wins.
     config: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    # Exploration scaled to the run's budget: epsilon falls to its end value over this fraction of the run's
+    # training env steps (`epsilon_decay_steps`, set by the sweep's plan from the run's epochs; `--set
+    # epsilon_decay_steps=N` wins; the pre-training runs get the same fraction of their own budget). None: the
+    # config's fixed `epsilon_decay_steps` (TrainConfig's default or `config`'s).
+    exploration_fraction: float | None = None
     # What longer runs of this domain have shown: summary.md quotes it under a sweep that trained less
     # than `episodes`, so a small run says what it cannot show.
     budget_note: str = ""
@@ -58,6 +64,9 @@ class Protocol:
                 raise ValueError(f"Protocol.{name} must be None or an integer >= 1, got {value!r}.")
         if isinstance(self.pretrain_module, bool) or not isinstance(self.pretrain_module, int) or self.pretrain_module < 0:
             raise ValueError(f"Protocol.pretrain_module must be a module index >= 0, got {self.pretrain_module!r}.")
+        f = self.exploration_fraction
+        if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 < f <= 1):
+            raise ValueError(f"Protocol.exploration_fraction must be None or a number in (0, 1], got {f!r}.")
         for name in ("episodes", "default_preset_episodes"):
             value = getattr(self, name)
             if value is not None and value % EPISODES_PER_EPOCH:
@@ -72,6 +81,12 @@ class Protocol:
     def quick_episodes(self) -> int:
         """The `default` preset's budget."""
         return self.default_preset_episodes or _positive_multiple(self.episodes // 10)
+
+    def epsilon_decay_steps(self, train_env_steps: int) -> int | None:
+        """The run's `epsilon_decay_steps` by `exploration_fraction` (at least 1 step), None where it is not set."""
+        if self.exploration_fraction is None:
+            return None
+        return max(1, round(self.exploration_fraction * train_env_steps))
 
     def incomparable_setting(self, num_settings: int) -> int:
         return self.incomparable or num_settings

@@ -179,6 +179,8 @@ def protocol_record(env: str, episodes: int, train_steps_per_epoch: int, test_ep
         test_episodes=test_episodes,
         budget_episodes=p.episodes,
         budget_from_paper=p.from_paper,
+        domain_config=dict(p.config),  # the domain's TrainConfig defaults (PROTOCOL.config; --set wins)
+        exploration_fraction=p.exploration_fraction,  # epsilon_decay_steps = this x the run's env steps (None: fixed)
         note=("Epochs are step-based: each is train_steps_per_epoch env steps (about "
               f"{EPISODES_PER_EPOCH} episodes of the typical length) then test_episodes greedy test "
               "episodes; metrics.csv records the training episodes actually finished."),

@@ -2,9 +2,10 @@
 
 `make_plan(spec)` builds the domain's env once (a host-games domain's train and test games), each reward
 setting's env params once, the devices, and every agent's config (the domain's defaults, its
-`PROTOCOL.config`, then `--set`). What can only be checked on them is checked here, where they are built: the
-settings against the domain's count, `--env-set` by field and relation (`envs.check`), the configs, the
-pre-trained module's index; a `PlanError` names the flag (the command exits 2, nothing compiled or written).
+`PROTOCOL.config` and `PROTOCOL.exploration_fraction` of the run's budget, then `--set`). What can only be
+checked on them is checked here, where they are built: the settings against the domain's count, `--env-set` by
+field and relation (`envs.check`), the configs, the pre-trained module's index; a `PlanError` names the flag
+(the command exits 2, nothing compiled or written).
 """
 
 from __future__ import annotations
@@ -128,10 +129,14 @@ def vector_seam(*args: Any, **kwargs: Any) -> Any:
 def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,
             solo_module: int | None = None) -> TrainConfig:
     fields = dict(spec.overrides, train_steps_per_epoch=spec.steps_per_epoch, test_episodes=spec.test_episodes)
+    epochs = spec.pretrain_epochs if agent == "solo" else spec.num_epochs
+    decay = P.protocol(spec.env).epsilon_decay_steps(epochs * spec.steps_per_epoch)  # scaled to the run's budget
+    if decay is not None and "epsilon_decay_steps" not in dict(spec.set):
+        fields["epsilon_decay_steps"] = decay
     if agent == "solo":
-        return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=spec.pretrain_epochs)
+        return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=epochs)
     fields = P.agent_config(agent, fields)
-    fields.update(num_epochs=spec.num_epochs)
+    fields.update(num_epochs=epochs)
     if AGENTS[agent].takes_pretrained and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))
     return make_config(**fields)
