@@ -13,10 +13,10 @@ import re
 from experiments.published.core import MARKER
 
 # Spans removed before looking for digits: the generated markers, code, comments and link targets.
-_STRIP = (
-    MARKER,
+_STRIP = (  # code first: a span blanked before it must not turn into indentation
     re.compile(r"^```.*?^```", re.DOTALL | re.MULTILINE),  # fenced code
     re.compile(r"(?:^(?: {4}|\t).*\n?)+", re.MULTILINE),  # indented code (commands)
+    MARKER,
     re.compile(r"`[^`\n]*`"),  # inline code
     re.compile(r"<!--.*?-->", re.DOTALL),  # comments
     re.compile(r"\]\([^)\s]*\)"),  # link and image targets
@@ -39,8 +39,8 @@ NAMES = re.compile("|".join((
 def bare_numbers(text: str) -> list[tuple[int, str]]:
     """(line, context) for every digit left in `text` once the spans above and the NAMES are removed."""
 
-    def blank(m: re.Match) -> str:  # keep the line count, drop the content
-        return re.sub(r"[^\n]", " ", m.group(0))
+    def blank(m: re.Match) -> str:  # keep the line count, drop the content (not as spaces: see _STRIP)
+        return re.sub(r"[^\n]", "~", m.group(0))
 
     for pattern in _STRIP:
         text = pattern.sub(blank, text)
