@@ -104,6 +104,7 @@ def last_half_slopes(curves: np.ndarray) -> np.ndarray:
 def trend(curves: np.ndarray) -> str:
     """'still rising', 'flat' or 'falling' by the last-half slopes (mean over seeds, NOISE_SE standard errors)."""
     slopes = last_half_slopes(curves)
+    slopes = np.where(np.abs(slopes) < 1e-9, 0.0, slopes)  # a constant curve's float noise is no slope
     if slopes.size < 2:
         return UNCLEAR
     se = slopes.std(ddof=1) / np.sqrt(slopes.size)

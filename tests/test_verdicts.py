@@ -36,3 +36,8 @@ def test_the_best_must_be_above_every_other_beyond_noise():
     a, b, c = np.array([10.0, 11.0, 12.0]), np.array([9.0, 11.0, 13.0]), np.array([0.0, 1.0, 2.0])
     assert verdicts.best({"a": a, "c": c}) == ("a", "the best")
     assert verdicts.best({"a": a, "b": b, "c": c}) == ("a", "tied for the best")
+
+
+def test_a_constant_curve_is_flat_not_its_float_noise():
+    constant = np.full((3, 20), 5.2, dtype=np.float32).astype(float) + np.array([[0.0], [1e-12], [0.0]])
+    assert verdicts.trend(constant) == "flat"

@@ -164,7 +164,7 @@ def budget(folder: str) -> str:
     epochs = int(t["epoch"].max())
     seeds = len(set(t["seed"]))
     steps = m.get("train_steps_per_epoch") or int(t["env_steps"][t["epoch"] == 1][0])
-    what = m.get("budget") or f"{m['episodes']} episodes"
+    what = m["budget"] if "env steps" in m.get("budget", "") else f"{m['episodes']} episodes"
     return f"{what} ({epochs} epochs x {steps:,} env steps) x {seeds} seeds"
 
 
