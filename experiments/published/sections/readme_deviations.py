@@ -1,14 +1,12 @@
 """The numbers of README.md and docs/deviations.md.
 
-README: the default sweep's protocol (experiments.presets and Racetrack's `PROTOCOL`, read without importing
-JAX). docs/deviations.md: the solo-module measurements (docs/results/solo_modules-2026-12-15.txt), SAC's
+README: the default sweep's protocol (experiments.presets and the domain's `PROTOCOL`). docs/deviations.md: the solo-module measurements (docs/results/solo_modules-2026-12-15.txt), SAC's
 target entropy (the sac-entropy-* folders), Qbert on RAM's presentation and speed, and which multi-objective
-folders trained at which discount. Pure numpy and stdlib: no JAX.
+folders trained at which discount.
 """
 
 from __future__ import annotations
 
-import ast
 import functools
 import json
 import os
@@ -26,48 +24,11 @@ from experiments.published.sections.common import RESULTS, config, curve, finals
 # ---- README: the default sweep ------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
-def _domain_module(env: str) -> ast.Module:
-    with open(os.path.join(ROOT, "envs", f"{env}.py")) as f:
-        return ast.parse(f.read())
-
-
-def _assigned(env: str, name: str) -> ast.AST:
-    for node in _domain_module(env).body:
-        targets = (node.targets if isinstance(node, ast.Assign)
-                   else [node.target] if isinstance(node, ast.AnnAssign) else [])
-        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
-            return node.value
-    raise ValueError(f"envs/{env}.py assigns no {name}")
-
-
-def _protocol(env: str) -> dict[str, Any]:
-    """The literal keyword arguments of the domain's `PROTOCOL = Protocol(...)` (its source, not imported)."""
-    node = _assigned(env, "PROTOCOL")
-    if not (isinstance(node, ast.Call) and getattr(node.func, "id", "") == "Protocol"):
-        raise ValueError(f"envs/{env}.py: PROTOCOL is not a Protocol(...) call")
-    out = {}
-    for k in node.keywords:
-        try:
-            out[k.arg] = ast.literal_eval(k.value)
-        except ValueError:
-            pass
-    return out
-
-
 def _num_settings(env: str) -> int:
-    """How many rows the domain's REWARD_SETTINGS builds (a tuple over a literal tuple of rows)."""
-    node = _assigned(env, "REWARD_SETTINGS")
-    if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.GeneratorExp):
-        rows = node.args[0].generators[0].iter
-        if isinstance(rows, ast.Tuple):
-            return len(rows.elts)
-    raise ValueError(f"envs/{env}.py: REWARD_SETTINGS is not tuple(... for ... in (rows))")
+    """How many reward settings the domain defines (its REWARD_SETTINGS; imports the domain, and JAX)."""
+    import importlib
 
-
-def _quick_episodes(env: str) -> int:
-    p = _protocol(env)
-    return p.get("default_preset_episodes") or max(presets.EPISODES_PER_EPOCH, p["episodes"] // 100 * 10)
+    return len(importlib.import_module(f"envs.{env}").REWARD_SETTINGS)
 
 
 @generator
@@ -85,11 +46,12 @@ _FRACTION_WORDS = {2: "half", 3: "third", 4: "quarter", 5: "fifth", 10: "tenth"}
 @generator
 def readme_deviations_default_episodes(env: str = "racetrack") -> str:
     """'400 episodes each: a fifth of the paper's budget' (the default preset's budget against the domain's)."""
-    quick, full = _quick_episodes(env), _protocol(env)["episodes"]
+    protocol = presets.protocol(env)
+    quick, full = protocol.quick_episodes, protocol.episodes
     share = Fraction(quick, full)
     words = (f"a {_FRACTION_WORDS[share.denominator]}" if share.numerator == 1 and share.denominator in _FRACTION_WORDS
              else f"{share.numerator}/{share.denominator}")
-    whose = "the paper's" if _protocol(env).get("from_paper") else "the domain's full"
+    whose = "the paper's" if protocol.from_paper else "the domain's full"
     return f"{quick} episodes each: {words} of {whose} budget"
 
 
