@@ -52,7 +52,8 @@ from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
-from envs.qbert_rewards import BONUS_LOOKBACK, QbertEvents, decompose, mask_events, module_rewards
+from envs.qbert_rewards import (BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, QbertEvents, decompose, event_counts,
+                                 mask_events, module_rewards)
 from gracias_jax.fields import Check, FieldError, bounded, check_value
 
 INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
@@ -103,6 +104,8 @@ class QbertState:
     score_history: jax.Array  # int32[num_envs, BONUS_LOOKBACK]: recent scores, oldest first
     episode_return: jax.Array  # float32[num_envs]: unclipped score so far this episode
     time: jax.Array  # int32[num_envs]: steps so far this episode
+    bonus_run: jax.Array  # int32[num_envs]: the bonus-tick rule's run (envs.qbert_rewards: NO_RUN, HELD, IN_BONUS)
+    event_totals: jax.Array  # float32[len(EVENT_COLUMNS)]: events summed over the games since reset (or cleared)
 
 
 # paper Table 3 (Life columns read as swapped, see EnvParams); setting 1 first.
@@ -203,6 +206,8 @@ class Qbert(ModularEnvironment):
 
     module_names = ("life", "color_transition", "disc", "green")
     params_class = EnvParams
+    # per-epoch metrics: `state.event_totals`, cleared at each epoch's start (gracias_jax.families.counting_events)
+    event_columns = tuple(column for column, _ in EVENT_COLUMNS)
     trainer_family = "ale"  # gracias_jax.make_trainer: pixel frame ring, E games per run (gracias_jax.ale)
 
     def __init__(
@@ -331,6 +336,8 @@ class Qbert(ModularEnvironment):
             score_history=jnp.zeros((n, BONUS_LOOKBACK), jnp.int32),
             episode_return=jnp.zeros(n, jnp.float32),
             time=jnp.zeros(n, jnp.int32),
+            bonus_run=jnp.full(n, NO_RUN, jnp.int32),
+            event_totals=jnp.zeros(len(EVENT_COLUMNS), jnp.float32),
         )
         return state  # the public reset builds the Observation, so jit outputs the frames once
 
@@ -378,7 +385,9 @@ def transition(
     """
     is_reset = state.prev_done  # ALE ignored the action and reset these games this step
     valid = ~is_reset
-    events = mask_events(decompose(score, state.score_history, state.lives, lives, terminated), valid)
+    events, bonus_run = decompose(score, state.score_history, state.bonus_run, state.lives, lives, terminated,
+                                  truncated)
+    events = mask_events(events, valid)
     mod_rewards = module_rewards(events, params, valid)
     reward = jnp.where(valid, score, 0).astype(jnp.float32)
 
@@ -393,6 +402,8 @@ def transition(
         score_history=history,
         episode_return=episode_return,
         time=time,
+        bonus_run=jnp.where(valid, bonus_run, NO_RUN),  # NO_RUN after an episode's end already
+        event_totals=state.event_totals + event_counts(events),
     )
     obs = observation(frames)
     info = {

@@ -44,7 +44,7 @@ from jax.experimental import io_callback
 from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
 from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, QBERT_CONFIG, REWARD_SETTINGS, EnvParams, require_ale
-from envs.qbert_rewards import BONUS_LOOKBACK, decompose, module_rewards
+from envs.qbert_rewards import BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, decompose, event_counts, module_rewards
 from gracias_jax.fields import Check, FieldError, check_value
 
 RAM_BYTES = 128
@@ -93,6 +93,8 @@ class RamState:
     score_history: jax.Array  # int32 [E, BONUS_LOOKBACK]: the episode's recent scores, oldest first
     episode_return: jax.Array  # float32 [E]: game score so far this episode
     episode_length: jax.Array  # int32 [E]: steps so far this episode
+    bonus_run: jax.Array  # int32 [E]: the bonus-tick rule's run (envs.qbert_rewards: NO_RUN, HELD, IN_BONUS)
+    event_totals: jax.Array  # float32 [len(EVENT_COLUMNS)]: events summed over the games since reset (or cleared)
 
 
 class RamGames:
@@ -190,6 +192,8 @@ class QbertRAM(ModularEnvironment):
     module_names = ("life", "color_transition", "disc", "green")
     params_class = EnvParams
     num_actions = len(ACTION_NAMES)
+    # per-epoch metrics: `state.event_totals`, cleared at each epoch's start (gracias_jax.families.counting_events)
+    event_columns = tuple(column for column, _ in EVENT_COLUMNS)
     trainer_family = "host"  # gracias_jax.make_trainer: E host games per run, MLP learners (gracias_jax.host_games)
 
     def __init__(self, num_envs: int = 1, sticky_actions: float = 0.0, noop_max: int = 30,
@@ -245,7 +249,8 @@ class QbertRAM(ModularEnvironment):
         token, obs, lives = self._host_reset(jnp.zeros((), jnp.uint32), self.reset_seeds(key))
         n = self.num_envs
         state = RamState(token, obs, lives, jnp.zeros((n, BONUS_LOOKBACK), jnp.int32), jnp.zeros(n, jnp.float32),
-                         jnp.zeros(n, jnp.int32))
+                         jnp.zeros(n, jnp.int32), jnp.full(n, NO_RUN, jnp.int32),
+                         jnp.zeros(len(EVENT_COLUMNS), jnp.float32))
         return observation(obs), state
 
     def step(self, key: jax.Array, state: RamState, action: jax.Array, params: EnvParams | None = None):
@@ -255,7 +260,8 @@ class QbertRAM(ModularEnvironment):
         self.check_inputs(action, params)
         token, obs, last, score, last_lives, next_lives, terminated, truncated = self._host_step(
             state.token, jnp.asarray(action, jnp.int32))
-        events = decompose(score, state.score_history, state.lives, last_lives, terminated)
+        events, bonus_run = decompose(score, state.score_history, state.bonus_run, state.lives, last_lives,
+                                      terminated, truncated)  # bonus_run is NO_RUN where the episode ended
         reward = score.astype(jnp.float32)
         done = terminated | truncated
         history = jnp.concatenate([state.score_history[:, 1:], score[:, None]], axis=1)
@@ -265,7 +271,8 @@ class QbertRAM(ModularEnvironment):
                     truncated=truncated, final_observation=observation(last))
         state = RamState(token, obs, jnp.where(done, next_lives, last_lives),
                          jnp.where(done[:, None], 0, history),  # a new episode starts with no history
-                         jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length))
+                         jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length), bonus_run,
+                         state.event_totals + event_counts(events))
         return observation(obs), state, reward, terminated, truncated, info
 
     def check_inputs(self, action: Any, params: Any) -> None:

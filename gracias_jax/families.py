@@ -18,10 +18,15 @@ another). An env names its family in its `trainer_family` class attribute (absen
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
+
+import jax
+import jax.numpy as jnp
 
 from gracias_jax import ale, host_games, train
 from gracias_jax.agent import check_pretrained
+from gracias_jax.batched_games import BatchedGames
 from gracias_jax.config import TrainConfig
 from gracias_jax.loop import Trainer, TrainerFamily, make_loop
 
@@ -60,4 +65,24 @@ def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrai
     family = of(env)
     pretrained = check_pretrained(config, pretrained)
     agent, memory, batching = family.seams(config, env, test_env, **options)
-    return make_loop(agent, memory, batching, pretrained)
+    trainer = make_loop(agent, memory, batching, pretrained)
+    columns = tuple(getattr(env, "event_columns", ()))
+    return counting_events(trainer, columns) if columns and isinstance(batching, BatchedGames) else trainer
+
+
+def counting_events(trainer: Trainer, columns: tuple[str, ...]) -> Trainer:
+    """`trainer` whose every epoch also reports the events its training games' env counted (Qbert's,
+    `envs.qbert_rewards.EVENT_COLUMNS`). Such an env of batched games (`BatchedGames`: the runner holds the
+    env's state) names them in `event_columns`, and its state sums them over its games as they step, in
+    `event_totals` (float32 [len(columns)]). The totals are cleared at each epoch's start and reported, one
+    metric per column, at its end; the test games' events are not counted."""
+    epoch = trainer.epoch
+
+    def counted(runner: Any, env_params: Any, epoch_index: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        state = runner.env_state
+        runner = runner.replace(env_state=state.replace(event_totals=jnp.zeros_like(state.event_totals)))
+        runner, metrics = epoch(runner, env_params, epoch_index)
+        totals = runner.env_state.event_totals
+        return runner, {**metrics, **{column: totals[i] for i, column in enumerate(columns)}}
+
+    return dataclasses.replace(trainer, epoch=counted)

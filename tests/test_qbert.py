@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
-from envs.qbert_rewards import BONUS_LOOKBACK, decompose, score_parts  # noqa: E402
+from envs.qbert_rewards import (BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, decompose, event_counts,  # noqa: E402
+                                score_parts)
 
 LIFE, COLOR, DISC, GREEN = range(4)
 PARAMS = qbert.EnvParams()  # setting 1: death -10, time +1, cube 5, level 20, disc 10, green 10
@@ -29,8 +30,9 @@ PARAMS = qbert.EnvParams()  # setting 1: death -10, time +1, cube 5, level 20, d
 STREAM_LEN = 96  # streams are padded to one length so the scan compiles once
 
 
-def run_stream(scores, lives=None, terminated=None, truncated=None, params=PARAMS):
-    """Drive the env's pure step bookkeeping (`qbert.transition`) over one synthetic game."""
+def run_stream(scores, lives=None, terminated=None, truncated=None, params=PARAMS, totals=False):
+    """Drive the env's pure step bookkeeping (`qbert.transition`) over one synthetic game; with `totals`, also
+    the state's `event_totals` at the end of the (zero-padded) stream."""
     t = len(scores)
     length = max(t, STREAM_LEN)
     pad = lambda x, fill: np.concatenate([np.asarray(x), np.full(length - t, fill)])  # noqa: E731
@@ -39,8 +41,9 @@ def run_stream(scores, lives=None, terminated=None, truncated=None, params=PARAM
     lives = pad(lives, lives[-1]).astype(np.int32)
     terminated = pad(np.zeros(t) if terminated is None else terminated, 0).astype(bool)
     truncated = pad(np.zeros(t) if truncated is None else truncated, 0).astype(bool)
-    reward, mods, events, is_reset = _scan_stream(scores, lives, terminated, truncated, params)
-    return jax.tree.map(lambda x: np.asarray(x)[:t], (reward, mods, events, is_reset))
+    (reward, mods, events, is_reset), event_totals = _scan_stream(scores, lives, terminated, truncated, params)
+    out = jax.tree.map(lambda x: np.asarray(x)[:t], (reward, mods, events, is_reset))
+    return (*out, np.asarray(event_totals)) if totals else out
 
 
 @jax.jit
@@ -53,6 +56,8 @@ def _scan_stream(scores, lives, terminated, truncated, params):
         score_history=jnp.zeros((1, BONUS_LOOKBACK), jnp.int32),
         episode_return=jnp.zeros(1, jnp.float32),
         time=jnp.zeros(1, jnp.int32),
+        bonus_run=jnp.full(1, NO_RUN, jnp.int32),
+        event_totals=jnp.zeros(len(EVENT_COLUMNS), jnp.float32),
     )
 
     def body(state, x):
@@ -63,7 +68,8 @@ def _scan_stream(scores, lives, terminated, truncated, params):
         return state, (reward[0], info["module_rewards"][0], jax.tree.map(lambda e: e[0], info["events"]),
                        info["is_reset_step"][0])
 
-    return jax.lax.scan(body, state, (scores, lives, terminated, truncated))[1]
+    state, out = jax.lax.scan(body, state, (scores, lives, terminated, truncated))
+    return out, state.event_totals
 
 
 def test_score_parts_of_every_value_seen():
@@ -73,6 +79,10 @@ def test_score_parts_of_every_value_seen():
     np.testing.assert_array_equal(sam, [0, 0, 0, 1, 1, 0, 0])
     np.testing.assert_array_equal(hundreds, [0, 0, 1, 0, 0, 0, 0])
     np.testing.assert_array_equal(leftover, 0)
+    # any other amount is unexplained as a whole: a 50 is not two cubes, a 125 not a cube and a 100
+    parts = np.asarray(score_parts(jnp.array([50, 75, 125, 150, 200, 350, 600, 3100, 10])))
+    np.testing.assert_array_equal(parts[:4], 0)
+    np.testing.assert_array_equal(parts[4], [50, 75, 125, 150, 200, 350, 600, 3100, 10])
 
 
 def test_cubes_sam_and_coily():
@@ -105,22 +115,102 @@ def test_level_bonus_is_31_ticks_after_the_last_cube():
     for i in range(31):
         ticks += [100] + [0] * (i % 3)
     scores = [25, 0, 0] + ticks + [0, 0, 0, 0] + [100]
-    reward, mods, events, _ = run_stream(scores)
+    reward, mods, events, _, totals = run_stream(scores, totals=True)
     assert events.bonus_tick.sum() == 31
     assert events.level_complete.sum() == 1
-    first = 3  # the first tick
-    assert events.level_complete[first] == 1 and events.bonus_tick[first] == 1
+    # the first tick (step 3, two steps after the cube) is held: the green ball or a bonus? The second
+    # (step 4) says bonus: the level is complete there, and both ticks are counted there.
+    assert events.bonus_tick[3] == 0 and events.green_ball[3] == 0 and np.all(mods[3, 1:] == 0)
+    assert events.level_complete[4] == 1 and events.bonus_tick[4] == 2
     assert events.green_ball.sum() == 1 and events.green_ball[-1] == 1
     np.testing.assert_array_equal(mods[:, COLOR].sum(), 5.0 + 20.0)  # one cube + one completion
-    assert mods[first, COLOR] == 20.0
+    assert mods[4, COLOR] == 20.0
     assert mods[:, GREEN].sum() == 10.0  # only the final green ball
     assert reward.sum() == 25 + 3100 + 100  # the global reward still counts every tick
+    np.testing.assert_array_equal(totals, [1, 1, 31, 0, 0, 1, 0, 0])  # EVENT_COLUMNS' order
+
+
+def test_fifty_seventy_five_and_other_amounts_are_unexplained_not_cubes():
+    # a 50 or 75 is not two or three cubes, a 3100 in one step not a bonus, a 125 not a cube and a 100: each is
+    # unexplained as a whole, pays no module and counts as no cube for the bonus rule (the 100 at step 1)
+    scores = [50, 100, 0, 0, 0, 75, 0, 0, 0, 0, 3100, 0, 0, 0, 0, 125]
+    reward, mods, events, _, totals = run_stream(scores, totals=True)
+    np.testing.assert_array_equal(reward, scores)  # the global reward is the score all the same
+    np.testing.assert_array_equal(np.nonzero(events.unexplained)[0], [0, 5, 10, 15])
+    np.testing.assert_array_equal(events.unexplained[[0, 5, 10, 15]], [50, 75, 3100, 125])
+    assert events.cubes.sum() == 0 and mods[:, COLOR].sum() == 0 and mods[:, DISC].sum() == 0
+    np.testing.assert_array_equal(np.nonzero(events.green_ball)[0], [1])  # 50 is no cube: the ball is paid at once
+    np.testing.assert_array_equal(mods[:, GREEN], 10.0 * (np.arange(16) == 1))
+    np.testing.assert_array_equal(mods[:, LIFE], 1.0)
+    np.testing.assert_array_equal(totals, [0, 0, 0, 0, 0, 1, 0, 50 + 75 + 3100 + 125])
+
+
+def test_green_ball_1_to_3_steps_after_a_cube_is_held_then_paid_never_a_level():
+    # a 100 one, two and three steps after a cube: the green ball or a level's first bonus tick? It is held
+    # and, no second 100 coming within 3 steps, paid as the green ball 3 steps after the catch
+    scores = [25, 100, 0, 0, 0, 0, 0,  25, 0, 100, 0, 0, 0, 0, 0,  25, 0, 0, 100, 0, 0, 0, 0, 0]
+    _, mods, events, _, totals = run_stream(scores, totals=True)
+    assert events.level_complete.sum() == 0 and events.bonus_tick.sum() == 0
+    np.testing.assert_array_equal(np.nonzero(events.green_ball)[0], [4, 12, 21])
+    np.testing.assert_array_equal(np.nonzero(mods[:, GREEN])[0], [4, 12, 21])
+    np.testing.assert_array_equal(mods[[4, 12, 21], GREEN], 10.0)
+    np.testing.assert_array_equal(np.nonzero(mods[:, COLOR])[0], [0, 7, 15])  # the cubes, 5 each, no completion
+    assert mods[:, COLOR].sum() == 15.0
+    np.testing.assert_array_equal(totals, [3, 0, 0, 0, 0, 3, 0, 0])
+    # the episode ends while the 100 is held: it is the green ball, paid on that last step (a death, or a
+    # time-limit end that is no death); the reset step after a game over pays nothing
+    _, mods, events, is_reset = run_stream([25, 100, 0, 0], lives=[4, 4, 3, 4], terminated=[0, 0, 1, 0])
+    np.testing.assert_array_equal(events.green_ball, [0, 0, 1, 0])
+    np.testing.assert_array_equal(mods[:, GREEN], [0, 0, 10, 0])
+    np.testing.assert_array_equal(mods[:, LIFE], [1, 1, -10, 0])
+    assert is_reset[3] and events.level_complete.sum() == 0
+    _, mods, events, _ = run_stream([25, 0, 100, 0], truncated=[0, 0, 1, 0])
+    np.testing.assert_array_equal(events.green_ball, [0, 0, 1, 0])  # caught and decided on the last step
+    np.testing.assert_array_equal(mods[:, GREEN], [0, 0, 10, 0])
+    np.testing.assert_array_equal(mods[:3, LIFE], 1.0)
+
+
+def test_a_green_ball_just_before_a_levels_last_cube_leaves_the_level_counted():
+    # green ball (no cube before it: paid at once), the level's last cube, then the bonus: its first tick sees
+    # the ball and the cube in its look-back, is held as any 100 after a cube, and the second tick completes
+    scores = [100, 25, 0, 100, 100, 0, 100, 0, 0, 0, 0]
+    _, mods, events, _ = run_stream(scores)
+    np.testing.assert_array_equal(events.green_ball, 1.0 * (np.arange(11) == 0))
+    np.testing.assert_array_equal(events.level_complete, 1.0 * (np.arange(11) == 4))
+    np.testing.assert_array_equal(events.bonus_tick[[3, 4, 6]], [0, 2, 1])
+    np.testing.assert_array_equal(mods[:, COLOR][[1, 4]], [5.0, 20.0])
+    assert mods[:, GREEN].sum() == 10.0
+
+
+def test_sam_or_coily_with_a_cube_count_the_cube():
+    # 325 = a cube and Sam, 525 = a cube and Coily: the cube is paid and is a cube for the bonus rule (the 100
+    # at step 1 is held, then paid at step 4); the 100 at step 10 has no cube in its 3 steps: paid at once
+    scores = [325, 100, 0, 0, 0, 0, 525, 0, 0, 0, 100]
+    _, mods, events, _, totals = run_stream(scores, totals=True)
+    np.testing.assert_array_equal(np.nonzero(events.cubes)[0], [0, 6])
+    np.testing.assert_array_equal(np.nonzero(events.sam)[0], [0])
+    np.testing.assert_array_equal(np.nonzero(events.coily)[0], [6])
+    np.testing.assert_array_equal(np.nonzero(events.green_ball)[0], [4, 10])
+    np.testing.assert_array_equal(np.nonzero(mods[:, COLOR])[0], [0, 6])
+    np.testing.assert_array_equal(mods[[0, 6], COLOR], 5.0)
+    np.testing.assert_array_equal(np.nonzero(mods[:, DISC])[0], [6])
+    np.testing.assert_array_equal(np.nonzero(mods[:, GREEN])[0], [0, 4, 10])
+    assert events.level_complete.sum() == 0 and events.unexplained.sum() == 0
+    np.testing.assert_array_equal(totals, [2, 0, 0, 1, 1, 2, 0, 0])
+
+
+def test_event_counts_sum_every_game():
+    events, _ = decompose(jnp.array([25, 525, 50, 0]), jnp.zeros((4, BONUS_LOOKBACK), jnp.int32),
+                          jnp.zeros(4, jnp.int32), jnp.full(4, 4), jnp.array([4, 4, 4, 3]), jnp.zeros(4, bool),
+                          jnp.zeros(4, bool))
+    np.testing.assert_array_equal(event_counts(events), [2, 0, 0, 1, 0, 0, 1, 50])
+    assert [c for c, _ in EVENT_COLUMNS] == list(qbert.Qbert.event_columns)
 
 
 def test_life_loss_and_game_over():
     lives = [4, 4, 3, 3, 3, 2, 2, 1, 1, 0, 4, 4]
     terminated = [0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0]
-    reward, mods, events, is_reset = run_stream(np.zeros(12), lives, terminated)
+    reward, mods, events, is_reset, totals = run_stream(np.zeros(12), lives, terminated, totals=True)
     # lives drop at steps 2, 5, 7 and 9 (9 is also the game over: one penalty, not two)
     np.testing.assert_array_equal(np.nonzero(events.life_lost)[0], [2, 5, 7, 9])
     np.testing.assert_array_equal(mods[[2, 5, 7, 9], LIFE], -10.0)
@@ -129,6 +219,7 @@ def test_life_loss_and_game_over():
     np.testing.assert_array_equal(is_reset, np.arange(12) == 10)
     np.testing.assert_array_equal(mods[10], 0.0)
     assert events.life_lost[10] == 0
+    np.testing.assert_array_equal(totals, [0, 0, 0, 0, 0, 0, 4, 0])  # events_lives_lost: 4
 
 
 def test_reset_step_is_masked_and_history_cleared():
@@ -152,8 +243,8 @@ def test_reset_step_is_masked_and_history_cleared():
 def test_module_rewards_follow_each_reward_setting():
     settings = envs.reward_settings("qbert")
     assert settings.death_penalty.shape == (5,)
-    events = decompose(jnp.array([525, 0]), jnp.zeros((2, BONUS_LOOKBACK), jnp.int32),
-                       jnp.array([4, 4]), jnp.array([4, 3]), jnp.array([False, False]))
+    events, _ = decompose(jnp.array([525, 0]), jnp.zeros((2, BONUS_LOOKBACK), jnp.int32), jnp.zeros(2, jnp.int32),
+                          jnp.array([4, 4]), jnp.array([4, 3]), jnp.array([False, False]), jnp.array([False, False]))
     from envs.qbert_rewards import module_rewards
 
     mods = np.asarray(jax.vmap(module_rewards, in_axes=(None, 0))(events, settings))
@@ -187,8 +278,8 @@ def test_recorded_game_decomposes_as_played():
     for item in RECORDED_GAME.split():
         step, score = map(int, item.split(":"))
         scores[step] = score
-    reward, mods, events, _ = run_stream(scores)
-    np.testing.assert_array_equal(np.nonzero(events.level_complete)[0], [463, 747, 1192])
+    reward, mods, events, _, totals = run_stream(scores, totals=True)
+    np.testing.assert_array_equal(np.nonzero(events.level_complete)[0], [465, 748, 1193])  # each bonus's 2nd tick
     assert events.bonus_tick.sum() == 31 + 31 + 6  # two full bonuses and the start of a third
     np.testing.assert_array_equal(np.nonzero(events.green_ball)[0], [852])  # 12 steps after a cube
     np.testing.assert_array_equal(np.nonzero(events.sam)[0], [66])
@@ -198,6 +289,7 @@ def test_recorded_game_decomposes_as_played():
     assert mods[:, COLOR].sum() == 5 * 63 + 20 * 3
     assert mods[:, GREEN].sum() == 10 * 2 and mods[:, DISC].sum() == 10
     assert reward.sum() == scores.sum() == 9275
+    np.testing.assert_array_equal(totals, [63, 3, 68, 1, 1, 1, 0, 0])
 
 
 # -- the real games -----------------------------------------------------------------------------

@@ -129,7 +129,9 @@ def test_killed_ram_sweep_resumes_on_the_same_games(tmp_path):
     with open(os.path.join(whole, "metrics.csv")) as a, open(os.path.join(cut, "metrics.csv")) as b:
         whole_rows, cut_rows = a.read(), b.read()
     assert whole_rows.count("\n") == 4  # a header and 3 epochs
-    assert cut_rows == whole_rows
+    assert cut_rows == whole_rows  # the event counts too: the games' bonus-rule state resumed with them
+    header = whole_rows.splitlines()[0].split(",")  # each epoch's events of the training games, one column each
+    assert [c for c in header if c.startswith("events_")] == list(qbert_ram.QbertRAM.event_columns)
 
 
 def test_a_greedy_game_is_recorded_from_the_consoles_screen(tmp_path):

@@ -100,6 +100,9 @@ def test_smoke_training_writes_finite_metrics(smoke):
     assert sum(float(r["train_episodes"]) for r in rows) >= 1  # mostly random play (epsilon 1 -> 0.1 over the run) loses its lives
     weights = [float(last[f"w_{m}"]) for m in qbert.Qbert.module_names]
     assert all(0.0 <= w <= 1.0 for w in weights)
+    for r in rows:  # what the epoch's training games paid each module for (envs.qbert_rewards.EVENT_COLUMNS)
+        assert all(float(r[c]) >= 0.0 for c in qbert.Qbert.event_columns)
+        assert float(r["events_lives_lost"]) >= float(r["train_episodes"])  # every game over is a life lost
     with open(os.path.join(smoke.out, "config.json")) as f:
         config = json.load(f)
     assert config["agents"]["gracias"]["buffer_size"] == 2000 and config["spec"]["domain_set"]["num_envs"] == SMOKE_GAMES

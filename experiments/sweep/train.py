@@ -102,8 +102,8 @@ class Sweep:
         try:
             agent, result = self.grids.run(name, config, uses)
             diverged = self.grids.diverged(name, result)
-            self.tables.append(report.metrics_table(name, self.spec.settings, result.metrics,
-                                                    self.plan.module_names, diverged))
+            self.tables.append(self._events(report.metrics_table(name, self.spec.settings, result.metrics,
+                                                                 self.plan.module_names, diverged), result.metrics))
             self.views.weight_map(name, agent, result, diverged)
             self.views.rollout_gif(name, agent, result, diverged)
             if self.front is not None:  # --preset front: the final policies' vector returns
@@ -114,6 +114,14 @@ class Sweep:
             self.fail(name, e)
             return False
         return True
+
+    def _events(self, table: report.Table, metrics: dict[str, np.ndarray]) -> report.Table:
+        """`table` with the env's per-epoch event counts after its columns (Qbert's `events_*`: what the training
+        games' module rewards were paid for, `envs.qbert_rewards.EVENT_COLUMNS`; none for other domains)."""
+        for column in getattr(self.plan.env, "event_columns", ()):
+            if column in metrics:
+                table[column] = np.asarray(metrics[column], np.float64).reshape(-1)  # [S, R, E]: metrics_table's rows
+        return table
 
     def _pretrain(self) -> dict[int, Any]:
         """Pre-train each module alone per (setting, seed); save and return {module: params [runs, 1, ...]}."""
@@ -129,8 +137,9 @@ class Sweep:
                 self.fail(label, e)
                 continue
             diverged = self.grids.diverged(label, result)
-            self.pretrain_tables.append(report.metrics_table(label, a.settings, result.metrics,
-                                                             self.plan.module_names, diverged, solo_module=m))
+            self.pretrain_tables.append(self._events(report.metrics_table(label, a.settings, result.metrics,
+                                                                          self.plan.module_names, diverged,
+                                                                          solo_module=m), result.metrics))
             params = result.learners.modules.params  # leaves [runs, 1, ...]
             for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds) if self.plan.primary):
                 checkpoint.save_module(
