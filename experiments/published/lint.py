@@ -42,6 +42,7 @@ def bare_numbers(text: str) -> list[tuple[int, str]]:
     def blank(m: re.Match) -> str:  # keep the line count, drop the content (not as spaces: see _STRIP)
         return re.sub(r"[^\n]", "~", m.group(0))
 
+    original = text.split("\n")
     for pattern in _STRIP:
         text = pattern.sub(blank, text)
     text = NAMES.sub(blank, text)
@@ -49,5 +50,5 @@ def bare_numbers(text: str) -> list[tuple[int, str]]:
     for i, line in enumerate(text.split("\n"), start=1):
         m = re.search(r"\d", line)
         if m:
-            found.append((i, line[max(0, m.start() - 30): m.start() + 30].strip()))
+            found.append((i, original[i - 1][max(0, m.start() - 30): m.start() + 30].strip()))  # same columns
     return found
