@@ -63,6 +63,12 @@ class ModularEnvironment(environment.Environment):
         """The agent's (x, y) position, for maps of the arbitrator's weights."""
         raise NotImplementedError
 
+    def preference(self, params: Any) -> jax.Array | None:
+        """The preference vector [num_modules] an arbitrator may weigh the modules by (GM-Q's `gmq_weights=
+        "preference"`), or None: a domain whose global reward scalarises the modules' objectives (the MO domains:
+        `weights @ r`) returns its weights. Given to the arbitrator's `act` alone, never to a module."""
+        return None
+
     def check_inputs(self, action: Any, params: Any) -> None:
         """Trace-time checks of a step's inputs; raises a ValueError naming the problem.
 

@@ -18,8 +18,8 @@ against `mo:deep-sea-treasure-v0` and `mo:deep-sea-treasure-concave-v0`), with w
 * 100 steps per episode at most (MO-Gymnasium's registered time limit), truncation bootstrapped through.
 
 It runs vmapped inside the training scan like Bunny World, without the adapter's host call per step.
-`optimum(params)` is the best undiscounted global return any policy reaches (from the map's shortest
-paths, equal to MO-Gymnasium's own `pareto_front(gamma=1.0)`).
+`optimum(params, gamma)` is the best global return discounted at gamma (1: undiscounted) any policy reaches,
+from the map's shortest paths (`front(concave, gamma)`, equal to MO-Gymnasium's own `pareto_front(gamma)`).
 """
 
 from __future__ import annotations
@@ -110,14 +110,17 @@ class DeepSeaTreasure(ModularEnvironment):
     def observation_space(self, params: Any = None) -> spaces.Box:
         return spaces.Box(0.0, 1.0, (2,), jnp.float32)
 
+    def preference(self, params: Any) -> jax.Array:
+        """The global reward's weights: GM-Q's w with `gmq_weights="preference"` (`envs.core`)."""
+        return jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
+
     def agent_position(self, state: EnvState) -> jax.Array:
         """(x, y) = (col, -row): the sea drawn with the surface on top, for the arbitrator weight maps."""
         return jnp.stack([state.position[1], -state.position[0]]).astype(jnp.float32)
 
 
-def front(concave: bool = False) -> list[tuple[float, int]]:
-    """(treasure value, -steps of the shortest path to it) for every treasure of the map: MO-Gymnasium's
-    `pareto_front(gamma=1.0)` (every treasure is on DST's front), found by breadth-first search."""
+def shortest_paths(concave: bool = False) -> list[tuple[float, int]]:
+    """(treasure value, steps of the shortest path to it) for every treasure of the map, by breadth-first search."""
     sea = CONCAVE_MAP if concave else CONVEX_MAP
     steps, todo = {(0, 0): 0}, deque([(0, 0)])
     while todo:
@@ -129,23 +132,48 @@ def front(concave: bool = False) -> list[tuple[float, int]]:
             if 0 <= nxt[0] < SIZE and 0 <= nxt[1] < SIZE and sea[nxt] != ROCK and nxt not in steps:
                 steps[nxt] = steps[cell] + 1
                 todo.append(nxt)
-    return sorted((float(sea[c]), -n) for c, n in steps.items() if sea[c] > 0)
+    return sorted((float(sea[c]), n) for c, n in steps.items() if sea[c] > 0)
 
 
-def true_front(params: EnvParams) -> list[tuple[float, int]]:
-    """The undiscounted Pareto front of `params`'s map (the front preset draws the agents' returns against it)."""
-    return front(bool(params.concave))
+def discounted_point(value: float, n: int, gamma: float = 1.0) -> tuple[float, float]:
+    """The vector return of the episode that lands on a treasure of `value` on its step n, discounted at `gamma`:
+    (value * gamma^(n - 1), -sum_{t<n} gamma^t), as MO-Gymnasium's `pareto_front(gamma)` sums them; (value, -n)
+    undiscounted."""
+    if gamma == 1.0:
+        return value, -n
+    return value * gamma ** (n - 1), -discounted_steps(n, gamma)
 
 
-def optimum(params: EnvParams) -> float | None:
-    """The best undiscounted global return (`weights @ [treasure, time]`) any policy reaches within the time
-    limit; None for a weight below 0 (then a dominated, longer episode can score more: the front does not say)."""
+def discounted_steps(n: int, gamma: float) -> float:
+    """sum_{t<n} gamma^t: n rewards of 1 discounted at `gamma` (summed as MO-Gymnasium's `discount_time`)."""
+    return float(np.sum(np.array([gamma ** t for t in range(int(n))])))
+
+
+def front(concave: bool = False, gamma: float = 1.0) -> list[tuple[float, float]]:
+    """Every treasure's shortest-path vector return at discount `gamma` (1: undiscounted): MO-Gymnasium's
+    `pareto_front(gamma)` (every treasure is on DST's front at any discount: a longer path to a treasure is worse
+    in both objectives, and a deeper treasure is worth more and takes longer)."""
+    return [discounted_point(value, n, gamma) for value, n in shortest_paths(concave)]
+
+
+def true_front(params: EnvParams, gamma: float = 1.0) -> list[tuple[float, float]]:
+    """The Pareto front of `params`'s map at discount `gamma` (the front preset draws the agents' returns
+    against it)."""
+    return front(bool(params.concave), gamma)
+
+
+def optimum(params: EnvParams, gamma: float = 1.0) -> float | None:
+    """The best global return (`weights @ [treasure, time]`) discounted at `gamma` (1: undiscounted) any policy
+    reaches within the time limit; None for a weight below 0 (then a dominated, longer episode can score more:
+    the front does not say)."""
     w = np.asarray(params.weights, np.float64)
     if np.any(w < 0):
         return None
-    reachable = [p for p in front(bool(params.concave)) if -p[1] <= int(params.max_steps_in_episode)]
-    # A policy that never lands on a treasure scores -limit * w_time, below every treasure reached in time.
-    return max([float(w @ np.asarray(p)) for p in reachable] + [-float(params.max_steps_in_episode) * w[1]])
+    limit = int(params.max_steps_in_episode)
+    reachable = [discounted_point(v, n, gamma) for v, n in shortest_paths(bool(params.concave)) if n <= limit]
+    # A policy that never lands on a treasure scores -w_time per step for the limit's steps, below every treasure
+    # reached in time.
+    return max([float(w @ np.asarray(p)) for p in reachable] + [-discounted_steps(limit, gamma) * w[1]])
 
 
 ENV_CLASS = DeepSeaTreasure

@@ -280,6 +280,10 @@ class MOGymnasium(ModularEnvironment):
         """The observation of `state`'s games (gymnax's hook; what `reset` and `step` return)."""
         return observation(state.obs, self.num_objectives)
 
+    def preference(self, params: Any) -> jax.Array:
+        """The global reward's weights: GM-Q's w with `gmq_weights="preference"` (`envs.core`)."""
+        return jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
+
     def reset_seeds(self, key: jax.Array) -> jax.Array:
         """The per-game seeds `reset(key, ...)` passes to `game.reset(seed=...)` (int32 [num_envs])."""
         return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
@@ -346,23 +350,24 @@ def render(state: MOState, params: Any, path: str, env_index: int = 0) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def true_front(env_id: str) -> tuple[tuple[float, ...], ...] | None:
-    """The env's own undiscounted Pareto front (`env.unwrapped.pareto_front(gamma=1.0)`, MO-Gymnasium 1.3) for an
-    id of `KNOWN_FRONTS`, None for any other id."""
-    if env_id not in KNOWN_FRONTS:
+def true_front(env_id: str, gamma: float = 1.0) -> tuple[tuple[float, ...], ...] | None:
+    """The env's own Pareto front at discount `gamma` (`env.unwrapped.pareto_front(gamma)`, MO-Gymnasium 1.3):
+    undiscounted (gamma 1) for an id of `KNOWN_FRONTS`, discounted for one of `DISCOUNTED_FRONTS`; None for any
+    other id."""
+    if env_id not in (KNOWN_FRONTS if gamma == 1.0 else DISCOUNTED_FRONTS):
         return None
     game = _make(env_id)
     try:
-        return tuple(tuple(float(x) for x in point) for point in game.unwrapped.pareto_front(gamma=1.0))
+        return tuple(tuple(float(x) for x in point) for point in game.unwrapped.pareto_front(gamma=gamma))
     finally:
         game.close()
 
 
-def optimum(env_id: str, params: MOParams) -> float | None:
-    """The best undiscounted global return (`params.weights @ r` summed over an episode) any policy of `env_id`
-    reaches: the front's best point. None where the front is unknown, or for a weight below 0 (a dominated
-    return can then score more than every point of the front)."""
-    points = true_front(env_id)
+def optimum(env_id: str, params: MOParams, gamma: float = 1.0) -> float | None:
+    """The best global return (`params.weights @ r` summed over an episode, discounted at `gamma`; 1: undiscounted)
+    any policy of `env_id` reaches: the front's best point. None where the front is unknown, or for a weight below 0
+    (a dominated return can then score more than every point of the front)."""
+    points = true_front(env_id, gamma)
     w = np.asarray(params.weights, np.float64)
     if points is None or np.any(w < 0):
         return None
@@ -387,8 +392,9 @@ def domain(env_id: str) -> types.SimpleNamespace:
         ENV_CLASS=env_class, ENV_KWARGS=ENV_KWARGS, REWARD_SETTINGS=reward_settings(m), render=render,
         check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
-        optimum=functools.partial(optimum, env_id),  # (params) -> the best global return, or None (unknown)
-        true_front=None if env_id not in KNOWN_FRONTS else (lambda params: true_front(env_id)),  # (params) -> points
+        optimum=functools.partial(optimum, env_id),  # (params, gamma=1) -> the best global return, or None (unknown)
+        # (params, gamma=1) -> the front's points, None where unknown at that discount
+        true_front=None if env_id not in DISCOUNTED_FRONTS else (lambda params, gamma=1.0: true_front(env_id, gamma)),
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one; the MO discount and exploration (MO_CONFIG).

@@ -17,10 +17,11 @@ module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
 * `draw(ax, state, params)` (optional): a state onto a matplotlib Axes; without it the sweep draws no GIFs;
 * `map_layout(params)` (optional): `((x0, x1, y0, y1), [(x0, y0, x1, y1), ...])`, the extent of the
   arbitrator weight map and the walls drawn over it; without it the map spans the visited positions.
-* `optimum(params)` (optional): the best undiscounted global return any policy reaches with these params, or
-  None where unknown; summary.md reports every agent's final return beside it (Deep Sea Treasure's).
-* `true_front(params)` (optional): the undiscounted Pareto front, a list of vector returns; `--preset front`
-  draws the agents' returns against it.
+* `optimum(params, gamma=1.0)` (optional): the best global return discounted at gamma (1: undiscounted) any
+  policy reaches with these params, or None where unknown; summary.md reports every agent's final return (and
+  its discounted return, at the training discount) beside it (Deep Sea Treasure's);
+* `true_front(params, gamma=1.0)` (optional): the Pareto front discounted at gamma, a list of vector returns
+  (None where unknown at that discount); `--preset front` draws the agents' returns against it.
 
 `mo:<gym id>` resolves to `importlib.import_module("envs.mo_gymnasium").domain(gym_id)`, which
 returns such an object (the MO-Gymnasium adapter).

@@ -6,9 +6,11 @@ On a domain whose global reward is a linear scalarisation `weights @ r` (MO-Gymn
 at its own scale (setting 1's `module_scales`). The modules learn one objective each whatever the preference;
 the arbitrator and DDQN learn the preference's scalarised reward. After each agent's grid the final greedy
 policy of every (preference, seed) plays `test_episodes` games with fresh keys, and its mean vector return
-is kept (`FrontRecorder`); summary.md then gives, per agent, those mean vector returns, the hypervolume of
-each seed's points across preferences (the reference point stated), and figures/front.png draws them against
-the env's true front where it is known (the domain's optional `true_front(params)`).
+is kept (`FrontRecorder`), undiscounted and at the training discount (the MO domains' PROTOCOL: 0.99);
+summary.md then gives, per agent, those mean vector returns, the hypervolume, expected utility and maximum
+utility loss of each seed's points across preferences (`experiments.mo_metrics`; the reference point stated),
+and figures/front.png (front_discounted.png) draws them against the env's true front where it is known (the
+domain's optional `true_front(params, gamma)`).
 """
 
 from __future__ import annotations
@@ -20,16 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from experiments import mo_metrics
+from experiments.mo_metrics import REFERENCE_POINTS, hypervolume  # noqa: F401  (front.hypervolume, as before)
 from gracias_jax.agents import label_of
 
 FRONT = "front"  # the preset's name (experiments.presets.PRESETS)
 DIVISIONS = {2: 10}  # preference grid steps per objective count: 1/10 for two (11 vectors), else 1/5
-# Reference points of the hypervolume as the MO literature uses them for an env: Deep Sea Treasure's is
-# (0, -25) (MORL-Baselines' Deep Sea Treasure examples; below every point of the front, time -19 at worst).
-REFERENCE_POINTS = {"deep_sea_treasure": ((0.0, -25.0), "Deep Sea Treasure's standard reference point in the "
-                                         "MO-RL literature, as MORL-Baselines' examples use it")}
-for _id in ("mo:deep-sea-treasure-v0", "mo:deep-sea-treasure-concave-v0"):
-    REFERENCE_POINTS[_id] = REFERENCE_POINTS["deep_sea_treasure"]
 
 
 def preferences(num_objectives: int) -> tuple[tuple[float, ...], ...]:
@@ -74,27 +72,10 @@ def setting_params(env: str, k: int, overrides: dict[str, Any]) -> Any:
     return params
 
 
-def hypervolume(points: np.ndarray, reference: np.ndarray) -> float:
-    """The volume dominated by `points` [n, M] (every objective maximised) and bounded below by `reference`;
-    points not strictly above the reference in every objective add nothing. Exact, by slicing the last
-    objective (fine for the few dozen points of a preference front)."""
-    points = np.asarray(points, np.float64).reshape(-1, len(reference))
-    points = points[np.all(points > reference, axis=1)]
-    if len(points) == 0:
-        return 0.0
-    if points.shape[1] == 1:
-        return float(points[:, 0].max() - reference[0])
-    levels = np.unique(points[:, -1])[::-1]  # from the top down: each slab between two levels
-    volume = 0.0
-    for top, below in zip(levels, list(levels[1:]) + [reference[-1]]):
-        above = points[points[:, -1] >= top][:, :-1]
-        volume += (top - below) * hypervolume(above, reference[:-1])
-    return float(volume)
-
-
 class FrontRecorder:
-    """The mean vector returns of every agent's final greedy policies, per (preference, seed): what summary.md's
-    front section and figures/front.png are drawn from (kept in the summary meta, so a redraw has them)."""
+    """The mean vector returns of every agent's final greedy policies, per (preference, seed), undiscounted and at
+    the training discount: what summary.md's front section and figures/front.png are drawn from, with their
+    hypervolume, EUM and MUL (`mo_metrics.front_numbers`), kept in the summary meta (so a redraw has them)."""
 
     def __init__(self, plan: Any) -> None:
         import envs
@@ -104,27 +85,47 @@ class FrontRecorder:
         domain = envs.domain(a.env)
         true = getattr(domain, "true_front", None)
         reference = REFERENCE_POINTS.get(a.env)
+        self.discount = discount_of(plan)
+
+        def front_at(gamma: float) -> list[list[float]] | None:
+            points = None if true is None else true(plan.setting_params[0], gamma)
+            return None if points is None else [list(map(float, x)) for x in points]
+
         self.record: dict[str, Any] = dict(
             objectives=list(plan.module_names),
             preferences={str(k): list(p.weights) for k, p in zip(a.settings, plan.setting_params)},
-            true_front=None if true is None else [list(map(float, x)) for x in true(plan.setting_params[0])],
+            discount=self.discount,
+            true_front=front_at(1.0), true_front_discounted=front_at(self.discount),
             reference_point=None if reference is None else list(reference[0]),
             reference_note="" if reference is None else reference[1],
-            test_episodes=a.test_episodes, agents={})
+            test_episodes=a.test_episodes, agents={}, agents_discounted={}, numbers={})
 
     def add(self, name: str, agent: Any, result: Any, diverged: set[tuple[int, int]]) -> None:
-        """Play the final greedy policies of agent `name`'s grid; keep their mean vector returns [S, R, M]."""
+        """Play the final greedy policies of agent `name`'s grid; keep their mean vector returns [S, R, M],
+        undiscounted and discounted, and the measures of both."""
         a = self.plan.spec
-        returns = vector_returns(self.plan, agent, result.learners)  # [S * R, M]
-        returns = returns.reshape(len(a.settings), a.seeds, -1)
-        self.record["agents"][name] = {
-            str(k): [None if (s, r) in diverged else [float(x) for x in returns[s, r]] for r in range(a.seeds)]
-            for s, k in enumerate(a.settings)}
+        for key, returns in zip(("agents", "agents_discounted"),
+                                vector_returns(self.plan, agent, result.learners, self.discount)):  # [S * R, M]
+            returns = returns.reshape(len(a.settings), a.seeds, -1)
+            self.record[key][name] = {
+                str(k): [None if (s, r) in diverged else [float(x) for x in returns[s, r]] for r in range(a.seeds)]
+                for s, k in enumerate(a.settings)}
+        self.record["numbers"] = mo_metrics.front_numbers(self.record)
 
 
-def vector_returns(plan: Any, agent: Any, learners: Any) -> np.ndarray:
-    """[runs, M]: each run's mean undiscounted vector return (`info["reward_vector"]` summed over an episode) over
-    `test_episodes` greedy games from fresh keys, to the episode's end or its time limit."""
+def discount_of(plan: Any) -> float:
+    """The run's training discount: its agents' module discount (the MO domains' PROTOCOL sets the arbitrator's
+    alike; `--set` sets every agent's)."""
+    gammas = sorted({c.module_gamma for c in plan.configs.values()})
+    if len(gammas) != 1:
+        raise ValueError(f"--preset front needs one module_gamma for every agent, got {gammas}.")
+    return float(gammas[0])
+
+
+def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """([runs, M], [runs, M]): each run's mean vector return (`info["reward_vector"]` summed over an episode),
+    undiscounted and discounted at `gamma` (sum_t gamma^t r_t), over `test_episodes` greedy games from fresh
+    keys, to the episode's end or its time limit."""
     import jax
     import jax.numpy as jnp
 
@@ -143,101 +144,147 @@ def vector_returns(plan: Any, agent: Any, learners: Any) -> np.ndarray:
         env, games, horizon = test_env, test_env.num_envs, test_env.episode_cap
         reset, step = env.reset, env.step
 
-    def play(learners: Any, params: Any, key: jax.Array) -> jax.Array:
+    def play(learners: Any, params: Any, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         k_reset, key = jax.random.split(key)
         obs, state = reset(k_reset, params)
 
         def body(carry, key):
-            obs, state, alive, total = carry
+            obs, state, alive, discount, total, discounted = carry
             k_act, k_env = jax.random.split(key)
-            _, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, k_act, 0.0)
+            _, action = jax.vmap(agent.act, (None, 0, None, None, None))(learners, obs, k_act, 0.0,
+                                                                         agent.preference(params))
             obs, state, _, terminated, truncated, info = step(k_env, state, action, params)
-            total = total + info["reward_vector"] * alive[:, None]
-            return (obs, state, alive & ~(terminated | truncated), total), None
+            live = info["reward_vector"] * alive[:, None]
+            total, discounted = total + live, discounted + discount * live
+            return (obs, state, alive & ~(terminated | truncated), discount * gamma, total, discounted), None
 
         m = len(plan.module_names)
-        carry = (obs, state, jnp.ones((games,), bool), jnp.zeros((games, m), jnp.float32))
-        (_, _, _, total), _ = jax.lax.scan(body, carry, jax.random.split(key, horizon))
-        return total.mean(axis=0)
+        zeros = jnp.zeros((games, m), jnp.float32)
+        carry = (obs, state, jnp.ones((games,), bool), jnp.ones((), jnp.float32), zeros, zeros)
+        (_, _, _, _, total, discounted), _ = jax.lax.scan(body, carry, jax.random.split(key, horizon))
+        return total.mean(axis=0), discounted.mean(axis=0)
 
     if test_env is None:
-        return np.asarray(jax.jit(jax.vmap(play))(learners, inputs["params"], inputs["key"]))
+        total, discounted = jax.jit(jax.vmap(play))(learners, inputs["params"], inputs["key"])
+        return np.asarray(total), np.asarray(discounted)
     one = jax.jit(play)
     runs = inputs["key"].shape[0]
-    return np.stack([np.asarray(one(jax.tree.map(lambda x: x[i], learners),
-                                    jax.tree.map(lambda x: x[i], inputs["params"]), inputs["key"][i]))
-                     for i in range(runs)])
-
-
-def _seed_points(per_setting: dict[str, list], seed: int) -> np.ndarray:
-    rows = [v[seed] for v in per_setting.values() if v[seed] is not None]
-    return np.asarray(rows, np.float64)
+    pairs = [one(jax.tree.map(lambda x: x[i], learners), jax.tree.map(lambda x: x[i], inputs["params"]),
+                 inputs["key"][i]) for i in range(runs)]
+    return np.stack([np.asarray(t) for t, _ in pairs]), np.stack([np.asarray(d) for _, d in pairs])
 
 
 def markdown(record: dict[str, Any]) -> list[str]:
-    """summary.md's '## Preference front' from a `FrontRecorder.record`."""
+    """summary.md's '## Preference front' from a `FrontRecorder.record` (folders written before the discounted
+    returns were recorded: the undiscounted table and hypervolume alone)."""
     prefs, agents, names = record["preferences"], record["agents"], record["objectives"]
     if not agents:
         return []
     vec = lambda x: "(" + ", ".join(f"{v:.3g}" for v in x) + ")"  # noqa: E731
+    gamma, discounted = record.get("discount"), record.get("agents_discounted") or {}
     lines = ["## Preference front", "",
              f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every module "
              "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
              f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
-             "(diverged runs left out).", "",
-             "| setting | weights | " + " | ".join(label_of(a) for a in agents) + " |",
-             "|---|---|" + "---|" * len(agents)]
-    for k, w in prefs.items():
-        cells = []
-        for a in agents:
-            rows = [x for x in agents[a][k] if x is not None]
-            cells.append(vec(np.mean(rows, axis=0)) if rows else "-")
-        lines.append(f"| {k} | {vec(w)} | " + " | ".join(cells) + " |")
-    lines.append("")
+             "(diverged runs left out)" + (f", undiscounted, then discounted at the training discount (gamma "
+                                           f"{gamma:g}: sum_t gamma^t r_t)." if discounted else "."), ""]
+    tables = (("Undiscounted", agents), (f"Discounted (gamma {gamma:g})" if discounted else "", discounted))
+    for title, per_agent in tables:
+        if not per_agent:
+            continue
+        lines += [f"{title}:", ""] if discounted else []
+        lines += ["| setting | weights | " + " | ".join(label_of(a) for a in per_agent) + " |",
+                  "|---|---|" + "---|" * len(per_agent)]
+        for k, w in prefs.items():
+            cells = []
+            for a in per_agent:
+                rows = [x for x in per_agent[a][k] if x is not None]
+                cells.append(vec(np.mean(rows, axis=0)) if rows else "-")
+            lines.append(f"| {k} | {vec(w)} | " + " | ".join(cells) + " |")
+        lines.append("")
     ref = record["reference_point"]
     if ref is None:
-        lines += ["No hypervolume: no standard reference point is known for this env (experiments/front.py, "
+        lines += ["No hypervolume: no standard reference point is known for this env (experiments/mo_metrics.py, "
                   "REFERENCE_POINTS).", ""]
     else:
         ref = np.asarray(ref, np.float64)
         parts = []
         for a in agents:
             seeds = len(next(iter(agents[a].values())))
-            hv = np.asarray([hypervolume(_seed_points(agents[a], r), ref) for r in range(seeds)])
+            hv = np.asarray([hypervolume(mo_metrics.seed_points(agents[a], r), ref) for r in range(seeds)])
             parts.append(f"{label_of(a)} {hv.mean():.4g}" + (f" ± {hv.std(ddof=1):.2g}" if hv.size > 1 else ""))
-        text = (f"Hypervolume of each seed's points across the preferences (mean ± std over seeds), reference point "
-                f"{vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + ".")
+        text = (f"Hypervolume of each seed's undiscounted points across the preferences (mean ± std over seeds), "
+                f"reference point {vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + ".")
         if record["true_front"] is not None:
             text += f" The true front's: {hypervolume(np.asarray(record['true_front']), ref):.4g}."
         lines += [text, ""]
+    if discounted:
+        lines += measures_markdown(record)
     if len(names) != 2:
         lines += [f"No front figure: figures/front.png draws two objectives, this env has {len(names)}.", ""]
-    elif record["true_front"] is None:
+    elif record["true_front"] is None and record.get("true_front_discounted") is None:
         lines += ["The env's true front is not known here: the figure shows the agents' points alone.", ""]
     return lines
 
 
-def plot(path: str, record: dict[str, Any], title: str) -> str | None:
-    """figures/front.png: every (preference, seed) point of each agent, the true front where known (2 objectives)."""
-    if len(record["objectives"]) != 2 or not record["agents"]:
+def measures_markdown(record: dict[str, Any]) -> list[str]:
+    """The table of hypervolume, EUM and MUL per agent (mean ± std over seeds), at the training discount and
+    undiscounted, with the true fronts' own (`mo_metrics.front_numbers`, recorded in config.json's summary)."""
+    numbers = record.get("numbers") or mo_metrics.front_numbers(record)
+    gamma = record["discount"]
+
+    def cell(values: list[float | None]) -> str:
+        stats = mo_metrics.mean_std(values)
+        if stats is None:
+            return "-"
+        mean, std, _ = stats
+        return f"{mean:.4g}" + ("" if std is None else f" ± {std:.2g}")
+
+    kinds = ("discounted", "undiscounted")
+    head = [f"{m} ({'gamma ' + format(gamma, 'g') if kind == 'discounted' else 'undiscounted'})"
+            for kind in kinds for m in ("HV", "EUM", "MUL")]
+    lines = [f"Per agent, the hypervolume (HV, reference point as above), expected utility (EUM: the mean, over "
+             f"{numbers['weights']}, of the best w . v among the seed's points) and maximum utility loss (MUL: the "
+             "most any of those w loses against the true front) of each seed's points, as MORL-Baselines' "
+             "evaluation scores a policy set; mean ± std over seeds; '-' where the true front (MUL) or a reference "
+             "point (HV) is not known.", "",
+             "| agent | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
+    rows = [("true front", {kind: [numbers["true"].get(kind)] for kind in kinds})]
+    rows += [(label_of(a), {kind: numbers[kind].get(a, []) for kind in kinds}) for a in record["agents"]]
+    for label, per_kind in rows:
+        cells = [cell([None if s is None else s[m] for s in per_kind[kind]]) for kind in kinds
+                 for m in ("hypervolume", "eum", "mul")]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def plot(path: str, record: dict[str, Any], title: str, discounted: bool = False) -> str | None:
+    """figures/front.png: every (preference, seed) point of each agent, the true front where known (2 objectives);
+    `discounted`: the points and front at the training discount (figures/front_discounted.png)."""
+    points_key, true_key = ("agents_discounted", "true_front_discounted") if discounted else ("agents", "true_front")
+    agents, true_front = record.get(points_key) or {}, record.get(true_key)
+    if len(record["objectives"]) != 2 or not agents:
         return None
+    if discounted:
+        title = f"{title}, discounted (gamma {record['discount']:g})"
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6, 4.5), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    if record["true_front"] is not None:
-        true = np.asarray(sorted(record["true_front"]))
+    if true_front is not None:
+        true = np.asarray(sorted(true_front))
         ax.plot(true[:, 0], true[:, 1], "k--", marker="*", markersize=9, label="true front", zorder=1)
-    for marker, (a, per_setting) in zip("osD^vP", record["agents"].items()):
+    for marker, (a, per_setting) in zip("osD^vP", agents.items()):
         points = np.asarray([x for v in per_setting.values() for x in v if x is not None], np.float64)
         if len(points):
             ax.scatter(points[:, 0], points[:, 1], marker=marker, alpha=0.6, label=label_of(a), zorder=2)
     if record["reference_point"] is not None:
         ax.scatter(*record["reference_point"], marker="x", color="grey", label="reference point", zorder=1)
-    ax.set_xlabel(f"{record['objectives'][0]} return")
-    ax.set_ylabel(f"{record['objectives'][1]} return")
+    which = "discounted return" if discounted else "return"
+    ax.set_xlabel(f"{record['objectives'][0]} {which}")
+    ax.set_ylabel(f"{record['objectives'][1]} {which}")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -17,7 +17,7 @@ per epoch (`train_episodes` in metrics.csv).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from gracias_jax.agents import AGENTS, label_of
 
@@ -80,6 +80,8 @@ class Preset:
     # summary.md's first words for this preset, true on any domain and budget (`run_description` adds the run's
     # own agents, domain, settings, seeds and budget); `description` (--help) may speak of the default domain.
     lead: str = ""
+    # TrainConfig fields this preset sets for one agent (by sweep name), over the domain's; `--set` wins.
+    agent_config: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
 
     def budget(self, env: str) -> int:
         p = protocol(env)
@@ -99,6 +101,9 @@ class Preset:
 _BASELINES = ("gracias", "gmq", "arbiq", "ddqn")
 _PAPER_MRL = ("gracias", "gmq", "arbiq")  # the paper's modular agents; TD3 / SAC arbitrators by --agents
 _PRETRAINED = ("gracias", "gmq", "arbiq", "ddqn", "gracias_lfs")
+# On a preference front GM-Q weighs its modules (one per objective) by the preference, not by 1: the zero-cost
+# baseline of a modular agent (gracias_jax/arbitrators/equal.py).
+_PREFERENCE_GMQ = {"gmq": {"gmq_weights": "preference"}}
 
 PRESETS: dict[str, Preset] = {
     p.name: p
@@ -127,17 +132,19 @@ PRESETS: dict[str, Preset] = {
                                         "domain's reward settings"),
         Preset("front", "A preference front (MO domains: mo:<id>, deep_sea_treasure): each setting is a preference "
                "vector, the global reward's weights (11 evenly spaced for two objectives), every module at its own "
-               "scale; per agent the final policies' mean vector returns, their hypervolume and the true front "
-               "where known (experiments/front.py).",
+               "scale (GM-Q weighs its modules by the preference, not by 1); per agent the final policies' mean "
+               "vector returns, undiscounted and at the training discount, their hypervolume, expected utility and "
+               "maximum utility loss, and the true front where known (experiments/front.py).",
                _BASELINES, "front", seeds=3, lead="A preference front (the front preset): each setting is a "
-                                                  "preference vector, the global reward's weights"),
+                                                  "preference vector, the global reward's weights",
+               agent_config=_PREFERENCE_GMQ),
         Preset("front-pretrained", "The front preset with every module pre-trained alone and frozen first: the "
                "modules' rewards do not depend on the preference, so only the arbitrator learns it (experiments/"
                "front.py); compare with --preset front at the same budget.",
                _PAPER_MRL, "front", seeds=3, pretrain="all",
                lead="A preference front with every module pre-trained alone and frozen (the front-pretrained "
                     "preset): each setting is a preference vector, the global reward's weights; only the "
-                    "arbitrator learns it"),
+                    "arbitrator learns it", agent_config=_PREFERENCE_GMQ),
     )
 }
 

@@ -63,6 +63,7 @@ def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.nda
     for name in OPTIONAL_COLUMNS:
         if name in metrics:
             table[name] = flat(metrics[name])
+    table.update(vector_columns(metrics, module_names, flat))
     bad = np.array([(si, ri) in diverged for si, ri in zip(s.reshape(-1), r.reshape(-1))], bool)
     table["diverged"] = bad.astype(np.int64)
     return table
@@ -80,6 +81,19 @@ def saturation_columns(metrics: dict[str, np.ndarray], module_names: Sequence[st
         out[f"w0_{name}"] = nan if single else flat(metrics["w_at0"][..., i])
         out[f"w1_{name}"] = nan if single else flat(metrics["w_at1"][..., i])
     return out
+
+
+def vector_columns(metrics: dict[str, np.ndarray], objectives: Sequence[str], flat: Any) -> Table:
+    """The MO domains' test columns (the trainer reports them for an env with a vector reward): `test_dreturn`,
+    the global test return discounted at the modules' training discount, and per objective `test_vec_<name>`
+    (its undiscounted test return) and `test_dvec_<name>` (discounted); {} for the other domains."""
+    if "test_vec" not in metrics:
+        return {}
+    table: Table = {"test_dreturn": flat(metrics["test_dreturn"])}
+    for key in ("test_vec", "test_dvec"):
+        for i, name in enumerate(objectives):
+            table[f"{key}_{name}"] = flat(metrics[key][..., i])
+    return table
 
 
 def concat(tables: Sequence[Table]) -> Table:
@@ -185,9 +199,11 @@ def final_window_words(table: Table) -> str:
     return f"all its {plural(epochs, 'epoch')} (the run is shorter than the {FINAL_WINDOW}-epoch window)"
 
 
-def final_returns(table: Table, agent: str, setting: int, window: int = FINAL_WINDOW) -> np.ndarray:
-    """Per seed: the mean test return over the last `window` epochs (fewer if the run is shorter)."""
-    _, values = curves(table, agent, setting)
+def final_returns(table: Table, agent: str, setting: int, window: int = FINAL_WINDOW,
+                  column: str = "test_return") -> np.ndarray:
+    """Per seed: the mean test return (or another column's value) over the last `window` epochs (fewer if the
+    run is shorter)."""
+    _, values = curves(table, agent, setting, column)
     if values.size == 0:
         return values.reshape(0)
     return values[:, -min(window, values.shape[1]):].mean(axis=1)
@@ -437,6 +453,46 @@ def optimum_markdown(table: Table, optimum: dict[str, float]) -> list[str]:
     return lines + [""]
 
 
+def discounted_optimum_markdown(table: Table, meta: dict[str, Any]) -> list[str]:
+    """The same at the training discount (meta["discount"]; the MO domains train at 0.99): per setting with a known
+    discounted optimum (meta["optimum_discounted"]), each agent's final discounted test return (`test_dreturn`),
+    its share of the optimum, and its final discounted vector return (`test_dvec_<objective>`), from
+    `experiments.mo_metrics.against_optimum` (what config.json's summary records as "against_optimum")."""
+    from experiments import mo_metrics
+
+    discounted = meta.get("optimum_discounted") or {}
+    if not discounted or "test_dreturn" not in table or meta.get("discount") is None:
+        return []
+    record = mo_metrics.against_optimum(table, meta)
+    settings = [k for k, row in record["settings"].items() if row["optimum_discounted"] is not None]
+    if not settings:
+        return []
+    vec = lambda x: "(" + ", ".join("-" if v is None else f"{v:.3g}" for v in x) + ")"  # noqa: E731
+    undiscounted = meta.get("optimum") or {}
+    lines = [] if any(str(s) in undiscounted for s in settings_of(table)) else ["## Against the optimum", ""]
+    lines += [f"At the training discount, gamma {meta['discount']:g}: the best return of the global reward "
+             "discounted so (sum_t gamma^t r_t; from the env's known front at that discount), each agent's final "
+             "discounted test return and its share of it (where the optimum is above 0), then its final "
+             f"discounted vector return over ({', '.join(record['objectives'])}), mean over seeds. This is the "
+             "objective the agents were trained on.", "",
+             "| agent | " + " | ".join(f"setting {k}" for k in settings) + " |", "|---|" + "---|" * len(settings),
+             "| optimum (discounted) | " + " | ".join(f"{record['settings'][k]['optimum_discounted']:.4g}"
+                                                     for k in settings) + " |"]
+    for a in agents_of(table):
+        cells = []
+        for k in settings:
+            entry = record["settings"][k]["agents"][a]
+            share = "" if entry["share_discounted"] is None else f" ({entry['share_discounted']:.0%})"
+            cells.append(plus_minus(np.asarray(entry["final_discounted"])) + share)
+        lines.append(f"| {label_of(a)} | " + " | ".join(cells) + " |")
+    lines += ["", "| agent | " + " | ".join(f"setting {k}: discounted vector return" for k in settings) + " |",
+              "|---|" + "---|" * len(settings)]
+    for a in agents_of(table):
+        lines.append(f"| {label_of(a)} | " + " | ".join(
+            vec(record["settings"][k]["agents"][a]["final_vector_discounted"]) for k in settings) + " |")
+    return lines + [""]
+
+
 def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     """summary.md: what ran, the final-return table, the paper's claims, failures and figures."""
     lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
@@ -467,6 +523,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             "",
         ]
         lines += optimum_markdown(table, meta.get("optimum") or {})
+        lines += discounted_optimum_markdown(table, meta)
         if meta.get("front"):  # --preset front (experiments/front.py): its section instead of the paper's claims
             from experiments import front
 

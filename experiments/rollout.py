@@ -59,7 +59,7 @@ def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[s
         def step(carry, key):
             obs, state = carry
             k_act, k_env = jax.random.split(key)
-            w, action = agent.act(learners, obs, k_act, 0.0)
+            w, action = agent.act(learners, obs, k_act, 0.0, agent.preference(env_params))
             obs, state, reward, terminated, _ = env.step_env(k_env, state, action, env_params)
             done = terminated | env.is_truncated(state, env_params)
             return (obs, state), (state, w, reward, done)

@@ -2,6 +2,7 @@
 
     agent = make_agent(config, env, example_obs)
     w, action = agent.act(learners, obs, key, epsilon)   # one state; epsilon = 0 is greedy
+    w, action = agent.act(learners, obs, key, epsilon, agent.preference(env_params))   # GM-Q's w = the preference
 
 Which modules and which arbitrator each agent has is its entry in `gracias_jax.agents.AGENTS`.
 The executed action is argmax_a sum_i w_i Q_i(phi_i(s), a) (`joint_action`); the arbitrator
@@ -51,10 +52,23 @@ class Agent:
     def num_modules(self) -> int:
         return self.modules.num_nets
 
-    def act(self, learners: Learners, obs: Any, key: jax.Array, epsilon: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """(w [K], action) for one state; epsilon = 0 is the greedy test policy."""
+    def preference(self, env_params: Any) -> jax.Array | None:
+        """What `act` is given as the preference: the env's (`env.preference(env_params)`) for an arbitrator that
+        `uses_preference`, None for every other (so their programs are what they were)."""
+        if not getattr(self.arbitrator, "uses_preference", False):
+            return None
+        hook = getattr(self.env, "preference", None)
+        return None if hook is None else hook(env_params)
+
+    def act(self, learners: Learners, obs: Any, key: jax.Array, epsilon: jax.Array,
+            preference: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+        """(w [K], action) for one state; epsilon = 0 is the greedy test policy. `preference` (`self.preference`)
+        reaches the arbitrator alone, never the modules."""
         q = self.modules.q_values(learners.modules.params, self.module_obs(obs))  # [K, A]
-        w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon)
+        if getattr(self.arbitrator, "uses_preference", False):
+            w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon, preference)
+        else:
+            w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon)
         action = joint_action(w, q)  # one-hot w: the chosen module's action (paper Proposition 1)
         if self.arbitrator.explores_actions:  # w = 1 (Proposition 2): epsilon-greedy on the actions
             coin, u = exploration_draws(key, self.num_modules)

@@ -72,8 +72,8 @@ class BatchedGames:
     def act_and_step(self, agent: Agent, runner: GamesRunner, k_act: jax.Array, k_env: jax.Array,
                      epsilon: jax.Array, env_params: Any) -> tuple[GamesRunner, Step, dict[str, jax.Array]]:
         obs = self.env.get_obs(runner.env_state)  # the env's own views of its current observations
-        w, action = jax.vmap(agent.act, (None, 0, 0, None))(
-            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon)
+        w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
+            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon, agent.preference(env_params))
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
         step = self.transition(obs, w, action, r, terminated, next_obs, info)
         done = terminated | truncated
@@ -95,9 +95,9 @@ class BatchedGames:
         return self.test_games.reset(key, env_params)
 
     def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
-        obs, state, r, terminated, truncated, _ = self.test_games.step(key, state, action, env_params)
-        return obs, state, r, terminated, truncated
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
+        obs, state, r, terminated, truncated, info = self.test_games.step(key, state, action, env_params)
+        return obs, state, r, terminated, truncated, info.get("reward_vector")  # the MO games' vector reward
 
 
 def check_vector_steps(config: TrainConfig, num_games: int) -> None:

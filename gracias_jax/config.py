@@ -14,6 +14,7 @@ from typing import Any
 from gracias_jax import arbitrators
 from gracias_jax.agents import AGENTS, LIBRARY_AGENTS
 from gracias_jax.arbitrators.ddpg import DDPGFields
+from gracias_jax.arbitrators.equal import EqualFields
 from gracias_jax.arbitrators.sac import SACFields
 from gracias_jax.arbitrators.td3 import TD3Fields
 from gracias_jax.fields import BOOLS, INTS, bounded, checked_values, validate
@@ -71,9 +72,9 @@ class _Shared:
 # Each arbitrator's own constants are declared beside it and come between these two classes, in the
 # order config.json has always recorded them.
 @dataclasses.dataclass(frozen=True)
-class TrainConfig(SACFields, TD3Fields, DDPGFields, _Shared):
+class TrainConfig(EqualFields, SACFields, TD3Fields, DDPGFields, _Shared):
     """Everything `make_trainer` needs besides the environment: `_Shared`'s fields, then each arbitrator's
-    own (`DDPGFields`, `TD3Fields`, `SACFields`), then these.
+    own (`DDPGFields`, `TD3Fields`, `SACFields`, `EqualFields`), then these.
 
     The run is step-based inside the scan (docs/deviations.md, "Step-based epochs"): every epoch
     is `train_steps_per_epoch` learning env steps followed by `test_episodes`

@@ -85,8 +85,10 @@ class BatchingSeam(Protocol):
     def act_and_step(self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
                      env_params: Any) -> tuple[Any, Step, dict[str, jax.Array]]: ...
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # test games' (obs, state)
+    # (obs, state, r, terminated, truncated, the vector reward [n, M] of an env that has one, info["reward_vector"],
+    # or None)
     def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]: ...
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]: ...
 
 
 # --------------------------------------------------------------------------------------------
@@ -190,7 +192,10 @@ def make_loop(
     @jax.named_scope("test_episodes")
     def evaluate(learners: Learners, env_params: Any, key: jax.Array) -> dict[str, jax.Array]:
         """Greedy games (epsilon 0, no noise on w, no learning) until each has finished once, or
-        `max_test_steps` steps; an unfinished game counts with its score so far."""
+        `max_test_steps` steps; an unfinished game counts with its score so far. On an env with a vector
+        reward (`test_step`'s sixth value), also its sum (`test_vec` [M]) and its sum discounted at the
+        modules' training discount (`test_dvec` [M], sum_t gamma^t r_t), and the global reward so discounted
+        (`test_dreturn`), each the mean over the test games."""
         k_reset, key = jax.random.split(key)
         obs, state = batching.test_reset(k_reset, env_params)
         n = jax.tree.leaves(obs)[0].shape[0]
@@ -198,32 +203,43 @@ def make_loop(
         # How often w sits at a corner of [0,1]^K (every w_i within CORNER of 0 or 1), and each w_i at 0 and
         # at 1: a saturated actor is GM-Q or a module selector. Kept apart from w_sum, whose sum stays as it was.
         corners = (zeros, jnp.zeros((n, k)), jnp.zeros((n, k)))
+        vector = jax.eval_shape(batching.test_step, key, state, jnp.zeros((n,), jnp.int32), env_params)[5]
+        # (gamma^t, the discounted global return, the vector return, the discounted vector return); () without one
+        vectors = () if vector is None else (jnp.ones((n,)), zeros, jnp.zeros(vector.shape), jnp.zeros(vector.shape))
         carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, k)), jnp.zeros((), jnp.int32), key,
-                 corners)
+                 corners, vectors)
 
         def go_on(carry):
             alive, i = carry[2], carry[6]
             return jnp.any(alive) if batching.max_test_steps is None else jnp.any(alive) & (i < batching.max_test_steps)
 
         def body(carry):
-            obs, state, alive, ret, length, w_sum, i, key, (corner, at0_sum, at1_sum) = carry
+            obs, state, alive, ret, length, w_sum, i, key, (corner, at0_sum, at1_sum), vectors = carry
             key, k_step = jax.random.split(key)  # at epsilon 0 no acting key is used: greedy w and action
-            w, action = jax.vmap(agent.act, (None, 0, 0, None))(learners, obs, jax.random.split(k_step, n), 0.0)
-            obs, state, r, terminated, truncated = batching.test_step(k_step, state, action, env_params)
+            w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
+                learners, obs, jax.random.split(k_step, n), 0.0, agent.preference(env_params))
+            obs, state, r, terminated, truncated, vector = batching.test_step(k_step, state, action, env_params)
             live = alive.astype(jnp.float32)
             at0, at1 = w < CORNER, w > 1.0 - CORNER
             corners = (corner + jnp.all(at0 | at1, -1) * live, at0_sum + at0 * live[:, None],
                        at1_sum + at1 * live[:, None])
+            if vectors:
+                discount, dret, vec, dvec = vectors
+                vectors = (discount * c.module_gamma, dret + discount * r * live, vec + vector * live[:, None],
+                           dvec + (discount * live)[:, None] * vector)
             return (obs, state, alive & ~(terminated | truncated), ret + r * live, length + live,
-                    w_sum + w * live[:, None], i + 1, key, corners)
+                    w_sum + w * live[:, None], i + 1, key, corners, vectors)
 
-        _, _, alive, ret, length, w_sum, _, _, (corner, at0, at1) = jax.lax.while_loop(go_on, body, carry)
+        _, _, alive, ret, length, w_sum, _, _, (corner, at0, at1), vectors = jax.lax.while_loop(go_on, body, carry)
         steps = jnp.maximum(length.sum(), 1.0)
         metrics = dict(test_return=ret.mean(), test_length=length.mean(),
                        weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0),
                        w_corner=corner.sum() / steps, w_at0=at0.sum(0) / steps, w_at1=at1.sum(0) / steps)
         if batching.max_test_steps is not None:
             metrics["test_finished"] = 1.0 - alive.mean()
+        if vectors:
+            _, dret, vec, dvec = vectors
+            metrics.update(test_dreturn=dret.mean(), test_vec=vec.mean(0), test_dvec=dvec.mean(0))
         return metrics
 
     vector_steps = c.train_steps_per_epoch // e

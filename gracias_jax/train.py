@@ -71,7 +71,7 @@ class VmapRuns:
     def act_and_step(self, agent: Agent, runner: Runner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
                      env_params: Any) -> tuple[Runner, Step, dict[str, jax.Array]]:
         with jax.named_scope("act"):
-            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon)
+            w, action = agent.act(runner.learners, runner.obs, k_act, epsilon, agent.preference(env_params))
         with jax.named_scope("env_step"):
             obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
         step = Step(runner.obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
@@ -88,7 +88,7 @@ class VmapRuns:
         return jax.vmap(self.env.reset, (0, None))(jax.random.split(key, self.test_episodes), env_params)
 
     def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
+                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
         env = self.env
 
         def step_without_reset(key, state, action, params):
@@ -97,8 +97,8 @@ class VmapRuns:
             Bunny World with 150 food (its reset checks 632 candidate points against every wall)."""
             env.check_inputs(action, params)
             key_step, _ = jax.random.split(key)
-            obs, state, r, terminated, _ = env.step_env(key_step, state, action, params)
-            return obs, state, r, terminated, env.is_truncated(state, params)
+            obs, state, r, terminated, info = env.step_env(key_step, state, action, params)
+            return obs, state, r, terminated, env.is_truncated(state, params), info.get("reward_vector")
 
         return jax.vmap(step_without_reset, (0, 0, 0, None))(
             jax.random.split(key, self.test_episodes), state, action, env_params)

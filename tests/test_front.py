@@ -39,14 +39,26 @@ def test_front_sweep_records_vector_returns_that_score_the_test_return(tmp_path)
     assert record["reference_point"] == [0.0, -25.0] and len(record["true_front"]) == 10
     rows = report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
     last = {r["setting"]: r["test_return"] for r in rows if r["epoch"] == 1}
+    discounted = {r["setting"]: r["test_dreturn"] for r in rows if r["epoch"] == 1}
+    weights = {r["setting"]: (r["w_treasure"], r["w_time"]) for r in rows if r["epoch"] == 1}
+    assert record["discount"] == 0.99 and len(record["true_front_discounted"]) == 10
     for k, w in record["preferences"].items():  # DST is deterministic: the same final policy, the same episode
         (vector,) = record["agents"]["gmq"][k]
         assert vector[1] <= -1 and np.dot(w, vector) == pytest.approx(last[int(k)], abs=1e-4), (k, vector)
+        (dvector,) = record["agents_discounted"]["gmq"][k]  # at the training discount, as the test games'
+        assert np.dot(w, dvector) == pytest.approx(discounted[int(k)], abs=1e-4), (k, dvector)
+        assert weights[int(k)] == pytest.approx(w)  # GM-Q weighs its modules by the preference
+    numbers = record["numbers"]
+    assert numbers["true"]["discounted"]["mul"] == 0 and numbers["true"]["undiscounted"]["hypervolume"] == \
+        pytest.approx(401.8)
+    assert set(numbers["discounted"]["gmq"][0]) == {"hypervolume", "eum", "mul"}
     with open(os.path.join(out, "summary.md")) as f:
         summary = f.read()
     assert "## Preference front" in summary and "reference point (0, -25)" in summary
     assert "The true front's: 401.8." in summary and "paper's claims" not in summary
+    assert "| true front | 360.4 | " in summary and "optimum (discounted)" in summary  # the front's HV at 0.99
     assert figures.is_png(os.path.join(out, "figures", "front.png"))
+    assert figures.is_png(os.path.join(out, "figures", "front_discounted.png"))
 
 
 @pytest.mark.parametrize("argv, message", [

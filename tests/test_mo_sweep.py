@@ -16,7 +16,8 @@ from experiments import figures, report, sweep  # noqa: E402
 
 TINY = ["--env", "mo:deep-sea-treasure-v0", "--agents", "gmq", "--settings", "1,2", "--seeds", "1", "--episodes", "20",
         "--num-envs", "2", "--steps-per-epoch", "40", "--test-episodes", "2", "--set", "buffer_size=100",
-        "--set", "batch_size=4", "--set", "learning_starts=20", "--env-set", "weights=(1, 0.5)"]
+        "--set", "batch_size=4", "--set", "learning_starts=20", "--env-set", "weights=(1, 0.5)",
+        "--set", "epsilon_decay_steps=10000"]  # epsilon ~1 throughout (over the PROTOCOL's tenth of the run)
 
 
 def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
@@ -40,6 +41,17 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
     # no test game's return may exceed it (each test game counts its first episode only)
     assert record["summary"]["optimum"] == {"1": pytest.approx(14.2), "2": pytest.approx(14.2)}
     assert max(r["test_return"] for r in rows) <= 14.2 + 1e-4
+    # at the training discount (0.99, the MO PROTOCOL's) the best is the 20.3 treasure, 14 steps away:
+    # 20.3 g^13 - 0.5 sum_{t<14} g^t = 11.25 (23.7's is 11.09, 22.4's 11.22)
+    best = 20.3 * 0.99 ** 13 - 0.5 * sum(0.99 ** t for t in range(14))
+    summary_record = record["summary"]
+    assert summary_record["discount"] == 0.99 and record["agents"]["gmq"]["module_gamma"] == 0.99
+    assert summary_record["optimum_discounted"] == {"1": pytest.approx(best), "2": pytest.approx(best)}
+    against = summary_record["against_optimum"]["settings"]["1"]["agents"]["gmq"]
+    assert len(against["final_discounted"]) == 1 and len(against["final_vector_discounted"]) == 2
+    assert max(r["test_dreturn"] for r in rows) <= best + 1e-4
+    assert all(r["test_dreturn"] == pytest.approx(r["test_dvec_objective_0"] + 0.5 * r["test_dvec_objective_1"],
+                                                  abs=1e-4) for r in rows)
     with open(os.path.join(out, "summary.md")) as f:
         summary = f.read()
     assert "on mo:deep-sea-treasure-v0" in summary and "| optimum | 14.2 | 14.2 |" in summary

@@ -136,6 +136,8 @@ def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_
     if agent == "solo":
         return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=epochs)
     fields = P.agent_config(agent, fields)
+    fields.update({k: v for k, v in P.PRESETS[spec.preset].agent_config.get(agent, {}).items()
+                   if k not in dict(spec.set)})  # the preset's own for this agent (the front's GM-Q); --set wins
     fields.update(num_epochs=epochs)
     if AGENTS[agent].takes_pretrained and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))

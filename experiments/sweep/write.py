@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 import jax
 import numpy as np
 
-from experiments import figures, front, report
+from experiments import figures, front, mo_metrics, report
 from experiments import presets as P
 from experiments.report import Table
 from gracias_jax.agents import AGENTS
@@ -45,7 +45,7 @@ def summary_meta(sweep: Sweep) -> dict[str, Any]:
     # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
     description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
                                     a.steps_per_epoch)
-    return dict(preset=a.preset, env=a.env, description=description, command=a.command,
+    meta = dict(preset=a.preset, env=a.env, description=description, command=a.command,
                 started=plan.started, devices=len(plan.devices), episodes=a.episodes, num_epochs=a.num_epochs,
                 train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
                 settings=list(a.settings), pretrain=pretrain, timing=sweep.grids.timing, problems=sweep.problems,
@@ -58,6 +58,20 @@ def summary_meta(sweep: Sweep) -> dict[str, Any]:
                 views_notes=sweep.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
                 front=None if sweep.front is None else sweep.front.record,
                 once_per_seed=[n for n, c in plan.configs.items() if sweep.grids.once_per_seed(c)])
+    # At the training discount (the MO domains' PROTOCOL: 0.99): the optimum, and each agent's final discounted
+    # return and its share (experiments/mo_metrics.py), recorded here so that docs can be generated from them.
+    gamma = discount(plan)
+    meta.update(discount=gamma, optimum_discounted={} if gamma is None else
+                optimum_by_setting(a.env, a.settings, plan.setting_params, gamma))
+    if meta["optimum"] or meta["optimum_discounted"]:
+        meta["against_optimum"] = mo_metrics.against_optimum(report.concat(sweep.tables), meta)
+    return meta
+
+
+def discount(plan: SweepPlan) -> float | None:
+    """The run's training discount: its agents' `module_gamma` (None where they differ)."""
+    gammas = {c.module_gamma for c in plan.configs.values()}
+    return float(gammas.pop()) if len(gammas) == 1 else None
 
 
 def _pretrain_markdown(sweep: Sweep) -> str:
@@ -86,24 +100,26 @@ def results(sweep: Sweep) -> None:
             meta = summary_meta(sweep)
             sweep.table_figures[:] = draw_figures(sweep.out, report.concat(sweep.tables), sweep.spec.env,
                                                   figure_title(meta))
-            if sweep.front is not None and front.plot(os.path.join(sweep.out, "figures", "front.png"),
-                                                      sweep.front.record, figure_title(meta)):
-                sweep.table_figures.append(os.path.join("figures", "front.png"))
+            for name, discounted in (("front.png", False), ("front_discounted.png", True)):
+                if sweep.front is not None and front.plot(os.path.join(sweep.out, "figures", name),
+                                                          sweep.front.record, figure_title(meta), discounted):
+                    sweep.table_figures.append(os.path.join("figures", name))
     except Exception as e:  # noqa: BLE001
         sweep.fail("figures", e)
     sweep.views.save_maps()
     progress(sweep)
 
 
-def optimum_by_setting(env: str, settings: Any, setting_params: Any) -> dict[str, float]:
-    """{setting (as text, a JSON key): the best undiscounted global return any policy reaches} for the settings
-    whose optimum the domain knows (its optional `optimum(params)`; Deep Sea Treasure's); {} for the others."""
+def optimum_by_setting(env: str, settings: Any, setting_params: Any, gamma: float = 1.0) -> dict[str, float]:
+    """{setting (as text, a JSON key): the best global return any policy reaches, discounted at `gamma` (1:
+    undiscounted)} for the settings whose optimum the domain knows (its optional `optimum(params, gamma)`; Deep
+    Sea Treasure's, minecart's and resource-gathering's discounted); {} for the others."""
     import envs
 
     known = getattr(envs.domain(env), "optimum", None)
     if known is None:
         return {}
-    values = {str(k): known(p) for k, p in zip(settings, setting_params)}
+    values = {str(k): known(p) if gamma == 1.0 else known(p, gamma) for k, p in zip(settings, setting_params)}
     return {k: float(v) for k, v in values.items() if v is not None}
 
 
@@ -180,7 +196,8 @@ def redraw(run_dir: str) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
     with open(os.path.join(run_dir, "config.json")) as f:
         meta = json.load(f)["summary"]
-    kept = [f for f in meta.get("figures", []) if "weight_map" in f or f.endswith("front.png")]  # not from the table
+    kept = [f for f in meta.get("figures", [])  # not from the table
+            if "weight_map" in f or os.path.basename(f) in ("front.png", "front_discounted.png")]
     meta["figures"] = draw_figures(run_dir, table, meta["env"], figure_title(meta)) + kept
     return write_summary(run_dir, table, meta)
 

@@ -9,6 +9,9 @@ An arbitrator is one frozen dataclass of pure functions (like the learners of
 
 `act` is the arbitrator's own exploration (noise on w for DDPG and TD3, epsilon-greedy over module
 indices for Arbi-Q, the policy's own sampling for SAC); at epsilon = 0 it is the greedy test policy.
+An arbitrator whose `uses_preference` is True is called `act(state, obs, key, epsilon, preference)`, with the
+env's preference vector [K] (`env.preference(params)`, the MO domains' global-reward weights): GM-Q's with
+`gmq_weights="preference"`. Only `act` is given it: no module's input or loss ever is.
 The agent then executes argmax_a sum_i w_i Q_i(phi_i(s), a) (`gracias_jax.agent.joint_action`).
 """
 
@@ -38,6 +41,7 @@ class Arbitrator(Protocol):
     one_hot: bool  # w is a one-hot choice of one module (Arbi-Q), not a free point of [0,1]^K
     learns: bool  # False: w is fixed (GM-Q's w = 1); nothing is stored or updated for it
     explores_actions: bool  # True: the agent is epsilon-greedy on env actions, w itself never explores
+    # (optional, `Traits`: False) True: `act` takes a fifth argument, the env's preference vector [K]
 
     def init(self, key: jax.Array) -> Any: ...
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array: ...
@@ -52,6 +56,7 @@ class Traits:
     one_hot = False
     learns = True
     explores_actions = False
+    uses_preference = False
 
 
 def exploration_draws(key: jax.Array, num_modules: int) -> tuple[jax.Array, jax.Array]:
