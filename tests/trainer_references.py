@@ -1,7 +1,8 @@
 """Small fixed training runs whose metrics and final learners are pinned bit for bit.
 
-`tests/data/references/<cpu>.json` holds, for every agent on Racetrack and Bunny World and
-for short Qbert runs, the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
+`tests/data/references/<cpu>.json` holds, for every agent on Racetrack and Bunny World, for short
+Qbert runs and for host-stepped runs (MO-Gymnasium, Qbert on RAM: recorded in issue 37, before their
+domains were rebuilt on `envs.host_env`), the per-epoch metrics (float32 values, exactly) and a SHA-256 of the
 final learners (parameters, targets, optimiser states). First recorded on the trainers before
 the vector and Qbert trainers became one (issue 16); recorded once more when every domain took
 one key layout, one epsilon convention and one loss division (issue 22 item 4: Qbert's and the
@@ -11,6 +12,7 @@ in the last bit, fails `tests/test_references.py`.
     python -m tests.trainer_references --write          # record (only on purpose: say why)
     python -m tests.trainer_references                  # compare every run (about 5 minutes)
     python -m tests.trainer_references --only racetrack/gmq qbert/gracias
+    python -m tests.trainer_references --only mo/gracias qbert_ram/gmq   # the host family (issue 37)
 
 The numbers hold for one device, this jax version and one kind of CPU: XLA:CPU's float rounding
 depends on the CPU's vector extensions (FMA, AVX-512: the 2026-12-15 file did not hold on an AMD
@@ -69,6 +71,21 @@ QBERT_RUNS = {
                     config=dict(agent="gracias", num_epochs=3, train_steps_per_epoch=1000, test_episodes=2,
                                 buffer_size=2000, batch_size=8, learning_starts=2900, epsilon_decay_steps=1000,
                                 target_update_period=50)),
+}
+# The host family (games stepped by an io_callback, `gracias_jax.host_games`): one tiny run per domain, on
+# setting 2 (one module's reward scaled) so that the module rewards' plumbing is pinned too. resource-gathering's
+# enemies draw from each game's RNG, so the reset seeds are pinned as well; Qbert's agent is GM-Q, whose
+# epsilon-greedy actions score cubes in so short a run (GRACIAS's near-constant untrained w hops off the pyramid).
+HOST_RUNS = {
+    "mo/gracias": dict(env="mo:resource-gathering-v0", setting=2, num_envs=2, test_games=2, env_kwargs={},
+                       config=dict(agent="gracias", num_epochs=2, train_steps_per_epoch=200, learning_starts=40,
+                                   buffer_size=400, batch_size=8, test_episodes=2, epsilon_decay_steps=300,
+                                   target_update_period=20)),
+    "qbert_ram/gmq": dict(env="qbert_ram", setting=2, num_envs=2, test_games=2,
+                          env_kwargs=dict(max_episode_frames=800),
+                          config=dict(agent="gmq", num_epochs=2, train_steps_per_epoch=400, learning_starts=40,
+                                      buffer_size=800, batch_size=8, test_episodes=2, epsilon_decay_steps=2000,
+                                      target_update_period=20)),
 }
 
 
@@ -137,10 +154,30 @@ def qbert_run(name: str) -> dict[str, Any]:
     return record(learners, metrics)
 
 
-RUNS = [f"{d}/{a}" for d in VECTOR_DOMAINS for a in VECTOR_AGENTS] + [f"qbert/{name}" for name in QBERT_RUNS]
+def host_run(name: str) -> dict[str, Any]:
+    """One of `HOST_RUNS`: its domain's PROTOCOL config under the run's own, test games on a second env."""
+    import envs
+    import gracias_jax as gj
+
+    spec = HOST_RUNS[name]
+    env, _ = envs.make(spec["env"], num_envs=spec["num_envs"], **spec["env_kwargs"])
+    test_env, _ = envs.make(spec["env"], num_envs=spec["test_games"], **spec["env_kwargs"])
+    params = envs.reward_settings(spec["env"], spec["setting"])
+    config = gj.make_config(**{**envs.protocol(spec["env"]).config, **spec["config"]})
+    train = jax.jit(gj.make_trainer(config, env, test_env=test_env).train)
+    learners, metrics = train(jax.random.PRNGKey(0), params)
+    env.close()
+    test_env.close()
+    return record(learners, metrics)
+
+
+RUNS = [f"{d}/{a}" for d in VECTOR_DOMAINS for a in VECTOR_AGENTS] + [f"qbert/{name}" for name in QBERT_RUNS] + \
+    list(HOST_RUNS)
 
 
 def run(name: str) -> dict[str, Any]:
+    if name in HOST_RUNS:
+        return host_run(name)
     domain, agent = name.split("/")
     return qbert_run(agent) if domain == "qbert" else vector_run(domain, agent)
 
@@ -179,13 +216,19 @@ def main(argv: list[str] | None = None) -> int:
         with open(PATH, "w") as f:
             json.dump(dict(cpu=cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(),
                            platform=jax.devices()[0].platform,
-                           vector_config=VECTOR_CONFIG, vector_env=VECTOR_ENV, qbert_runs=QBERT_RUNS, runs=runs),
+                           vector_config=VECTOR_CONFIG, vector_env=VECTOR_ENV, qbert_runs=QBERT_RUNS,
+                           host_runs=HOST_RUNS, runs=runs),
                       f, indent=1)
         print(f"wrote {len(runs)} runs to {PATH}")
         return 0
     failed = 0
+    recorded = load()["runs"]
     for name, got in runs.items():
-        problems = differences(load()["runs"][name], got)
+        if name not in recorded:
+            print(f"{name}: not recorded on this CPU ({os.path.relpath(PATH)})")
+            failed += 1
+            continue
+        problems = differences(recorded[name], got)
         print(f"{name}: {'identical' if not problems else 'DIFFERENT'}")
         for p in problems:
             print(f"  {p}")
