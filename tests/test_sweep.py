@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from experiments import report, sweep
+from experiments import report, sweep, tensorboard_events
 from experiments.sweep import write
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
@@ -323,9 +323,10 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
         return fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
 
     monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", record)
-    out = tmp_path / "once"
+    out, logs = tmp_path / "once", tmp_path / "tensorboard"
+    tb = ["--tensorboard", str(logs)] if tensorboard_events.available() else []  # test_tensorboard.py requires it
     assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0",
-                              "--out", str(out)]) == 0
+                              "--out", str(out), *tb]) == 0
     assert grids == [("gracias", 2, 4), ("ddqn", 1, 2)]  # settings, runs: DDQN's 2 seeds stand for both settings
     table = report.read_csv(str(out / "metrics.csv"))
     ddqn = table["agent"] == "ddqn"
@@ -335,6 +336,9 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
     summary = (out / "summary.md").read_text()
     assert "trained once per seed and those runs are reported on every setting" in summary
     assert "| DDQN | 2 |" in summary.split("## Time")[1]  # the Time table counts the runs that trained
+    if tb:  # one event-file folder per run of metrics.csv, DDQN's on both settings too
+        written = {str(p.parent.relative_to(logs)) for p in logs.glob("*/*/*/events.out.tfevents.*")}
+        assert written == {f"{a}/setting{k}/seed{r}" for a in ("gracias", "ddqn") for k in (1, 5) for r in (0, 1)}
 
 
 def test_settings_that_differ_beyond_module_rewards_train_ddqn_on_each():

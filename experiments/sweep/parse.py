@@ -40,10 +40,11 @@ RESERVED_KEYS = ("agent", "solo_module", "num_epochs", "frozen_modules")  # deci
 
 # The fields that may differ between a folder's record and the command that goes on with it: where the
 # outputs go and how the run is shown, spread and cached, never what it computes.
-RUNTIME = ("out", "quiet", "devices", "distributed", "cache_dir", "command")
+RUNTIME = ("out", "quiet", "devices", "distributed", "cache_dir", "tensorboard", "command")
 _PROCESS = ("resumed", "debug_kill_after_checkpoints")  # this process's, not recorded
 PAIRS = ("set", "env_set", "domain_set")  # KEY -> value fields: JSON objects in the record
-_ADDED = {"domain_set": {}}  # fields added since records were first written: what an older record means
+# Fields added since records were first written: what an older record means.
+_ADDED = {"domain_set": {}, "tensorboard": ""}
 
 
 class SpecError(FieldError):
@@ -78,6 +79,7 @@ class SweepSpec:
     devices: int = bounded(kind=int, lo=1)
     distributed: bool = bounded(kind=bool)
     cache_dir: str = dataclasses.field()  # "" turns the cache off
+    tensorboard: str = dataclasses.field()  # --tensorboard DIR, each run's event files; "" writes none
     command: str = bounded(kind=str)
     # This process's: not recorded.
     resumed: bool = False  # go on from the folder's checkpoints, write nothing before they are all read
@@ -91,6 +93,8 @@ class SweepSpec:
                 raise SpecError(str(e)) from None
         if not isinstance(self.cache_dir, str):
             raise SpecError(f"cache_dir must be a path or '' (no cache), got {self.cache_dir!r}.")
+        if not isinstance(self.tensorboard, str):
+            raise SpecError(f"tensorboard must be a path or '' (no event files), got {self.tensorboard!r}.")
         if not self.settings:
             raise SpecError("settings must name at least one reward setting, got ().")
         names = self.agents
@@ -311,8 +315,9 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
                              "sweep can --resume (0: no checkpoints; default 10)")
     parser.add_argument("--resume", metavar="DIR",
                         help="continue the sweep that wrote DIR (a killed one, or a finished one: nothing reruns) "
-                             "from its record (DIR/config.json's spec); only --quiet, --devices, --distributed and "
-                             "--cache-dir may be given beside it (and --env, naming the domain of that record)")
+                             "from its record (DIR/config.json's spec); only --quiet, --devices, --distributed, "
+                             "--cache-dir and --tensorboard may be given beside it (and --env, naming the domain of "
+                             "that record)")
     parser.add_argument("--distributed", action="store_true",
                         help="several hosts: call jax.distributed.initialize() first (the cluster is detected on "
                              "SLURM, Open MPI and Cloud TPU; elsewhere set JAX_COORDINATOR_ADDRESS, "
@@ -322,10 +327,15 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument("--cache-dir", default=os.path.join("~", ".cache", "gracias-jax", "xla"),
                         help="persistent XLA compilation cache ('' to disable). JAX does not persist programs "
                              "with host callbacks, so only --quiet runs (and the weight-map rollouts) reuse it")
+    parser.add_argument("--tensorboard", metavar="DIR",
+                        help="also write each run's per-epoch scalars (metrics.csv's columns) as TensorBoard event "
+                             "files, DIR/<agent>/setting<k>/seed<r>, for `tensorboard --logdir DIR`; needs "
+                             "tensorboardX (pip install -e \".[tensorboard]\")")
     return parser
 
 
-RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed", "--cache-dir")  # flags that do not change the numbers
+# The flags that do not change the numbers.
+RESUME_MAY_CHANGE = ("--quiet", "--devices", "--distributed", "--cache-dir", "--tensorboard")
 
 
 def parse_args(argv: Sequence[str] | None = None) -> SweepSpec:
@@ -350,7 +360,9 @@ def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
     if args.resume:
         args.resumed_spec = _resumed_spec(parser, argv, args)
         args.out = args.resume
+        _check_tensorboard(parser, args.resumed_spec.tensorboard)
         return args
+    _check_tensorboard(parser, args.tensorboard)
     preset = P.PRESETS[args.preset]
     args.agents = args.agents or preset.agents
     args.seeds = args.seeds or preset.seeds
@@ -400,11 +412,21 @@ def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argpar
                    resumed=True)
     if "--cache-dir" in given:
         runtime["cache_dir"] = args.cache_dir
+    if "--tensorboard" in given:  # else the record's: the resumed runs' event files go where the others went
+        runtime["tensorboard"] = args.tensorboard
     try:
         return from_record(record.get("spec"), **runtime)
     except SpecError as e:
         parser.error(f"--resume {args.resume}: its sweep record (config.json) does not parse: {e} "
                      "(resume it with the version that wrote it, or start it again with another --out)")
+
+
+def _check_tensorboard(parser: argparse.ArgumentParser, folder: str | None) -> None:
+    """Exit 2 before anything trains if --tensorboard is asked for without tensorboardX installed."""
+    from experiments import tensorboard_events
+
+    if folder and not tensorboard_events.available():
+        parser.error(f"--tensorboard {folder}: tensorboardX is not installed; {tensorboard_events.INSTALL}")
 
 
 def read_record(folder: str) -> dict[str, Any] | None:
@@ -493,7 +515,7 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
             pretrain_episodes=args.pretrain_episodes or episodes, map_episodes=args.map_episodes,
             gif_frames=args.gif_frames, fast_compile=args.fast_compile, checkpoint_every=args.checkpoint_every,
             out=args.out, quiet=args.quiet, devices=args.devices, distributed=args.distributed,
-            cache_dir=args.cache_dir, command=args.command,
+            cache_dir=args.cache_dir, tensorboard=args.tensorboard or "", command=args.command,
             debug_kill_after_checkpoints=args.debug_kill_after_checkpoints)
     except SpecError as e:  # what the flags' own checks let through, e.g. a domain's odd budget
         parser.error(str(e))

@@ -104,6 +104,7 @@ class Sweep:
             diverged = self.grids.diverged(name, result)
             self.tables.append(self._events(report.metrics_table(name, self.spec.settings, result.metrics,
                                                                  self.plan.module_names, diverged), result.metrics))
+            write.tensorboard(self, name, self.tables[-1])
             self.views.weight_map(name, agent, result, diverged)
             self.views.rollout_gif(name, agent, result, diverged)
             if self.front is not None:  # --preset front: the final policies' vector returns
@@ -140,6 +141,7 @@ class Sweep:
             self.pretrain_tables.append(self._events(report.metrics_table(label, a.settings, result.metrics,
                                                                           self.plan.module_names, diverged,
                                                                           solo_module=m), result.metrics))
+            write.tensorboard(self, label, self.pretrain_tables[-1])
             params = result.learners.modules.params  # leaves [runs, 1, ...]
             for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds) if self.plan.primary):
                 checkpoint.save_module(

@@ -1,8 +1,9 @@
 """Stage 4 of a sweep, write: the run folder, the same files for every domain (Racetrack, Bunny World, Qbert,
 MO-Gymnasium): config.json (the spec, the plan, every config, versions; `summary` redraws summary.md),
-metrics.csv, summary.md and figures/. `progress(sweep)` writes what has finished after every agent (so an
-interrupted sweep's folder says what it was and what finished), `results(sweep)` the figures too, at the end or
-when the sweep is stopped. A finished folder can be redrawn from its metrics.csv and config.json alone:
+metrics.csv, summary.md and figures/ (and with --tensorboard DIR each run's event files in DIR, `tensorboard`).
+`progress(sweep)` writes what has finished after every agent (so an interrupted sweep's folder says what it was
+and what finished), `results(sweep)` the figures too, at the end or when the sweep is stopped. A finished
+folder can be redrawn from its metrics.csv and config.json alone:
 
     python -m experiments.sweep.write RUN_DIR     # figures/*.png and summary.md again
 """
@@ -19,7 +20,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 import jax
 import numpy as np
 
-from experiments import figures, front, mo_metrics, report
+from experiments import figures, front, mo_metrics, report, tensorboard_events
 from experiments import presets as P
 from experiments.report import Table
 from gracias_jax.agents import AGENTS
@@ -108,6 +109,21 @@ def results(sweep: Sweep) -> None:
         sweep.fail("figures", e)
     sweep.views.save_maps()
     progress(sweep)
+
+
+def tensorboard(sweep: Sweep, label: str, table: Table) -> None:
+    """--tensorboard DIR: the runs of grid `label` (an agent, or pretrain:<module>) as event files, from the
+    rows of its metrics table, as soon as it has finished (`experiments.tensorboard_events`). The grid's
+    env-steps/s is written only where this process trained it from its first epoch: a resumed grid's time
+    covers only the epochs after its checkpoint. A failed write is a problem, not the agent's failure."""
+    if not sweep.spec.tensorboard or not sweep.plan.primary:
+        return
+    result, timing = sweep.grids.results.get(label), sweep.grids.timing.get(label, {})
+    steps_per_s = timing.get("steps_per_s") if result is not None and result.resumed_at == 0 else None
+    try:
+        tensorboard_events.write_table(sweep.spec.tensorboard, table, steps_per_s)
+    except Exception as e:  # noqa: BLE001 - metrics.csv and the other outputs are still written
+        sweep.fail(f"tensorboard {label}", e)
 
 
 def optimum_by_setting(env: str, settings: Any, setting_params: Any, gamma: float = 1.0) -> dict[str, float]:
