@@ -1,0 +1,115 @@
+"""The multi-objective runs at the discount they train with (issue 36): Deep Sea Treasure against its optimum,
+the preference fronts, resource-gathering and minecart.
+
+Every number from the run's own folder: metrics.csv's discounted test returns (`test_dreturn`, `test_dvec_*`)
+and undiscounted ones (`test_return`, `test_vec_*`), config.json's protocol (discount, exploration) and
+summary (the optimum at the discount and undiscounted, the front's hypervolume, EUM and MUL).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from experiments import report, verdicts
+from experiments.published.core import generator
+from experiments.published.sections.common import _agent, _setting, config, meta, num, stat, table
+from gracias_jax.agents import label_of
+
+
+def _final(folder: str, agent: str, column: str, setting: int | None = None) -> np.ndarray:
+    """Per seed (diverged runs left out): the mean of `column` over the final window."""
+    return report.final_returns(table(folder), _agent(folder, agent), _setting(folder, setting), column=column)
+
+
+def _diverged(folder: str, agent: str) -> int:
+    t = table(folder)
+    sel = (t["agent"] == agent) & (t["diverged"] != 0)
+    return len(set(t["seed"][sel]))
+
+
+@generator
+def mo_d_protocol(folder: str) -> str:
+    """'discount 0.99 (modules and arbitrator), epsilon from 1.0 to 0.05 over the first 10,000 env steps (a
+    tenth of the run)': what the run trained with, from its config.json."""
+    c = config(folder)
+    domain = c["protocol"]["domain_config"]
+    agent = next(iter(c["agents"].values()))
+    total = c["protocol"]["num_epochs"] * c["protocol"]["train_steps_per_epoch"]
+    share = agent["epsilon_decay_steps"] / total
+    return (f"discount {domain['module_gamma']:g} (`module_gamma`) and {domain['arbitrator_gamma']:g} "
+            f"(`arbitrator_gamma`); epsilon from {agent['epsilon_start']:g} to {agent['epsilon_end']:g} over the first "
+            f"{agent['epsilon_decay_steps']:,} of {total:,} training env steps per run ({share:.0%})")
+
+
+@generator
+def mo_d_optimum(folder: str, discounted: bool = True) -> str:
+    """The optimum of the global reward the run records, at its training discount or undiscounted."""
+    m = meta(folder)
+    value = (m["optimum_discounted"] if discounted else m["optimum"])
+    (only,) = value.values()
+    return f"{only:.4g}"
+
+
+@generator
+def mo_d_optimum_table(folder: str) -> str:
+    """Per agent: the final return at the training discount and its share of that optimum, the undiscounted final
+    return and its share, the discounted vector return, the trend of the discounted curve, diverged runs."""
+    m = meta(folder)
+    (best_d,), (best,) = m["optimum_discounted"].values(), m["optimum"].values()
+    objectives = [c[len("test_dvec_"):] for c in table(folder) if c.startswith("test_dvec_")]
+    gamma = m["discount"]
+    lines = [f"| agent | final, discounted (share of {best_d:.4g}) | final, undiscounted (share of {best:.4g}) | "
+             f"discounted vector return ({', '.join(objectives)}) | discounted curve, last half | seeds diverged |",
+             "|---|---|---|---|---|---|"]
+    for a in report.agents_of(table(folder)):
+        d, u = _final(folder, a, "test_dreturn"), _final(folder, a, "test_return")
+        share = lambda x, b: f" ({x.mean() / b:.0%})" if x.size and b > 0 and x.mean() > 0 else ""  # noqa: E731
+        vec = ", ".join(num(float(_final(folder, a, f"test_dvec_{o}").mean()), 2) for o in objectives)
+        curves = report.curves(table(folder), a, _setting(folder, None), "test_dreturn")[1]
+        lines.append(f"| {label_of(a)} | {stat(d, 'pm', 2)}{share(d, best_d)} | {stat(u)}{share(u, best)} | ({vec}) | "
+                     f"{verdicts.trend(curves)} | {_diverged(folder, a)} |")
+    return "\n".join(lines) + f"\n\n(gamma {gamma:g}; mean ± sd over the seeds that did not diverge.)"
+
+
+@generator
+def mo_d_ranking(folder: str, column: str = "test_dreturn") -> str:
+    """Who is the best by the rule on the final discounted return, and how each other agent stands to it."""
+    samples = {a: _final(folder, a, column) for a in report.agents_of(table(folder))}
+    samples = {a: v for a, v in samples.items() if v.size}
+    top, word = verdicts.best(samples)
+    others = []
+    for a, v in samples.items():
+        if a == top:
+            continue
+        where = {1: "above", -1: "below", 0: "within noise of", None: "(one seed) beside"}[verdicts.side(v, samples[top])]
+        others.append(f"{label_of(a)} {where} it")
+    return f"{label_of(top)} {word}; " + ", ".join(others)
+
+
+@generator
+def mo_d_seeds_at_optimum(folder: str, agent: str, tolerance: float = 0.01) -> str:
+    """'2 of 3 seeds': the seeds whose final undiscounted return is within `tolerance` of the optimum."""
+    (best,) = meta(folder)["optimum"].values()
+    t = table(folder)
+    seeds = sorted(set(t["seed"][t["agent"] == agent]))
+    final = _final(folder, agent, "test_return")
+    return f"{int(np.sum(np.abs(final - best) <= tolerance))} of {len(seeds)} seeds"
+
+
+@generator
+def mo_d_wall(folders: Sequence[str]) -> str:
+    """'443 + 412 s': the sweeps' wall times."""
+    return " + ".join(f"{meta(f)['wall_s']:,.0f}" for f in folders) + " s"
+
+
+@generator
+def mo_d_against(folder: str, old_folder: str, column: str = "test_return") -> str:
+    """Per agent, its final return in `folder` against `old_folder`'s by the rule: 'GRACIAS below (-2.8 SE), ...'."""
+    parts = []
+    for a in report.agents_of(table(folder)):
+        new, old = _final(folder, a, column), _final(old_folder, a, column)
+        where = {1: "above", -1: "below", 0: "within noise", None: "no SE"}[verdicts.side(new, old)]
+        parts.append(f"{label_of(a)} {where} ({report.in_ses(new, old)})")
+    return ", ".join(parts)
