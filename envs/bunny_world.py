@@ -70,7 +70,7 @@ import numpy as np
 from flax import struct
 from gymnax.environments import spaces
 
-from envs.core import ModularEnvironment, Observation, check_params
+from envs.core import ModularEnvironment, Observation, check_params, module_reward
 from envs.protocol import Protocol
 from gracias_jax.fields import ARRAY, bounded
 
@@ -119,11 +119,11 @@ class EnvParams:
     food_reward: float = bounded(10.0, paper=10.0)
     death_penalty: float = bounded(-20.0, paper=-20.0)
     time_penalty: float = bounded(-1.0, paper=-1.0)
-    # Module rewards (paper Table 2, setting 1).
-    food_module_food_reward: float = bounded(10.0)
-    food_module_time_penalty: float = bounded(-10.0)
-    predator_module_death_penalty: float = bounded(-20.0)
-    predator_module_time_reward: float = bounded(1.0)
+    # Module rewards (paper Table 2, setting 1); only the module rewards read them (`module_reward`).
+    food_module_food_reward: float = module_reward(bounded(10.0))
+    food_module_time_penalty: float = module_reward(bounded(-10.0))
+    predator_module_death_penalty: float = module_reward(bounded(-20.0))
+    predator_module_time_reward: float = module_reward(bounded(1.0))
 
 
 @struct.dataclass
@@ -241,7 +241,7 @@ def is_free(points: jax.Array, params: EnvParams) -> jax.Array:
     in_square = jnp.all((points >= c) & (points <= params.world_size - c), axis=-1)
     lo = params.walls[:, :2] - c
     hi = params.walls[:, 2:] + c
-    x, y = points[..., 0:1], points[..., 1:2]  # x and y apart: no reduction over a 2-wide axis (4.7x faster)
+    x, y = points[..., 0:1], points[..., 1:2]  # x and y apart: no reduction over a 2-wide axis (faster)
     in_wall = (x >= lo[:, 0]) & (x <= hi[:, 0]) & (y >= lo[:, 1]) & (y <= hi[:, 1]) & _valid_walls(params.walls)
     return in_square & ~jnp.any(in_wall, axis=-1)
 

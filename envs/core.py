@@ -7,11 +7,13 @@ It is gymnax 1.0's `Environment` (pure `reset`/`step` with auto-reset, frozen
   arbitrator's phi_AR(s) and one phi_i(s) per module;
 * `info["module_rewards"]` (shape `[num_modules]`) carries the local rewards r_i
   beside the global reward that `step` returns;
-* `module_names` names the modules in the order of those rewards.
+* `module_names` names the modules in the order of those rewards;
+* a params field that only the module rewards read is declared with `module_reward` (see there).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
@@ -26,6 +28,28 @@ class Observation:
     full: jax.Array  # the monolithic DDQN's input: everything the agent may see
     arbitrator: jax.Array  # phi_AR(s)
     modules: tuple[jax.Array, ...]  # phi_i(s), in the order of `module_names`
+
+
+MODULE_REWARD = "module_reward"  # params field metadata: True when only the module rewards read the field
+
+
+def module_reward(field: Any = dataclasses.MISSING) -> Any:
+    """A params field that only the module rewards read, never the global reward or the dynamics:
+    `finish_module_finish_reward: float = module_reward(bounded(15.0))`, or `module_reward(15.0)`.
+
+    The sweep trains DDQN, which learns from the global reward alone, once per seed for all the reward
+    settings when they differ in such fields only (`experiments.sweep.train.module_rewards_only_differ`);
+    a setting that changes any unmarked field trains DDQN on every setting. Unmarked is always safe: it
+    costs training time, never a wrong number."""
+    if not isinstance(field, dataclasses.Field):
+        field = dataclasses.field(default=field)
+    return dataclasses.field(default=field.default, default_factory=field.default_factory,
+                             metadata={**field.metadata, MODULE_REWARD: True})
+
+
+def module_reward_fields(params: Any) -> frozenset[str]:
+    """The names of the fields of a params dataclass (or instance) declared with `module_reward`."""
+    return frozenset(f.name for f in dataclasses.fields(params) if f.metadata.get(MODULE_REWARD))
 
 
 class ModularEnvironment(environment.Environment):

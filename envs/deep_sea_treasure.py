@@ -70,6 +70,8 @@ class EnvParams(environment.EnvParams):
     max_steps_in_episode: int = bounded(TIME_LIMIT, kind=int, lo=1)
     concave: bool = False  # the concave map (deep-sea-treasure-concave-v0) instead of the convex one
     weights: tuple = bounded((1.0, 1.0), kind=FLOATS)  # global reward = weights @ [treasure, time]
+    # Not `envs.core.module_reward`, though only the modules read it: DDQN trains on every setting, as the
+    # recorded runs did.
     module_scales: tuple = bounded((1.0, 1.0), kind=FLOATS, lo=0, lo_open=True)  # module i learns scale_i * r_i
 
 

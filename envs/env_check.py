@@ -67,9 +67,6 @@ def _fail(env: Any, rule: str, problem: str, fix: str) -> EnvCheckError:
     return EnvCheckError(f"{name} breaks the rule '{rule}': {problem}; {fix}.")
 
 
-RULES = ("module_names", "num_actions", "params", "no Python `if` on a traced value", "array state", "observation",
-         "step outputs", "module_rewards", "final_observation", "jit equals eager", "vmap over keys", "auto-reset",
-         "terminated vs truncated", "action range")
 SKIPPABLE = ("jit equals eager", "vmap over keys")  # the costly ones, which a domain's own tests may do better
 
 # What JAX raises when Python asks a traced value for a concrete bool, int or numpy array (an `if`, `int()`,

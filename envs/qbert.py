@@ -83,6 +83,9 @@ class EnvParams:
     -10 (row 2: -50), survival +1 per step (row 2: +5), the same shape as Bunny
     World's AvoidPredator (death -20, time +1) and consistent with "row 2 is
     row 1 times five".
+
+    The fields are not declared `envs.core.module_reward`, though only the modules read them: DDQN
+    trains on every setting, as the recorded runs did.
     """
 
     death_penalty: float = bounded(-10.0)  # Life: per life lost (or game over)

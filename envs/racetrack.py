@@ -66,7 +66,7 @@ import jax.numpy as jnp
 from flax import struct
 from gymnax.environments import environment, spaces
 
-from envs.core import ModularEnvironment, Observation, check_params
+from envs.core import ModularEnvironment, Observation, check_params, module_reward
 from envs.protocol import Protocol
 from gracias_jax.fields import bounded
 
@@ -103,15 +103,15 @@ class EnvParams(environment.EnvParams):
     collision_penalty: float = bounded(-5.0, paper=-5.0)
     time_penalty: float = bounded(-1.0, paper=-1.0)
     shaping_scale: float = bounded(20.0 / (2.0 * math.pi))
-    # Module rewards (paper Table 1, setting 1).
-    finish_module_finish_reward: float = bounded(15.0)
-    finish_module_time_penalty: float = bounded(-1.0)
+    # Module rewards (paper Table 1, setting 1); only the module rewards read them (`module_reward`).
+    finish_module_finish_reward: float = module_reward(bounded(15.0))
+    finish_module_time_penalty: float = module_reward(bounded(-1.0))
     # The FinishRace module also gets the lap shaping (not in the paper's Table 1): with gamma 0.9
     # a finish at least 60 steps away is worth 0.9^60 ~ 0.002 today, so without it the module
     # has no preference between actions and no modular agent ever leaves the start.
-    finish_module_shaping_scale: float = bounded(20.0 / (2.0 * math.pi))
-    collision_module_collision_penalty: float = bounded(-8.0)
-    collision_module_time_reward: float = bounded(-1.0)
+    finish_module_shaping_scale: float = module_reward(bounded(20.0 / (2.0 * math.pi)))
+    collision_module_collision_penalty: float = module_reward(bounded(-8.0))
+    collision_module_time_reward: float = module_reward(bounded(-1.0))
 
 
 @struct.dataclass

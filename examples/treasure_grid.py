@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from flax import struct
 from gymnax.environments import environment
 
-from envs.core import ModularEnvironment, Observation
+from envs.core import ModularEnvironment, Observation, module_reward
 from envs.protocol import Protocol
 
 SIZE = 6
@@ -34,9 +34,9 @@ class EnvParams(environment.EnvParams):
     treasure_reward: float = 10.0  # the global reward, which the arbitrator and DDQN learn from
     step_cost: float = -0.5
     trap_penalty: float = -5.0
-    treasure_module_reward: float = 10.0  # the module rewards, which the reward settings change
-    treasure_module_step_cost: float = -0.5
-    trap_module_penalty: float = -5.0
+    treasure_module_reward: float = module_reward(10.0)  # the module rewards, which the reward settings change
+    treasure_module_step_cost: float = module_reward(-0.5)
+    trap_module_penalty: float = module_reward(-5.0)
 
 
 @struct.dataclass

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATH_FLAGS = ("--out", "--resume", "--cache-dir")  # flags whose value is a path on this machine
@@ -123,42 +123,3 @@ def refuse_beside_resume(parser: argparse.ArgumentParser, argv: Sequence[str], c
         parser.error(f"--resume takes the resumed {command}'s own flags; {', '.join(others)} cannot change "
                      f"(only {', '.join(may_change) or 'none'} may be given)")
 
-
-def resume_argv(parser: argparse.ArgumentParser, argv: Sequence[str], saved_argv: Callable[[dict], Sequence[str]],
-                command: str, may_change: Sequence[str], not_resumed: dict[str, int]) -> list[str]:
-    """The argv of the run that wrote `--resume DIR`, with `--out DIR` and the allowed extra flags.
-
-    `saved_argv(record)` finds the original argv in DIR/config.json; `not_resumed` maps the
-    flags left out of it (--out, ...) to how many values follow them; only `may_change` flags
-    (which do not change the numbers) may be given beside --resume.
-    """
-    import json
-    import os
-
-    args = parser.parse_args(argv)
-    refuse_beside_resume(parser, argv, command, may_change)
-    record = os.path.join(args.resume, "config.json")
-    try:
-        with open(record) as f:
-            saved = list(saved_argv(json.load(f)))
-    except (OSError, KeyError, ValueError, TypeError) as e:
-        parser.error(f"--resume {args.resume}: no {command} record there ({record}: {e}); give the --out folder "
-                     f"of a {command}")
-    kept, skip = [], 0
-    for a in saved:
-        name = a.split("=")[0]
-        if skip:
-            skip -= 1
-        elif name in not_resumed:
-            skip = 0 if "=" in a else not_resumed[name]
-        else:
-            kept.append(a)
-    extra, skip = [], 0
-    for a in argv:
-        if a == "--resume":
-            skip = 1
-        elif skip:
-            skip = 0
-        elif not a.startswith("--resume="):
-            extra.append(a)
-    return kept + ["--out", args.resume] + extra

@@ -19,7 +19,6 @@ from experiments.presets import plural
 from gracias_jax.agents import AGENTS, label_of
 
 Table = dict[str, np.ndarray]
-KEY_COLUMNS = ("agent", "setting", "seed", "epoch")
 FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the paper's running average)
 
 
@@ -141,14 +140,6 @@ def table_from_rows(rows: Sequence[dict[str, Any]]) -> Table:
         dtype = object if c == "agent" else np.int64 if c in INT_COLUMNS else np.float64
         table[c] = np.asarray(values, dtype=dtype)
     return table
-
-
-def rows_of(table: Table) -> list[dict[str, Any]]:
-    """The inverse of `table_from_rows`: one dict of Python numbers per row."""
-    if not table:
-        return []
-    return [{c: table[c][i].item() if c != "agent" else str(table[c][i]) for c in table}
-            for i in range(len(table["agent"]))]
 
 
 def read_csv(path: str) -> Table:
@@ -306,12 +297,11 @@ def _protocol(env: str) -> Any:
     return protocol(env)
 
 
-def claims(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> list[Claim]:
-    """The paper's qualitative claims (DESIGN section 4) that this run's agents and settings can test.
+def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]:
+    """The paper's qualitative claims (its sections 5.2-5.4) that this run's agents and settings can test.
 
     `comparable`: the domain's setting of paper 5.3 (its PROTOCOL); None reads it from the domain (which
-    imports it). `incomparable` is kept for callers that pass it; GM-Q's degradation is tested on every
-    other setting of the run."""
+    imports it). GM-Q's degradation is tested on every other setting of the run."""
     agents, settings = set(agents_of(table)), settings_of(table)
     fin = lambda a, k: final_returns(table, a, k)
     auc = lambda a, k: mean_returns(table, a, k)
@@ -385,9 +375,9 @@ def claims(table: Table, env: str, comparable: int | None = None, incomparable: 
     return out
 
 
-def claims_markdown(table: Table, env: str, comparable: int | None = None, incomparable: int | None = None) -> str:
+def claims_markdown(table: Table, env: str, comparable: int | None = None) -> str:
     """summary.md's table of `claims`: the paper's words, what this run measured, the rule's verdict."""
-    rows = claims(table, env, comparable, incomparable)
+    rows = claims(table, env, comparable)
     if not rows:
         return "_No claim of the paper is testable with these agents and settings._"
     lines = ["| the paper's claim | measured here | verdict |", "|---|---|---|"]
@@ -411,7 +401,7 @@ CLAIMS_HEADING = "## The paper's claims at this budget"
 def claims_section(table: Table, meta: dict[str, Any]) -> list[str]:
     """summary.md's claims section (also rewritten into published folders by experiments.diagnostics.claims)."""
     return [CLAIMS_HEADING, "", RULE_WORDS + " At small budgets and few seeds these say little.", "",
-            claims_markdown(table, meta["env"], meta.get("comparable"), meta.get("incomparable")), ""]
+            claims_markdown(table, meta["env"], meta.get("comparable")), ""]
 
 
 def budget_markdown(meta: dict[str, Any]) -> list[str]:

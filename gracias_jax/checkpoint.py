@@ -39,8 +39,9 @@ def load_module(path: str) -> tuple[Any, dict[str, Any]]:
     path = os.path.abspath(path)
     if not os.path.isfile(os.path.join(path, _META)):
         raise FileNotFoundError(
-            f"{path} is not a module checkpoint (no {_META}); train one with "
-            "`python -m experiments.pretrain` or gracias_jax.checkpoint.save_module."
+            f"{path} is not a module checkpoint (no {_META}); the sweep's pre-trained presets save one per "
+            "setting and seed under OUT/modules/ (`python -m experiments.sweep --preset pretrained-one`), "
+            "or write one with gracias_jax.checkpoint.save_module."
         )
     with ocp.StandardCheckpointer() as checkpointer:
         params = checkpointer.restore(os.path.join(path, "params"))

@@ -91,7 +91,7 @@ class TrainConfig(EqualFields, SACFields, TD3Fields, DDPGFields, _Shared):
     arbitrator_lr_exponent: float = bounded(1.0)
 
     # Pre-trained modules: frozen[i] keeps module i's parameters fixed (load them with
-    # `gracias_jax.checkpoint.load_modules`). Empty means no module is frozen.
+    # `gracias_jax.checkpoint.load_module`). Empty means no module is frozen.
     frozen_modules: tuple[bool, ...] = bounded((), kind=BOOLS)
 
     def replace(self, **overrides: Any) -> TrainConfig:

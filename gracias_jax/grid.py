@@ -31,8 +31,8 @@ def run_keys(seed: int, num_seeds: int, impl: str = "threefry2x32") -> jax.Array
     """One typed PRNG key per seed index; seed s of a grid is the same key whatever the grid size.
 
     Threefry is the default: its bits under `vmap` equal a run's own, and with its unrolled CPU
-    lowering (`gracias_jax.cpu_rng`) it costs little. `impl="rbg"` (XLA's RngBitGenerator) was
-    measured 1.39x faster before that lowering, but its bits under `vmap` differ from a run alone.
+    lowering (`gracias_jax.cpu_rng`) it costs little. `impl="rbg"` (XLA's RngBitGenerator) was faster
+    before that lowering (docs/benchmarks.md), but its bits under `vmap` differ from a run alone.
     """
     base = jax.random.key(seed, impl=impl)
     return jax.vmap(lambda s: jax.random.fold_in(base, s))(jnp.arange(num_seeds))
@@ -84,8 +84,8 @@ def make_grid(train: Callable[[jax.Array, Any], Any], devices: list | None = Non
 
     Pair (setting s, seed r) runs `train(keys[r], params[s])`: the same random draws as that run
     alone, but not always the same numbers, since batched and single matmuls round differently and
-    an argmax flip then sends the runs apart (on Racetrack from about the second epoch on; DESIGN.md
-    section 5). What holds: the same grid on the same devices gives the same numbers every time.
+    an argmax flip then sends the runs apart (on Racetrack from about the second epoch on). What holds:
+    the same grid on the same devices gives the same numbers every time.
     """
     devices = list(devices or jax.devices())
     runs = jax.jit(shard_runs(jax.vmap(train), Mesh(np.array(devices), ("runs",))))

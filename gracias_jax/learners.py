@@ -58,7 +58,6 @@ class QLearner:
     trainable: tuple[bool, ...] = ()  # per net; empty = all trainable
     network: Any = None  # a flax module: one input -> Q [A]; None = MLP(hidden, num_actions)
     obs_shape: tuple[int, ...] = ()  # one input's shape; empty = (obs_dim,)
-    fuse_next_obs: bool = False  # True: one online forward over [s; s'] (its backward then spans s' too)
 
     @property
     def net(self) -> Any:
@@ -79,13 +78,9 @@ class QLearner:
         return jax.vmap(self.net.apply)(params, obs)
 
     def loss(self, params: Any, target_params: Any, batch: QBatch) -> tuple[jax.Array, jax.Array]:
-        batch_size = batch.obs.shape[1]
-        if self.fuse_next_obs:  # one online forward over s and s': fewer matmuls, but its backward spans s' too
-            q_both = self.q_values(params, jnp.concatenate([batch.obs, batch.next_obs], axis=1))
-            q, q_next_online = q_both[:, :batch_size], jax.lax.stop_gradient(q_both[:, batch_size:])
-        else:  # the default: the backward runs over s alone (the fused one costs ~40% more FLOPs for an MLP)
-            q = self.q_values(params, batch.obs)
-            q_next_online = jax.lax.stop_gradient(self.q_values(params, batch.next_obs))
+        # s and s' in two forwards, not one over [s; s']: the backward then runs over s alone.
+        q = self.q_values(params, batch.obs)
+        q_next_online = jax.lax.stop_gradient(self.q_values(params, batch.next_obs))
         q_next_target = self.q_values(target_params, batch.next_obs)
         per_example = jax.vmap(jax.vmap(losses.double_q_loss))(
             q, batch.action, batch.reward, batch.discount, q_next_target, q_next_online

@@ -22,7 +22,8 @@ from gracias_jax.arbitrators.base import Traits
 from gracias_jax.agent import joint_action
 from gracias_jax.loop import run_steps
 from tests.chain_env import Chain
-from tests.test_learners import GAMMA, Hop, HopParams, mlp, trees_equal
+from tests.helpers import GAMMA, TINY_SWEEP, mlp, trees_equal
+from tests.hop_env import Hop, HopParams
 
 
 # --- a test-only arbitrator: w_i = the first feature of phi_AR(s); its "learning" counts its updates and
@@ -72,10 +73,9 @@ def test_an_arbitrator_defined_in_a_test_trains_through_make_trainer():
 
 def test_an_arbitrator_defined_in_a_test_runs_through_the_sweep(tmp_path):
     from experiments import sweep
-    from tests.test_sweep import TINY
 
     out = tmp_path / "own"
-    flags = TINY + ["--agents", "gracias", "--seeds", "1", "--settings", "1", "--episodes", "10",
+    flags = TINY_SWEEP + ["--agents", "gracias", "--seeds", "1", "--settings", "1", "--episodes", "10",
                     "--set", "arbitrator=first_feature", "--out", str(out)]
     assert sweep.main(flags) == 0
     with open(out / "metrics.csv") as f:

@@ -15,7 +15,7 @@ import gracias_jax as gj
 from gracias_jax import arbitrators, losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch
 from tests.chain_env import Chain
-from tests.test_learners import GAMMA, actor_w, assert_trees_close, critic_q, leaves, mlp, trees_equal
+from tests.helpers import GAMMA, actor_w, assert_trees_close, critic_q, leaves, mlp, trees_equal
 
 TAU = 0.1
 B, K, D = 16, 2, 3

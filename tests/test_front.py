@@ -9,7 +9,8 @@ import os
 import numpy as np
 import pytest
 
-from experiments import figures, front, report, sweep
+from experiments import figures, front, sweep
+from tests.helpers import metrics_rows
 
 
 def test_preferences_span_the_simplex_and_hypervolume_is_exact():
@@ -37,7 +38,7 @@ def test_front_sweep_records_vector_returns_that_score_the_test_return(tmp_path)
         record = json.load(f)["summary"]["front"]
     assert record["preferences"] == {"1": [1.0, 0.0], "6": [0.5, 0.5], "11": [0.0, 1.0]}
     assert record["reference_point"] == [0.0, -25.0] and len(record["true_front"]) == 10
-    rows = report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
+    rows = metrics_rows(out)
     last = {r["setting"]: r["test_return"] for r in rows if r["epoch"] == 1}
     discounted = {r["setting"]: r["test_dreturn"] for r in rows if r["epoch"] == 1}
     weights = {r["setting"]: (r["w_treasure"], r["w_time"]) for r in rows if r["epoch"] == 1}

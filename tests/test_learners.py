@@ -8,56 +8,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from flax import struct
 
 import gracias_jax as gj
-from envs.core import ModularEnvironment, Observation
 from gracias_jax import replay
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
 from gracias_jax.networks import normalize_weights
 from gracias_jax.agent import joint_action, make_agent
 from tests.chain_env import Chain
+from tests.helpers import GAMMA, actor_w, assert_trees_close, critic_q, leaves, mlp, trees_equal
+from tests.hop_env import Hop, HopParams
 
-GAMMA = 0.9
 
-
-# --- numpy forward passes of the flax MLPs ---------------------------------------------------
-
-def mlp(params: dict, x: np.ndarray) -> np.ndarray:
-    """ReLU MLP with a linear last layer, from flax's {'Dense_i': {kernel, bias}}."""
-    layers = [params[f"Dense_{i}"] for i in range(len(params))]
-    x = np.asarray(x, np.float64)
-    for i, layer in enumerate(layers):
-        x = x @ np.asarray(layer["kernel"], np.float64) + np.asarray(layer["bias"], np.float64)
-        if i < len(layers) - 1:
-            x = np.maximum(x, 0.0)
-    return x
-
+# --- numpy forward passes of the flax MLPs (the rest in tests/helpers.py) ---------------------
 
 def module_q(params: dict, net: int, x: np.ndarray) -> np.ndarray:
     """Q of stacked module `net` (QLearner parameters, every leaf [K, ...])."""
     return mlp(jax.tree.map(lambda p: np.asarray(p)[net], params["params"]), x)
-
-
-def actor_w(params: dict, x: np.ndarray) -> np.ndarray:
-    return (np.tanh(mlp(params["params"]["MLP_0"], x)) + 1.0) / 2.0
-
-
-def critic_q(params: dict, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    return mlp(params["params"]["MLP_0"], np.concatenate([x, w], axis=-1))[..., 0]
-
-
-def leaves(tree) -> list[np.ndarray]:
-    return [np.asarray(x) for x in jax.tree.leaves(tree)]
-
-
-def assert_trees_close(a, b, **kw) -> None:
-    for x, y in zip(leaves(a), leaves(b), strict=True):
-        np.testing.assert_allclose(x, y, **kw)
-
-
-def trees_equal(a, b) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(leaves(a), leaves(b), strict=True))
 
 
 # --- Double-DQN ------------------------------------------------------------------------------
@@ -255,39 +221,6 @@ def test_arbiq_takes_the_chosen_modules_greedy_action(chain_agents):
 
 
 # --- the trainer's step: what it stores, when it learns, what its targets bootstrap ----------
-
-@struct.dataclass
-class HopState:
-    time: jax.Array
-
-
-@struct.dataclass
-class HopParams:
-    terminal: float = 1.0  # 1: the step terminates; 0: it is cut by the time limit (truncation)
-    max_steps_in_episode: int = 1
-
-
-class Hop(ModularEnvironment):
-    """One step per episode, one action: from x0 = (1, 0) to the final x1 = (1, 1), reward 1
-    (module rewards 1 and -2). Every transition is identical, so a minibatch's loss is one number."""
-
-    module_names = ("a", "b")
-    params_class = HopParams
-    num_actions = 1
-
-    def _obs(self, state: HopState) -> Observation:
-        x = jnp.stack([1.0, state.time]).astype(jnp.float32)
-        return Observation(full=x, arbitrator=x, modules=(x, x[::-1]))
-
-    def reset_env(self, key, params):
-        state = HopState(jnp.zeros((), jnp.float32))
-        return self._obs(state), state
-
-    def step_env(self, key, state, action, params):
-        state = HopState(state.time + 1.0)
-        rewards = {"module_rewards": jnp.array([1.0, -2.0], jnp.float32)}
-        return self._obs(state), state, jnp.float32(1.0), params.terminal > 0.5, rewards
-
 
 LEARNING_STARTS = 4
 

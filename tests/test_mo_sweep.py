@@ -12,7 +12,8 @@ from tests.optional import require
 
 require("mo_gymnasium", 'pip install -e ".[mo]"')
 
-from experiments import figures, report, sweep  # noqa: E402
+from experiments import figures, sweep  # noqa: E402
+from tests.helpers import metrics_rows  # noqa: E402
 
 TINY = ["--env", "mo:deep-sea-treasure-v0", "--agents", "gmq", "--settings", "1,2", "--seeds", "1", "--episodes", "20",
         "--num-envs", "2", "--steps-per-epoch", "40", "--test-episodes", "2", "--set", "buffer_size=100",
@@ -31,7 +32,7 @@ def test_tiny_sweep_writes_the_run_folder_and_resumes(tmp_path):
         record = json.load(f)
     assert record["env"] == "mo:deep-sea-treasure-v0" and record["env_params"]["setting 1"]["weights"] == [1.0, 0.5]
     assert record["module_names"] == ["objective_0", "objective_1"] and record["spec"]["domain_set"] == {"num_envs": 2}
-    rows = report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
+    rows = metrics_rows(out)
     assert [(r["setting"], r["epoch"], r["env_steps"]) for r in rows] == [(1, 1, 40), (1, 2, 80), (2, 1, 40), (2, 2, 80)]
     # setting 2 scales objective 0's module reward by 10: the same trajectory (same keys, epsilon ~1), larger losses
     by = {(r["setting"], r["epoch"]): r for r in rows}

@@ -115,12 +115,12 @@ def test_killed_ram_sweep_resumes_on_the_same_games(tmp_path):
     """Killed after the checkpoint of epoch 2 and resumed, a RAM sweep writes the very metrics.csv of an
     uninterrupted one: the games were saved with the checkpoint and restored, not replaced."""
     from experiments import sweep
-    from tests.test_qbert_train import Killed, _raise_killed
+    from tests.helpers import Killed, raise_killed
 
     whole, cut = str(tmp_path / "whole"), str(tmp_path / "cut")
     assert sweep.run(RAM_SWEEP + ["--out", whole]).exit_code == 0
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(os, "kill", _raise_killed)
+        patch.setattr(os, "kill", raise_killed)
         with pytest.raises(Killed):
             sweep.run(RAM_SWEEP + ["--out", cut, "--debug-kill-after-checkpoints", "2"])
     games = os.path.join(cut, "checkpoints", "ddqn", "run0", "state", "games")

@@ -10,6 +10,7 @@ import os
 
 import pytest
 
+from tests.helpers import Killed, metrics_rows, raise_killed
 from tests.optional import require
 
 require("ale_py", "pip install '.[atari]'")
@@ -30,15 +31,6 @@ SMOKE = ["--env", "qbert", "--steps", "3000", "--epoch-steps", "1000", "--num-en
          "--learning-starts", "2900", "--agents", "gracias", "--settings", "1", "--seeds", "1", "--num-threads", "1",
          "--set", "epsilon_decay_steps=3000", "--set", "target_update_period=50", "--quiet", "--map-episodes", "0",
          "--gif-frames", "0"]
-
-
-class Killed(BaseException):
-    """Stands in for the SIGKILL of --debug-kill-after-checkpoints (not an Exception: the sweep would catch it
-    as an agent's failure and go on)."""
-
-
-def _raise_killed(pid, sig):
-    raise Killed
 
 
 def _saved(state_dir: str) -> dict:
@@ -64,7 +56,7 @@ def smoke(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("qbert"))
     state_dir = os.path.join(out, "checkpoints", "gracias", "run0", "state")
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(os, "kill", _raise_killed)
+        patch.setattr(os, "kill", raise_killed)
         with pytest.raises(Killed):
             sweep.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
     killed = dict(_saved(state_dir), checkpoint_steps=sorted(os.listdir(state_dir)),
@@ -79,15 +71,9 @@ def smoke(tmp_path_factory):
     return result
 
 
-def _rows(out):
-    from experiments import report
-
-    return report.rows_of(report.read_csv(os.path.join(out, "metrics.csv")))
-
-
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_smoke_training_writes_finite_metrics(smoke):
-    rows = _rows(smoke.out)
+    rows = metrics_rows(smoke.out)
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
     assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0, 3000.0]
     last = rows[-1]
@@ -132,7 +118,7 @@ def test_killed_sweep_resumes_with_new_games_and_finishes(smoke):
     assert not smoke.killed["csv"]  # the sweep writes an agent's rows when its grid is done
     saved = smoke.killed["metrics"]["test_return"]  # epochs 1, 2 in the checkpoint, NaN after
     assert np.isfinite(saved[:2]).all() and np.isnan(saved[2:]).all()
-    rows = _rows(smoke.out)
+    rows = metrics_rows(smoke.out)
     assert [r["test_return"] for r in rows[:2]] == pytest.approx(saved[:2].tolist(), rel=1e-5)  # kept as saved
     assert smoke.restarts == 1  # the run went on from its checkpoint, with new ALE games
     run = os.path.join(smoke.out, "checkpoints", "gracias", "run0")
@@ -172,7 +158,7 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path):
                         "--learning-starts", "100", "--agents", "arbiq", "--settings", "1", "--seeds", "2",
                         "--num-threads", "1", "--set", "arbitrator_lr=1e38", "--quiet", "--out", str(tmp_path)])
     assert result.exit_code == 0
-    rows = _rows(str(tmp_path))
+    rows = metrics_rows(str(tmp_path))
     assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, e, 1) for e in (1, 2, 3)] + \
         [(1, e, 1) for e in (1, 2, 3)]  # a diverged run: every row diverged=1, NaN from its epoch on
     assert [math.isnan(r["test_return"]) for r in rows[:3]] == [False, True, True]
@@ -187,7 +173,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     rewrites the file, then this test fails to say so)."""
     from tests import trainer_references as refs
 
-    got = refs.smoke_record(_rows(smoke.out), smoke.results["gracias"].learners)
+    got = refs.smoke_record(metrics_rows(smoke.out), smoke.results["gracias"].learners)
     if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
         os.makedirs(os.path.dirname(refs.SMOKE_PATH), exist_ok=True)
         with open(refs.SMOKE_PATH, "w") as f:

@@ -20,10 +20,11 @@ import pytest
 from flax import struct
 
 from experiments import report, sweep
-from gracias_jax.chunked_grid import (GridMemoryError, GridResult, check_memory, flat_inputs, make_runs, run_grid,
+from gracias_jax.chunked_grid import (GridMemoryError, check_memory, flat_inputs, make_runs, run_grid,
                                       stack_settings)
 from gracias_jax.config import make_config
 from tests.chain_env import Chain
+from tests.helpers import fake_grid_result
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = ["--env", "racetrack", "--episodes", "30", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
@@ -120,18 +121,6 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_
     assert saved == [1, 4] and stopped.diverged_at[0, 0] == 1  # after epoch 2 (index 1) it saves as finished
     np.testing.assert_allclose(stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0],
                                rtol=1e-5, atol=1e-6)  # NaN where NaN; a grid of 1 run vs one of 4: two programs
-
-
-def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> GridResult:
-    """A `GridResult` with finite metrics of the right shapes, for tests of what the sweep writes."""
-    rng = np.random.default_rng(0)
-    shape = (num_settings, num_seeds, num_epochs)
-    metrics = {name: rng.normal(size=shape) for name in
-               ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")}
-    metrics.update(env_steps=np.broadcast_to(np.arange(1.0, num_epochs + 1), shape), train_episodes=np.ones(shape),
-                   module_loss=np.ones(shape + (num_modules,)), weights=np.full(shape + (num_modules,), 0.5))
-    return GridResult(metrics=metrics, learners=None, diverged_at=np.full((num_settings, num_seeds), -1),
-                      compile_s=0.0, run_s=1.0)
 
 
 def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):

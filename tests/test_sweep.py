@@ -19,10 +19,9 @@ from experiments import report, sweep, tensorboard_events
 from experiments.sweep import write
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
+from tests.helpers import TINY_SWEEP, fake_grid_result
 
-TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
-        "--settings", "1,5", "--map-episodes", "2", "--gif-frames", "4", "--set", "learning_starts=32", "--quiet",
-        "--fast-compile", "--cache-dir", ""]
+TINY = TINY_SWEEP
 
 
 @pytest.fixture(autouse=True)
@@ -201,15 +200,14 @@ def _qbert_rows(finals: dict[tuple[str, int], list[float]]) -> list[dict]:
             for (a, k), values in finals.items() for r, value in enumerate(values) for e in (1, 2)]
 
 
-def test_qbert_rows_round_trip_and_a_diverged_run_is_left_out_whole():
+def test_qbert_rows_become_a_table_and_a_diverged_run_is_left_out_whole():
     rows = _qbert_rows({("gracias", 1): [10.0, 20.0]})
     rows[3]["diverged"] = 1  # seed 1's last epoch (a Qbert run marks only the epoch that diverged)
     rows[3]["test_return"] = float("nan")
     table = report.table_from_rows(rows)
     assert table["seed"].dtype == np.int64 and table["agent"].dtype == object
-    back = report.rows_of(table)
-    assert [r["epoch"] for r in back] == [1, 2, 1, 2] and back[0] == rows[0]
-    assert np.isnan(back[3]["test_return"])
+    assert table["epoch"].tolist() == [1, 2, 1, 2] and {c: table[c][0] for c in rows[0]} == rows[0]
+    assert np.isnan(table["test_return"][3])
     _, values = report.curves(table, "gracias", 1)
     np.testing.assert_array_equal(values, [[10.0, 10.0]])  # seed 1 out entirely, its finite epoch 1 too
     assert report.curves(table, "gracias", 1, include_diverged=True)[1].shape == (2, 2)
@@ -314,7 +312,6 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
 
 def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, monkeypatch):
     import gracias_jax.chunked_grid
-    from tests.test_reliability import fake_grid_result
 
     grids = []
 
@@ -355,6 +352,24 @@ def test_settings_that_differ_beyond_module_rewards_train_ddqn_on_each():
     assert not GridRunner(SimpleNamespace(setting_params=settings[:1]), []).once_per_seed(ddqn)  # one setting
     other_global = [settings[0], settings[1].replace(death_penalty=-50.0)]  # the global reward differs
     assert not GridRunner(SimpleNamespace(setting_params=other_global), []).once_per_seed(ddqn)
+
+
+def test_every_domain_trains_ddqn_once_per_seed_where_the_field_names_said_it_did():
+    """The fields' declarations (`envs.core.module_reward`) decide as the names did before them (every field
+    that differs between the settings has "_module_" in its name), on every registered domain's settings."""
+    import importlib.util
+
+    import envs
+    from experiments.sweep.train import differing_fields, module_rewards_only_differ
+
+    names = [*envs.names(), "examples.treasure_grid"]
+    names += ["mo:deep-sea-treasure-v0"] if importlib.util.find_spec("mo_gymnasium") else []
+    once = {}
+    for name in names:
+        params = [envs.reward_settings(name, k) for k in range(1, len(envs.domain(name).REWARD_SETTINGS) + 1)]
+        once[name] = module_rewards_only_differ(params)
+        assert once[name] == all("_module_" in f for f in differing_fields(params)), name
+    assert [n for n in names if once[n]] == ["bunny_world", "racetrack", "examples.treasure_grid"]
 
 
 def test_recorded_commands_name_paths_relative_to_the_repository_root():

@@ -3,8 +3,6 @@ the compiled run checked against eager execution, per-run execution and learning
 
 from __future__ import annotations
 
-import dataclasses
-
 import chex
 import jax
 import jax.extend
@@ -18,7 +16,6 @@ import gracias_jax as gj
 from gracias_jax import losses, replay
 from gracias_jax.checkpoint import load_module, save_module
 from gracias_jax.grid import make_grid, run_keys
-from gracias_jax.learners import QBatch, QLearner
 from gracias_jax.agent import joint_action
 from tests.chain_env import Chain
 
@@ -48,21 +45,6 @@ def test_double_q_loss_gradient_flows_only_through_q_of_s():
     np.testing.assert_allclose(grad[0], [-(1.0 + 0.5 * 2.0), 0.0])  # d/dq0 of 0.5 (2 - q0)^2 at q0 = 0
     np.testing.assert_allclose(grad[1], [0.0, 0.0])
     np.testing.assert_allclose(grad[2], [0.0, 0.0])
-
-
-def test_q_loss_is_the_same_with_s_and_s_prime_in_one_forward_or_apart():
-    """Both of QLearner's online-forward layouts compute the same loss and gradient."""
-    learner = QLearner(num_nets=2, obs_dim=3, num_actions=4, hidden=(8,), learning_rate=1e-2, target_update_period=5)
-    state = learner.init(jax.random.PRNGKey(0))
-    k_obs, k_next, k_act, k_r = jax.random.split(jax.random.PRNGKey(1), 4)
-    batch = QBatch(obs=jax.random.normal(k_obs, (2, 6, 3)), action=jax.random.randint(k_act, (2, 6), 0, 4),
-                   reward=jax.random.normal(k_r, (2, 6)), discount=jnp.full((2, 6), 0.9),
-                   next_obs=jax.random.normal(k_next, (2, 6, 3)))
-    target = jax.tree.map(lambda x: x + 0.1, state.params)  # a target net unlike the online one
-    fused, apart = (jax.grad(dataclasses.replace(learner, fuse_next_obs=f).loss, has_aux=True)(state.params, target, batch)
-                    for f in (True, False))
-    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), fused, apart)
-    assert float(jnp.abs(fused[1]).sum()) > 0
 
 
 def test_threefry_lowers_unrolled_on_the_cpu_with_the_known_answer():

@@ -79,7 +79,7 @@ def folder_claims(folder: str) -> list[report.Claim]:
     """The claims of one run folder, as its summary.md states them (the same call)."""
     meta = folder_meta(folder)
     table = report.read_csv(os.path.join(folder, "metrics.csv"))
-    return report.claims(table, meta["env"], meta.get("comparable"), meta.get("incomparable"))
+    return report.claims(table, meta["env"], meta.get("comparable"))
 
 
 def cell(claim: report.Claim) -> str:
@@ -138,8 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             folder = os.path.join(args.results, name)
             meta = folder_meta(folder)
             table = report.read_csv(os.path.join(folder, "metrics.csv"))
-            print(f"\n## {name}\n\n" + report.claims_markdown(table, meta["env"], meta.get("comparable"),
-                                                               meta.get("incomparable")))
+            print(f"\n## {name}\n\n" + report.claims_markdown(table, meta["env"], meta.get("comparable")))
     return 0
 
 

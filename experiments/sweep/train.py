@@ -22,6 +22,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from envs.core import module_reward_fields
 from experiments import front, report
 from experiments.agent_views import AgentViews
 from experiments.progress import Progress
@@ -211,7 +212,7 @@ class GridRunner:
         """Whether `config`'s runs train once per seed and stand for every setting of this sweep: DDQN
         (`trains_once_per_seed`), when the settings differ in module-reward fields only."""
         return (trains_once_per_seed(config) and len(self.plan.setting_params) > 1
-                and all("_module_" in name for name in differing_fields(self.plan.setting_params)))
+                and module_rewards_only_differ(self.plan.setting_params))
 
     def diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
         """The (setting index, seed) runs the guard stopped, each named in `problems`."""
@@ -231,8 +232,8 @@ class GridRunner:
 
 
 def trains_once_per_seed(config: TrainConfig) -> bool:
-    """DDQN learns from the global reward alone, which no reward setting changes (they set module
-    rewards only), and seed r has the same key on every setting: one run per seed stands for all."""
+    """DDQN learns from the global reward alone, and seed r has the same key on every setting: one run per
+    seed stands for all the settings when they change nothing it sees (`module_rewards_only_differ`)."""
     return AGENTS[config.agent].modules == "full"
 
 
@@ -242,6 +243,13 @@ def on_every_setting(result: GridResult, num_settings: int) -> GridResult:
     flat = lambda x: np.tile(np.asarray(x), (num_settings,) + (1,) * (np.ndim(x) - 1))  # [R] -> [S * R], setting-major  # noqa: E731
     return dataclasses.replace(result, metrics={k: tile(v) for k, v in result.metrics.items()},
                                learners=jax.tree.map(flat, result.learners), diverged_at=tile(result.diverged_at))
+
+
+def module_rewards_only_differ(params: list[Any]) -> bool:
+    """Whether the reward settings `params` differ only in fields that the domain declares read by the module
+    rewards alone (`envs.core.module_reward` in its params dataclass): the global reward, the dynamics and the
+    observations are then the same on every setting."""
+    return set(differing_fields(params)) <= module_reward_fields(params[0])
 
 
 def differing_fields(params: list[Any]) -> list[str]:
