@@ -305,7 +305,7 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
     assert old_folder == text  # a folder written before domains declared their budget redraws the same
     assert "## Budget" in text and "trained 400 of the paper's 2000 episodes per run (20%)" in text
     assert "would take about 8 min of training here (2 devices)" in text  # (60 + 36) s x 2000 / 400
-    assert "GM-Q's loss under incomparable scales shows from about 300 episodes" in text
+    assert "docs/results/sensitivity-racetrack: a short run shows less" in text  # the domain's budget note
     full = open(report.write_summary(str(tmp_path / "full.md"), {}, dict(meta, episodes=2000))).read()
     assert "## Budget" not in full
 
