@@ -113,3 +113,57 @@ def mo_d_against(folder: str, old_folder: str, column: str = "test_return") -> s
         where = {1: "above", -1: "below", 0: "within noise", None: "no SE"}[verdicts.side(new, old)]
         parts.append(f"{label_of(a)} {where} ({report.in_ses(new, old)})")
     return ", ".join(parts)
+
+
+def _scores(folder: str) -> dict:
+    return meta(folder)["front"]["numbers"]
+
+
+def _cell(values: list, digits: int = 2, share_of: float | None = None) -> str:
+    kept = np.asarray([v for v in values if v is not None], float)
+    if not kept.size:
+        return "-"
+    text = stat(kept, "pm" if kept.size > 1 else "mean", digits)
+    return text + (f" ({kept.mean() / share_of:.0%})" if share_of else "")
+
+
+@generator
+def mo_d_front_table(folders: Sequence[str], labels: Sequence[str]) -> str:
+    """Per folder and agent: hypervolume (share of the true front's), EUM and MUL of each seed's points over the
+    preferences, at the training discount and undiscounted, mean ± sd over seeds; first the true front's own."""
+    lines = ["| agent | HV, discounted | EUM, discounted | MUL, discounted | HV, undiscounted | EUM, undiscounted | "
+             "MUL, undiscounted |", "|---|---|---|---|---|---|---|"]
+    true = _scores(folders[0])["true"]
+    lines.append("| the true front | " + " | ".join(
+        num(true[kind][m], 2) for kind in ("discounted", "undiscounted") for m in ("hypervolume", "eum", "mul")) + " |")
+    for folder, label in zip(folders, labels):
+        numbers = _scores(folder)
+        for a in numbers["discounted"]:
+            cells = []
+            for kind in ("discounted", "undiscounted"):
+                per_seed = numbers[kind][a]
+                cells += [_cell([s["hypervolume"] for s in per_seed], share_of=numbers["true"][kind]["hypervolume"]),
+                          _cell([s["eum"] for s in per_seed]), _cell([s["mul"] for s in per_seed])]
+            lines.append(f"| {label_of(a)}{label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+@generator
+def mo_d_front_facts(folder: str) -> str:
+    """'11 preferences from (1, 0) to (0, 1); reference point (0, -25); EUM and MUL over 101 weights'."""
+    f = meta(folder)["front"]
+    prefs = list(f["preferences"].values())
+    show = lambda p: "(" + ", ".join(f"{x:g}" for x in p) + ")"  # noqa: E731
+    return (f"{len(prefs)} preferences from {show(prefs[0])} to {show(prefs[-1])}; hypervolume reference point "
+            f"{show(f['reference_point'])}; EUM and MUL over {f['numbers']['weights']}")
+
+
+@generator
+def mo_d_front_rank(folder: str, kind: str = "discounted", measure: str = "hypervolume") -> str:
+    """The agents by a front measure with the rule (seeds as samples): 'DDQN the best; ...'."""
+    numbers = _scores(folder)[kind]
+    samples = {a: np.asarray([s[measure] for s in v if s[measure] is not None], float) for a, v in numbers.items()}
+    top, word = verdicts.best(samples)
+    others = [f"{label_of(a)} {({1: 'above', -1: 'below', 0: 'within noise of', None: 'beside'})[verdicts.side(v, samples[top])]} it"
+              for a, v in samples.items() if a != top]
+    return f"{label_of(top)} {word}; " + ", ".join(others)
