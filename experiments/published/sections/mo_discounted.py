@@ -167,3 +167,23 @@ def mo_d_front_rank(folder: str, kind: str = "discounted", measure: str = "hyper
     others = [f"{label_of(a)} {({1: 'above', -1: 'below', 0: 'within noise of', None: 'beside'})[verdicts.side(v, samples[top])]} it"
               for a, v in samples.items() if a != top]
     return f"{label_of(top)} {word}; " + ", ".join(others)
+
+
+@generator
+def mo_d_protocol_all(folders: Sequence[str]) -> str:
+    """What every one of `folders` trained with, if they agree (else an error naming the one that differs):
+    the discount and the share of each run's training env steps over which epsilon decays."""
+    seen = {}
+    for folder in folders:
+        c = config(folder)
+        agent = next(iter(c["agents"].values()))
+        total = c["protocol"]["num_epochs"] * c["protocol"]["train_steps_per_epoch"]
+        seen[folder] = (c["protocol"]["domain_config"]["module_gamma"], c["protocol"]["domain_config"]["arbitrator_gamma"],
+                        agent["epsilon_start"], agent["epsilon_end"], round(agent["epsilon_decay_steps"] / total, 6))
+    first = next(iter(seen.values()))
+    for folder, value in seen.items():
+        if value != first:
+            raise ValueError(f"{folder} trained with {value}, {folders[0]} with {first}: say them apart")
+    module, arbitrator, start, end, share = first
+    return (f"discount {module:g} (`module_gamma`) and {arbitrator:g} (`arbitrator_gamma`); epsilon from {start:g} "
+            f"to {end:g} over the first {share:.0%} of each run's training env steps")
