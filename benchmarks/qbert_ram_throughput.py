@@ -2,7 +2,8 @@
 
     python -m benchmarks.qbert_ram_throughput --agents gracias,gmq,arbiq,ddqn --steps 2000 --repeats 3
 
-The ceiling is `envs.qbert_ram.RamGames.step`, the host call's body, from a plain Python loop: E games,
+The ceiling is the host call's body (`envs.host_env.HostCalls.step` on `envs.qbert_ram.RamGames`, the step,
+the same-step restarts and the packing) from a plain Python loop: E games,
 random paper actions, RAM read and encoded, no JAX at all. Each agent's side is one compiled `lax.scan`
 of `steps` vector steps of `make_trainer(...).train_step` on the same E games (acting, the host call, the
 reward decomposition, replay writes and one update of every learner per vector step), learning from the
@@ -26,10 +27,11 @@ from benchmarks.qbert_throughput import alternate_medians, machine_line
 
 
 def time_ale(num_envs: int, steps: int, repeats: int, seed: int, observation: str) -> Iterator[tuple[float]]:
-    """Each next(): env-steps/s of `steps` calls of RamGames.step from Python (the ceiling)."""
+    """Each next(): env-steps/s of `steps` calls of the host call's body from Python (the ceiling)."""
+    from envs.host_env import HostCalls
     from envs.qbert_ram import RamGames
 
-    games = RamGames(num_envs, 0.0, 30, 108_000, observation)
+    games = HostCalls(RamGames(num_envs, 0.0, 30, 108_000, observation), "qbert_ram")
     token, _ = games.reset(np.uint32(0), np.arange(num_envs) + seed)
     rng = np.random.default_rng(seed)
     for _ in range(repeats + 1):  # the first is a warm-up
@@ -94,7 +96,7 @@ def main() -> None:
     print(machine_line(args, load_before, f"qbert_ram ({args.observation}), {args.num_envs} games per run, "
                        f"{args.steps} vector steps x {args.repeats} repeats", "after (other jobs share these cores)"))
     print()
-    print("| agent | ALE alone (RamGames.step, Python loop): env-steps/s | training: env-steps/s | training / ALE |")
+    print("| agent | ALE alone (host call body, Python loop): env-steps/s | training: env-steps/s | training / ALE |")
     print("|---|---:|---:|---:|")
     for agent, ale, train in rows:
         print(f"| {agent} | {ale:,.0f} | {train:,.0f} | {train / ale:.2f} |")

@@ -3,7 +3,8 @@
 A domain is a module (`envs/<name>.py`, or any importable `package.module`) that exports
 `ENV_CLASS` and `REWARD_SETTINGS`, and optionally `PROTOCOL`, `ENV_KWARGS`, `check_relations`,
 `render`, `draw` and `map_layout`: `envs/registry.py` lists them and resolves every name (a
-registered one, a module path, or `mo:<gym id>`). `docs/own_domain.md` writes one from scratch.
+registered one, a module path, or `mo:<gym id>`). `docs/own_domain.md` writes one from scratch, in
+JAX or as a plain-Python simulator (`HostSimulator` and `HostEnv`, `envs/host_env.py`).
 """
 
 from __future__ import annotations
@@ -18,13 +19,14 @@ import numpy as np
 from envs import param_checks
 from envs.env_check import EnvCheckError, check_env
 from envs.core import ModularEnvironment, Observation
+from envs.host_env import HostEnv, HostSimulator
 from envs.protocol import Protocol
 from envs.registry import domain, names, protocol, register
 from gracias_jax import fields
 
 __all__ = ["make", "reward_settings", "render", "draw", "can_draw", "names", "check", "parse_overrides",
            "Observation", "ModularEnvironment", "register", "domain", "protocol", "Protocol", "check_env",
-           "EnvCheckError"]
+           "EnvCheckError", "HostEnv", "HostSimulator"]
 
 _domain = domain  # the one lookup (envs/registry.py)
 
@@ -58,7 +60,8 @@ def check(name: str, params: Any) -> None:
     """Refuse (one-line ValueError) params of `name` with a field of the wrong type or range, or fields that
     contradict each other (the domain's `check_relations`). Concrete, unbatched params only: never in a step."""
     param_checks.validate(params, f"{name}: ")
-    relations = getattr(_domain(name), "check_relations", None)
+    found = _domain(name)  # its own check_relations, else its env class's (HostEnv's: one scale per module)
+    relations = getattr(found, "check_relations", None) or getattr(found.ENV_CLASS, "check_relations", None)
     if relations is not None:
         try:
             relations(params)

@@ -34,7 +34,10 @@ tests check them more thoroughly.
 
 An env with a `num_envs` attribute steps a batch of host-side games (Qbert's ALE games): every array
 carries a leading `[num_envs]` axis, and the pure-JAX rules (jit equals eager, vmap, auto-reset,
-terminated vs truncated) are not checked on it, since those games live outside JAX.
+terminated vs truncated) are not checked on it, since those games live outside JAX. A plain-Python
+simulator (`envs.host_env.HostEnv`: MO-Gymnasium, Qbert on RAM, examples.forage) is held to the host
+rules of `envs/host_check.py` instead: its outputs' shapes, reset seeding the games, final observations,
+its episode cap, and snapshot/restore giving back the same games.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.core import ModularEnvironment, Observation, check_params
+from envs.host_env import HostEnv
 
 ROLLOUT_CAP = 12  # the time limit the rollout rules run under: a short episode shows truncation cheaply
 # The check's own programs (vmap, rollout) run once on a few steps: compiling them fast is what counts.
@@ -144,6 +148,10 @@ def check_env(env: ModularEnvironment, params: Any = None, key: jax.Array | None
         check_params(env, params)
     except ValueError as e:
         raise _fail(env, "params", str(e), "pass one setting, e.g. envs.make(name)[1]") from None
+    if isinstance(env, HostEnv):
+        from envs import host_check  # it imports this module's helpers
+
+        host_check.check_host_outputs(env)  # before any host call under JAX, whose errors name no method
     games = getattr(env, "num_envs", None)
     batch = () if games is None else (int(games),)
     k_reset, k_step, k_rest = jax.random.split(key, 3)
@@ -162,6 +170,8 @@ def check_env(env: ModularEnvironment, params: Any = None, key: jax.Array | None
         if "vmap over keys" not in skip:
             _check_vmap(env, (reset, step), k_reset, k_step, k_rest, params, compiler_options)
         _check_rollout(env, k_rest, params, compiler_options)
+    elif isinstance(env, HostEnv):  # a plain-Python simulator: its own rules (envs/host_check.py)
+        host_check.check_host_rollouts(env, params, k_rest, compiler_options)
 
 
 @functools.lru_cache(maxsize=None)

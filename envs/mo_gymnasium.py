@@ -10,15 +10,15 @@ setting's `module_scales[i]`, and the global reward (the arbitrator's and DDQN's
 scalarisation `weights @ r` of the raw vector (`--env-set weights=(...)`, default all ones, as
 MO-Gymnasium's `LinearReward`).
 
-* **Batched, on the host, like Qbert.** One env object owns `num_envs` MO-Gymnasium games (Python
-  objects); `reset`/`step` take and return arrays with that leading axis and are reached from inside
-  `jit`/`lax.scan` by one `io_callback(ordered=False)` per call (all E games in it), ordered by a
-  token threaded reset -> step -> step (DESIGN.md section 3: never `pure_callback` for stepping).
-  Do not `jax.vmap` them (it raises).
+* **Batched, on the host, like Qbert on RAM**: a plain-Python simulator (`envs.host_env`, whose
+  `HostEnv` holds the io_callback, the token and the packed outputs). One env object owns `num_envs`
+  MO-Gymnasium games (Python objects, `MOGames`); `reset`/`step` take and return arrays with that
+  leading axis, one host call per vector step. Do not `jax.vmap` them (it raises).
 * **Auto-reset in the same step**, as gymnax: a game whose episode ended is reset at once, the
   returned observation is the new episode's first and `info["final_observation"]` holds the true
   last one (what the replay stores as next observation). Reset seeds come from the key
   (`reset_seeds`); later episodes of a game continue that game's own RNG, as `env.reset()` does.
+  The games are not saved with a checkpoint: a resumed run gets new ones.
 * **Observations** are flattened (`Discrete(n)` one-hot, as `gymnasium.spaces.flatten`; `Box` to one
   vector) and every element whose bounds are both finite is scaled to [0, 1] by
   (x - low) / (high - low); an element with an infinite bound (or high == low) is passed through
@@ -44,10 +44,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from gymnax.environments import spaces
-from jax.experimental import io_callback
 
-from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
+from envs.host_env import HostEnv, HostSimulator, HostState, HostStep
 from envs.protocol import Protocol
 from gracias_jax.fields import FLOATS, bounded
 
@@ -82,14 +80,6 @@ class MOParams:
 
     weights: tuple = bounded((1.0,), kind=FLOATS)  # global reward = weights @ r (MO-Gymnasium's LinearReward)
     module_scales: tuple = bounded((1.0,), kind=FLOATS, lo=0, lo_open=True)  # module i learns module_scales[i] * r_i
-
-
-@struct.dataclass
-class MOState:
-    token: jax.Array  # uint32: threads the host calls in order
-    obs: jax.Array  # float32 [E, D]: the current (scaled, flat) observations
-    episode_return: jax.Array  # float32 [E]: global reward so far this episode
-    episode_length: jax.Array  # int32 [E]
 
 
 def require_mo() -> Any:
@@ -170,16 +160,20 @@ def scaling(low: np.ndarray | None, high: np.ndarray | None, dim: int) -> tuple[
     return offset.astype(np.float32), factor.astype(np.float32)
 
 
-class HostGames:
-    """`n` MO-Gymnasium games stepped one after another in one host call, with same-step auto-reset."""
+class MOGames(HostSimulator):
+    """`n` MO-Gymnasium games stepped one after another in one host call (`envs.host_env`): the vector reward
+    is the module rewards (the env weighs and scales them in JAX, `MOGymnasium.rewards`)."""
 
     def __init__(self, info: dict[str, Any], n: int, max_episode_steps: int | None = None) -> None:
+        super().__init__(n)
         cap = max_episode_steps or (None if info["time_limit"] else info["episode_cap"])
         self.games = [_make(info["env_id"], cap) for _ in range(n)]
         space = info["observation"]
         self.discrete = int(space.start) if info["low"] is None else None  # Discrete(n, start)
         self.offset, self.factor = scaling(info["low"], info["high"], info["obs_dim"])
-        self.num_objectives = info["num_objectives"]
+        self.module_names = tuple(f"objective_{i}" for i in range(info["num_objectives"]))
+        self.num_actions, self.observation_size = info["num_actions"], info["obs_dim"]
+        self.episode_cap = int(max_episode_steps or info["episode_cap"])
 
     def flat(self, observation: Any) -> np.ndarray:
         """One observation as the agent sees it: `gymnasium.spaces.flatten`'s vector (Discrete one-hot), scaled."""
@@ -189,69 +183,51 @@ class HostGames:
             return x
         return (np.asarray(observation, np.float32).reshape(-1) - self.offset) * self.factor
 
-    def reset(self, token: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        obs = [self.flat(game.reset(seed=int(s))[0]) for game, s in zip(self.games, np.asarray(seeds))]
-        return np.asarray(token + 1, np.uint32), np.stack(obs)
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        return np.stack([self.flat(game.reset(seed=int(s))[0]) for game, s in zip(self.games, seeds)])
 
-    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(token + 1, float32 [E, 2D + M + 2]: the observations to act on next, the true last ones, the vector
-        rewards, terminated, truncated)."""
-        n, m = len(self.games), self.num_objectives
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(obs, the vector rewards' sum (unweighted), the vector rewards [E, M], terminated, truncated)."""
+        n, m = len(self.games), len(self.module_names)
         rewards, terminated, truncated = np.zeros((n, m), np.float32), np.zeros(n, bool), np.zeros(n, bool)
-        last, resets = np.zeros((n,) + self.offset.shape, np.float32), {}
+        last = np.zeros((n,) + self.offset.shape, np.float32)
         for i, (game, a) in enumerate(zip(self.games, actions.tolist())):
             obs, r, terminated[i], truncated[i], _ = game.step(a)
             rewards[i] = r
             last[i] = self.flat(obs)
-            if terminated[i] or truncated[i]:
-                resets[i] = self.flat(game.reset()[0])
-        first = last.copy() if resets else last  # what the agent acts on next: a new episode's first where one ended
-        for i, x in resets.items():
-            first[i] = x
-        # one packed array: each output of a host call costs about 0.2 ms more per call here (6 outputs: 2x the time)
-        packed = np.concatenate([first, last, rewards, terminated[:, None], truncated[:, None]], axis=1, dtype=np.float32)
-        return np.asarray(token + 1, np.uint32), packed
+        return last, rewards.sum(axis=1), rewards, terminated, truncated
+
+    def restart(self, done: np.ndarray) -> np.ndarray:
+        """A new episode of each game in `done`, continuing the game's own RNG (as `env.reset()` does)."""
+        first = np.zeros((len(self.games),) + self.offset.shape, np.float32)
+        for i in np.flatnonzero(done):
+            first[i] = self.flat(self.games[i].reset()[0])
+        return first
 
     def close(self) -> None:
         for game in self.games:
             game.close()
 
 
-class MOGymnasium(ModularEnvironment):
+MOState = HostState  # token, obs, episode_return, episode_length
+
+
+class MOGymnasium(HostEnv):
     """`num_envs` games of one MO-Gymnasium id; module i is objective i. Built per id by `domain(id)`."""
 
     params_class = MOParams
-    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run (gracias_jax.host_games)
     env_id: str = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"mo:{self.env_id}: num_envs must be an integer >= 1, got {num_envs!r}.")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
                                               or max_episode_steps < 1):
             raise ValueError(f"mo:{self.env_id}: max_episode_steps must be an integer >= 1 or None (the env's own "
                              f"limit), got {max_episode_steps!r}.")
         self.info = describe(self.env_id)
-        self.num_envs = int(num_envs)
-        self.episode_cap = int(max_episode_steps or self.info["episode_cap"])
-        self.module_names = tuple(f"objective_{i}" for i in range(self.info["num_objectives"]))
-        self.games = HostGames(self.info, self.num_envs, max_episode_steps)
-        e, d, m = self.num_envs, self.info["obs_dim"], self.num_objectives
-        token = jax.ShapeDtypeStruct((), jnp.uint32)
-        obs = jax.ShapeDtypeStruct((e, d), jnp.float32)
-        packed = jax.ShapeDtypeStruct((e, 2 * d + m + 2), jnp.float32)  # HostGames.step's layout
-        io = io_callback
+        super().__init__(num_envs, max_episode_steps=max_episode_steps)
 
-        @no_vmap(f"MO-Gymnasium env {self.name}.reset")
-        def host_reset(token_in, seeds):
-            return io(self.games.reset, (token, obs), token_in, seeds, ordered=False)
-
-        @no_vmap(f"MO-Gymnasium env {self.name}.step")
-        def host_step(token_in, actions):
-            token_out, x = io(self.games.step, (token, packed), token_in, actions, ordered=False)
-            return token_out, x[:, :d], x[:, d:2 * d], x[:, 2 * d:2 * d + m], x[:, -2] > 0.5, x[:, -1] > 0.5
-
-        self._host_reset, self._host_step = host_reset, host_step
+    def make_simulator(self, max_episode_steps: int | None = None) -> MOGames:
+        return MOGames(self.info, self.num_envs, max_episode_steps)
 
     @property
     def num_objectives(self) -> int:
@@ -262,65 +238,20 @@ class MOGymnasium(ModularEnvironment):
         return f"mo:{self.env_id}"
 
     @property
-    def num_actions(self) -> int:
-        return self.info["num_actions"]
-
-    @property
     def default_params(self) -> MOParams:
         return MOParams(weights=(1.0,) * self.num_objectives, module_scales=(1.0,) * self.num_objectives)
-
-    def action_space(self, params: Any = None) -> spaces.Discrete:
-        return spaces.Discrete(self.num_actions)
-
-    def observation_space(self, params: Any = None) -> spaces.Box:
-        """One game's flat, scaled observation (arrays returned carry a leading `num_envs` axis)."""
-        return spaces.Box(-jnp.inf, jnp.inf, (self.info["obs_dim"],), jnp.float32)
-
-    def get_obs(self, state: MOState, params: Any = None, key: Any = None) -> Observation:
-        """The observation of `state`'s games (gymnax's hook; what `reset` and `step` return)."""
-        return observation(state.obs, self.num_objectives)
 
     def preference(self, params: Any) -> jax.Array:
         """The global reward's weights: GM-Q's w with `gmq_weights="preference"` (`envs.core`)."""
         return jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
 
-    def reset_seeds(self, key: jax.Array) -> jax.Array:
-        """The per-game seeds `reset(key, ...)` passes to `game.reset(seed=...)` (int32 [num_envs])."""
-        return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
-
-    def reset(self, key: jax.Array, params: MOParams | None = None) -> tuple[Observation, MOState]:
-        params = self.default_params if params is None else params
-        check_params(self, params)
-        token, obs = self._host_reset(jnp.zeros((), jnp.uint32), self.reset_seeds(key))
-        zeros = jnp.zeros((self.num_envs,), jnp.float32)
-        return observation(obs, self.num_objectives), MOState(token, obs, zeros, zeros.astype(jnp.int32))
-
-    def step(self, key: jax.Array, state: MOState, action: jax.Array, params: MOParams | None = None):
-        """Step all games once (`key` unused: each game draws from its own RNG); the gymnax 1.0 six-tuple,
-        every array batched; `info["reward_vector"]` is the raw vector reward [E, M]."""
-        params = self.default_params if params is None else params
-        self.check_inputs(action, params)
-        token, obs, last, vector, terminated, truncated = self._host_step(state.token, jnp.asarray(action, jnp.int32))
+    def rewards(self, out: HostStep, params: MOParams) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
+        """The global reward `weights @ r` and module i's `module_scales[i] * r_i` of the vector reward r [E, M],
+        itself in `info["reward_vector"]`."""
+        vector = out.module_rewards
         reward = vector @ jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
         module_rewards = vector * jnp.stack([jnp.asarray(s, jnp.float32) for s in params.module_scales])
-        done = terminated | truncated
-        episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
-        info = dict(module_rewards=module_rewards, reward_vector=vector, episode_return=episode_return,
-                    episode_length=episode_length, final_observation=observation(last, self.num_objectives))
-        state = MOState(token, obs, jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length))
-        return observation(obs, self.num_objectives), state, reward, terminated, truncated, info
-
-    def check_inputs(self, action: Any, params: Any) -> None:
-        """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
-        check_batched_actions(self, action, params)
-
-    def close(self) -> None:
-        self.games.close()
-
-
-def observation(flat: jax.Array, num_modules: int) -> Observation:
-    """Every module, the arbitrator and the monolithic agent see the one flat vector."""
-    return Observation(full=flat, arbitrator=flat, modules=(flat,) * num_modules)
+        return reward, module_rewards, dict(reward_vector=vector)
 
 
 def reward_settings(num_objectives: int) -> tuple[dict[str, tuple[float, ...]], ...]:
@@ -380,7 +311,8 @@ def domain(env_id: str) -> types.SimpleNamespace:
     adapter cannot run (`UnsupportedEnv`, one line) before anything is built or compiled."""
     info = describe(env_id)
     m = info["num_objectives"]
-    env_class = type(f"MOGymnasium[{env_id}]", (MOGymnasium,), dict(env_id=env_id))
+    env_class = type(f"MOGymnasium[{env_id}]", (MOGymnasium,),
+                     dict(env_id=env_id, module_names=tuple(f"objective_{i}" for i in range(m))))
 
     def check_relations(params: MOParams) -> None:
         for field in ("weights", "module_scales"):

@@ -15,11 +15,13 @@ the whole screen to every module, either
 * ``observation="bytes"`` (default): the 128 bytes scaled to [0, 1] (x / 255), or
 * ``observation="bits"``: the 1024 bits of the 128 bytes, each 0 or 1.
 
-**Host games, like MO-Gymnasium's** (the "host" trainer family, `gracias_jax.host_games`): one env owns
-`num_envs` `ale_py.ALEInterface` games, stepped one after another in one `io_callback` per vector
-step; the MLP learners of the vector domains. ALE's own vector env (the pixel domain's XLA FFI path)
-returns screens only, never RAM. A game whose episode ended is reset in the same step: the returned
-observation is the new episode's first, `info["final_observation"]` the true last one.
+**Host games, like MO-Gymnasium's** (the "host" trainer family, `gracias_jax.host_games`): a plain-Python
+simulator (`envs.host_env`, whose `HostEnv` holds the io_callback, the token and the packed outputs): one
+env owns `num_envs` `ale_py.ALEInterface` games (`RamGames`), stepped one after another in one host call
+per vector step; the MLP learners of the vector domains. The consoles are saved with each checkpoint
+(`snapshot`), so a resumed run continues on the very same games. ALE's own vector env (the pixel
+domain's XLA FFI path) returns screens only, never RAM. A game whose episode ended is reset in the same
+step: the returned observation is the new episode's first, `info["final_observation"]` the true last one.
 
 The reset follows ALE's vector env (`ale_py.AtariVectorEnv`, the pixel domain's) frame for frame:
 `reset_game`, one FIRE frame, then a uniform draw k in 0..noop_max-1 and k - 1 single no-op frames;
@@ -38,10 +40,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from gymnax.environments import spaces
-from jax.experimental import io_callback
 
-from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
+from envs.core import check_params
+from envs.host_env import HostEnv, HostSimulator
 from envs.protocol import Protocol
 from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, QBERT_CONFIG, REWARD_SETTINGS, EnvParams, require_ale
 from envs.qbert_rewards import BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, decompose, event_counts, module_rewards
@@ -97,26 +98,36 @@ class RamState:
     event_totals: jax.Array  # float32 [len(EVENT_COLUMNS)]: events summed over the games since reset (or cleared)
 
 
-class RamGames:
-    """`n` ALE Q*bert games on the host; `reset` and `step` are the bodies of the env's host calls."""
+class RamGames(HostSimulator):
+    """`n` ALE Q*bert games on the host (`envs.host_env`): the score is the reward, the lives an extra column;
+    the module rewards are decomposed from them in JAX (`QbertRAM.step`)."""
+
+    module_names = ("life", "color_transition", "disc", "green")
+    num_actions = len(ACTION_NAMES)
+    action_names = ACTION_NAMES
+    observation_bounds = (0.0, 1.0)
+    extra_columns = ("lives",)
+    module_rewards_on_host = False  # envs.qbert_rewards' pure functions, shared with the pixel domain
 
     def __init__(self, n: int, sticky_actions: float, noop_max: int, max_episode_frames: int,
                  observation: str) -> None:
+        super().__init__(n)
         ale_py = require_ale()
         from ale_py import roms
 
         ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
         self.rom = roms.get_rom_path("qbert")
         self.sticky_actions, self.noop_max, self.max_frames = sticky_actions, noop_max, max_episode_frames
+        self.episode_cap = -(-max_episode_frames // FRAMESKIP)  # agent steps (27,000 by default)
         self.bits = observation == "bits"
+        self.observation_size = OBSERVATIONS[observation]
         self.games = [self._console(ale_py, seed=i) for i in range(n)]
         minimal = self.games[0].getMinimalActionSet()
         self.actions = [minimal[i] for i in MINIMAL_ACTION_INDEX]
         self.fire, self.noop = minimal[1], minimal[0]
         self.rngs = [np.random.default_rng(i) for i in range(n)]
         self.frames = np.zeros(n, np.int64)  # frames played this episode (the truncation clock)
-        self.ram = np.zeros(RAM_BYTES, np.uint8)
-        self.step_ram, self.step_tail = np.zeros((n, 2, RAM_BYTES), np.uint8), np.zeros((n, 5), np.int32)
+        self.ram = np.zeros((n, RAM_BYTES), np.uint8)  # each console's RAM, as last read
 
     def _console(self, ale_py: Any, seed: int) -> Any:
         ale = ale_py.ALEInterface()
@@ -124,10 +135,6 @@ class RamGames:
         ale.setInt("random_seed", seed)
         ale.loadROM(self.rom)
         return ale
-
-    def encode(self, ale: Any) -> np.ndarray:
-        ale.getRAM(self.ram)
-        return self.encode_many(self.ram[None])[0]
 
     def new_episode(self, i: int) -> None:
         """ALE's vector-env reset: reset_game, a FIRE frame, then k - 1 no-op frames, k uniform in 0..noop_max-1."""
@@ -140,40 +147,40 @@ class RamGames:
                 ale.reset_game()
         self.frames[i] = 0
 
-    def reset(self, token: np.ndarray, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(token + 1, float32 [E, D + 1]: the first observations and the lives)."""
-        for i, (ale, seed) in enumerate(zip(self.games, np.asarray(seeds).tolist())):
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        for i, (ale, seed) in enumerate(zip(self.games, seeds.tolist())):
             ale.setInt("random_seed", int(seed))
             ale.loadROM(self.rom)  # applies the seed (sticky actions), as ALE's seeded reset does
             self.rngs[i] = np.random.default_rng(int(seed))
             self.new_episode(i)
-        out = np.stack([np.append(self.encode(ale), ale.lives()) for ale in self.games]).astype(np.float32)
-        return np.asarray(token + 1, np.uint32), out
+            ale.getRAM(self.ram[i])
+        return self.encode_many(self.ram)
 
-    def step(self, token: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(token + 1, float32 [E, 2D + 5]: the observations to act on next, the true last ones, the score,
-        the lives at the last one and at the next one, terminated, truncated). One packed output: each output
-        of a host call costs about 0.2 ms per call (envs/mo_gymnasium.py)."""
-        ram, tail = self.step_ram, self.step_tail  # uint8 [E, 2, 128]: next, last; int32 [E, 5]
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, None, np.ndarray, np.ndarray]:
+        """(the encoded RAM, the score of the agent step's 4 frames, no module rewards, terminated, truncated)."""
+        n = len(self.games)
+        score, terminated, truncated = np.zeros(n, np.float32), np.zeros(n, bool), np.zeros(n, bool)
         for i, (ale, a) in enumerate(zip(self.games, actions.tolist())):
-            action, score = self.actions[a], 0
+            action = self.actions[a]
             for _ in range(FRAMESKIP):  # ALE's vector env: stop at game over or the episode's frame cap
-                score += ale.act(action)
+                score[i] += ale.act(action)
                 self.frames[i] += 1
                 if ale.game_over() or self.frames[i] >= self.max_frames:
                     break
-            terminated = ale.game_over()
-            truncated = not terminated and self.frames[i] >= self.max_frames
-            ale.getRAM(ram[i, 1])
-            last_lives = ale.lives()
-            if terminated or truncated:
-                self.new_episode(i)
-                ale.getRAM(ram[i, 0])
-            else:
-                ram[i, 0] = ram[i, 1]
-            tail[i] = score, last_lives, ale.lives(), terminated, truncated
-        encoded = self.encode_many(ram.reshape(-1, RAM_BYTES)).reshape(len(self.games), -1)
-        return np.asarray(token + 1, np.uint32), np.concatenate([encoded, tail], axis=1, dtype=np.float32)
+            terminated[i] = ale.game_over()
+            truncated[i] = not terminated[i] and self.frames[i] >= self.max_frames
+            ale.getRAM(self.ram[i])
+        return self.encode_many(self.ram), score, None, terminated, truncated
+
+    def restart(self, done: np.ndarray) -> np.ndarray:
+        for i in np.flatnonzero(done):
+            self.new_episode(i)
+            self.games[i].getRAM(self.ram[i])
+        return self.encode_many(self.ram)
+
+    def extras(self) -> np.ndarray:
+        """Each console's lives, float32 [E, 1]."""
+        return np.asarray([[ale.lives()] for ale in self.games], np.float32)
 
     def encode_many(self, ram: np.ndarray) -> np.ndarray:
         """uint8 [n, 128] -> float32 [n, D]: bytes / 255, or the bits."""
@@ -185,16 +192,36 @@ class RamGames:
         """Game `i`'s screen as the console shows it, uint8 RGB [210, 160, 3] (for the rollout GIFs)."""
         return self.games[i].getScreenRGB()
 
+    def snapshot(self) -> bytes:
+        """Everything the games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
+        checkpointed run resumes on the very same games (`gracias_jax.host_grid`)."""
+        return pickle.dumps(dict(consoles=[ale.cloneState(include_rng=True) for ale in self.games],
+                                 rngs=[rng.bit_generator.state for rng in self.rngs], frames=self.frames.copy()))
 
-class QbertRAM(ModularEnvironment):
+    def restore(self, blob: bytes) -> None:
+        """The games of `snapshot()`."""
+        saved = pickle.loads(blob)
+        if len(saved["consoles"]) != len(self.games):
+            raise ValueError(f"qbert_ram: a snapshot of {len(saved['consoles'])} games cannot restore "
+                             f"{len(self.games)}.")
+        for ale, console, rng, state in zip(self.games, saved["consoles"], self.rngs, saved["rngs"]):
+            ale.act(self.noop)  # measured: a console that has not run a frame since its reset restores inexactly
+            ale.restoreState(console)
+            rng.bit_generator.state = state
+        self.frames[:] = saved["frames"]
+
+    def close(self) -> None:
+        self.games = []
+
+
+class QbertRAM(HostEnv):
     """`num_envs` ALE Q*bert games observed through their RAM, with the paper's four reward modules."""
 
-    module_names = ("life", "color_transition", "disc", "green")
+    simulator_class = RamGames
     params_class = EnvParams
     num_actions = len(ACTION_NAMES)
     # per-epoch metrics: `state.event_totals`, cleared at each epoch's start (gracias_jax.families.counting_events)
     event_columns = tuple(column for column, _ in EVENT_COLUMNS)
-    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run, MLP learners (gracias_jax.host_games)
 
     def __init__(self, num_envs: int = 1, sticky_actions: float = 0.0, noop_max: int = 30,
                  max_episode_frames: int = 108_000, observation: str = "bytes") -> None:
@@ -204,62 +231,37 @@ class QbertRAM(ModularEnvironment):
             given = {name: check_value(name, CONSTRUCTOR_CHECKS[name], v) for name, v in given.items()}
         except FieldError as e:
             raise FieldError(f"qbert_ram: {e}") from None
-        self.num_envs, self.sticky_actions = int(given["num_envs"]), float(given["sticky_actions"])
-        self.observation = given["observation"]
-        self.episode_cap = -(-int(given["max_episode_frames"]) // FRAMESKIP)  # agent steps (27,000 by default)
-        self.games = RamGames(self.num_envs, self.sticky_actions, int(given["noop_max"]),
-                              int(given["max_episode_frames"]), self.observation)
-        e, d = self.num_envs, OBSERVATIONS[self.observation]
-        token = jax.ShapeDtypeStruct((), jnp.uint32)
-        first = jax.ShapeDtypeStruct((e, d + 1), jnp.float32)
-        packed = jax.ShapeDtypeStruct((e, 2 * d + 5), jnp.float32)  # RamGames.step's layout
-
-        @no_vmap("QbertRAM.reset")
-        def host_reset(token_in, seeds):
-            token_out, x = io_callback(self.games.reset, (token, first), token_in, seeds, ordered=False)
-            return token_out, x[:, :d], x[:, d].astype(jnp.int32)
-
-        @no_vmap("QbertRAM.step")
-        def host_step(token_in, actions):
-            token_out, x = io_callback(self.games.step, (token, packed), token_in, actions, ordered=False)
-            ints = x[:, 2 * d:2 * d + 3].astype(jnp.int32)  # score, lives at the last obs, lives at the next
-            return token_out, x[:, :d], x[:, d:2 * d], ints[:, 0], ints[:, 1], ints[:, 2], x[:, -2] > 0.5, \
-                x[:, -1] > 0.5
-
-        self._host_reset, self._host_step = host_reset, host_step
+        self.sticky_actions, self.observation_kind = float(given["sticky_actions"]), given["observation"]
+        super().__init__(int(given["num_envs"]), sticky_actions=self.sticky_actions, noop_max=int(given["noop_max"]),
+                         max_episode_frames=int(given["max_episode_frames"]), observation=self.observation_kind)
 
     @property
     def name(self) -> str:
         return "qbert_ram"
 
-    def observation_space(self, params: Any = None) -> spaces.Box:
-        """One game's encoded RAM (arrays returned carry a leading `num_envs` axis)."""
-        return spaces.Box(0.0, 1.0, (OBSERVATIONS[self.observation],), jnp.float32)
+    @property
+    def games(self) -> RamGames:
+        return self.simulator
 
-    def get_obs(self, state: RamState, params: Any = None, key: Any = None) -> Observation:
-        return observation(state.obs)
-
-    def reset_seeds(self, key: jax.Array) -> jax.Array:
-        """The per-game seeds `reset(key, ...)` gives ALE and the no-op draws (int32 [num_envs])."""
-        return jax.random.randint(key, (self.num_envs,), 0, np.iinfo(np.int32).max, jnp.int32)
-
-    def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[Observation, RamState]:
+    def reset(self, key: jax.Array, params: EnvParams | None = None) -> tuple[Any, RamState]:
         params = self.default_params if params is None else params
         check_params(self, params)
-        token, obs, lives = self._host_reset(jnp.zeros((), jnp.uint32), self.reset_seeds(key))
+        token, obs, extras = self.host_reset(key)
         n = self.num_envs
-        state = RamState(token, obs, lives, jnp.zeros((n, BONUS_LOOKBACK), jnp.int32), jnp.zeros(n, jnp.float32),
-                         jnp.zeros(n, jnp.int32), jnp.full(n, NO_RUN, jnp.int32),
+        state = RamState(token, obs, extras[:, 0].astype(jnp.int32), jnp.zeros((n, BONUS_LOOKBACK), jnp.int32),
+                         jnp.zeros(n, jnp.float32), jnp.zeros(n, jnp.int32), jnp.full(n, NO_RUN, jnp.int32),
                          jnp.zeros(len(EVENT_COLUMNS), jnp.float32))
-        return observation(obs), state
+        return self.observation(obs), state
 
     def step(self, key: jax.Array, state: RamState, action: jax.Array, params: EnvParams | None = None):
         """Step all games once (`key` unused: ALE's per-game RNG, seeded at `reset`, draws the sticky actions);
         the gymnax 1.0 six-tuple, every array batched; `info["events"]` are the score's `QbertEvents`."""
         params = self.default_params if params is None else params
         self.check_inputs(action, params)
-        token, obs, last, score, last_lives, next_lives, terminated, truncated = self._host_step(
-            state.token, jnp.asarray(action, jnp.int32))
+        out = self.host_step(state.token, action)
+        score = out.reward.astype(jnp.int32)
+        last_lives, next_lives = out.extras[:, 0].astype(jnp.int32), out.next_extras[:, 0].astype(jnp.int32)
+        terminated, truncated = out.terminated, out.truncated
         events, bonus_run = decompose(score, state.score_history, state.bonus_run, state.lives, last_lives,
                                       terminated, truncated)  # bonus_run is NO_RUN where the episode ended
         reward = score.astype(jnp.float32)
@@ -268,47 +270,16 @@ class QbertRAM(ModularEnvironment):
         episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
         info = dict(module_rewards=module_rewards(events, params), events=events, lives=last_lives,
                     episode_return=episode_return, episode_length=episode_length, terminated=terminated,
-                    truncated=truncated, final_observation=observation(last))
-        state = RamState(token, obs, jnp.where(done, next_lives, last_lives),
+                    truncated=truncated, final_observation=self.observation(out.final_obs))
+        state = RamState(out.token, out.obs, jnp.where(done, next_lives, last_lives),
                          jnp.where(done[:, None], 0, history),  # a new episode starts with no history
                          jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length), bonus_run,
                          state.event_totals + event_counts(events))
-        return observation(obs), state, reward, terminated, truncated, info
-
-    def check_inputs(self, action: Any, params: Any) -> None:
-        """Trace-time checks: params unbatched, one integer action per game, in range when concrete."""
-        check_batched_actions(self, action, params, ACTION_NAMES)
-
-    def snapshot(self) -> bytes:
-        """Everything the host games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
-        checkpointed run resumes on the very same games (`gracias_jax.host_grid`)."""
-        g = self.games
-        return pickle.dumps(dict(consoles=[ale.cloneState(include_rng=True) for ale in g.games],
-                                 rngs=[rng.bit_generator.state for rng in g.rngs], frames=g.frames.copy()))
-
-    def restore(self, blob: bytes) -> None:
-        """The games of `snapshot()`."""
-        saved, g = pickle.loads(blob), self.games
-        if len(saved["consoles"]) != len(g.games):
-            raise ValueError(f"qbert_ram: a snapshot of {len(saved['consoles'])} games cannot restore {len(g.games)}.")
-        for ale, console, rng, state in zip(g.games, saved["consoles"], g.rngs, saved["rngs"]):
-            ale.act(g.noop)  # measured: a console that has not run a frame since its reset restores inexactly
-            ale.restoreState(console)
-            rng.bit_generator.state = state
-        g.frames[:] = saved["frames"]
+        return self.observation(out.obs), state, reward, terminated, truncated, info
 
     def screen(self, index: int = 0) -> np.ndarray:
         """Game `index`'s current screen, uint8 RGB [210, 160, 3] (what `draw` shows in the rollout GIFs)."""
         return self.games.screen(index)
-
-    def close(self) -> None:
-        """Drop the consoles (the object is unusable afterwards)."""
-        self.games.games = []
-
-
-def observation(ram: jax.Array) -> Observation:
-    """Every module, the arbitrator and the monolithic agent see the one RAM vector (as the paper's screen)."""
-    return Observation(full=ram, arbitrator=ram, modules=(ram,) * len(QbertRAM.module_names))
 
 
 def draw(ax: Any, screen: Any, params: Any) -> None:
@@ -339,4 +310,4 @@ def render(state: RamState, params: Any, path: str, env_index: int = 0) -> str:
 ENV_CLASS = QbertRAM
 
 __all__ = ["ENV_CLASS", "ENV_KWARGS", "EnvParams", "PROTOCOL", "QbertRAM", "RAM_CONFIG", "REWARD_SETTINGS",
-           "RamState", "draw", "observation", "render"]
+           "RamGames", "RamState", "draw", "render"]

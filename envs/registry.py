@@ -7,7 +7,8 @@
 `domain(name)` is the one lookup every `envs` function and the sweep go through. A domain is a
 module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
 
-* `ENV_CLASS` (required): an `envs.core.ModularEnvironment` subclass; its constructor takes `ENV_KWARGS`;
+* `ENV_CLASS` (required): an `envs.core.ModularEnvironment` subclass; its constructor takes `ENV_KWARGS`
+  (a domain stepped on the host, `envs.host_env.HostEnv`, lists `num_envs` there);
 * `REWARD_SETTINGS` (required): one or more module-reward settings, each a dict of params field -> value,
   setting 1 first (by convention the comparable one);
 * `PROTOCOL` (optional, `envs.protocol.Protocol`): how the sweep runs it; `Protocol()` if absent;
@@ -116,6 +117,9 @@ def _check_exports(name: str, found: Any) -> None:
     if not (isinstance(cls, type) and issubclass(cls, ModularEnvironment)):
         raise ValueError(f"{name}: a domain must export ENV_CLASS, an envs.core.ModularEnvironment subclass; "
                          f"got {cls!r}.")
+    if getattr(cls, "trainer_family", None) == "host" and "num_envs" not in getattr(found, "ENV_KWARGS", ()):
+        raise ValueError(f"{name}: a domain of host games must list num_envs in ENV_KWARGS (the constructor's "
+                         f"arguments that envs.make and --num-envs pass), e.g. ENV_KWARGS = (\"num_envs\",).")
     rows = getattr(found, "REWARD_SETTINGS", None)
     if not isinstance(rows, (tuple, list)) or not rows or not all(isinstance(r, dict) for r in rows):
         raise ValueError(f"{name}: a domain must export REWARD_SETTINGS, a non-empty tuple of dicts (params field "

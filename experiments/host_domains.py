@@ -1,7 +1,8 @@
-"""The command line of a domain whose games live outside JAX (ALE's, MO-Gymnasium's): its own flags, its
-games and its trainer's options. Every other part of its sweep (grid runner, metric rows, checkpoints,
-NaN/Inf guard, summary) is the vector domains'; only the grid's runs go one after another
-(`gracias_jax.host_grid`), and a resumed run gets new games (its `TrainerFamily.restart`).
+"""The command line of a domain whose games live outside JAX (ALE's, a plain-Python simulator's such as
+MO-Gymnasium's, `envs.host_env`): its own flags, its games and its trainer's options. Every other part of
+its sweep (grid runner, metric rows, checkpoints, NaN/Inf guard, summary) is the vector domains'; only the
+grid's runs go one after another (`gracias_jax.host_grid`), and a resumed run gets new games (its
+`TrainerFamily.restart`) unless the simulator saves them with each checkpoint (`snapshot` / `restore`).
 
 The domain's trainer family (`gracias_jax.families`, named by its env class's `trainer_family`) says
 which: a family whose runs are vmapped (every pure-JAX domain) adds nothing here (`of` is None); any other
@@ -134,7 +135,8 @@ def _qbert_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
 
 
 def _mo_flags(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("host games (--env mo:<id>, --env qbert_ram)")
+    g = parser.add_argument_group("host games (--env mo:<id>, --env qbert_ram, a plain-Python simulator: "
+                                  "envs.host_env)")
     _num_envs_flag(g, 4, "games")
     _steps_flag(g, "the domain's PROTOCOL")
 

@@ -1,11 +1,12 @@
-"""Host-stepped vector domains (MO-Gymnasium, `envs.mo_gymnasium`) on the one trainer.
+"""Host-stepped vector domains (a plain-Python simulator, `envs.host_env.HostEnv`: MO-Gymnasium, Qbert on
+RAM, examples.forage) on the one trainer.
 
     env, params = envs.make("mo:resource-gathering-v0", num_envs=4)
     test_env, _ = envs.make("mo:resource-gathering-v0", num_envs=config.test_episodes)
     trainer = gj.make_trainer(config, env, test_env=test_env)
 
-Such an env steps E games per call on the host (one `io_callback` per vector step), like the
-ALE games, but its observations are small flat vectors and it auto-resets in the same step (the
+Such an env steps E games per call on the host (one `io_callback` per vector step, `envs.host_env`), like
+the ALE games, but its observations are small flat vectors and it auto-resets in the same step (the
 true last observation in `info["final_observation"]`), like the pure-JAX domains. So the trainer
 (`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
 
@@ -61,8 +62,9 @@ def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, Fla
 
 
 def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array) -> GamesRunner:
-    """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not
-    checkpointed. The replay needs no mending: each transition stores its own next observation."""
+    """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not in the
+    checkpoint (a simulator that saves them, `gracias_jax.host_grid.resumable`, is restored instead, and this
+    is not called). The replay needs no mending: each transition stores its own next observation."""
     _, env_state = env.reset(key, env_params)
     return runner.replace(env_state=env_state)
 

@@ -5,9 +5,10 @@ ALE's and MO-Gymnasium's games are stepped by host callbacks, which `jax.vmap` c
 the same chunks of `checkpoint_every` epochs (one compiled call each, a scan over epochs, reused by every
 run), the same NaN/Inf guard inside it, the same checkpoints, under OUT/checkpoints/<label>/run<i>/.
 A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint, unless the
-env can save it (`snapshot()` / `restore(blob)`, as `envs.qbert_ram`'s): then each checkpoint also writes the
-games as they are (OUT/checkpoints/<label>/run<i>/state/games/epoch-<n>.pkl), and a resumed run continues
-on the very same games (the same numbers as an uninterrupted run).
+env can save it (`resumable`: an `envs.host_env` simulator with `snapshot()` / `restore(blob)`, as
+`envs.qbert_ram`'s and `examples.forage`'s): then each checkpoint also writes the games as they are
+(OUT/checkpoints/<label>/run<i>/state/games/epoch-<n>.pkl), and a resumed run continues on the very same
+games (the same numbers as an uninterrupted run).
 
 A finished run keeps only what the sweep reads (learners, metrics, diverged_at) in
 OUT/checkpoints/<label>/run<i>/final/, not its replay, and drops its resumable state.
@@ -51,8 +52,7 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
         where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
         result = _finished(runs, one, where, label) if where else None
         if result is None:
-            saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and hasattr(
-                games, "snapshot") else None
+            saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and resumable(games) else None
             result = chunked_grid.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
                                         checkpoint_dir=where and os.path.join(where, "state"), label=label,
                                         compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
@@ -61,6 +61,12 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
                 _keep_final(where, result, runs.num_epochs)
         done.append(result)
     return _together(done, num_settings, num_seeds)
+
+
+def resumable(games: Any) -> bool:
+    """Whether the env `games` can save its games with a checkpoint: an `envs.host_env.HostEnv` whose simulator
+    has `snapshot` / `restore` (its `resumable`), or any env with a `snapshot` method."""
+    return bool(getattr(games, "resumable", callable(getattr(games, "snapshot", None))))
 
 
 class GameSnapshots:

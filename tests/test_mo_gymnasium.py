@@ -85,17 +85,17 @@ def test_adapter_steps_as_mo_gymnasium_itself(env_id, weights):
 def test_observations_flatten_as_gymnasium_and_scale_by_finite_bounds():
     import gymnasium as gym
 
-    from envs.mo_gymnasium import HostGames
+    from envs.mo_gymnasium import MOGames
 
     info = lambda space, low, high: dict(env_id="none", observation=space, low=low, high=high,  # noqa: E731
-                                         obs_dim=gym.spaces.flatdim(space), num_objectives=2, time_limit=None,
-                                         episode_cap=10)
+                                         obs_dim=gym.spaces.flatdim(space), num_objectives=2, num_actions=2,
+                                         time_limit=None, episode_cap=10)
     discrete = gym.spaces.Discrete(5, start=2)
-    games = HostGames(info(discrete, None, None), 0)  # no games: only the observation transform
+    games = MOGames(info(discrete, None, None), 0)  # no games: only the observation transform
     np.testing.assert_array_equal(games.flat(4), gym.spaces.flatten(discrete, 4))  # one-hot at 4 - start
     low, high = np.array([0.0, -np.inf, 2.0, -1.0], np.float32), np.array([10.0, 1.0, 2.0, 1.0], np.float32)
     box = gym.spaces.Box(low, high)
-    games = HostGames(info(box, low, high), 0)
+    games = MOGames(info(box, low, high), 0)
     # finite and distinct bounds: (x - low) / (high - low); an infinite bound or high == low: x itself
     np.testing.assert_allclose(games.flat(np.array([5.0, -7.0, 2.0, 0.5])), [0.5, -7.0, 2.0, 0.75])
 
