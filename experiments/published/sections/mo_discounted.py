@@ -187,3 +187,17 @@ def mo_d_protocol_all(folders: Sequence[str]) -> str:
     module, arbitrator, start, end, share = first
     return (f"discount {module:g} (`module_gamma`) and {arbitrator:g} (`arbitrator_gamma`); epsilon from {start:g} "
             f"to {end:g} over the first {share:.0%} of each run's training env steps")
+
+
+@generator
+def mo_d_front_against(folder: str, other_folder: str, kind: str = "discounted", measure: str = "hypervolume") -> str:
+    """Per agent, a front measure in `folder` against the same agent's in `other_folder`, by the rule (seeds as
+    samples): 'GRACIAS below (-2.1 SE), ...'."""
+    mine, theirs = _scores(folder)[kind], _scores(other_folder)[kind]
+    parts = []
+    for a in mine:
+        x = np.asarray([s[measure] for s in mine[a] if s[measure] is not None], float)
+        y = np.asarray([s[measure] for s in theirs[a] if s[measure] is not None], float)
+        where = {1: "above", -1: "below", 0: "within noise", None: "no SE"}[verdicts.side(x, y)]
+        parts.append(f"{label_of(a)} {where} ({report.in_ses(x, y)})")
+    return ", ".join(parts)
