@@ -103,7 +103,7 @@ _PAPER_MRL = ("gracias", "gmq", "arbiq")  # the paper's modular agents; TD3 / SA
 _PRETRAINED = ("gracias", "gmq", "arbiq", "ddqn", "gracias_lfs")
 # On a preference front GM-Q weighs its modules (one per objective) by the preference, not by 1: the zero-cost
 # baseline of a modular agent (gracias_jax/arbitrators/equal.py).
-_PREFERENCE_GMQ = {"gmq": {"gmq_weights": "preference"}}
+_PREFERENCE_GMQ = {"gmq": {"equal.weights": "preference"}}
 
 PRESETS: dict[str, Preset] = {
     p.name: p

@@ -14,7 +14,8 @@ and the test games all run in one `lax.scan`. `ale_seams` plugs in
   per run and one update of every learner per vector step, test games on a second env;
 
 and the agent of `make_cnn_agent`: every learner is one of `gracias_jax.networks`' Nature CNNs
-on the stacked screen (`config.module_hidden` / `arbitrator_hidden` are not used), its
+on the stacked screen (`config.module_hidden` / `arbitrator_hidden` are not used; the arbitrator's are
+what its plug-in's `pixel_networks` builds, `gracias_jax.arbitrators`), its
 parameters drawn with the "rbg" PRNG (`Agent.param_rng`: faster compiles). `make_trainer`'s options
 here: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv` (`nn.Conv` torsos
 instead of `SliceConv`, for the GPU comparison: `benchmarks/gpu_check.sh`), `verbose`. Metrics:
@@ -30,13 +31,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gracias_jax.agent import Agent, make_learners, module_rewards_for
+from gracias_jax import arbitrators
+from gracias_jax.agent import Agent, arbitrator_name, make_learners, module_rewards_for
 from gracias_jax.agents import AGENTS
+from gracias_jax.arbitrators.base import PixelNets
 from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
 from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, describe_replay, ring_steps
 from gracias_jax.loop import TrainerFamily
-from gracias_jax.networks import NATURE_CONV, NATURE_DENSE, CNNActor, CNNCritic, NatureQNet
+from gracias_jax.networks import NATURE_CONV, NATURE_DENSE
 
 MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 
@@ -49,11 +52,9 @@ def make_cnn_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int =
     c = config
     module_rewards = module_rewards_for(c, env)
     k = AGENTS[c.agent].num_nets(env.num_modules)
-    shape, conv, lc = FRAME + (STACK,), tuple(conv), lax_conv
-    nets = dict(module=NatureQNet(env.num_actions, dense, conv, lc),
-                actor=CNNActor(k, c.normalize_weights, dense, conv, lc), critic=CNNCritic(dense, conv, lc),
-                index=NatureQNet(k, dense, conv, lc),
-                gaussian_actor=NatureQNet(2 * k, dense, conv, lc))  # SAC: the same CNN, mean and log-std of w's [2K]
+    shape, cnn = FRAME + (STACK,), PixelNets(tuple(conv), dense, lax_conv)
+    # The modules' Q-nets, and the arbitrator's own networks as its plug-in builds them (`pixel_networks`).
+    nets = dict(module=cnn.q(env.num_actions), **arbitrators.pixel_networks(arbitrator_name(c), cnn, c, k))
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731

@@ -95,6 +95,22 @@ def checks(cls_or_obj: Any) -> dict[str, Check]:
     return {f.name: f.metadata["check"] for f in dataclasses.fields(cls_or_obj) if "check" in f.metadata}
 
 
+def check_declared(cls: Any, what: str) -> None:
+    """A ValueError unless `cls` is a frozen dataclass whose every field is `bounded` (type and range declared)
+    with a default that its own check accepts: what a plug-in's own fields must be to be set by name."""
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen):
+        raise ValueError(f"{what} must be a frozen dataclass (@dataclasses.dataclass(frozen=True)), got {cls!r}.")
+    for f in dataclasses.fields(cls):
+        if "check" not in f.metadata:
+            raise ValueError(f"{what}: declare {f.name}'s type and range with gracias_jax.fields.bounded.")
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ValueError(f"{what}: {f.name} needs a default (every setting of a plug-in has one).")
+    try:
+        validate(cls())
+    except FieldError as e:
+        raise ValueError(f"{what}: its default {e}") from None
+
+
 class FieldError(ValueError):
     """A value a declared field does not accept; the message is one line."""
 

@@ -23,7 +23,8 @@ What differs between the domains sits behind two seams:
 The rest is the same for every domain (one layout, so no domain replays another's streams):
 
 * **Keys.** `init`: k_env, k_modules, k_arbitrator, carry = split(key, 4); every train step:
-  carry, k_act, k_env, k_update = split(carry, 4); every epoch's test games: carry, k_test = split(carry).
+  carry, k_act, k_env, k_update = split(carry, 4), the arbitrator's `update` given fold_in(k_update,
+  ARBITRATOR_KEY); every epoch's test games: carry, k_test = split(carry).
 * **Epsilon.** An epoch's `epsilon` metric is the one its last train step acted with.
 * **Losses.** `module_loss` and `arbitrator_loss` are the epoch's summed losses / max(updates, 1),
   and `updates` (learning updates in the epoch, float32) is reported for every domain.
@@ -51,8 +52,16 @@ from gracias_jax.replay import Minibatch, ReplaySeam, Step
 # The learning rule, once for every domain
 
 
-def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners, jax.Array, jax.Array]:
-    """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator loss)."""
+# The arbitrator's update key is the step's update key folded with this. fold_in(k, i) is split(k, n)[i], and a
+# draw of n values reads k's counters 0..n-1 (jax_threefry_partitionable): the largest uint32 is a counter no
+# minibatch draw reaches: the arbitrator's key is none of the sampling's, and deriving it moves no draw.
+ARBITRATOR_KEY = 0xFFFFFFFF
+
+
+def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
+           ) -> tuple[Learners, jax.Array, jax.Array]:
+    """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator
+    loss). `key`: the step's update key (the one its minibatch was sampled with)."""
     c = agent.config
     with jax.named_scope("module_update"):
         modules, module_loss = agent.modules.update(learners.modules, QBatch(
@@ -63,7 +72,7 @@ def update(agent: Agent, learners: Learners, batch: Minibatch) -> tuple[Learners
         b = batch.arbitrator
         with jax.named_scope("arbitrator_update"):
             arbitrator, arbitrator_loss = agent.arbitrator.update(
-                arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated))
+                arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated), jax.random.fold_in(key, ARBITRATOR_KEY))
     chex.assert_rank(arbitrator_loss, 0)
     return Learners(modules, arbitrator), module_loss, arbitrator_loss
 
@@ -174,7 +183,7 @@ def make_loop(
     def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
         with jax.named_scope("replay_sample"):
             batch = memory.sample(replay_memory, key, c.batch_size)
-        return update(agent, learners, batch)
+        return update(agent, learners, batch, key)
 
     def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         key, k_act, k_env, k_update = jax.random.split(runner.key, 4)

@@ -1,10 +1,13 @@
 """The arbitrator seam (`gracias_jax.arbitrators`): the rules it moved, stated as tests, and an
-arbitrator defined only here that trains through `make_trainer` and the sweep without a line of the
-library changed (the proof that the seam is open)."""
+arbitrator defined only here, with settings of its own, that trains through `make_trainer` and the sweep
+(`--set first_feature.scale=...`) and builds its networks on a pixel domain without a line of the library
+changed (the proof that the seam is open)."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,39 +20,50 @@ from flax import struct
 
 import gracias_jax as gj
 from envs.core import ModularEnvironment, Observation
-from gracias_jax import arbitrators
+from gracias_jax import arbitrators, loop
 from gracias_jax.arbitrators.base import Traits
 from gracias_jax.agent import joint_action
+from gracias_jax.fields import bounded
 from gracias_jax.loop import run_steps
 from tests.chain_env import Chain
 from tests.helpers import GAMMA, TINY_SWEEP, mlp, trees_equal
 from tests.hop_env import Hop, HopParams
 
 
-# --- a test-only arbitrator: w_i = the first feature of phi_AR(s); its "learning" counts its updates and
-# splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's checkpoints must carry it) ----
+# --- a test-only arbitrator: w_i = scale * the first feature of phi_AR(s), `scale` its own setting; its
+# "learning" counts its updates, splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's
+# checkpoints must carry it) and keeps a draw from the key the seam hands its update ----------------------
+
+@dataclass(frozen=True)
+class FirstFeatureFields:
+    scale: float = bounded(1.0, lo=0, hi=1)
+
 
 @dataclass(frozen=True)
 class FirstFeature(Traits):  # learns, free w, explores itself: the default traits
     label = "first feature"
     num_modules: int
+    scale: float = 1.0
+    networks: tuple[str, ...] = ()  # the names of the networks it was built with
 
     def init(self, key: jax.Array) -> dict[str, jax.Array]:
-        return dict(updates=jnp.zeros((), jnp.int32), key=key)
+        return dict(updates=jnp.zeros((), jnp.int32), key=key, drawn=jnp.zeros(()))
 
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
-        return jnp.full((self.num_modules,), jnp.clip(obs[0], 0.0, 1.0))
+        return jnp.full((self.num_modules,), self.scale * jnp.clip(obs[0], 0.0, 1.0))
 
-    def update(self, state: Any, batch: Any, discount: jax.Array) -> tuple[Any, jax.Array]:
-        key, _ = jax.random.split(state["key"])
-        return dict(updates=state["updates"] + 1, key=key), jnp.mean(batch.reward)  # "loss": the mean global reward
+    def update(self, state: Any, batch: Any, discount: jax.Array, key: jax.Array) -> tuple[Any, jax.Array]:
+        carried, _ = jax.random.split(state["key"])
+        new = dict(updates=state["updates"] + 1, key=carried, drawn=jax.random.uniform(key))
+        return new, jnp.mean(batch.reward)  # "loss": the mean global reward
 
 
 def make_first_feature(config, num_modules, obs_dim, nets, obs_shape):
-    return FirstFeature(num_modules)
+    return FirstFeature(num_modules, config.fields_of("first_feature").scale, tuple(sorted(nets)))
 
 
-arbitrators.register("first_feature", make_first_feature)
+arbitrators.register("first_feature", make_first_feature, fields=FirstFeatureFields,
+                     pixel_networks=lambda cnn, config, num_modules: dict(reader=cnn.q(num_modules)))
 
 
 def test_an_unknown_arbitrator_is_refused_in_one_line_that_lists_the_known_ones():
@@ -76,15 +90,107 @@ def test_an_arbitrator_defined_in_a_test_runs_through_the_sweep(tmp_path):
 
     out = tmp_path / "own"
     flags = TINY_SWEEP + ["--agents", "gracias", "--seeds", "1", "--settings", "1", "--episodes", "10",
-                    "--set", "arbitrator=first_feature", "--out", str(out)]
+                    "--set", "arbitrator=first_feature", "--set", "first_feature.scale=0.5", "--out", str(out)]
     assert sweep.main(flags) == 0
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["agent"] for r in rows] == ["gracias"] and float(rows[0]["w_finish_race"]) == float(rows[0]["w_avoid_collision"])
+    assert 0 < float(rows[0]["w_finish_race"]) <= 0.5  # w = 0.5 * a feature in [0, 1]
+    record = json.loads((out / "config.json").read_text())
+    assert record["spec"]["set"]["first_feature.scale"] == 0.5
+    assert record["agents"]["gracias"]["arbitrators"]["first_feature"] == {"scale": 0.5}
     assert (out / "figures" / "rollout_gracias.gif").exists() and (out / "figures" / "weight_map_gracias.png").exists()
     assert "first feature arbitrator's weights w" == __import__("experiments.rollout").rollout.bars_title(
         gj.agent.make_agent(gj.make_config(arbitrator="first_feature"), Chain(), Chain().reset(
             jax.random.PRNGKey(0), Chain().default_params)[0]))
+
+
+# --- a plug-in's own settings, its update key and its pixel networks ------------------------------------
+
+def test_an_arbitrators_own_settings_are_named_checked_and_recorded_as_every_field_is():
+    config = gj.make_config(agent="gracias", arbitrator="first_feature", **{"first_feature.scale": 0.5})
+    arb = arbitrators.make("first_feature", config, 2, 3)
+    assert config.fields_of("first_feature") == FirstFeatureFields(0.5) and arb.scale == 0.5
+    np.testing.assert_allclose(arb.act(None, jnp.array([0.8, 0.0, 0.0]), jax.random.PRNGKey(0), 0.0), [0.4, 0.4])
+    record = json.loads(json.dumps(dataclasses.asdict(config)))  # as config.json's "agents" holds it
+    assert record["arbitrators"]["first_feature"] == {"scale": 0.5} and gj.make_config(**record) == config
+    assert config.replace(module_lr=0.5).fields_of("first_feature").scale == 0.5
+    assert gj.make_config().fields_of("first_feature").scale == 1.0  # its default
+    with pytest.raises(ValueError, match=r"^Invalid config: first_feature.scale must be a finite number in \[0, 1\], "
+                                         r"got 2.0.$"):
+        gj.make_config(**{"first_feature.scale": 2.0})
+    with pytest.raises(ValueError, match=r"Unknown config key\(s\) \['first_feature.size'\]; valid keys: .*"
+                                         r"first_feature.scale"):
+        gj.make_config(**{"first_feature.size": 2.0})
+
+
+def test_register_refuses_settings_that_do_not_declare_their_type_and_range():
+    @dataclass(frozen=True)
+    class Undeclared:
+        scale: float = 1.0
+
+    @dataclass(frozen=True)
+    class OutOfItsRange:
+        scale: float = bounded(2.0, lo=0, hi=1)
+
+    with pytest.raises(ValueError, match="declare scale's type and range with gracias_jax.fields.bounded"):
+        arbitrators.register("undeclared", make_first_feature, fields=Undeclared)
+    with pytest.raises(ValueError, match=r"its default scale must be a finite number in \[0, 1\], got 2.0"):
+        arbitrators.register("out_of_range", make_first_feature, fields=OutOfItsRange)
+    assert not {"undeclared", "out_of_range"} & set(arbitrators.names())
+
+
+def test_set_takes_an_arbitrators_own_setting_through_the_sweeps_parser(capsys):
+    """No training: the spec, its record as --resume reads it, and the config the plan builds from it."""
+    from experiments import presets as P
+    from experiments.sweep import parse
+
+    flags = TINY_SWEEP + ["--agents", "gracias", "--set", "arbitrator=first_feature", "--out", "/nonexistent/x"]
+    spec = parse.parse_args(flags + ["--set", "first_feature.scale=0.25"])
+    assert dict(spec.set)["first_feature.scale"] == 0.25
+    assert parse.from_record(json.loads(json.dumps(spec.record()))) == spec
+    assert gj.make_config(**P.agent_config("gracias", spec.overrides)).fields_of("first_feature").scale == 0.25
+    for text, message in (("2", "first_feature.scale must be a finite number in [0, 1], got 2.0"),
+                          ("big", "first_feature.scale=big: not a float")):
+        with pytest.raises(SystemExit) as exit_info:
+            parse.parse_args(flags + ["--set", f"first_feature.scale={text}"])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_update_is_handed_the_steps_update_key_folded_never_a_sampling_key():
+    """`loop.update` hands the arbitrator fold_in(k_update, ARBITRATOR_KEY), k_update being the train step's fourth
+    key (the one its minibatch is sampled with): the test arbitrator keeps a uniform draw from the key it is given."""
+    env, params = Chain(), Chain().default_params
+    config = gj.make_config(agent="gracias", arbitrator="first_feature", learning_starts=4, batch_size=4,
+                            buffer_size=16, module_hidden=(8,))
+    trainer = gj.make_trainer(config, env)
+    runner, step = jax.jit(trainer.init)(jax.random.PRNGKey(0), params), jax.jit(trainer.train_step)
+    for t in range(6):
+        k_update = jax.random.split(runner.key, 4)[3]
+        runner, _ = step(runner, params, t)
+        drawn = float(runner.learners.arbitrator["drawn"])
+        if t < 4:  # no update before learning starts
+            assert drawn == 0.0
+            continue
+        assert drawn == float(jax.random.uniform(jax.random.fold_in(k_update, loop.ARBITRATOR_KEY)))
+        assert drawn != float(jax.random.uniform(k_update))
+
+
+class PixelShaped:
+    """What `gracias_jax.ale.make_cnn_agent` reads of a pixel env (no emulator: nothing is stepped)."""
+
+    name, num_modules, num_actions = "pixels", 2, 3
+
+
+def test_a_pixel_domain_asks_the_plugin_for_its_networks():
+    from gracias_jax import ale
+
+    agent = ale.make_cnn_agent(gj.make_config(arbitrator="first_feature"), PixelShaped())
+    assert agent.arbitrator.networks == ("module", "reader")  # the modules' CNN and the plug-in's own
+    sac = ale.make_cnn_agent(gj.make_config(arbitrator="sac"), PixelShaped()).arbitrator.learner
+    assert type(sac.actor).__name__ == "NatureQNet" and sac.actor.num_actions == 2 * 2  # w's mean and log-std
+    with pytest.raises(ValueError, match="arbitrator 'scripted_w' has no networks for a pixel domain"):
+        ale.make_cnn_agent(gj.make_config(arbitrator="scripted_w"), PixelShaped())
 
 
 # --- exploration as executed: epsilon per step, and the share of exploratory steps, for every agent ----
@@ -233,7 +339,7 @@ class Scripted(Traits):
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
         return jnp.asarray(SCRIPT)[jnp.minimum(obs[0].astype(jnp.int32), len(SCRIPT) - 1)]
 
-    def update(self, state: Any, batch: Any, discount: jax.Array) -> tuple[Any, jax.Array]:
+    def update(self, state: Any, batch: Any, discount: jax.Array, key: jax.Array) -> tuple[Any, jax.Array]:
         return state, jnp.zeros(())
 
 

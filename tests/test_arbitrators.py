@@ -20,6 +20,7 @@ from tests.helpers import GAMMA, actor_w, assert_trees_close, critic_q, leaves, 
 TAU = 0.1
 B, K, D = 16, 2, 3
 LR = 1e-3  # Table 6's arbitrator rate, the default
+SEAM_KEY = jax.random.PRNGKey(7)  # the key the seam hands `update`: TD3 and SAC draw from their own instead
 
 
 def config(name: str, **overrides):
@@ -67,14 +68,14 @@ NOISE, CLIP = 0.5, 0.6  # larger than the defaults so that both clips bind on th
 
 @pytest.fixture(scope="module")
 def td3():
-    arb = arbitrators.make("td3", config("td3", td3_target_noise=NOISE, td3_noise_clip=CLIP), K, D)
+    arb = arbitrators.make("td3", config("td3", **{"td3.target_noise": NOISE, "td3.noise_clip": CLIP}), K, D)
     state = arb.init(jax.random.PRNGKey(0))
     other = arb.init(jax.random.PRNGKey(1))
     state = state.replace(target_actor=other.actor, target_critics=other.critics)
     batch, discount = batch_and_discount(1)
     update = jax.jit(arb.update)
-    first, loss = update(state, batch, discount)
-    second, _ = update(first, batch, discount)
+    first, loss = update(state, batch, discount, SEAM_KEY)
+    second, _ = update(first, batch, discount, SEAM_KEY)
     return arb, state, batch, discount, (first, loss), second
 
 
@@ -157,7 +158,7 @@ def sac():
     state = state.replace(target_critics=arb.init(jax.random.PRNGKey(1)).critics,
                           log_alpha=jnp.log(jnp.float32(ALPHA)))
     batch, discount = batch_and_discount(2)
-    new_state, loss = jax.jit(arb.update)(state, batch, discount)
+    new_state, loss = jax.jit(arb.update)(state, batch, discount, SEAM_KEY)
     return arb, state, batch, discount, new_state, loss
 
 
@@ -325,7 +326,7 @@ def test_an_arbitrator_that_carries_a_key_draws_each_update_from_a_new_one(name)
         assert name not in ("td3", "sac"), f"{name} carries no key"
         return
     batch, discount = batch_and_discount(3)
-    update = jax.jit(lambda state: arb.update(state, batch, discount)[0])
+    update = jax.jit(lambda state: arb.update(state, batch, discount, SEAM_KEY)[0])
     state0 = jax.jit(arb.init)(jax.random.PRNGKey(0))
     state1 = update(state0)
     state2 = update(state1)

@@ -7,15 +7,18 @@ One tiny GM-Q sweep (a module-scoped fixture: one compile) is the folder every r
 from __future__ import annotations
 
 import dataclasses
+import glob
 import hashlib
 import json
 import os
+import shlex
 import shutil
 
 import pytest
 
 from experiments import sweep
 from experiments.sweep import parse
+from gracias_jax.config import FLAT_NAMES, make_config
 
 TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
         "--settings", "1,5", "--agents", "gmq", "--map-episodes", "0", "--gif-frames", "0",
@@ -165,3 +168,86 @@ def test_resume_refuses_a_folder_of_the_replayed_argv_era_naming_the_spec(tmp_pa
     last = _refused(["--resume", str(tmp_path)], capsys)
     assert f"--resume {tmp_path}: its sweep record (config.json) does not parse: spec is missing" in last, last
     assert sorted(os.listdir(tmp_path)) == ["config.json"]
+
+
+# --- records written before an arbitrator's settings moved into its plug-in (issue 37) ------------------------
+
+RESULTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "results")
+
+
+def _recorded_configs(record: dict) -> list[dict]:
+    """Every TrainConfig a run folder's config.json records: its agents' (older folders: "config") and the
+    pre-trained modules'."""
+    agents = record.get("agents") if isinstance(record.get("agents"), dict) else record.get("config") or {}
+    pretrain = [p["config"] for p in (record.get("pretrain") or {}).values() if isinstance(p, dict)]
+    return [c for c in [*agents.values(), *pretrain] if isinstance(c, dict)]
+
+
+def _plain(x):
+    return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def test_every_committed_run_folders_record_still_loads_as_resume_reads_it():
+    """docs/results/*/config.json, written with the built-ins' settings as flat TrainConfig fields: each "spec"
+    parses as `--resume DIR` parses it, and each recorded config loads with every value where its name says."""
+    folders = sorted(glob.glob(os.path.join(RESULTS, "*", "config.json")))
+    assert len(folders) > 20
+    specs = configs = 0
+    for path in folders:
+        with open(path) as f:
+            record = json.load(f)
+        if "spec" in record:  # the older ones have none: --resume refuses them by name, as it always did
+            spec = parse.from_record(record["spec"], out=os.path.dirname(path), resumed=True)
+            assert not set(dict(spec.set)) & set(FLAT_NAMES), path  # each setting by the name it now has
+            specs += 1
+        for recorded in _recorded_configs(record):
+            config = make_config(**recorded)
+            for name, value in recorded.items():  # the flat names read through `FLAT_NAMES`
+                assert _plain(getattr(config, name)) == value, f"{path}: {name}"
+            configs += 1
+    assert specs > 10 and configs > 50
+
+
+def test_a_records_flat_setting_and_todays_command_line_are_one_sweep():
+    """A folder that recorded --set sac_target_entropy=X: its spec, migrated, is the spec its own command line
+    parses to today (so the same command into that folder resumes it) and names the setting sac.target_entropy."""
+    with open(os.path.join(RESULTS, "sac-entropy-Klog2-500x3", "config.json")) as f:
+        record = json.load(f)
+    assert record["spec"]["set"] == {"sac_target_entropy": -3.386294361119891}  # as it was written
+    there = parse.from_record(record["spec"])
+    assert there.set == (("sac.target_entropy", -3.386294361119891),)
+    here = sweep.parse_args(shlex.split(record["command"])[3:])  # after "python -m experiments.sweep"
+    assert parse.differences(there, here) == []
+
+
+def _as_before_issue_37(record: dict) -> dict:
+    """`record` (config.json) as the sweep wrote it while the built-ins' settings were TrainConfig's own fields:
+    each config's `arbitrators` flat, under the old names."""
+    flat_name = {dotted: flat for flat, dotted in FLAT_NAMES.items()}
+    for config in _recorded_configs(record):
+        for name, own in config.pop("arbitrators").items():
+            config.update({flat_name[f"{name}.{field}"]: value for field, value in own.items()})
+    return record
+
+
+def test_a_folder_recorded_before_issue_37_resumes(tiny, tmp_path, capsys):
+    """The tiny GM-Q folder with its config.json put back in the old form (and --set gmq_weights=ones, the default,
+    recorded by its flat name) resumes from its checkpoints; the record it writes again has today's names."""
+    folder = str(tmp_path / "old")
+    shutil.copytree(tiny, folder)
+    with open(os.path.join(folder, "config.json")) as f:
+        record = _as_before_issue_37(json.load(f))
+    record["spec"]["set"]["gmq_weights"] = "ones"
+    assert "arbitrators" not in record["agents"]["gmq"] and record["agents"]["gmq"]["gmq_weights"] == "ones"
+    with open(os.path.join(folder, "config.json"), "w") as f:
+        json.dump(record, f)
+    with open(os.path.join(folder, "metrics.csv")) as f:
+        metrics = f.read()
+    assert sweep.main(["--resume", folder, "--quiet"]) == 0
+    assert "resuming at epoch 2/2" in capsys.readouterr().err
+    with open(os.path.join(folder, "metrics.csv")) as f:
+        assert f.read() == metrics
+    with open(os.path.join(folder, "config.json")) as f:
+        again = json.load(f)
+    assert again["spec"]["set"] == {"equal.weights": "ones", "learning_starts": 32}
+    assert again["agents"]["gmq"]["arbitrators"]["equal"] == {"weights": "ones"}

@@ -23,8 +23,8 @@ from envs import bunny_world, qbert, racetrack
 from experiments import presets as P
 from experiments import qbert as qbert_experiment
 from experiments import sweep
-from gracias_jax import checkpoint, fields
-from gracias_jax.config import LOW_LR_PRESET, TrainConfig
+from gracias_jax import arbitrators, checkpoint, fields
+from gracias_jax.config import LOW_LR_PRESET, TrainConfig, parse_overrides
 
 NAN, INF = float("nan"), float("inf")
 
@@ -81,6 +81,9 @@ BAD_CONFIG = [
     ("frozen_modules", (1, 0), "frozen_modules[0]"), ("frozen_modules", True, "got True"),
     # optional float
     ("actor_lr", 0.0, "or None"), ("actor_lr", "none", "'none'"),
+    # an arbitrator's own settings, by '<arbitrator>.<field>' or by the flat name of before
+    ("td3.policy_delay", 0, ">= 1"), ("td3_policy_delay", 1.5, "got 1.5"), ("sac.initial_alpha", 0.0, "positive"),
+    ("sac.target_entropy", INF, "or None"), ("equal.weights", "twice", "'twice'"), ("gmq_weights", 1, "got 1"),
 ]
 
 
@@ -113,8 +116,10 @@ def test_accepted_values_are_normalised():
 
 
 def test_every_field_of_every_checked_dataclass_declares_its_check():
-    for cls in (TrainConfig, bunny_world.EnvParams, racetrack.EnvParams, qbert.EnvParams):
-        undeclared = [f.name for f in dataclasses.fields(cls) if "check" not in f.metadata]
+    own = tuple(arbitrators.with_fields().values())  # every arbitrator's settings (`arbitrators.register` checks them)
+    for cls in (TrainConfig, *own, bunny_world.EnvParams, racetrack.EnvParams, qbert.EnvParams):
+        undeclared = [f.name for f in dataclasses.fields(cls) if "check" not in f.metadata
+                      and not (cls is TrainConfig and f.name == "arbitrators")]  # the settings above
         assert not undeclared, f"{cls.__module__}.{cls.__name__}: declare {undeclared} with fields.bounded"
         for name, c in fields.checks(cls).items():  # the defaults pass their own checks
             fields.check_value(name, c, getattr(cls(), name))
@@ -126,20 +131,35 @@ def test_every_field_of_every_checked_dataclass_declares_its_check():
     ("module_lr", "5e-4", 5e-4), ("buffer_size", "3e4", 30_000), ("buffer_size", "64", 64),
     ("normalize_weights", "True", True), ("normalize_weights", "false", False), ("agent", "gmq", "gmq"),
     ("module_hidden", "(32, 32)", (32, 32)), ("module_hidden", "16,", (16,)), ("actor_lr", "None", None),
-    ("actor_lr", "1e-4", 1e-4),
+    ("actor_lr", "1e-4", 1e-4), ("td3.policy_delay", "3", 3), ("td3_policy_delay", "3e0", 3),
+    ("sac.target_entropy", "None", None), ("equal.weights", "preference", "preference"),
 ])
 def test_override_text_is_converted_by_the_fields_type(field, text, want):
-    assert fields.parse_overrides(TrainConfig, {field: text}) == {field: want}
+    assert parse_overrides({field: text}) == {field: want}
 
 
 @pytest.mark.parametrize("field, text, message", [
     ("module_lr", "abc", "module_lr=abc: not a float"), ("buffer_size", "2.5", "buffer_size=2.5: not an integer"),
     ("buffer_size", "True", "not an integer"), ("normalize_weights", "maybe", "normalize_weights=maybe: not a bool"),
     ("module_hidden", "(32,", "module_hidden=(32,: not a Python literal"),
+    ("td3.policy_delay", "two", "td3.policy_delay=two: not an integer"),
 ])
 def test_override_text_that_is_not_of_the_fields_type_is_refused_by_name(field, text, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(")):
-        fields.parse_overrides(TrainConfig, {field: text})
+        parse_overrides({field: text})
+
+
+def test_an_arbitrators_setting_has_one_name_however_it_is_spelt(no_jax):
+    """The flat names of before (`gracias_jax.config.FLAT_NAMES`) and `<arbitrator>.<field>` set the same
+    setting; both at once is refused, and a config reads the flat name too."""
+    c = gj.make_config(td3_policy_delay=3, **{"sac.target_entropy": -1.5})
+    assert c.fields_of("td3").policy_delay == c.td3_policy_delay == 3 and c.sac_target_entropy == -1.5
+    assert c == gj.make_config(**{"td3.policy_delay": 3}, sac_target_entropy=-1.5) and c.replace() == c
+    assert c.replace(td3_policy_delay=4).fields_of("td3").policy_delay == 4
+    with pytest.raises(ValueError, match="td3_policy_delay and td3.policy_delay both set td3.policy_delay"):
+        gj.make_config(td3_policy_delay=3, **{"td3.policy_delay": 3})
+    with pytest.raises(TypeError, match="read-only"):
+        c.arbitrators["td3"] = None  # type: ignore[index]
 
 
 # --- environment parameters -------------------------------------------------------------------------------------
@@ -242,6 +262,9 @@ CLI_CASES = [
     (["--set", "module_lr=inf"], "module_lr must be positive and finite, got inf (paper: 0.01)"),
     (["--set", "buffer_size=True"], "buffer_size=True: not an integer"),
     (["--set", "buffer_size=2.5"], "buffer_size=2.5: not an integer"),
+    (["--set", "td3.policy_delay=0"], "td3.policy_delay must be an integer >= 1, got 0"),
+    (["--set", "td3_noise_clip=wide"], "td3_noise_clip=wide: not a float"),
+    (["--set", "td3.delay=2"], "Unknown config key(s) ['td3.delay']"),
     (["--env", "bunny_world", "--env-set", "num_food=0"], "--env-set: bunny_world: num_food must be an integer >= 1"),
     (["--env", "bunny_world", "--env-set", "capture_radius=-1"], "capture_radius must be a finite number >= 0"),
     (["--env", "bunny_world", "--env-set", "world_size=big"], "world_size=big: not a float"),

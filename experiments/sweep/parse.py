@@ -63,7 +63,7 @@ class SweepSpec:
     seed: int = bounded(kind=int, lo=0)
     steps_per_epoch: int = bounded(kind=int, lo=1)
     test_episodes: int = bounded(kind=int, lo=1)
-    set: tuple[tuple[str, Any], ...] = dataclasses.field()  # --set, typed by TrainConfig's fields (`typed_set`)
+    set: tuple[tuple[str, Any], ...] = dataclasses.field()  # --set, typed by the fields it names (`typed_set`)
     env_set: tuple[tuple[str, str], ...] = dataclasses.field()  # --env-set as given, by key (typed: env_overrides)
     # A host-games domain's own flags (experiments.host_domains), by dest, sorted; () for a vector domain.
     domain_set: tuple[tuple[str, Any], ...] = dataclasses.field()
@@ -128,9 +128,11 @@ class SweepSpec:
 
     @property
     def overrides(self) -> dict[str, Any]:
-        """TrainConfig fields of every agent: the domain's measured defaults (its PROTOCOL.config), then --set.
-        Imports the domain (starts JAX)."""
-        return {**P.protocol(self.env).config, **dict(self.set)}
+        """TrainConfig fields of every agent: the domain's measured defaults (its PROTOCOL.config), then --set,
+        each by the name it stands for (`config.canonical_key`). Imports the domain (starts JAX)."""
+        from gracias_jax.config import canonical_key
+
+        return {**{canonical_key(k): v for k, v in P.protocol(self.env).config.items()}, **dict(self.set)}
 
     @property
     def domain_flags(self) -> dict[str, Any]:
@@ -209,16 +211,21 @@ def differences(there: SweepSpec, here: SweepSpec) -> list[str]:
 
 
 def typed_set(pairs: Any) -> tuple[tuple[str, Any], ...]:
-    """--set KEY -> value pairs with each TrainConfig field's value checked and normalised (ints of float
-    fields as floats, lists as tuples), sorted by key: equal numbers give equal specs. Unknown keys stay
+    """--set KEY -> value pairs with each value checked and normalised by the field its key names (ints of
+    float fields as floats, lists as tuples), sorted by key: equal numbers give equal specs. A key is the
+    name it stands for (`config.canonical_key`: `td3_policy_delay`, as a record before issue 37 has it, is
+    `td3.policy_delay`; of two keys for one field the later wins, as for a repeated --set). Unknown keys stay
     as they are, for `make_config` to refuse with its list of valid keys."""
-    from gracias_jax.config import TrainConfig  # imports jax, but does not start it
+    from gracias_jax.config import canonical_key, field_checks  # imports jax, but does not start it
 
-    values = {k: _tuples(v) for k, v in dict(pairs).items()}
+    known, values = field_checks(), {}
     try:
-        return tuple(sorted(fields.checked_values(TrainConfig, values).items()))
+        for key, value in dict(pairs).items():
+            value = _tuples(value)
+            values[canonical_key(key)] = fields.check_value(key, known[key], value) if key in known else value
     except FieldError as e:
         raise SpecError(f"set.{e}") from None
+    return tuple(sorted(values.items()))
 
 
 def cross_check(preset: str, agents: tuple[str, ...], episodes: int | None, pretrain_episodes: int | None,
@@ -295,7 +302,8 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument("--test-episodes", type=cli.positive("--test-episodes"),
                         help="greedy test episodes per epoch (default 10)")
     parser.add_argument("--set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
-                        help="override a TrainConfig field for every agent, e.g. --set module_lr=5e-4 (repeatable)")
+                        help="override a TrainConfig field for every agent, e.g. --set module_lr=5e-4, or an "
+                             "arbitrator's own setting, e.g. --set td3.policy_delay=3 (repeatable)")
     parser.add_argument("--env-set", type=cli.override, action="append", default=[], metavar="KEY=VALUE",
                         help="override an environment parameter (a field of its EnvParams, not one the reward "
                              "settings fix), e.g. --env-set num_food=100 (repeatable)")
@@ -388,11 +396,12 @@ def parse_flags(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def _typed_flags(parser: argparse.ArgumentParser, flag: str, pairs: list[tuple[str, str]]) -> tuple:
-    """KEY=VALUE texts of TrainConfig fields, typed and checked (`typed_set`); exit 2 naming the flag."""
-    from gracias_jax.config import TrainConfig  # imports jax, but does not start it
+    """KEY=VALUE texts of TrainConfig fields (an arbitrator's as `<arbitrator>.<field>`), typed and checked
+    (`typed_set`); exit 2 naming the flag."""
+    from gracias_jax.config import parse_overrides  # imports jax, but does not start it
 
     try:
-        return typed_set(fields.parse_overrides(TrainConfig, dict(pairs)))
+        return typed_set(parse_overrides(dict(pairs)))
     except ValueError as e:
         parser.error(f"{flag}: {e}")
 

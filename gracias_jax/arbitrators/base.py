@@ -4,23 +4,32 @@ An arbitrator is one frozen dataclass of pure functions (like the learners of
 `gracias_jax.learners`), chosen by name from the table in `gracias_jax.arbitrators`:
 
     state = arbitrator.init(key)
-    w = arbitrator.act(state, obs, key, epsilon)            # phi_AR(s) -> w [K]; epsilon = 0: greedy
-    state, loss = arbitrator.update(state, batch, discount)  # one gradient step on the global reward
+    w = arbitrator.act(state, obs, key, epsilon)                 # phi_AR(s) -> w [K]; epsilon = 0: greedy
+    state, loss = arbitrator.update(state, batch, discount, key)  # one gradient step on the global reward
 
 `act` is the arbitrator's own exploration (noise on w for DDPG and TD3, epsilon-greedy over module
 indices for Arbi-Q, the policy's own sampling for SAC); at epsilon = 0 it is the greedy test policy.
 An arbitrator whose `uses_preference` is True is called `act(state, obs, key, epsilon, preference)`, with the
 env's preference vector [K] (`env.preference(params)`, the MO domains' global-reward weights): GM-Q's with
-`gmq_weights="preference"`. Only `act` is given it: no module's input or loss ever is.
+`equal.weights="preference"`. Only `act` is given it: no module's input or loss ever is.
 The agent then executes argmax_a sum_i w_i Q_i(phi_i(s), a) (`gracias_jax.agent.joint_action`).
+
+`update`'s key is new on every update, folded from the trainer's update key (`gracias_jax.loop.update`), so an
+arbitrator that draws (noise, samples) needs no key of its own. TD3 and SAC ignore it: they draw from the key
+their state carried before the seam gave one, which keeps their pinned numbers and their checkpoints.
+On a pixel domain (`gracias_jax.ale`) an arbitrator's networks are its plug-in's `pixel_networks(cnn, config,
+num_modules)`, built from the Nature CNNs `PixelNets` offers.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Protocol
 
 import jax
 from flax import struct
+
+from gracias_jax.networks import CNNActor, CNNCritic, NatureQNet
 
 
 @struct.dataclass
@@ -45,7 +54,8 @@ class Arbitrator(Protocol):
 
     def init(self, key: jax.Array) -> Any: ...
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array: ...
-    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[Any, jax.Array]: ...
+    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[Any, jax.Array]: ...
 
 
 class Traits:
@@ -64,3 +74,26 @@ def exploration_draws(key: jax.Array, num_modules: int) -> tuple[jax.Array, jax.
     the agent's epsilon-greedy action so that an exploring step draws once (`coin < epsilon` explores)."""
     coin, *rest = jax.random.uniform(key, (num_modules + 2,))
     return coin, jax.numpy.stack(rest)
+
+
+@dataclasses.dataclass(frozen=True)
+class PixelNets:
+    """The Nature CNNs (`gracias_jax.networks`) a pixel domain offers a plug-in's `pixel_networks`, each on the
+    whole stacked screen and built with the domain's torso options (conv layers, dense width, `nn.Conv` torsos)."""
+
+    conv: tuple
+    dense: int
+    lax_conv: bool
+
+    def q(self, outputs: int) -> NatureQNet:
+        """screen -> [outputs]: a Q-net over `outputs` choices (Arbi-Q's indices), or any [outputs] head (SAC's
+        mean and log-std)."""
+        return NatureQNet(outputs, self.dense, self.conv, self.lax_conv)
+
+    def actor(self, num_modules: int, normalize: bool) -> CNNActor:
+        """screen -> w in [0, 1]^K (DDPG's actor)."""
+        return CNNActor(num_modules, normalize, self.dense, self.conv, self.lax_conv)
+
+    def critic(self) -> CNNCritic:
+        """(screen, w) -> Q (DDPG's critic)."""
+        return CNNCritic(self.dense, self.conv, self.lax_conv)

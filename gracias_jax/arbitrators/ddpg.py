@@ -10,7 +10,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits, exploration_draws
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, PixelNets, Traits, exploration_draws
 from gracias_jax.fields import bounded
 from gracias_jax.learners import learning_rates, DDPGBatch, DDPGLearner, DDPGState
 from gracias_jax.networks import normalize_weights
@@ -18,11 +18,11 @@ from gracias_jax.networks import normalize_weights
 
 @dataclass(frozen=True)
 class DDPGFields:
-    """DDPG's own constant, a field of `TrainConfig` (so `--set` takes it and config.json records it)."""
+    """DDPG's own setting, registered with it: `--set ddpg.preactivation_l2=C` (once `actor_preactivation_l2`)."""
 
     # Not in the paper: c * ||z||^2 on the DDPG actor's pre-tanh outputs z (0 = off), so w moves in
     # proportion to the critic's slope; against the saturation measured on Qbert (docs/qbert.md).
-    actor_preactivation_l2: float = bounded(0.0, lo=0)
+    preactivation_l2: float = bounded(0.0, lo=0)
 
 
 def noisy_weights(w: jax.Array, key: jax.Array, epsilon: jax.Array, weight_noise: float, normalize: bool) -> jax.Array:
@@ -47,8 +47,9 @@ class DDPG(Traits):
         w = self.learner.weights(state.actor, obs)
         return noisy_weights(w, key, epsilon, self.weight_noise, self.learner.normalize)
 
-    def update(self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[DDPGState, jax.Array]:
-        b = batch
+    def update(self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[DDPGState, jax.Array]:
+        b = batch  # DDPG draws nothing when it learns
         return self.learner.update(state, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
 
 
@@ -57,5 +58,10 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
     hidden = () if nets else config.arbitrator_hidden
     learner = DDPGLearner(obs_dim, num_modules, hidden, critic_lr, config.tau, config.normalize_weights,
                           actor_network=nets.get("actor"), critic_network=nets.get("critic"), obs_shape=obs_shape,
-                          actor_learning_rate=actor_lr, preactivation_l2=config.actor_preactivation_l2)
+                          actor_learning_rate=actor_lr, preactivation_l2=config.fields_of("ddpg").preactivation_l2)
     return DDPG(learner, config.weight_noise)
+
+
+def pixel_networks(cnn: PixelNets, config: Any, num_modules: int) -> dict[str, Any]:
+    """On a pixel domain: the actor and the critic as Nature CNNs (TD3's too)."""
+    return dict(actor=cnn.actor(num_modules, config.normalize_weights), critic=cnn.critic())

@@ -1,5 +1,5 @@
 """GM-Q's "arbitrator": a fixed w, nothing learnt. By default w = 1 for every module (paper Proposition 2: the
-greedy action on the sum of the modules' Q-values); with `gmq_weights="preference"` (the front preset's GM-Q)
+greedy action on the sum of the modules' Q-values); with `equal.weights="preference"` (the front preset's GM-Q)
 w = the env's preference, the global reward's weights (`env.preference(params)`): the zero-cost baseline of a
 modular agent whose modules learn one objective each. The preference reaches `act` alone, never a module's
 input or loss. Exploration is epsilon-greedy on env actions."""
@@ -21,11 +21,11 @@ GMQ_WEIGHTS = ("ones", "preference")
 
 @dataclass(frozen=True)
 class EqualFields:
-    """The fixed w's own constant, a field of `TrainConfig` (so `--set` takes it and config.json records it)."""
+    """The fixed w's own setting, registered with it: `--set equal.weights=preference` (once `gmq_weights`)."""
 
     # GM-Q's w: "ones" (the paper's) or "preference" (the env's preference vector, its params' `weights`: the MO
     # domains'). Read by the agents whose modules are the env's (GM-Q); DDQN's and solo's single net keep w = 1.
-    gmq_weights: str = bounded("ones", kind=str, choices=GMQ_WEIGHTS)
+    weights: str = bounded("ones", kind=str, choices=GMQ_WEIGHTS)
 
 
 @dataclass(frozen=True)
@@ -44,15 +44,22 @@ class EqualWeights(Traits):
         if not self.uses_preference:
             return jnp.ones((self.num_modules,), jnp.float32)
         if preference is None or jnp.shape(preference) != (self.num_modules,):
-            raise ValueError(f"gmq_weights='preference' weighs the {self.num_modules} modules by the env's preference "
-                             f"(its params' weights), got {None if preference is None else jnp.shape(preference)}; "
+            got = None if preference is None else jnp.shape(preference)
+            raise ValueError(f"equal.weights='preference' (gmq_weights) weighs the {self.num_modules} modules by the "
+                             f"env's preference (its params' weights), got {got}; "
                              "it needs an env that declares one (deep_sea_treasure, mo:<id>).")
         return jnp.asarray(preference, jnp.float32)
 
-    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[Any, jax.Array]:
+    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[Any, jax.Array]:
         return state, jnp.zeros(())
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> EqualWeights:
-    by_preference = config.gmq_weights == "preference" and AGENTS[config.agent].modules == "env"
+    by_preference = config.fields_of("equal").weights == "preference" and AGENTS[config.agent].modules == "env"
     return EqualWeights(num_modules, uses_preference=by_preference)
+
+
+def pixel_networks(cnn: Any, config: Any, num_modules: int) -> dict[str, Any]:
+    """On a pixel domain: none (nothing is learnt)."""
+    return {}

@@ -11,7 +11,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits, exploration_draws
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, PixelNets, Traits, exploration_draws
 from gracias_jax.learners import learning_rates, QBatch, QLearner, QState
 
 
@@ -35,8 +35,9 @@ class IndexDQN(Traits):
         random_index = jnp.floor(u[0] * k).astype(jnp.int32)
         return jax.nn.one_hot(jnp.where(coin < epsilon, random_index, jnp.argmax(q_index)), k)
 
-    def update(self, state: QState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[QState, jax.Array]:
-        b = batch
+    def update(self, state: QState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[QState, jax.Array]:
+        b = batch  # Double-DQN draws nothing when it learns
         state, loss = self.q.update(state, QBatch(
             b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None]))
         return state, loss[0]
@@ -46,3 +47,8 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
     hidden = () if nets else config.arbitrator_hidden
     return IndexDQN(QLearner(1, obs_dim, num_modules, hidden, learning_rates(config)[1], config.target_update_period,
                              network=nets.get("index"), obs_shape=obs_shape))
+
+
+def pixel_networks(cnn: PixelNets, config: Any, num_modules: int) -> dict[str, Any]:
+    """On a pixel domain: the Q-net over module indices as a Nature CNN."""
+    return dict(index=cnn.q(num_modules))

@@ -11,7 +11,7 @@ critics, then alpha on the actor step's own log pi.
 
 Exploration is the policy's own sampling whenever epsilon > 0; epsilon = 0 (the greedy test policy) is
 the mean's squashed w. `update` draws its samples from a key carried in the state (split on every
-update), so it keeps the seam's `update(state, batch, discount)`.
+update), not from the key the seam hands it, which came later (as TD3's: arbitrators/td3.py).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import optax
 from flax import struct
 
 from gracias_jax import losses
-from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
+from gracias_jax.arbitrators.base import ArbitratorMinibatch, PixelNets, Traits
 from gracias_jax.arbitrators.td3 import init_actor_and_twins, twin_q
 from gracias_jax.fields import bounded
 from gracias_jax.learners import DDPGLearner, learning_rates
@@ -37,14 +37,14 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SAC's usual clip on the actor's log-std
 
 @dataclass(frozen=True)
 class SACFields:
-    """SAC's own constants, fields of `TrainConfig` (so `--set` takes them and config.json records them).
+    """SAC's own settings, registered with it: `--set sac.target_entropy=X` (once `sac_target_entropy`, ...).
 
     Haarnoja et al. 2018, learned temperature: initial alpha 1, target entropy -K on w in [0,1]^K (-0.31K on
     SAC's [-1,1] scale); -K(1 + log 2), the [-1,1] default carried over, measured no better
     (docs/deviations.md, "Arbitrators")."""
 
-    sac_initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
-    sac_target_entropy: float | None = bounded(None, optional="-(number of modules)")
+    initial_alpha: float = bounded(1.0, lo=0, lo_open=True)
+    target_entropy: float | None = bounded(None, optional="-(number of modules)")
 
 
 @struct.dataclass
@@ -107,9 +107,10 @@ class SAC(Traits):
         q = twin_q(self.learner.critic, critics, obs, w)
         return jax.vmap(losses.sac_actor_loss, (0, 0, None))(log_prob, q, alpha).mean(), log_prob
 
-    def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[SACState, jax.Array]:
+    def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[SACState, jax.Array]:
         b, base = batch, self.learner
-        key, k_next, k_actor = jax.random.split(state.key, 3)
+        key, k_next, k_actor = jax.random.split(state.key, 3)  # the carried key, not the seam's
         alpha = jnp.exp(state.log_alpha)
         with jax.named_scope("sac_targets"):
             next_w, next_log_prob = self.sample(state.actor, b.next_obs, k_next)
@@ -143,14 +144,21 @@ class SAC(Traits):
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> SAC:
     if config.normalize_weights:
         raise ValueError("arbitrator 'sac' cannot normalize_weights: w / sum(w) has no density for its log pi.")
-    if config.actor_preactivation_l2:
-        raise ValueError("actor_preactivation_l2 is DDPG's penalty; arbitrator 'sac' does not take it (set it to 0).")
+    if config.fields_of("ddpg").preactivation_l2:
+        raise ValueError("ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'sac' does "
+                         "not take it (set it to 0).")
     if nets and "gaussian_actor" not in nets:
         raise ValueError(f"arbitrator 'sac' with networks {sorted(nets)} also needs nets['gaussian_actor'] "
                          "(one input -> [2K]: mean, then log-std).")
     _, critic_lr, actor_lr = learning_rates(config)
-    target_entropy = -float(num_modules) if config.sac_target_entropy is None else config.sac_target_entropy
+    own = config.fields_of("sac")
+    target_entropy = -float(num_modules) if own.target_entropy is None else own.target_entropy
     actor = nets["gaussian_actor"] if nets else MLP(tuple(config.arbitrator_hidden), 2 * num_modules)  # mean, log-std
     learner = DDPGLearner(obs_dim, num_modules, config.arbitrator_hidden, critic_lr, config.tau, actor_network=actor,
                           critic_network=nets.get("critic"), obs_shape=obs_shape, actor_learning_rate=actor_lr)
-    return SAC(learner, config.sac_initial_alpha, target_entropy)
+    return SAC(learner, own.initial_alpha, target_entropy)
+
+
+def pixel_networks(cnn: PixelNets, config: Any, num_modules: int) -> dict[str, Any]:
+    """On a pixel domain: the Gaussian actor (the screen -> w's mean and log-std, [2K]) and the critic as CNNs."""
+    return dict(gaussian_actor=cnn.q(2 * num_modules), critic=cnn.critic())

@@ -11,7 +11,8 @@ The three changes TD3 makes to DDPG, and nothing else:
 Networks, optimisers, tau and `normalize_weights` are DDPG's (`learner`, a `DDPGLearner`). Exploration is
 DDPG's too (`ddpg.noisy_weights`: w.p. epsilon, uniform noise on w), not TD3's Gaussian action noise, so
 that GRACIAS with DDPG and with TD3 differ only in the learning rule. The smoothing noise is drawn from
-a key carried in the state, so `update(state, batch, discount)` keeps the seam's signature.
+a key carried in the state (split on every update), not from the key the seam hands `update`: that key came
+later, and drawing from it would move every pinned TD3 number and change the checkpoints' layout.
 """
 
 from __future__ import annotations
@@ -34,14 +35,14 @@ from gracias_jax.networks import normalize_weights
 
 @dataclass(frozen=True)
 class TD3Fields:
-    """TD3's own constants, fields of `TrainConfig` (so `--set` takes them and config.json records them).
+    """TD3's own settings, registered with it: `--set td3.policy_delay=3` (once `td3_policy_delay`, ...).
 
     Fujimoto et al. 2018: target noise 0.2, clip 0.5 on actions in [-1, 1], policy delay 2; scaled to w in
     [0, 1], half the width: noise 0.1, clip 0.25 (docs/deviations.md)."""
 
-    td3_target_noise: float = bounded(0.1, lo=0)
-    td3_noise_clip: float = bounded(0.25, lo=0)
-    td3_policy_delay: int = bounded(2, kind=int, lo=1)
+    target_noise: float = bounded(0.1, lo=0)
+    noise_clip: float = bounded(0.25, lo=0)
+    policy_delay: int = bounded(2, kind=int, lo=1)
 
 
 @struct.dataclass
@@ -102,9 +103,10 @@ class TD3(Traits):
         noise = self.target_noise * jax.random.normal(key, w.shape)
         return smoothed_weights(w, noise, self.noise_clip, self.learner.normalize)
 
-    def update(self, state: TD3State, batch: ArbitratorMinibatch, discount: jax.Array) -> tuple[TD3State, jax.Array]:
+    def update(self, state: TD3State, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+               ) -> tuple[TD3State, jax.Array]:
         base, b = self.learner, batch
-        key, k_noise = jax.random.split(state.key)
+        key, k_noise = jax.random.split(state.key)  # the carried key, not the seam's (the module docstring)
         with jax.named_scope("td3_targets"):
             q_next = twin_q(base.critic, state.target_critics, b.next_obs,
                             self.target_weights(state.target_actor, b.next_obs, k_noise))
@@ -141,11 +143,13 @@ class TD3(Traits):
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> TD3:
-    if config.actor_preactivation_l2:
-        raise ValueError("actor_preactivation_l2 is DDPG's penalty; arbitrator 'td3' does not take it (set it to 0).")
+    if config.fields_of("ddpg").preactivation_l2:
+        raise ValueError("ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'td3' does "
+                         "not take it (set it to 0).")
     _, critic_lr, actor_lr = learning_rates(config)
     hidden = () if nets else config.arbitrator_hidden
     learner = DDPGLearner(obs_dim, num_modules, hidden, critic_lr, config.tau, config.normalize_weights,
                           actor_network=nets.get("actor"), critic_network=nets.get("critic"), obs_shape=obs_shape,
                           actor_learning_rate=actor_lr)
-    return TD3(learner, config.weight_noise, config.td3_target_noise, config.td3_noise_clip, config.td3_policy_delay)
+    own = config.fields_of("td3")
+    return TD3(learner, config.weight_noise, own.target_noise, own.noise_clip, own.policy_delay)
