@@ -88,7 +88,7 @@ class ModularEnvironment(environment.Environment):
         raise NotImplementedError
 
     def preference(self, params: Any) -> jax.Array | None:
-        """The preference vector [num_modules] an arbitrator may weigh the modules by (GM-Q's `gmq_weights=
+        """The preference vector [num_modules] an arbitrator may weigh the modules by (GM-Q's `equal.weights=
         "preference"`), or None: a domain whose global reward scalarises the modules' objectives (the MO domains:
         `weights @ r`) returns its weights. Given to the arbitrator's `act` alone, never to a module."""
         return None

@@ -113,7 +113,7 @@ class DeepSeaTreasure(ModularEnvironment):
         return spaces.Box(0.0, 1.0, (2,), jnp.float32)
 
     def preference(self, params: Any) -> jax.Array:
-        """The global reward's weights: GM-Q's w with `gmq_weights="preference"` (`envs.core`)."""
+        """The global reward's weights: GM-Q's w with `equal.weights="preference"` (`envs.core`)."""
         return jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
 
     def agent_position(self, state: EnvState) -> jax.Array:

@@ -242,7 +242,7 @@ class MOGymnasium(HostEnv):
         return MOParams(weights=(1.0,) * self.num_objectives, module_scales=(1.0,) * self.num_objectives)
 
     def preference(self, params: Any) -> jax.Array:
-        """The global reward's weights: GM-Q's w with `gmq_weights="preference"` (`envs.core`)."""
+        """The global reward's weights: GM-Q's w with `equal.weights="preference"` (`envs.core`)."""
         return jnp.stack([jnp.asarray(w, jnp.float32) for w in params.weights])
 
     def rewards(self, out: HostStep, params: MOParams) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
