@@ -222,11 +222,13 @@ def test_a_records_flat_setting_and_todays_command_line_are_one_sweep():
 
 def _as_before_issue_37(record: dict) -> dict:
     """`record` (config.json) as the sweep wrote it while the built-ins' settings were TrainConfig's own fields:
-    each config's `arbitrators` flat, under the old names."""
+    each config's `arbitrators` flat, under the old names. Only the built-ins had fields then: an arbitrator
+    registered since (e.g. a test file's, registered in this process) had none to record."""
     flat_name = {dotted: flat for flat, dotted in FLAT_NAMES.items()}
     for config in _recorded_configs(record):
         for name, own in config.pop("arbitrators").items():
-            config.update({flat_name[f"{name}.{field}"]: value for field, value in own.items()})
+            config.update({flat_name[f"{name}.{field}"]: value for field, value in own.items()
+                           if f"{name}.{field}" in flat_name})
     return record
 
 
