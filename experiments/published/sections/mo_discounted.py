@@ -57,15 +57,17 @@ def mo_d_optimum_table(folder: str) -> str:
     """Per agent: the final return at the training discount and its share of that optimum, the undiscounted final
     return and its share, the discounted vector return, the trend of the discounted curve, diverged runs."""
     m = meta(folder)
-    (best_d,), (best,) = m["optimum_discounted"].values(), m["optimum"].values()
+    (best_d,) = m["optimum_discounted"].values()
+    best = next(iter((m.get("optimum") or {}).values()), None)  # None: no undiscounted front known (MO-Gymnasium's)
     objectives = [c[len("test_dvec_"):] for c in table(folder) if c.startswith("test_dvec_")]
     gamma = m["discount"]
-    lines = [f"| agent | final, discounted (share of {best_d:.4g}) | final, undiscounted (share of {best:.4g}) | "
+    shown = f"share of {best:.4g}" if best is not None else "no undiscounted optimum known"
+    lines = [f"| agent | final, discounted (share of {best_d:.4g}) | final, undiscounted ({shown}) | "
              f"discounted vector return ({', '.join(objectives)}) | discounted curve, last half | seeds diverged |",
              "|---|---|---|---|---|---|"]
     for a in report.agents_of(table(folder)):
         d, u = _final(folder, a, "test_dreturn"), _final(folder, a, "test_return")
-        share = lambda x, b: f" ({x.mean() / b:.0%})" if x.size and b > 0 and x.mean() > 0 else ""  # noqa: E731
+        share = lambda x, b: f" ({x.mean() / b:.0%})" if x.size and b and b > 0 and x.mean() > 0 else ""  # noqa: E731
         vec = ", ".join(num(float(_final(folder, a, f"test_dvec_{o}").mean()), 2) for o in objectives)
         curves = report.curves(table(folder), a, _setting(folder, None), "test_dreturn")[1]
         lines.append(f"| {label_of(a)} | {stat(d, 'pm', 2)}{share(d, best_d)} | {stat(u)}{share(u, best)} | ({vec}) | "
