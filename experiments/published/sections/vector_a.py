@@ -32,15 +32,20 @@ def _summary_md(folder: str) -> str:
         return f.read()
 
 
+def _from_summary_md(folder: str, pattern: str, what: str) -> str:
+    """The first group of `pattern` in an older folder's summary.md (its config.json lacks the field)."""
+    found = re.search(pattern, _summary_md(folder))
+    if not found:
+        raise ValueError(f"{folder}: no {what} in config.json or summary.md")
+    return found.group(1)
+
+
 def _wall(folder: str) -> float:
     """The sweep's wall time: config.json's, or the 'Total wall time' of an older folder's summary.md."""
     m = config(folder).get("summary") or {}
     if m.get("wall_s"):
         return float(m["wall_s"])
-    found = re.search(r"Total wall time: ([\d.,]+) s", _summary_md(folder))
-    if not found:
-        raise ValueError(f"{folder}: no wall time in config.json or summary.md")
-    return float(found.group(1).replace(",", ""))
+    return float(_from_summary_md(folder, r"Total wall time: ([\d.,]+) s", "wall time").replace(",", ""))
 
 
 def _started(folder: str) -> str:
@@ -753,10 +758,7 @@ def vector_a_test_episodes(folder: str) -> str:
     proto = config(folder).get("protocol") or {}
     if proto.get("test_episodes"):
         return str(proto["test_episodes"])
-    found = re.search(r"(\d+) greedy test episodes per epoch", _summary_md(folder))
-    if not found:
-        raise ValueError(f"{folder}: no test episodes")
-    return found.group(1)
+    return _from_summary_md(folder, r"(\d+) greedy test episodes per epoch", "test episodes")
 
 
 @generator
