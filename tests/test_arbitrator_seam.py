@@ -143,7 +143,7 @@ def test_register_refuses_settings_that_do_not_declare_their_type_and_range():
 def test_set_takes_an_arbitrators_own_setting_through_the_sweeps_parser(capsys):
     """No training: the spec, its record as --resume reads it, and the config the plan builds from it."""
     from experiments import presets as P
-    from experiments.sweep import parse
+    from experiments.sweep import flags as parse
 
     flags = TINY_SWEEP + ["--agents", "gracias", "--set", "arbitrator=first_feature", "--out", "/nonexistent/x"]
     spec = parse.parse_args(flags + ["--set", "first_feature.scale=0.25"])

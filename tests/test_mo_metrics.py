@@ -14,7 +14,7 @@ import envs
 from envs.core import ModularEnvironment, Observation
 from envs.protocol import Protocol
 from experiments import mo_metrics
-from experiments.sweep import parse
+from experiments.sweep import flags as parse
 from experiments.sweep.plan import make_plan
 
 

@@ -277,7 +277,7 @@ def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkey
 
 
 def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
-    from experiments.sweep import parse
+    from experiments.sweep import flags as parse
     from tests.optional import require
 
     require("ale_py", "pip install '.[atari]'")

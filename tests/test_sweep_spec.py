@@ -17,7 +17,7 @@ import shutil
 import pytest
 
 from experiments import sweep
-from experiments.sweep import parse
+from experiments.sweep import flags as parse
 from gracias_jax.config import FLAT_NAMES, make_config
 
 TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",

@@ -108,7 +108,7 @@ def test_the_flag_changes_no_number_so_resume_may_name_another_dir_and_older_rec
                                                                                                monkeypatch):
     import json
 
-    from experiments.sweep import parse
+    from experiments.sweep import flags as parse
 
     run, logs = tmp_path / "run", str(tmp_path / "tb")
     spec = parse.parse_args(["--env", "racetrack", "--tensorboard", logs, "--out", str(run)])

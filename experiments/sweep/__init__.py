@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from experiments.sweep.parse import SweepSpec, against_folder, build_parser, build_spec, parse_args, parse_flags
+from experiments.sweep.flags import SweepSpec, against_folder, build_parser, build_spec, parse_args, parse_flags
 
 __all__ = ["SweepSpec", "build_parser", "parse_args", "parse_flags", "build_spec", "run", "main"]
 
