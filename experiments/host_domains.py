@@ -40,7 +40,7 @@ class HostDomain:
 
 
 class SetShortcut(argparse.Action):
-    """`--buffer-size N` as `--set buffer_size=N`: recorded with --set (the sweep's parse stage adds it there)."""
+    """`--buffer-size N` as `--set buffer_size=N`: recorded with --set (experiments.sweep.flags adds it there)."""
 
     def __init__(self, option_strings: list[str], dest: str, key: str, **kwargs: Any) -> None:
         super().__init__(option_strings, "set_shortcuts", **kwargs)

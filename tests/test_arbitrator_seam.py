@@ -143,17 +143,18 @@ def test_register_refuses_settings_that_do_not_declare_their_type_and_range():
 def test_set_takes_an_arbitrators_own_setting_through_the_sweeps_parser(capsys):
     """No training: the spec, its record as --resume reads it, and the config the plan builds from it."""
     from experiments import presets as P
-    from experiments.sweep import flags as parse
+    from experiments.sweep.flags import parse_args
+    from experiments.sweep.spec import from_record
 
     flags = TINY_SWEEP + ["--agents", "gracias", "--set", "arbitrator=first_feature", "--out", "/nonexistent/x"]
-    spec = parse.parse_args(flags + ["--set", "first_feature.scale=0.25"])
+    spec = parse_args(flags + ["--set", "first_feature.scale=0.25"])
     assert dict(spec.set)["first_feature.scale"] == 0.25
-    assert parse.from_record(json.loads(json.dumps(spec.record()))) == spec
+    assert from_record(json.loads(json.dumps(spec.record()))) == spec
     assert gj.make_config(**P.agent_config("gracias", spec.overrides)).fields_of("first_feature").scale == 0.25
     for text, message in (("2", "first_feature.scale must be a finite number in [0, 1], got 2.0"),
                           ("big", "first_feature.scale=big: not a float")):
         with pytest.raises(SystemExit) as exit_info:
-            parse.parse_args(flags + ["--set", f"first_feature.scale={text}"])
+            parse_args(flags + ["--set", f"first_feature.scale={text}"])
         assert exit_info.value.code == 2 and message in capsys.readouterr().err
 
 

@@ -14,14 +14,14 @@ import envs
 from envs.core import ModularEnvironment, Observation
 from envs.protocol import Protocol
 from experiments import mo_metrics
-from experiments.sweep import flags as parse
+from experiments.sweep.flags import parse_args
 from experiments.sweep.plan import make_plan
 
 
 # --------------------------------------------------------------------------------------------- the protocol
 
 def _plan(argv):
-    return make_plan(parse.parse_args(argv + ["--seeds", "1", "--out", "/nonexistent/never-written"]))
+    return make_plan(parse_args(argv + ["--seeds", "1", "--out", "/nonexistent/never-written"]))
 
 
 def test_mo_domains_train_at_0_99_and_explore_over_a_tenth_of_the_run():

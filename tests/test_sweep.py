@@ -277,7 +277,7 @@ def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkey
 
 
 def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
-    from experiments.sweep import flags as parse
+    from experiments.sweep.spec import RUNTIME, from_record
     from tests.optional import require
 
     require("ale_py", "pip install '.[atari]'")
@@ -286,8 +286,8 @@ def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
     assert (spec.env, spec.num_epochs, spec.steps_per_epoch, spec.test_episodes) == ("qbert", 2, 1000, 20)
     assert dict(spec.set)["buffer_size"] == 500 and spec.domain_flags["num_envs"] == 4
     assert spec.overrides["learning_starts"] == 50_000  # the domain's defaults (its PROTOCOL.config)
-    runtime = {k: getattr(spec, k) for k in parse.RUNTIME}
-    assert parse.from_record(spec.record(), **runtime) == spec  # what --resume rebuilds
+    runtime = {k: getattr(spec, k) for k in RUNTIME}
+    assert from_record(spec.record(), **runtime) == spec  # what --resume rebuilds
     assert sweep.parse_args(["--env", "racetrack", "--out", "/nonexistent/never-written"]).domain_set == ()
 
 

@@ -1,5 +1,6 @@
-"""The sweep's typed record (experiments/sweep/parse.py): built once from the command line, written to
-config.json, read back by `--resume DIR`, and compared with the record of a folder a sweep writes into.
+"""The sweep's typed record (experiments/sweep/spec.py): built once from the command line
+(experiments/sweep/flags.py), written to config.json, read back by `--resume DIR`, and compared with the record
+of a folder a sweep writes into.
 
 One tiny GM-Q sweep (a module-scoped fixture: one compile) is the folder every refusal below is tried on.
 """
@@ -17,7 +18,7 @@ import shutil
 import pytest
 
 from experiments import sweep
-from experiments.sweep import flags as parse
+from experiments.sweep.spec import SweepSpec, differences, from_record
 from gracias_jax.config import FLAT_NAMES, make_config
 
 TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
@@ -66,17 +67,17 @@ def _refused(argv: list[str], capsys) -> str:
 def test_the_spec_is_frozen_and_its_record_round_trips():
     spec = sweep.parse_args([*TINY, "--set", "module_hidden=(8,)", "--set", "module_lr=1e-3", "--env-set",
                              "max_steps_in_episode=150", "--out", "/nonexistent/x"])
-    assert isinstance(spec, parse.SweepSpec)
+    assert isinstance(spec, SweepSpec)
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seeds = 3  # type: ignore[misc]
     record = json.loads(json.dumps(spec.record()))  # as config.json holds it
     assert record["set"] == {"learning_starts": 32, "module_hidden": [8], "module_lr": 0.001}
     assert record["env_set"] == {"max_steps_in_episode": "150"} and record["settings"] == [1, 5]
-    assert parse.from_record(record) == spec
+    assert from_record(record) == spec
     assert spec.env_overrides == {"max_steps_in_episode": 150} and spec.num_epochs == 2
     same = sweep.parse_args([*TINY, "--set", "module_lr=0.001", "--set", "module_hidden=(8,)", "--env-set",
                              "max_steps_in_episode=150", "--out", "/elsewhere", "--devices", "1"])
-    assert parse.differences(spec, same) == []  # the same numbers, however spelt; out and devices may differ
+    assert differences(spec, same) == []  # the same numbers, however spelt; out and devices may differ
 
 
 def test_the_same_command_into_its_own_folder_resumes(tiny, capsys):
@@ -197,7 +198,7 @@ def test_every_committed_run_folders_record_still_loads_as_resume_reads_it():
         with open(path) as f:
             record = json.load(f)
         if "spec" in record:  # the older ones have none: --resume refuses them by name, as it always did
-            spec = parse.from_record(record["spec"], out=os.path.dirname(path), resumed=True)
+            spec = from_record(record["spec"], out=os.path.dirname(path), resumed=True)
             assert not set(dict(spec.set)) & set(FLAT_NAMES), path  # each setting by the name it now has
             specs += 1
         for recorded in _recorded_configs(record):
@@ -214,10 +215,10 @@ def test_a_records_flat_setting_and_todays_command_line_are_one_sweep():
     with open(os.path.join(RESULTS, "sac-entropy-Klog2-500x3", "config.json")) as f:
         record = json.load(f)
     assert record["spec"]["set"] == {"sac_target_entropy": -3.386294361119891}  # as it was written
-    there = parse.from_record(record["spec"])
+    there = from_record(record["spec"])
     assert there.set == (("sac.target_entropy", -3.386294361119891),)
     here = sweep.parse_args(shlex.split(record["command"])[3:])  # after "python -m experiments.sweep"
-    assert parse.differences(there, here) == []
+    assert differences(there, here) == []
 
 
 def _as_before_issue_37(record: dict) -> dict:

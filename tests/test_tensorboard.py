@@ -108,17 +108,18 @@ def test_the_flag_changes_no_number_so_resume_may_name_another_dir_and_older_rec
                                                                                                monkeypatch):
     import json
 
-    from experiments.sweep import flags as parse
+    from experiments.sweep.flags import parse_args
+    from experiments.sweep.spec import identity
 
     run, logs = tmp_path / "run", str(tmp_path / "tb")
-    spec = parse.parse_args(["--env", "racetrack", "--tensorboard", logs, "--out", str(run)])
-    assert spec.tensorboard == logs and "tensorboard" not in parse.identity(spec)  # a RUNTIME field
+    spec = parse_args(["--env", "racetrack", "--tensorboard", logs, "--out", str(run)])
+    assert spec.tensorboard == logs and "tensorboard" not in identity(spec)  # a RUNTIME field
     run.mkdir()
     older = {k: v for k, v in spec.record().items() if k != "tensorboard"}  # a folder written before the flag
     (run / "config.json").write_text(json.dumps({"spec": older}))
-    assert parse.parse_args(["--resume", str(run)]).tensorboard == ""
-    assert parse.parse_args(["--resume", str(run), "--tensorboard", logs + "2"]).tensorboard == logs + "2"
+    assert parse_args(["--resume", str(run)]).tensorboard == ""
+    assert parse_args(["--resume", str(run), "--tensorboard", logs + "2"]).tensorboard == logs + "2"
     monkeypatch.setattr(tb, "available", lambda: False)
     with pytest.raises(SystemExit) as refused:  # before anything trains
-        parse.parse_args(["--env", "racetrack", "--tensorboard", logs, "--out", str(tmp_path / "other")])
+        parse_args(["--env", "racetrack", "--tensorboard", logs, "--out", str(tmp_path / "other")])
     assert refused.value.code == 2 and "tensorboardX is not installed" in capsys.readouterr().err

@@ -374,7 +374,7 @@ def _resumable_folder(tmp_path) -> str:
     out.mkdir()
     argv = [*FLAGS, "--set", "module_hidden=(8,)", "--set", "learning_starts=8", "--steps-per-epoch", "16",
             "--test-episodes", "1", "--map-episodes", "0", "--out", str(out)]
-    spec = sweep.parse_args(argv)  # the record the sweep writes (experiments.sweep.parse)
+    spec = sweep.parse_args(argv)  # the record the sweep writes (experiments.sweep.spec)
     (out / "config.json").write_text(json.dumps({"env": "racetrack", "spec": spec.record()}))
     for name in ("metrics.csv", "summary.md"):
         (out / name).write_text(f"{name} of the agents that finished\n")

@@ -7,9 +7,10 @@
 
     python -m experiments.sweep --env qbert --steps 400000 --agents gracias,ddqn   # Qbert's flags: --env qbert --help
 
-One sweep is four stages, a file each:
+One sweep is four stages, a file each, and the record they pass on:
 
-    parse.py   the command line (or --resume DIR's record) -> a frozen SweepSpec, every flag checked once
+    flags.py   the command line (or --resume DIR's record) -> a frozen SweepSpec, every flag checked once
+    spec.py    the SweepSpec itself: its fields' checks, config.json's "spec" and that record read back
     plan.py    SweepSpec -> SweepPlan: the domain's env and each setting's params built once, every config
     train.py   SweepPlan -> results: the pre-trained modules, then each agent's grid of (setting x seed) runs
     write.py   results -> the run folder (--out): config.json, metrics.csv, summary.md, figures/
@@ -30,7 +31,8 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from experiments.sweep.flags import SweepSpec, against_folder, build_parser, build_spec, parse_args, parse_flags
+from experiments.sweep.flags import against_folder, build_parser, build_spec, parse_args, parse_flags
+from experiments.sweep.spec import SweepSpec
 
 __all__ = ["SweepSpec", "build_parser", "parse_args", "parse_flags", "build_spec", "run", "main"]
 

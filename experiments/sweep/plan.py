@@ -21,7 +21,7 @@ import jax
 import envs
 from experiments import host_domains
 from experiments import presets as P
-from experiments.sweep.flags import SweepSpec
+from experiments.sweep.spec import SweepSpec
 from gracias_jax import chunked_grid
 from gracias_jax.agents import AGENTS
 from gracias_jax.chunked_grid import FAST_COMPILE, stack_settings
