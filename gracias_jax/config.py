@@ -22,6 +22,7 @@ from gracias_jax.fields import (BOOLS, INTS, Check, FieldError, bounded, check_v
                                 from_text, validate)
 
 LR_SCHEDULES = ("constant", "two_timescale")
+REPLAYS = ("uniform", "prioritized")  # `TrainConfig.replay`
 
 # The built-in arbitrators' settings under the names they had as TrainConfig's own fields (config.json's
 # "agents" and "spec.set" before issue 37, the docs' `--set` lines): each still names its setting.
@@ -57,6 +58,15 @@ class _Shared:
     # Replay (one store per run; every learner samples its own minibatches from it).
     buffer_size: int = bounded(50_000, kind=int, lo=1, paper=50_000)
     batch_size: int = bounded(32, kind=int, lo=1, paper=32)
+    # How the learners sample it: "uniform" (the paper's) or "prioritized", proportional prioritised replay
+    # (Schaul et al. 2016; not in the paper: docs/deviations.md), every learner with its own priorities
+    # (`gracias_jax.prioritized_replay`). P(i) = p_i^alpha / sum_k p_k^alpha, p_i = |td_i| + priority_epsilon,
+    # new transitions at the largest priority so far, importance weights (N P(i))^-beta / max with beta
+    # going linearly from priority_beta_start to 1 over the run.
+    replay: str = bounded("uniform", kind=str, choices=REPLAYS)
+    priority_alpha: float = bounded(0.6, lo=0)
+    priority_beta_start: float = bounded(0.4, lo=0, hi=1)
+    priority_epsilon: float = bounded(1e-6, lo=0, lo_open=True)
 
     # Exploration: epsilon-greedy (GM-Q, Arbi-Q, DDQN) / probability of noise on w (GRACIAS).
     epsilon_start: float = bounded(1.0, lo=0, hi=1)

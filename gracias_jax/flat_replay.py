@@ -60,6 +60,24 @@ class FlatReplay:
         """Slots [K + 1, B], uniform: one row per module, the last the arbitrator's (one draw for every learner)."""
         return replay.sample_indices(memory, key, shape)
 
+    # The slot view prioritised replay samples through (`gracias_jax.prioritized_replay`): a slot is a ring index.
+
+    def num_slots(self, memory: replay.Replay) -> int:
+        return self.capacity
+
+    def valid(self, memory: replay.Replay) -> jax.Array:
+        """bool [capacity]: the slots that hold a transition."""
+        return jnp.arange(self.capacity) < memory.size
+
+    def added_slots(self, memory: replay.Replay, step: Step) -> jax.Array:
+        """The slots `add(memory, step)` writes (1, or E for batched games)."""
+        e = step.action.shape[0] if self.batched else 1
+        return (memory.position + jnp.arange(e)) % self.capacity
+
+    def index_of(self, memory: replay.Replay, slots: jax.Array) -> jax.Array:
+        """What `minibatch` takes for `slots`: the ring indices themselves."""
+        return slots
+
     def minibatch(self, memory: replay.Replay, index: jax.Array) -> Minibatch:
         """Row i of `index` is module i's minibatch, row K the arbitrator's."""
         k = self.agent.num_modules

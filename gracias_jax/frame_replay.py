@@ -204,6 +204,35 @@ class FrameReplay:
         """(tau, game) [rows, B], uniform over the stored transitions: one row per module, then the arbitrator's."""
         return sample(ring, key, shape)
 
+    # The slot view prioritised replay samples through (`gracias_jax.prioritized_replay`): slot s is ring
+    # step s // E of game s % E, i.e. the newest transition tau with tau % steps == s // E.
+
+    def num_slots(self, ring: FrameRing) -> int:
+        return ring.steps * ring.num_envs
+
+    def _slot_tau(self, ring: FrameRing) -> tuple[jax.Array, jax.Array]:
+        """(tau, game) of every slot [steps * E]: the newest transition stored in it."""
+        slot = jnp.arange(ring.steps * ring.num_envs)
+        row, game = slot // ring.num_envs, slot % ring.num_envs
+        tau = ring.count - 1 - jnp.mod(ring.count - 1 - row, ring.steps)
+        return tau, game
+
+    def valid(self, ring: FrameRing) -> jax.Array:
+        """bool [steps * E]: the slots `sample` could draw (among the newest `available` transitions, whose
+        frames are intact, and not a reset step)."""
+        tau, game = self._slot_tau(ring)
+        recent = (tau >= 0) & (ring.count - 1 - tau < available(ring))
+        return recent & is_transition(ring, tau, game)
+
+    def added_slots(self, ring: FrameRing, step: Step) -> jax.Array:
+        """The slots `add(ring, step)` writes: transition `count` of every game."""
+        return (ring.count % ring.steps) * ring.num_envs + jnp.arange(ring.num_envs)
+
+    def index_of(self, ring: FrameRing, slots: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(tau, game) of `slots`, what `minibatch` takes."""
+        row, game = slots // ring.num_envs, slots % ring.num_envs
+        return ring.count - 1 - jnp.mod(ring.count - 1 - row, ring.steps), game
+
     def minibatch(self, ring: FrameRing, index: tuple[jax.Array, jax.Array]) -> Minibatch:
         """Row i of `index` is module i's minibatch, row K the arbitrator's (if it learns)."""
         k = self.agent.num_modules

@@ -1,4 +1,8 @@
-"""Learners as pure functions over pytrees: `init(key) -> state`, `update(state, batch) -> state`.
+"""Learners as pure functions over pytrees: `init(key) -> state`, `update(state, batch) -> (state, loss)`.
+
+Each also has `update_weighted(state, batch, importance_weights) -> (state, loss, td)` for prioritised
+replay (`gracias_jax.prioritized_replay`): the per-example losses weighed by the minibatch's importance
+weights, and each example's TD error returned beside the loss. `update` is what it always was.
 
 * `QLearner`: K Double-DQN networks with stacked parameters (the modules; with
   K = 1 also the monolithic DDQN and Arbi-Q's arbitrator over module indices).
@@ -88,9 +92,35 @@ class QLearner:
         per_net = per_example.mean(axis=1)
         return per_net.sum(), per_net
 
+    def weighted_loss(self, params: Any, target_params: Any, batch: QBatch, importance_weights: jax.Array
+                      ) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
+        """`loss` with every example's 0.5 td^2 weighed by its importance weight [K, B] (prioritised replay):
+        (sum over nets, (per-net weighted mean [K], td [K, B]))."""
+        q = self.q_values(params, batch.obs)
+        q_next_online = jax.lax.stop_gradient(self.q_values(params, batch.next_obs))
+        q_next_target = self.q_values(target_params, batch.next_obs)
+        td = jax.vmap(jax.vmap(losses.double_q_td))(
+            q, batch.action, batch.reward, batch.discount, q_next_target, q_next_online
+        )
+        per_net = (importance_weights * 0.5 * td ** 2).mean(axis=1)
+        return per_net.sum(), (per_net, td)
+
     def update(self, state: QState, batch: QBatch) -> tuple[QState, jax.Array]:
+        """One Adam step of every net on its own minibatch row: (state, per-net mean loss [K])."""
         with jax.named_scope("q_loss"):
             grads, per_net = jax.grad(self.loss, has_aux=True)(state.params, state.target_params, batch)
+        return self._step(state, grads), per_net
+
+    def update_weighted(self, state: QState, batch: QBatch, importance_weights: jax.Array
+                        ) -> tuple[QState, jax.Array, jax.Array]:
+        """`update` on the importance-weighted loss (prioritised replay, weights [K, B]): (state, per-net weighted
+        mean loss [K], td [K, B], each example's TD error y - Q(s, a), whose magnitude is its new priority)."""
+        with jax.named_scope("q_loss"):
+            grads, (per_net, td) = jax.grad(self.weighted_loss, has_aux=True)(
+                state.params, state.target_params, batch, importance_weights)
+        return self._step(state, grads), per_net, td
+
+    def _step(self, state: QState, grads: Any) -> QState:
         if self.trainable and not all(self.trainable):
             mask = jnp.asarray(self.trainable, jnp.float32)
             grads = jax.tree.map(lambda g: g * mask.reshape((-1,) + (1,) * (g.ndim - 1)), grads)
@@ -99,7 +129,7 @@ class QLearner:
             params = optax.apply_updates(state.params, step)
             updates = state.updates + 1
             target = optax.periodic_update(params, state.target_params, updates, self.target_update_period)
-        return QState(params, target, opt_state, updates), per_net
+        return QState(params, target, opt_state, updates)
 
     def with_params(self, state: QState, index: int, params: Any) -> QState:
         """Replace net `index` (online and target) by one net's `params`, zero-padding inputs."""
@@ -185,6 +215,18 @@ class DDPGLearner:
         return self.actor.apply(actor_params, obs)
 
     def update(self, state: DDPGState, batch: DDPGBatch) -> tuple[DDPGState, jax.Array]:
+        """One critic step, then one actor step on the updated critic, then the soft targets: (state, critic loss)."""
+        state, loss, _ = self._update(state, batch, None)
+        return state, loss
+
+    def update_weighted(self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array
+                        ) -> tuple[DDPGState, jax.Array, jax.Array]:
+        """`update` with the critic's per-example loss weighed by `importance_weights` [B] (prioritised replay;
+        the actor's loss is not weighted): (state, weighted critic loss, td [B] = y - Q(s, w))."""
+        return self._update(state, batch, importance_weights)
+
+    def _update(self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array | None
+                ) -> tuple[DDPGState, jax.Array, jax.Array | None]:
         with jax.named_scope("ddpg_targets"):
             next_w = self.actor.apply(state.target_actor, batch.next_obs)
             q_next = self.critic.apply(state.target_critic, batch.next_obs, next_w)
@@ -193,8 +235,16 @@ class DDPGLearner:
             q = self.critic.apply(critic, batch.obs, batch.weights)
             return jax.vmap(losses.ddpg_critic_loss)(q, batch.reward, batch.discount, q_next).mean()
 
+        def weighted_critic_loss(critic):
+            q = self.critic.apply(critic, batch.obs, batch.weights)
+            td = jax.vmap(losses.ddpg_critic_td)(q, batch.reward, batch.discount, q_next)
+            return (importance_weights * td ** 2).mean(), td
+
         with jax.named_scope("ddpg_critic"):
-            loss, grads = jax.value_and_grad(critic_loss)(state.critic)
+            if importance_weights is None:  # uniform replay: the computation it always was
+                (loss, grads), td = jax.value_and_grad(critic_loss)(state.critic), None
+            else:
+                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critic)
         with jax.named_scope("ddpg_optimizer"):
             step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
             critic = optax.apply_updates(state.critic, step)
@@ -219,7 +269,7 @@ class DDPGLearner:
             actor = optax.apply_updates(state.actor, step)
             target_actor = optax.incremental_update(actor, state.target_actor, self.tau)
             target_critic = optax.incremental_update(critic, state.target_critic, self.tau)
-        return DDPGState(actor, critic, target_actor, target_critic, actor_opt, critic_opt), loss
+        return DDPGState(actor, critic, target_actor, target_critic, actor_opt, critic_opt), loss, td
 
 
 def learning_rate(base: float, schedule: str, decay_steps: int, exponent: float) -> Schedule | float:

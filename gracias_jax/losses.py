@@ -1,4 +1,9 @@
-"""Losses for one example (the rlax style); callers vmap them over a minibatch."""
+"""Losses for one example (the rlax style); callers vmap them over a minibatch.
+
+Each critic's TD error has its function beside its loss (`double_q_td`, `ddpg_critic_td`, `twin_critic_td`):
+prioritised replay (`gracias_jax.prioritized_replay`) sets a sample's priority from its magnitude, and the
+weighted learners (`QLearner.update_weighted`, the arbitrators given `importance_weights`) weigh the per-example
+losses those errors make. The unweighted losses are untouched: uniform replay computes exactly what it did."""
 
 from __future__ import annotations
 
@@ -10,6 +15,16 @@ import jax.numpy as jnp
 def double_q_target(r: jax.Array, discount: jax.Array, q_next_target: jax.Array, q_next_online: jax.Array) -> jax.Array:
     """Double-DQN target: r + discount * Q_target(s', argmax_a Q_online(s', a))."""
     return r + discount * q_next_target[jnp.argmax(q_next_online)]
+
+
+def double_q_td(
+    q: jax.Array, action: jax.Array, r: jax.Array, discount: jax.Array,
+    q_next_target: jax.Array, q_next_online: jax.Array,
+) -> jax.Array:
+    """y - Q(s, a), y the Double-DQN target held fixed (rlax.double_q_learning's TD error):
+    `double_q_loss` is 0.5 * td^2."""
+    target = jax.lax.stop_gradient(double_q_target(r, discount, q_next_target, q_next_online))
+    return target - q[action]
 
 
 def double_q_loss(
@@ -25,6 +40,11 @@ def ddpg_critic_loss(q: jax.Array, r: jax.Array, discount: jax.Array, q_next_tar
     """(y - Q(s, w))^2 with y = r + discount * Q'(s', mu'(s')), paper appendix B eq. 6-7."""
     target = jax.lax.stop_gradient(r + discount * q_next_target)
     return (target - q) ** 2
+
+
+def ddpg_critic_td(q: jax.Array, r: jax.Array, discount: jax.Array, q_next_target: jax.Array) -> jax.Array:
+    """y - Q(s, w), y = r + discount * Q'(s', mu'(s')) held fixed: `ddpg_critic_loss` is td^2."""
+    return jax.lax.stop_gradient(r + discount * q_next_target) - q
 
 
 def ddpg_actor_loss(q_of_actor_action: jax.Array, preactivation: jax.Array | None = None,
@@ -48,6 +68,22 @@ def twin_critic_loss(q: jax.Array, target: jax.Array) -> jax.Array:
     chex.assert_shape(q, (2,))
     chex.assert_rank(target, 0)
     return jnp.sum((jax.lax.stop_gradient(target) - q) ** 2)
+
+
+def twin_critic_td(q: jax.Array, target: jax.Array) -> jax.Array:
+    """(y - Q_1, y - Q_2) [2], y held fixed: `twin_critic_loss` is the sum of their squares. One sample's
+    priority is the mean of their magnitudes (`twin_priority_td`)."""
+    chex.assert_shape(q, (2,))
+    chex.assert_rank(target, 0)
+    return jax.lax.stop_gradient(target) - q
+
+
+def twin_priority_td(td: jax.Array) -> jax.Array:
+    """The one TD error a sample of twin critics is prioritised by: (|y - Q_1| + |y - Q_2|) / 2. Both critics
+    regress on every sample, so its priority is the mean size of the two errors it brings them (the min-target
+    is already in y; neither critic alone, since the loss is their sum)."""
+    chex.assert_shape(td, (2,))
+    return jnp.mean(jnp.abs(td))
 
 
 def td3_target(r: jax.Array, discount: jax.Array, q_next_target: jax.Array) -> jax.Array:

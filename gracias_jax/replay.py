@@ -4,8 +4,11 @@
 Step)` (one vector step's ring write) and `sample(memory, key, batch_size) -> Minibatch` (one
 independent minibatch per learner). Two implement it: `gracias_jax.flat_replay.FlatReplay` (the vector
 and host families: every transition's module inputs on this file's ring) and
-`gracias_jax.frame_replay.FrameReplay` (pixels: a ring of single frames). Another sampling rule (a
-prioritised replay) is one more class with these three methods.
+`gracias_jax.frame_replay.FrameReplay` (pixels: a ring of single frames). Another sampling rule wraps them:
+`gracias_jax.prioritized_replay.Prioritized` (proportional prioritised replay) samples their slots by
+priority through their slot view (`num_slots`, `valid`, `added_slots`, `index_of`, `minibatch`), hands the
+learners a `Minibatch` that also carries the slots drawn, their probabilities and importance weights, and
+takes the learners' TD errors back (`set_priorities`). A seam without `set_priorities` takes none.
 
 The ring: one store per run holds each transition once, with every module's reward beside it; each
 learner draws its own independent minibatch indices from it. That is the same distribution as N + 1
@@ -49,6 +52,13 @@ class Minibatch:
     terminated: jax.Array  # float 0/1
     next_obs: jax.Array
     arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
+    # Prioritised replay only (`gracias_jax.prioritized_replay`); None on a uniform seam, whose minibatch is
+    # then exactly what it was. Each [L, B], one row per learner that samples (the K modules, then the
+    # arbitrator if it learns): the slots drawn, their sampling probabilities P(i), and the importance
+    # weights (N P(i))^-beta / max (the arbitrator's row is also `arbitrator.importance_weights`).
+    indices: Any = None
+    probabilities: Any = None
+    importance_weights: Any = None
 
 
 class ReplaySeam(Protocol):

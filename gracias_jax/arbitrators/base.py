@@ -14,6 +14,14 @@ env's preference vector [K] (`env.preference(params)`, the MO domains' global-re
 `equal.weights="preference"`. Only `act` is given it: no module's input or loss ever is.
 The agent then executes argmax_a sum_i w_i Q_i(phi_i(s), a) (`gracias_jax.agent.joint_action`).
 
+Under prioritised replay (`TrainConfig.replay = "prioritized"`) `batch.importance_weights` is [B] and
+`update` returns (state, loss, td [B]): its loss weighted per example by them, and the TD error of each
+example, whose magnitude sets that sample's priority in the arbitrator's row of the store. An arbitrator
+that returns only (state, loss) trains with uniform replay alone; prioritised replay refuses it, naming it
+(`gracias_jax.prioritized_replay.check_update`). The built-ins: DDPG's critic's y - Q(s, w); TD3's and SAC's
+twin critics the mean of |y - Q_1| and |y - Q_2| (both critics regress on the sample); Arbi-Q's index net
+its Double-DQN TD error.
+
 `update`'s key is new on every update, folded from the trainer's update key (`gracias_jax.loop.update`), so an
 arbitrator that draws (noise, samples) needs no key of its own. TD3 and SAC ignore it: they draw from the key
 their state carried before the seam gave one, which keeps their pinned numbers and their checkpoints.
@@ -41,6 +49,10 @@ class ArbitratorMinibatch:
     reward: jax.Array  # the global reward
     terminated: jax.Array  # float 0/1
     next_obs: Any
+    # [B] under prioritised replay (`gracias_jax.prioritized_replay`), else None. Given them, an arbitrator
+    # weighs its critic's per-example loss by them and returns (state, loss, td [B]): the TD error whose
+    # magnitude becomes each sample's new priority. Given None, it returns (state, loss), as always.
+    importance_weights: Any = None
 
 
 class Arbitrator(Protocol):
@@ -55,7 +67,7 @@ class Arbitrator(Protocol):
     def init(self, key: jax.Array) -> Any: ...
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array: ...
     def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[Any, jax.Array]: ...
+               ) -> tuple[Any, jax.Array] | tuple[Any, jax.Array, jax.Array]: ...  # + td [B] when weighted
 
 
 class Traits:

@@ -48,9 +48,14 @@ class DDPG(Traits):
         return noisy_weights(w, key, epsilon, self.weight_noise, self.learner.normalize)
 
     def update(self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[DDPGState, jax.Array]:
+               ) -> tuple[DDPGState, jax.Array] | tuple[DDPGState, jax.Array, jax.Array]:
+        """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critic's loss
+        weighted and (state, loss, td [B] = y - Q(s, w))."""
         b = batch  # DDPG draws nothing when it learns
-        return self.learner.update(state, DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs))
+        ddpg_batch = DDPGBatch(b.obs, b.weights, b.reward, discount, b.next_obs)
+        if b.importance_weights is None:
+            return self.learner.update(state, ddpg_batch)
+        return self.learner.update_weighted(state, ddpg_batch, b.importance_weights)
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> DDPG:

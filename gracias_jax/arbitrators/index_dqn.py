@@ -36,11 +36,16 @@ class IndexDQN(Traits):
         return jax.nn.one_hot(jnp.where(coin < epsilon, random_index, jnp.argmax(q_index)), k)
 
     def update(self, state: QState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[QState, jax.Array]:
+               ) -> tuple[QState, jax.Array] | tuple[QState, jax.Array, jax.Array]:
+        """(state, loss); under prioritised replay (`batch.importance_weights` [B]) the loss weighted and
+        (state, loss, td [B]), the index net's Double-DQN TD error on the index that acted."""
         b = batch  # Double-DQN draws nothing when it learns
-        state, loss = self.q.update(state, QBatch(
-            b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None]))
-        return state, loss[0]
+        q_batch = QBatch(b.obs[None], jnp.argmax(b.weights, -1)[None], b.reward[None], discount[None], b.next_obs[None])
+        if b.importance_weights is None:
+            state, loss = self.q.update(state, q_batch)
+            return state, loss[0]
+        state, loss, td = self.q.update_weighted(state, q_batch, b.importance_weights[None])
+        return state, loss[0], td[0]
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> IndexDQN:

@@ -108,7 +108,10 @@ class SAC(Traits):
         return jax.vmap(losses.sac_actor_loss, (0, 0, None))(log_prob, q, alpha).mean(), log_prob
 
     def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[SACState, jax.Array]:
+               ) -> tuple[SACState, jax.Array] | tuple[SACState, jax.Array, jax.Array]:
+        """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critics' loss
+        weighted (the actor's and alpha's are not) and (state, loss, td [B]): (|y - Q_1| + |y - Q_2|) / 2
+        (`losses.twin_priority_td`)."""
         b, base = batch, self.learner
         key, k_next, k_actor = jax.random.split(state.key, 3)  # the carried key, not the seam's
         alpha = jnp.exp(state.log_alpha)
@@ -121,8 +124,18 @@ class SAC(Traits):
             return jax.vmap(losses.sac_critic_loss, (0, 0, 0, 0, 0, None))(
                 q, b.reward, discount, q_next, next_log_prob, alpha).mean()
 
+        def weighted_critic_loss(critics):
+            q = twin_q(base.critic, critics, b.obs, b.weights)
+            target = jax.vmap(losses.sac_target, (0, 0, 0, 0, None))(b.reward, discount, q_next, next_log_prob, alpha)
+            td = jax.vmap(losses.twin_critic_td)(q, target)
+            per_example = jnp.sum(td ** 2, axis=-1)  # twin_critic_loss, per example
+            return (b.importance_weights * per_example).mean(), jax.vmap(losses.twin_priority_td)(td)
+
         with jax.named_scope("sac_critic"):
-            loss, grads = jax.value_and_grad(critic_loss)(state.critics)
+            if b.importance_weights is None:  # uniform replay: the computation it always was
+                (loss, grads), td = jax.value_and_grad(critic_loss)(state.critics), None
+            else:
+                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critics)
             step, critic_opt = base.optimizer.update(grads, state.critic_opt, state.critics)
             critics = optax.apply_updates(state.critics, step)
         with jax.named_scope("sac_actor"):
@@ -138,7 +151,8 @@ class SAC(Traits):
             step, alpha_opt = base.optimizer.update(grad, state.alpha_opt, state.log_alpha)
             log_alpha = optax.apply_updates(state.log_alpha, step)
         target_critics = optax.incremental_update(critics, state.target_critics, base.tau)
-        return SACState(actor, critics, target_critics, log_alpha, actor_opt, critic_opt, alpha_opt, key), loss
+        state = SACState(actor, critics, target_critics, log_alpha, actor_opt, critic_opt, alpha_opt, key)
+        return (state, loss) if td is None else (state, loss, td)
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> SAC:

@@ -104,7 +104,10 @@ class TD3(Traits):
         return smoothed_weights(w, noise, self.noise_clip, self.learner.normalize)
 
     def update(self, state: TD3State, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[TD3State, jax.Array]:
+               ) -> tuple[TD3State, jax.Array] | tuple[TD3State, jax.Array, jax.Array]:
+        """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critics' loss
+        weighted (the actor's is not) and (state, loss, td [B]): (|y - Q_1| + |y - Q_2|) / 2
+        (`losses.twin_priority_td`)."""
         base, b = self.learner, batch
         key, k_noise = jax.random.split(state.key)  # the carried key, not the seam's (the module docstring)
         with jax.named_scope("td3_targets"):
@@ -115,8 +118,17 @@ class TD3(Traits):
             q = twin_q(base.critic, critics, b.obs, b.weights)
             return jax.vmap(losses.td3_critic_loss)(q, b.reward, discount, q_next).mean()
 
+        def weighted_critic_loss(critics):
+            q = twin_q(base.critic, critics, b.obs, b.weights)
+            td = jax.vmap(losses.twin_critic_td)(q, jax.vmap(losses.td3_target)(b.reward, discount, q_next))
+            per_example = jnp.sum(td ** 2, axis=-1)  # twin_critic_loss, per example
+            return (b.importance_weights * per_example).mean(), jax.vmap(losses.twin_priority_td)(td)
+
         with jax.named_scope("td3_critic"):
-            loss, grads = jax.value_and_grad(critic_loss)(state.critics)
+            if b.importance_weights is None:  # uniform replay: the computation it always was
+                (loss, grads), td = jax.value_and_grad(critic_loss)(state.critics), None
+            else:
+                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critics)
             step, critic_opt = base.optimizer.update(grads, state.critic_opt, state.critics)
             critics = optax.apply_updates(state.critics, step)
 
@@ -139,7 +151,8 @@ class TD3(Traits):
         new = (actor, actor_opt, target_actor, target_critics)
         old = (state.actor, state.actor_opt, state.target_actor, state.target_critics)
         actor, actor_opt, target_actor, target_critics = jax.tree.map(lambda n, o: jnp.where(delayed, n, o), new, old)
-        return TD3State(actor, critics, target_actor, target_critics, actor_opt, critic_opt, updates, key), loss
+        state = TD3State(actor, critics, target_actor, target_critics, actor_opt, critic_opt, updates, key)
+        return (state, loss) if td is None else (state, loss, td)
 
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> TD3:

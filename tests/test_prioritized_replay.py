@@ -1,0 +1,240 @@
+"""Prioritised replay (`gracias_jax.prioritized_replay`): the sampling rule, the importance weights, the
+priorities per learner and the weighted losses against hand computations on tiny cases; the slot views of
+both stores; and short prioritised runs of the trainer families."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gracias_jax as gj
+from gracias_jax import losses
+from gracias_jax.arbitrators.base import ArbitratorMinibatch
+from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.frame_replay import FrameReplay, ring_add, ring_init
+from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
+from gracias_jax.prioritized_replay import Prioritized, check_update
+from gracias_jax.replay import Minibatch, init
+from tests.helpers import GAMMA, critic_q, mlp
+
+
+# --- a store of 4 slots whose minibatch is the slots themselves ---------------------------------
+
+@dataclass(frozen=True)
+class FourSlots:
+    """The slot view alone: `size` valid slots of 4; `minibatch` hands back the indices as observations."""
+
+    def init(self, first_obs):
+        return dict(size=jnp.zeros((), jnp.int32), position=jnp.zeros((), jnp.int32))
+
+    def add(self, memory, step):
+        return dict(size=jnp.minimum(memory["size"] + 1, 4), position=(memory["position"] + 1) % 4)
+
+    def num_slots(self, memory):
+        return 4
+
+    def valid(self, memory):
+        return jnp.arange(4) < memory["size"]
+
+    def added_slots(self, memory, step):
+        return memory["position"][None]
+
+    def index_of(self, memory, slots):
+        return slots
+
+    def minibatch(self, memory, index):
+        zeros = jnp.zeros(index.shape, jnp.float32)
+        return Minibatch(index, index, zeros, zeros, index, ArbitratorMinibatch(index[-1], zeros[-1], zeros[-1],
+                                                                                 zeros[-1], index[-1]))
+
+
+def four(alpha=0.5, beta_start=0.4, beta_steps=10, rows=2):
+    seam = Prioritized(FourSlots(), rows=rows, alpha=alpha, beta_start=beta_start, beta_steps=beta_steps, epsilon=0.01)
+    return seam, seam.init(None)
+
+
+def test_sampling_probabilities_and_importance_weights_by_hand():
+    seam, memory = four()
+    for _ in range(3):
+        memory = seam.add(memory, None)  # slots 0, 1, 2 valid; slot 3 never written
+    # p^alpha by hand: row 0 (1, 2, 5, 9: slot 3 invalid, so its mass never counts), row 1 all equal
+    memory = memory.replace(priorities=jnp.asarray([[1.0, 2.0, 5.0, 9.0], [3.0, 3.0, 3.0, 3.0]]))
+    slots, probabilities, n = seam.draw(memory, jax.random.PRNGKey(0), (2, 40_000))
+    assert int(n) == 3
+    want = np.array([1.0, 2.0, 5.0]) / 8.0
+    np.testing.assert_allclose(np.bincount(np.asarray(slots[0]), minlength=4) / 40_000, [*want, 0.0], atol=0.01)
+    np.testing.assert_allclose(np.bincount(np.asarray(slots[1]), minlength=4) / 40_000, [1 / 3, 1 / 3, 1 / 3, 0.0],
+                               atol=0.01)
+    np.testing.assert_allclose(probabilities[0], want[np.asarray(slots[0])], rtol=1e-6)
+    np.testing.assert_allclose(probabilities[1], 1 / 3, rtol=1e-6)
+    # (N P(i))^-beta / max, beta = 0.4 + 0.6 * 3 / 10 after 3 adds of a 10-step run
+    beta = 0.4 + 0.6 * 0.3
+    p = jnp.asarray([want, [1 / 3] * 3], jnp.float32)
+    raw = (3 * np.asarray(p, np.float64)) ** -beta
+    np.testing.assert_allclose(seam.importance_weights(p, n, memory.adds), raw / raw.max(1, keepdims=True), rtol=1e-5)
+    batch = seam.sample(memory, jax.random.PRNGKey(1), 8)
+    assert batch.indices.shape == batch.probabilities.shape == batch.importance_weights.shape == (2, 8)
+    np.testing.assert_array_equal(batch.arbitrator.importance_weights, batch.importance_weights[-1])
+    np.testing.assert_array_equal(batch.obs, batch.indices)  # the inner minibatch of the slots drawn
+    assert float(jnp.max(batch.importance_weights)) == 1.0
+
+
+def test_beta_anneals_linearly_to_one_and_stays():
+    seam, _ = four(beta_start=0.4, beta_steps=10)
+    np.testing.assert_allclose([float(seam.beta(jnp.asarray(t))) for t in (0, 5, 10, 25)], [0.4, 0.7, 1.0, 1.0],
+                               rtol=1e-6)
+
+
+def test_new_transitions_at_each_rows_max_and_priorities_per_learner_row():
+    seam, memory = four(alpha=0.5)
+    memory = seam.add(memory, None)
+    np.testing.assert_array_equal(memory.priorities, [[1, 0, 0, 0], [1, 0, 0, 0]])  # first: p^alpha = 1
+    memory = seam.add(memory, None)
+    batch = Minibatch(*(None,) * 6, indices=jnp.asarray([[0, 1], [1, 1]]))
+    td = jnp.asarray([[3.99, -0.24], [0.0, 8.99]])  # row 1 draws slot 1 twice: one of its two values stays
+    memory = seam.set_priorities(memory, batch, td)
+    row0 = np.sqrt([3.99 + 0.01, 0.24 + 0.01])  # (|td| + epsilon)^alpha
+    np.testing.assert_allclose(memory.priorities[0, :2], row0, rtol=1e-6)
+    assert float(memory.priorities[1, 0]) == 1.0  # row 1 never learnt from slot 0
+    assert float(memory.priorities[1, 1]) in (pytest.approx(0.1), pytest.approx(3.0))
+    np.testing.assert_allclose(memory.max_priority, [2.0, 3.0], rtol=1e-6)  # each row's own max
+    memory = seam.add(memory, None)  # slot 2: every row's largest p^alpha so far
+    np.testing.assert_allclose(memory.priorities[:, 2], [2.0, 3.0], rtol=1e-6)
+    assert int(memory.adds) == 3
+
+
+def test_the_draw_never_lands_on_a_slot_without_mass():
+    seam, memory = four()
+    memory = seam.add(seam.add(memory, None), None)
+    memory = memory.replace(priorities=jnp.asarray([[0.0, 1e-30, 0.0, 0.0], [7.0, 0.0, 0.0, 5.0]]))
+    slots, probabilities, _ = seam.draw(memory, jax.random.PRNGKey(3), (2, 5000))
+    assert set(np.asarray(slots[0]).tolist()) == {1} and set(np.asarray(slots[1]).tolist()) == {0}
+    np.testing.assert_allclose(probabilities, 1.0)
+
+
+def test_check_update_names_an_arbitrator_that_returns_no_td():
+    class Mine:
+        label = "mine"
+
+    with pytest.raises(ValueError, match=r"arbitrator 'mine' \(Mine\) returned 2 values.*\(state, loss, td\)"):
+        check_update(Mine(), (None, jnp.zeros(())))
+    assert len(check_update(Mine(), (None, jnp.zeros(()), jnp.zeros((3,))))) == 3
+
+
+# --- the weighted losses, by hand -------------------------------------------------------------------
+
+def test_weighted_double_dqn_loss_and_td_by_hand():
+    learner = QLearner(num_nets=2, obs_dim=3, num_actions=4, hidden=(5,), learning_rate=1e-2, target_update_period=3)
+    state = learner.init(jax.random.PRNGKey(0)).replace(target_params=learner.init(jax.random.PRNGKey(1)).params)
+    rng = np.random.default_rng(0)
+    k, b = 2, 6
+    batch = QBatch(jnp.asarray(rng.normal(size=(k, b, 3)), jnp.float32), jnp.asarray(rng.integers(0, 4, (k, b))),
+                   jnp.asarray(rng.normal(size=(k, b)), jnp.float32),
+                   jnp.asarray(GAMMA * (rng.random((k, b)) > 0.3), jnp.float32),
+                   jnp.asarray(rng.normal(size=(k, b)) * 2, jnp.float32)[..., None].repeat(3, -1))
+    w = jnp.asarray(rng.random((k, b)), jnp.float32)
+    _, (per_net, td) = learner.weighted_loss(state.params, state.target_params, batch, w)
+    for i in range(k):
+        net = lambda params, x: mlp(jax.tree.map(lambda p: np.asarray(p)[i], params["params"]), x)  # noqa: E731
+        q, q_online, q_target = (net(state.params, batch.obs[i]), net(state.params, batch.next_obs[i]),
+                                 net(state.target_params, batch.next_obs[i]))
+        y = np.asarray(batch.reward[i]) + np.asarray(batch.discount[i]) * q_target[np.arange(b), q_online.argmax(1)]
+        delta = y - q[np.arange(b), np.asarray(batch.action[i])]
+        np.testing.assert_allclose(td[i], delta, rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(per_net[i], np.mean(np.asarray(w[i]) * 0.5 * delta ** 2), rtol=1e-4)
+    # weights of 1: the unweighted loss; and the update takes the same step as `update` then
+    _, unweighted = learner.loss(state.params, state.target_params, batch)
+    np.testing.assert_allclose(learner.weighted_loss(state.params, state.target_params, batch, jnp.ones((k, b)))[1][0],
+                               unweighted, rtol=1e-6)
+    a, loss_a = learner.update(state, batch)
+    c, loss_c, td_c = learner.update_weighted(state, batch, jnp.ones((k, b)))
+    np.testing.assert_allclose(loss_a, loss_c, rtol=1e-6)
+    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(c.params)):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7)
+    assert td_c.shape == (k, b)
+
+
+def test_weighted_ddpg_critic_loss_and_td_by_hand():
+    learner = DDPGLearner(obs_dim=3, num_modules=2, hidden=(5,), learning_rate=1e-3, tau=0.01)
+    state = learner.init(jax.random.PRNGKey(2))
+    rng = np.random.default_rng(1)
+    b = 6
+    batch = DDPGBatch(jnp.asarray(rng.normal(size=(b, 3)), jnp.float32), jnp.asarray(rng.random((b, 2)), jnp.float32),
+                      jnp.asarray(rng.normal(size=b), jnp.float32), jnp.full((b,), GAMMA, jnp.float32),
+                      jnp.asarray(rng.normal(size=(b, 3)), jnp.float32))
+    w = jnp.asarray(rng.random(b), jnp.float32)
+    _, loss, td = learner.update_weighted(state, batch, w)
+    next_w = np.asarray(learner.weights(state.target_actor, batch.next_obs))
+    y = np.asarray(batch.reward) + GAMMA * critic_q(state.target_critic, batch.next_obs, next_w)
+    delta = y - critic_q(state.critic, batch.obs, batch.weights)
+    np.testing.assert_allclose(td, delta, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(loss, np.mean(np.asarray(w) * delta ** 2), rtol=1e-4)
+    _, unweighted = learner.update(state, batch)
+    np.testing.assert_allclose(learner.update_weighted(state, batch, jnp.ones((b,)))[1], unweighted, rtol=1e-6)
+
+
+def test_twin_critics_priority_is_the_mean_size_of_both_errors():
+    td = losses.twin_critic_td(jnp.asarray([1.0, 4.0]), jnp.asarray(2.0))
+    np.testing.assert_allclose(td, [1.0, -2.0])
+    assert float(losses.twin_priority_td(td)) == 1.5
+    np.testing.assert_allclose(jnp.sum(td ** 2), losses.twin_critic_loss(jnp.asarray([1.0, 4.0]), jnp.asarray(2.0)))
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3", "sac", "arbiq"])
+def test_each_arbitrator_returns_its_td_when_given_weights_and_a_pair_without(name):
+    config = gj.make_config(agent="arbiq" if name == "arbiq" else "gracias",
+                            **({} if name == "arbiq" else {"arbitrator": name}), arbitrator_hidden=(4,))
+    arb = gj.arbitrators.make("arbiq" if name == "arbiq" else name, config, 2, 3)
+    state = arb.init(jax.random.PRNGKey(0))
+    rng = np.random.default_rng(0)
+    b = 5
+    weights = jax.nn.one_hot(rng.integers(0, 2, b), 2) if name == "arbiq" else jnp.asarray(rng.random((b, 2)))
+    batch = ArbitratorMinibatch(jnp.asarray(rng.normal(size=(b, 3)), jnp.float32), jnp.asarray(weights, jnp.float32),
+                                jnp.asarray(rng.normal(size=b), jnp.float32), jnp.zeros((b,)),
+                                jnp.asarray(rng.normal(size=(b, 3)), jnp.float32))
+    discount = jnp.full((b,), GAMMA)
+    plain = arb.update(state, batch, discount, jax.random.PRNGKey(1))
+    weighted = arb.update(state, batch.replace(importance_weights=jnp.ones((b,))), discount, jax.random.PRNGKey(1))
+    assert len(plain) == 2 and len(weighted) == 3 and weighted[2].shape == (b,)
+    np.testing.assert_allclose(weighted[1], plain[1], rtol=1e-5)  # weights of 1: the same loss
+    half = arb.update(state, batch.replace(importance_weights=jnp.full((b,), 0.5)), discount, jax.random.PRNGKey(1))
+    np.testing.assert_allclose(half[1], 0.5 * plain[1], rtol=1e-5)
+    np.testing.assert_allclose(half[2], weighted[2], rtol=1e-5)
+    if name in ("td3", "sac"):
+        assert bool(jnp.all(weighted[2] >= 0))  # the mean of two magnitudes
+
+
+# --- the slot views -------------------------------------------------------------------------------
+
+def test_frame_ring_slot_view_is_what_the_uniform_sampler_can_draw():
+    """Slots valid exactly where `frame_replay.sample` can land: the newest `available` transitions of each game,
+    not a reset step; `index_of` gives each slot's (tau, game), `added_slots` the cells the next add writes."""
+    steps, e = 7, 2
+    frames = jnp.zeros((e, 84, 84, 4), jnp.uint8)
+    ring = ring_init(steps, frames, 1, None)
+    seam = FrameReplay(agent=None, steps=steps)
+    for t in range(9):
+        np.testing.assert_array_equal(seam.added_slots(ring, None), (t % steps) * e + np.arange(e))
+        reset = jnp.asarray([t == 4, False])  # game 0's step 4 only reset it
+        ring = ring_add(ring, frames, reset, jnp.zeros((e,)), jnp.zeros((e,)), jnp.zeros((e, 1)),
+                        jnp.zeros((e,), bool), None)
+    valid = np.asarray(seam.valid(ring))
+    tau, game = (np.asarray(x) for x in seam.index_of(ring, jnp.arange(steps * e)))
+    drawable = {(8 - i, g) for i in range(steps - 4) for g in range(e)} - {(4, 0)}  # the last 3: 8, 7, 6
+    assert {(int(t), int(g)) for t, g, v in zip(tau, game, valid) if v} == drawable
+    assert (tau % steps == np.arange(steps * e) // e).all() and (game == np.arange(steps * e) % e).all()
+
+
+def test_flat_store_slot_view():
+    seam = FlatReplay(agent=None, capacity=5, batched=True)
+    memory = init(dict(x=jnp.zeros(())), 5).replace(position=jnp.asarray(3), size=jnp.asarray(4))
+
+    class Step:
+        action = jnp.zeros((3,))
+
+    np.testing.assert_array_equal(seam.added_slots(memory, Step()), [3, 4, 0])
+    np.testing.assert_array_equal(seam.valid(memory), [True, True, True, True, False])
