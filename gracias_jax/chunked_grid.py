@@ -37,7 +37,7 @@ from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 from gracias_jax.families import make_trainer
 from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
-from gracias_jax.loop import is_healthy
+from gracias_jax.loop import is_healthy, run_epochs
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
@@ -63,7 +63,9 @@ class GridResult:
 
 @dataclasses.dataclass(frozen=True)
 class Runs:
-    """The compiled pieces of one agent's batch of runs (built by `make_runs`)."""
+    """The compiled pieces of one agent's batch of runs (built by `make_runs`). The carry is
+    dict(runners=the `Trainer`'s runners [B], diverged_at [B]); its keys are typed inside JAX and raw data (uint32,
+    `raw_keys`) on the host and in checkpoints."""
 
     agent: Any
     init: Callable[[dict[str, Any]], Any]  # inputs [B] -> carry [B]
@@ -95,6 +97,17 @@ def _is_key(x: Any) -> bool:
     return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
+def raw_keys(tree: Any) -> Any:
+    """`tree` with every typed PRNG key as its raw key data (uint32): what checkpoints and hosts exchange."""
+    return jax.tree.map(lambda x: jax.random.key_data(x) if _is_key(x) else x, tree)
+
+
+def typed_keys(tree: Any, like: Any) -> Any:
+    """The inverse of `raw_keys`: the leaves that are typed keys in `like` (arrays or shapes of the typed tree,
+    e.g. `jax.eval_shape` of `Runs.init`) wrapped back as keys of that type."""
+    return jax.tree.map(lambda x, t: jax.random.wrap_key_data(x, dtype=t.dtype) if _is_key(t) else x, tree, like)
+
+
 def one_run(f: Callable, in_axes: Any = 0) -> Callable:
     """`jax.vmap(f, in_axes)` for a batch of exactly one run, without vmap: host games (ALE, MO-Gymnasium) step
     through host callbacks, which vmap cannot batch."""
@@ -106,13 +119,13 @@ def one_run(f: Callable, in_axes: Any = 0) -> Callable:
     return call
 
 
-Restart = Callable[[Any, Any, jax.Array], Any]  # (runner, env_params, key) -> the runner with new games
+NewGames = Callable[[Any, Any, jax.Array], Any]  # (runner, env_params, key) -> the runner with new games
 
 
 def make_runs(
     config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
     guard: bool = True, test_env: Any = None, trainer_options: dict[str, Any] | None = None,
-    restart: Restart | None = None,
+    restart: NewGames | None = None,
 ) -> Runs:
     """The batched init and chunk functions of a batch of runs with `config` on `env`.
 
@@ -123,42 +136,22 @@ def make_runs(
     test_returns [B])` is one host callback per epoch for the whole batch (per
     device when sharded). `template` gives one example of each pre-trained module
     (it satisfies `make_trainer`'s check that frozen modules have parameters);
-    each run's own pre-trained parameters come in `inputs["pretrained"]`.
+    each run's own pre-trained parameters come in `inputs["pretrained"]`, given to the trainer's `init`.
 
-    One run is `gracias_jax.make_trainer(config, env, test_env=..., pretrained=template, **trainer_options)`.
+    One run is `gracias_jax.make_trainer(config, env, test_env=..., pretrained=template, **trainer_options)`:
+    its `init` and `epoch`, the epochs driven by `loop.run_epochs` as `Trainer.train` drives them.
     With `restart` (a host-games domain's new games for a resumed run) the batch is one run, called without
     vmap (`one_run`), and `Runs.restart` is set.
     """
     trainer = make_trainer(config, env, test_env=test_env, pretrained=template, **(trainer_options or {}))
-    agent, init_one, epoch = trainer.agent, trainer.init, trainer.epoch
+    epoch = trainer.epoch
     batch = jax.vmap if restart is None else one_run
 
-    def init_run(inputs: dict[str, Any]) -> Any:
-        runner = init_one(jax.random.wrap_key_data(inputs["key"]), inputs["params"])
-        modules = runner.learners.modules
-        for index, params in inputs["pretrained"].items():
-            modules = agent.modules.with_params(modules, index, params)
-        return runner.replace(learners=runner.learners.replace(modules=modules))
-
-    # Outside these functions every PRNG key of the runners (the runner's own, and any an arbitrator keeps
-    # in its state) is raw key data, so that the carry is plain arrays for checkpoints and for gathering
-    # over hosts; `key_impls` remembers which leaves were keys, of which implementation (found when `init`
-    # is first traced, which `run_grid` does before it traces a chunk).
-    key_impls: list[Any] = []
-
-    def raw_keys(runners: Any) -> Any:
-        leaves, treedef = jax.tree.flatten(runners)
-        key_impls[:] = [jax.random.key_impl(x) if _is_key(x) else None for x in leaves]
-        return treedef.unflatten([jax.random.key_data(x) if _is_key(x) else x for x in leaves])
-
-    def typed_keys(runners: Any) -> Any:
-        leaves, treedef = jax.tree.flatten(runners)
-        return treedef.unflatten([x if impl is None else jax.random.wrap_key_data(x, impl=impl)
-                                  for x, impl in zip(leaves, key_impls, strict=True)])
-
     def init(inputs: dict[str, Any]) -> Any:
-        runners = raw_keys(batch(init_run)(inputs))
-        return dict(runners=runners, diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
+        def one(inputs: dict[str, Any]) -> Any:
+            return trainer.init(jax.random.wrap_key_data(inputs["key"]), inputs["params"], inputs["pretrained"])
+
+        return dict(runners=batch(one)(inputs), diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
 
     def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
         new, metrics = epoch(runner, env_params, e)
@@ -179,9 +172,7 @@ def make_runs(
                     jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
                 return dict(runners=runners, diverged_at=diverged_at), metrics
 
-            carry = dict(carry, runners=typed_keys(carry["runners"]))
-            carry, metrics = jax.lax.scan(body, carry, first_epoch + jnp.arange(length))
-            carry = dict(carry, runners=raw_keys(carry["runners"]))
+            carry, metrics = run_epochs(body, carry, first_epoch, length)
             return carry, jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), metrics)
 
         return run_chunk
@@ -190,10 +181,9 @@ def make_runs(
         def one(runner: Any, params: Any, key: jax.Array) -> Any:
             return restart(runner, params, jax.random.fold_in(jax.random.wrap_key_data(key), first_epoch))
 
-        runners = batch(one)(typed_keys(carry["runners"]), inputs["params"], inputs["key"])
-        return dict(carry, runners=raw_keys(runners))
+        return dict(carry, runners=batch(one)(carry["runners"], inputs["params"], inputs["key"]))
 
-    return Runs(agent, init, chunk, config.num_epochs, new_games if restart is not None else None)
+    return Runs(trainer.agent, init, chunk, config.num_epochs, new_games if restart is not None else None)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -258,7 +248,8 @@ def _to_devices(tree: Any, sharding: NamedSharding) -> Any:
 
 
 def _to_host(tree: Any) -> Any:
-    """Global arrays -> numpy on this process (gathered from every host when there are several)."""
+    """Global arrays -> numpy on this process (gathered from every host when there are several), keys as raw data."""
+    tree = raw_keys(tree)
     if jax.process_count() == 1:
         return jax.tree.map(np.asarray, jax.device_get(tree))
     return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
@@ -335,7 +326,9 @@ def run_grid(
     if done < runs.num_epochs:
         compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
         device_inputs = _to_devices(inputs, sharding)
-        carry = _to_devices(carry, sharding) if saved is not None else init(device_inputs)
+        # a restored carry's keys come back typed (`checkpoint` wraps them by the template): on the devices as raw data
+        carry = typed_keys(_to_devices(raw_keys(carry), sharding), carry_shape) if saved is not None else init(
+            device_inputs)
         if saved is not None and runs.restart is not None and not (restore_games and restore_games(done)):
             carry = jax.jit(runs.restart)(carry, device_inputs, np.int32(done))
     resumed_at = done

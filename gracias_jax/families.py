@@ -25,7 +25,6 @@ import jax
 import jax.numpy as jnp
 
 from gracias_jax import ale, host_games, train
-from gracias_jax.agent import check_pretrained
 from gracias_jax.batched_games import BatchedGames
 from gracias_jax.config import TrainConfig
 from gracias_jax.loop import Trainer, TrainerFamily, make_loop
@@ -63,7 +62,6 @@ def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrai
     the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
     """
     family = of(env)
-    pretrained = check_pretrained(config, pretrained)
     agent, memory, batching = family.seams(config, env, test_env, **options)
     trainer = make_loop(agent, memory, batching, pretrained)
     columns = tuple(getattr(env, "event_columns", ()))

@@ -133,7 +133,8 @@ def _finished(runs: Runs, one: dict[str, Any], where: str, label: str) -> GridRe
 def _final_shape(runs: Runs, one: dict[str, Any]) -> dict[str, Any]:
     carry = jax.eval_shape(runs.init, one)
     _, metrics = jax.eval_shape(runs.chunk(1), carry, one, jax.ShapeDtypeStruct((), jnp.int32))
-    return dict(learners=carry["runners"].learners, diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),
+    learners = jax.eval_shape(chunked_grid.raw_keys, carry["runners"].learners)  # as `run_grid` returns them
+    return dict(learners=learners, diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),
                 metrics={k: jax.ShapeDtypeStruct((1, 1, runs.num_epochs) + v.shape[2:], v.dtype)
                          for k, v in metrics.items()})
 

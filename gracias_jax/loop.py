@@ -7,18 +7,29 @@
 Which seams an env trains on is its own `trainer_family` class attribute, a `TrainerFamily` or its
 name in `gracias_jax.families` (absent: "vector"), so this package imports no env.
 
-What differs between the domains sits behind two seams:
+One training step (`train_step` below), top to bottom, the same on every domain:
 
-* **Replay** (`gracias_jax.replay.ReplaySeam`: `add(memory, Step)`, `sample(memory, key, batch_size)
-  -> Minibatch`, one independent minibatch per learner): `gracias_jax.flat_replay.FlatReplay`, a flat
-  store of every transition's module inputs, rewards and arbitrator fields (one or E per step);
-  `gracias_jax.frame_replay.FrameReplay`, a ring of single frames whose stacks are rebuilt at
-  sampling time.
-* **Env batching** (`BatchingSeam`: reset, act-and-step, test games):
-  `gracias_jax.train.VmapRuns`, one env per run and one game per env (runs are vmapped from
-  outside); `gracias_jax.batched_games.BatchedGames`, one batched ALE env playing E games per run
-  (one update per vector step of E env steps), test games on a second env;
-  `gracias_jax.host_games.HostBatchedGames`, the same for E host-stepped games (MO-Gymnasium).
+1. act and step: `batching.act_and_step` asks the agent for (w, action) in each game (`Agent.act`:
+   argmax_a sum_i w_i Q_i(phi_i(s), a), the arbitrator's w epsilon-explored) and steps the games;
+2. replay add: `memory.add` writes the step's transitions (module inputs, rewards, w);
+3. once `learning_starts` env steps have passed: `memory.sample` draws one independent minibatch per
+   learner, and `update` takes one gradient step of the K modules (`QLearner`, Double-DQN on each
+   module's own reward) and then of the arbitrator (its own `update`, on the global reward and the
+   executed w).
+
+Two seams hold what differs between the domains, each a small protocol with one implementation per
+family of domains (`gracias_jax.families` names which an env gets):
+
+* **the replay seam** (`gracias_jax.replay.ReplaySeam`: `init`, `add(memory, Step)`, `sample(memory,
+  key, batch_size) -> Minibatch`): `flat_replay.FlatReplay`, a flat store of every transition's module
+  inputs, rewards and arbitrator fields (one or E per step); `frame_replay.FrameReplay`, a ring of
+  single frames whose stacks are rebuilt at sampling time;
+* **the batching seam** (`BatchingSeam` below: reset, act-and-step, test games): `train.VmapRuns`, one
+  game per run (a grid vmaps whole runs from outside); `batched_games.BatchedGames`, E games of one
+  batched ALE env per run (one update per vector step of E env steps), test games on a second env;
+  `host_games.HostBatchedGames`, the same for E games stepped on the host (MO-Gymnasium, Qbert's RAM).
+
+A "runner" is one run's whole state (learners, replay, games, key), the carry of its scans.
 
 The rest is the same for every domain (one layout, so no domain replays another's streams):
 
@@ -41,6 +52,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import optax
+from flax import struct
 
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
@@ -108,7 +120,9 @@ class BatchingSeam(Protocol):
 class Trainer:
     """One agent's run on one env, as pure functions (every domain alike; `make_trainer` builds it).
 
-    * `init(key, env_params) -> runner`: new learners, an empty replay, new games;
+    * `init(key, env_params, pretrained=None) -> runner`: new learners, an empty replay, new games;
+      `pretrained` (module index -> one module's parameters) replaces those modules' random
+      initialisation for this run (a grid gives each run its own), over the ones `make_loop` was given;
     * `train_step(runner, env_params, t) -> (runner, step_stats)`: one vector step (one action in
       each of the batching seam's games) and one update of every learner; `t` counts vector steps
       and must not be batched (it decides epsilon and whether learning has started);
@@ -120,7 +134,7 @@ class Trainer:
     """
 
     agent: Agent
-    init: Callable[[jax.Array, Any], Any]
+    init: Callable[..., Any]  # (key, env_params, pretrained=None) -> runner
     train_step: Callable[[Any, Any, jax.Array], tuple[Any, dict[str, jax.Array]]]
     epoch: Callable[[Any, Any, jax.Array], tuple[Any, dict[str, jax.Array]]]
     evaluate: Callable[[Learners, Any, jax.Array], dict[str, jax.Array]]
@@ -128,9 +142,16 @@ class Trainer:
     def train(self, key: jax.Array, env_params: Any) -> tuple[Learners, dict[str, jax.Array]]:
         """The whole run as one pure, jittable (and, on vector envs, vmappable) function."""
         runner = self.init(key, env_params)
-        epochs = jnp.arange(self.agent.config.num_epochs)
-        runner, metrics = jax.lax.scan(lambda r, i: self.epoch(r, env_params, i), runner, epochs)
+        runner, metrics = run_epochs(lambda r, i: self.epoch(r, env_params, i), runner, 0, self.agent.config.num_epochs)
         return runner.learners, metrics
+
+
+def run_epochs(epoch: Callable[[Any, jax.Array], tuple[Any, Any]], carry: Any, first_epoch: Any,
+               length: int) -> tuple[Any, Any]:
+    """The one epoch driver: `epoch(carry, i)` for i = first_epoch .. first_epoch + length - 1, one scan; metrics
+    leaves [length, ...]. `Trainer.train` drives one run's epochs with it, `chunked_grid` a grid's (each chunk of
+    epochs of every run of the grid, guarded)."""
+    return jax.lax.scan(epoch, carry, first_epoch + jnp.arange(length))
 
 
 Seams = Callable[..., tuple[Agent, ReplaySeam, BatchingSeam]]  # (config, env, test_env, **options)
@@ -157,10 +178,33 @@ class TrainerFamily:
         return self.restart is None
 
 
+@struct.dataclass
+class GreedyGames:
+    """The greedy test games as they play (the carry of `Trainer.evaluate`'s loop), one entry per game [n]."""
+
+    obs: Any
+    state: Any
+    alive: jax.Array  # not finished yet
+    score: jax.Array  # the global return so far
+    length: jax.Array
+    w_sum: jax.Array  # [n, K]: sum of the arbitrator's w over the game's steps
+    step: jax.Array  # steps played (one counter for every game)
+    key: jax.Array
+    corner: jax.Array  # steps with every w_i within CORNER of 0 or 1
+    at0: jax.Array  # [n, K]: steps with w_i within CORNER of 0
+    at1: jax.Array  # [n, K]: ... of 1
+    # An env with a vector reward (else None): gamma^t, the global return discounted at the modules' discount,
+    # the vector return [n, M] and the discounted vector return [n, M].
+    discount: jax.Array | None
+    discounted_score: jax.Array | None
+    vec: jax.Array | None
+    dvec: jax.Array | None
+
+
 def make_loop(
     agent: Agent, memory: ReplaySeam, batching: BatchingSeam, pretrained: dict[int, Any] | None = None
 ) -> Trainer:
-    """The `Trainer` of `agent` on the two seams (`make_trainer` picks them from the env).
+    """The `Trainer` of `agent` on a replay and a batching seam (`make_trainer` picks them from the env).
 
     `train_step` is one vector step (one action in each of the `batching.num_games` games) with
     one update of every learner; `t` counts vector steps and must not be batched (it decides
@@ -174,10 +218,10 @@ def make_loop(
     start_after = max(c.learning_starts, c.batch_size)  # env steps before the first update
     no_update = lambda learners: (learners, jnp.zeros((agent.num_modules,)), jnp.zeros(()))  # noqa: E731
 
-    def init(key: jax.Array, env_params: Any) -> Any:
+    def init(key: jax.Array, env_params: Any, run_pretrained: dict[int, Any] | None = None) -> Any:
         k_env, k_modules, k_arbitrator, key = jax.random.split(key, 4)
         obs, env_state = batching.reset(k_env, env_params)
-        learners = init_learners(agent, k_modules, k_arbitrator, pretrained)
+        learners = init_learners(agent, k_modules, k_arbitrator, {**pretrained, **(run_pretrained or {})})
         return batching.runner(learners, memory.init(obs), obs, env_state, key)
 
     def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
@@ -209,46 +253,43 @@ def make_loop(
         obs, state = batching.test_reset(k_reset, env_params)
         n = jax.tree.leaves(obs)[0].shape[0]
         zeros, k = jnp.zeros((n,), jnp.float32), agent.num_modules
-        # How often w sits at a corner of [0,1]^K (every w_i within CORNER of 0 or 1), and each w_i at 0 and
-        # at 1: a saturated actor is GM-Q or a module selector. Kept apart from w_sum, whose sum stays as it was.
-        corners = (zeros, jnp.zeros((n, k)), jnp.zeros((n, k)))
         vector = jax.eval_shape(batching.test_step, key, state, jnp.zeros((n,), jnp.int32), env_params)[5]
-        # (gamma^t, the discounted global return, the vector return, the discounted vector return); () without one
-        vectors = () if vector is None else (jnp.ones((n,)), zeros, jnp.zeros(vector.shape), jnp.zeros(vector.shape))
-        carry = (obs, state, jnp.ones((n,), bool), zeros, zeros, jnp.zeros((n, k)), jnp.zeros((), jnp.int32), key,
-                 corners, vectors)
+        vectors = None if vector is None else jnp.zeros(vector.shape)
+        games = GreedyGames(obs=obs, state=state, alive=jnp.ones((n,), bool), score=zeros, length=zeros,
+                          w_sum=jnp.zeros((n, k)), step=jnp.zeros((), jnp.int32), key=key,
+                          corner=zeros, at0=jnp.zeros((n, k)), at1=jnp.zeros((n, k)),
+                          discount=None if vector is None else jnp.ones((n,)),
+                          discounted_score=None if vector is None else zeros, vec=vectors, dvec=vectors)
 
-        def go_on(carry):
-            alive, i = carry[2], carry[6]
-            return jnp.any(alive) if batching.max_test_steps is None else jnp.any(alive) & (i < batching.max_test_steps)
+        def go_on(g: GreedyGames) -> jax.Array:
+            return jnp.any(g.alive) if batching.max_test_steps is None else jnp.any(g.alive) & (
+                g.step < batching.max_test_steps)
 
-        def body(carry):
-            obs, state, alive, ret, length, w_sum, i, key, (corner, at0_sum, at1_sum), vectors = carry
-            key, k_step = jax.random.split(key)  # at epsilon 0 no acting key is used: greedy w and action
+        def body(g: GreedyGames) -> GreedyGames:
+            key, k_step = jax.random.split(g.key)  # at epsilon 0 no acting key is used: greedy w and action
             w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
-                learners, obs, jax.random.split(k_step, n), 0.0, agent.preference(env_params))
-            obs, state, r, terminated, truncated, vector = batching.test_step(k_step, state, action, env_params)
-            live = alive.astype(jnp.float32)
+                learners, g.obs, jax.random.split(k_step, n), 0.0, agent.preference(env_params))
+            obs, state, r, terminated, truncated, vector = batching.test_step(k_step, g.state, action, env_params)
+            live = g.alive.astype(jnp.float32)
             at0, at1 = w < CORNER, w > 1.0 - CORNER
-            corners = (corner + jnp.all(at0 | at1, -1) * live, at0_sum + at0 * live[:, None],
-                       at1_sum + at1 * live[:, None])
-            if vectors:
-                discount, dret, vec, dvec = vectors
-                vectors = (discount * c.module_gamma, dret + discount * r * live, vec + vector * live[:, None],
-                           dvec + (discount * live)[:, None] * vector)
-            return (obs, state, alive & ~(terminated | truncated), ret + r * live, length + live,
-                    w_sum + w * live[:, None], i + 1, key, corners, vectors)
+            g = g.replace(corner=g.corner + jnp.all(at0 | at1, -1) * live, at0=g.at0 + at0 * live[:, None],
+                          at1=g.at1 + at1 * live[:, None])
+            if vector is not None:
+                g = g.replace(discount=g.discount * c.module_gamma, discounted_score=g.discounted_score
+                              + g.discount * r * live, vec=g.vec + vector * live[:, None],
+                              dvec=g.dvec + (g.discount * live)[:, None] * vector)
+            return g.replace(obs=obs, state=state, alive=g.alive & ~(terminated | truncated), score=g.score + r * live,
+                             length=g.length + live, w_sum=g.w_sum + w * live[:, None], step=g.step + 1, key=key)
 
-        _, _, alive, ret, length, w_sum, _, _, (corner, at0, at1), vectors = jax.lax.while_loop(go_on, body, carry)
-        steps = jnp.maximum(length.sum(), 1.0)
-        metrics = dict(test_return=ret.mean(), test_length=length.mean(),
-                       weights=w_sum.sum(0) / jnp.maximum(length.sum(), 1.0),
-                       w_corner=corner.sum() / steps, w_at0=at0.sum(0) / steps, w_at1=at1.sum(0) / steps)
+        g = jax.lax.while_loop(go_on, body, games)
+        steps = jnp.maximum(g.length.sum(), 1.0)
+        metrics = dict(test_return=g.score.mean(), test_length=g.length.mean(),
+                       weights=g.w_sum.sum(0) / jnp.maximum(g.length.sum(), 1.0),
+                       w_corner=g.corner.sum() / steps, w_at0=g.at0.sum(0) / steps, w_at1=g.at1.sum(0) / steps)
         if batching.max_test_steps is not None:
-            metrics["test_finished"] = 1.0 - alive.mean()
-        if vectors:
-            _, dret, vec, dvec = vectors
-            metrics.update(test_dreturn=dret.mean(), test_vec=vec.mean(0), test_dvec=dvec.mean(0))
+            metrics["test_finished"] = 1.0 - g.alive.mean()
+        if g.vec is not None:
+            metrics.update(test_dreturn=g.discounted_score.mean(), test_vec=g.vec.mean(0), test_dvec=g.dvec.mean(0))
         return metrics
 
     vector_steps = c.train_steps_per_epoch // e

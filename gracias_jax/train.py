@@ -4,21 +4,9 @@
     learners, metrics = jax.jit(trainer.train)(key, env_params)
     grid = jax.jit(jax.vmap(jax.vmap(trainer.train, in_axes=(0, None)), in_axes=(None, 0)))
 
-Every agent (`gracias_jax.agent`) is N Double-DQN "modules" plus an arbitrator
-that picks weights w over them; the executed action is argmax_a sum_i w_i Q_i(phi_i(s), a).
-
-One epoch is `train_steps_per_epoch` env steps, each with one update of every
-learner, then `test_episodes` greedy episodes run side by side.
-
-The trainer (`gracias_jax.loop`: one `init`, `train_step`, `update`, epoch and
-test loop) takes two seams; a pure-JAX env (no `trainer_family`) gets these:
-
-* **Replay** (`gracias_jax.replay.ReplaySeam`): `FlatReplay` (`gracias_jax.flat_replay`), a flat
-  store of every transition's module inputs, rewards and arbitrator fields;
-* **Env batching** (reset, act-and-step, test games): `VmapRuns`, one env per run
-  and one game per env (runs are vmapped from outside).
-
-The pixel and host-stepped domains' seams are `gracias_jax.ale` and `gracias_jax.host_games`.
+A pure-JAX env (no `trainer_family`) trains on this family's seams (`gracias_jax.loop` says what a
+seam is): the replay seam `FlatReplay` (`gracias_jax.flat_replay`) and the batching seam `VmapRuns`, one
+game per run (runs are vmapped from outside); its test games are `test_episodes` vmapped copies of the env.
 """
 
 from __future__ import annotations

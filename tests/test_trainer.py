@@ -260,6 +260,23 @@ def test_pretrained_frozen_module_is_loaded_and_never_changes(chain, tmp_path):
     assert any(moved)  # the other module learned
 
 
+def test_a_runs_own_pretrained_module_replaces_the_trainers(chain):
+    """`init(key, params, pretrained)`: a grid gives each run its own pre-trained module (the sweep's
+    pretrained presets), over the one `make_trainer` was given; the other modules are the key's own."""
+    env, params = chain
+    config = gj.make_config(agent="gracias", frozen_modules=(True, False), **TINY)
+    ones, twos = (jax.tree.map(lambda x, v=v: jnp.full(x.shape[1:], v, x.dtype),
+                               gj.make_trainer(gj.make_config(agent="gracias", **TINY), env)
+                               .init(jax.random.PRNGKey(0), params).learners.modules.params) for v in (1.0, 2.0))
+    trainer = gj.make_trainer(config, env, pretrained={0: ones})
+    modules = trainer.init(jax.random.PRNGKey(1), params, {0: twos}).learners.modules
+    plain = trainer.init(jax.random.PRNGKey(1), params).learners.modules
+    for own, target, template, other in zip(*(jax.tree.leaves(t) for t in (
+            modules.params, modules.target_params, plain.params, plain.params))):
+        assert np.all(own[0] == 2.0) and np.all(target[0] == 2.0) and np.all(template[0] == 1.0)
+        np.testing.assert_array_equal(own[1], other[1])
+
+
 def test_missing_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a module checkpoint"):
         load_module(str(tmp_path / "nothing"))
