@@ -93,10 +93,11 @@ def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array
     never sampled, exactly as after ALE's own auto-reset.
     """
     _, env_state = env.reset(key, env_params)
-    ring = getattr(runner.memory, "inner", runner.memory)  # under prioritised replay, the store it wraps
+    wrapped = getattr(runner.memory, "inner", None)  # under prioritised replay, the store it wraps
+    ring = runner.memory if wrapped is None else wrapped
     slot = ring.count % ring.steps
     ring = ring.replace(frames=ring.frames.at[slot].set(env_state.frames[..., -1]), start=ring.start.at[slot].set(True))
-    memory = ring if ring is runner.memory else runner.memory.replace(inner=ring)  # (the reset step is then invalid)
+    memory = ring if wrapped is None else runner.memory.replace(inner=ring)  # (the reset step is then invalid)
     return runner.replace(memory=memory, env_state=env_state)
 
 
