@@ -31,8 +31,8 @@ The rule, per row (Schaul et al., proportional variant):
   minibatch (as Schaul et al.'s Alg. 1 and Dopamine: the largest weight is 1, so weights only scale
   updates down); beta goes linearly from `priority_beta_start` to 1 over the run's vector steps.
 
-Sampling is an inverse-CDF draw: a cumulative sum of p^alpha over every slot of each row, then one binary
-search per minibatch entry (`jnp.searchsorted`). O(slots) per step where a sum-tree is O(B log slots),
+Sampling is an inverse-CDF draw: a cumulative sum of p^alpha over every slot of each row (made exactly flat
+over the slots without mass, `draw`), then one binary search per minibatch entry (`jnp.searchsorted`). O(slots) per step where a sum-tree is O(B log slots),
 but one fused cumsum over 50k floats per learner is a small part of a step at these sizes (docs/results.md,
 "Prioritised replay against uniform"), and it has no tree to keep consistent.
 
@@ -107,7 +107,11 @@ class Prioritized:
         slots (with replacement), N the number of valid slots."""
         valid = self.inner.valid(memory.inner)
         mass = memory.priorities[: shape[0]] * valid[None]
-        cdf = jnp.cumsum(mass, axis=1)
+        # XLA's cumsum is a parallel scan: its rounding differs from slot to slot, so it can rise by a few ulps over
+        # a slot without mass (or dip). The running max of the sums at the slots with mass is exactly flat over
+        # every massless slot and monotone, so the search below never picks a slot without mass (one did, its
+        # P(i) = 0 made its weight infinite: measured on Racetrack, docs/results.md).
+        cdf = jax.lax.cummax(jnp.where(mass > 0, jnp.cumsum(mass, axis=1), 0.0), axis=1)
         total = cdf[:, -1:]
         # u in [0, total): the first slot whose cdf exceeds u has mass > 0 (nextafter: u * total never rounds up
         # onto total itself, past the last valid slot)

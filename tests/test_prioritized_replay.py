@@ -21,7 +21,6 @@ from gracias_jax.prioritized_replay import Prioritized, check_update
 from gracias_jax.replay import Minibatch, init
 from tests.helpers import GAMMA, critic_q, mlp
 
-
 # --- a store of 4 slots whose minibatch is the slots themselves ---------------------------------
 
 @dataclass(frozen=True)
@@ -116,6 +115,30 @@ def test_the_draw_never_lands_on_a_slot_without_mass():
     np.testing.assert_allclose(probabilities, 1.0)
 
 
+def test_a_large_store_never_draws_a_slot_without_mass():
+    """50,000 slots, a third never written and some zeroed inside: XLA's parallel cumsum rises by a few ulps over
+    some massless slots, which a plain inverse-CDF draw then picks with P = 0 (an infinite weight)."""
+    rng = np.random.default_rng(0)
+    mass = np.zeros((2, 50_000), np.float32)
+    mass[:, :30_000] = rng.random((2, 30_000)) ** 3 * 10 + 1e-4
+    mass[:, rng.integers(0, 30_000, 500)] = 0.0
+
+    @dataclass(frozen=True)
+    class Big(FourSlots):
+        def num_slots(self, memory):
+            return 50_000
+
+        def valid(self, memory):
+            return jnp.ones((50_000,), bool)
+
+    seam = Prioritized(Big(), rows=2)
+    memory = seam.init(None).replace(priorities=jnp.asarray(mass))
+    slots, probabilities, n = jax.jit(seam.draw, static_argnums=2)(memory, jax.random.PRNGKey(0), (2, 200_000))
+    assert (np.take_along_axis(mass, np.asarray(slots), 1) > 0).all()
+    assert (np.asarray(probabilities) > 0).all()
+    assert np.isfinite(np.asarray(seam.importance_weights(probabilities, n, memory.adds))).all()
+
+
 def test_check_update_names_an_arbitrator_that_returns_no_td():
     class Mine:
         label = "mine"
@@ -139,7 +162,7 @@ def test_weighted_double_dqn_loss_and_td_by_hand():
     w = jnp.asarray(rng.random((k, b)), jnp.float32)
     _, (per_net, td) = learner.weighted_loss(state.params, state.target_params, batch, w)
     for i in range(k):
-        net = lambda params, x: mlp(jax.tree.map(lambda p: np.asarray(p)[i], params["params"]), x)  # noqa: E731
+        net = lambda params, x, i=i: mlp(jax.tree.map(lambda p: np.asarray(p)[i], params["params"]), x)  # noqa: E731
         q, q_online, q_target = (net(state.params, batch.obs[i]), net(state.params, batch.next_obs[i]),
                                  net(state.target_params, batch.next_obs[i]))
         y = np.asarray(batch.reward[i]) + np.asarray(batch.discount[i]) * q_target[np.arange(b), q_online.argmax(1)]
