@@ -28,6 +28,7 @@ from gracias_jax import ale, host_games, train
 from gracias_jax.batched_games import BatchedGames
 from gracias_jax.config import TrainConfig
 from gracias_jax.loop import Trainer, TrainerFamily, make_loop
+from gracias_jax.prioritized_replay import Prioritized, rows_of
 
 _TABLE: dict[str, TrainerFamily] = {family.name: family for family in (train.FAMILY, ale.FAMILY, host_games.FAMILY)}
 
@@ -60,9 +61,14 @@ def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrai
     vmapped copies of `env`). `pretrained` maps module index -> one module's parameters (as saved
     by `gracias_jax.checkpoint.save_module`); they replace the random initialisation. `options` are
     the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
+    With `config.replay == "prioritized"` the family's replay is wrapped here, for every family alike
+    (`gracias_jax.prioritized_replay.Prioritized`: beta reaches 1 at the run's last vector step).
     """
     family = of(env)
     agent, memory, batching = family.seams(config, env, test_env, **options)
+    if config.replay == "prioritized":  # the one place a family's replay is wrapped, whatever the family
+        vector_steps = config.num_epochs * (config.train_steps_per_epoch // batching.num_games)
+        memory = Prioritized.of(memory, config, rows_of(agent), vector_steps)
     trainer = make_loop(agent, memory, batching, pretrained)
     columns = tuple(getattr(env, "event_columns", ()))
     return counting_events(trainer, columns) if columns and isinstance(batching, BatchedGames) else trainer

@@ -15,7 +15,8 @@ One training step (`train_step` below), top to bottom, the same on every domain:
 3. once `learning_starts` env steps have passed: `memory.sample` draws one independent minibatch per
    learner, and `update` takes one gradient step of the K modules (`QLearner`, Double-DQN on each
    module's own reward) and then of the arbitrator (its own `update`, on the global reward and the
-   executed w).
+   executed w); under prioritised replay (`config.replay`) each learner weighs its loss by its row of the
+   minibatch's importance weights, and `memory.set_priorities` takes every learner's TD errors back.
 
 Two seams hold what differs between the domains, each a small protocol with one implementation per
 family of domains (`gracias_jax.families` names which an env gets):
@@ -23,7 +24,9 @@ family of domains (`gracias_jax.families` names which an env gets):
 * **the replay seam** (`gracias_jax.replay.ReplaySeam`: `init`, `add(memory, Step)`, `sample(memory,
   key, batch_size) -> Minibatch`): `flat_replay.FlatReplay`, a flat store of every transition's module
   inputs, rewards and arbitrator fields (one or E per step); `frame_replay.FrameReplay`, a ring of
-  single frames whose stacks are rebuilt at sampling time;
+  single frames whose stacks are rebuilt at sampling time; either wrapped by
+  `prioritized_replay.Prioritized` (proportional prioritised replay, one row of priorities per learner; the
+  one seam with `set_priorities`) when `config.replay == "prioritized"` (`families.make_trainer` wraps it);
 * **the batching seam** (`BatchingSeam` below: reset, act-and-step, test games): `train.VmapRuns`, one
   game per run (a grid vmaps whole runs from outside); `batched_games.BatchedGames`, E games of one
   batched ALE env per run (one update per vector step of E env steps), test games on a second env;
@@ -57,6 +60,7 @@ from flax import struct
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
+from gracias_jax.prioritized_replay import check_update
 from gracias_jax.replay import Minibatch, ReplaySeam, Step
 
 
@@ -71,22 +75,37 @@ ARBITRATOR_KEY = 0xFFFFFFFF
 
 
 def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
-           ) -> tuple[Learners, jax.Array, jax.Array]:
+           ) -> tuple[Learners, jax.Array, jax.Array, jax.Array | None]:
     """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator
-    loss). `key`: the step's update key (the one its minibatch was sampled with)."""
+    loss, TD errors). `key`: the step's update key (the one its minibatch was sampled with).
+
+    A minibatch with importance weights (prioritised replay, `gracias_jax.prioritized_replay`) gives each learner
+    its own row of them and returns every learner's TD errors [rows, B] (the modules', then the arbitrator's if it
+    learns: what sets each row's priorities); a uniform one (weights None) computes what it always did, TD errors
+    None."""
     c = agent.config
+    weighted = batch.importance_weights is not None
+    q_batch = QBatch(batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs)
     with jax.named_scope("module_update"):
-        modules, module_loss = agent.modules.update(learners.modules, QBatch(
-            batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs))
+        if weighted:
+            modules, module_loss, td = agent.modules.update_weighted(
+                learners.modules, q_batch, batch.importance_weights[:agent.num_modules])
+        else:
+            (modules, module_loss), td = agent.modules.update(learners.modules, q_batch), None
     chex.assert_shape(module_loss, (agent.num_modules,))  # one loss per module (the epoch sums them per step)
     arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
     if agent.arbitrator.learns:
-        b = batch.arbitrator
+        b = batch.arbitrator  # its importance_weights: the minibatch's last row, or None
         with jax.named_scope("arbitrator_update"):
-            arbitrator, arbitrator_loss = agent.arbitrator.update(
+            out = agent.arbitrator.update(
                 arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated), jax.random.fold_in(key, ARBITRATOR_KEY))
+        if weighted:  # (state, loss, td [B]), or a ValueError naming the arbitrator
+            arbitrator, arbitrator_loss, arbitrator_td = check_update(agent.arbitrator, out)
+            td = jnp.concatenate([td, arbitrator_td[None]])
+        else:
+            arbitrator, arbitrator_loss = out[0], out[1]
     chex.assert_rank(arbitrator_loss, 0)
-    return Learners(modules, arbitrator), module_loss, arbitrator_loss
+    return Learners(modules, arbitrator), module_loss, arbitrator_loss, td
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,10 +243,18 @@ def make_loop(
         learners = init_learners(agent, k_modules, k_arbitrator, {**pretrained, **(run_pretrained or {})})
         return batching.runner(learners, memory.init(obs), obs, env_state, key)
 
-    def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array]:
+    # A seam that takes TD errors back (prioritised replay) has `set_priorities`; the others' memories do not
+    # change when the learners learn, so they stay out of the learning branch (and their programs as they were).
+    takes_priorities = hasattr(memory, "set_priorities")
+
+    def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array, Any]:
         with jax.named_scope("replay_sample"):
             batch = memory.sample(replay_memory, key, c.batch_size)
-        return update(agent, learners, batch, key)
+        learners, module_loss, arbitrator_loss, td = update(agent, learners, batch, key)
+        if takes_priorities:
+            with jax.named_scope("replay_priorities"):
+                replay_memory = memory.set_priorities(replay_memory, batch, td)
+        return learners, module_loss, arbitrator_loss, replay_memory
 
     def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         key, k_act, k_env, k_update = jax.random.split(runner.key, 4)
@@ -236,8 +263,13 @@ def make_loop(
         with jax.named_scope("replay_add"):
             replay_memory = memory.add(runner.memory, step)
         ready = env_steps >= start_after  # t is not batched: a real branch under vmap
-        learners, module_loss, arbitrator_loss = jax.lax.cond(
-            ready, lambda: learn(runner.learners, replay_memory, k_update), lambda: no_update(runner.learners))
+        if takes_priorities:
+            learners, module_loss, arbitrator_loss, replay_memory = jax.lax.cond(
+                ready, lambda: learn(runner.learners, replay_memory, k_update),
+                lambda: (*no_update(runner.learners), replay_memory))
+        else:
+            learners, module_loss, arbitrator_loss = jax.lax.cond(
+                ready, lambda: learn(runner.learners, replay_memory, k_update)[:3], lambda: no_update(runner.learners))
         stats = dict(**stats, module_loss=module_loss, arbitrator_loss=arbitrator_loss,
                      updates=ready.astype(jnp.float32))
         return runner.replace(learners=learners, memory=replay_memory, key=key), stats

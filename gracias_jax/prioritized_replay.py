@@ -32,9 +32,9 @@ The rule, per row (Schaul et al., proportional variant):
   updates down); beta goes linearly from `priority_beta_start` to 1 over the run's vector steps.
 
 Sampling is an inverse-CDF draw: a cumulative sum of p^alpha over every slot of each row (made exactly flat
-over the slots without mass, `draw`), then one binary search per minibatch entry (`jnp.searchsorted`). O(slots) per step where a sum-tree is O(B log slots),
-but one fused cumsum over 50k floats per learner is a small part of a step at these sizes (docs/results.md,
-"Prioritised replay against uniform"), and it has no tree to keep consistent.
+over the slots without mass, `draw`), then one binary search per minibatch entry (`jnp.searchsorted`):
+O(slots) per step where a sum-tree is O(B log slots), but it has no tree to keep consistent, and what it
+costs at these sizes is measured in docs/results.md ("Prioritised replay against uniform").
 
 A learner's update must return its TD errors: the modules' `QLearner.update_weighted` does; an arbitrator
 given `batch.importance_weights` returns (state, loss, td [B]) (`arbitrators.base`). One that returns only

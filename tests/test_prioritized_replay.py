@@ -261,3 +261,118 @@ def test_flat_store_slot_view():
 
     np.testing.assert_array_equal(seam.added_slots(memory, Step()), [3, 4, 0])
     np.testing.assert_array_equal(seam.valid(memory), [True, True, True, True, False])
+
+
+# --- through the trainer: every family, the plug-in rule, the command line ------------------------------
+
+TINY = dict(num_epochs=2, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64, test_episodes=2,
+            epsilon_decay_steps=50, target_update_period=10, module_hidden=(8,), arbitrator_hidden=(8,),
+            replay="prioritized")
+
+
+def _learnt_priorities(memory, rows):
+    """Each row's priorities moved off the max somewhere (its learner's TD errors came back), and stay > 0."""
+    p = np.asarray(memory.priorities)
+    assert p.shape[0] == rows
+    for row in range(rows):
+        written = p[row][p[row] > 0]
+        assert written.size and len(np.unique(written)) > 1, f"row {row}: no TD error came back"
+    assert np.isfinite(p).all()
+
+
+@pytest.mark.parametrize("agent, rows", [("gracias", 3), ("arbiq", 3), ("gmq", 2), ("ddqn", 1)])
+def test_a_prioritised_vector_run_learns_and_sets_every_learners_priorities(agent, rows):
+    from tests.chain_env import Chain
+
+    env = Chain()
+    trainer = gj.make_trainer(gj.make_config(agent=agent, **TINY), env)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0), env.default_params)
+    epoch = jax.jit(trainer.epoch)
+    for i in range(2):
+        runner, metrics = epoch(runner, env.default_params, i)
+    assert float(metrics["updates"]) == 40 and np.isfinite(float(metrics["module_loss"].sum()))
+    assert int(runner.memory.adds) == 80 and int(runner.memory.inner.size) == 64
+    _learnt_priorities(runner.memory, rows)
+
+
+def test_a_prioritised_host_run_trains():
+    import envs
+
+    env, params = envs.make("examples.forage", num_envs=2)
+    test_env, _ = envs.make("examples.forage", num_envs=2)
+    trainer = gj.make_trainer(gj.make_config(agent="gracias", **TINY), env, test_env=test_env)
+    runner = trainer.init(jax.random.PRNGKey(0), params)
+    for i in range(2):
+        runner, metrics = jax.jit(trainer.epoch)(runner, params, i)
+    assert float(metrics["updates"]) == 20 and np.isfinite(float(metrics["arbitrator_loss"]))
+    assert int(runner.memory.adds) == 40  # 2 games a vector step
+    _learnt_priorities(runner.memory, 3)
+
+
+@pytest.mark.slow  # a pixel CNN's compile
+def test_a_prioritised_ale_run_trains_and_never_draws_a_reset_step():
+    pytest.importorskip("ale_py")
+    import envs
+
+    env, params = envs.make("qbert", num_envs=2, num_threads=1)
+    test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
+    config = gj.make_config(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2, buffer_size=64,
+                            batch_size=4, learning_starts=90, target_update_period=5, replay="prioritized")
+    trainer = gj.make_trainer(config, env, test_env=test_env, max_test_steps=20, verbose=False)
+    runner = trainer.init(jax.random.PRNGKey(0), params)
+    for i in range(2):
+        runner, metrics = jax.jit(trainer.epoch)(runner, params, i)
+    env.close()
+    test_env.close()
+    assert float(metrics["updates"]) == 15 and np.isfinite(float(metrics["module_loss"].sum()))
+    _learnt_priorities(runner.memory, 1)
+    seam = Prioritized(FrameReplay(None, runner.memory.inner.steps), rows=1)
+    slots, _, _ = seam.draw(runner.memory, jax.random.PRNGKey(1), (1, 2000))
+    assert bool(jnp.all(seam.inner.valid(runner.memory.inner)[slots]))
+
+
+@dataclass(frozen=True)
+class _PairsOnly:
+    """A plug-in whose update returns (state, loss) alone: DDPG's, cut."""
+
+    inner: object
+    label = "pairs only"
+    one_hot, learns, explores_actions, uses_preference = False, True, False, False
+
+    def init(self, key):
+        return self.inner.init(key)
+
+    def act(self, state, obs, key, epsilon):
+        return self.inner.act(state, obs, key, epsilon)
+
+    def update(self, state, batch, discount, key):
+        return self.inner.update(state, batch.replace(importance_weights=None), discount, key)[:2]
+
+
+def test_a_plug_in_without_td_errors_trains_uniform_and_prioritised_replay_names_it():
+    from gracias_jax import arbitrators
+    from gracias_jax.arbitrators import ddpg
+    from tests.chain_env import Chain
+
+    arbitrators.register("pairs_only", lambda *a: _PairsOnly(ddpg.make(*a)))
+    try:
+        env = Chain()
+        plain = {**TINY, "replay": "uniform"}
+        uniform = gj.make_trainer(gj.make_config(agent="gracias", arbitrator="pairs_only", **plain), env)
+        jax.eval_shape(uniform.train, jax.random.PRNGKey(0), env.default_params)  # traces: the seam takes it
+        prioritised = gj.make_trainer(gj.make_config(agent="gracias", arbitrator="pairs_only", **TINY), env)
+        with pytest.raises(ValueError, match=r"replay='prioritized': arbitrator 'pairs only' \(_PairsOnly\) returned 2 "
+                                             r"values from update.*\(state, loss, td\)"):
+            jax.eval_shape(prioritised.train, jax.random.PRNGKey(0), env.default_params)
+    finally:
+        arbitrators._TABLE.pop("pairs_only")
+
+
+def test_the_sweep_takes_replay_prioritized():
+    from experiments import sweep
+
+    spec = sweep.parse_args(["--env", "racetrack", "--episodes", "20", "--seeds", "1", "--agents", "gmq", "--quiet",
+                             "--set", "replay=prioritized", "--set", "priority_alpha=0.7", "--out", "/nonexistent/x"])
+    assert dict(spec.set)["replay"] == "prioritized" and dict(spec.set)["priority_alpha"] == 0.7
+    with pytest.raises(ValueError, match="replay must be one of"):
+        gj.make_config(replay="ranked")
