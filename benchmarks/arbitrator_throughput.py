@@ -54,7 +54,7 @@ def main() -> None:
 
             def fused(key, p, trainer=trainer):
                 runner = trainer.init(key, p)
-                runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, p, t), runner, jnp.arange(args.steps))
+                runner, stats = jax.lax.scan(lambda r, step: trainer.train_step(r, p, step), runner, jnp.arange(args.steps))
                 return stats["module_loss"].sum()
 
             grids[arbitrator] = make_grid(fused)

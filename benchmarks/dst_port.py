@@ -63,7 +63,7 @@ def main() -> None:
     host = "mo:deep-sea-treasure-concave-v0" if a.concave else "mo:deep-sea-treasure-v0"
     names = (host, "deep_sea_treasure")
     load = os.getloadavg()
-    print(f"# {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
+    print(f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
           f"{os.cpu_count()} CPUs, jax {jax.__version__}, {jax.devices()[0]}; load average {load[0]:.2f} "
           f"{load[1]:.2f} {load[2]:.2f}; GRACIAS, 1 run, {a.steps} env steps x {a.repeats} repeats")
     runs, first_s = {}, {}

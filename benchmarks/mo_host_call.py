@@ -98,7 +98,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000, help="vector steps per timed call")
     parser.add_argument("--repeats", type=int, default=5)
     a = parser.parse_args()
-    print(f"# {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
+    print(f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
           f"jax {jax.__version__}, {jax.devices()[0]}; {a.steps} vector steps x {a.repeats} repeats")
     print("| id | E | adapter (jit scan, one host call per vector step) | Python loop | adapter / loop |")
     print("|---|---:|---:|---:|---:|")

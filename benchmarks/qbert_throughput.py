@@ -128,7 +128,7 @@ def time_jitted(num_envs: int, steps: int, repeats: int, seed: int, num_threads:
 
     key = jax.random.key(seed)
     _, state = env.reset(key, params)
-    for i in range(repeats + 1):  # the first compiles and warms up
+    for _ in range(repeats + 1):  # the first compiles and warms up
         key, sub = jax.random.split(key)
         start, cpu = time.perf_counter(), time.process_time()
         state, total = jax.block_until_ready(play(sub, state))

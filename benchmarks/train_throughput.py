@@ -50,15 +50,16 @@ def worker(args: argparse.Namespace) -> list[dict]:
         config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=args.steps)
         trainer = gj.make_trainer(config, env)
 
-        def fused(key, params):
+        def fused(key, params, trainer=trainer):
             runner = trainer.init(key, params)
-            runner, stats = jax.lax.scan(lambda r, t: trainer.train_step(r, params, t), runner, jnp.arange(args.steps))
+            runner, stats = jax.lax.scan(lambda r, t_: trainer.train_step(r, params, t_), runner,
+                                         jnp.arange(args.steps))
             return stats["module_loss"].sum()
 
         grid = make_grid(fused)
         for runs in (args.runs if args.devices == 1 else [25]):
             seeds, num_settings = (runs, 1) if runs < 25 else (5, 5)
-            params = jax.tree.map(lambda x: x[:num_settings], settings)
+            params = jax.tree.map(lambda x, n=num_settings: x[:n], settings)
             keys = run_keys(0, seeds)
             start = time.perf_counter()
             jax.block_until_ready(grid(keys, params))

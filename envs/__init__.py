@@ -17,8 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import param_checks
-from envs.env_check import EnvCheckError, check_env
 from envs.core import ModularEnvironment, Observation
+from envs.env_check import EnvCheckError, check_env
 from envs.host_env import HostEnv, HostSimulator
 from envs.protocol import Protocol
 from envs.registry import domain, names, protocol, register

@@ -168,7 +168,7 @@ PROTOCOL = Protocol(episodes=4000, from_paper=True, default_preset_episodes=100,
                     config={"module_lr": 3e-4})
 
 
-def map_layout(params: "EnvParams") -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
+def map_layout(params: EnvParams) -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
     """The weight map's extent, [0, world_size]^2, and the walls drawn over it."""
     size = float(params.world_size)
     return (0.0, size, 0.0, size), [tuple(float(v) for v in wall) for wall in np.asarray(params.walls)]

@@ -48,7 +48,8 @@ import re
 import sys
 import sysconfig
 import traceback
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -174,7 +175,7 @@ def check_env(env: ModularEnvironment, params: Any = None, key: jax.Array | None
         host_check.check_host_rollouts(env, params, k_rest, compiler_options)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _jit_cached(fn: Any, options: tuple) -> Any:
     return jax.jit(fn, static_argnums=0, compiler_options=dict(options) or None)
 

@@ -63,7 +63,8 @@ DISCOUNTED_FRONTS = KNOWN_FRONTS + ("minecart-v0", "resource-gathering-v0")
 # The MO domains' discount and exploration (their PROTOCOL; the pure-JAX deep_sea_treasure's too). The discount is
 # MORL-Baselines' benchmark default, gamma = 0.99 (Felten et al. 2023, "A Toolkit for Reliable Benchmarking and
 # Research in Multi-Objective Reinforcement Learning"), whose evaluation (morl_baselines/common/evaluation.py)
-# scores discounted vector returns; the paper's 0.9 (its Tables 5, 6) is for its own domains. Epsilon falls to its end value over a tenth of the run's training env steps.
+# scores discounted vector returns; the paper's 0.9 (its Tables 5, 6) is for its own domains. Epsilon falls to its
+# end value over a tenth of the run's training env steps.
 MO_DISCOUNT = 0.99
 MO_CONFIG = dict(module_gamma=MO_DISCOUNT, arbitrator_gamma=MO_DISCOUNT)
 MO_EXPLORATION_FRACTION = 0.1
@@ -101,7 +102,7 @@ def _make(env_id: str, max_episode_steps: int | None = None) -> Any:
         return mo.make(env_id, max_episode_steps=max_episode_steps)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def describe(env_id: str) -> dict[str, Any]:
     """What the adapter needs to know about `env_id` (spaces, objectives, time limit), or `UnsupportedEnv`."""
     require_mo()
@@ -280,7 +281,7 @@ def render(state: MOState, params: Any, path: str, env_index: int = 0) -> str:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def true_front(env_id: str, gamma: float = 1.0) -> tuple[tuple[float, ...], ...] | None:
     """The env's own Pareto front at discount `gamma` (`env.unwrapped.pareto_front(gamma)`, MO-Gymnasium 1.3):
     undiscounted (gamma 1) for an id of `KNOWN_FRONTS`, discounted for one of `DISCOUNTED_FRONTS`; None for any
@@ -305,7 +306,7 @@ def optimum(env_id: str, params: MOParams, gamma: float = 1.0) -> float | None:
     return max(float(w @ np.asarray(p)) for p in points)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def domain(env_id: str) -> types.SimpleNamespace:
     """What a domain module exports (`envs/__init__.py`), for MO-Gymnasium id `env_id`; refuses an id this
     adapter cannot run (`UnsupportedEnv`, one line) before anything is built or compiled."""

@@ -13,7 +13,8 @@ episodes of `typical_episode_length` steps.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 EPISODES_PER_EPOCH = 10  # paper appendix E: "the size of each training epoch being ten episodes"
 
@@ -91,7 +92,7 @@ class Protocol:
     def incomparable_setting(self, num_settings: int) -> int:
         return self.incomparable or num_settings
 
-    def checked(self, domain: str, num_settings: int, num_modules: int | None = None) -> "Protocol":
+    def checked(self, domain: str, num_settings: int, num_modules: int | None = None) -> Protocol:
         """Itself, if its settings and module lie within the domain's; else a one-line ValueError."""
         for name, k in (("comparable", self.comparable), ("incomparable", self.incomparable_setting(num_settings))):
             if not 1 <= k <= num_settings:

@@ -52,8 +52,16 @@ from gymnax.environments import spaces
 
 from envs.core import ModularEnvironment, Observation, check_batched_actions, check_params, no_vmap
 from envs.protocol import Protocol
-from envs.qbert_rewards import (BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, QbertEvents, decompose, event_counts,
-                                 mask_events, module_rewards)
+from envs.qbert_rewards import (
+    BONUS_LOOKBACK,
+    EVENT_COLUMNS,
+    NO_RUN,
+    QbertEvents,
+    decompose,
+    event_counts,
+    mask_events,
+    module_rewards,
+)
 from gracias_jax.fields import Check, FieldError, bounded, check_value
 
 INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'

@@ -150,7 +150,7 @@ PROTOCOL = Protocol(
         "run folder docs/results/sensitivity-racetrack: a short run shows less than the paper's budget can."))
 
 
-def map_layout(params: "EnvParams") -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
+def map_layout(params: EnvParams) -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
     """The weight map's extent, [0, size]^2, and the inner square drawn over it."""
     size, width = float(params.size), float(params.track_width)
     return (0.0, size, 0.0, size), [(width, width, size - width, size - width)]

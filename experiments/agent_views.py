@@ -13,8 +13,7 @@ import numpy as np
 
 import envs
 from envs.core import ModularEnvironment
-from experiments import presets as P
-from experiments import rollout, weight_map
+from experiments import presets as P, rollout, weight_map
 from gracias_jax.agents import label_of
 from gracias_jax.chunked_grid import GridResult, flat_inputs
 from gracias_jax.grid import run_keys

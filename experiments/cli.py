@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATH_FLAGS = ("--out", "--resume", "--cache-dir")  # flags whose value is a path on this machine

@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import os
 import textwrap
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from experiments.report import Table, agents_of, curves, final_returns, settings_of  # noqa: E402
 from gracias_jax.agents import AGENTS, label_of  # noqa: E402

@@ -38,7 +38,7 @@ def preferences(num_objectives: int) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(round(x / d, 10) for x in c) for c in sorted(rows, reverse=True))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def num_objectives(env: str) -> int | None:
     """The length of the global reward's `weights` (None: the domain has no such field, no front preset)."""
     import envs
@@ -55,7 +55,8 @@ def problem(env: str, env_set: dict[str, Any]) -> str | None:
         return (f"--preset front needs a domain whose global reward is weights @ r (a 'weights' params field: "
                 f"mo:<id>, deep_sea_treasure); {env} has none")
     if "weights" in env_set:
-        return "--preset front sets the global reward's weights itself (one preference per setting); drop --env-set weights"
+        return ("--preset front sets the global reward's weights itself (one preference per setting); "
+                "drop --env-set weights")
     return None
 
 
@@ -169,7 +170,7 @@ def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> 
         return np.asarray(total), np.asarray(discounted)
     one = jax.jit(play)
     runs = inputs["key"].shape[0]
-    pairs = [one(jax.tree.map(lambda x: x[i], learners), jax.tree.map(lambda x: x[i], inputs["params"]),
+    pairs = [one(jax.tree.map(lambda x, i=i: x[i], learners), jax.tree.map(lambda x, i=i: x[i], inputs["params"]),
                  inputs["key"][i]) for i in range(runs)]
     return np.stack([np.asarray(t) for t, _ in pairs]), np.stack([np.asarray(d) for _, d in pairs])
 

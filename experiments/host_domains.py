@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from typing import TYPE_CHECKING, Any, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from experiments import cli
 from experiments.presets import EPISODES_PER_EPOCH
@@ -170,7 +171,8 @@ FLAGS: dict[str, HostDomain] = {
 
 
 def family(env: str) -> TrainerFamily:
-    """The trainer family of domain `env` (ValueError, naming the known ones, for an unknown one). Imports the domain."""
+    """The trainer family of domain `env` (ValueError, naming the known ones, for an unknown one). Imports the
+    domain."""
     import envs
     from gracias_jax import families
 

@@ -19,7 +19,8 @@ Pure numpy (no JAX): summary.md is redrawn from config.json and metrics.csv with
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

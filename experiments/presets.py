@@ -17,7 +17,8 @@ per epoch (`train_episodes` in metrics.csv).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from gracias_jax.agents import AGENTS, label_of
 

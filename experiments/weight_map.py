@@ -10,7 +10,8 @@ the walls drawn over it are the domain's `map_layout(params)` (envs/registry.py)
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

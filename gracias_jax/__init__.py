@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 _EXPORTS = {
     "AGENTS": "agents", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
@@ -21,6 +21,17 @@ _EXPORTS = {
 }
 
 __all__ = list(_EXPORTS)
+
+if TYPE_CHECKING:  # the public names' types, for a type checker; at run time they load on first use (below)
+    from gracias_jax.agent import Learners as Learners
+    from gracias_jax.agents import AGENTS as AGENTS
+    from gracias_jax.config import (
+        LOW_LR_PRESET as LOW_LR_PRESET,
+        TrainConfig as TrainConfig,
+        make_config as make_config,
+    )
+    from gracias_jax.families import make_trainer as make_trainer
+    from gracias_jax.loop import Trainer as Trainer, TrainerFamily as TrainerFamily
 
 
 def __getattr__(name: str) -> Any:

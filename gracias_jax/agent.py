@@ -11,8 +11,9 @@ decides w (and explores on it), or, if it `explores_actions`, the agent is epsil
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +25,7 @@ from gracias_jax.arbitrators.base import Arbitrator, exploration_draws
 from gracias_jax.config import TrainConfig
 from gracias_jax.learners import QLearner, QState, learning_rates
 from gracias_jax.networks import stack_module_obs
+
 
 def arbitrator_name(config: TrainConfig) -> str:
     """The agent's own arbitrator, or GRACIAS's choice (`config.arbitrator`)."""

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -39,6 +39,10 @@ class GamesRunner:
     memory: Any  # the replay seam's memory
     env_state: Any  # the env's state, which holds the current observations (`env.get_obs`)
     key: jax.Array
+
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ import json
 import logging
 import os
 import zlib
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 import jax
 import numpy as np
@@ -65,7 +66,7 @@ def _to_savable(tree: Any) -> Any:
 
 
 def _savable_template(template: Any) -> Any:
-    def leaf(x):
+    def leaf(x: Any) -> Any:
         if _is_key(x):
             x = jax.eval_shape(jax.random.key_data, x)
         return np.zeros(x.shape, x.dtype)
@@ -94,7 +95,7 @@ def _layout(tree: Any) -> list[list[Any]]:
 
 
 def _checksums(tree: Any) -> list[int]:
-    return [zlib.crc32(np.ascontiguousarray(x).view(np.uint8).reshape(-1)) for x in jax.tree.leaves(tree)]
+    return [zlib.crc32(np.ascontiguousarray(x).view(np.uint8).reshape(-1).data) for x in jax.tree.leaves(tree)]
 
 
 def save_state(directory: str, step: int, state: Any, metadata: dict[str, Any]) -> None:

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -113,8 +114,8 @@ def one_run(f: Callable, in_axes: Any = 0) -> Callable:
     through host callbacks, which vmap cannot batch."""
     def call(*args: Any) -> Any:
         axes = in_axes if isinstance(in_axes, tuple) else (in_axes,) * len(args)
-        args = [a if ax is None else jax.tree.map(lambda x: x[0], a) for a, ax in zip(args, axes, strict=True)]
-        return jax.tree.map(lambda x: x[None], f(*args))
+        unbatched = [a if ax is None else jax.tree.map(lambda x: x[0], a) for a, ax in zip(args, axes, strict=True)]
+        return jax.tree.map(lambda x: x[None], f(*unbatched))
 
     return call
 
@@ -153,7 +154,7 @@ def make_runs(
 
         return dict(runners=batch(one)(inputs), diverged_at=jnp.full(inputs["run_id"].shape, -1, jnp.int32))
 
-    def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array):
+    def guarded_epoch(runner: Any, diverged_at: jax.Array, env_params: Any, e: jax.Array) -> tuple[Any, jax.Array, Any]:
         new, metrics = epoch(runner, env_params, e)
         if not guard:  # only for measuring what the guard costs (benchmarks/guard_overhead.py)
             return new, diverged_at, metrics
@@ -163,8 +164,10 @@ def make_runs(
         metrics = jax.tree.map(lambda m: jnp.where(healthy, m, jnp.nan), metrics)
         return runner, diverged_at, metrics
 
-    def chunk(length: int):
-        def run_chunk(carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array):
+    def chunk(length: int) -> Callable[..., tuple[dict[str, Any], Any]]:
+        def run_chunk(
+            carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array
+        ) -> tuple[dict[str, Any], Any]:
             def body(carry, e):
                 runners, diverged_at, metrics = batch(guarded_epoch, in_axes=(0, 0, 0, None))(
                     carry["runners"], carry["diverged_at"], inputs["params"], e)
@@ -178,6 +181,9 @@ def make_runs(
         return run_chunk
 
     def new_games(carry: dict[str, Any], inputs: dict[str, Any], first_epoch: jax.Array) -> dict[str, Any]:
+        if restart is None:  # not reached: new_games is handed to Runs only with a restart (below)
+            raise RuntimeError("make_runs: new_games without a restart")
+
         def one(runner: Any, params: Any, key: jax.Array) -> Any:
             return restart(runner, params, jax.random.fold_in(jax.random.wrap_key_data(key), first_epoch))
 
@@ -289,7 +295,7 @@ def run_grid(
         chunks["init"] = jax.jit(shard_runs(runs.init, mesh), in_shardings=(sharding,), out_shardings=sharding)
     init = chunks["init"]
 
-    def jitted_chunk(length: int):
+    def jitted_chunk(length: int) -> Any:  # a jax.jit wrapper
         return jax.jit(shard_runs(runs.chunk(length), mesh, replicated_argnums=(2,)),
                        in_shardings=(sharding, sharding, replicated), out_shardings=sharding)
 
@@ -312,7 +318,7 @@ def run_grid(
     else:
         metrics = {k: np.full(v.shape, np.nan, v.dtype) for k, v in metrics_shape.items()}
 
-    def compiled_chunk(length: int):
+    def compiled_chunk(length: int) -> Any:  # a jax.stages.Compiled
         nonlocal compile_s
         if length not in chunks:
             start = time.perf_counter()

@@ -98,7 +98,8 @@ def checks(cls_or_obj: Any) -> dict[str, Check]:
 def check_declared(cls: Any, what: str) -> None:
     """A ValueError unless `cls` is a frozen dataclass whose every field is `bounded` (type and range declared)
     with a default that its own check accepts: what a plug-in's own fields must be to be set by name."""
-    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen):
+    params: Any = getattr(cls, "__dataclass_params__", None)  # the decorator's arguments (not in typeshed)
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls) and params.frozen):
         raise ValueError(f"{what} must be a frozen dataclass (@dataclasses.dataclass(frozen=True)), got {cls!r}.")
     for f in dataclasses.fields(cls):
         if "check" not in f.metadata:

@@ -11,7 +11,8 @@ device per core, which is how these small kernels use a multi-core CPU best.
 from __future__ import annotations
 
 import os
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -67,7 +68,7 @@ def shard_runs(fn: Callable, mesh: Mesh, replicated_argnums: tuple[int, ...] = (
 
     # check_vma=False: runs never communicate, and the trainer's lax.cond mixes per-run and constant
     # branches, which shard_map's varying-axes check refuses.
-    def sharded(*args):
+    def sharded(*args: Any) -> Any:
         return jax.shard_map(fn, mesh=mesh, in_specs=specs(len(args)), out_specs=P("runs"), check_vma=False)(*args)
 
     return sharded

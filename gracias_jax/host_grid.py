@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import os
 import shutil
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gracias_jax import chunked_grid
+from gracias_jax import checkpoint, chunked_grid
 from gracias_jax.chunked_grid import GridResult, Runs
-from gracias_jax import checkpoint
 from gracias_jax.grid import unflatten_runs
 
 
@@ -48,7 +48,7 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
 
     done: list[GridResult] = []
     for i in range(num_settings * num_seeds):
-        one = jax.tree.map(lambda x: x[i:i + 1], inputs)
+        one = jax.tree.map(lambda x, i=i: x[i:i + 1], inputs)
         where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
         result = _finished(runs, one, where, label) if where else None
         if result is None:
@@ -56,7 +56,7 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
             result = chunked_grid.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
                                         checkpoint_dir=where and os.path.join(where, "state"), label=label,
                                         compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
-                                        restore_games=saved and saved.restore, on_start=start_once, **options)
+                                        restore_games=saved.restore if saved else None, on_start=start_once, **options)
             if where:
                 _keep_final(where, result, runs.num_epochs)
         done.append(result)

@@ -18,7 +18,8 @@ and one matmul: XLA:CPU runs `lax.conv`'s backward naively inside loops); `lax_c
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -150,6 +151,7 @@ class NatureTorso(nn.Module):
     def __call__(self, frames: jax.Array) -> jax.Array:
         x = frames.astype(jnp.float32) / 255.0
         for i, (features, size, stride) in enumerate(self.conv):
+            layer: nn.Module
             if self.lax_conv:
                 layer = nn.Conv(features, (size, size), (stride, stride), padding="VALID", kernel_init=conv_init,
                                 name=f"Conv_{i}")

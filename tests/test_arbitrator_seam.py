@@ -21,14 +21,13 @@ from flax import struct
 import gracias_jax as gj
 from envs.core import ModularEnvironment, Observation
 from gracias_jax import arbitrators, loop
-from gracias_jax.arbitrators.base import Traits
 from gracias_jax.agent import joint_action
+from gracias_jax.arbitrators.base import Traits
 from gracias_jax.fields import bounded
 from gracias_jax.loop import run_steps
 from tests.chain_env import Chain
 from tests.helpers import GAMMA, TINY_SWEEP, mlp, trees_equal
 from tests.hop_env import Hop, HopParams
-
 
 # --- a test-only arbitrator: w_i = scale * the first feature of phi_AR(s), `scale` its own setting; its
 # "learning" counts its updates, splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's

@@ -372,7 +372,7 @@ def test_vmapped_batch_matches_single_envs(batch):
     np.testing.assert_allclose(np.asarray(module_rewards[..., 0])[no_food], penalty[no_food])
     inputs, params, batched = jax.device_get((inputs, params, batched))  # slice on the host: fast loop
     for i in range(BATCH):
-        pick = lambda x: x[i]  # noqa: E731
+        pick = lambda x, i=i: x[i]  # noqa: E731
         single = ROLLOUT(jax.tree.map(pick, inputs), jax.tree.map(pick, params))
         _assert_trees_close(jax.tree.map(pick, batched), single)
 

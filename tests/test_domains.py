@@ -6,11 +6,9 @@ from __future__ import annotations
 import sys
 import types
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from flax import struct
 
 import envs
@@ -18,8 +16,7 @@ from envs import registry
 from envs.protocol import EPISODES_PER_EPOCH, Protocol
 from examples import treasure_grid
 from examples.treasure_grid import TreasureGrid
-from experiments import presets as P
-from experiments import sweep
+from experiments import presets as P, sweep
 
 EXAMPLE = "examples.treasure_grid"
 

@@ -23,7 +23,8 @@ import gracias_jax, envs
 from gracias_jax import fields
 def rolled(n):  # a fresh function and shape each time: no cached lowering
     key = jnp.zeros(2, jnp.uint32)
-    return "while" in jax.jit(lambda c: jax.extend.random.threefry_2x32(key, c)).lower(jnp.zeros(n, jnp.uint32)).as_text()
+    lowered = jax.jit(lambda c: jax.extend.random.threefry_2x32(key, c)).lower(jnp.zeros(n, jnp.uint32))
+    return "while" in lowered.as_text()
 import jax.extend
 loaded = sorted(m for m in ("gracias_jax.loop", "gracias_jax.train", "gracias_jax.agent") if m in sys.modules)
 print("imports", rolled(2), loaded)

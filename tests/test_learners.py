@@ -11,13 +11,12 @@ import pytest
 
 import gracias_jax as gj
 from gracias_jax import replay
+from gracias_jax.agent import joint_action, make_agent
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
 from gracias_jax.networks import normalize_weights
-from gracias_jax.agent import joint_action, make_agent
 from tests.chain_env import Chain
 from tests.helpers import GAMMA, actor_w, assert_trees_close, critic_q, leaves, mlp, trees_equal
 from tests.hop_env import Hop, HopParams
-
 
 # --- numpy forward passes of the flax MLPs (the rest in tests/helpers.py) ---------------------
 
@@ -183,7 +182,7 @@ def chain_agents():
     agents = {}
     for name in ("gracias", "arbiq"):
         agent = make_agent(gj.make_config(agent=name, module_hidden=(8,), arbitrator_hidden=(8,)), env, obs)
-        learners = jax.jit(lambda k1, k2: gj.agent.Learners(agent.modules.init(k1), agent.arbitrator.init(k2)))(
+        learners = jax.jit(lambda k1, k2, agent=agent: gj.agent.Learners(agent.modules.init(k1), agent.arbitrator.init(k2)))(
             jax.random.PRNGKey(1), jax.random.PRNGKey(2))
         agents[name] = agent, learners, jax.jit(jax.vmap(agent.act, (None, None, 0, None)))
     return obs, agents

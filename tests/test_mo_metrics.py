@@ -17,7 +17,6 @@ from experiments import mo_metrics
 from experiments.sweep.flags import parse_args
 from experiments.sweep.plan import make_plan
 
-
 # --------------------------------------------------------------------------------------------- the protocol
 
 def _plan(argv):

@@ -17,8 +17,7 @@ import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from envs import qbert  # noqa: E402
-from envs.qbert_rewards import (BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, decompose, event_counts,  # noqa: E402
-                                score_parts)
+from envs.qbert_rewards import BONUS_LOOKBACK, EVENT_COLUMNS, NO_RUN, decompose, event_counts, score_parts  # noqa: E402
 
 LIFE, COLOR, DISC, GREEN = range(4)
 PARAMS = qbert.EnvParams()  # setting 1: death -10, time +1, cube 5, level 20, disc 10, green 10

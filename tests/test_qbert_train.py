@@ -20,8 +20,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from envs import qbert  # noqa: E402
 import gracias_jax as gj  # noqa: E402
+from envs import qbert  # noqa: E402
 from gracias_jax import ale, families, frame_replay, networks  # noqa: E402
 
 GAMES = 2
@@ -134,8 +134,7 @@ def test_killed_sweep_resumes_with_new_games_and_finishes(smoke):
 
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
 def test_resume_refuses_other_flags(smoke, capsys):
-    from experiments import qbert as alias
-    from experiments import sweep
+    from experiments import qbert as alias, sweep
 
     for main, argv in ((sweep.main, ["--resume", smoke.out, "--steps", "4000"]),
                        (alias.main, ["--resume", smoke.out, "--num-envs", "2"])):
@@ -355,8 +354,7 @@ def test_fused_train_runs_in_one_jit():
 
 
 def test_cli_refuses_bad_flags_before_compiling(capsys):
-    from experiments import qbert as alias
-    from experiments import sweep
+    from experiments import qbert as alias, sweep
 
     for argv, message in ((["--epoch-steps", "1001", "--num-envs", "4"], "multiple of --num-envs"),
                           (["--steps", "500", "--epoch-steps", "1000"], "less than one epoch"),

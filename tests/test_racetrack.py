@@ -301,7 +301,7 @@ def test_vmap_matches_single_env_and_stays_on_track():
     batched = jax.tree.map(np.asarray, VSTEP(keys, state, acts, DEFAULT))
     state = jax.tree.map(np.asarray, state)
     for i in range(N):
-        one = ENV.step(keys[i], jax.tree.map(lambda x: x[i], state), acts[i], DEFAULT)
+        one = ENV.step(keys[i], jax.tree.map(lambda x, i=i: x[i], state), acts[i], DEFAULT)
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(batched)):
             np.testing.assert_allclose(np.asarray(a), b[i], atol=1e-6)
 

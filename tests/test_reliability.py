@@ -20,8 +20,7 @@ import pytest
 from flax import struct
 
 from experiments import report, sweep
-from gracias_jax.chunked_grid import (GridMemoryError, check_memory, flat_inputs, make_runs, run_grid,
-                                      stack_settings)
+from gracias_jax.chunked_grid import GridMemoryError, check_memory, flat_inputs, make_runs, run_grid, stack_settings
 from gracias_jax.config import make_config
 from tests.chain_env import Chain
 from tests.helpers import fake_grid_result
@@ -241,7 +240,7 @@ def test_two_processes_with_two_devices_each_give_the_four_device_numbers(one_ho
         port = str(s.getsockname()[1])
     processes = [_python(TWO_HOSTS, str(i), port, devices=2) for i in range(2)]
     outputs = [p.communicate(timeout=900) for p in processes]
-    for p, (out, err) in zip(processes, outputs):
+    for p, (_, err) in zip(processes, outputs):
         assert p.returncode == 0, err[-3000:]
     for out, _ in outputs:  # every process gathers every run's metrics
         metrics = _arrays(json.loads(out.split("RESULT", 1)[1]))

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from experiments import report, sweep, tensorboard_events
-from experiments.sweep import write
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
+from experiments.sweep import write
 from tests.helpers import TINY_SWEEP, fake_grid_result
 
 TINY = TINY_SWEEP

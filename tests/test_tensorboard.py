@@ -11,8 +11,7 @@ import struct
 import numpy as np
 import pytest
 
-from experiments import report
-from experiments import tensorboard_events as tb
+from experiments import report, tensorboard_events as tb
 from tests.optional import require
 
 require("tensorboardX", 'pip install -e ".[test]"')

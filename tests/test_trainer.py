@@ -14,9 +14,9 @@ import pytest
 
 import gracias_jax as gj
 from gracias_jax import losses, replay
+from gracias_jax.agent import joint_action
 from gracias_jax.checkpoint import load_module, save_module
 from gracias_jax.grid import make_grid, run_keys
-from gracias_jax.agent import joint_action
 from tests.chain_env import Chain
 
 TINY = dict(num_epochs=2, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64,

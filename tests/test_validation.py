@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 
 import jax
@@ -20,9 +19,7 @@ import pytest
 import envs
 import gracias_jax as gj
 from envs import bunny_world, qbert, racetrack
-from experiments import presets as P
-from experiments import qbert as qbert_experiment
-from experiments import sweep
+from experiments import presets as P, qbert as qbert_experiment, sweep
 from gracias_jax import arbitrators, checkpoint, fields
 from gracias_jax.config import LOW_LR_PRESET, TrainConfig, parse_overrides
 
@@ -209,7 +206,7 @@ def test_qbert_params_and_constructor_arguments_are_checked_without_building_gam
     _refused(lambda: envs.check("qbert", qbert.EnvParams(death_penalty=INF)), "death_penalty", "inf")
     for bad in (dict(num_envs=0), dict(num_envs=2.5), dict(sticky_actions=True), dict(sticky_actions=1.5),
                 dict(noop_max=-1), dict(max_episode_frames=0)):
-        _refused(lambda: qbert.Qbert(**bad), next(iter(bad)))
+        _refused(lambda bad=bad: qbert.Qbert(**bad), next(iter(bad)))
 
 
 def test_reward_settings_are_checked_row_by_row(monkeypatch, no_compile):

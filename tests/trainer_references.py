@@ -34,6 +34,7 @@ from typing import Any
 import jax
 import numpy as np
 
+
 def cpu_fingerprint() -> str:
     """The CPU's model name and the vector extensions that change XLA:CPU's float rounding."""
     model, flags = "", set()

@@ -23,7 +23,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -105,8 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import jax
     import jax.numpy as jnp
 
-    from experiments.sweep.train import GridRunner
     from experiments.sweep.plan import make_plan
+    from experiments.sweep.train import GridRunner
     from gracias_jax.agent import joint_action
     from gracias_jax.agents import label_of
 
@@ -128,10 +129,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         agent, result = grids.run(name, plan.configs[name], {})  # restored from its final checkpoint
         seeds = range(args.seeds)  # setting 1 of the folder: runs [0, seeds)
         learnt, corner = [], []
-        own = jax.jit(lambda learners: play(env, params, lambda o, s, k: agent.act(learners, o, k, 0.0), keys, horizon))
+        own = jax.jit(lambda learners, agent=agent: play(env, params, lambda o, s, k: agent.act(learners, o, k, 0.0), keys,
+                                                         horizon))
         modular = agent.arbitrator.learns or agent.num_modules > 1
         for r in seeds:
-            learners = jax.tree.map(lambda x: x[r], result.learners)
+            learners = jax.tree.map(lambda x, r=r: x[r], result.learners)
             out = own(learners)
             learnt.append(float(out["ret"].mean()))
             corner.append(float(out["corner"].sum() / out["length"].sum()))
@@ -141,7 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not modular:
             continue
 
-        def fixed(learners, row):
+        def fixed(learners, row, agent=agent):
             def act(obs, state, key):
                 q = agent.modules.q_values(learners.modules.params, agent.module_obs(obs))
                 near = jnp.linalg.norm(state.agent_pos - state.predator_pos) < row[4]
@@ -150,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return play(env, params, act, keys, horizon)["ret"].mean()
 
         table = jax.jit(jax.vmap(fixed, (None, 0)))
-        per_seed = np.stack([np.asarray(table(jax.tree.map(lambda x: x[r], result.learners), jnp.asarray(rows)))
+        per_seed = np.stack([np.asarray(table(jax.tree.map(lambda x, r=r: x[r], result.learners), jnp.asarray(rows)))
                              for r in seeds])  # [seeds, rows]
         for i, row_name in enumerate(names):
             add(f"{label_of(name)} modules: {row_name}", list(per_seed[:, i]))
@@ -187,7 +189,7 @@ def write(a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndar
     for label in results:
         if label.endswith("(learnt)"):
             ax.axhline(results[label]["return"].mean(), ls="--", lw=1.2, label=label, color=next(colours))
-    for prefix in dict.fromkeys(l.split(" modules: ")[0] for l in results if " modules: " in l):
+    for prefix in dict.fromkeys(key.split(" modules: ")[0] for key in results if " modules: " in key):
         values = np.array([results[f"{prefix} modules: constant w_pred/w_food = {r:g}"]["return"] for r in ratios])
         ax.errorbar(ratios, values.mean(1), yerr=values.std(1, ddof=1), marker="o", capsize=3, color=next(colours),
                     label=f"{prefix} modules, constant w")

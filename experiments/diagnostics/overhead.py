@@ -15,7 +15,7 @@ import io
 import statistics
 import sys
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,7 +21,7 @@ import argparse
 import dataclasses
 import sys
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 from experiments import cli
 
@@ -95,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         critic_update = jax.jit(lambda s, k: step(s, k, use_actor=False))
         weights = jax.jit(lambda s, frames, learner=learner: learner.actor.apply(s.actor, frames))
         slope = jax.jit(lambda s, frames, learner=learner: jnp.abs(jax.grad(
-            lambda w: learner.critic.apply(s.critic, frames, w).sum())(learner.actor.apply(s.actor, frames))).mean())
+            lambda w_: learner.critic.apply(s.critic, frames, w_).sum())(learner.actor.apply(s.actor, frames))).mean())
         state = learner.init(jax.random.PRNGKey(args.seed + 1))
         print(f"\n{name}: critic lr {critic_lr:g}, actor lr {actor_lr:g}, critic alone for the first "
               f"{critic_first} updates" + (", w / sum(w)" if normalize else "")

@@ -1,6 +1,6 @@
 """Does each Bunny World module learn its own sub-task? Train it alone, then test its greedy policy.
 
-    python -m experiments.diagnostics.solo_modules                          # every variant, 100 epochs x 1000 steps, 3 seeds
+    python -m experiments.diagnostics.solo_modules  # every variant, 100 epochs x 1000 steps, 3 seeds
     python -m experiments.diagnostics.solo_modules --variants lr_3e-4 --modules avoid_predator --epochs 40
 
 Each variant trains CollectFood (module 0) and AvoidPredator (module 1) alone on their own rewards
@@ -26,7 +26,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from experiments import cli
 
@@ -76,11 +77,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in args.variants:
         config_over, env_over = VARIANTS[name]
         env, params = envs.make("bunny_world", **env_over)
-        probe = jax.vmap(lambda key: env.reset_env(key, params)[1])(jax.random.split(jax.random.PRNGKey(99), 2048))
-        toward = jax.vmap(lambda s: greedy_move(s, params, closest_food(s), 1.0))(probe)
+        probe = jax.vmap(lambda key, env=env, params=params: env.reset_env(key, params)[1])(
+            jax.random.split(jax.random.PRNGKey(99), 2048))
+        toward = jax.vmap(lambda s, params=params: greedy_move(s, params, closest_food(s), 1.0))(probe)
         for policy in ("random", "closest_food", "flee"):
-            play = jax.jit(lambda key, policy=policy: episode_stats(env, params, heuristic_policies(params)[policy],
-                                                                     key, args.episodes))(jax.random.PRNGKey(7))
+            play = jax.jit(lambda key, policy=policy, env=env, params=params: episode_stats(
+                env, params, heuristic_policies(params)[policy], key, args.episodes))(jax.random.PRNGKey(7))
             print(f"{name} | ({policy} policy) | | | | | {float(play['food'].sum() / play['length'].sum()):.3f} | "
                   f"{float(play['length'].mean()):.0f}", flush=True)
         for module in (env.module_names.index(m) for m in args.modules):
@@ -93,19 +95,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             learners = jax.block_until_ready(learners)  # dispatch is asynchronous: time the training itself
             seconds = time.perf_counter() - start
 
-            def module_q(module_params, state):
+            def module_q(module_params, state, agent=agent, env=env, params=params):
                 return agent.modules.q_values(module_params, agent.module_obs(env.get_obs(state, params)))[0]
 
             @jax.jit  # states as arguments: closed over, XLA would constant-fold their 2048-state program
-            def evaluate(module_params, probe, toward):
+            def evaluate(module_params, probe, toward, module_q=module_q, env=env, params=params):
                 greedy = jnp.argmax(jax.vmap(lambda s: module_q(module_params, s))(probe), axis=-1)
                 play = episode_stats(env, params, lambda key, s: jnp.argmax(module_q(module_params, s)),
                                      jax.random.PRNGKey(7), args.episodes)
                 return greedy, jnp.mean(greedy == toward), play
 
-            probe_inputs = jax.vmap(lambda s: agent.module_obs(env.get_obs(s, params))[0])(probe)
+            probe_inputs = jax.vmap(lambda s, agent=agent, env=env, params=params: agent.module_obs(env.get_obs(s, params))[0])(
+                probe)
             for seed in range(args.seeds):
-                module_params = jax.tree.map(lambda x: x[seed], learners.modules.params)
+                module_params = jax.tree.map(lambda x, seed=seed: x[seed], learners.modules.params)
                 greedy, agree, play = evaluate(module_params, probe, toward)
                 one_net = jax.tree.map(lambda x: x[0], module_params)  # the stack of K = 1 module
                 dead = "/".join(f"{d:.0%}" for d in dead_units(agent.modules.net, one_net, probe_inputs))

@@ -5,7 +5,8 @@ from __future__ import annotations
 import ast
 import os
 import re
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DOCS = ("README.md", "docs/results.md", "docs/deviations.md")  # the docs whose numbers are all generated

@@ -5,17 +5,58 @@ Every public name is here too, so `from experiments import report; report.X` rea
 verdict words and the rule's comparisons are experiments/verdicts.py's, named here for the claims' callers.
 """
 
-from experiments.report.claims import (CLAIMS_HEADING, GRACIAS_VARIANTS, MODULAR_RIVALS, RULE_WORDS, Claim,
-                                       claims, claims_markdown, claims_section, equivalence_bound, in_ses, tally,
-                                       verdict)
-from experiments.report.summary import (budget_markdown, discounted_optimum_markdown, final_table_markdown,
-                                        optimum_markdown, plus_minus, write_summary)
-from experiments.report.table import (FINAL_WINDOW, INT_COLUMNS, OPTIONAL_COLUMNS, Table, agents_of, concat,
-                                      curves, final_returns, final_window_words, mean_returns, metrics_table,
-                                      read_csv, saturation_columns, settings_of, table_from_rows, vector_columns,
-                                      write_csv)
-from experiments.verdicts import (CONFIRMED, NOISE_SE, NOT_CONFIRMED, UNCLEAR, above, as_good_as, difference,
-                                  equivalence_margin, side)
+from experiments.report.claims import (
+    CLAIMS_HEADING,
+    GRACIAS_VARIANTS,
+    MODULAR_RIVALS,
+    RULE_WORDS,
+    Claim,
+    claims,
+    claims_markdown,
+    claims_section,
+    equivalence_bound,
+    in_ses,
+    tally,
+    verdict,
+)
+from experiments.report.summary import (
+    budget_markdown,
+    discounted_optimum_markdown,
+    final_table_markdown,
+    optimum_markdown,
+    plus_minus,
+    write_summary,
+)
+from experiments.report.table import (
+    FINAL_WINDOW,
+    INT_COLUMNS,
+    OPTIONAL_COLUMNS,
+    Table,
+    agents_of,
+    concat,
+    curves,
+    final_returns,
+    final_window_words,
+    mean_returns,
+    metrics_table,
+    read_csv,
+    saturation_columns,
+    settings_of,
+    table_from_rows,
+    vector_columns,
+    write_csv,
+)
+from experiments.verdicts import (
+    CONFIRMED,
+    NOISE_SE,
+    NOT_CONFIRMED,
+    UNCLEAR,
+    above,
+    as_good_as,
+    difference,
+    equivalence_margin,
+    side,
+)
 
 __all__ = [
     # the table (table.py)

@@ -9,7 +9,8 @@ and stated in words in `RULE_WORDS` and in docs/results.md.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

@@ -10,7 +10,8 @@ from a finished run folder alone (`python -m experiments.sweep.write RUN_DIR`).
 from __future__ import annotations
 
 import csv
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

@@ -29,7 +29,8 @@ summary.md and the others go on (exit code 1). `--env` takes a built-in name, a 
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from experiments.sweep.flags import against_folder, build_parser, build_spec, parse_args, parse_flags
 from experiments.sweep.spec import SweepSpec

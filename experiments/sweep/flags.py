@@ -18,12 +18,20 @@ import dataclasses
 import datetime
 import os
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
-from experiments import cli
-from experiments import presets as P
-from experiments.sweep.spec import (RUNTIME, SpecError, SweepSpec, cross_check, differences, from_record,
-                                    read_record, typed_set)
+from experiments import cli, presets as P
+from experiments.sweep.spec import (
+    RUNTIME,
+    SpecError,
+    SweepSpec,
+    cross_check,
+    differences,
+    from_record,
+    read_record,
+    typed_set,
+)
 from gracias_jax.agents import SWEEP_AGENTS
 
 

@@ -14,13 +14,13 @@ import dataclasses
 import datetime
 import functools
 import sys
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 
 import envs
-from experiments import host_domains
-from experiments import presets as P
+from experiments import host_domains, presets as P
 from experiments.sweep.spec import SweepSpec
 from gracias_jax import chunked_grid
 from gracias_jax.agents import AGENTS

@@ -147,7 +147,7 @@ class Sweep:
             for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds) if self.plan.primary):
                 checkpoint.save_module(
                     os.path.join(self.out, "modules", name, f"setting{k}_seed{r}"),
-                    jax.tree.map(lambda x: x[i], params), env=a.env, module=name, module_index=m, setting=k,
+                    jax.tree.map(lambda x, i=i: x[i], params), env=a.env, module=name, module_index=m, setting=k,
                     seed=r, base_seed=a.seed, episodes=a.pretrain_episodes, config=dataclasses.asdict(config))
             out[m] = params
         if self.pretrain_tables:

@@ -15,13 +15,13 @@ import json
 import os
 import sys
 import time
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
 
-from experiments import figures, front, mo_metrics, report, tensorboard_events
-from experiments import presets as P
+from experiments import figures, front, mo_metrics, presets as P, report, tensorboard_events
 from experiments.report import Table
 from gracias_jax.agents import AGENTS
 

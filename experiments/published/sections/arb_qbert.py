@@ -12,15 +12,14 @@ import json
 import os
 import re
 import warnings
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from experiments import report, verdicts
 from experiments.diagnostics import compare_runs
 from experiments.published.core import generator
-from experiments.published.sections.common import (RESULTS, config, curve, finals, meta, num, over_runs, stat,
-                                                   table)
+from experiments.published.sections.common import RESULTS, config, curve, finals, meta, num, over_runs, stat, table
 from gracias_jax.agents import label_of
 
 W = report.FINAL_WINDOW

@@ -10,7 +10,8 @@ from __future__ import annotations
 import functools
 import json
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,13 +26,13 @@ RESULTS = os.path.join(ROOT, "docs", "results")
 # ---- reading a folder ---------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def table(folder: str) -> report.Table:
     """metrics.csv of docs/results/<folder>."""
     return report.read_csv(os.path.join(RESULTS, folder, "metrics.csv"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def config(folder: str) -> dict[str, Any]:
     """config.json of docs/results/<folder> ({} for folders written before it existed)."""
     path = os.path.join(RESULTS, folder, "config.json")

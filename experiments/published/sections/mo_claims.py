@@ -9,15 +9,15 @@ records (its treasures and their distances), with the discount the runs trained 
 from __future__ import annotations
 
 import collections
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from experiments import report, verdicts
 from experiments.front import hypervolume
 from experiments.published.core import generator
-from experiments.published.sections.common import (claims_code, config, curve, finals, meta, num, over_runs,
-                                                   stat, table)
+from experiments.published.sections.common import claims_code, config, curve, finals, meta, num, over_runs, stat, table
 from gracias_jax.agents import label_of
 
 FRONT = "front-dst-200x3"  # the folder whose config.json records Deep Sea Treasure's (convex) true front

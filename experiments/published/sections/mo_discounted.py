@@ -8,7 +8,7 @@ summary (the optimum at the discount and undiscounted, the front's hypervolume, 
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -166,8 +166,8 @@ def mo_d_front_rank(folder: str, kind: str = "discounted", measure: str = "hyper
     numbers = _scores(folder)[kind]
     samples = {a: np.asarray([s[measure] for s in v if s[measure] is not None], float) for a, v in numbers.items()}
     top, word = verdicts.best(samples)
-    others = [f"{label_of(a)} {({1: 'above', -1: 'below', 0: 'within noise of', None: 'beside'})[verdicts.side(v, samples[top])]} it"
-              for a, v in samples.items() if a != top]
+    relation = {1: "above", -1: "below", 0: "within noise of", None: "beside"}
+    others = [f"{label_of(a)} {relation[verdicts.side(v, samples[top])]} it" for a, v in samples.items() if a != top]
     return f"{label_of(top)} {word}; " + ", ".join(others)
 
 

@@ -1,8 +1,8 @@
 """The numbers of README.md and docs/deviations.md.
 
-README: the default sweep's protocol (experiments.presets and the domain's `PROTOCOL`). docs/deviations.md: the solo-module measurements (docs/results/solo_modules-2026-12-15.txt), SAC's
-target entropy (the sac-entropy-* folders), Qbert on RAM's presentation and speed, and which multi-objective
-folders trained at which discount.
+README: the default sweep's protocol (experiments.presets and the domain's `PROTOCOL`). docs/deviations.md: the
+solo-module measurements (docs/results/solo_modules-2026-12-15.txt), SAC's target entropy (the sac-entropy-*
+folders), Qbert on RAM's presentation and speed, and which multi-objective folders trained at which discount.
 """
 
 from __future__ import annotations
@@ -11,14 +11,15 @@ import functools
 import json
 import os
 import re
+from collections.abc import Sequence
 from fractions import Fraction
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from experiments import presets, report, verdicts
 from experiments.diagnostics import compare_runs
-from experiments.published.core import ROOT, generator
+from experiments.published.core import generator
 from experiments.published.sections.common import RESULTS, config, curve, finals, meta, num, over_runs, table
 
 # ---- README: the default sweep ------------------------------------------------------------------------------
@@ -68,7 +69,7 @@ _DIGITS = {"toward": 2, "actions": 0, "food": 3, "length": 0, "dead": 0}
 _MODULES = {"collect_food": "CollectFood", "avoid_predator": "AvoidPredator"}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _solo() -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
     """(runs in file order: variant, module, seeds, steps, rows per seed; heuristic rows by policy)."""
     with open(os.path.join(RESULTS, SOLO_FILE)) as f:

@@ -12,7 +12,7 @@ import itertools
 import json
 import os
 import re
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -451,7 +451,7 @@ _LIMIT_ROW = re.compile(r"^\| (?P<label>[^|]+?) \| (?P<mean>-?[\d.]+) \+- (?P<sd
                         r"(?P<corner>[^|]*?) ?\|$")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _limits(folder: str) -> dict[str, dict]:
     """limits.md's rows keyed 'ddqn', 'gracias', 'gracias:alone:collect_food', 'gracias:constant:3.16228',
     'gracias:rule:2', each {mean, sd, seeds (array), corner (list of str)}."""

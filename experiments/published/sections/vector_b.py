@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import os
 import re
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from experiments import report, verdicts
 from experiments.published.core import generator
-from experiments.published.sections.common import (RESULTS, curve, finals, meta, num, over_runs, stat, table)
+from experiments.published.sections.common import RESULTS, curve, finals, meta, num, over_runs, stat, table
 from gracias_jax.agents import label_of
 
 WINDOW = report.FINAL_WINDOW  # the running mean's width, the final return's window
