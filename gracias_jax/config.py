@@ -14,12 +14,23 @@ taken, so config.json records and `--set` lines of that time load unchanged (`ma
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from gracias_jax import arbitrators
 from gracias_jax.agents import AGENTS, LIBRARY_AGENTS
-from gracias_jax.fields import (BOOLS, INTS, Check, FieldError, bounded, check_value, checked_values, checks,
-                                from_text, validate)
+from gracias_jax.fields import (
+    BOOLS,
+    INTS,
+    Check,
+    FieldError,
+    bounded,
+    check_value,
+    checked_values,
+    checks,
+    from_text,
+    validate,
+)
 
 LR_SCHEDULES = ("constant", "two_timescale")
 REPLAYS = ("uniform", "prioritized")  # `TrainConfig.replay`
@@ -106,7 +117,7 @@ class ArbitratorFields(dict):
     def _read_only(self, *args: Any, **kwargs: Any) -> Any:
         raise TypeError("a config's arbitrator settings are read-only; make another with config.replace(...).")
 
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only  # type: ignore
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only
 
 
 def _registered_defaults() -> ArbitratorFields:

@@ -9,11 +9,11 @@ A family (`gracias_jax.loop.TrainerFamily`) is the agent and the two seams its e
 whether its games live outside JAX (then a resumed run needs new games, and a grid's runs go one after
 another). An env names its family in its `trainer_family` class attribute (absent: "vector").
 
-| name   | envs                                       | replay                          | env batching       | a grid's runs     |
-|--------|--------------------------------------------|---------------------------------|--------------------|-------------------|
-| vector | pure-JAX gymnax envs                       | `FlatReplay`                    | `VmapRuns`         | vmapped           |
-| ale    | one batched ALE env (Qbert)                | `FrameReplay`                   | `BatchedGames`     | one after another |
-| host   | host-stepped flat games (MO-Gymnasium)     | `FlatReplay`, E per vector step | `HostBatchedGames` | one after another |
+| name   | envs                              | replay                          | env batching       | a grid's runs |
+|--------|-----------------------------------|---------------------------------|--------------------|---------------|
+| vector | pure-JAX gymnax envs              | `FlatReplay`                    | `VmapRuns`         | vmapped       |
+| ale    | one batched ALE env (Qbert)       | `FrameReplay`                   | `BatchedGames`     | in turn       |
+| host   | host-stepped games (MO-Gymnasium) | `FlatReplay`, E per vector step | `HostBatchedGames` | in turn       |
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -54,6 +54,10 @@ class FrameRing:
     @property
     def num_envs(self) -> int:
         return self.frames.shape[1]
+
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
 
 
 def ring_steps(buffer_size: int, num_envs: int) -> int:

@@ -20,8 +20,9 @@ and `obs_shape` then gives one input's shape (default `(obs_dim,)`).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -40,6 +41,10 @@ class QState:
     target_params: Any
     opt_state: Any
     updates: jax.Array  # number of gradient steps taken
+
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
 
 
 @struct.dataclass

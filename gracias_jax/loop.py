@@ -48,8 +48,9 @@ The learning rule (`update`: the modules' `QLearner`, then the arbitrator's own 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, Self
 
 import chex
 import jax
@@ -62,7 +63,6 @@ from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
 from gracias_jax.prioritized_replay import check_update
 from gracias_jax.replay import Minibatch, ReplaySeam, Step
-
 
 # --------------------------------------------------------------------------------------------
 # The learning rule, once for every domain
@@ -117,8 +117,10 @@ class BatchingSeam(Protocol):
     env, E games), `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same
     for every domain."""
 
-    num_games: int  # games stepped per train step (one "vector step"); counts in the config are env steps
-    max_test_steps: int | None  # None: every test episode runs to its end
+    @property
+    def num_games(self) -> int: ...  # games stepped per train step (one "vector step"); config counts are env steps
+    @property
+    def max_test_steps(self) -> int | None: ...  # None: every test episode runs to its end
 
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # (obs, env_state)
     def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Any: ...
@@ -219,6 +221,10 @@ class GreedyGames:
     vec: jax.Array | None
     dvec: jax.Array | None
 
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
+
 
 def make_loop(
     agent: Agent, memory: ReplaySeam, batching: BatchingSeam, pretrained: dict[int, Any] | None = None
@@ -230,7 +236,7 @@ def make_loop(
     epsilon and whether learning has started, the same for every run of a grid). One epoch is
     `train_steps_per_epoch / num_games` train steps, then greedy test games.
     """
-    unroll_threefry_on_cpu()  # before the trainer is lowered; idempotent (gracias_jax/cpu_rng.py says how to leave it off)
+    unroll_threefry_on_cpu()  # before the trainer is lowered; idempotent (cpu_rng.py says how to leave it off)
     c, e = agent.config, batching.num_games
     pretrained = check_pretrained(c, pretrained)
     epsilon = optax.linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)

@@ -44,7 +44,7 @@ given `batch.importance_weights` returns (state, loss, td [B]) (`arbitrators.bas
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -61,6 +61,10 @@ class PrioritizedMemory:
     priorities: jax.Array  # float32 [rows, slots]: p^alpha (0 in a slot never written)
     max_priority: jax.Array  # float32 [rows]: the largest p^alpha given so far (1 at first)
     adds: jax.Array  # int32: `add` calls so far (one per vector step): beta's clock
+
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
 
 
 @dataclass(frozen=True)

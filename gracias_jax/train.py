@@ -12,7 +12,7 @@ game per run (runs are vmapped from outside); its test games are `test_episodes`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -37,6 +37,10 @@ class Runner:
     episode_return: jax.Array
     episode_length: jax.Array
     key: jax.Array
+
+    if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
+
+        def replace(self, **changes: Any) -> Self: ...
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,9 @@ flax module}`, built from `base.PixelNets`' CNNs. Which agent has which arbitrat
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from gracias_jax import fields as declared
 from gracias_jax.arbitrators import ddpg, equal, index_dqn, sac, td3

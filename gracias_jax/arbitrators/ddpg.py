@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, PixelNets, Traits, exploration_draws
 from gracias_jax.fields import bounded
-from gracias_jax.learners import learning_rates, DDPGBatch, DDPGLearner, DDPGState
+from gracias_jax.learners import DDPGBatch, DDPGLearner, DDPGState, learning_rates
 from gracias_jax.networks import normalize_weights
 
 

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, PixelNets, Traits, exploration_draws
-from gracias_jax.learners import learning_rates, QBatch, QLearner, QState
+from gracias_jax.learners import QBatch, QLearner, QState, learning_rates
 
 
 @dataclass(frozen=True)
