@@ -68,7 +68,8 @@ class Agent:
         reaches the arbitrator alone, never the modules."""
         q = self.modules.q_values(learners.modules.params, self.module_obs(obs))  # [K, A]
         if getattr(self.arbitrator, "uses_preference", False):
-            w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon, preference)
+            # the Arbitrator protocol has no preference: only an arbitrator that declares uses_preference takes it
+            w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon, preference)  # type: ignore[call-arg]
         else:
             w = self.arbitrator.act(learners.arbitrator, obs.arbitrator, key, epsilon)
         action = joint_action(w, q)  # one-hot w: the chosen module's action (paper Proposition 1)

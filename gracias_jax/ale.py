@@ -25,6 +25,7 @@ measured speeds: docs/qbert.md, "Training on Qbert".
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -44,7 +45,8 @@ from gracias_jax.networks import NATURE_CONV, NATURE_DENSE
 MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 
 
-def make_cnn_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int = NATURE_DENSE,
+def make_cnn_agent(config: TrainConfig, env: Any, conv: Sequence[Sequence[int]] = NATURE_CONV,
+                   dense: int = NATURE_DENSE,
                    lax_conv: bool = False) -> Agent:
     """`agent.Agent` with CNN learners, each on the whole stacked screen: its `act` picks
     a* = argmax_a sum_i w_i Q_i for one game. `lax_conv`: every torso uses `nn.Conv` instead of
@@ -65,7 +67,8 @@ def make_cnn_agent(config: TrainConfig, env: Any, conv=NATURE_CONV, dense: int =
 
 def ale_seams(
     config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = MAX_TEST_STEPS,
-    global_reward_scale: float = 1.0, conv=NATURE_CONV, dense: int = NATURE_DENSE, lax_conv: bool = False,
+    global_reward_scale: float = 1.0, conv: Sequence[Sequence[int]] = NATURE_CONV, dense: int = NATURE_DENSE,
+    lax_conv: bool = False,
     verbose: bool = True,
 ) -> tuple[Agent, FrameReplay, BatchedGames]:
     """The "ale" family's seams: CNN learners, `FrameReplay`, `BatchedGames`.
