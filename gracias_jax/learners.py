@@ -228,7 +228,10 @@ class DDPGLearner:
                         ) -> tuple[DDPGState, jax.Array, jax.Array]:
         """`update` with the critic's per-example loss weighed by `importance_weights` [B] (prioritised replay;
         the actor's loss is not weighted): (state, weighted critic loss, td [B] = y - Q(s, w))."""
-        return self._update(state, batch, importance_weights)
+        state, loss, td = self._update(state, batch, importance_weights)
+        if td is None:  # _update returns TD errors whenever it is given weights
+            raise RuntimeError("DDPGLearner._update returned no TD errors for a weighted update.")
+        return state, loss, td
 
     def _update(self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array | None
                 ) -> tuple[DDPGState, jax.Array, jax.Array | None]:
@@ -240,7 +243,7 @@ class DDPGLearner:
             q = self.critic.apply(critic, batch.obs, batch.weights)
             return jax.vmap(losses.ddpg_critic_loss)(q, batch.reward, batch.discount, q_next).mean()
 
-        def weighted_critic_loss(critic):
+        def weighted_critic_loss(critic, importance_weights):
             q = self.critic.apply(critic, batch.obs, batch.weights)
             td = jax.vmap(losses.ddpg_critic_td)(q, batch.reward, batch.discount, q_next)
             return (importance_weights * td ** 2).mean(), td
@@ -249,7 +252,7 @@ class DDPGLearner:
             if importance_weights is None:  # uniform replay: the computation it always was
                 (loss, grads), td = jax.value_and_grad(critic_loss)(state.critic), None
             else:
-                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critic)
+                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critic, importance_weights)
         with jax.named_scope("ddpg_optimizer"):
             step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
             critic = optax.apply_updates(state.critic, step)

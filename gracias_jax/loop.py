@@ -86,22 +86,27 @@ def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
     c = agent.config
     weighted = batch.importance_weights is not None
     q_batch = QBatch(batch.obs, batch.action, batch.reward, c.module_gamma * (1.0 - batch.terminated), batch.next_obs)
+    td: jax.Array | None = None  # every learner's TD errors [rows, B] (weighted updates only)
     with jax.named_scope("module_update"):
-        if weighted:
-            modules, module_loss, td = agent.modules.update_weighted(
+        if batch.importance_weights is not None:
+            modules, module_loss, module_td = agent.modules.update_weighted(
                 learners.modules, q_batch, batch.importance_weights[:agent.num_modules])
+            td = module_td
         else:
-            (modules, module_loss), td = agent.modules.update(learners.modules, q_batch), None
+            modules, module_loss = agent.modules.update(learners.modules, q_batch)
     chex.assert_shape(module_loss, (agent.num_modules,))  # one loss per module (the epoch sums them per step)
     arbitrator, arbitrator_loss = learners.arbitrator, jnp.zeros(())
     if agent.arbitrator.learns:
         b = batch.arbitrator  # its importance_weights: the minibatch's last row, or None
+        if b is None:
+            raise ValueError(f"the replay seam gave no arbitrator minibatch, and arbitrator {agent.arbitrator.label!r} "
+                             "learns: a ReplaySeam's sample must fill Minibatch.arbitrator for a learning arbitrator.")
         with jax.named_scope("arbitrator_update"):
             out = agent.arbitrator.update(
                 arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated), jax.random.fold_in(key, ARBITRATOR_KEY))
         if weighted:  # (state, loss, td [B]), or a ValueError naming the arbitrator
             arbitrator, arbitrator_loss, arbitrator_td = check_update(agent.arbitrator, out)
-            td = jnp.concatenate([td, arbitrator_td[None]])
+            td = jnp.concatenate([module_td, arbitrator_td[None]])
         else:
             arbitrator, arbitrator_loss = out[0], out[1]
     chex.assert_rank(arbitrator_loss, 0)
@@ -200,6 +205,16 @@ class TrainerFamily:
 
 
 @struct.dataclass
+class VectorSums:
+    """The test games' sums of a vector reward [n, M], and the discounting of the global one."""
+
+    discount: jax.Array  # gamma^t, gamma the modules' discount
+    discounted_score: jax.Array  # the global return discounted so
+    vec: jax.Array  # the vector return [n, M]
+    dvec: jax.Array  # the discounted vector return [n, M]
+
+
+@struct.dataclass
 class GreedyGames:
     """The greedy test games as they play (the carry of `Trainer.evaluate`'s loop), one entry per game [n]."""
 
@@ -214,12 +229,7 @@ class GreedyGames:
     corner: jax.Array  # steps with every w_i within CORNER of 0 or 1
     at0: jax.Array  # [n, K]: steps with w_i within CORNER of 0
     at1: jax.Array  # [n, K]: ... of 1
-    # An env with a vector reward (else None): gamma^t, the global return discounted at the modules' discount,
-    # the vector return [n, M] and the discounted vector return [n, M].
-    discount: jax.Array | None
-    discounted_score: jax.Array | None
-    vec: jax.Array | None
-    dvec: jax.Array | None
+    vectors: VectorSums | None  # an env with a vector reward; else None
 
     if TYPE_CHECKING:  # struct.dataclass adds it at run time, out of a type checker's sight
 
@@ -251,15 +261,15 @@ def make_loop(
 
     # A seam that takes TD errors back (prioritised replay) has `set_priorities`; the others' memories do not
     # change when the learners learn, so they stay out of the learning branch (and their programs as they were).
-    takes_priorities = hasattr(memory, "set_priorities")
+    set_priorities = getattr(memory, "set_priorities", None)
 
     def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array, Any]:
         with jax.named_scope("replay_sample"):
             batch = memory.sample(replay_memory, key, c.batch_size)
         learners, module_loss, arbitrator_loss, td = update(agent, learners, batch, key)
-        if takes_priorities:
+        if set_priorities is not None:
             with jax.named_scope("replay_priorities"):
-                replay_memory = memory.set_priorities(replay_memory, batch, td)
+                replay_memory = set_priorities(replay_memory, batch, td)
         return learners, module_loss, arbitrator_loss, replay_memory
 
     def train_step(runner: Any, env_params: Any, t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
@@ -269,7 +279,7 @@ def make_loop(
         with jax.named_scope("replay_add"):
             replay_memory = memory.add(runner.memory, step)
         ready = env_steps >= start_after  # t is not batched: a real branch under vmap
-        if takes_priorities:
+        if set_priorities is not None:
             learners, module_loss, arbitrator_loss, replay_memory = jax.lax.cond(
                 ready, lambda: learn(runner.learners, replay_memory, k_update),
                 lambda: (*no_update(runner.learners), replay_memory))
@@ -292,12 +302,11 @@ def make_loop(
         n = jax.tree.leaves(obs)[0].shape[0]
         zeros, k = jnp.zeros((n,), jnp.float32), agent.num_modules
         vector = jax.eval_shape(batching.test_step, key, state, jnp.zeros((n,), jnp.int32), env_params)[5]
-        vectors = None if vector is None else jnp.zeros(vector.shape)
         games = GreedyGames(obs=obs, state=state, alive=jnp.ones((n,), bool), score=zeros, length=zeros,
                           w_sum=jnp.zeros((n, k)), step=jnp.zeros((), jnp.int32), key=key,
                           corner=zeros, at0=jnp.zeros((n, k)), at1=jnp.zeros((n, k)),
-                          discount=None if vector is None else jnp.ones((n,)),
-                          discounted_score=None if vector is None else zeros, vec=vectors, dvec=vectors)
+                          vectors=None if vector is None else VectorSums(jnp.ones((n,)), zeros, jnp.zeros(vector.shape),
+                                                                         jnp.zeros(vector.shape)))
 
         def go_on(g: GreedyGames) -> jax.Array:
             return jnp.any(g.alive) if batching.max_test_steps is None else jnp.any(g.alive) & (
@@ -305,17 +314,19 @@ def make_loop(
 
         def body(g: GreedyGames) -> GreedyGames:
             key, k_step = jax.random.split(g.key)  # at epsilon 0 no acting key is used: greedy w and action
+            greedy: Any = 0.0  # epsilon 0, a Python float as it always was (a weak-typed constant in the program)
             w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
-                learners, g.obs, jax.random.split(k_step, n), 0.0, agent.preference(env_params))
+                learners, g.obs, jax.random.split(k_step, n), greedy, agent.preference(env_params))
             obs, state, r, terminated, truncated, vector = batching.test_step(k_step, g.state, action, env_params)
             live = g.alive.astype(jnp.float32)
             at0, at1 = w < CORNER, w > 1.0 - CORNER
             g = g.replace(corner=g.corner + jnp.all(at0 | at1, -1) * live, at0=g.at0 + at0 * live[:, None],
                           at1=g.at1 + at1 * live[:, None])
-            if vector is not None:
-                g = g.replace(discount=g.discount * c.module_gamma, discounted_score=g.discounted_score
-                              + g.discount * r * live, vec=g.vec + vector * live[:, None],
-                              dvec=g.dvec + (g.discount * live)[:, None] * vector)
+            if vector is not None and g.vectors is not None:
+                v = g.vectors
+                g = g.replace(vectors=VectorSums(v.discount * c.module_gamma, v.discounted_score + v.discount * r * live,
+                                                 v.vec + vector * live[:, None],
+                                                 v.dvec + (v.discount * live)[:, None] * vector))
             return g.replace(obs=obs, state=state, alive=g.alive & ~(terminated | truncated), score=g.score + r * live,
                              length=g.length + live, w_sum=g.w_sum + w * live[:, None], step=g.step + 1, key=key)
 
@@ -326,8 +337,9 @@ def make_loop(
                        w_corner=g.corner.sum() / steps, w_at0=g.at0.sum(0) / steps, w_at1=g.at1.sum(0) / steps)
         if batching.max_test_steps is not None:
             metrics["test_finished"] = 1.0 - g.alive.mean()
-        if g.vec is not None:
-            metrics.update(test_dreturn=g.discounted_score.mean(), test_vec=g.vec.mean(0), test_dvec=g.dvec.mean(0))
+        if g.vectors is not None:
+            v = g.vectors
+            metrics.update(test_dreturn=v.discounted_score.mean(), test_vec=v.vec.mean(0), test_dvec=v.dvec.mean(0))
         return metrics
 
     vector_steps = c.train_steps_per_epoch // e

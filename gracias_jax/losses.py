@@ -56,6 +56,8 @@ def ddpg_actor_loss(q_of_actor_action: jax.Array, preactivation: jax.Array | Non
     leaves 1/2 in proportion to the critic's slope instead of at Adam's fixed speed (not in the paper)."""
     loss = -q_of_actor_action
     if preactivation_l2:
+        if preactivation is None:
+            raise ValueError("ddpg_actor_loss: preactivation_l2 > 0 needs the actor's pre-tanh outputs (preactivation).")
         loss = loss + preactivation_l2 * jnp.sum(preactivation ** 2)
     return loss
 
