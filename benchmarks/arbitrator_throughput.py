@@ -21,8 +21,12 @@ import time
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["racetrack", "bunny_world"])
-    parser.add_argument("--arbitrators", nargs="+", default=["ddpg", "td3", "sac"],
-                        help="GRACIAS arbitrators (gracias_jax.arbitrators); the first is the baseline")
+    parser.add_argument(
+        "--arbitrators",
+        nargs="+",
+        default=["ddpg", "td3", "sac"],
+        help="GRACIAS arbitrators (gracias_jax.arbitrators); the first is the baseline",
+    )
     parser.add_argument("--steps", type=int, default=1000, help="env steps per run per timed call")
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per arbitrator")
     parser.add_argument("--devices", type=int, default=os.cpu_count() or 1)
@@ -38,23 +42,32 @@ def main() -> None:
     import gracias_jax as gj
     from gracias_jax.grid import make_grid, run_keys
 
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, {len(jax.devices())} "
-          f"devices; date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {args.steps} env steps per run "
-          f"per call, 25 runs, median of {args.repeats} interleaved calls")
-    print("| env | arbitrator | env-steps/s (median, 25 runs) | min - max | vs. " + args.arbitrators[0] + " | first call (s) |")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, {len(jax.devices())} "
+        f"devices; date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {args.steps} env steps per run "
+        f"per call, 25 runs, median of {args.repeats} interleaved calls"
+    )
+    print(
+        "| env | arbitrator | env-steps/s (median, 25 runs) | min - max | vs. "
+        + args.arbitrators[0]
+        + " | first call (s) |"
+    )
     print("|---|---|---:|---:|---:|---:|")
     for name in args.envs:
         env, _ = envs.make(name)
         params, keys = envs.reward_settings(name), run_keys(0, 5)
         grids, first_call = {}, {}
         for arbitrator in args.arbitrators:
-            config = gj.make_config(agent="gracias", arbitrator=arbitrator, learning_starts=32,
-                                    epsilon_decay_steps=args.steps)
+            config = gj.make_config(
+                agent="gracias", arbitrator=arbitrator, learning_starts=32, epsilon_decay_steps=args.steps
+            )
             trainer = gj.make_trainer(config, env)
 
             def fused(key, p, trainer=trainer):
                 runner = trainer.init(key, p)
-                runner, stats = jax.lax.scan(lambda r, step: trainer.train_step(r, p, step), runner, jnp.arange(args.steps))
+                runner, stats = jax.lax.scan(
+                    lambda r, step: trainer.train_step(r, p, step), runner, jnp.arange(args.steps)
+                )
                 return stats["module_loss"].sum()
 
             grids[arbitrator] = make_grid(fused)
@@ -70,8 +83,11 @@ def main() -> None:
         rate = {a: 25 * args.steps / statistics.median(t) for a, t in times.items()}
         for a, t in times.items():
             lo, hi = 25 * args.steps / max(t), 25 * args.steps / min(t)
-            print(f"| {name} | {a} | {rate[a]:,.0f} | {lo:,.0f} - {hi:,.0f} | {rate[a] / rate[args.arbitrators[0]]:.2f}x "
-                  f"| {first_call[a]:.1f} |", flush=True)
+            print(
+                f"| {name} | {a} | {rate[a]:,.0f} | {lo:,.0f} - {hi:,.0f} | {rate[a] / rate[args.arbitrators[0]]:.2f}x "
+                f"| {first_call[a]:.1f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

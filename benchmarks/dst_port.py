@@ -34,8 +34,7 @@ from gracias_jax.loop import run_steps  # noqa: E402
 
 def prepare(name: str, steps: int, concave: bool) -> tuple:
     """(jitted scan of `steps` train steps, runner): GRACIAS on domain `name`, reward setting 1."""
-    config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=steps,
-                            train_steps_per_epoch=steps)
+    config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=steps, train_steps_per_epoch=steps)
     if name.startswith("mo:"):
         env, _ = envs.make(name, num_envs=1)
         test_env, _ = envs.make(name, num_envs=config.test_episodes)
@@ -63,9 +62,11 @@ def main() -> None:
     host = "mo:deep-sea-treasure-concave-v0" if a.concave else "mo:deep-sea-treasure-v0"
     names = (host, "deep_sea_treasure")
     load = os.getloadavg()
-    print(f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
-          f"{os.cpu_count()} CPUs, jax {jax.__version__}, {jax.devices()[0]}; load average {load[0]:.2f} "
-          f"{load[1]:.2f} {load[2]:.2f}; GRACIAS, 1 run, {a.steps} env steps x {a.repeats} repeats")
+    print(
+        f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
+        f"{os.cpu_count()} CPUs, jax {jax.__version__}, {jax.devices()[0]}; load average {load[0]:.2f} "
+        f"{load[1]:.2f} {load[2]:.2f}; GRACIAS, 1 run, {a.steps} env steps x {a.repeats} repeats"
+    )
     runs, first_s = {}, {}
     for name in names:
         start = time.perf_counter()

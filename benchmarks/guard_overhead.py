@@ -49,16 +49,27 @@ def main() -> None:
         for name, v in variants.items():
             with tempfile.TemporaryDirectory() as folder:
                 every = v.get("checkpoint_every")
-                result = run_grid(v["batch"], inputs, 5, args.seeds, jax.devices()[:1], checkpoint_every=every,
-                                  checkpoint_dir=os.path.join(folder, "ck") if every else None)
+                result = run_grid(
+                    v["batch"],
+                    inputs,
+                    5,
+                    args.seeds,
+                    jax.devices()[:1],
+                    checkpoint_every=every,
+                    checkpoint_dir=os.path.join(folder, "ck") if every else None,
+                )
             times[name].append(result.run_s)  # compile time excluded; the checkpoint saves included
     base = statistics.median(times["unguarded"])
-    print(f"{runs} runs x {args.epochs} epochs x 1000 steps, 1 device, {args.repeats} repeats; "
-          f"{time.strftime('%Y-%m-%d')}, jax {jax.__version__}, {os.cpu_count()} cores")
+    print(
+        f"{runs} runs x {args.epochs} epochs x 1000 steps, 1 device, {args.repeats} repeats; "
+        f"{time.strftime('%Y-%m-%d')}, jax {jax.__version__}, {os.cpu_count()} cores"
+    )
     for name, ts in times.items():
         med = statistics.median(ts)
-        print(f"{name:36s} median {med:7.2f} s  {steps / med:7,.0f} env-steps/s  x{med / base:.3f} of unguarded  "
-              f"runs: {', '.join(f'{t:.2f}' for t in ts)}")
+        print(
+            f"{name:36s} median {med:7.2f} s  {steps / med:7,.0f} env-steps/s  x{med / base:.3f} of unguarded  "
+            f"runs: {', '.join(f'{t:.2f}' for t in ts)}"
+        )
 
 
 if __name__ == "__main__":

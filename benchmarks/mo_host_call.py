@@ -98,16 +98,21 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000, help="vector steps per timed call")
     parser.add_argument("--repeats", type=int, default=5)
     a = parser.parse_args()
-    print(f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
-          f"jax {jax.__version__}, {jax.devices()[0]}; {a.steps} vector steps x {a.repeats} repeats")
+    print(
+        f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
+        f"jax {jax.__version__}, {jax.devices()[0]}; {a.steps} vector steps x {a.repeats} repeats"
+    )
     print("| id | E | adapter (jit scan, one host call per vector step) | Python loop | adapter / loop |")
     print("|---|---:|---:|---:|---:|")
     for env_id in a.ids.split(","):
         for games in (int(s) for s in a.sizes.split(",")):
             jit, loop = adapter_rate(env_id, games, a.steps, a.repeats), python_rate(env_id, games, a.steps, a.repeats)
             mj, ml = statistics.median(jit), statistics.median(loop)
-            print(f"| {env_id} | {games} | {fmt(mj)} ({fmt(min(jit))}-{fmt(max(jit))}) | {fmt(ml)} "
-                  f"({fmt(min(loop))}-{fmt(max(loop))}) | {mj / ml:.2f} |", flush=True)
+            print(
+                f"| {env_id} | {games} | {fmt(mj)} ({fmt(min(jit))}-{fmt(max(jit))}) | {fmt(ml)} "
+                f"({fmt(min(loop))}-{fmt(max(loop))}) | {mj / ml:.2f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -42,8 +42,9 @@ def time_ale(num_envs: int, steps: int, repeats: int, seed: int, observation: st
         yield (num_envs * steps / (time.perf_counter() - start),)
 
 
-def time_training(agent: str, num_envs: int, steps: int, repeats: int, seed: int,
-                  observation: str) -> Iterator[tuple[float]]:
+def time_training(
+    agent: str, num_envs: int, steps: int, repeats: int, seed: int, observation: str
+) -> Iterator[tuple[float]]:
     """Each next(): env-steps/s of one compiled scan of `steps` learning vector steps."""
     import envs
     import gracias_jax as gj
@@ -52,14 +53,16 @@ def time_training(agent: str, num_envs: int, steps: int, repeats: int, seed: int
     env, params = envs.make("qbert_ram", num_envs=num_envs, observation=observation)
     test_env, _ = envs.make("qbert_ram", num_envs=1, observation=observation)
     batch = RAM_CONFIG["batch_size"]
-    config = gj.make_config(**{**RAM_CONFIG, "agent": agent, "learning_starts": 0, "train_steps_per_epoch": num_envs,
-                               "buffer_size": 50_000})
+    config = gj.make_config(
+        **{**RAM_CONFIG, "agent": agent, "learning_starts": 0, "train_steps_per_epoch": num_envs, "buffer_size": 50_000}
+    )
     trainer = gj.make_trainer(config, env, test_env=test_env)
 
     def play(runner, t0):
         def body(runner, t):
             runner, stats = trainer.train_step(runner, params, t)
             return runner, stats["updates"]
+
         return jax.lax.scan(body, runner, t0 + jnp.arange(steps))
 
     play = jax.jit(play, donate_argnums=0)
@@ -85,24 +88,35 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     rows = []
     for agent in args.agents.split(","):
-        (ale,), (train,) = alternate_medians(time_ale(args.num_envs, args.steps, args.repeats, args.seed,
-                                                      args.observation),
-                                             time_training(agent, args.num_envs, args.steps, args.repeats,
-                                                           args.seed, args.observation), args.repeats)
+        (ale,), (train,) = alternate_medians(
+            time_ale(args.num_envs, args.steps, args.repeats, args.seed, args.observation),
+            time_training(agent, args.num_envs, args.steps, args.repeats, args.seed, args.observation),
+            args.repeats,
+        )
         rows.append((agent, ale, train))
-        print(f"{agent}: ALE alone {ale:,.0f} env-steps/s, training {train:,.0f} ({train / ale:.2f} of ALE)",
-              flush=True)
+        print(
+            f"{agent}: ALE alone {ale:,.0f} env-steps/s, training {train:,.0f} ({train / ale:.2f} of ALE)", flush=True
+        )
     print()
-    print(machine_line(args, load_before, f"qbert_ram ({args.observation}), {args.num_envs} games per run, "
-                       f"{args.steps} vector steps x {args.repeats} repeats", "after (other jobs share these cores)"))
+    print(
+        machine_line(
+            args,
+            load_before,
+            f"qbert_ram ({args.observation}), {args.num_envs} games per run, "
+            f"{args.steps} vector steps x {args.repeats} repeats",
+            "after (other jobs share these cores)",
+        )
+    )
     print()
     print("| agent | ALE alone (host call body, Python loop): env-steps/s | training: env-steps/s | training / ALE |")
     print("|---|---:|---:|---:|")
     for agent, ale, train in rows:
         print(f"| {agent} | {ale:,.0f} | {train:,.0f} | {train / ale:.2f} |")
     print()
-    print("Medians over repeats, the two sides timed alternately. Training: one update of every learner per "
-          f"vector step of {args.num_envs} games (env-steps/s = {args.num_envs} x updates/s).")
+    print(
+        "Medians over repeats, the two sides timed alternately. Training: one update of every learner per "
+        f"vector step of {args.num_envs} games (env-steps/s = {args.num_envs} x updates/s)."
+    )
 
 
 if __name__ == "__main__":

@@ -82,10 +82,12 @@ def machine_line(args: argparse.Namespace, load_before: float, what: str, after:
     import ale_py
 
     device = jax.devices()[0]
-    return (f"Machine: {cpu_name()}, {os.cpu_count()} cores, {device.platform.upper()} {device.device_kind} "
-            f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
-            f"{datetime.date.today().isoformat()}. {what}, ALE threads {args.num_threads or 'default'}. "
-            f"1-min load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} {after}.")
+    return (
+        f"Machine: {cpu_name()}, {os.cpu_count()} cores, {device.platform.upper()} {device.device_kind} "
+        f"(JAX {jax.__version__}, ale-py {ale_py.__version__}, Python {platform.python_version()}), "
+        f"{datetime.date.today().isoformat()}. {what}, ALE threads {args.num_threads or 'default'}. "
+        f"1-min load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} {after}."
+    )
 
 
 def time_raw(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int):
@@ -136,8 +138,17 @@ def time_jitted(num_envs: int, steps: int, repeats: int, seed: int, num_threads:
     env.close()
 
 
-def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_threads: int, agent: str,
-                  batch_size: int, learn: bool, lax_conv: bool = False):
+def time_training(
+    num_envs: int,
+    steps: int,
+    repeats: int,
+    seed: int,
+    num_threads: int,
+    agent: str,
+    batch_size: int,
+    learn: bool,
+    lax_conv: bool = False,
+):
     """A generator: each next() times one compiled scan of `steps` vector steps with learning (or
     with learning switched off), in env-steps/s."""
     import envs
@@ -145,9 +156,16 @@ def time_training(num_envs: int, steps: int, repeats: int, seed: int, num_thread
     from envs.qbert import QBERT_CONFIG
 
     env, params = envs.make("qbert", num_envs=num_envs, num_threads=num_threads)
-    config = gj.make_config(**{**QBERT_CONFIG, "agent": agent, "batch_size": batch_size,
-                               "buffer_size": max(10_000, 2 * batch_size * num_envs),
-                               "learning_starts": 0 if learn else 10**9, "train_steps_per_epoch": num_envs})
+    config = gj.make_config(
+        **{
+            **QBERT_CONFIG,
+            "agent": agent,
+            "batch_size": batch_size,
+            "buffer_size": max(10_000, 2 * batch_size * num_envs),
+            "learning_starts": 0 if learn else 10**9,
+            "train_steps_per_epoch": num_envs,
+        }
+    )
     trainer = gj.make_trainer(config, env, verbose=False, lax_conv=lax_conv)
 
     def play(runner, t0):
@@ -182,30 +200,55 @@ def train_main(args: argparse.Namespace) -> None:
     load_before = os.getloadavg()[0]
 
     def timers(n):
-        timer = lambda learn: time_training(n, args.steps, args.repeats, args.seed, args.num_threads,  # noqa: E731
-                                            args.agent, args.batch_size, learn, args.lax_conv)
+        timer = lambda learn: time_training(
+            n,
+            args.steps,
+            args.repeats,
+            args.seed,
+            args.num_threads,  # noqa: E731
+            args.agent,
+            args.batch_size,
+            learn,
+            args.lax_conv,
+        )
         return timer(True), not_timed() if args.no_acting else timer(False)
 
     progress = lambda n, learn, act: (  # noqa: E731
         f"num_envs={n}: learning {learn[0]:.1f} env-steps/s ({learn[0] / n:.2f} vector steps/s), "
-        f"acting only {_num(act[0], '.0f')} env-steps/s")
+        f"acting only {_num(act[0], '.0f')} env-steps/s"
+    )
     rows = [(n, *learn, *act) for n, learn, act in time_sizes(args, timers, progress)]
     print()
     conv = "lax.conv (nn.Conv)" if args.lax_conv else "SliceConv"
-    print(machine_line(args, load_before, f"Agent {args.agent}, batch {args.batch_size}, convolutions {conv}, "
-                                          f"{args.steps} vector steps x {args.repeats} repeats"))
+    print(
+        machine_line(
+            args,
+            load_before,
+            f"Agent {args.agent}, batch {args.batch_size}, convolutions {conv}, "
+            f"{args.steps} vector steps x {args.repeats} repeats",
+        )
+    )
     print()
-    print("| games per run (E) | learning: env-steps/s | updates/s (per learner) | learning, per CPU s "
-          "| acting + ALE + replay only: env-steps/s | per CPU s |")
+    print(
+        "| games per run (E) | learning: env-steps/s | updates/s (per learner) | learning, per CPU s "
+        "| acting + ALE + replay only: env-steps/s | per CPU s |"
+    )
     print("|---:|---:|---:|---:|---:|---:|")
     for n, wall, cpu, act_wall, act_cpu in rows:
-        print(f"| {n} | {wall:,.1f} | {wall / n:,.2f} | {cpu:,.1f} | {_num(act_wall, ',.0f')} "
-              f"| {_num(act_cpu, ',.0f')} |")
+        print(
+            f"| {n} | {wall:,.1f} | {wall / n:,.2f} | {cpu:,.1f} | {_num(act_wall, ',.0f')} | {_num(act_cpu, ',.0f')} |"
+        )
     print()
-    learners = {"gracias": "4 modules + the DDPG arbitrator", "arbiq": "4 modules + the DQN arbitrator",
-                "gmq": "4 modules", "ddqn": "one network"}[args.agent]
-    print(f"Learning: one update of every learner ({learners}) per vector step of E games, so "
-          "env-steps/s = E x updates/s. Medians over repeats.")
+    learners = {
+        "gracias": "4 modules + the DDPG arbitrator",
+        "arbiq": "4 modules + the DQN arbitrator",
+        "gmq": "4 modules",
+        "ddqn": "one network",
+    }[args.agent]
+    print(
+        f"Learning: one update of every learner ({learners}) per vector step of E games, so "
+        "env-steps/s = E x updates/s. Medians over repeats."
+    )
 
 
 def main() -> None:
@@ -216,13 +259,21 @@ def main() -> None:
     parser.add_argument("--num-threads", type=int, default=0, help="ALE worker threads (0: ALE default)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--train", action="store_true", help="time full learning (gracias_jax.ale) instead")
-    parser.add_argument("--agent", default="gracias", choices=("gracias", "gmq", "arbiq", "ddqn"),
-                        help="--train: which agent (default gracias)")
+    parser.add_argument(
+        "--agent",
+        default="gracias",
+        choices=("gracias", "gmq", "arbiq", "ddqn"),
+        help="--train: which agent (default gracias)",
+    )
     parser.add_argument("--batch-size", type=int, default=32, help="--train: minibatch per learner (default 32)")
-    parser.add_argument("--lax-conv", action="store_true",
-                        help="--train: nn.Conv torsos instead of SliceConv (same parameters; for GPUs)")
-    parser.add_argument("--no-acting", action="store_true",
-                        help="--train: skip the acting-only scan (half the compiles)")
+    parser.add_argument(
+        "--lax-conv",
+        action="store_true",
+        help="--train: nn.Conv torsos instead of SliceConv (same parameters; for GPUs)",
+    )
+    parser.add_argument(
+        "--no-acting", action="store_true", help="--train: skip the acting-only scan (half the compiles)"
+    )
     args = parser.parse_args()
     if (args.lax_conv or args.no_acting) and not args.train:
         parser.error("--lax-conv and --no-acting time training: add --train")
@@ -230,25 +281,37 @@ def main() -> None:
         return train_main(args)
 
     load_before = os.getloadavg()[0]
-    timers = lambda n: (time_raw(n, args.steps, args.repeats, args.seed, args.num_threads),  # noqa: E731
-                        time_jitted(n, args.steps, args.repeats, args.seed, args.num_threads))
+    timers = lambda n: (
+        time_raw(n, args.steps, args.repeats, args.seed, args.num_threads),  # noqa: E731
+        time_jitted(n, args.steps, args.repeats, args.seed, args.num_threads),
+    )
     progress = lambda n, raw, jit: (  # noqa: E731
         f"num_envs={n}: wall raw {raw[0]:.0f}, jitted {jit[0]:.0f}; per CPU second raw {raw[1]:.0f}, "
-        f"jitted {jit[1]:.0f} env-steps/s")
+        f"jitted {jit[1]:.0f} env-steps/s"
+    )
     rows = [(n, raw[0], jit[0], raw[1], jit[1]) for n, raw, jit in time_sizes(args, timers, progress)]
     print()
-    print(machine_line(args, load_before, f"{args.steps} steps x {args.repeats} repeats",
-                       "after (other jobs share these cores)"))
+    print(
+        machine_line(
+            args, load_before, f"{args.steps} steps x {args.repeats} repeats", "after (other jobs share these cores)"
+        )
+    )
     print()
-    print("| num_envs | raw AtariVectorEnv, Python loop | jitted Qbert, lax.scan | jitted / raw "
-          "| raw, per CPU s | jitted, per CPU s | jitted / raw (CPU) |")
+    print(
+        "| num_envs | raw AtariVectorEnv, Python loop | jitted Qbert, lax.scan | jitted / raw "
+        "| raw, per CPU s | jitted, per CPU s | jitted / raw (CPU) |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for n, raw, jit, raw_cpu, jit_cpu in rows:
-        print(f"| {n} | {raw:,.0f} | {jit:,.0f} | {jit / raw:.2f} | {raw_cpu:,.0f} | {jit_cpu:,.0f} "
-              f"| {jit_cpu / raw_cpu:.2f} |")
+        print(
+            f"| {n} | {raw:,.0f} | {jit:,.0f} | {jit / raw:.2f} | {raw_cpu:,.0f} | {jit_cpu:,.0f} "
+            f"| {jit_cpu / raw_cpu:.2f} |"
+        )
     print()
-    print("env-steps/s, medians over repeats: per wall-clock second, and per CPU second of the process "
-          "(all its threads; less sensitive to other jobs on the machine).")
+    print(
+        "env-steps/s, medians over repeats: per wall-clock second, and per CPU second of the process "
+        "(all its threads; less sensitive to other jobs on the machine)."
+    )
 
 
 if __name__ == "__main__":

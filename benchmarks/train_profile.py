@@ -23,11 +23,34 @@ import tempfile
 import time
 
 # The named scopes of a step, most specific first (an op is counted in the first one its op_name contains).
-PARTS = ("rng", "test_episodes", "q_optimizer", "q_loss", "ddpg_targets", "ddpg_critic", "ddpg_actor",
-         "ddpg_optimizer", "replay_sample", "arbitrator_update", "module_update", "act", "env_step",
-         "replay_add")
-RNG_OPS = ("threefry", "random_bits", "random_split", "random_fold_in", "random_wrap", "random_unwrap",
-           "rng_bit_generator", "philox", "randint", "uniform")
+PARTS = (
+    "rng",
+    "test_episodes",
+    "q_optimizer",
+    "q_loss",
+    "ddpg_targets",
+    "ddpg_critic",
+    "ddpg_actor",
+    "ddpg_optimizer",
+    "replay_sample",
+    "arbitrator_update",
+    "module_update",
+    "act",
+    "env_step",
+    "replay_add",
+)
+RNG_OPS = (
+    "threefry",
+    "random_bits",
+    "random_split",
+    "random_fold_in",
+    "random_wrap",
+    "random_unwrap",
+    "rng_bit_generator",
+    "philox",
+    "randint",
+    "uniform",
+)
 
 
 def part_of(op_name: str) -> str:
@@ -66,8 +89,13 @@ def self_times(events: list[dict]) -> tuple[dict[str, float], dict[str, int]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="racetrack")
-    parser.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
-                        help="an environment parameter, e.g. num_food=150 (repeatable)")
+    parser.add_argument(
+        "--env-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an environment parameter, e.g. num_food=150 (repeatable)",
+    )
     parser.add_argument("--agent", default="gracias")
     parser.add_argument("--runs", type=int, default=25, help="1, 5 (seeds) or 25 (5 seeds x 5 settings)")
     parser.add_argument("--steps", type=int, default=300)
@@ -86,11 +114,13 @@ def main() -> None:
     env_overrides = dict(override(text) for text in args.env_set)
     env, _ = envs.make(args.env, **env_overrides)
     seeds, settings = (args.runs, 1) if args.runs < 25 else (5, 5)
-    params = jax.tree.map(lambda x: jnp.repeat(x[:settings], seeds, axis=0),
-                          envs.reward_settings(args.env, **env_overrides))
+    params = jax.tree.map(
+        lambda x: jnp.repeat(x[:settings], seeds, axis=0), envs.reward_settings(args.env, **env_overrides)
+    )
     keys = jnp.tile(run_keys(0, seeds), settings)
-    config = gj.make_config(agent=args.agent, learning_starts=32, train_steps_per_epoch=args.steps,
-                            test_episodes=max(args.test_episodes, 1))
+    config = gj.make_config(
+        agent=args.agent, learning_starts=32, train_steps_per_epoch=args.steps, test_episodes=max(args.test_episodes, 1)
+    )
     trainer = gj.make_trainer(config, env)
     if args.test_episodes:
 
@@ -120,10 +150,12 @@ def main() -> None:
     own = {name: us for name, us in own.items() if name in op_names}
     total = sum(own.values())
     ops_per_step = sum(calls[name] for name in own) / args.steps
-    print(f"{args.env} {env_overrides or ''} {args.agent}, {args.runs} runs x {args.steps} steps, 1 device: "
-          f"{wall:.2f} s untraced ({args.runs * args.steps / wall:,.0f} env-steps/s), "
-          f"{total / 1e6:.2f} s in XLA ops traced, {ops_per_step:.0f} ops run per step "
-          f"({total / args.steps / max(ops_per_step, 1):.1f} us each on average)")
+    print(
+        f"{args.env} {env_overrides or ''} {args.agent}, {args.runs} runs x {args.steps} steps, 1 device: "
+        f"{wall:.2f} s untraced ({args.runs * args.steps / wall:,.0f} env-steps/s), "
+        f"{total / 1e6:.2f} s in XLA ops traced, {ops_per_step:.0f} ops run per step "
+        f"({total / args.steps / max(ops_per_step, 1):.1f} us each on average)"
+    )
     print("\n| rank | op | own time (% of ops) | JAX op_name |\n|---:|---|---:|---|")
     for rank, (name, us) in enumerate(sorted(own.items(), key=lambda kv: -kv[1])[: args.top], 1):
         print(f"| {rank} | {name} | {100 * us / total:.1f}% | {op_names[name].split('/', 1)[-1][-110:]} |")

@@ -68,12 +68,29 @@ def worker(args: argparse.Namespace) -> None:
 def compare(args: argparse.Namespace, env: str, agent: str, devices: int) -> dict:
     procs = {}
     for label, root in (("base", args.base_root), ("new", ROOT)):  # started one after the other: compile alone
-        cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--root", root, "--env", env,
-               "--env-json", json.dumps(args.env_overrides), "--agent", agent, "--devices", str(devices),
-               "--runs", str(args.runs), "--steps", str(args.steps)]
+        cmd = [
+            sys.executable,
+            os.path.abspath(__file__),
+            "--worker",
+            "--root",
+            root,
+            "--env",
+            env,
+            "--env-json",
+            json.dumps(args.env_overrides),
+            "--agent",
+            agent,
+            "--devices",
+            str(devices),
+            "--runs",
+            str(args.runs),
+            "--steps",
+            str(args.steps),
+        ]
         env_vars = dict(os.environ, XLA_FLAGS=args.new_xla_flags if label == "new" else "", PYTHONPATH=root)
-        procs[label] = subprocess.Popen(cmd, cwd=root, env=env_vars, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                        text=True)
+        procs[label] = subprocess.Popen(
+            cmd, cwd=root, env=env_vars, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
         procs[label].first = json.loads(procs[label].stdout.readline())
     calls = {label: [] for label in procs}
     for _ in range(args.calls):
@@ -100,8 +117,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--base-root", help="the checkout to compare against (its gracias_jax, envs)")
     parser.add_argument("--envs", nargs="+", default=["racetrack", "bunny_world"])
-    parser.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
-                        help="an environment parameter for both trees, e.g. num_food=150 (repeatable)")
+    parser.add_argument(
+        "--env-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an environment parameter for both trees, e.g. num_food=150 (repeatable)",
+    )
     parser.add_argument("--agents", nargs="+", default=["gracias"])
     parser.add_argument("--devices", nargs="+", type=int, default=[2, 1], help="host device counts to time")
     parser.add_argument("--runs", type=int, default=25)
@@ -117,24 +139,35 @@ def main() -> None:
         worker(args)
         return
     if not args.base_root or not os.path.isdir(os.path.join(args.base_root, "gracias_jax")):
-        parser.error("--base-root must be a checkout with gracias_jax/ (e.g. `git worktree add ../gracias-base 7eff193`)")
+        parser.error(
+            "--base-root must be a checkout with gracias_jax/ (e.g. `git worktree add ../gracias-base 7eff193`)"
+        )
     args.base_root = os.path.abspath(args.base_root)
     from experiments.cli import override
 
     args.env_overrides = dict(override(text) for text in args.env_set)
-    print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {os.cpu_count()} cores; base: "
-          f"{args.base_root}; {args.runs} runs x {args.steps} steps per call, {args.calls} calls each, in turns; "
-          f"env overrides: {args.env_overrides or 'none'}", flush=True)
-    print("| env | agent | devices | base env-steps/s | new env-steps/s | new / base (wall) | new / base (CPU time) "
-          "| first call base / new (s) |\n|---|---|---:|---:|---:|---:|---:|---:|", flush=True)
+    print(
+        f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {os.cpu_count()} cores; base: "
+        f"{args.base_root}; {args.runs} runs x {args.steps} steps per call, {args.calls} calls each, in turns; "
+        f"env overrides: {args.env_overrides or 'none'}",
+        flush=True,
+    )
+    print(
+        "| env | agent | devices | base env-steps/s | new env-steps/s | new / base (wall) | new / base (CPU time) "
+        "| first call base / new (s) |\n|---|---|---:|---:|---:|---:|---:|---:|",
+        flush=True,
+    )
     for env in args.envs:
         for agent in args.agents:
             for devices in args.devices:
                 r = compare(args, env, agent, devices)
                 b, n = r["base"], r["new"]
-                print(f"| {env} | {agent} | {devices} | {b['wall']:,.0f} | {n['wall']:,.0f} | "
-                      f"{n['wall'] / b['wall']:.2f}x | {n['cpu'] / b['cpu']:.2f}x | "
-                      f"{b['first_call_s']:.0f} / {n['first_call_s']:.0f} |", flush=True)
+                print(
+                    f"| {env} | {agent} | {devices} | {b['wall']:,.0f} | {n['wall']:,.0f} | "
+                    f"{n['wall'] / b['wall']:.2f}x | {n['cpu'] / b['cpu']:.2f}x | "
+                    f"{b['first_call_s']:.0f} / {n['first_call_s']:.0f} |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

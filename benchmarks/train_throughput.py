@@ -52,12 +52,13 @@ def worker(args: argparse.Namespace) -> list[dict]:
 
         def fused(key, params, trainer=trainer):
             runner = trainer.init(key, params)
-            runner, stats = jax.lax.scan(lambda r, t_: trainer.train_step(r, params, t_), runner,
-                                         jnp.arange(args.steps))
+            runner, stats = jax.lax.scan(
+                lambda r, t_: trainer.train_step(r, params, t_), runner, jnp.arange(args.steps)
+            )
             return stats["module_loss"].sum()
 
         grid = make_grid(fused)
-        for runs in (args.runs if args.devices == 1 else [25]):
+        for runs in args.runs if args.devices == 1 else [25]:
             seeds, num_settings = (runs, 1) if runs < 25 else (5, 5)
             params = jax.tree.map(lambda x, n=num_settings: x[:n], settings)
             keys = run_keys(0, seeds)
@@ -69,10 +70,17 @@ def worker(args: argparse.Namespace) -> list[dict]:
                 start = time.perf_counter()
                 jax.block_until_ready(grid(keys, params))
                 times.append(time.perf_counter() - start)
-            rows.append(dict(env=name, how=f"fused scan, {args.devices} device(s)", runs=runs, device=device,
-                             steps_per_s=runs * args.steps / statistics.median(times),
-                             spread=[runs * args.steps / t for t in (max(times), min(times))],
-                             first_call_s=compile_s))
+            rows.append(
+                dict(
+                    env=name,
+                    how=f"fused scan, {args.devices} device(s)",
+                    runs=runs,
+                    device=device,
+                    steps_per_s=runs * args.steps / statistics.median(times),
+                    spread=[runs * args.steps / t for t in (max(times), min(times))],
+                    first_call_s=compile_s,
+                )
+            )
             progress(rows[-1])
         if args.devices == 1:  # the Python-loop baseline
             params = jax.tree.map(lambda x: x[0], settings)
@@ -87,9 +95,17 @@ def worker(args: argparse.Namespace) -> list[dict]:
                     runner, _ = step(runner, params, jnp.int32(t + 40))
                 jax.block_until_ready(runner)
                 times.append(time.perf_counter() - start)
-            rows.append(dict(env=name, how="Python loop, jitted train_step per env step", runs=1, device=device,
-                             steps_per_s=args.loop_steps / statistics.median(times),
-                             spread=[args.loop_steps / t for t in (max(times), min(times))], first_call_s=0.0))
+            rows.append(
+                dict(
+                    env=name,
+                    how="Python loop, jitted train_step per env step",
+                    runs=1,
+                    device=device,
+                    steps_per_s=args.loop_steps / statistics.median(times),
+                    spread=[args.loop_steps / t for t in (max(times), min(times))],
+                    first_call_s=0.0,
+                )
+            )
             progress(rows[-1])
     return rows
 
@@ -97,8 +113,12 @@ def worker(args: argparse.Namespace) -> list[dict]:
 def progress(row: dict) -> None:
     """One line on stderr as each measurement ends (stdout is the worker's JSON): a run cut short
     by a timeout keeps what it measured."""
-    print(f"{row['env']}, {row['how']}, {row['runs']} runs: {row['steps_per_s']:,.0f} env-steps/s "
-          f"(first call {row['first_call_s']:.1f} s)", file=sys.stderr, flush=True)
+    print(
+        f"{row['env']}, {row['how']}, {row['runs']} runs: {row['steps_per_s']:,.0f} env-steps/s "
+        f"(first call {row['first_call_s']:.1f} s)",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def main() -> None:
@@ -108,8 +128,12 @@ def main() -> None:
     parser.add_argument("--loop-steps", type=int, default=500, help="env steps per timed call of the Python loop")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--host-devices", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--runs", type=lambda s: [int(n) for n in s.split(",")], default=[1, 5, 25],
-                        help="grid sizes on one device, comma-separated (25 = 5 seeds x 5 settings; default 1,5,25)")
+    parser.add_argument(
+        "--runs",
+        type=lambda s: [int(n) for n in s.split(",")],
+        default=[1, 5, 25],
+        help="grid sizes on one device, comma-separated (25 = 5 seeds x 5 settings; default 1,5,25)",
+    )
     parser.add_argument("--devices", type=int, default=None, help=argparse.SUPPRESS)  # worker mode
     args = parser.parse_args()
     if any(not 1 <= r <= 25 for r in args.runs):
@@ -119,23 +143,42 @@ def main() -> None:
         return
     rows = []
     for devices in sorted({1, args.host_devices}):
-        cmd = [sys.executable, __file__, "--devices", str(devices), "--steps", str(args.steps),
-               "--loop-steps", str(args.loop_steps), "--repeats", str(args.repeats),
-               "--runs", ",".join(map(str, args.runs)), "--envs", *args.envs]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--devices",
+            str(devices),
+            "--steps",
+            str(args.steps),
+            "--loop-steps",
+            str(args.loop_steps),
+            "--repeats",
+            str(args.repeats),
+            "--runs",
+            ",".join(map(str, args.runs)),
+            "--envs",
+            *args.envs,
+        ]
         # the worker's stderr passes through, so a failing worker says why (stdout is its JSON)
         out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
         rows += json.loads(out.strip().splitlines()[-1])
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"{' / '.join(sorted({r['device'] for r in rows}))}; "
-          f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; steps per run per call: {args.steps}")
-    print("| env | how | runs | env-steps/s (median, summed over runs) | min - max | vs. Python loop | first call (s) |")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"{' / '.join(sorted({r['device'] for r in rows}))}; "
+        f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; steps per run per call: {args.steps}"
+    )
+    print(
+        "| env | how | runs | env-steps/s (median, summed over runs) | min - max | vs. Python loop | first call (s) |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|")
     for name in args.envs:
         base = next(r["steps_per_s"] for r in rows if r["env"] == name and r["how"].startswith("Python"))
         for r in (r for r in rows if r["env"] == name):
             lo, hi = r["spread"]
-            print(f"| {name} | {r['how']} | {r['runs']} | {r['steps_per_s']:,.0f} | {lo:,.0f} - {hi:,.0f} | "
-                  f"{r['steps_per_s'] / base:.1f}x | {r['first_call_s']:.1f} |")
+            print(
+                f"| {name} | {r['how']} | {r['runs']} | {r['steps_per_s']:,.0f} | {lo:,.0f} - {hi:,.0f} | "
+                f"{r['steps_per_s'] / base:.1f}x | {r['first_call_s']:.1f} |"
+            )
 
 
 if __name__ == "__main__":

@@ -24,9 +24,26 @@ from envs.protocol import Protocol
 from envs.registry import domain, names, protocol, register
 from gracias_jax import fields
 
-__all__ = ["make", "reward_settings", "render", "draw", "can_draw", "names", "check", "parse_overrides",
-           "Observation", "ModularEnvironment", "register", "domain", "protocol", "Protocol", "check_env",
-           "EnvCheckError", "HostEnv", "HostSimulator"]
+__all__ = [
+    "make",
+    "reward_settings",
+    "render",
+    "draw",
+    "can_draw",
+    "names",
+    "check",
+    "parse_overrides",
+    "Observation",
+    "ModularEnvironment",
+    "register",
+    "domain",
+    "protocol",
+    "Protocol",
+    "check_env",
+    "EnvCheckError",
+    "HostEnv",
+    "HostSimulator",
+]
 
 _domain = domain  # the one lookup (envs/registry.py)
 
@@ -48,9 +65,7 @@ def replace_params(params: Any, overrides: dict[str, Any], name: str, extra: tup
     valid = [f.name for f in dataclasses.fields(params)]
     unknown = sorted(set(overrides) - set(valid))
     if unknown:
-        raise ValueError(
-            f"Unknown {name} override(s) {unknown}; valid keys: {', '.join(sorted(valid + list(extra)))}."
-        )
+        raise ValueError(f"Unknown {name} override(s) {unknown}; valid keys: {', '.join(sorted(valid + list(extra)))}.")
     params = params.replace(**param_checks.checked_values(type(params), overrides, f"{name}: "))
     check(name, params)
     return params
@@ -92,8 +107,10 @@ def reward_settings(name: str, index: int | None = None, **overrides: Any) -> An
     rows = domain.REWARD_SETTINGS
     fixed = sorted(set(overrides) & {key for row in rows for key in row})
     if fixed:
-        raise ValueError(f"{name}: {', '.join(fixed)} {'is' if len(fixed) == 1 else 'are'} fixed by the paper's "
-                         "reward settings; choose a setting instead (the sweep's --settings).")
+        raise ValueError(
+            f"{name}: {', '.join(fixed)} {'is' if len(fixed) == 1 else 'are'} fixed by the paper's "
+            "reward settings; choose a setting instead (the sweep's --settings)."
+        )
     env, base = make(name, **overrides)
     if index is not None:
         if not 1 <= index <= len(rows):
@@ -116,8 +133,9 @@ def render(name: str, state: Any, params: Any, path: str) -> str:
 def draw(name: str, ax: Any, state: Any, params: Any) -> None:
     """Draw one (unbatched) state of `name` onto the matplotlib Axes `ax` (as `render` draws it)."""
     if not can_draw(name):
-        raise ValueError(f"{name} has no draw(ax, state, params) (Racetrack and Bunny World have one); "
-                         "use envs.render for a PNG.")
+        raise ValueError(
+            f"{name} has no draw(ax, state, params) (Racetrack and Bunny World have one); use envs.render for a PNG."
+        )
     _domain(name).draw(ax, state, params)
 
 

@@ -163,9 +163,17 @@ ENV_KWARGS = ("walls",)
 # (`python -m experiments.diagnostics.solo_modules`, docs/deviations.md): at the paper's 1e-2 most of
 # AvoidPredator's ReLUs die and it never learns to flee; at 3e-4 both modules learn theirs
 # on every seed (1e-3 misses on one seed of three). --set module_lr=1e-2 gives the paper's back.
-PROTOCOL = Protocol(episodes=4000, from_paper=True, default_preset_episodes=100, typical_episode_length=300,
-                    train_steps_per_epoch=3000, comparable=1, incomparable=2, pretrain_module=1,
-                    config={"module_lr": 3e-4})
+PROTOCOL = Protocol(
+    episodes=4000,
+    from_paper=True,
+    default_preset_episodes=100,
+    typical_episode_length=300,
+    train_steps_per_epoch=3000,
+    comparable=1,
+    incomparable=2,
+    pretrain_module=1,
+    config={"module_lr": 3e-4},
+)
 
 
 def map_layout(params: EnvParams) -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
@@ -227,12 +235,14 @@ def wall_distances(pos: jax.Array, params: EnvParams) -> jax.Array:
     def nearest(mask: jax.Array, gap: jax.Array, border: jax.Array) -> jax.Array:
         return jnp.minimum(border, jnp.min(jnp.where(mask & (gap >= 0), gap, jnp.inf), initial=jnp.inf))
 
-    return jnp.stack([
-        nearest(in_column, y0 - y, s - y),
-        nearest(in_column, y - y1, y),
-        nearest(in_row, x - x1, x),
-        nearest(in_row, x0 - x, s - x),
-    ])
+    return jnp.stack(
+        [
+            nearest(in_column, y0 - y, s - y),
+            nearest(in_column, y - y1, y),
+            nearest(in_row, x - x1, x),
+            nearest(in_row, x0 - x, s - x),
+        ]
+    )
 
 
 def is_free(points: jax.Array, params: EnvParams) -> jax.Array:
@@ -265,9 +275,7 @@ def action_probabilities(action: jax.Array, params: EnvParams) -> jax.Array:
     slip = jnp.where(
         action == STAY,
         params.stay_slip_prob,
-        jnp.where(
-            actions == jnp.asarray(OPPOSITE)[action], params.opposite_slip_prob, params.other_slip_prob
-        ),
+        jnp.where(actions == jnp.asarray(OPPOSITE)[action], params.opposite_slip_prob, params.other_slip_prob),
     )
     return jnp.where(actions == action, params.action_success_prob, slip)
 
@@ -303,8 +311,7 @@ class BunnyWorld(ModularEnvironment):
             walls = np.asarray(walls, np.float32)
             if walls.ndim != 2 or walls.shape[1] != 4:
                 raise ValueError(
-                    "BunnyWorld: walls must have shape [num_walls, 4] as (x0, y0, x1, y1), got "
-                    f"{walls.shape}."
+                    f"BunnyWorld: walls must have shape [num_walls, 4] as (x0, y0, x1, y1), got {walls.shape}."
                 )
         self._walls = walls
 
@@ -362,8 +369,9 @@ class BunnyWorld(ModularEnvironment):
         noise = jnp.sqrt(params.noise_variance) * gaussian_pair(u[1], u[2])
         moves = jnp.asarray(MOVES)
         starts = jnp.concatenate([state.agent_pos[None], jnp.broadcast_to(state.predator_pos, (5, 2))])
-        displacements = jnp.concatenate([(moves[executed] * params.step_size + noise)[None],
-                                         moves * params.predator_step_size])
+        displacements = jnp.concatenate(
+            [(moves[executed] * params.step_size + noise)[None], moves * params.predator_step_size]
+        )
         ends = move(starts, displacements, params)
 
         # The agent moves first: food and capture along its move.
@@ -388,9 +396,7 @@ class BunnyWorld(ModularEnvironment):
         death = jnp.where(caught, params.death_penalty, 0.0)
         reward = params.time_penalty + params.food_reward * n_eaten + death
         food_module = params.food_module_time_penalty + params.food_module_food_reward * n_eaten
-        predator_module = jnp.where(
-            caught, params.predator_module_death_penalty, params.predator_module_time_reward
-        )
+        predator_module = jnp.where(caught, params.predator_module_death_penalty, params.predator_module_time_reward)
 
         state = EnvState(
             agent_pos=agent,
@@ -444,9 +450,7 @@ def draw(ax: Any, state: EnvState, params: EnvParams) -> None:
     from matplotlib.patches import Circle, Rectangle
 
     if np.shape(state.agent_pos) != (2,):
-        raise ValueError(
-            f"render draws one state; agent_pos has shape {np.shape(state.agent_pos)} (batched?)."
-        )
+        raise ValueError(f"render draws one state; agent_pos has shape {np.shape(state.agent_pos)} (batched?).")
     s = float(params.world_size)
     ax.add_patch(Rectangle((0, 0), s, s, fill=False, edgecolor="black", linewidth=2))
     for x0, y0, x1, y1 in np.asarray(params.walls):
@@ -491,11 +495,14 @@ def check_relations(params: EnvParams) -> None:
         raise ValueError(
             "the execution-noise table must sum to 1: action_success_prob + opposite_slip_prob + "
             f"3 * other_slip_prob = {moved:g} and action_success_prob + 4 * stay_slip_prob = {stayed:g} "
-            "(paper: 0.8 + 0.02 + 3 * 0.06 and 0.8 + 4 * 0.05).")
+            "(paper: 0.8 + 0.02 + 3 * 0.06 and 0.8 + 4 * 0.05)."
+        )
     s, c = float(params.world_size), float(params.spawn_clearance)
     if not 2 * c < s:
-        raise ValueError(f"spawn_clearance={c:g} leaves no room to start in a world of world_size={s:g} "
-                         "(it must be below world_size / 2).")
+        raise ValueError(
+            f"spawn_clearance={c:g} leaves no room to start in a world of world_size={s:g} "
+            "(it must be below world_size / 2)."
+        )
     for i, (x0, y0, x1, y1) in enumerate(np.asarray(params.walls, np.float64)):
         if x0 > x1 and y0 > y1:
             continue  # empty in both axes: a padding row (see the module docstring)
@@ -503,11 +510,14 @@ def check_relations(params: EnvParams) -> None:
             raise ValueError(
                 f"walls[{i}]=({x0:g}, {y0:g}, {x1:g}, {y1:g}) must be (x0, y0, x1, y1) with 0 <= x0 <= x1 <= "
                 f"world_size and 0 <= y0 <= y1 <= world_size (world_size={s:g}), or empty in both axes "
-                "(x0 > x1 and y0 > y1) to pad a layout.")
+                "(x0 > x1 and y0 > y1) to pad a layout."
+            )
     reach = (s - 2 * c) * np.sqrt(2)
     if float(params.min_start_distance) > reach:
-        raise ValueError(f"min_start_distance={float(params.min_start_distance):g} is farther than any two start "
-                         f"points can be ({reach:.3g}: the diagonal of the start square).")
+        raise ValueError(
+            f"min_start_distance={float(params.min_start_distance):g} is farther than any two start "
+            f"points can be ({reach:.3g}: the diagonal of the start square)."
+        )
     # The food is the first free points of 4 * num_food + 32 uniform candidates (`reset_env`): refuse a
     # num_food that the free part of the start square cannot be expected to hold.
     # `is_free` in numpy, on a grid of the start square (no JAX op may run before the checks are done).
@@ -521,4 +531,5 @@ def check_relations(params: EnvParams) -> None:
         raise ValueError(
             f"num_food={n} does not fit: {free:.1%} of the start square is free (spawn_clearance={c:g} from every "
             f"wall and the border), so the {4 * n + 32} candidate points hold about {free * (4 * n + 32):.0f} free "
-            "ones; use fewer food particles, a smaller spawn_clearance or fewer walls.")
+            "ones; use fewer food particles, a smaller spawn_clearance or fewer walls."
+        )

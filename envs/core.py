@@ -43,8 +43,9 @@ def module_reward(field: Any = dataclasses.MISSING) -> Any:
     costs training time, never a wrong number."""
     if not isinstance(field, dataclasses.Field):
         field = dataclasses.field(default=field)
-    return dataclasses.field(default=field.default, default_factory=field.default_factory,
-                             metadata={**field.metadata, MODULE_REWARD: True})
+    return dataclasses.field(
+        default=field.default, default_factory=field.default_factory, metadata={**field.metadata, MODULE_REWARD: True}
+    )
 
 
 def module_reward_fields(params: Any) -> frozenset[str]:
@@ -106,8 +107,7 @@ class ModularEnvironment(environment.Environment):
         action = jnp.asarray(action) if not isinstance(action, jax.core.Tracer) else action
         if not jnp.issubdtype(action.dtype, jnp.integer):
             raise ValueError(
-                f"{self.name}: action must be an integer index in [0, {self.num_actions}), "
-                f"got dtype {action.dtype}."
+                f"{self.name}: action must be an integer index in [0, {self.num_actions}), got dtype {action.dtype}."
             )
         if action.shape != ():
             raise ValueError(
@@ -118,8 +118,7 @@ class ModularEnvironment(environment.Environment):
             value = int(action)
             if not 0 <= value < self.num_actions:
                 raise ValueError(
-                    f"{self.name}: action {value} is out of range; valid actions are "
-                    f"0..{self.num_actions - 1}."
+                    f"{self.name}: action {value} is out of range; valid actions are 0..{self.num_actions - 1}."
                 )
 
 
@@ -134,12 +133,15 @@ def check_batched_actions(env: Any, action: Any, params: Any, action_names: tupl
     if not jnp.issubdtype(action.dtype, jnp.integer):
         raise ValueError(f"{env.name}: actions must be integers, one per game, got dtype {action.dtype}.")
     if action.shape != (env.num_envs,):
-        raise ValueError(f"{env.name}: step takes one action per game, shape ({env.num_envs},), got {action.shape}. "
-                         "This env is already batched (num_envs); do not jax.vmap it.")
+        raise ValueError(
+            f"{env.name}: step takes one action per game, shape ({env.num_envs},), got {action.shape}. "
+            "This env is already batched (num_envs); do not jax.vmap it."
+        )
     if not tracer and (int(action.min()) < 0 or int(action.max()) >= env.num_actions):
         names = f" ({', '.join(action_names)})" if action_names else ""
-        raise ValueError(f"{env.name}: actions must be in 0..{env.num_actions - 1}{names}, got "
-                         f"{np.asarray(action).tolist()}.")
+        raise ValueError(
+            f"{env.name}: actions must be in 0..{env.num_actions - 1}{names}, got {np.asarray(action).tolist()}."
+        )
 
 
 def check_params(env: ModularEnvironment, params: Any) -> None:

@@ -40,12 +40,43 @@ from gracias_jax.fields import FLOATS, bounded
 
 ROCK = -10.0
 # As in MO-Gymnasium 1.3 (mo_gymnasium/envs/deep_sea_treasure/deep_sea_treasure.py): DEFAULT_MAP, CONCAVE_MAP.
-_ROCKS = [[], [], [0], [0, 1], [0, 1, 2], list(range(6)), list(range(6)), list(range(6)), list(range(8)),
-          list(range(8)), list(range(9))]
-_CONVEX = {(1, 0): 0.7, (2, 1): 8.2, (3, 2): 11.5, (4, 3): 14.0, (4, 4): 15.1, (4, 5): 16.1, (7, 6): 19.6,
-           (7, 7): 20.3, (9, 8): 22.4, (10, 9): 23.7}
-_CONCAVE = {(1, 0): 1.0, (2, 1): 2.0, (3, 2): 3.0, (4, 3): 5.0, (4, 4): 8.0, (4, 5): 16.0, (7, 6): 24.0,
-            (7, 7): 50.0, (9, 8): 74.0, (10, 9): 124.0}
+_ROCKS = [
+    [],
+    [],
+    [0],
+    [0, 1],
+    [0, 1, 2],
+    list(range(6)),
+    list(range(6)),
+    list(range(6)),
+    list(range(8)),
+    list(range(8)),
+    list(range(9)),
+]
+_CONVEX = {
+    (1, 0): 0.7,
+    (2, 1): 8.2,
+    (3, 2): 11.5,
+    (4, 3): 14.0,
+    (4, 4): 15.1,
+    (4, 5): 16.1,
+    (7, 6): 19.6,
+    (7, 7): 20.3,
+    (9, 8): 22.4,
+    (10, 9): 23.7,
+}
+_CONCAVE = {
+    (1, 0): 1.0,
+    (2, 1): 2.0,
+    (3, 2): 3.0,
+    (4, 3): 5.0,
+    (4, 4): 8.0,
+    (4, 5): 16.0,
+    (7, 6): 24.0,
+    (7, 7): 50.0,
+    (9, 8): 74.0,
+    (10, 9): 124.0,
+}
 
 
 def _sea(treasures: dict[tuple[int, int], float]) -> np.ndarray:
@@ -148,7 +179,7 @@ def discounted_point(value: float, n: int, gamma: float = 1.0) -> tuple[float, f
 
 def discounted_steps(n: int, gamma: float) -> float:
     """sum_{t<n} gamma^t: n rewards of 1 discounted at `gamma` (summed as MO-Gymnasium's `discount_time`)."""
-    return float(np.sum(np.array([gamma ** t for t in range(int(n))])))
+    return float(np.sum(np.array([gamma**t for t in range(int(n))])))
 
 
 def front(concave: bool = False, gamma: float = 1.0) -> list[tuple[float, float]]:
@@ -182,5 +213,12 @@ ENV_CLASS = DeepSeaTreasure
 # As the mo: adapter's: setting 1 every module at its own scale, setting k + 1 objective k's module reward x10.
 REWARD_SETTINGS = reward_settings(2)
 # The MO domains' discount (0.99, MORL-Baselines' default) and exploration (a tenth of the run), as the adapter's.
-PROTOCOL = Protocol(episodes=200, typical_episode_length=TIME_LIMIT, comparable=1, incomparable=2,
-                    pretrain_module=0, config=dict(MO_CONFIG), exploration_fraction=MO_EXPLORATION_FRACTION)
+PROTOCOL = Protocol(
+    episodes=200,
+    typical_episode_length=TIME_LIMIT,
+    comparable=1,
+    incomparable=2,
+    pretrain_module=0,
+    config=dict(MO_CONFIG),
+    exploration_fraction=MO_EXPLORATION_FRACTION,
+)

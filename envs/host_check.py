@@ -39,9 +39,13 @@ def check_host_outputs(env: HostEnv) -> None:
             token, _ = calls.step(token, np.zeros(e, np.int32))
         calls.rows(calls.simulator.restart(np.ones(e, bool)), calls.d, "restart", "observations")  # all at once
     except ValueError as error:
-        raise _fail(env, "host outputs", str(error).removeprefix(f"{env.name}: ").rstrip("."),
-                    "return numpy arrays with one row per game: obs [E, observation_size], reward [E], module_rewards "
-                    "[E, len(module_names)], terminated and truncated bool [E] (envs/host_env.py)") from None
+        raise _fail(
+            env,
+            "host outputs",
+            str(error).removeprefix(f"{env.name}: ").rstrip("."),
+            "return numpy arrays with one row per game: obs [E, observation_size], reward [E], module_rewards "
+            "[E, len(module_names)], terminated and truncated bool [E] (envs/host_env.py)",
+        ) from None
 
 
 def check_host_rollouts(env: HostEnv, params: Any, key: jax.Array, compiler_options: dict[str, Any] | None) -> None:
@@ -51,10 +55,13 @@ def check_host_rollouts(env: HostEnv, params: Any, key: jax.Array, compiler_opti
     rollout = _jit(_rollout, compiler_options)
     first = [rollout((env, steps), env.reset(k_reset, params)[1], k_steps, params) for _ in range(2)]
     if not _same(first[0][1], first[1][1]):
-        raise _fail(env, "reset seeds the games", "two resets with the same key, then the same actions, gave "
-                                                  "different numbers",
-                    "seed every random generator of the games in reset(seeds) (np.random.default_rng(seed)) and "
-                    "keep nothing of an earlier run outside what reset sets")
+        raise _fail(
+            env,
+            "reset seeds the games",
+            "two resets with the same key, then the same actions, gave different numbers",
+            "seed every random generator of the games in reset(seeds) (np.random.default_rng(seed)) and "
+            "keep nothing of an earlier run outside what reset sets",
+        )
     state, (obs, final, _, _, terminated, truncated) = first[1]
     _check_endings(env, np.asarray(obs), np.asarray(final), np.asarray(terminated), np.asarray(truncated))
     if env.resumable:
@@ -62,10 +69,13 @@ def check_host_rollouts(env: HostEnv, params: Any, key: jax.Array, compiler_opti
         after = rollout((env, steps), state, k_more, params)[1]
         env.restore(blob)
         if not _same(after, rollout((env, steps), state, k_more, params)[1]):
-            raise _fail(env, "snapshot restores the games", "after restore(snapshot()) the same actions gave "
-                                                            "different numbers",
-                        "put everything the games hold in snapshot() (positions, clocks, the state of every "
-                        "random generator) and set all of it in restore(blob)")
+            raise _fail(
+                env,
+                "snapshot restores the games",
+                "after restore(snapshot()) the same actions gave different numbers",
+                "put everything the games hold in snapshot() (positions, clocks, the state of every "
+                "random generator) and set all of it in restore(blob)",
+            )
 
 
 def _rollout(env_steps: tuple[HostEnv, int], state: Any, key: jax.Array, params: Any) -> tuple[Any, tuple]:
@@ -77,8 +87,7 @@ def _rollout(env_steps: tuple[HostEnv, int], state: Any, key: jax.Array, params:
         k_act, k_env = jax.random.split(k)
         action = jax.random.randint(k_act, (env.num_envs,), 0, env.num_actions)
         obs, state, reward, terminated, truncated, info = env.step(k_env, state, action, params)
-        return state, (obs.full, info["final_observation"].full, reward, info["module_rewards"], terminated,
-                       truncated)
+        return state, (obs.full, info["final_observation"].full, reward, info["module_rewards"], terminated, truncated)
 
     return jax.lax.scan(step, state, jax.random.split(key, steps))
 
@@ -87,21 +96,29 @@ def _same(a: Any, b: Any) -> bool:
     return all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
 
 
-def _check_endings(env: HostEnv, obs: np.ndarray, final: np.ndarray, terminated: np.ndarray,
-                   truncated: np.ndarray) -> None:
+def _check_endings(
+    env: HostEnv, obs: np.ndarray, final: np.ndarray, terminated: np.ndarray, truncated: np.ndarray
+) -> None:
     """obs, final [T, E, D]; terminated, truncated [T, E]."""
     done = terminated | truncated
     kept = done[:, :, None] | (obs == final)
     if not kept.all():
         t, game = (int(i) for i in np.argwhere(~kept.all(axis=2))[0])
-        raise _fail(env, "final_observation", f"on step {t + 1} game {game} did not end, yet info['final_observation'] "
-                                              "differs from the observation returned", "keep HostEnv.step's "
-                                              "final_observation (the step's own observation, before any restart)")
+        raise _fail(
+            env,
+            "final_observation",
+            f"on step {t + 1} game {game} did not end, yet info['final_observation'] "
+            "differs from the observation returned",
+            "keep HostEnv.step's final_observation (the step's own observation, before any restart)",
+        )
     length = np.zeros(done.shape[1], np.int64)
     for t in range(done.shape[0]):
         length = np.where(done[t], 0, length + 1)
         if (length >= env.episode_cap).any():
             game = int(np.argmax(length >= env.episode_cap))
-            raise _fail(env, "episode cap", f"game {game} played {env.episode_cap} steps without ending "
-                                            f"(episode_cap={env.episode_cap})",
-                        "end an episode truncated at its time limit, and set episode_cap to that limit")
+            raise _fail(
+                env,
+                "episode cap",
+                f"game {game} played {env.episode_cap} steps without ending (episode_cap={env.episode_cap})",
+                "end an episode truncated at its time limit, and set episode_cap to that limit",
+            )

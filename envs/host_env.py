@@ -124,14 +124,23 @@ class HostCalls:
         @no_vmap(f"{name}.reset")
         def jax_reset(token_in: jax.Array, seeds: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
             token_out, x = io_callback(self.reset, (token, first), token_in, seeds, ordered=False)
-            return token_out, x[:, :self.d], x[:, self.d:]
+            return token_out, x[:, : self.d], x[:, self.d :]
 
         @no_vmap(f"{name}.step")
         def jax_step(token_in: jax.Array, actions: jax.Array) -> HostStep:
             token_out, x = io_callback(self.step, (token, packed), token_in, actions, ordered=False)
             d, m, k = self.d, self.m, 2 * self.d + 1 + self.m  # k: the column of `terminated`
-            return HostStep(token_out, x[:, :d], x[:, d:2 * d], x[:, 2 * d], x[:, 2 * d + 1:k] if m else None,
-                            x[:, k] > 0.5, x[:, k + 1] > 0.5, x[:, k + 2:k + 2 + self.x], x[:, k + 2 + self.x:])
+            return HostStep(
+                token_out,
+                x[:, :d],
+                x[:, d : 2 * d],
+                x[:, 2 * d],
+                x[:, 2 * d + 1 : k] if m else None,
+                x[:, k] > 0.5,
+                x[:, k + 1] > 0.5,
+                x[:, k + 2 : k + 2 + self.x],
+                x[:, k + 2 + self.x :],
+            )
 
         self.jax_reset, self.jax_step = jax_reset, jax_step
 
@@ -146,8 +155,10 @@ class HostCalls:
         sim = self.simulator
         out = sim.step(np.asarray(actions))
         if not isinstance(out, tuple) or len(out) != 5:
-            raise ValueError(f"{self.name}: step must return (obs, reward, module_rewards, terminated, truncated), "
-                             f"got {type(out).__name__}{f' of length {len(out)}' if isinstance(out, tuple) else ''}.")
+            raise ValueError(
+                f"{self.name}: step must return (obs, reward, module_rewards, terminated, truncated), "
+                f"got {type(out).__name__}{f' of length {len(out)}' if isinstance(out, tuple) else ''}."
+            )
         obs, reward, module_rewards, terminated, truncated = out
         last = self.rows(obs, self.d, "step", "observations")
         reward = self.rows(reward, None, "step", "reward")
@@ -168,8 +179,9 @@ class HostCalls:
         return np.asarray(token + 1, np.uint32), np.concatenate(parts, axis=1, dtype=np.float32)
 
     def _with_extras(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self._extras()], axis=1, dtype=np.float32) if self.x else \
-            np.asarray(obs, np.float32)
+        return (
+            np.concatenate([obs, self._extras()], axis=1, dtype=np.float32) if self.x else np.asarray(obs, np.float32)
+        )
 
     def _extras(self) -> np.ndarray:
         return self.rows(self.simulator.extras(), self.x, "extras", "extras")
@@ -179,8 +191,10 @@ class HostCalls:
         x = np.asarray(value) if dtype is None else np.asarray(value).astype(dtype, copy=False)
         shape = (self.e,) if width is None else (self.e, width)
         if x.shape != shape or (dtype is None and not np.issubdtype(x.dtype, np.number) and x.dtype != bool):
-            raise ValueError(f"{self.name}: {type(self.simulator).__name__}.{method} returned {what} of shape "
-                             f"{x.shape} and dtype {x.dtype}, expected shape {shape} (one row per game), numbers.")
+            raise ValueError(
+                f"{self.name}: {type(self.simulator).__name__}.{method} returned {what} of shape "
+                f"{x.shape} and dtype {x.dtype}, expected shape {shape} (one row per game), numbers."
+            )
         return x
 
 
@@ -252,8 +266,10 @@ class HostEnv(ModularEnvironment):
         """One scale per module (`envs.check` calls this when the domain exports no `check_relations`)."""
         scales, names = getattr(params, "module_scales", None), cls.module_names
         if scales is not None and names and len(scales) != len(names):
-            raise ValueError(f"module_scales has {len(scales)} entries; {cls.__name__} has {len(names)} modules "
-                             f"({', '.join(names)}): write module_scales=({', '.join(['1.0'] * len(names))}).")
+            raise ValueError(
+                f"module_scales has {len(scales)} entries; {cls.__name__} has {len(names)} modules "
+                f"({', '.join(names)}): write module_scales=({', '.join(['1.0'] * len(names))})."
+            )
 
     def observation_space(self, params: Any = None) -> spaces.Box:
         """One game's observation (arrays returned carry a leading `num_envs` axis)."""
@@ -297,8 +313,13 @@ class HostEnv(ModularEnvironment):
         reward, module_rewards, info = self.rewards(out, params)
         done = out.terminated | out.truncated
         episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
-        info = dict(info, module_rewards=module_rewards, episode_return=episode_return,
-                    episode_length=episode_length, final_observation=self.observation(out.final_obs))
+        info = dict(
+            info,
+            module_rewards=module_rewards,
+            episode_return=episode_return,
+            episode_length=episode_length,
+            final_observation=self.observation(out.final_obs),
+        )
         state = HostState(out.token, out.obs, jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length))
         return self.observation(out.obs), state, reward, out.terminated, out.truncated, info
 
@@ -306,8 +327,11 @@ class HostEnv(ModularEnvironment):
         """(global reward [E], module rewards [E, M], more info): the simulator's, module i's scaled by
         `params.module_scales[i]` where the params have them."""
         scales = getattr(params, "module_scales", None)
-        module_rewards = out.module_rewards if scales is None else \
-            out.module_rewards * jnp.stack([jnp.asarray(s, jnp.float32) for s in scales])
+        module_rewards = (
+            out.module_rewards
+            if scales is None
+            else out.module_rewards * jnp.stack([jnp.asarray(s, jnp.float32) for s in scales])
+        )
         return out.reward, module_rewards, {}
 
     def check_inputs(self, action: Any, params: Any) -> None:
@@ -334,4 +358,3 @@ class HostEnv(ModularEnvironment):
 
     def close(self) -> None:
         self.simulator.close()
-

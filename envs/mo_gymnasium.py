@@ -87,8 +87,9 @@ def require_mo() -> Any:
     try:
         import mo_gymnasium
     except ImportError as err:
-        raise UnsupportedEnv(f"mo: environments need mo-gymnasium, which is not installed; install it: "
-                             f"{INSTALL_HINT}") from err
+        raise UnsupportedEnv(
+            f"mo: environments need mo-gymnasium, which is not installed; install it: {INSTALL_HINT}"
+        ) from err
     return mo_gymnasium
 
 
@@ -124,24 +125,38 @@ def describe(env_id: str) -> dict[str, Any]:
     finally:
         game.close()
     if reward_space is None or len(getattr(reward_space, "shape", ()) or ()) != 1:
-        raise UnsupportedEnv(f"{where} is not a multi-objective environment (no vector reward_space); use an "
-                             "MO-Gymnasium id.")
+        raise UnsupportedEnv(
+            f"{where} is not a multi-objective environment (no vector reward_space); use an MO-Gymnasium id."
+        )
     if not isinstance(action, gym.spaces.Discrete):
-        raise UnsupportedEnv(f"{where} has {_kind(action)} actions ({action}); GRACIAS's modules are DQNs over "
-                             "Discrete actions.")
+        raise UnsupportedEnv(
+            f"{where} has {_kind(action)} actions ({action}); GRACIAS's modules are DQNs over Discrete actions."
+        )
     if isinstance(observation, gym.spaces.Discrete):
         low, high, dim = None, None, int(observation.n)
     elif isinstance(observation, gym.spaces.Box) and len(observation.shape) == 1:
-        low, high, dim = np.asarray(observation.low, np.float64), np.asarray(observation.high, np.float64), \
-            int(observation.shape[0])
+        low, high, dim = (
+            np.asarray(observation.low, np.float64),
+            np.asarray(observation.high, np.float64),
+            int(observation.shape[0]),
+        )
     else:
         shape = getattr(observation, "shape", None)
-        what = ("image" if isinstance(observation, gym.spaces.Box) and len(shape) == 3 else "non-flat") + \
-            f" observations ({type(observation).__name__}{'' if shape is None else ' ' + str(shape)})"
+        what = (
+            "image" if isinstance(observation, gym.spaces.Box) and len(shape) == 3 else "non-flat"
+        ) + f" observations ({type(observation).__name__}{'' if shape is None else ' ' + str(shape)})"
         raise UnsupportedEnv(f"{where} has {what}; only a flat Box(n) or Discrete observation is supported.")
-    return dict(env_id=env_id, num_objectives=int(reward_space.shape[0]), num_actions=int(action.n),
-                observation=observation, low=low, high=high, obs_dim=dim, time_limit=limit,
-                episode_cap=limit or DEFAULT_EPISODE_CAP)
+    return dict(
+        env_id=env_id,
+        num_objectives=int(reward_space.shape[0]),
+        num_actions=int(action.n),
+        observation=observation,
+        low=low,
+        high=high,
+        obs_dim=dim,
+        time_limit=limit,
+        episode_cap=limit or DEFAULT_EPISODE_CAP,
+    )
 
 
 def _kind(space: Any) -> str:
@@ -220,10 +235,13 @@ class MOGymnasium(HostEnv):
     env_id: str = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None) -> None:
-        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
-                                              or max_episode_steps < 1):
-            raise ValueError(f"mo:{self.env_id}: max_episode_steps must be an integer >= 1 or None (the env's own "
-                             f"limit), got {max_episode_steps!r}.")
+        if max_episode_steps is not None and (
+            not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"mo:{self.env_id}: max_episode_steps must be an integer >= 1 or None (the env's own "
+                f"limit), got {max_episode_steps!r}."
+            )
         self.info = describe(self.env_id)
         super().__init__(num_envs, max_episode_steps=max_episode_steps)
 
@@ -274,8 +292,11 @@ def render(state: MOState, params: Any, path: str, env_index: int = 0) -> str:
     ax = fig.add_subplot()
     ax.bar(np.arange(obs.size), obs)
     ax.set_xlabel("observation element")
-    ax.set_title(f"game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
-                 f"return {float(np.asarray(state.episode_return)[env_index]):g}", fontsize=9)
+    ax.set_title(
+        f"game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
+        f"return {float(np.asarray(state.episode_return)[env_index]):g}",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path)
     return path
@@ -312,18 +333,28 @@ def domain(env_id: str) -> types.SimpleNamespace:
     adapter cannot run (`UnsupportedEnv`, one line) before anything is built or compiled."""
     info = describe(env_id)
     m = info["num_objectives"]
-    env_class = type(f"MOGymnasium[{env_id}]", (MOGymnasium,),
-                     dict(env_id=env_id, module_names=tuple(f"objective_{i}" for i in range(m))))
+    env_class = type(
+        f"MOGymnasium[{env_id}]",
+        (MOGymnasium,),
+        dict(env_id=env_id, module_names=tuple(f"objective_{i}" for i in range(m))),
+    )
 
     def check_relations(params: MOParams) -> None:
         for field in ("weights", "module_scales"):
             if len(getattr(params, field)) != m:
-                raise ValueError(f"{field} has {len(getattr(params, field))} entries; {env_id} has {m} objectives, "
-                                 f"write {field}=({', '.join(['1.0'] * m)}).")
+                raise ValueError(
+                    f"{field} has {len(getattr(params, field))} entries; {env_id} has {m} objectives, "
+                    f"write {field}=({', '.join(['1.0'] * m)})."
+                )
 
     return types.SimpleNamespace(
-        ENV_CLASS=env_class, ENV_KWARGS=ENV_KWARGS, REWARD_SETTINGS=reward_settings(m), render=render,
-        check_relations=check_relations, NUM_OBJECTIVES=m, EPISODE_CAP=info["episode_cap"],
+        ENV_CLASS=env_class,
+        ENV_KWARGS=ENV_KWARGS,
+        REWARD_SETTINGS=reward_settings(m),
+        render=render,
+        check_relations=check_relations,
+        NUM_OBJECTIVES=m,
+        EPISODE_CAP=info["episode_cap"],
         HAS_TIME_LIMIT=info["time_limit"] is not None,
         optimum=functools.partial(optimum, env_id),  # (params, gamma=1) -> the best global return, or None (unknown)
         # (params, gamma=1) -> the front's points, None where unknown at that discount
@@ -331,7 +362,13 @@ def domain(env_id: str) -> types.SimpleNamespace:
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one; the MO discount and exploration (MO_CONFIG).
-        PROTOCOL=Protocol(episodes=DEFAULT_EPISODES, typical_episode_length=info["episode_cap"],
-                          comparable=1, incomparable=2, pretrain_module=0, config=dict(MO_CONFIG),
-                          exploration_fraction=MO_EXPLORATION_FRACTION),
+        PROTOCOL=Protocol(
+            episodes=DEFAULT_EPISODES,
+            typical_episode_length=info["episode_cap"],
+            comparable=1,
+            incomparable=2,
+            pretrain_module=0,
+            config=dict(MO_CONFIG),
+            exploration_fraction=MO_EXPLORATION_FRACTION,
+        ),
     )

@@ -63,7 +63,11 @@ class Protocol:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ValueError(f"Protocol.{name} must be None or an integer >= 1, got {value!r}.")
-        if isinstance(self.pretrain_module, bool) or not isinstance(self.pretrain_module, int) or self.pretrain_module < 0:
+        if (
+            isinstance(self.pretrain_module, bool)
+            or not isinstance(self.pretrain_module, int)
+            or self.pretrain_module < 0
+        ):
             raise ValueError(f"Protocol.pretrain_module must be a module index >= 0, got {self.pretrain_module!r}.")
         f = self.exploration_fraction
         if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 < f <= 1):
@@ -71,8 +75,9 @@ class Protocol:
         for name in ("episodes", "default_preset_episodes"):
             value = getattr(self, name)
             if value is not None and value % EPISODES_PER_EPOCH:
-                raise ValueError(f"Protocol.{name} must be a multiple of {EPISODES_PER_EPOCH} (one epoch), "
-                                 f"got {value}.")
+                raise ValueError(
+                    f"Protocol.{name} must be a multiple of {EPISODES_PER_EPOCH} (one epoch), got {value}."
+                )
 
     @property
     def steps_per_epoch(self) -> int:
@@ -96,9 +101,13 @@ class Protocol:
         """Itself, if its settings and module lie within the domain's; else a one-line ValueError."""
         for name, k in (("comparable", self.comparable), ("incomparable", self.incomparable_setting(num_settings))):
             if not 1 <= k <= num_settings:
-                raise ValueError(f"{domain}: PROTOCOL.{name} is setting {k}, but the domain has reward settings "
-                                 f"1..{num_settings}; change PROTOCOL or REWARD_SETTINGS.")
+                raise ValueError(
+                    f"{domain}: PROTOCOL.{name} is setting {k}, but the domain has reward settings "
+                    f"1..{num_settings}; change PROTOCOL or REWARD_SETTINGS."
+                )
         if num_modules is not None and self.pretrain_module >= num_modules:
-            raise ValueError(f"{domain}: PROTOCOL.pretrain_module is {self.pretrain_module}, but the domain has "
-                             f"modules 0..{num_modules - 1}; change PROTOCOL.pretrain_module.")
+            raise ValueError(
+                f"{domain}: PROTOCOL.pretrain_module is {self.pretrain_module}, but the domain has "
+                f"modules 0..{num_modules - 1}; change PROTOCOL.pretrain_module."
+            )
         return self

@@ -70,8 +70,10 @@ INSTALL_HINT = 'pip install ".[atari]"  (or: pip install "ale-py>=0.12,<0.13")'
 ACTION_NAMES = ("NOOP", "UP", "RIGHT", "LEFT", "DOWN")
 MINIMAL_ACTION_INDEX = (0, 2, 3, 4, 5)
 
-ALE_BATCH = ("one Qbert env already steps a batch of num_envs ALE games in C++. Build it with num_envs = "
-             "(runs x envs) and reshape.")
+ALE_BATCH = (
+    "one Qbert env already steps a batch of num_envs ALE games in C++. Build it with num_envs = "
+    "(runs x envs) and reshape."
+)
 FRAME_SHAPE = (84, 84, 4)  # height, width, stacked frames (newest last)
 
 
@@ -169,10 +171,16 @@ QBERT_NUM_ENVS = 4  # ALE games per run
 # "episodes" by the sweep's 10 per epoch; `--steps` sets it in env steps), each followed by 20 greedy test
 # games; the DQN/DDPG defaults of `QBERT_CONFIG`. Setting 1 comparable, setting 2 (the
 # death penalty x5) where GM-Q should suffer (experiments.report).
-PROTOCOL = Protocol(episodes=7500, from_paper=True, train_steps_per_epoch=40_000, test_episodes=20, comparable=1,
-                    paper_claims=("gmq_qbert",),
-                    incomparable=2, config={k: v for k, v in QBERT_CONFIG.items()
-                                            if k not in ("num_epochs", "train_steps_per_epoch", "test_episodes")})
+PROTOCOL = Protocol(
+    episodes=7500,
+    from_paper=True,
+    train_steps_per_epoch=40_000,
+    test_episodes=20,
+    comparable=1,
+    paper_claims=("gmq_qbert",),
+    incomparable=2,
+    config={k: v for k, v in QBERT_CONFIG.items() if k not in ("num_epochs", "train_steps_per_epoch", "test_episodes")},
+)
 
 ENV_KWARGS = ("num_envs", "sticky_actions", "num_threads", "noop_max", "max_episode_frames")
 # What the constructor's arguments accept (checked before any ALE game is built).
@@ -206,8 +214,7 @@ def require_ale() -> Any:
         rom = None
     if rom is None:
         raise FileNotFoundError(
-            "ale-py is installed but has no Qbert ROM (ale-py >= 0.9 bundles it). "
-            f"Reinstall it with: {INSTALL_HINT}"
+            f"ale-py is installed but has no Qbert ROM (ale-py >= 0.9 bundles it). Reinstall it with: {INSTALL_HINT}"
         )
     return ale_py
 
@@ -238,8 +245,13 @@ class Qbert(ModularEnvironment):
           noop_max: at most this many random no-op steps after each reset.
           max_episode_frames: emulator frames before truncation (108k = 30 min of play).
         """
-        given = dict(num_envs=num_envs, sticky_actions=sticky_actions, num_threads=num_threads, noop_max=noop_max,
-                     max_episode_frames=max_episode_frames)
+        given = dict(
+            num_envs=num_envs,
+            sticky_actions=sticky_actions,
+            num_threads=num_threads,
+            noop_max=noop_max,
+            max_episode_frames=max_episode_frames,
+        )
         try:
             given = {name: check_value(name, CONSTRUCTOR_CHECKS[name], v) for name, v in given.items()}
         except FieldError as e:
@@ -247,6 +259,7 @@ class Qbert(ModularEnvironment):
         num_envs, sticky_actions = given["num_envs"], given["sticky_actions"]
         ale_py = require_ale()
         from gymnasium.vector import AutoresetMode  # ale-py depends on gymnasium
+
         ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no banner per game
         self.num_envs = int(num_envs)
         self.sticky_actions = float(sticky_actions)
@@ -396,8 +409,9 @@ def transition(
     """
     is_reset = state.prev_done  # ALE ignored the action and reset these games this step
     valid = ~is_reset
-    events, bonus_run = decompose(score, state.score_history, state.bonus_run, state.lives, lives, terminated,
-                                  truncated)
+    events, bonus_run = decompose(
+        score, state.score_history, state.bonus_run, state.lives, lives, terminated, truncated
+    )
     events = mask_events(events, valid)
     mod_rewards = module_rewards(events, params, valid)
     reward = jnp.where(valid, score, 0).astype(jnp.float32)

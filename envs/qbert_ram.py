@@ -79,9 +79,17 @@ RAM_CONFIG: dict[str, Any] = {
 # 1M env steps per run (25 epochs of the paper's 40k steps; counted as 250 "episodes" by the sweep's 10
 # per epoch; `--steps` sets it in env steps), 10 greedy test games after each epoch; setting 1 comparable,
 # setting 2 (the death penalty x5) where GM-Q should suffer, as on the pixel domain.
-PROTOCOL = Protocol(episodes=250, train_steps_per_epoch=40_000, test_episodes=10, comparable=1, incomparable=2,
-                    default_preset_episodes=20, config=RAM_CONFIG, paper_claims=("gmq_qbert",),
-                    budget_note="Qbert on RAM at 1M env steps x 3 seeds: docs/results.md, \"Qbert\".")
+PROTOCOL = Protocol(
+    episodes=250,
+    train_steps_per_epoch=40_000,
+    test_episodes=10,
+    comparable=1,
+    incomparable=2,
+    default_preset_episodes=20,
+    config=RAM_CONFIG,
+    paper_claims=("gmq_qbert",),
+    budget_note='Qbert on RAM at 1M env steps x 3 seeds: docs/results.md, "Qbert".',
+)
 
 
 @struct.dataclass
@@ -109,8 +117,7 @@ class RamGames(HostSimulator):
     extra_columns = ("lives",)
     module_rewards_on_host = False  # envs.qbert_rewards' pure functions, shared with the pixel domain
 
-    def __init__(self, n: int, sticky_actions: float, noop_max: int, max_episode_frames: int,
-                 observation: str) -> None:
+    def __init__(self, n: int, sticky_actions: float, noop_max: int, max_episode_frames: int, observation: str) -> None:
         super().__init__(n)
         ale_py = require_ale()
         from ale_py import roms
@@ -195,15 +202,21 @@ class RamGames(HostSimulator):
     def snapshot(self) -> bytes:
         """Everything the games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
         checkpointed run resumes on the very same games (`gracias_jax.host_grid`)."""
-        return pickle.dumps(dict(consoles=[ale.cloneState(include_rng=True) for ale in self.games],
-                                 rngs=[rng.bit_generator.state for rng in self.rngs], frames=self.frames.copy()))
+        return pickle.dumps(
+            dict(
+                consoles=[ale.cloneState(include_rng=True) for ale in self.games],
+                rngs=[rng.bit_generator.state for rng in self.rngs],
+                frames=self.frames.copy(),
+            )
+        )
 
     def restore(self, blob: bytes) -> None:
         """The games of `snapshot()`."""
         saved = pickle.loads(blob)
         if len(saved["consoles"]) != len(self.games):
-            raise ValueError(f"qbert_ram: a snapshot of {len(saved['consoles'])} games cannot restore "
-                             f"{len(self.games)}.")
+            raise ValueError(
+                f"qbert_ram: a snapshot of {len(saved['consoles'])} games cannot restore {len(self.games)}."
+            )
         for ale, console, rng, state in zip(self.games, saved["consoles"], self.rngs, saved["rngs"]):
             ale.act(self.noop)  # measured: a console that has not run a frame since its reset restores inexactly
             ale.restoreState(console)
@@ -223,17 +236,33 @@ class QbertRAM(HostEnv):
     # per-epoch metrics: `state.event_totals`, cleared at each epoch's start (gracias_jax.families.counting_events)
     event_columns = tuple(column for column, _ in EVENT_COLUMNS)
 
-    def __init__(self, num_envs: int = 1, sticky_actions: float = 0.0, noop_max: int = 30,
-                 max_episode_frames: int = 108_000, observation: str = "bytes") -> None:
-        given = dict(num_envs=num_envs, sticky_actions=sticky_actions, noop_max=noop_max,
-                     max_episode_frames=max_episode_frames, observation=observation)
+    def __init__(
+        self,
+        num_envs: int = 1,
+        sticky_actions: float = 0.0,
+        noop_max: int = 30,
+        max_episode_frames: int = 108_000,
+        observation: str = "bytes",
+    ) -> None:
+        given = dict(
+            num_envs=num_envs,
+            sticky_actions=sticky_actions,
+            noop_max=noop_max,
+            max_episode_frames=max_episode_frames,
+            observation=observation,
+        )
         try:
             given = {name: check_value(name, CONSTRUCTOR_CHECKS[name], v) for name, v in given.items()}
         except FieldError as e:
             raise FieldError(f"qbert_ram: {e}") from None
         self.sticky_actions, self.observation_kind = float(given["sticky_actions"]), given["observation"]
-        super().__init__(int(given["num_envs"]), sticky_actions=self.sticky_actions, noop_max=int(given["noop_max"]),
-                         max_episode_frames=int(given["max_episode_frames"]), observation=self.observation_kind)
+        super().__init__(
+            int(given["num_envs"]),
+            sticky_actions=self.sticky_actions,
+            noop_max=int(given["noop_max"]),
+            max_episode_frames=int(given["max_episode_frames"]),
+            observation=self.observation_kind,
+        )
 
     @property
     def name(self) -> str:
@@ -248,9 +277,16 @@ class QbertRAM(HostEnv):
         check_params(self, params)
         token, obs, extras = self.host_reset(key)
         n = self.num_envs
-        state = RamState(token, obs, extras[:, 0].astype(jnp.int32), jnp.zeros((n, BONUS_LOOKBACK), jnp.int32),
-                         jnp.zeros(n, jnp.float32), jnp.zeros(n, jnp.int32), jnp.full(n, NO_RUN, jnp.int32),
-                         jnp.zeros(len(EVENT_COLUMNS), jnp.float32))
+        state = RamState(
+            token,
+            obs,
+            extras[:, 0].astype(jnp.int32),
+            jnp.zeros((n, BONUS_LOOKBACK), jnp.int32),
+            jnp.zeros(n, jnp.float32),
+            jnp.zeros(n, jnp.int32),
+            jnp.full(n, NO_RUN, jnp.int32),
+            jnp.zeros(len(EVENT_COLUMNS), jnp.float32),
+        )
         return self.observation(obs), state
 
     def step(self, key: jax.Array, state: RamState, action: jax.Array, params: EnvParams | None = None):
@@ -262,19 +298,33 @@ class QbertRAM(HostEnv):
         score = out.reward.astype(jnp.int32)
         last_lives, next_lives = out.extras[:, 0].astype(jnp.int32), out.next_extras[:, 0].astype(jnp.int32)
         terminated, truncated = out.terminated, out.truncated
-        events, bonus_run = decompose(score, state.score_history, state.bonus_run, state.lives, last_lives,
-                                      terminated, truncated)  # bonus_run is NO_RUN where the episode ended
+        events, bonus_run = decompose(
+            score, state.score_history, state.bonus_run, state.lives, last_lives, terminated, truncated
+        )  # bonus_run is NO_RUN where the episode ended
         reward = score.astype(jnp.float32)
         done = terminated | truncated
         history = jnp.concatenate([state.score_history[:, 1:], score[:, None]], axis=1)
         episode_return, episode_length = state.episode_return + reward, state.episode_length + 1
-        info = dict(module_rewards=module_rewards(events, params), events=events, lives=last_lives,
-                    episode_return=episode_return, episode_length=episode_length, terminated=terminated,
-                    truncated=truncated, final_observation=self.observation(out.final_obs))
-        state = RamState(out.token, out.obs, jnp.where(done, next_lives, last_lives),
-                         jnp.where(done[:, None], 0, history),  # a new episode starts with no history
-                         jnp.where(done, 0.0, episode_return), jnp.where(done, 0, episode_length), bonus_run,
-                         state.event_totals + event_counts(events))
+        info = dict(
+            module_rewards=module_rewards(events, params),
+            events=events,
+            lives=last_lives,
+            episode_return=episode_return,
+            episode_length=episode_length,
+            terminated=terminated,
+            truncated=truncated,
+            final_observation=self.observation(out.final_obs),
+        )
+        state = RamState(
+            out.token,
+            out.obs,
+            jnp.where(done, next_lives, last_lives),
+            jnp.where(done[:, None], 0, history),  # a new episode starts with no history
+            jnp.where(done, 0.0, episode_return),
+            jnp.where(done, 0, episode_length),
+            bonus_run,
+            state.event_totals + event_counts(events),
+        )
         return self.observation(out.obs), state, reward, terminated, truncated, info
 
     def screen(self, index: int = 0) -> np.ndarray:
@@ -300,8 +350,11 @@ def render(state: RamState, params: Any, path: str, env_index: int = 0) -> str:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     ax.imshow(obs.reshape(8, -1), cmap="gray", vmin=0, vmax=1, interpolation="nearest", aspect="auto")
-    ax.set_title(f"qbert_ram game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
-                 f"score {float(np.asarray(state.episode_return)[env_index]):g}", fontsize=9)
+    ax.set_title(
+        f"qbert_ram game {env_index}: step {int(np.asarray(state.episode_length)[env_index])}, "
+        f"score {float(np.asarray(state.episode_return)[env_index]):g}",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path)
     return path
@@ -309,5 +362,16 @@ def render(state: RamState, params: Any, path: str, env_index: int = 0) -> str:
 
 ENV_CLASS = QbertRAM
 
-__all__ = ["ENV_CLASS", "ENV_KWARGS", "EnvParams", "PROTOCOL", "QbertRAM", "RAM_CONFIG", "REWARD_SETTINGS",
-           "RamGames", "RamState", "draw", "render"]
+__all__ = [
+    "ENV_CLASS",
+    "ENV_KWARGS",
+    "EnvParams",
+    "PROTOCOL",
+    "QbertRAM",
+    "RAM_CONFIG",
+    "REWARD_SETTINGS",
+    "RamGames",
+    "RamState",
+    "draw",
+    "render",
+]

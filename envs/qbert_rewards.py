@@ -102,8 +102,13 @@ def score_parts(score: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.
     cubes = known & (score % HUNDRED_POINTS == CUBE_POINTS)
     rest = score - CUBE_POINTS * cubes
     i32 = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
-    return (i32(cubes), i32(known & (rest == COILY_POINTS)), i32(known & (rest == SAM_POINTS)),
-            i32(known & (rest == HUNDRED_POINTS)), jnp.where(known, 0, score))
+    return (
+        i32(cubes),
+        i32(known & (rest == COILY_POINTS)),
+        i32(known & (rest == SAM_POINTS)),
+        i32(known & (rest == HUNDRED_POINTS)),
+        jnp.where(known, 0, score),
+    )
 
 
 def decompose(
@@ -136,8 +141,9 @@ def decompose(
     tick = hundred & (bonus_run != NO_RUN) & recent_hundred  # continues a run: a bonus tick
     hold = hundred & ~tick & recent_cube  # right after a cube: the green ball or a level's first tick
     ball_now = hundred & ~tick & ~recent_cube
-    after = jnp.where(tick, IN_BONUS, jnp.where(hold, HELD, jnp.where(ball_now | (~hundred & leaving), NO_RUN,
-                                                                      bonus_run)))
+    after = jnp.where(
+        tick, IN_BONUS, jnp.where(hold, HELD, jnp.where(ball_now | (~hundred & leaving), NO_RUN, bonus_run))
+    )
     ended = terminated | truncated
     held_ball = (held & ~hundred & leaving) | ((after == HELD) & ended)  # a held 100 that was the green ball
     after = jnp.where(ended | held_ball, NO_RUN, after).astype(jnp.int32)

@@ -70,8 +70,18 @@ from envs.core import ModularEnvironment, Observation, check_params, module_rewa
 from envs.protocol import Protocol
 from gracias_jax.fields import bounded
 
-__all__ = ["EnvParams", "EnvState", "Racetrack", "ENV_CLASS", "REWARD_SETTINGS", "PROTOCOL", "map_layout", "draw", "render",
-           "check_relations"]
+__all__ = [
+    "EnvParams",
+    "EnvState",
+    "Racetrack",
+    "ENV_CLASS",
+    "REWARD_SETTINGS",
+    "PROTOCOL",
+    "map_layout",
+    "draw",
+    "render",
+    "check_relations",
+]
 
 # A finite stand-in for "never": keeps min/argmin arithmetic free of inf - inf.
 _NEVER = 1e9
@@ -143,17 +153,27 @@ REWARD_SETTINGS: tuple[dict[str, float], ...] = tuple(
 # steps once learnt, 200 before, so an epoch of 10 episodes is 1000 steps. Paper 5.2: setting 5 is where
 # GM-Q fails; 5.4: AvoidCollision (module 1) is the pre-trained one.
 PROTOCOL = Protocol(
-    episodes=2000, from_paper=True, default_preset_episodes=400, typical_episode_length=100,
-    train_steps_per_epoch=1000, comparable=1, incomparable=5, pretrain_module=1, budget_note=(
+    episodes=2000,
+    from_paper=True,
+    default_preset_episodes=400,
+    typical_episode_length=100,
+    train_steps_per_epoch=1000,
+    comparable=1,
+    incomparable=5,
+    pretrain_module=1,
+    budget_note=(
         "What Racetrack's full-budget grid (every setting, the paper's episodes and seeds) shows over training, "
-        "setting by setting, is in docs/results.md (\"Racetrack, all five reward settings\"), computed from its "
-        "run folder docs/results/sensitivity-racetrack: a short run shows less than the paper's budget can."))
+        'setting by setting, is in docs/results.md ("Racetrack, all five reward settings"), computed from its '
+        "run folder docs/results/sensitivity-racetrack: a short run shows less than the paper's budget can."
+    ),
+)
 
 
 def map_layout(params: EnvParams) -> tuple[tuple[float, float, float, float], list[tuple[float, ...]]]:
     """The weight map's extent, [0, size]^2, and the inner square drawn over it."""
     size, width = float(params.size), float(params.track_width)
     return (0.0, size, 0.0, size), [(width, width, size - width, size - width)]
+
 
 _R = math.sqrt(0.5)
 # Noise outcomes in the order of the probabilities in `_noise_probs`: (cos, sin) of the rotation,
@@ -181,11 +201,22 @@ def _noise_probs(params: EnvParams) -> jax.Array:
 def check_relations(params: EnvParams) -> None:
     """Raise a one-line ValueError when fields that are each in range contradict each other (run by
     `envs.check` on concrete params, before anything compiles)."""
-    noise = [float(p) for p in (params.noise_p_chosen, params.noise_p_left45, params.noise_p_right45,
-                                params.noise_p_left90, params.noise_p_right90, params.noise_p_none)]
+    noise = [
+        float(p)
+        for p in (
+            params.noise_p_chosen,
+            params.noise_p_left45,
+            params.noise_p_right45,
+            params.noise_p_left90,
+            params.noise_p_right90,
+            params.noise_p_none,
+        )
+    ]
     if abs(sum(noise) - 1) > 1e-6:
-        raise ValueError(f"the execution-noise probabilities noise_p_* must sum to 1, got {sum(noise):g} "
-                         "(paper: 0.9 + 2 * 0.03 + 2 * 0.01 + 0.02).")
+        raise ValueError(
+            f"the execution-noise probabilities noise_p_* must sum to 1, got {sum(noise):g} "
+            "(paper: 0.9 + 2 * 0.03 + 2 * 0.01 + 0.02)."
+        )
     size, width = float(params.size), float(params.track_width)
     if not 2 * width < size:
         raise ValueError(f"track_width={width:g} leaves no inner square in size={size:g} (it must be below size / 2).")
@@ -361,9 +392,7 @@ class Racetrack(ModularEnvironment):
 
     def get_obs(self, state: EnvState, params: EnvParams | None = None, key: Any = None) -> Observation:
         params = self.default_params if params is None else params
-        obs = jnp.concatenate(
-            [state.position / params.size, state.velocity / params.max_speed]
-        ).astype(jnp.float32)
+        obs = jnp.concatenate([state.position / params.size, state.velocity / params.max_speed]).astype(jnp.float32)
         return Observation(full=obs, arbitrator=obs, modules=(obs, obs))
 
     def is_terminated(self, state: EnvState, params: EnvParams) -> jax.Array:

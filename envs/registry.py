@@ -35,9 +35,13 @@ from typing import Any
 
 from envs.protocol import Protocol
 
-BUILTIN = {"bunny_world": "envs.bunny_world", "racetrack": "envs.racetrack", "qbert": "envs.qbert",
-           "qbert_ram": "envs.qbert_ram",
-           "deep_sea_treasure": "envs.deep_sea_treasure"}  # the pure-JAX port of mo:deep-sea-treasure-v0
+BUILTIN = {
+    "bunny_world": "envs.bunny_world",
+    "racetrack": "envs.racetrack",
+    "qbert": "envs.qbert",
+    "qbert_ram": "envs.qbert_ram",
+    "deep_sea_treasure": "envs.deep_sea_treasure",
+}  # the pure-JAX port of mo:deep-sea-treasure-v0
 MO_PREFIX = "mo:"
 MO_MODULE = "envs.mo_gymnasium"
 
@@ -48,13 +52,19 @@ _cache: dict[str, Any] = {}
 def register(name: str, module: str) -> None:
     """Make `name` resolve to the importable module `module` (imported on first use, not now)."""
     if not isinstance(name, str) or not name or name.startswith(MO_PREFIX) or any(c.isspace() for c in name):
-        raise ValueError(f"envs.register: name must be a non-empty string without spaces, not starting with "
-                         f"{MO_PREFIX!r}, got {name!r}.")
+        raise ValueError(
+            f"envs.register: name must be a non-empty string without spaces, not starting with "
+            f"{MO_PREFIX!r}, got {name!r}."
+        )
     if not isinstance(module, str) or not module:
-        raise ValueError(f"envs.register({name!r}, ...): module must be an importable module path such as "
-                         f"'my_package.my_domain', got {module!r}.")
+        raise ValueError(
+            f"envs.register({name!r}, ...): module must be an importable module path such as "
+            f"'my_package.my_domain', got {module!r}."
+        )
     if _registered.get(name, module) != module:
-        raise ValueError(f"envs.register: {name!r} is already registered as {_registered[name]!r}; choose another name.")
+        raise ValueError(
+            f"envs.register: {name!r} is already registered as {_registered[name]!r}; choose another name."
+        )
     _registered[name] = module
 
 
@@ -73,15 +83,22 @@ def domain(name: str) -> Any:
     if not isinstance(name, str) or not name:
         raise ValueError(f"environment name must be a non-empty string, got {name!r}.")
     if name.startswith(MO_PREFIX):
-        found = _import(MO_MODULE, f"MO-Gymnasium domains ({MO_PREFIX}<gym id>) need the module {MO_MODULE}, "
-                                   "which cannot be imported").domain(name[len(MO_PREFIX):])
+        found = _import(
+            MO_MODULE,
+            f"MO-Gymnasium domains ({MO_PREFIX}<gym id>) need the module {MO_MODULE}, which cannot be imported",
+        ).domain(name[len(MO_PREFIX) :])
     else:
         path = _registered.get(name, name)
         if name not in _registered and "." not in name:
-            raise ValueError(f"Unknown environment {name!r}; registered: {', '.join(_registered)}; or give an "
-                             "importable module path such as examples.treasure_grid (envs.register adds a name).")
-        found = _import(path, f"environment {name!r}: no module {path!r} can be imported (is its package on "
-                              "sys.path, e.g. run from the folder above it?)")
+            raise ValueError(
+                f"Unknown environment {name!r}; registered: {', '.join(_registered)}; or give an "
+                "importable module path such as examples.treasure_grid (envs.register adds a name)."
+            )
+        found = _import(
+            path,
+            f"environment {name!r}: no module {path!r} can be imported (is its package on "
+            "sys.path, e.g. run from the folder above it?)",
+        )
     _check_exports(name, found)
     _cache[name] = found
     return found
@@ -115,12 +132,17 @@ def _check_exports(name: str, found: Any) -> None:
 
     cls = getattr(found, "ENV_CLASS", None)
     if not (isinstance(cls, type) and issubclass(cls, ModularEnvironment)):
-        raise ValueError(f"{name}: a domain must export ENV_CLASS, an envs.core.ModularEnvironment subclass; "
-                         f"got {cls!r}.")
+        raise ValueError(
+            f"{name}: a domain must export ENV_CLASS, an envs.core.ModularEnvironment subclass; got {cls!r}."
+        )
     if getattr(cls, "trainer_family", None) == "host" and "num_envs" not in getattr(found, "ENV_KWARGS", ()):
-        raise ValueError(f"{name}: a domain of host games must list num_envs in ENV_KWARGS (the constructor's "
-                         f"arguments that envs.make and --num-envs pass), e.g. ENV_KWARGS = (\"num_envs\",).")
+        raise ValueError(
+            f"{name}: a domain of host games must list num_envs in ENV_KWARGS (the constructor's "
+            f'arguments that envs.make and --num-envs pass), e.g. ENV_KWARGS = ("num_envs",).'
+        )
     rows = getattr(found, "REWARD_SETTINGS", None)
     if not isinstance(rows, (tuple, list)) or not rows or not all(isinstance(r, dict) for r in rows):
-        raise ValueError(f"{name}: a domain must export REWARD_SETTINGS, a non-empty tuple of dicts (params field "
-                         f"-> value), setting 1 first; got {rows!r}.")
+        raise ValueError(
+            f"{name}: a domain must export REWARD_SETTINGS, a non-empty tuple of dicts (params field "
+            f"-> value), setting 1 first; got {rows!r}."
+        )

@@ -39,8 +39,10 @@ class Forage(HostSimulator):
 
     def __init__(self, num_envs: int, max_steps: int = 50, fox_speed: float = 0.3) -> None:
         if not isinstance(max_steps, int) or max_steps < 1 or not 0 <= fox_speed <= 1:
-            raise ValueError(f"forage: max_steps must be an integer >= 1 and fox_speed in [0, 1], got "
-                             f"{max_steps!r} and {fox_speed!r}.")
+            raise ValueError(
+                f"forage: max_steps must be an integer >= 1 and fox_speed in [0, 1], got "
+                f"{max_steps!r} and {fox_speed!r}."
+            )
         super().__init__(num_envs)
         self.episode_cap, self.fox_speed = max_steps, fox_speed
         self.forager, self.apple, self.fox = (np.zeros((num_envs, 2), np.int64) for _ in range(3))
@@ -72,8 +74,9 @@ class Forage(HostSimulator):
         towards = np.where((np.abs(gap[:, :1]) >= np.abs(gap[:, 1:])), [1, 0], [0, 1]) * np.sign(gap)
         chase = self.rng.random(self.num_envs) < self.fox_speed
         wander = MOVES[self.rng.integers(1, len(MOVES), self.num_envs)]
-        self.fox = np.where(walked_in[:, None], self.fox,
-                            np.clip(self.fox + np.where(chase[:, None], towards, wander), 0, SIZE - 1))
+        self.fox = np.where(
+            walked_in[:, None], self.fox, np.clip(self.fox + np.where(chase[:, None], towards, wander), 0, SIZE - 1)
+        )
         caught = walked_in | (self.forager == self.fox).all(axis=1)
         near = ~caught & (np.abs(self.forager - self.fox).sum(axis=1) == 1)
         self.regrow(ate & ~caught)

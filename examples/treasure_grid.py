@@ -62,12 +62,17 @@ class TreasureGrid(ModularEnvironment):
         position = jnp.clip(state.position + jnp.asarray(MOVES, jnp.int32)[action], 0, SIZE - 1)
         found = jnp.all(position == jnp.asarray(TREASURE, jnp.int32))
         trapped = _is_trap(position)
-        reward = (params.step_cost + jnp.where(found, params.treasure_reward, 0.0)
-                  + jnp.where(trapped, params.trap_penalty, 0.0))
-        module_rewards = jnp.stack([
-            params.treasure_module_step_cost + jnp.where(found, params.treasure_module_reward, 0.0),
-            jnp.where(trapped, params.trap_module_penalty, 0.0),
-        ])
+        reward = (
+            params.step_cost
+            + jnp.where(found, params.treasure_reward, 0.0)
+            + jnp.where(trapped, params.trap_penalty, 0.0)
+        )
+        module_rewards = jnp.stack(
+            [
+                params.treasure_module_step_cost + jnp.where(found, params.treasure_module_reward, 0.0),
+                jnp.where(trapped, params.trap_module_penalty, 0.0),
+            ]
+        )
         state = EnvState(time=state.time + 1, position=position)
         info = {"module_rewards": module_rewards.astype(jnp.float32)}
         return self.get_obs(state), state, reward.astype(jnp.float32), found, info
@@ -79,9 +84,14 @@ class TreasureGrid(ModularEnvironment):
         cells = jnp.clip(state.position + jnp.asarray(MOVES, jnp.int32), 0, SIZE - 1)
         traps_around = jax.vmap(_is_trap)(cells).astype(jnp.float32)  # what one step in each direction meets
         full = jnp.concatenate([me, to_treasure, traps_around]).astype(jnp.float32)
-        return Observation(full=full, arbitrator=full,
-                           modules=(jnp.concatenate([me, to_treasure]).astype(jnp.float32),
-                                    jnp.concatenate([me, traps_around]).astype(jnp.float32)))
+        return Observation(
+            full=full,
+            arbitrator=full,
+            modules=(
+                jnp.concatenate([me, to_treasure]).astype(jnp.float32),
+                jnp.concatenate([me, traps_around]).astype(jnp.float32),
+            ),
+        )
 
     def agent_position(self, state: EnvState) -> jax.Array:
         return state.position.astype(jnp.float32)  # for the sweep's arbitrator weight maps

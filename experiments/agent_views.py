@@ -33,8 +33,10 @@ class AgentViews:
         self.can_map = type(plan.env).agent_position is not ModularEnvironment.agent_position
         self.can_gif = envs.can_draw(env_name)
         if plan.spec.map_episodes and not self.can_map:
-            self.notes.append(f"No arbitrator weight maps: {env_name}'s environment has no agent_position(state) "
-                              "(envs.core.ModularEnvironment), so positions are unknown.")
+            self.notes.append(
+                f"No arbitrator weight maps: {env_name}'s environment has no agent_position(state) "
+                "(envs.core.ModularEnvironment), so positions are unknown."
+            )
         if plan.spec.gif_frames and not self.can_gif:
             self.notes.append(f"No rollout GIFs: {env_name} exports no draw(ax, state, params) (envs/registry.py).")
 
@@ -44,9 +46,16 @@ class AgentViews:
             return
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
         inputs = flat_inputs(a.seed + 1_000_003, a.seeds, plan.params)  # fresh keys, not the training ones
-        positions, weights, alive = weight_map.rollout_runs(agent, plan.env, result.learners, inputs["params"],
-                                                            inputs["key"], a.map_episodes, horizon,
-                                                            plan.compiler_options)
+        positions, weights, alive = weight_map.rollout_runs(
+            agent,
+            plan.env,
+            result.learners,
+            inputs["params"],
+            inputs["key"],
+            a.map_episodes,
+            horizon,
+            plan.compiler_options,
+        )
         layout = getattr(envs.domain(a.env), "map_layout", None)
         bounds, walls = layout(plan.setting_params[0]) if layout else (weight_map.visited_bounds(positions, alive), [])
         maps, visits = {}, []
@@ -58,16 +67,20 @@ class AgentViews:
         self.maps[f"{name}_mean_weight"] = np.stack([maps[k] for k in a.settings])
         self.maps[f"{name}_visits"] = np.stack(visits)
         path = os.path.join(a.out, "figures", f"weight_map_{name}.png")
-        title = (f"{label_of(name)} on {a.env}: mean arbitrator weight per position "
-                 f"(final greedy policy, {P.plural(a.map_episodes, 'episode')} x {P.plural(a.seeds, 'seed')})")
+        title = (
+            f"{label_of(name)} on {a.env}: mean arbitrator weight per position "
+            f"(final greedy policy, {P.plural(a.map_episodes, 'episode')} x {P.plural(a.seeds, 'seed')})"
+        )
         if plan.primary:
             weight_map.plot_weight_map(path, maps, plan.module_names, bounds, title, walls)
         self.figures.append(os.path.relpath(path, a.out))
 
     def rollout_note(self) -> str:
         a = self.plan.spec
-        return (f"seed 0, setting {a.settings[rollout.rollout_setting(a.settings)]}, the final learners; at most "
-                f"{a.gif_frames} frames, every k-th step of a longer episode, at {rollout.FPS} frames/s")
+        return (
+            f"seed 0, setting {a.settings[rollout.rollout_setting(a.settings)]}, the final learners; at most "
+            f"{a.gif_frames} frames, every k-th step of a longer episode, at {rollout.FPS} frames/s"
+        )
 
     def rollout_gif(self, name: str, agent: Any, result: GridResult, diverged: set[tuple[int, int]]) -> None:
         """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
@@ -82,10 +95,18 @@ class AgentViews:
             title += " (diverged: its last finite learners)"
         path = os.path.join(a.out, "figures", f"rollout_{name}.gif")
         if plan.primary:  # a plain jit on this host's copy of the learners: nothing to share between hosts
-            rollout.write_rollout_gif(a.env, plan.env, plan.setting_params[s], agent,
-                                      jax.tree.map(lambda x: x[run], result.learners),
-                                      run_keys(a.seed + 2_000_003, 1)[0], path, title, a.gif_frames,
-                                      plan.compiler_options)  # fresh keys, not the training ones
+            rollout.write_rollout_gif(
+                a.env,
+                plan.env,
+                plan.setting_params[s],
+                agent,
+                jax.tree.map(lambda x: x[run], result.learners),
+                run_keys(a.seed + 2_000_003, 1)[0],
+                path,
+                title,
+                a.gif_frames,
+                plan.compiler_options,
+            )  # fresh keys, not the training ones
         self.rollouts.append(os.path.relpath(path, a.out))
         self.rollout_s += time.perf_counter() - start
 

@@ -51,8 +51,9 @@ def positive(name: str, allow_zero: bool = False) -> Callable[[str], int]:
     return parse
 
 
-def number(name: str, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False) -> Callable[[str], float]:
+def number(
+    name: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False
+) -> Callable[[str], float]:
     """A finite float flag in [lo, hi] ((lo, hi] with `lo_open`); NaN and Inf are refused."""
     from gracias_jax.fields import Check, FieldError, check_value  # pure Python; jax is not started
 
@@ -62,8 +63,9 @@ def number(name: str, lo: float | None = None, hi: float | None = None,
         try:
             return check_value(name, check, float(text))
         except ValueError as e:
-            raise argparse.ArgumentTypeError(str(e) if isinstance(e, FieldError) else
-                                             f"{name} must be {check.allowed()}, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                str(e) if isinstance(e, FieldError) else f"{name} must be {check.allowed()}, got {text!r}"
+            ) from None
 
     return parse
 
@@ -76,7 +78,8 @@ def agent_list(valid: Sequence[str]) -> Callable[[str], tuple[str, ...]]:
         unknown = [a for a in names if a not in valid]
         if unknown or not names:
             raise argparse.ArgumentTypeError(
-                f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(valid)}")
+                f"unknown agent(s) {', '.join(unknown) or '(none given)'}; choose from {', '.join(valid)}"
+            )
         return names
 
     return parse
@@ -96,12 +99,13 @@ def setting_list(num_settings: int | None, table: str) -> Callable[[str], tuple[
             values = tuple(dict.fromkeys(int(s) for s in text.split(",") if s.strip()))
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"settings must be comma-separated integers or 'all', got {text!r}") from None
+                f"settings must be comma-separated integers or 'all', got {text!r}"
+            ) from None
         bad = [s for s in values if not 1 <= s <= (num_settings or s)]
         if bad or not values:
             raise argparse.ArgumentTypeError(
-                f"reward setting(s) {bad or '(none given)'} out of range: {table} has settings "
-                f"1..{num_settings or 'N'}")
+                f"reward setting(s) {bad or '(none given)'} out of range: {table} has settings 1..{num_settings or 'N'}"
+            )
         return tuple(sorted(values))
 
     return parse
@@ -115,11 +119,13 @@ def override(text: str) -> tuple[str, str]:
     return key.strip(), value
 
 
-def refuse_beside_resume(parser: argparse.ArgumentParser, argv: Sequence[str], command: str,
-                         may_change: Sequence[str]) -> None:
+def refuse_beside_resume(
+    parser: argparse.ArgumentParser, argv: Sequence[str], command: str, may_change: Sequence[str]
+) -> None:
     """Exit 2 if `argv` gives, beside --resume, a flag that would change the resumed run's numbers."""
     others = [a for a in argv if a.startswith("--") and a.split("=")[0] not in tuple(may_change) + ("--resume",)]
     if others:
-        parser.error(f"--resume takes the resumed {command}'s own flags; {', '.join(others)} cannot change "
-                     f"(only {', '.join(may_change) or 'none'} may be given)")
-
+        parser.error(
+            f"--resume takes the resumed {command}'s own flags; {', '.join(others)} cannot change "
+            f"(only {', '.join(may_change) or 'none'} may be given)"
+        )

@@ -24,8 +24,18 @@ from experiments.report import Table, agents_of, curves, final_returns, settings
 from gracias_jax.agents import AGENTS, label_of  # noqa: E402
 
 SMOOTHING = 15  # the paper's running average
-SETTING_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:gray",
-                  "tab:olive", "tab:cyan")  # cycled past ten settings
+SETTING_COLORS = (
+    "tab:red",
+    "tab:blue",
+    "tab:green",
+    "tab:purple",
+    "tab:orange",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+)  # cycled past ten settings
 
 
 def _suptitle(fig: Any, text: str) -> None:
@@ -95,7 +105,7 @@ def plot_learning_curves(table: Table, path: str, title: str) -> str:
             epochs, values = curves(table, agent, setting)
             _band(ax, epochs, values, color_of(agent), label_of(agent))
         _style_curve_panel(ax, f"setting {setting}", table)
-    for ax in axes.flat[len(settings):]:
+    for ax in axes.flat[len(settings) :]:
         ax.axis("off")
     _legend(axes.flat[0])
     _suptitle(fig, f"{title}: mean over seeds, min/max band, running average of {SMOOTHING}")
@@ -108,19 +118,22 @@ def plot_sensitivity(table: Table, path: str, title: str) -> str:
     """One panel per agent, one curve per reward setting (paper figure 6, appendix C figures 1-3)."""
     settings, agents = settings_of(table), agents_of(table)
     rows, cols = _grid(len(agents))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.4 * rows), squeeze=False, constrained_layout=True,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.6 * cols, 3.4 * rows), squeeze=False, constrained_layout=True, sharey=True
+    )
     for i, agent in enumerate(agents):
         ax = axes.flat[i]
         for j, setting in enumerate(settings):
             epochs, values = curves(table, agent, setting)
             _band(ax, epochs, values, SETTING_COLORS[j % len(SETTING_COLORS)], f"setting {setting}")
         _style_curve_panel(ax, label_of(agent), table)
-    for ax in axes.flat[len(agents):]:
+    for ax in axes.flat[len(agents) :]:
         ax.axis("off")
     _legend(axes.flat[0])
-    _suptitle(fig, f"{title}: each agent across reward settings (mean over seeds, min/max band, running average "
-                   f"of {SMOOTHING})")
+    _suptitle(
+        fig,
+        f"{title}: each agent across reward settings (mean over seeds, min/max band, running average of {SMOOTHING})",
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -130,16 +143,25 @@ def plot_final_returns(table: Table, path: str, title: str) -> str:
     """Grouped bars: final test return per agent and setting, mean over seeds with min/max whiskers."""
     settings, agents = settings_of(table), agents_of(table)
     width = 0.8 / max(len(agents), 1)
-    fig, ax = plt.subplots(figsize=(max(4.5, 1.3 * len(settings) * max(len(agents), 2) * 0.45 + 2), 3.6),
-                           constrained_layout=True)
+    fig, ax = plt.subplots(
+        figsize=(max(4.5, 1.3 * len(settings) * max(len(agents), 2) * 0.45 + 2), 3.6), constrained_layout=True
+    )
     x = np.arange(len(settings))
     for i, agent in enumerate(agents):
         finals = [final_returns(table, agent, s) for s in settings]
         mean = np.array([f.mean() if f.size else np.nan for f in finals])
         lo = np.array([mean[k] - f.min() if f.size else 0.0 for k, f in enumerate(finals)])
         hi = np.array([f.max() - mean[k] if f.size else 0.0 for k, f in enumerate(finals)])
-        ax.bar(x + (i - (len(agents) - 1) / 2) * width, mean, width, yerr=[lo, hi], capsize=2,
-               color=color_of(agent), label=label_of(agent), alpha=0.85)
+        ax.bar(
+            x + (i - (len(agents) - 1) / 2) * width,
+            mean,
+            width,
+            yerr=[lo, hi],
+            capsize=2,
+            color=color_of(agent),
+            label=label_of(agent),
+            alpha=0.85,
+        )
     ax.set_xticks(x, [f"setting {s}" for s in settings])
     ax.axhline(0.0, color="0.5", lw=0.6)
     epochs = len(np.unique(table["epoch"]))  # final_returns averages the last SMOOTHING epochs, or all of fewer
@@ -172,20 +194,29 @@ def agents_with_weights(table: Table) -> list[str]:
 def plot_weights(table: Table, path: str, title: str) -> str:
     """The arbitrator's mean weight per module over training: one panel per (setting, agent), mean over seeds."""
     settings, agents, columns = settings_of(table), agents_with_weights(table), weight_columns(table)
-    fig, axes = plt.subplots(len(settings), len(agents), figsize=(max(7.0, 4.6 * len(agents)), 3.0 * len(settings)),
-                             squeeze=False, constrained_layout=True, sharey=True)
+    fig, axes = plt.subplots(
+        len(settings),
+        len(agents),
+        figsize=(max(7.0, 4.6 * len(agents)), 3.0 * len(settings)),
+        squeeze=False,
+        constrained_layout=True,
+        sharey=True,
+    )
     for i, setting in enumerate(settings):
         for j, agent in enumerate(agents):
             ax = axes[i, j]
             for k, column in enumerate(columns):
                 epochs, values = curves(table, agent, setting, column)
                 if values.size:
-                    ax.plot(epochs, values.mean(0), color=SETTING_COLORS[k % len(SETTING_COLORS)], lw=1.4,
-                            label=column[2:])
+                    ax.plot(
+                        epochs, values.mean(0), color=SETTING_COLORS[k % len(SETTING_COLORS)], lw=1.4, label=column[2:]
+                    )
             if "w_corner" in table:  # how saturated w is: the share of test steps at a corner of [0,1]^K
                 epochs, values = curves(table, agent, setting, "w_corner")
                 if values.size and np.isfinite(values).any():
-                    ax.plot(epochs, np.nanmean(values, 0), color="k", lw=1.0, ls="--", label="share of steps at a corner")
+                    ax.plot(
+                        epochs, np.nanmean(values, 0), color="k", lw=1.0, ls="--", label="share of steps at a corner"
+                    )
             ax.set_title(f"{label_of(agent)}, setting {setting}", fontsize=10)
             ax.set_xlabel(_steps_note(table), fontsize=8)
             ax.set_ylabel("mean w / share of steps")
@@ -193,8 +224,11 @@ def plot_weights(table: Table, path: str, title: str) -> str:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.grid(alpha=0.3)
     _legend(axes.flat[0])
-    _suptitle(fig, f"{title}: the arbitrator's mean weight per module and the share of greedy steps with w at a "
-                   "corner of [0,1]^K (every w_i within 0.01 of 0 or 1; mean over seeds)")
+    _suptitle(
+        fig,
+        f"{title}: the arbitrator's mean weight per module and the share of greedy steps with w at a "
+        "corner of [0,1]^K (every w_i within 0.01 of 0 or 1; mean over seeds)",
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -207,8 +241,10 @@ def plot_all(table: Table, run_dir: str, env: str, title: str | None = None) -> 
     title = title or env
     if not table or not len(table["agent"]):
         return []
-    paths = [plot_learning_curves(table, os.path.join(out, "learning_curves.png"), title),
-             plot_final_returns(table, os.path.join(out, "final_returns.png"), title + ": final test return")]
+    paths = [
+        plot_learning_curves(table, os.path.join(out, "learning_curves.png"), title),
+        plot_final_returns(table, os.path.join(out, "final_returns.png"), title + ": final test return"),
+    ]
     if len(settings_of(table)) > 1:
         paths.append(plot_sensitivity(table, os.path.join(out, "sensitivity.png"), title))
     if agents_with_weights(table):
@@ -221,5 +257,12 @@ def is_png(path: str) -> bool:
         return f.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
-__all__: Sequence[str] = ("running_average", "plot_learning_curves", "plot_sensitivity", "plot_final_returns",
-                          "plot_weights", "plot_all", "is_png")
+__all__: Sequence[str] = (
+    "running_average",
+    "plot_learning_curves",
+    "plot_sensitivity",
+    "plot_final_returns",
+    "plot_weights",
+    "plot_all",
+    "is_png",
+)

@@ -52,11 +52,15 @@ def problem(env: str, env_set: dict[str, Any]) -> str | None:
     """Why `--preset front` cannot run on `env` with these `--env-set` keys, or None."""
     m = num_objectives(env)
     if m is None:
-        return (f"--preset front needs a domain whose global reward is weights @ r (a 'weights' params field: "
-                f"mo:<id>, deep_sea_treasure); {env} has none")
+        return (
+            f"--preset front needs a domain whose global reward is weights @ r (a 'weights' params field: "
+            f"mo:<id>, deep_sea_treasure); {env} has none"
+        )
     if "weights" in env_set:
-        return ("--preset front sets the global reward's weights itself (one preference per setting); "
-                "drop --env-set weights")
+        return (
+            "--preset front sets the global reward's weights itself (one preference per setting); "
+            "drop --env-set weights"
+        )
     return None
 
 
@@ -96,21 +100,28 @@ class FrontRecorder:
             objectives=list(plan.module_names),
             preferences={str(k): list(p.weights) for k, p in zip(a.settings, plan.setting_params)},
             discount=self.discount,
-            true_front=front_at(1.0), true_front_discounted=front_at(self.discount),
+            true_front=front_at(1.0),
+            true_front_discounted=front_at(self.discount),
             reference_point=None if reference is None else list(reference[0]),
             reference_note="" if reference is None else reference[1],
-            test_episodes=a.test_episodes, agents={}, agents_discounted={}, numbers={})
+            test_episodes=a.test_episodes,
+            agents={},
+            agents_discounted={},
+            numbers={},
+        )
 
     def add(self, name: str, agent: Any, result: Any, diverged: set[tuple[int, int]]) -> None:
         """Play the final greedy policies of agent `name`'s grid; keep their mean vector returns [S, R, M],
         undiscounted and discounted, and the measures of both."""
         a = self.plan.spec
-        for key, returns in zip(("agents", "agents_discounted"),
-                                vector_returns(self.plan, agent, result.learners, self.discount)):  # [S * R, M]
+        for key, returns in zip(
+            ("agents", "agents_discounted"), vector_returns(self.plan, agent, result.learners, self.discount)
+        ):  # [S * R, M]
             returns = returns.reshape(len(a.settings), a.seeds, -1)
             self.record[key][name] = {
                 str(k): [None if (s, r) in diverged else [float(x) for x in returns[s, r]] for r in range(a.seeds)]
-                for s, k in enumerate(a.settings)}
+                for s, k in enumerate(a.settings)
+            }
         self.record["numbers"] = mo_metrics.front_numbers(self.record)
 
 
@@ -140,7 +151,8 @@ def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> 
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
         reset = lambda key, params: jax.vmap(env.reset, (0, None))(jax.random.split(key, games), params)  # noqa: E731
         step = lambda key, s, act, params: jax.vmap(env.step, (0, 0, 0, None))(  # noqa: E731
-            jax.random.split(key, games), s, act, params)
+            jax.random.split(key, games), s, act, params
+        )
     else:  # host games: the test env's games, one run after another
         env, games, horizon = test_env, test_env.num_envs, test_env.episode_cap
         reset, step = env.reset, env.step
@@ -152,8 +164,9 @@ def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> 
         def body(carry, key):
             obs, state, alive, discount, total, discounted = carry
             k_act, k_env = jax.random.split(key)
-            _, action = jax.vmap(agent.act, (None, 0, None, None, None))(learners, obs, k_act, 0.0,
-                                                                         agent.preference(params))
+            _, action = jax.vmap(agent.act, (None, 0, None, None, None))(
+                learners, obs, k_act, 0.0, agent.preference(params)
+            )
             obs, state, _, terminated, truncated, info = step(k_env, state, action, params)
             live = info["reward_vector"] * alive[:, None]
             total, discounted = total + live, discounted + discount * live
@@ -170,8 +183,14 @@ def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> 
         return np.asarray(total), np.asarray(discounted)
     one = jax.jit(play)
     runs = inputs["key"].shape[0]
-    pairs = [one(jax.tree.map(lambda x, i=i: x[i], learners), jax.tree.map(lambda x, i=i: x[i], inputs["params"]),
-                 inputs["key"][i]) for i in range(runs)]
+    pairs = [
+        one(
+            jax.tree.map(lambda x, i=i: x[i], learners),
+            jax.tree.map(lambda x, i=i: x[i], inputs["params"]),
+            inputs["key"][i],
+        )
+        for i in range(runs)
+    ]
     return np.stack([np.asarray(t) for t, _ in pairs]), np.stack([np.asarray(d) for _, d in pairs])
 
 
@@ -183,19 +202,29 @@ def markdown(record: dict[str, Any]) -> list[str]:
         return []
     vec = lambda x: "(" + ", ".join(f"{v:.3g}" for v in x) + ")"  # noqa: E731
     gamma, discounted = record.get("discount"), record.get("agents_discounted") or {}
-    lines = ["## Preference front", "",
-             f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every module "
-             "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
-             f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
-             "(diverged runs left out)" + (f", undiscounted, then discounted at the training discount (gamma "
-                                           f"{gamma:g}: sum_t gamma^t r_t)." if discounted else "."), ""]
+    lines = [
+        "## Preference front",
+        "",
+        f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every module "
+        "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
+        f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
+        "(diverged runs left out)"
+        + (
+            f", undiscounted, then discounted at the training discount (gamma {gamma:g}: sum_t gamma^t r_t)."
+            if discounted
+            else "."
+        ),
+        "",
+    ]
     tables = (("Undiscounted", agents), (f"Discounted (gamma {gamma:g})" if discounted else "", discounted))
     for title, per_agent in tables:
         if not per_agent:
             continue
         lines += [f"{title}:", ""] if discounted else []
-        lines += ["| setting | weights | " + " | ".join(label_of(a) for a in per_agent) + " |",
-                  "|---|---|" + "---|" * len(per_agent)]
+        lines += [
+            "| setting | weights | " + " | ".join(label_of(a) for a in per_agent) + " |",
+            "|---|---|" + "---|" * len(per_agent),
+        ]
         for k, w in prefs.items():
             cells = []
             for a in per_agent:
@@ -205,8 +234,11 @@ def markdown(record: dict[str, Any]) -> list[str]:
         lines.append("")
     ref = record["reference_point"]
     if ref is None:
-        lines += ["No hypervolume: no standard reference point is known for this env (experiments/mo_metrics.py, "
-                  "REFERENCE_POINTS).", ""]
+        lines += [
+            "No hypervolume: no standard reference point is known for this env (experiments/mo_metrics.py, "
+            "REFERENCE_POINTS).",
+            "",
+        ]
     else:
         ref = np.asarray(ref, np.float64)
         parts = []
@@ -214,8 +246,10 @@ def markdown(record: dict[str, Any]) -> list[str]:
             seeds = len(next(iter(agents[a].values())))
             hv = np.asarray([hypervolume(mo_metrics.seed_points(agents[a], r), ref) for r in range(seeds)])
             parts.append(f"{label_of(a)} {hv.mean():.4g}" + (f" ± {hv.std(ddof=1):.2g}" if hv.size > 1 else ""))
-        text = (f"Hypervolume of each seed's undiscounted points across the preferences (mean ± std over seeds), "
-                f"reference point {vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + ".")
+        text = (
+            f"Hypervolume of each seed's undiscounted points across the preferences (mean ± std over seeds), "
+            f"reference point {vec(ref)} ({record['reference_note']}): " + "; ".join(parts) + "."
+        )
         if record["true_front"] is not None:
             text += f" The true front's: {hypervolume(np.asarray(record['true_front']), ref):.4g}."
         lines += [text, ""]
@@ -242,19 +276,29 @@ def measures_markdown(record: dict[str, Any]) -> list[str]:
         return f"{mean:.4g}" + ("" if std is None else f" ± {std:.2g}")
 
     kinds = ("discounted", "undiscounted")
-    head = [f"{m} ({'gamma ' + format(gamma, 'g') if kind == 'discounted' else 'undiscounted'})"
-            for kind in kinds for m in ("HV", "EUM", "MUL")]
-    lines = [f"Per agent, the hypervolume (HV, reference point as above), expected utility (EUM: the mean, over "
-             f"{numbers['weights']}, of the best w . v among the seed's points) and maximum utility loss (MUL: the "
-             "most any of those w loses against the true front) of each seed's points, as MORL-Baselines' "
-             "evaluation scores a policy set; mean ± std over seeds; '-' where the true front (MUL) or a reference "
-             "point (HV) is not known.", "",
-             "| agent | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
+    head = [
+        f"{m} ({'gamma ' + format(gamma, 'g') if kind == 'discounted' else 'undiscounted'})"
+        for kind in kinds
+        for m in ("HV", "EUM", "MUL")
+    ]
+    lines = [
+        f"Per agent, the hypervolume (HV, reference point as above), expected utility (EUM: the mean, over "
+        f"{numbers['weights']}, of the best w . v among the seed's points) and maximum utility loss (MUL: the "
+        "most any of those w loses against the true front) of each seed's points, as MORL-Baselines' "
+        "evaluation scores a policy set; mean ± std over seeds; '-' where the true front (MUL) or a reference "
+        "point (HV) is not known.",
+        "",
+        "| agent | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(head),
+    ]
     rows = [("true front", {kind: [numbers["true"].get(kind)] for kind in kinds})]
     rows += [(label_of(a), {kind: numbers[kind].get(a, []) for kind in kinds}) for a in record["agents"]]
     for label, per_kind in rows:
-        cells = [cell([None if s is None else s[m] for s in per_kind[kind]]) for kind in kinds
-                 for m in ("hypervolume", "eum", "mul")]
+        cells = [
+            cell([None if s is None else s[m] for s in per_kind[kind]])
+            for kind in kinds
+            for m in ("hypervolume", "eum", "mul")
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines + [""]
 

@@ -52,9 +52,13 @@ class SetShortcut(argparse.Action):
 
 
 def _num_envs_flag(group: Any, default: int, what: str) -> None:
-    group.add_argument("--num-envs", type=cli.positive("--num-envs"), default=default,
-                       help=f"{what} per run, stepped together by one host call; one update of every learner per "
-                            f"vector step (default {default})")
+    group.add_argument(
+        "--num-envs",
+        type=cli.positive("--num-envs"),
+        default=default,
+        help=f"{what} per run, stepped together by one host call; one update of every learner per "
+        f"vector step (default {default})",
+    )
 
 
 def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
@@ -76,28 +80,60 @@ def _qbert_flags(parser: argparse.ArgumentParser) -> None:
 
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
     _steps_flag(g, "the paper's 30,000,000 for the paper's presets")
-    g.add_argument("--epoch-steps", dest="steps_per_epoch", type=cli.positive("--epoch-steps"), metavar="N",
-                   help="the same as --steps-per-epoch (default the paper's 40,000)")
+    g.add_argument(
+        "--epoch-steps",
+        dest="steps_per_epoch",
+        type=cli.positive("--epoch-steps"),
+        metavar="N",
+        help="the same as --steps-per-epoch (default the paper's 40,000)",
+    )
     _num_envs_flag(g, QBERT_NUM_ENVS, "ALE games")
-    g.add_argument("--max-test-steps", type=cli.positive("--max-test-steps"), default=MAX_TEST_STEPS,
-                   help=f"bound on a test epoch's steps (default {MAX_TEST_STEPS}, ALE's episode cap)")
-    g.add_argument("--sticky-actions", type=cli.number("--sticky-actions", lo=0, hi=1), default=0.0,
-                   help="ALE repeat_action_probability (default 0)")
-    g.add_argument("--global-reward-scale", type=cli.number("--global-reward-scale", lo=0, lo_open=True),
-                   default=1.0, help="multiplies the game score the arbitrator / DDQN learn from (default 1)")
-    g.add_argument("--num-threads", type=cli.positive("--num-threads", allow_zero=True), default=0,
-                   help="ALE worker threads (0: ALE's default)")
-    for flag, key in (("--buffer-size", "buffer_size"), ("--batch-size", "batch_size"),
-                      ("--learning-starts", "learning_starts")):
-        g.add_argument(flag, action=SetShortcut, key=key, metavar="N",
-                       type=cli.positive(flag, allow_zero=key == "learning_starts"),
-                       help=f"the same as --set {key}=N")
+    g.add_argument(
+        "--max-test-steps",
+        type=cli.positive("--max-test-steps"),
+        default=MAX_TEST_STEPS,
+        help=f"bound on a test epoch's steps (default {MAX_TEST_STEPS}, ALE's episode cap)",
+    )
+    g.add_argument(
+        "--sticky-actions",
+        type=cli.number("--sticky-actions", lo=0, hi=1),
+        default=0.0,
+        help="ALE repeat_action_probability (default 0)",
+    )
+    g.add_argument(
+        "--global-reward-scale",
+        type=cli.number("--global-reward-scale", lo=0, lo_open=True),
+        default=1.0,
+        help="multiplies the game score the arbitrator / DDQN learn from (default 1)",
+    )
+    g.add_argument(
+        "--num-threads",
+        type=cli.positive("--num-threads", allow_zero=True),
+        default=0,
+        help="ALE worker threads (0: ALE's default)",
+    )
+    for flag, key in (
+        ("--buffer-size", "buffer_size"),
+        ("--batch-size", "batch_size"),
+        ("--learning-starts", "learning_starts"),
+    ):
+        g.add_argument(
+            flag,
+            action=SetShortcut,
+            key=key,
+            metavar="N",
+            type=cli.positive(flag, allow_zero=key == "learning_starts"),
+            help=f"the same as --set {key}=N",
+        )
 
 
 def _steps_flag(group: Any, paper: str) -> None:
-    group.add_argument("--steps", type=cli.positive("--steps"),
-                       help="env steps per run, all its games together, instead of --episodes: steps / "
-                            f"steps-per-epoch epochs (default: the preset's budget; {paper})")
+    group.add_argument(
+        "--steps",
+        type=cli.positive("--steps"),
+        help="env steps per run, all its games together, instead of --episodes: steps / "
+        f"steps-per-epoch epochs (default: the preset's budget; {paper})",
+    )
 
 
 def _run_steps(args: argparse.Namespace) -> str | None:
@@ -110,8 +146,11 @@ def _run_steps(args: argparse.Namespace) -> str | None:
         return f"--steps {args.steps} is less than one epoch (--steps-per-epoch {args.steps_per_epoch})"
     epochs = args.steps // args.steps_per_epoch
     if epochs * args.steps_per_epoch != args.steps:
-        print(f"note: --steps {args.steps} is not a multiple of --steps-per-epoch {args.steps_per_epoch}; running "
-              f"{epochs} epochs = {epochs * args.steps_per_epoch} steps", file=sys.stderr)
+        print(
+            f"note: --steps {args.steps} is not a multiple of --steps-per-epoch {args.steps_per_epoch}; running "
+            f"{epochs} epochs = {epochs * args.steps_per_epoch} steps",
+            file=sys.stderr,
+        )
     args.episodes = epochs * EPISODES_PER_EPOCH
     return None
 
@@ -124,8 +163,10 @@ def _qbert_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], tes
     import envs
 
     games = dict(sticky_actions=flags["sticky_actions"], num_threads=flags["num_threads"])
-    return (envs.make(name, num_envs=flags["num_envs"], **games, **overrides)[0],
-            envs.make(name, num_envs=test_episodes, **games, **overrides)[0])
+    return (
+        envs.make(name, num_envs=flags["num_envs"], **games, **overrides)[0],
+        envs.make(name, num_envs=test_episodes, **games, **overrides)[0],
+    )
 
 
 def _qbert_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
@@ -136,8 +177,9 @@ def _qbert_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
 
 
 def _mo_flags(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("host games (--env mo:<id>, --env qbert_ram, a plain-Python simulator: "
-                                  "envs.host_env)")
+    g = parser.add_argument_group(
+        "host games (--env mo:<id>, --env qbert_ram, a plain-Python simulator: envs.host_env)"
+    )
     _num_envs_flag(g, 4, "games")
     _steps_flag(g, "the domain's PROTOCOL")
 
@@ -153,8 +195,10 @@ def _mo_resolve(args: argparse.Namespace, protocol: Any) -> str | None:
 def _mo_envs(name: str, flags: dict[str, Any], overrides: dict[str, Any], test_episodes: int) -> tuple[Any, Any]:
     import envs
 
-    return (envs.make(name, num_envs=flags["num_envs"], **overrides)[0],
-            envs.make(name, num_envs=test_episodes, **overrides)[0])
+    return (
+        envs.make(name, num_envs=flags["num_envs"], **overrides)[0],
+        envs.make(name, num_envs=test_episodes, **overrides)[0],
+    )
 
 
 def _mo_trainer_options(flags: dict[str, Any]) -> dict[str, Any]:
@@ -165,8 +209,13 @@ HOST_GAMES = HostDomain(_mo_flags, ("num_envs",), _mo_resolve, _mo_envs, _mo_tra
 
 # A family's own command line, where it has more than HOST_GAMES (by `TrainerFamily.name`).
 FLAGS: dict[str, HostDomain] = {
-    "ale": HostDomain(_qbert_flags, ("num_envs", "max_test_steps", "sticky_actions", "global_reward_scale",
-                                     "num_threads"), _qbert_resolve, _qbert_envs, _qbert_trainer_options),
+    "ale": HostDomain(
+        _qbert_flags,
+        ("num_envs", "max_test_steps", "sticky_actions", "global_reward_scale", "num_threads"),
+        _qbert_resolve,
+        _qbert_envs,
+        _qbert_trainer_options,
+    ),
 }
 
 

@@ -27,16 +27,21 @@ import numpy as np
 # Reference points of the hypervolume, (point, where it comes from), by env name. Deep Sea Treasure's (0, -25) and
 # minecart's (-1, -1, -200) are MORL-Baselines' (its Deep Sea Treasure and minecart examples and benchmark);
 # resource-gathering has none there that we could cite, so its point is ours.
-_DST = ((0.0, -25.0), "Deep Sea Treasure's standard reference point in the MO-RL literature, as MORL-Baselines' "
-                      "examples use it")
+_DST = (
+    (0.0, -25.0),
+    "Deep Sea Treasure's standard reference point in the MO-RL literature, as MORL-Baselines' examples use it",
+)
 REFERENCE_POINTS: dict[str, tuple[tuple[float, ...], str]] = {
     "deep_sea_treasure": _DST,
     "mo:deep-sea-treasure-v0": _DST,
     "mo:deep-sea-treasure-concave-v0": _DST,
     "mo:minecart-v0": ((-1.0, -1.0, -200.0), "minecart's reference point in MORL-Baselines' benchmark"),
-    "mo:resource-gathering-v0": ((-1.0, -1.0, -1.0), "our own choice for resource-gathering (none published that we "
-                                 "could cite): -1 in every objective, a sure death's return and one below none of "
-                                 "gold and gem"),
+    "mo:resource-gathering-v0": (
+        (-1.0, -1.0, -1.0),
+        "our own choice for resource-gathering (none published that we "
+        "could cite): -1 in every objective, a sure death's return and one below none of "
+        "gold and gem",
+    ),
 }
 # The lattice's steps per objective count (EUM and MUL): 1/100 for two objectives (101 weights), 1/20 for three
 # (231), 1/10 beyond.
@@ -64,6 +69,7 @@ def hypervolume(points: np.ndarray, reference: np.ndarray) -> float:
 
 def simplex(num_objectives: int, divisions: int) -> np.ndarray:
     """Every weight vector whose entries are multiples of 1/divisions summing to 1, the first weight falling."""
+
     def compositions(total: int, parts: int) -> list[tuple[int, ...]]:
         if parts == 1:
             return [(total,)]
@@ -93,18 +99,22 @@ def maximum_utility_loss(points: np.ndarray, true_points: np.ndarray, weights: n
     return float((_best(true_points, weights) - _best(points, weights)).max())
 
 
-def scores(points: np.ndarray, true_points: np.ndarray | None, reference: np.ndarray | None,
-           weights: np.ndarray) -> dict[str, float | None]:
+def scores(
+    points: np.ndarray, true_points: np.ndarray | None, reference: np.ndarray | None, weights: np.ndarray
+) -> dict[str, float | None]:
     """One set of points' hypervolume (None without a reference point), EUM and MUL (None without a true front)."""
     points = np.asarray(points, np.float64)
     if points.size == 0:
         return dict(hypervolume=None, eum=None, mul=None)
-    return dict(hypervolume=None if reference is None else hypervolume(points, reference),
-                eum=expected_utility(points, weights),
-                mul=None if true_points is None else maximum_utility_loss(points, true_points, weights))
+    return dict(
+        hypervolume=None if reference is None else hypervolume(points, reference),
+        eum=expected_utility(points, weights),
+        mul=None if true_points is None else maximum_utility_loss(points, true_points, weights),
+    )
 
 
 # --------------------------------------------------------------------------------------------- summary.md's numbers
+
 
 def against_optimum(table: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
     """Per setting with a known optimum, each agent's final test return (per seed, `report.final_returns`) and its
@@ -115,7 +125,7 @@ def against_optimum(table: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[
 
     optimum, discounted = meta.get("optimum") or {}, meta.get("optimum_discounted") or {}
     settings = [s for s in report.settings_of(table) if str(s) in optimum or str(s) in discounted]
-    objectives = [c[len("test_dvec_"):] for c in table if c.startswith("test_dvec_")] if table else []
+    objectives = [c[len("test_dvec_") :] for c in table if c.startswith("test_dvec_")] if table else []
     out: dict[str, Any] = dict(discount=meta.get("discount"), objectives=objectives, settings={})
     for s in settings:
         k = str(s)
@@ -125,10 +135,16 @@ def against_optimum(table: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[
             entry = dict(final=final.tolist(), share=_share(final, optimum.get(k)))
             if "test_dreturn" in table:
                 final_d = report.final_returns(table, a, s, column="test_dreturn")
-                entry.update(final_discounted=final_d.tolist(), share_discounted=_share(final_d, discounted.get(k)),
-                             final_vector_discounted=[
-                                 float(np.mean(report.final_returns(table, a, s, column=f"test_dvec_{o}")))
-                                 if final_d.size else None for o in objectives])
+                entry.update(
+                    final_discounted=final_d.tolist(),
+                    share_discounted=_share(final_d, discounted.get(k)),
+                    final_vector_discounted=[
+                        float(np.mean(report.final_returns(table, a, s, column=f"test_dvec_{o}")))
+                        if final_d.size
+                        else None
+                        for o in objectives
+                    ],
+                )
             row["agents"][a] = entry
         out["settings"][k] = row
     return out
@@ -146,10 +162,13 @@ def front_numbers(record: dict[str, Any]) -> dict[str, Any]:
     reference = record.get("reference_point")
     reference = None if reference is None else np.asarray(reference, np.float64)
     weights = weight_grid(len(record["objectives"]))
-    out: dict[str, Any] = dict(weights=f"{len(weights)} weights w evenly spaced on the simplex",
-                               undiscounted={}, discounted={}, true={})
-    for kind, points_key, true_key in (("undiscounted", "agents", "true_front"),
-                                       ("discounted", "agents_discounted", "true_front_discounted")):
+    out: dict[str, Any] = dict(
+        weights=f"{len(weights)} weights w evenly spaced on the simplex", undiscounted={}, discounted={}, true={}
+    )
+    for kind, points_key, true_key in (
+        ("undiscounted", "agents", "true_front"),
+        ("discounted", "agents_discounted", "true_front_discounted"),
+    ):
         true = record.get(true_key)
         true = None if true is None else np.asarray(true, np.float64)
         if true is not None:

@@ -109,43 +109,87 @@ _PREFERENCE_GMQ = {"gmq": {"equal.weights": "preference"}}
 PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
-        Preset("default", "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
-               "about six minutes on 2 cores (380 s on a 2-core AMD EPYC), long enough for GM-Q's loss under "
-               "incomparable scales to show.",
-               _BASELINES, "all", seeds=3, quick=True, lead="A small grid (the default preset)"),
-        Preset("incomparable", "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
-               _BASELINES, "incomparable", lead="The experiment of paper 5.2 (figure 3): incomparable module reward scales"),
-        Preset("comparable", "Paper 5.3, figure 4 (appendix F: figure 6): comparable module reward scales (setting 1).",
-               _BASELINES, "comparable", lead="The experiment of paper 5.3 (figure 4): comparable module reward scales"),
-        Preset("pretrained-one", "Paper 5.4, figure 5 (appendix F: figure 7): one module pre-trained and frozen; "
-               "DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, "incomparable", pretrain="one",
-               lead="The experiment of paper 5.4 (figure 5): one module pre-trained and frozen, DDQN and GRACIAS-LFS "
-                    "from scratch"),
-        Preset("pretrained-all", "Paper appendix D, figure 4: every module pre-trained and frozen, only the arbitrator "
-               "learns; DDQN and GRACIAS-LFS learn from scratch.",
-               _PRETRAINED, "incomparable", pretrain="all",
-               lead="The experiment of paper appendix D: every module pre-trained and frozen, only the arbitrator "
-                    "learns; DDQN and GRACIAS-LFS from scratch"),
-        Preset("sensitivity", "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
-               "five) for the paper's three MRL agents (add GRACIAS's other arbitrators with --agents).",
-               _PAPER_MRL, "all", lead="The experiment of paper 5.5 (figure 6, appendix C): the agents across the "
-                                        "domain's reward settings"),
-        Preset("front", "A preference front (MO domains: mo:<id>, deep_sea_treasure): each setting is a preference "
-               "vector, the global reward's weights (11 evenly spaced for two objectives), every module at its own "
-               "scale (GM-Q weighs its modules by the preference, not by 1); per agent the final policies' mean "
-               "vector returns, undiscounted and at the training discount, their hypervolume, expected utility and "
-               "maximum utility loss, and the true front where known (experiments/front.py).",
-               _BASELINES, "front", seeds=3, lead="A preference front (the front preset): each setting is a "
-                                                  "preference vector, the global reward's weights",
-               agent_config=_PREFERENCE_GMQ),
-        Preset("front-pretrained", "The front preset with every module pre-trained alone and frozen first: the "
-               "modules' rewards do not depend on the preference, so only the arbitrator learns it (experiments/"
-               "front.py); compare with --preset front at the same budget.",
-               _PAPER_MRL, "front", seeds=3, pretrain="all",
-               lead="A preference front with every module pre-trained alone and frozen (the front-pretrained "
-                    "preset): each setting is a preference vector, the global reward's weights; only the "
-                    "arbitrator learns it", agent_config=_PREFERENCE_GMQ),
+        Preset(
+            "default",
+            "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
+            "about six minutes on 2 cores (380 s on a 2-core AMD EPYC), long enough for GM-Q's loss under "
+            "incomparable scales to show.",
+            _BASELINES,
+            "all",
+            seeds=3,
+            quick=True,
+            lead="A small grid (the default preset)",
+        ),
+        Preset(
+            "incomparable",
+            "Paper 5.2, figure 3 (appendix F: figure 5): incomparable module reward scales.",
+            _BASELINES,
+            "incomparable",
+            lead="The experiment of paper 5.2 (figure 3): incomparable module reward scales",
+        ),
+        Preset(
+            "comparable",
+            "Paper 5.3, figure 4 (appendix F: figure 6): comparable module reward scales (setting 1).",
+            _BASELINES,
+            "comparable",
+            lead="The experiment of paper 5.3 (figure 4): comparable module reward scales",
+        ),
+        Preset(
+            "pretrained-one",
+            "Paper 5.4, figure 5 (appendix F: figure 7): one module pre-trained and frozen; "
+            "DDQN and GRACIAS-LFS learn from scratch.",
+            _PRETRAINED,
+            "incomparable",
+            pretrain="one",
+            lead="The experiment of paper 5.4 (figure 5): one module pre-trained and frozen, DDQN and GRACIAS-LFS "
+            "from scratch",
+        ),
+        Preset(
+            "pretrained-all",
+            "Paper appendix D, figure 4: every module pre-trained and frozen, only the arbitrator "
+            "learns; DDQN and GRACIAS-LFS learn from scratch.",
+            _PRETRAINED,
+            "incomparable",
+            pretrain="all",
+            lead="The experiment of paper appendix D: every module pre-trained and frozen, only the arbitrator "
+            "learns; DDQN and GRACIAS-LFS from scratch",
+        ),
+        Preset(
+            "sensitivity",
+            "Paper 5.5, figure 6 and appendix C: every reward setting of the domain (the paper's "
+            "five) for the paper's three MRL agents (add GRACIAS's other arbitrators with --agents).",
+            _PAPER_MRL,
+            "all",
+            lead="The experiment of paper 5.5 (figure 6, appendix C): the agents across the domain's reward settings",
+        ),
+        Preset(
+            "front",
+            "A preference front (MO domains: mo:<id>, deep_sea_treasure): each setting is a preference "
+            "vector, the global reward's weights (11 evenly spaced for two objectives), every module at its own "
+            "scale (GM-Q weighs its modules by the preference, not by 1); per agent the final policies' mean "
+            "vector returns, undiscounted and at the training discount, their hypervolume, expected utility and "
+            "maximum utility loss, and the true front where known (experiments/front.py).",
+            _BASELINES,
+            "front",
+            seeds=3,
+            lead="A preference front (the front preset): each setting is a "
+            "preference vector, the global reward's weights",
+            agent_config=_PREFERENCE_GMQ,
+        ),
+        Preset(
+            "front-pretrained",
+            "The front preset with every module pre-trained alone and frozen first: the "
+            "modules' rewards do not depend on the preference, so only the arbitrator learns it (experiments/"
+            "front.py); compare with --preset front at the same budget.",
+            _PAPER_MRL,
+            "front",
+            seeds=3,
+            pretrain="all",
+            lead="A preference front with every module pre-trained alone and frozen (the front-pretrained "
+            "preset): each setting is a preference vector, the global reward's weights; only the "
+            "arbitrator learns it",
+            agent_config=_PREFERENCE_GMQ,
+        ),
     )
 }
 
@@ -155,14 +199,23 @@ def plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
-def run_description(preset: str, env: str, agents: Sequence[str], settings: Sequence[int], seeds: int,
-                    num_epochs: int, steps_per_epoch: int) -> str:
+def run_description(
+    preset: str,
+    env: str,
+    agents: Sequence[str],
+    settings: Sequence[int],
+    seeds: int,
+    num_epochs: int,
+    steps_per_epoch: int,
+) -> str:
     """summary.md's first paragraph: the preset's lead and this run's own grid, so that every word is true of
     the run (a user's domain, another budget or seed count), unlike the --help text written for the default."""
     who = ", ".join(label_of(a) for a in agents)
     where = f"setting{'s' if len(settings) > 1 else ''} {', '.join(map(str, settings))}"
-    return (f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {plural(seeds, 'seed')}, "
-            f"{plural(num_epochs, 'epoch')} of {steps_per_epoch:,} training env steps per run.")
+    return (
+        f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {plural(seeds, 'seed')}, "
+        f"{plural(num_epochs, 'epoch')} of {steps_per_epoch:,} training env steps per run."
+    )
 
 
 def num_epochs(episodes: int) -> int:
@@ -189,7 +242,9 @@ def protocol_record(env: str, episodes: int, train_steps_per_epoch: int, test_ep
         budget_from_paper=p.from_paper,
         domain_config=dict(p.config),  # the domain's TrainConfig defaults (PROTOCOL.config; --set wins)
         exploration_fraction=p.exploration_fraction,  # epsilon_decay_steps = this x the run's env steps (None: fixed)
-        note=("Epochs are step-based: each is train_steps_per_epoch env steps (about "
-              f"{EPISODES_PER_EPOCH} episodes of the typical length) then test_episodes greedy test "
-              "episodes; metrics.csv records the training episodes actually finished."),
+        note=(
+            "Epochs are step-based: each is train_steps_per_epoch env steps (about "
+            f"{EPISODES_PER_EPOCH} episodes of the typical length) then test_episodes greedy test "
+            "episodes; metrics.csv records the training episodes actually finished."
+        ),
     )

@@ -25,8 +25,15 @@ def _clock(seconds: float) -> str:
 class Progress:
     """Epochs done, recent test return and env-steps/s of one agent's grid of runs."""
 
-    def __init__(self, label: str, num_runs: int, num_epochs: int, steps_per_epoch: int,
-                 stream: TextIO | None = None, interval: float | None = None) -> None:
+    def __init__(
+        self,
+        label: str,
+        num_runs: int,
+        num_epochs: int,
+        steps_per_epoch: int,
+        stream: TextIO | None = None,
+        interval: float | None = None,
+    ) -> None:
         self.label, self.num_runs, self.num_epochs, self.steps_per_epoch = label, num_runs, num_epochs, steps_per_epoch
         self.stream = stream or sys.stderr
         self.tty = getattr(self.stream, "isatty", lambda: False)()
@@ -69,7 +76,7 @@ class Progress:
         complete = int(self.done[started].min()) if started.any() else 0
         recent = np.nan
         if complete:  # mean over the started runs of their last 5 complete epochs
-            recent = float(np.nanmean(self.returns[started, max(0, complete - 5):complete]))
+            recent = float(np.nanmean(self.returns[started, max(0, complete - 5) : complete]))
         new = epochs - self.first
         rate = new * self.steps_per_epoch / max(elapsed, 1e-9)
         eta = elapsed / new * (total - epochs) if new else float("nan")

@@ -31,6 +31,7 @@ MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
 FPS = 20
 DPI = 64
 
+
 def bars_title(agent: Agent) -> str:
     """What the bars show, from what the arbitrator declares (`gracias_jax.arbitrators.base`)."""
     arbitrator = agent.arbitrator
@@ -41,8 +42,12 @@ def bars_title(agent: Agent) -> str:
     return f"{arbitrator.label} arbitrator's weights w"
 
 
-def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[str, Any] | None = None,
-                  ) -> Callable[[Any, Any, jax.Array], dict[str, Any]]:
+def make_recorder(
+    agent: Agent,
+    env: Any,
+    horizon: int,
+    compiler_options: dict[str, Any] | None = None,
+) -> Callable[[Any, Any, jax.Array], dict[str, Any]]:
     """recorder(learners, env_params, key) -> one greedy episode from a reset, as numpy arrays.
 
     The episode is `horizon` steps in one jitted scan (compiled once, by default
@@ -77,14 +82,24 @@ def make_recorder(agent: Agent, env: Any, horizon: int, compiler_options: dict[s
         states, w, rewards, done = run(learners, env_params, key)
         done = np.asarray(done)
         length = int(np.argmax(done)) + 1 if done.any() else horizon
-        return dict(states=jax.tree.map(lambda x: np.asarray(x)[: length + 1], states),
-                    w=np.asarray(w)[:length], rewards=np.asarray(rewards)[:length], length=length)
+        return dict(
+            states=jax.tree.map(lambda x: np.asarray(x)[: length + 1], states),
+            w=np.asarray(w)[:length],
+            rewards=np.asarray(rewards)[:length],
+            length=length,
+        )
 
     return recorder
 
 
-def record_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array,
-                   compiler_options: dict[str, Any] | None = None) -> dict[str, Any]:
+def record_episode(
+    agent: Agent,
+    env: Any,
+    learners: Any,
+    env_params: Any,
+    key: jax.Array,
+    compiler_options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """One greedy episode of `agent` on `env_params` (see `make_recorder`), up to `max_steps_in_episode`;
     on host games that show a screen (`env.screen`), `record_host_episode`'s."""
     if hasattr(env, "screen"):
@@ -93,8 +108,9 @@ def record_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: 
     return make_recorder(agent, env, horizon, compiler_options)(learners, env_params, key)
 
 
-def record_host_episode(agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array,
-                        max_frames: int = MAX_FRAMES) -> dict[str, Any]:
+def record_host_episode(
+    agent: Agent, env: Any, learners: Any, env_params: Any, key: jax.Array, max_frames: int = MAX_FRAMES
+) -> dict[str, Any]:
     """One greedy episode of game 0 of a host-games env (its `num_envs` games all play; game 0 is recorded)
     up to its first end or `env.episode_cap` steps, one jitted act and one env step per Python step.
 
@@ -145,16 +161,33 @@ def bar_labels(agent: Agent, env: Any) -> tuple[str, ...]:
     return ("monolithic",) if agent.num_modules == 1 else tuple(f"w{i}" for i in range(agent.num_modules))
 
 
-def write_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, learners: Any, key: jax.Array,
-                      path: str, title: str = "", max_frames: int = MAX_FRAMES,
-                      compiler_options: dict[str, Any] | None = None) -> str:
+def write_rollout_gif(
+    env_name: str,
+    env: Any,
+    params: Any,
+    agent: Agent,
+    learners: Any,
+    key: jax.Array,
+    path: str,
+    title: str = "",
+    max_frames: int = MAX_FRAMES,
+    compiler_options: dict[str, Any] | None = None,
+) -> str:
     """Record one greedy episode of `agent` (with `learners`, one run's) on `params`; write it as a GIF at `path`."""
     episode = record_episode(agent, env, learners, params, key, compiler_options)
     return draw_rollout_gif(env_name, env, params, agent, episode, path, title, max_frames)
 
 
-def draw_rollout_gif(env_name: str, env: Any, params: Any, agent: Agent, episode: dict[str, Any], path: str,
-                     title: str = "", max_frames: int = MAX_FRAMES) -> str:
+def draw_rollout_gif(
+    env_name: str,
+    env: Any,
+    params: Any,
+    agent: Agent,
+    episode: dict[str, Any],
+    path: str,
+    title: str = "",
+    max_frames: int = MAX_FRAMES,
+) -> str:
     """Write a recorded episode (from `make_recorder`) as a GIF at `path`; returns `path`.
 
     Each frame shows the state as `envs.draw` draws it, and w as bars: the

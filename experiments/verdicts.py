@@ -15,19 +15,19 @@ CONFIRMED, NOT_CONFIRMED, UNCLEAR = "confirmed", "not confirmed", "unclear"
 
 WORDS = {
     "above / below": "the difference of the seed means exceeds two standard errors of the difference "
-                     "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd); 'within noise' otherwise",
+    "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd); 'within noise' otherwise",
     "as good as": "A is below B by less than the equivalence margin, shown: (mean B - mean A) plus two standard "
-                  "errors is below the margin, a tenth of the setting's return range (the span of every "
-                  "agent's seed-mean test-return curve in that setting); 'not as good' when A is below B by more "
-                  "than two standard errors; unclear otherwise (neither shown small nor shown large)",
+    "errors is below the margin, a tenth of the setting's return range (the span of every "
+    "agent's seed-mean test-return curve in that setting); 'not as good' when A is below B by more "
+    "than two standard errors; unclear otherwise (neither shown small nor shown large)",
     "the best": "the highest seed mean, above every other agent's by more than two standard errors; 'tied for "
-                "the best' when within noise of another",
+    "the best' when within noise of another",
     "learns": "the final return is above the random policy's by more than two standard errors",
     "every seed": "tested per seed: each seed's mean over the final window is above the other number by more "
-                  "than two standard errors of that seed's window (its epochs' sd over sqrt of their count)",
+    "than two standard errors of that seed's window (its epochs' sd over sqrt of their count)",
     "still rising / flat / falling": "each seed's least-squares slope over the run's second half, mean over "
-                                     "seeds: above 0 by more than two standard errors (rising), below (falling), "
-                                     "within (flat)",
+    "seeds: above 0 by more than two standard errors (rising), below (falling), "
+    "within (flat)",
 }
 
 
@@ -96,7 +96,7 @@ def every_seed_above(windows: np.ndarray, threshold: float) -> list[bool]:
 
 def last_half_slopes(curves: np.ndarray) -> np.ndarray:
     """Each seed's least-squares slope over the second half of its curve ([seeds, epochs]), per 100 epochs."""
-    half = np.asarray(curves, float)[:, curves.shape[1] // 2:]
+    half = np.asarray(curves, float)[:, curves.shape[1] // 2 :]
     x = np.arange(half.shape[1])
     return np.array([np.polyfit(x, y, 1)[0] * 100 for y in half])
 

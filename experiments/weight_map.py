@@ -31,7 +31,8 @@ def make_rollout(agent: Any, env: Any, episodes: int, horizon: int) -> Callable[
             w, action = jax.vmap(agent.act, (None, 0, None, None))(learners, obs, k_act, 0.0)
             position = jax.vmap(env.agent_position)(states)
             obs, states, _, terminated, truncated, _ = jax.vmap(env.step, (0, 0, 0, None))(
-                jax.random.split(k_env, episodes), states, action, env_params)
+                jax.random.split(k_env, episodes), states, action, env_params
+            )
             return (obs, states, alive & ~(terminated | truncated)), (position, w, alive)
 
         alive = jnp.ones((episodes,), bool)
@@ -41,17 +42,29 @@ def make_rollout(agent: Any, env: Any, episodes: int, horizon: int) -> Callable[
     return rollout
 
 
-def rollout_runs(agent: Any, env: Any, learners: Any, params: Any, keys: jax.Array, episodes: int,
-                 horizon: int, compiler_options: dict[str, Any] | None = None,
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rollout_runs(
+    agent: Any,
+    env: Any,
+    learners: Any,
+    params: Any,
+    keys: jax.Array,
+    episodes: int,
+    horizon: int,
+    compiler_options: dict[str, Any] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Greedy rollouts of every run (leading axis of `learners`, `params`, `keys`), one jitted call."""
     rollout = jax.jit(jax.vmap(make_rollout(agent, env, episodes, horizon)), compiler_options=compiler_options)
     positions, weights, alive = rollout(learners, params, keys)
     return np.asarray(positions), np.asarray(weights), np.asarray(alive)
 
 
-def bin_weights(positions: np.ndarray, weights: np.ndarray, alive: np.ndarray,
-                bounds: tuple[float, float, float, float], bins: int = 25) -> tuple[np.ndarray, np.ndarray]:
+def bin_weights(
+    positions: np.ndarray,
+    weights: np.ndarray,
+    alive: np.ndarray,
+    bounds: tuple[float, float, float, float],
+    bins: int = 25,
+) -> tuple[np.ndarray, np.ndarray]:
     """Mean weight per bin: (mean [K, bins_y, bins_x] with NaN where unvisited, visits [bins_y, bins_x])."""
     x0, x1, y0, y1 = bounds
     mask = alive.reshape(-1).astype(bool)
@@ -75,9 +88,14 @@ def visited_bounds(positions: np.ndarray, alive: np.ndarray) -> tuple[float, flo
     return (float(lo[0] - pad[0]), float(hi[0] + pad[0]), float(lo[1] - pad[1]), float(hi[1] + pad[1]))
 
 
-def plot_weight_map(path: str, maps: dict[int, np.ndarray], module_names: tuple[str, ...],
-                    bounds: tuple[float, float, float, float], title: str,
-                    walls: list[tuple[float, float, float, float]] = ()) -> str:
+def plot_weight_map(
+    path: str,
+    maps: dict[int, np.ndarray],
+    module_names: tuple[str, ...],
+    bounds: tuple[float, float, float, float],
+    title: str,
+    walls: list[tuple[float, float, float, float]] = (),
+) -> str:
     """One panel per (setting row, module column): the mean weight in [0, 1] over positions."""
     import matplotlib
 
@@ -87,15 +105,23 @@ def plot_weight_map(path: str, maps: dict[int, np.ndarray], module_names: tuple[
 
     settings = sorted(maps)
     rows, cols = len(settings), len(module_names)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols + 0.8, 3.0 * rows + 0.6), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(3.2 * cols + 0.8, 3.0 * rows + 0.6), squeeze=False, constrained_layout=True
+    )
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad="white")
     image = None
     for r, setting in enumerate(settings):
         for c, name in enumerate(module_names):
             ax = axes[r, c]
-            image = ax.imshow(np.ma.masked_invalid(maps[setting][c]), origin="lower", extent=bounds,
-                              vmin=0.0, vmax=1.0, cmap=cmap, interpolation="nearest")
+            image = ax.imshow(
+                np.ma.masked_invalid(maps[setting][c]),
+                origin="lower",
+                extent=bounds,
+                vmin=0.0,
+                vmax=1.0,
+                cmap=cmap,
+                interpolation="nearest",
+            )
             for x0, y0, x1, y1 in walls:
                 ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="0.3", lw=0.8))
             ax.set_xlim(bounds[0], bounds[1])

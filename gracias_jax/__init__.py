@@ -15,8 +15,13 @@ import importlib.util
 from typing import TYPE_CHECKING, Any
 
 _EXPORTS = {
-    "AGENTS": "agents", "LOW_LR_PRESET": "config", "TrainConfig": "config", "make_config": "config",
-    "make_trainer": "families", "Trainer": "loop", "TrainerFamily": "loop",
+    "AGENTS": "agents",
+    "LOW_LR_PRESET": "config",
+    "TrainConfig": "config",
+    "make_config": "config",
+    "make_trainer": "families",
+    "Trainer": "loop",
+    "TrainerFamily": "loop",
     "Learners": "agent",
 }
 

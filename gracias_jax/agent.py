@@ -62,8 +62,9 @@ class Agent:
         hook = getattr(self.env, "preference", None)
         return None if hook is None else hook(env_params)
 
-    def act(self, learners: Learners, obs: Any, key: jax.Array, epsilon: jax.Array,
-            preference: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+    def act(
+        self, learners: Learners, obs: Any, key: jax.Array, epsilon: jax.Array, preference: jax.Array | None = None
+    ) -> tuple[jax.Array, jax.Array]:
         """(w [K], action) for one state; epsilon = 0 is the greedy test policy. `preference` (`self.preference`)
         reaches the arbitrator alone, never the modules."""
         q = self.modules.q_values(learners.modules.params, self.module_obs(obs))  # [K, A]
@@ -104,8 +105,9 @@ def module_rewards_for(config: TrainConfig, env: Any) -> Callable[[jax.Array, ja
 
 def check_frozen_modules(config: TrainConfig, env: Any, num_modules: int) -> None:
     if config.frozen_modules and len(config.frozen_modules) != num_modules:
-        raise ValueError(f"frozen_modules has {len(config.frozen_modules)} entries; {env.name} has {num_modules} "
-                         "modules.")
+        raise ValueError(
+            f"frozen_modules has {len(config.frozen_modules)} entries; {env.name} has {num_modules} modules."
+        )
 
 
 def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
@@ -124,8 +126,13 @@ def make_agent(config: TrainConfig, env: Any, example_obs: Any) -> Agent:
 
 
 def make_learners(
-    config: TrainConfig, env: Any, num_modules: int, obs_dim: int, arbitrator_dim: int,
-    nets: dict[str, Any] | None = None, obs_shape: tuple[int, ...] = (),
+    config: TrainConfig,
+    env: Any,
+    num_modules: int,
+    obs_dim: int,
+    arbitrator_dim: int,
+    nets: dict[str, Any] | None = None,
+    obs_shape: tuple[int, ...] = (),
 ) -> tuple[QLearner, Arbitrator]:
     """(the K module Q-learners, the arbitrator of `config`).
 
@@ -139,17 +146,25 @@ def make_learners(
     module_lr, _, _ = learning_rates(c)
     module_hidden = () if nets else c.module_hidden
     modules = QLearner(
-        num_nets=k, obs_dim=obs_dim, num_actions=env.num_actions, hidden=module_hidden,
-        learning_rate=module_lr, target_update_period=c.target_update_period,
-        trainable=tuple(not f for f in c.frozen_modules), network=nets.get("module"), obs_shape=obs_shape,
+        num_nets=k,
+        obs_dim=obs_dim,
+        num_actions=env.num_actions,
+        hidden=module_hidden,
+        learning_rate=module_lr,
+        target_update_period=c.target_update_period,
+        trainable=tuple(not f for f in c.frozen_modules),
+        network=nets.get("module"),
+        obs_shape=obs_shape,
     )
     return modules, arbitrators.make(arbitrator_name(c), c, k, arbitrator_dim, nets, obs_shape)
 
 
 def init_learners(agent: Agent, k_modules: jax.Array, k_arbitrator: jax.Array, pretrained: dict[int, Any]) -> Learners:
     if agent.param_rng is not None:  # reseed from the keys: the same layout of keys for every agent
-        k_modules, k_arbitrator = (jax.random.wrap_key_data(jax.random.bits(k, (4,), jnp.uint32), impl=agent.param_rng)
-                                   for k in (k_modules, k_arbitrator))
+        k_modules, k_arbitrator = (
+            jax.random.wrap_key_data(jax.random.bits(k, (4,), jnp.uint32), impl=agent.param_rng)
+            for k in (k_modules, k_arbitrator)
+        )
     modules = agent.modules.init(k_modules)
     for index, params in pretrained.items():
         modules = agent.modules.with_params(modules, index, params)

@@ -64,17 +64,20 @@ class AgentSpec:
         return env_modules if self.modules == "env" else 1
 
 
-AGENTS: dict[str, AgentSpec] = {a.name: a for a in (
-    AgentSpec("gracias", "GRACIAS", "env", None, "tab:red"),
-    AgentSpec("gracias_td3", "GRACIAS (TD3)", "env", "td3", "tab:brown", base="gracias"),
-    AgentSpec("gracias_sac", "GRACIAS (SAC)", "env", "sac", "tab:pink", base="gracias"),
-    AgentSpec("gmq", "GM-Q", "env", "equal", "tab:blue"),
-    AgentSpec("arbiq", "Arbi-Q", "env", "arbiq", "tab:green"),
-    AgentSpec("ddqn", "DDQN", "full", "equal", "tab:purple"),
-    # GRACIAS "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D).
-    AgentSpec("gracias_lfs", "GRACIAS-LFS", "env", None, "tab:orange", base="gracias", from_scratch=True),
-    AgentSpec("solo", "solo", "one", "equal", "k", in_sweep=False),
-)}
+AGENTS: dict[str, AgentSpec] = {
+    a.name: a
+    for a in (
+        AgentSpec("gracias", "GRACIAS", "env", None, "tab:red"),
+        AgentSpec("gracias_td3", "GRACIAS (TD3)", "env", "td3", "tab:brown", base="gracias"),
+        AgentSpec("gracias_sac", "GRACIAS (SAC)", "env", "sac", "tab:pink", base="gracias"),
+        AgentSpec("gmq", "GM-Q", "env", "equal", "tab:blue"),
+        AgentSpec("arbiq", "Arbi-Q", "env", "arbiq", "tab:green"),
+        AgentSpec("ddqn", "DDQN", "full", "equal", "tab:purple"),
+        # GRACIAS "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D).
+        AgentSpec("gracias_lfs", "GRACIAS-LFS", "env", None, "tab:orange", base="gracias", from_scratch=True),
+        AgentSpec("solo", "solo", "one", "equal", "k", in_sweep=False),
+    )
+}
 
 LIBRARY_AGENTS = tuple(n for n, a in AGENTS.items() if a.base is None)  # what `TrainConfig.agent` takes
 SWEEP_AGENTS = tuple(n for n, a in AGENTS.items() if a.in_sweep)  # what the sweep's --agents takes

@@ -45,9 +45,13 @@ from gracias_jax.networks import NATURE_CONV, NATURE_DENSE
 MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 
 
-def make_cnn_agent(config: TrainConfig, env: Any, conv: Sequence[Sequence[int]] = NATURE_CONV,
-                   dense: int = NATURE_DENSE,
-                   lax_conv: bool = False) -> Agent:
+def make_cnn_agent(
+    config: TrainConfig,
+    env: Any,
+    conv: Sequence[Sequence[int]] = NATURE_CONV,
+    dense: int = NATURE_DENSE,
+    lax_conv: bool = False,
+) -> Agent:
     """`agent.Agent` with CNN learners, each on the whole stacked screen: its `act` picks
     a* = argmax_a sum_i w_i Q_i for one game. `lax_conv`: every torso uses `nn.Conv` instead of
     `SliceConv` (same parameters)."""
@@ -66,8 +70,14 @@ def make_cnn_agent(config: TrainConfig, env: Any, conv: Sequence[Sequence[int]] 
 
 
 def ale_seams(
-    config: TrainConfig, env: Any, test_env: Any = None, *, max_test_steps: int = MAX_TEST_STEPS,
-    global_reward_scale: float = 1.0, conv: Sequence[Sequence[int]] = NATURE_CONV, dense: int = NATURE_DENSE,
+    config: TrainConfig,
+    env: Any,
+    test_env: Any = None,
+    *,
+    max_test_steps: int = MAX_TEST_STEPS,
+    global_reward_scale: float = 1.0,
+    conv: Sequence[Sequence[int]] = NATURE_CONV,
+    dense: int = NATURE_DENSE,
     lax_conv: bool = False,
     verbose: bool = True,
 ) -> tuple[Agent, FrameReplay, BatchedGames]:

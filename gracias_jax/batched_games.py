@@ -73,11 +73,13 @@ class BatchedGames:
     def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> GamesRunner:
         return GamesRunner(learners, memory, env_state, key)
 
-    def act_and_step(self, agent: Agent, runner: GamesRunner, k_act: jax.Array, k_env: jax.Array,
-                     epsilon: jax.Array, env_params: Any) -> tuple[GamesRunner, Step, dict[str, jax.Array]]:
+    def act_and_step(
+        self, agent: Agent, runner: GamesRunner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array, env_params: Any
+    ) -> tuple[GamesRunner, Step, dict[str, jax.Array]]:
         obs = self.env.get_obs(runner.env_state)  # the env's own views of its current observations
         w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
-            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon, agent.preference(env_params))
+            runner.learners, obs, jax.random.split(k_act, self.num_games), epsilon, agent.preference(env_params)
+        )
         next_obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
         step = self.transition(obs, w, action, r, terminated, next_obs, info)
         done = terminated | truncated
@@ -88,8 +90,16 @@ class BatchedGames:
         )
         return runner.replace(env_state=env_state), step, stats
 
-    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
-                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
+    def transition(
+        self,
+        obs: Any,
+        w: jax.Array,
+        action: jax.Array,
+        r: jax.Array,
+        terminated: jax.Array,
+        next_obs: Any,
+        info: dict[str, jax.Array],
+    ) -> Step:
         """What the replay stores of a vector step, for games that auto-reset on the next step (ALE's):
         the next observation is the new game's first after an auto-reset, so the reset step is marked
         (the frame ring never samples it)."""
@@ -98,8 +108,9 @@ class BatchedGames:
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.test_games.reset(key, env_params)
 
-    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
+    def test_step(
+        self, key: jax.Array, state: Any, action: jax.Array, env_params: Any
+    ) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
         obs, state, r, terminated, truncated, info = self.test_games.step(key, state, action, env_params)
         return obs, state, r, terminated, truncated, info.get("reward_vector")  # the MO games' vector reward
 
@@ -107,5 +118,7 @@ class BatchedGames:
 def check_vector_steps(config: TrainConfig, num_games: int) -> None:
     """An epoch must be whole vector steps of `num_games` env steps (ALE and host games alike)."""
     if config.train_steps_per_epoch % num_games:
-        raise ValueError(f"train_steps_per_epoch {config.train_steps_per_epoch} must be a multiple of the env's "
-                         f"num_envs {num_games} (one vector step = {num_games} env steps).")
+        raise ValueError(
+            f"train_steps_per_epoch {config.train_steps_per_epoch} must be a multiple of the env's "
+            f"num_envs {num_games} (one vector step = {num_games} env steps)."
+        )

@@ -90,8 +90,10 @@ _LAYOUT, _CHECKSUMS = "_layout", "_checksums"
 
 
 def _layout(tree: Any) -> list[list[Any]]:
-    return [[jax.tree_util.keystr(path), list(x.shape), str(x.dtype)]
-            for path, x in jax.tree_util.tree_leaves_with_path(tree)]
+    return [
+        [jax.tree_util.keystr(path), list(x.shape), str(x.dtype)]
+        for path, x in jax.tree_util.tree_leaves_with_path(tree)
+    ]
 
 
 def _checksums(tree: Any) -> list[int]:
@@ -107,8 +109,9 @@ def save_state(directory: str, step: int, state: Any, metadata: dict[str, Any]) 
     savable = _to_savable(state)
     metadata = {**metadata, _LAYOUT: _layout(savable), _CHECKSUMS: _checksums(savable)}
     with _manager(directory) as manager:
-        manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(savable),
-                                                   meta=ocp.args.JsonSave(metadata)))
+        manager.save(
+            step, args=ocp.args.Composite(state=ocp.args.StandardSave(savable), meta=ocp.args.JsonSave(metadata))
+        )
         manager.wait_until_finished()
 
 
@@ -124,8 +127,9 @@ def _quiet_orbax() -> Iterator[None]:
         logger.setLevel(level)
 
 
-def restore_latest_state(directory: str, template: Any,
-                         name: str = "this run") -> tuple[int, Any, dict[str, Any]] | None:
+def restore_latest_state(
+    directory: str, template: Any, name: str = "this run"
+) -> tuple[int, Any, dict[str, Any]] | None:
     """(step, state, metadata) of the latest checkpoint under `directory`, or None if there is none.
 
     `template` (arrays or `jax.ShapeDtypeStruct`s, e.g. from `jax.eval_shape`) gives
@@ -154,21 +158,25 @@ def restore_latest_state(directory: str, template: Any,
         checksums = meta.pop(_CHECKSUMS, None)
         if layout is not None and layout != _layout(wanted):
             difference = _difference(layout, _layout(wanted))
-            raise CheckpointError(f"{where} was written by another configuration ({difference}); "
-                                  f"resume with the flags it was written with, or {restart}")
+            raise CheckpointError(
+                f"{where} was written by another configuration ({difference}); "
+                f"resume with the flags it was written with, or {restart}"
+            )
         try:
             state = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(wanted)))["state"]
         except Exception as e:  # noqa: BLE001
             raise CheckpointError(f"{where} is unreadable or corrupt ({_first_line(e)}); {restart}") from None
     if _layout(state) != _layout(wanted):  # a checkpoint without a layout record: orbax pads or cuts arrays
-        raise CheckpointError(f"{where} holds arrays of other shapes than this configuration's; resume with the "
-                              f"flags it was written with, or {restart}")
+        raise CheckpointError(
+            f"{where} holds arrays of other shapes than this configuration's; resume with the "
+            f"flags it was written with, or {restart}"
+        )
     if checksums is not None and checksums != _checksums(state):
         bad = [path for (path, _, _), a, b in zip(_layout(state), checksums, _checksums(state)) if a != b]
-        raise CheckpointError(f"{where} is corrupt (its data no longer matches the checksums saved with it, e.g. "
-                              f"{bad[0]}); {restart}")
-    state = jax.tree.map(lambda t, x: jax.random.wrap_key_data(x, impl=t.dtype) if _is_key(t)
-                         else x, template, state)
+        raise CheckpointError(
+            f"{where} is corrupt (its data no longer matches the checksums saved with it, e.g. {bad[0]}); {restart}"
+        )
+    state = jax.tree.map(lambda t, x: jax.random.wrap_key_data(x, impl=t.dtype) if _is_key(t) else x, template, state)
     return step, state, meta
 
 

@@ -90,8 +90,12 @@ def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, An
     plain arrays. `pretrained` maps module index -> params already flat [S * R, ...].
     """
     keys, flat_params = flatten_runs(jax.random.key_data(run_keys(seed, num_seeds)), params)
-    return dict(key=keys, params=flat_params, run_id=jnp.arange(keys.shape[0], dtype=jnp.int32),
-                pretrained=dict(pretrained or {}))
+    return dict(
+        key=keys,
+        params=flat_params,
+        run_id=jnp.arange(keys.shape[0], dtype=jnp.int32),
+        pretrained=dict(pretrained or {}),
+    )
 
 
 def _is_key(x: Any) -> bool:
@@ -112,6 +116,7 @@ def typed_keys(tree: Any, like: Any) -> Any:
 def one_run(f: Callable, in_axes: Any = 0) -> Callable:
     """`jax.vmap(f, in_axes)` for a batch of exactly one run, without vmap: host games (ALE, MO-Gymnasium) step
     through host callbacks, which vmap cannot batch."""
+
     def call(*args: Any) -> Any:
         axes = in_axes if isinstance(in_axes, tuple) else (in_axes,) * len(args)
         unbatched = [a if ax is None else jax.tree.map(lambda x: x[0], a) for a, ax in zip(args, axes, strict=True)]
@@ -124,8 +129,13 @@ NewGames = Callable[[Any, Any, jax.Array], Any]  # (runner, env_params, key) -> 
 
 
 def make_runs(
-    config: TrainConfig, env: Any, template: dict[int, Any] | None = None, on_epoch: OnEpoch | None = None,
-    guard: bool = True, test_env: Any = None, trainer_options: dict[str, Any] | None = None,
+    config: TrainConfig,
+    env: Any,
+    template: dict[int, Any] | None = None,
+    on_epoch: OnEpoch | None = None,
+    guard: bool = True,
+    test_env: Any = None,
+    trainer_options: dict[str, Any] | None = None,
     restart: NewGames | None = None,
 ) -> Runs:
     """The batched init and chunk functions of a batch of runs with `config` on `env`.
@@ -170,7 +180,8 @@ def make_runs(
         ) -> tuple[dict[str, Any], Any]:
             def body(carry, e):
                 runners, diverged_at, metrics = batch(guarded_epoch, in_axes=(0, 0, 0, None))(
-                    carry["runners"], carry["diverged_at"], inputs["params"], e)
+                    carry["runners"], carry["diverged_at"], inputs["params"], e
+                )
                 if on_epoch is not None:
                     jax.debug.callback(on_epoch, inputs["run_id"], e, metrics["test_return"])
                 return dict(runners=runners, diverged_at=diverged_at), metrics
@@ -198,6 +209,7 @@ def make_runs(
 
 def tree_bytes(tree: Any) -> int:
     """Bytes of a pytree of arrays or `jax.ShapeDtypeStruct`s."""
+
     def nbytes(x):
         if jnp.issubdtype(x.dtype, jax.dtypes.prng_key):  # a typed key: its raw uint32 data
             x = jax.eval_shape(jax.random.key_data, x)
@@ -216,8 +228,15 @@ def available_bytes(device: Any) -> tuple[int, str]:
     return info.get("MemAvailable", info.get("MemFree", 0)), "host RAM"
 
 
-def check_memory(carry: Any, metrics: Any, num_devices: int, temp_per_device: int = 0, host_copy: bool = False,
-                 available: tuple[int, str] | None = None, label: str = "grid") -> dict[str, int]:
+def check_memory(
+    carry: Any,
+    metrics: Any,
+    num_devices: int,
+    temp_per_device: int = 0,
+    host_copy: bool = False,
+    available: tuple[int, str] | None = None,
+    label: str = "grid",
+) -> dict[str, int]:
     """Fail with a clear message, before allocating, if the grid's state will not fit; returns the estimate.
 
     `carry` / `metrics` are shapes (from `jax.eval_shape`) for the whole padded grid;
@@ -237,7 +256,8 @@ def check_memory(carry: Any, metrics: Any, num_devices: int, temp_per_device: in
             f"{label}: {runs} runs need about {need / gib:.2f} GiB ({replay / gib:.2f} GiB of it replay buffers, "
             f"{replay // max(runs, 1):,} bytes per run) but {free / gib:.2f} GiB is free ({where}"
             f"{'' if shared else f', {num_devices} device(s)'}). Run fewer runs per call (--seeds, --settings), "
-            "use a smaller replay buffer (--set buffer_size=...), or add devices.")
+            "use a smaller replay buffer (--set buffer_size=...), or add devices."
+        )
     return estimate
 
 
@@ -249,8 +269,7 @@ def _to_devices(tree: Any, sharding: NamedSharding) -> Any:
     """Host arrays (the same on every process) -> global arrays split over the mesh's run axis."""
     if jax.process_count() == 1:
         return jax.device_put(tree, sharding)
-    return jax.tree.map(lambda x: jax.make_array_from_callback(np.shape(x), sharding, lambda i: np.asarray(x)[i]),
-                        tree)
+    return jax.tree.map(lambda x: jax.make_array_from_callback(np.shape(x), sharding, lambda i: np.asarray(x)[i]), tree)
 
 
 def _to_host(tree: Any) -> Any:
@@ -262,10 +281,18 @@ def _to_host(tree: Any) -> Any:
 
 
 def run_grid(
-    runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int, devices: list | None = None,
-    on_start: Callable[[int], None] | None = None, compiler_options: dict[str, Any] | None = None,
-    checkpoint_dir: str | None = None, checkpoint_every: int | None = None,
-    on_checkpoint: Callable[[int], None] | None = None, label: str = "grid", compiled: dict[Any, Any] | None = None,
+    runs: Runs,
+    inputs: dict[str, Any],
+    num_settings: int,
+    num_seeds: int,
+    devices: list | None = None,
+    on_start: Callable[[int], None] | None = None,
+    compiler_options: dict[str, Any] | None = None,
+    checkpoint_dir: str | None = None,
+    checkpoint_every: int | None = None,
+    on_checkpoint: Callable[[int], None] | None = None,
+    label: str = "grid",
+    compiled: dict[Any, Any] | None = None,
     restore_games: Callable[[int], bool] | None = None,
 ) -> GridResult:
     """Run every epoch of every run of `inputs`, in chunks of `checkpoint_every` epochs; outputs [S, R, ...].
@@ -296,21 +323,28 @@ def run_grid(
     init = chunks["init"]
 
     def jitted_chunk(length: int) -> Any:  # a jax.jit wrapper
-        return jax.jit(shard_runs(runs.chunk(length), mesh, replicated_argnums=(2,)),
-                       in_shardings=(sharding, sharding, replicated), out_shardings=sharding)
+        return jax.jit(
+            shard_runs(runs.chunk(length), mesh, replicated_argnums=(2,)),
+            in_shardings=(sharding, sharding, replicated),
+            out_shardings=sharding,
+        )
 
     inputs_shape = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), inputs)
     carry_shape = jax.eval_shape(init, inputs_shape)
-    _, chunk_metrics = jax.eval_shape(jitted_chunk(every), carry_shape, inputs_shape, jax.ShapeDtypeStruct((), jnp.int32))
-    metrics_shape = {k: jax.ShapeDtypeStruct((v.shape[0], runs.num_epochs) + v.shape[2:], v.dtype)
-                     for k, v in chunk_metrics.items()}
+    _, chunk_metrics = jax.eval_shape(
+        jitted_chunk(every), carry_shape, inputs_shape, jax.ShapeDtypeStruct((), jnp.int32)
+    )
+    metrics_shape = {
+        k: jax.ShapeDtypeStruct((v.shape[0], runs.num_epochs) + v.shape[2:], v.dtype) for k, v in chunk_metrics.items()
+    }
     host_copy = checkpoint_dir is not None
     check_memory(carry_shape, metrics_shape, len(devices), host_copy=host_copy, label=label)  # before anything
 
     done, compile_s, run_s, saved = 0, 0.0, 0.0, None
     if checkpoint_dir is not None:
-        saved = checkpoint.restore_latest_state(checkpoint_dir, dict(carry=carry_shape, metrics=metrics_shape),
-                                                name=f"run {label}")
+        saved = checkpoint.restore_latest_state(
+            checkpoint_dir, dict(carry=carry_shape, metrics=metrics_shape), name=f"run {label}"
+        )
     if saved is not None:
         done, state, meta = saved
         carry, metrics = state["carry"], {k: np.array(v) for k, v in state["metrics"].items()}
@@ -333,8 +367,11 @@ def run_grid(
         compiled_chunk(min(every, runs.num_epochs - done))  # compile (and check memory) before allocating
         device_inputs = _to_devices(inputs, sharding)
         # a restored carry's keys come back typed (`checkpoint` wraps them by the template): on the devices as raw data
-        carry = typed_keys(_to_devices(raw_keys(carry), sharding), carry_shape) if saved is not None else init(
-            device_inputs)
+        carry = (
+            typed_keys(_to_devices(raw_keys(carry), sharding), carry_shape)
+            if saved is not None
+            else init(device_inputs)
+        )
         if saved is not None and runs.restart is not None and not (restore_games and restore_games(done)):
             carry = jax.jit(runs.restart)(carry, device_inputs, np.int32(done))
     resumed_at = done
@@ -346,13 +383,17 @@ def run_grid(
         carry, new = jax.block_until_ready(compiled_chunk(length)(carry, device_inputs, np.int32(done)))
         run_s += time.perf_counter() - begin
         for k, v in _to_host(new).items():
-            metrics[k][:, done:done + length] = v
+            metrics[k][:, done : done + length] = v
         done += length
         if np.all(_to_host(carry["diverged_at"])[:total] >= 0):
             done = runs.num_epochs  # every run was stopped: its later epochs would only be frozen NaN rows
         if checkpoint_dir is not None:
-            checkpoint.save_state(checkpoint_dir, done, dict(carry=_to_host(carry), metrics=metrics),
-                                  dict(epoch=done, num_epochs=runs.num_epochs, compile_s=compile_s, run_s=run_s))
+            checkpoint.save_state(
+                checkpoint_dir,
+                done,
+                dict(carry=_to_host(carry), metrics=metrics),
+                dict(epoch=done, num_epochs=runs.num_epochs, compile_s=compile_s, run_s=run_s),
+            )
             if on_checkpoint is not None:
                 on_checkpoint(done)
     carry = _to_host(dict(learners=carry["runners"].learners, diverged_at=carry["diverged_at"]))  # not the replay
@@ -360,4 +401,3 @@ def run_grid(
     metrics = unflatten_runs(metrics, num_settings, num_seeds)
     diverged_at = unflatten_runs(carry["diverged_at"], num_settings, num_seeds)
     return GridResult(metrics, learners, diverged_at, compile_s, run_s, resumed_at)
-

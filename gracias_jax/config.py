@@ -201,8 +201,10 @@ def make_config(**overrides: Any) -> TrainConfig:
     unknown = sorted(given_key for key, (given_key, _) in given.items() if not known(key))
     if unknown:
         valid = shared_names + [f"{name}.{f}" for name, own in settings.items() for f in own]
-        raise ValueError(f"Unknown config key(s) {unknown}; valid keys: {', '.join(sorted(valid))} (an arbitrator's "
-                         "own: <arbitrator>.<field>, declared with gracias_jax.arbitrators.register(..., fields=)).")
+        raise ValueError(
+            f"Unknown config key(s) {unknown}; valid keys: {', '.join(sorted(valid))} (an arbitrator's "
+            "own: <arbitrator>.<field>, declared with gracias_jax.arbitrators.register(..., fields=))."
+        )
     shared = {key: value for key, (_, value) in given.items() if "." not in key}
     own: dict[str, dict[str, Any]] = {name: {} for name in settings}
     for key, (given_key, value) in given.items():
@@ -248,19 +250,28 @@ def _nested(value: Any) -> dict[str, dict[str, Any]]:
     """`arbitrators=` as {name: {field: value}}: a record's JSON object, or a config's own (dataclasses)."""
     if value is None:
         return {}
-    if not isinstance(value, Mapping) or not all(isinstance(v, Mapping) or dataclasses.is_dataclass(v)
-                                                 for v in value.values()):
-        raise ValueError(f"{_PREFIX}arbitrators must map each arbitrator to its settings {{field: value}}, "
-                         f"got {value!r}.")
-    return {str(name): {f.name: getattr(v, f.name) for f in dataclasses.fields(v)} if dataclasses.is_dataclass(v)
-            else dict(v) for name, v in value.items()}
+    if not isinstance(value, Mapping) or not all(
+        isinstance(v, Mapping) or dataclasses.is_dataclass(v) for v in value.values()
+    ):
+        raise ValueError(
+            f"{_PREFIX}arbitrators must map each arbitrator to its settings {{field: value}}, got {value!r}."
+        )
+    return {
+        str(name): {f.name: getattr(v, f.name) for f in dataclasses.fields(v)}
+        if dataclasses.is_dataclass(v)
+        else dict(v)
+        for name, v in value.items()
+    }
 
 
 def _by_field(overrides: dict[str, Any]) -> dict[str, tuple[str, Any]]:
     """The field each key names (`canonical_key`) -> (the key as given, its value); a one-line ValueError where
     two keys name one field."""
-    out = {f"{name}.{field}": (f"{name}.{field}", value)
-           for name, own in _nested(overrides.get("arbitrators")).items() for field, value in own.items()}
+    out = {
+        f"{name}.{field}": (f"{name}.{field}", value)
+        for name, own in _nested(overrides.get("arbitrators")).items()
+        for field, value in own.items()
+    }
     flat: dict[str, tuple[str, Any]] = {}
     for key, value in overrides.items():
         if key == "arbitrators":
@@ -274,14 +285,13 @@ def _by_field(overrides: dict[str, Any]) -> dict[str, tuple[str, Any]]:
 
 def _check_relations(c: TrainConfig) -> None:
     """What no single field's range can say."""
+
     def fail(msg: str) -> None:
         raise ValueError(f"{_PREFIX}{msg}")
 
     if c.batch_size > c.buffer_size:
         fail(f"batch_size {c.batch_size} is larger than buffer_size {c.buffer_size}.")
-    if c.lr_schedule == "two_timescale" and not (
-        0.5 < c.module_lr_exponent < c.arbitrator_lr_exponent <= 1
-    ):
+    if c.lr_schedule == "two_timescale" and not (0.5 < c.module_lr_exponent < c.arbitrator_lr_exponent <= 1):
         fail(
             "two_timescale needs 0.5 < module_lr_exponent < arbitrator_lr_exponent <= 1 "
             "(paper Assumption 1: rates sum to infinity, squares converge, arbitrator/module -> 0); "
@@ -297,5 +307,7 @@ def _check_relations(c: TrainConfig) -> None:
         fail(f"arbitrator {c.arbitrator!r} applies to agent {choosers}; agent {c.agent!r} has its own.")
     if agent.modules != "env" and any(c.frozen_modules):
         modular = [a for a in LIBRARY_AGENTS if AGENTS[a].modules == "env"]
-        fail(f"agent {c.agent!r} has a single learner; frozen_modules applies to {', '.join(modular[:-1])} and "
-             f"{modular[-1]}.")
+        fail(
+            f"agent {c.agent!r} has a single learner; frozen_modules applies to {', '.join(modular[:-1])} and "
+            f"{modular[-1]}."
+        )

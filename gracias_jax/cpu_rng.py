@@ -42,13 +42,17 @@ def unroll_threefry_on_cpu() -> bool:
     try:
         from jax._src.interpreters import mlir
         from jax._src.random import threefry2x32
+
         primitive, rule = threefry2x32.threefry2x32_p, threefry2x32._threefry2x32_lowering_rule
         register = mlir.register_lowering
     except (ImportError, AttributeError) as e:
         warnings.warn(
             f"gracias_jax.cpu_rng: jax {jax.__version__} moved the Threefry lowering this module replaces on the "
             f"CPU ({e}); using JAX's own (same numbers, slower CPU steps). Update gracias_jax/cpu_rng.py for this "
-            f"JAX, or set {ENV_VAR}=0 to silence this.", RuntimeWarning, stacklevel=2)
+            f"JAX, or set {ENV_VAR}=0 to silence this.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         _done = False
         return _done
     register(primitive, rule, platform="cpu", inline=False)

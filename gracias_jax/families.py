@@ -47,13 +47,16 @@ def of(env: Any) -> TrainerFamily:
         return family
     if family not in _TABLE:
         name = env.__name__ if isinstance(env, type) else type(env).__name__
-        raise ValueError(f"{name}.trainer_family is {family!r}; known: {', '.join(sorted(_TABLE))} "
-                         "(add one with gracias_jax.families.register).")
+        raise ValueError(
+            f"{name}.trainer_family is {family!r}; known: {', '.join(sorted(_TABLE))} "
+            "(add one with gracias_jax.families.register)."
+        )
     return _TABLE[family]
 
 
-def make_trainer(config: TrainConfig, env: Any, *, test_env: Any = None, pretrained: dict[int, Any] | None = None,
-                 **options: Any) -> Trainer:
+def make_trainer(
+    config: TrainConfig, env: Any, *, test_env: Any = None, pretrained: dict[int, Any] | None = None, **options: Any
+) -> Trainer:
     """The `Trainer` of `config.agent` on `env`, for every domain: the seams of the env's family.
 
     `test_env`: the env of the test games (ALE and host families; ALE builds one with

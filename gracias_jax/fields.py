@@ -79,10 +79,21 @@ def _range(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> 
     return ""
 
 
-def bounded(default: Any = dataclasses.MISSING, *, kind: Any = float, lo: float | None = None,
-            hi: float | None = None, lo_open: bool = False, hi_open: bool = False, choices: tuple = (),
-            optional: str = "", paper: Any = None, columns: int | None = None, pytree_node: bool | None = None,
-            default_factory: Any = dataclasses.MISSING) -> Any:
+def bounded(
+    default: Any = dataclasses.MISSING,
+    *,
+    kind: Any = float,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple = (),
+    optional: str = "",
+    paper: Any = None,
+    columns: int | None = None,
+    pytree_node: bool | None = None,
+    default_factory: Any = dataclasses.MISSING,
+) -> Any:
     """A dataclass field whose metadata declares what it accepts (see `Check`)."""
     metadata: dict[str, Any] = {"check": Check(kind, lo, hi, lo_open, hi_open, choices, optional, paper, columns)}
     if pytree_node is not None:
@@ -187,8 +198,9 @@ def validate(obj: Any, prefix: str = "") -> None:
             raise FieldError(f"{prefix}{e}") from None
 
 
-def checked_values(cls: Any, values: dict[str, Any], prefix: str = "",
-                   declared: dict[str, Check] | None = None) -> dict[str, Any]:
+def checked_values(
+    cls: Any, values: dict[str, Any], prefix: str = "", declared: dict[str, Check] | None = None
+) -> dict[str, Any]:
     """`values` (field -> value) with each checked field's value checked and normalised; others untouched.
     The checks are `cls`'s declared ones (`checks(cls)`) unless `declared` gives them."""
     declared = checks(cls) if declared is None else declared

@@ -31,21 +31,33 @@ class FlatReplay:
         """What one transition stores."""
         agent = self.agent
         item = dict(
-            module_obs=agent.module_obs(step.obs), next_module_obs=agent.module_obs(step.next_obs),
-            action=step.action.astype(jnp.int32), module_rewards=agent.module_rewards(step.reward, step.module_rewards),
+            module_obs=agent.module_obs(step.obs),
+            next_module_obs=agent.module_obs(step.next_obs),
+            action=step.action.astype(jnp.int32),
+            module_rewards=agent.module_rewards(step.reward, step.module_rewards),
             terminated=step.terminated.astype(jnp.float32),
         )
         if agent.arbitrator.learns:
-            item.update(arb_obs=step.obs.arbitrator, next_arb_obs=step.next_obs.arbitrator, reward=step.reward,
-                        weights=step.weights)
+            item.update(
+                arb_obs=step.obs.arbitrator,
+                next_arb_obs=step.next_obs.arbitrator,
+                reward=step.reward,
+                weights=step.weights,
+            )
         return item
 
     def init(self, first_obs: Any) -> replay.Replay:
         if self.batched:  # the store is shaped by one game's observation
             first_obs = jax.tree.map(lambda x: x[0], first_obs)
-        example = Step(obs=first_obs, weights=jnp.zeros((self.agent.num_modules,)), action=jnp.zeros((), jnp.int32),
-                       reward=jnp.zeros((), jnp.float32), module_rewards=jnp.zeros((self.agent.env.num_modules,)),
-                       terminated=jnp.zeros((), bool), next_obs=first_obs)
+        example = Step(
+            obs=first_obs,
+            weights=jnp.zeros((self.agent.num_modules,)),
+            action=jnp.zeros((), jnp.int32),
+            reward=jnp.zeros((), jnp.float32),
+            module_rewards=jnp.zeros((self.agent.env.num_modules,)),
+            terminated=jnp.zeros((), bool),
+            next_obs=first_obs,
+        )
         return replay.init(self.item(example), self.capacity)
 
     def add(self, memory: replay.Replay, step: Step) -> replay.Replay:
@@ -85,9 +97,14 @@ class FlatReplay:
         arbitrator = None
         if self.agent.arbitrator.learns:
             b = replay.gather(memory, index[k])
-            arbitrator = ArbitratorMinibatch(b["arb_obs"], b["weights"], b["reward"], b["terminated"],
-                                             b["next_arb_obs"])
+            arbitrator = ArbitratorMinibatch(
+                b["arb_obs"], b["weights"], b["reward"], b["terminated"], b["next_arb_obs"]
+            )
         return Minibatch(  # module i reads its own phi_i and r_i from its own minibatch
-            obs=data["module_obs"][rows, module], action=data["action"][rows],
-            reward=data["module_rewards"][rows, module], terminated=data["terminated"][rows],
-            next_obs=data["next_module_obs"][rows, module], arbitrator=arbitrator)
+            obs=data["module_obs"][rows, module],
+            action=data["action"][rows],
+            reward=data["module_rewards"][rows, module],
+            terminated=data["terminated"][rows],
+            next_obs=data["next_module_obs"][rows, module],
+            arbitrator=arbitrator,
+        )

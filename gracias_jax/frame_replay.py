@@ -89,15 +89,27 @@ def ring_init(steps: int, first_frames: jax.Array, num_env_modules: int, num_wei
     start = jnp.zeros((steps, e), bool).at[0].set(True)
     zeros = lambda *shape: jnp.zeros((steps, e) + shape, jnp.float32)  # noqa: E731
     return FrameRing(
-        frames=frames, start=start, action=jnp.zeros((steps, e), jnp.int32), reward=zeros(),
-        module_rewards=zeros(num_env_modules), terminated=jnp.zeros((steps, e), bool),
-        weights=zeros(num_weights) if num_weights else None, count=jnp.zeros((), jnp.int32),
+        frames=frames,
+        start=start,
+        action=jnp.zeros((steps, e), jnp.int32),
+        reward=zeros(),
+        module_rewards=zeros(num_env_modules),
+        terminated=jnp.zeros((steps, e), bool),
+        weights=zeros(num_weights) if num_weights else None,
+        count=jnp.zeros((), jnp.int32),
     )
 
 
-def ring_add(ring: FrameRing, next_frames: jax.Array, is_reset_step: jax.Array, action: jax.Array,
-             reward: jax.Array, module_rewards: jax.Array, terminated: jax.Array,
-             weights: jax.Array | None) -> FrameRing:
+def ring_add(
+    ring: FrameRing,
+    next_frames: jax.Array,
+    is_reset_step: jax.Array,
+    action: jax.Array,
+    reward: jax.Array,
+    module_rewards: jax.Array,
+    terminated: jax.Array,
+    weights: jax.Array | None,
+) -> FrameRing:
     """Write one vector step: transition `count` and observation `count + 1` (its newest frame).
 
     `is_reset_step` marks the games ALE reset this step: their transition is not a real one
@@ -167,7 +179,7 @@ def stacks(ring: FrameRing, tau: jax.Array, env: jax.Array) -> tuple[jax.Array, 
     def stack(offset):  # observation tau + offset: frames offset .. offset+3 of the window
         channels = []
         for c in range(STACK):
-            newer_start = jnp.any(starts[..., offset + c + 1: offset + STACK], axis=-1)  # a reset after it
+            newer_start = jnp.any(starts[..., offset + c + 1 : offset + STACK], axis=-1)  # a reset after it
             channels.append(jnp.where(newer_start[..., None, None], 0, frames[..., offset + c, :, :]))
         return jnp.stack(channels, axis=-1).astype(jnp.uint8)
 
@@ -197,8 +209,16 @@ class FrameReplay:
         return ring_init(self.steps, first_obs.full, self.agent.env.num_modules, self.num_weights)
 
     def add(self, ring: FrameRing, step: Step) -> FrameRing:
-        return ring_add(ring, step.next_obs.full, step.is_reset_step, step.action, step.reward, step.module_rewards,
-                        step.terminated, step.weights if self.num_weights else None)
+        return ring_add(
+            ring,
+            step.next_obs.full,
+            step.is_reset_step,
+            step.action,
+            step.reward,
+            step.module_rewards,
+            step.terminated,
+            step.weights if self.num_weights else None,
+        )
 
     def sample(self, ring: FrameRing, key: jax.Array, batch_size: int) -> Minibatch:
         rows = self.agent.num_modules + (self.agent.arbitrator.learns)  # one independent minibatch per learner
@@ -250,20 +270,24 @@ class FrameReplay:
         module_reward = per_module[jnp.arange(k), :, jnp.arange(k)]  # [K, B]: row i, module i
         arbitrator = None
         if self.agent.arbitrator.learns:
-            arbitrator = ArbitratorMinibatch(obs[k], ring.weights[slot[k], game[k]], reward[k], terminated[k],
-                                             next_obs[k])
+            arbitrator = ArbitratorMinibatch(
+                obs[k], ring.weights[slot[k], game[k]], reward[k], terminated[k], next_obs[k]
+            )
         return Minibatch(obs[:k], action[:k], module_reward, terminated[:k], next_obs[:k], arbitrator)
 
 
-def describe_replay(buffer_size: int, num_envs: int, num_env_modules: int, num_weights: int | None,
-                    num_learners: int) -> str:
+def describe_replay(
+    buffer_size: int, num_envs: int, num_env_modules: int, num_weights: int | None, num_learners: int
+) -> str:
     """The line printed before the replay is allocated."""
     b = replay_bytes(buffer_size, num_envs, num_env_modules, num_weights)
     cells = ring_steps(buffer_size, num_envs) * num_envs
     copies = cells * 2 * STACK * FRAME[0] * FRAME[1] * (num_learners + (num_weights is not None))
-    return (f"replay: {ring_steps(buffer_size, num_envs):,} steps x {num_envs} games = {cells:,} slots "
-            f"(buffer_size {buffer_size:,}); estimated {_mb(b['total'])} ({_mb(b['frames'])} frames, "
-            f"every frame once); obs + next-obs stacks per learner would take {_mb(copies)}")
+    return (
+        f"replay: {ring_steps(buffer_size, num_envs):,} steps x {num_envs} games = {cells:,} slots "
+        f"(buffer_size {buffer_size:,}); estimated {_mb(b['total'])} ({_mb(b['frames'])} frames, "
+        f"every frame once); obs + next-obs stacks per learner would take {_mb(copies)}"
+    )
 
 
 def _mb(n: int) -> str:

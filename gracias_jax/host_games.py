@@ -40,8 +40,16 @@ from gracias_jax.replay import Step
 class HostBatchedGames(BatchedGames):
     """`BatchedGames` on a host env with flat observations (`env.get_obs`) and same-step auto-reset."""
 
-    def transition(self, obs: Any, w: jax.Array, action: jax.Array, r: jax.Array, terminated: jax.Array,
-                   next_obs: Any, info: dict[str, jax.Array]) -> Step:
+    def transition(
+        self,
+        obs: Any,
+        w: jax.Array,
+        action: jax.Array,
+        r: jax.Array,
+        terminated: jax.Array,
+        next_obs: Any,
+        info: dict[str, jax.Array],
+    ) -> Step:
         """The game's true last observation is each transition's next one (`next_obs` is after the auto-reset)."""
         return Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
 

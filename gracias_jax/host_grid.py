@@ -31,10 +31,19 @@ from gracias_jax.chunked_grid import GridResult, Runs
 from gracias_jax.grid import unflatten_runs
 
 
-def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_seeds: int,
-                  devices: list | None = None, checkpoint_dir: str | None = None, label: str = "grid",
-                  games: Any = None, on_checkpoint: Callable[[int], None] | None = None,
-                  on_start: Callable[[int], None] | None = None, **options: Any) -> GridResult:
+def run_host_grid(
+    runs: Runs,
+    inputs: dict[str, Any],
+    num_settings: int,
+    num_seeds: int,
+    devices: list | None = None,
+    checkpoint_dir: str | None = None,
+    label: str = "grid",
+    games: Any = None,
+    on_checkpoint: Callable[[int], None] | None = None,
+    on_start: Callable[[int], None] | None = None,
+    **options: Any,
+) -> GridResult:
     """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s.
     `games`: the training env, whose games each checkpoint also saves if it can (`snapshot`). `on_start`
     (the progress clock) is called once, by the first run that trains: the grid's clock, not each run's."""
@@ -48,15 +57,25 @@ def run_host_grid(runs: Runs, inputs: dict[str, Any], num_settings: int, num_see
 
     done: list[GridResult] = []
     for i in range(num_settings * num_seeds):
-        one = jax.tree.map(lambda x, i=i: x[i:i + 1], inputs)
+        one = jax.tree.map(lambda x, i=i: x[i : i + 1], inputs)
         where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
         result = _finished(runs, one, where, label) if where else None
         if result is None:
             saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and resumable(games) else None
-            result = chunked_grid.run_grid(runs, one, 1, 1, list(devices or jax.devices())[:1],
-                                        checkpoint_dir=where and os.path.join(where, "state"), label=label,
-                                        compiled=compiled, on_checkpoint=_after(saved, on_checkpoint),
-                                        restore_games=saved.restore if saved else None, on_start=start_once, **options)
+            result = chunked_grid.run_grid(
+                runs,
+                one,
+                1,
+                1,
+                list(devices or jax.devices())[:1],
+                checkpoint_dir=where and os.path.join(where, "state"),
+                label=label,
+                compiled=compiled,
+                on_checkpoint=_after(saved, on_checkpoint),
+                restore_games=saved.restore if saved else None,
+                on_start=start_once,
+                **options,
+            )
             if where:
                 _keep_final(where, result, runs.num_epochs)
         done.append(result)
@@ -112,8 +131,9 @@ def _after(saved: GameSnapshots | None, then: Callable[[int], None] | None) -> C
 
 def _keep_final(where: str, result: GridResult, num_epochs: int) -> None:
     state = dict(learners=result.learners, metrics=result.metrics, diverged_at=result.diverged_at)
-    checkpoint.save_state(os.path.join(where, "final"), num_epochs, state,
-                          dict(compile_s=result.compile_s, run_s=result.run_s))
+    checkpoint.save_state(
+        os.path.join(where, "final"), num_epochs, state, dict(compile_s=result.compile_s, run_s=result.run_s)
+    )
     shutil.rmtree(os.path.join(where, "state"), ignore_errors=True)
 
 
@@ -126,26 +146,43 @@ def _finished(runs: Runs, one: dict[str, Any], where: str, label: str) -> GridRe
     if saved is None:
         return None
     epoch, state, meta = saved
-    return GridResult({k: np.asarray(v) for k, v in state["metrics"].items()}, state["learners"],
-                      np.asarray(state["diverged_at"]), meta.get("compile_s", 0.0), meta.get("run_s", 0.0), epoch)
+    return GridResult(
+        {k: np.asarray(v) for k, v in state["metrics"].items()},
+        state["learners"],
+        np.asarray(state["diverged_at"]),
+        meta.get("compile_s", 0.0),
+        meta.get("run_s", 0.0),
+        epoch,
+    )
 
 
 def _final_shape(runs: Runs, one: dict[str, Any]) -> dict[str, Any]:
     carry = jax.eval_shape(runs.init, one)
     _, metrics = jax.eval_shape(runs.chunk(1), carry, one, jax.ShapeDtypeStruct((), jnp.int32))
     learners = jax.eval_shape(chunked_grid.raw_keys, carry["runners"].learners)  # as `run_grid` returns them
-    return dict(learners=learners, diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),
-                metrics={k: jax.ShapeDtypeStruct((1, 1, runs.num_epochs) + v.shape[2:], v.dtype)
-                         for k, v in metrics.items()})
+    return dict(
+        learners=learners,
+        diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),
+        metrics={k: jax.ShapeDtypeStruct((1, 1, runs.num_epochs) + v.shape[2:], v.dtype) for k, v in metrics.items()},
+    )
 
 
 def _together(results: list[GridResult], num_settings: int, num_seeds: int) -> GridResult:
     """One run's results ([1, 1, ...], setting-major) as the grid's ([S, R, ...])."""
-    flat: Callable[..., Any] = lambda *xs: np.concatenate([np.asarray(x).reshape((1,) + np.shape(x)[2:])  # noqa: E731
-                                                           for x in xs])
+    flat: Callable[..., Any] = lambda *xs: np.concatenate(
+        [
+            np.asarray(x).reshape((1,) + np.shape(x)[2:])  # noqa: E731
+            for x in xs
+        ]
+    )
     metrics = {k: flat(*(r.metrics[k] for r in results)) for k in results[0].metrics}
     diverged = flat(*(r.diverged_at for r in results))
     learners = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *(r.learners for r in results))
-    return GridResult(unflatten_runs(metrics, num_settings, num_seeds), learners,
-                      unflatten_runs(diverged, num_settings, num_seeds), sum(r.compile_s for r in results),
-                      sum(r.run_s for r in results), min(r.resumed_at for r in results))
+    return GridResult(
+        unflatten_runs(metrics, num_settings, num_seeds),
+        learners,
+        unflatten_runs(diverged, num_settings, num_seeds),
+        sum(r.compile_s for r in results),
+        sum(r.run_s for r in results),
+        min(r.resumed_at for r in results),
+    )

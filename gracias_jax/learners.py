@@ -97,8 +97,9 @@ class QLearner:
         per_net = per_example.mean(axis=1)
         return per_net.sum(), per_net
 
-    def weighted_loss(self, params: Any, target_params: Any, batch: QBatch, importance_weights: jax.Array
-                      ) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
+    def weighted_loss(
+        self, params: Any, target_params: Any, batch: QBatch, importance_weights: jax.Array
+    ) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
         """`loss` with every example's 0.5 td^2 weighed by its importance weight [K, B] (prioritised replay):
         (sum over nets, (per-net weighted mean [K], td [K, B]))."""
         q = self.q_values(params, batch.obs)
@@ -107,7 +108,7 @@ class QLearner:
         td = jax.vmap(jax.vmap(losses.double_q_td))(
             q, batch.action, batch.reward, batch.discount, q_next_target, q_next_online
         )
-        per_net = (importance_weights * 0.5 * td ** 2).mean(axis=1)
+        per_net = (importance_weights * 0.5 * td**2).mean(axis=1)
         return per_net.sum(), (per_net, td)
 
     def update(self, state: QState, batch: QBatch) -> tuple[QState, jax.Array]:
@@ -116,13 +117,15 @@ class QLearner:
             grads, per_net = jax.grad(self.loss, has_aux=True)(state.params, state.target_params, batch)
         return self._step(state, grads), per_net
 
-    def update_weighted(self, state: QState, batch: QBatch, importance_weights: jax.Array
-                        ) -> tuple[QState, jax.Array, jax.Array]:
+    def update_weighted(
+        self, state: QState, batch: QBatch, importance_weights: jax.Array
+    ) -> tuple[QState, jax.Array, jax.Array]:
         """`update` on the importance-weighted loss (prioritised replay, weights [K, B]): (state, per-net weighted
         mean loss [K], td [K, B], each example's TD error y - Q(s, a), whose magnitude is its new priority)."""
         with jax.named_scope("q_loss"):
             grads, (per_net, td) = jax.grad(self.weighted_loss, has_aux=True)(
-                state.params, state.target_params, batch, importance_weights)
+                state.params, state.target_params, batch, importance_weights
+            )
         return self._step(state, grads), per_net, td
 
     def _step(self, state: QState, grads: Any) -> QState:
@@ -224,8 +227,9 @@ class DDPGLearner:
         state, loss, _ = self._update(state, batch, None)
         return state, loss
 
-    def update_weighted(self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array
-                        ) -> tuple[DDPGState, jax.Array, jax.Array]:
+    def update_weighted(
+        self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array
+    ) -> tuple[DDPGState, jax.Array, jax.Array]:
         """`update` with the critic's per-example loss weighed by `importance_weights` [B] (prioritised replay;
         the actor's loss is not weighted): (state, weighted critic loss, td [B] = y - Q(s, w))."""
         state, loss, td = self._update(state, batch, importance_weights)
@@ -233,8 +237,9 @@ class DDPGLearner:
             raise RuntimeError("DDPGLearner._update returned no TD errors for a weighted update.")
         return state, loss, td
 
-    def _update(self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array | None
-                ) -> tuple[DDPGState, jax.Array, jax.Array | None]:
+    def _update(
+        self, state: DDPGState, batch: DDPGBatch, importance_weights: jax.Array | None
+    ) -> tuple[DDPGState, jax.Array, jax.Array | None]:
         with jax.named_scope("ddpg_targets"):
             next_w = self.actor.apply(state.target_actor, batch.next_obs)
             q_next = self.critic.apply(state.target_critic, batch.next_obs, next_w)
@@ -246,13 +251,15 @@ class DDPGLearner:
         def weighted_critic_loss(critic, importance_weights):
             q = self.critic.apply(critic, batch.obs, batch.weights)
             td = jax.vmap(losses.ddpg_critic_td)(q, batch.reward, batch.discount, q_next)
-            return (importance_weights * td ** 2).mean(), td
+            return (importance_weights * td**2).mean(), td
 
         with jax.named_scope("ddpg_critic"):
             if importance_weights is None:  # uniform replay: the computation it always was
                 (loss, grads), td = jax.value_and_grad(critic_loss)(state.critic), None
             else:
-                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(state.critic, importance_weights)
+                (loss, td), grads = jax.value_and_grad(weighted_critic_loss, has_aux=True)(
+                    state.critic, importance_weights
+                )
         with jax.named_scope("ddpg_optimizer"):
             step, critic_opt = self.optimizer.update(grads, state.critic_opt, state.critic)
             critic = optax.apply_updates(state.critic, step)
@@ -263,8 +270,10 @@ class DDPGLearner:
                 return jax.vmap(losses.ddpg_actor_loss)(q).mean()
             w, sown = self.actor.apply(actor, batch.obs, mutable=["intermediates"])
             if "preactivation" not in sown.get("intermediates", {}):
-                raise ValueError("preactivation_l2 needs an actor that sows its pre-tanh outputs: end it with "
-                                 "gracias_jax.networks.squash_weights.")
+                raise ValueError(
+                    "preactivation_l2 needs an actor that sows its pre-tanh outputs: end it with "
+                    "gracias_jax.networks.squash_weights."
+                )
             z = sown["intermediates"]["preactivation"][0]
             q = self.critic.apply(critic, batch.obs, w)
             loss = jax.vmap(losses.ddpg_actor_loss, in_axes=(0, 0, None))(q, z, self.preactivation_l2)
@@ -291,6 +300,9 @@ def learning_rates(c: Any) -> tuple[Schedule | float, Schedule | float, Schedule
     """(module, arbitrator, DDPG actor or None) learning rates or schedules of a `TrainConfig`."""
     module_lr = learning_rate(c.module_lr, c.lr_schedule, c.lr_decay_steps, c.module_lr_exponent)
     arbitrator_lr = learning_rate(c.arbitrator_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
-    actor_lr = None if c.actor_lr is None else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps,
-                                                              c.arbitrator_lr_exponent)
+    actor_lr = (
+        None
+        if c.actor_lr is None
+        else learning_rate(c.actor_lr, c.lr_schedule, c.lr_decay_steps, c.arbitrator_lr_exponent)
+    )
     return module_lr, arbitrator_lr, actor_lr

@@ -74,8 +74,9 @@ from gracias_jax.replay import Minibatch, ReplaySeam, Step
 ARBITRATOR_KEY = 0xFFFFFFFF
 
 
-def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
-           ) -> tuple[Learners, jax.Array, jax.Array, jax.Array | None]:
+def update(
+    agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
+) -> tuple[Learners, jax.Array, jax.Array, jax.Array | None]:
     """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator
     loss, TD errors). `key`: the step's update key (the one its minibatch was sampled with).
 
@@ -90,7 +91,8 @@ def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
     with jax.named_scope("module_update"):
         if batch.importance_weights is not None:
             modules, module_loss, module_td = agent.modules.update_weighted(
-                learners.modules, q_batch, batch.importance_weights[:agent.num_modules])
+                learners.modules, q_batch, batch.importance_weights[: agent.num_modules]
+            )
             td = module_td
         else:
             modules, module_loss = agent.modules.update(learners.modules, q_batch)
@@ -99,11 +101,14 @@ def update(agent: Agent, learners: Learners, batch: Minibatch, key: jax.Array
     if agent.arbitrator.learns:
         b = batch.arbitrator  # its importance_weights: the minibatch's last row, or None
         if b is None:
-            raise ValueError(f"the replay seam gave no arbitrator minibatch, and arbitrator {agent.arbitrator.label!r} "
-                             "learns: a ReplaySeam's sample must fill Minibatch.arbitrator for a learning arbitrator.")
+            raise ValueError(
+                f"the replay seam gave no arbitrator minibatch, and arbitrator {agent.arbitrator.label!r} "
+                "learns: a ReplaySeam's sample must fill Minibatch.arbitrator for a learning arbitrator."
+            )
         with jax.named_scope("arbitrator_update"):
             out = agent.arbitrator.update(
-                arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated), jax.random.fold_in(key, ARBITRATOR_KEY))
+                arbitrator, b, c.arbitrator_gamma * (1.0 - b.terminated), jax.random.fold_in(key, ARBITRATOR_KEY)
+            )
         if weighted:  # (state, loss, td [B]), or a ValueError naming the arbitrator
             arbitrator, arbitrator_loss, arbitrator_td = check_update(agent.arbitrator, out)
             td = jnp.concatenate([module_td, arbitrator_td[None]])
@@ -129,13 +134,15 @@ class BatchingSeam(Protocol):
 
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # (obs, env_state)
     def runner(self, learners: Learners, memory: Any, obs: Any, env_state: Any, key: jax.Array) -> Any: ...
-    def act_and_step(self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
-                     env_params: Any) -> tuple[Any, Step, dict[str, jax.Array]]: ...
+    def act_and_step(
+        self, agent: Agent, runner: Any, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array, env_params: Any
+    ) -> tuple[Any, Step, dict[str, jax.Array]]: ...
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]: ...  # test games' (obs, state)
     # (obs, state, r, terminated, truncated, the vector reward [n, M] of an env that has one, info["reward_vector"],
     # or None)
-    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]: ...
+    def test_step(
+        self, key: jax.Array, state: Any, action: jax.Array, env_params: Any
+    ) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]: ...
 
 
 # --------------------------------------------------------------------------------------------
@@ -172,8 +179,9 @@ class Trainer:
         return runner.learners, metrics
 
 
-def run_epochs(epoch: Callable[[Any, jax.Array], tuple[Any, Any]], carry: Any, first_epoch: Any,
-               length: int) -> tuple[Any, Any]:
+def run_epochs(
+    epoch: Callable[[Any, jax.Array], tuple[Any, Any]], carry: Any, first_epoch: Any, length: int
+) -> tuple[Any, Any]:
     """The one epoch driver: `epoch(carry, i)` for i = first_epoch .. first_epoch + length - 1, one scan; metrics
     leaves [length, ...]. `Trainer.train` drives one run's epochs with it, `chunked_grid` a grid's (each chunk of
     epochs of every run of the grid, guarded)."""
@@ -281,13 +289,17 @@ def make_loop(
         ready = env_steps >= start_after  # t is not batched: a real branch under vmap
         if set_priorities is not None:
             learners, module_loss, arbitrator_loss, replay_memory = jax.lax.cond(
-                ready, lambda: learn(runner.learners, replay_memory, k_update),
-                lambda: (*no_update(runner.learners), replay_memory))
+                ready,
+                lambda: learn(runner.learners, replay_memory, k_update),
+                lambda: (*no_update(runner.learners), replay_memory),
+            )
         else:
             learners, module_loss, arbitrator_loss = jax.lax.cond(
-                ready, lambda: learn(runner.learners, replay_memory, k_update)[:3], lambda: no_update(runner.learners))
-        stats = dict(**stats, module_loss=module_loss, arbitrator_loss=arbitrator_loss,
-                     updates=ready.astype(jnp.float32))
+                ready, lambda: learn(runner.learners, replay_memory, k_update)[:3], lambda: no_update(runner.learners)
+            )
+        stats = dict(
+            **stats, module_loss=module_loss, arbitrator_loss=arbitrator_loss, updates=ready.astype(jnp.float32)
+        )
         return runner.replace(learners=learners, memory=replay_memory, key=key), stats
 
     @jax.named_scope("test_episodes")
@@ -302,39 +314,75 @@ def make_loop(
         n = jax.tree.leaves(obs)[0].shape[0]
         zeros, k = jnp.zeros((n,), jnp.float32), agent.num_modules
         vector = jax.eval_shape(batching.test_step, key, state, jnp.zeros((n,), jnp.int32), env_params)[5]
-        games = GreedyGames(obs=obs, state=state, alive=jnp.ones((n,), bool), score=zeros, length=zeros,
-                          w_sum=jnp.zeros((n, k)), step=jnp.zeros((), jnp.int32), key=key,
-                          corner=zeros, at0=jnp.zeros((n, k)), at1=jnp.zeros((n, k)),
-                          vectors=None if vector is None else VectorSums(jnp.ones((n,)), zeros, jnp.zeros(vector.shape),
-                                                                         jnp.zeros(vector.shape)))
+        games = GreedyGames(
+            obs=obs,
+            state=state,
+            alive=jnp.ones((n,), bool),
+            score=zeros,
+            length=zeros,
+            w_sum=jnp.zeros((n, k)),
+            step=jnp.zeros((), jnp.int32),
+            key=key,
+            corner=zeros,
+            at0=jnp.zeros((n, k)),
+            at1=jnp.zeros((n, k)),
+            vectors=None
+            if vector is None
+            else VectorSums(jnp.ones((n,)), zeros, jnp.zeros(vector.shape), jnp.zeros(vector.shape)),
+        )
 
         def go_on(g: GreedyGames) -> jax.Array:
-            return jnp.any(g.alive) if batching.max_test_steps is None else jnp.any(g.alive) & (
-                g.step < batching.max_test_steps)
+            return (
+                jnp.any(g.alive)
+                if batching.max_test_steps is None
+                else jnp.any(g.alive) & (g.step < batching.max_test_steps)
+            )
 
         def body(g: GreedyGames) -> GreedyGames:
             key, k_step = jax.random.split(g.key)  # at epsilon 0 no acting key is used: greedy w and action
             greedy: Any = 0.0  # epsilon 0, a Python float as it always was (a weak-typed constant in the program)
             w, action = jax.vmap(agent.act, (None, 0, 0, None, None))(
-                learners, g.obs, jax.random.split(k_step, n), greedy, agent.preference(env_params))
+                learners, g.obs, jax.random.split(k_step, n), greedy, agent.preference(env_params)
+            )
             obs, state, r, terminated, truncated, vector = batching.test_step(k_step, g.state, action, env_params)
             live = g.alive.astype(jnp.float32)
             at0, at1 = w < CORNER, w > 1.0 - CORNER
-            g = g.replace(corner=g.corner + jnp.all(at0 | at1, -1) * live, at0=g.at0 + at0 * live[:, None],
-                          at1=g.at1 + at1 * live[:, None])
+            g = g.replace(
+                corner=g.corner + jnp.all(at0 | at1, -1) * live,
+                at0=g.at0 + at0 * live[:, None],
+                at1=g.at1 + at1 * live[:, None],
+            )
             if vector is not None and g.vectors is not None:
                 v = g.vectors
-                g = g.replace(vectors=VectorSums(v.discount * c.module_gamma, v.discounted_score + v.discount * r * live,
-                                                 v.vec + vector * live[:, None],
-                                                 v.dvec + (v.discount * live)[:, None] * vector))
-            return g.replace(obs=obs, state=state, alive=g.alive & ~(terminated | truncated), score=g.score + r * live,
-                             length=g.length + live, w_sum=g.w_sum + w * live[:, None], step=g.step + 1, key=key)
+                g = g.replace(
+                    vectors=VectorSums(
+                        v.discount * c.module_gamma,
+                        v.discounted_score + v.discount * r * live,
+                        v.vec + vector * live[:, None],
+                        v.dvec + (v.discount * live)[:, None] * vector,
+                    )
+                )
+            return g.replace(
+                obs=obs,
+                state=state,
+                alive=g.alive & ~(terminated | truncated),
+                score=g.score + r * live,
+                length=g.length + live,
+                w_sum=g.w_sum + w * live[:, None],
+                step=g.step + 1,
+                key=key,
+            )
 
         g = jax.lax.while_loop(go_on, body, games)
         steps = jnp.maximum(g.length.sum(), 1.0)
-        metrics = dict(test_return=g.score.mean(), test_length=g.length.mean(),
-                       weights=g.w_sum.sum(0) / jnp.maximum(g.length.sum(), 1.0),
-                       w_corner=g.corner.sum() / steps, w_at0=g.at0.sum(0) / steps, w_at1=g.at1.sum(0) / steps)
+        metrics = dict(
+            test_return=g.score.mean(),
+            test_length=g.length.mean(),
+            weights=g.w_sum.sum(0) / jnp.maximum(g.length.sum(), 1.0),
+            w_corner=g.corner.sum() / steps,
+            w_at0=g.at0.sum(0) / steps,
+            w_at1=g.at1.sum(0) / steps,
+        )
         if batching.max_test_steps is not None:
             metrics["test_finished"] = 1.0 - g.alive.mean()
         if g.vectors is not None:

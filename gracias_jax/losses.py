@@ -18,8 +18,12 @@ def double_q_target(r: jax.Array, discount: jax.Array, q_next_target: jax.Array,
 
 
 def double_q_td(
-    q: jax.Array, action: jax.Array, r: jax.Array, discount: jax.Array,
-    q_next_target: jax.Array, q_next_online: jax.Array,
+    q: jax.Array,
+    action: jax.Array,
+    r: jax.Array,
+    discount: jax.Array,
+    q_next_target: jax.Array,
+    q_next_online: jax.Array,
 ) -> jax.Array:
     """y - Q(s, a), y the Double-DQN target held fixed (rlax.double_q_learning's TD error):
     `double_q_loss` is 0.5 * td^2."""
@@ -28,8 +32,12 @@ def double_q_td(
 
 
 def double_q_loss(
-    q: jax.Array, action: jax.Array, r: jax.Array, discount: jax.Array,
-    q_next_target: jax.Array, q_next_online: jax.Array,
+    q: jax.Array,
+    action: jax.Array,
+    r: jax.Array,
+    discount: jax.Array,
+    q_next_target: jax.Array,
+    q_next_online: jax.Array,
 ) -> jax.Array:
     """0.5 * (y - Q(s, a))^2 with y the Double-DQN target, held fixed."""
     target = jax.lax.stop_gradient(double_q_target(r, discount, q_next_target, q_next_online))
@@ -47,8 +55,9 @@ def ddpg_critic_td(q: jax.Array, r: jax.Array, discount: jax.Array, q_next_targe
     return jax.lax.stop_gradient(r + discount * q_next_target) - q
 
 
-def ddpg_actor_loss(q_of_actor_action: jax.Array, preactivation: jax.Array | None = None,
-                    preactivation_l2: float = 0.0) -> jax.Array:
+def ddpg_actor_loss(
+    q_of_actor_action: jax.Array, preactivation: jax.Array | None = None, preactivation_l2: float = 0.0
+) -> jax.Array:
     """-Q(s, mu(s)): its gradient is the deterministic policy gradient, eq. 8.
 
     With `preactivation_l2` = c > 0, plus c * ||z||^2 on the actor's pre-tanh outputs z: near
@@ -57,12 +66,15 @@ def ddpg_actor_loss(q_of_actor_action: jax.Array, preactivation: jax.Array | Non
     loss = -q_of_actor_action
     if preactivation_l2:
         if preactivation is None:
-            raise ValueError("ddpg_actor_loss: preactivation_l2 > 0 needs the actor's pre-tanh outputs (preactivation).")
-        loss = loss + preactivation_l2 * jnp.sum(preactivation ** 2)
+            raise ValueError(
+                "ddpg_actor_loss: preactivation_l2 > 0 needs the actor's pre-tanh outputs (preactivation)."
+            )
+        loss = loss + preactivation_l2 * jnp.sum(preactivation**2)
     return loss
 
 
 # --- TD3 and SAC (twin critics: q and q_next are [2], one value per critic) --------------------
+
 
 def twin_critic_loss(q: jax.Array, target: jax.Array) -> jax.Array:
     """sum_i (y - Q_i(s, w))^2 over the two critics, y held fixed: each critic gets DDPG's squared
@@ -111,16 +123,23 @@ def squashed_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.
     return jnp.sum(gaussian - log_tanh_jacobian - jnp.log(0.5))
 
 
-def sac_target(r: jax.Array, discount: jax.Array, q_next_target: jax.Array, log_prob_next: jax.Array,
-               alpha: jax.Array) -> jax.Array:
+def sac_target(
+    r: jax.Array, discount: jax.Array, q_next_target: jax.Array, log_prob_next: jax.Array, alpha: jax.Array
+) -> jax.Array:
     """Soft target y = r + discount * (min(Q1', Q2')(s', w') - alpha * log pi(w' | s')), w' ~ pi(. | s')."""
     chex.assert_shape(q_next_target, (2,))
     chex.assert_rank([log_prob_next, alpha], 0)
     return r + discount * (jnp.min(q_next_target) - alpha * log_prob_next)
 
 
-def sac_critic_loss(q: jax.Array, r: jax.Array, discount: jax.Array, q_next_target: jax.Array,
-                    log_prob_next: jax.Array, alpha: jax.Array) -> jax.Array:
+def sac_critic_loss(
+    q: jax.Array,
+    r: jax.Array,
+    discount: jax.Array,
+    q_next_target: jax.Array,
+    log_prob_next: jax.Array,
+    alpha: jax.Array,
+) -> jax.Array:
     """SAC's critic loss (Haarnoja et al. 2018): both critics regress on the soft target."""
     return twin_critic_loss(q, sac_target(r, discount, q_next_target, log_prob_next, alpha))
 

@@ -132,7 +132,9 @@ class SliceConv(nn.Module):
             q = k // s
             kernel = kernel.reshape(q, s, q, s, c_in, self.features).transpose(0, 2, 1, 3, 4, 5)
             k, s = q, 1
-        cols = [x[..., i: i + s * (oh - 1) + 1: s, j: j + s * (ow - 1) + 1: s, :] for i in range(k) for j in range(k)]
+        cols = [
+            x[..., i : i + s * (oh - 1) + 1 : s, j : j + s * (ow - 1) + 1 : s, :] for i in range(k) for j in range(k)
+        ]
         patches = jnp.concatenate(cols, axis=-1)  # [..., oh, ow, k*k*C] in (i, j, c) order
         return patches @ kernel.reshape(-1, self.features) + bias
 
@@ -153,8 +155,9 @@ class NatureTorso(nn.Module):
         for i, (features, size, stride) in enumerate(self.conv):
             layer: nn.Module
             if self.lax_conv:
-                layer = nn.Conv(features, (size, size), (stride, stride), padding="VALID", kernel_init=conv_init,
-                                name=f"Conv_{i}")
+                layer = nn.Conv(
+                    features, (size, size), (stride, stride), padding="VALID", kernel_init=conv_init, name=f"Conv_{i}"
+                )
             else:
                 layer = SliceConv(features, size, stride, name=f"Conv_{i}")
             x = nn.relu(layer(x))

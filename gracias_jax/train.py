@@ -60,8 +60,9 @@ class VmapRuns:
         zero = jnp.zeros((), jnp.float32)
         return Runner(learners, memory, env_state, obs, zero, zero, key)
 
-    def act_and_step(self, agent: Agent, runner: Runner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array,
-                     env_params: Any) -> tuple[Runner, Step, dict[str, jax.Array]]:
+    def act_and_step(
+        self, agent: Agent, runner: Runner, k_act: jax.Array, k_env: jax.Array, epsilon: jax.Array, env_params: Any
+    ) -> tuple[Runner, Step, dict[str, jax.Array]]:
         with jax.named_scope("act"):
             w, action = agent.act(runner.learners, runner.obs, k_act, epsilon, agent.preference(env_params))
         with jax.named_scope("env_step"):
@@ -70,17 +71,25 @@ class VmapRuns:
         episode_return = runner.episode_return + r
         episode_length = runner.episode_length + 1
         done = jnp.logical_or(terminated, truncated)
-        stats = dict(done=done.astype(jnp.float32), episode_return=jnp.where(done, episode_return, 0.0),
-                     episode_length=jnp.where(done, episode_length, 0.0))
-        runner = runner.replace(env_state=env_state, obs=obs, episode_return=jnp.where(done, 0.0, episode_return),
-                                episode_length=jnp.where(done, 0.0, episode_length))
+        stats = dict(
+            done=done.astype(jnp.float32),
+            episode_return=jnp.where(done, episode_return, 0.0),
+            episode_length=jnp.where(done, episode_length, 0.0),
+        )
+        runner = runner.replace(
+            env_state=env_state,
+            obs=obs,
+            episode_return=jnp.where(done, 0.0, episode_return),
+            episode_length=jnp.where(done, 0.0, episode_length),
+        )
         return runner, step, stats
 
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return jax.vmap(self.env.reset, (0, None))(jax.random.split(key, self.test_episodes), env_params)
 
-    def test_step(self, key: jax.Array, state: Any, action: jax.Array,
-                  env_params: Any) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
+    def test_step(
+        self, key: jax.Array, state: Any, action: jax.Array, env_params: Any
+    ) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
         env = self.env
 
         def step_without_reset(key, state, action, params):
@@ -93,7 +102,8 @@ class VmapRuns:
             return obs, state, r, terminated, env.is_truncated(state, params), info.get("reward_vector")
 
         return jax.vmap(step_without_reset, (0, 0, 0, None))(
-            jax.random.split(key, self.test_episodes), state, action, env_params)
+            jax.random.split(key, self.test_episodes), state, action, env_params
+        )
 
 
 def vector_seams(config: TrainConfig, env: Any, test_env: Any = None) -> tuple[Agent, FlatReplay, VmapRuns]:

@@ -15,6 +15,7 @@ GAMMA = 0.9  # the discount of the hand computations
 
 # --- numpy forward passes of the flax MLPs ---------------------------------------------------
 
+
 def mlp(params: dict, x: np.ndarray) -> np.ndarray:
     """ReLU MLP with a linear last layer, from flax's {'Dense_i': {kernel, bias}}."""
     layers = [params[f"Dense_{i}"] for i in range(len(params))]
@@ -36,6 +37,7 @@ def critic_q(params: dict, x: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 # --- pytrees ----------------------------------------------------------------------------------
 
+
 def leaves(tree) -> list[np.ndarray]:
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
@@ -52,9 +54,30 @@ def trees_equal(a, b) -> bool:
 # --- sweeps -------------------------------------------------------------------------------------
 
 # A Racetrack sweep that compiles fast: 2 epochs of 50 steps, settings 1 and 5, 2 seeds.
-TINY_SWEEP = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds",
-              "2", "--settings", "1,5", "--map-episodes", "2", "--gif-frames", "4", "--set", "learning_starts=32",
-              "--quiet", "--fast-compile", "--cache-dir", ""]
+TINY_SWEEP = [
+    "--env",
+    "racetrack",
+    "--episodes",
+    "20",
+    "--steps-per-epoch",
+    "50",
+    "--test-episodes",
+    "2",
+    "--seeds",
+    "2",
+    "--settings",
+    "1,5",
+    "--map-episodes",
+    "2",
+    "--gif-frames",
+    "4",
+    "--set",
+    "learning_starts=32",
+    "--quiet",
+    "--fast-compile",
+    "--cache-dir",
+    "",
+]
 
 
 def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> Any:
@@ -63,12 +86,19 @@ def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_mod
 
     rng = np.random.default_rng(0)
     shape = (num_settings, num_seeds, num_epochs)
-    metrics = {name: rng.normal(size=shape) for name in
-               ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")}
-    metrics.update(env_steps=np.broadcast_to(np.arange(1.0, num_epochs + 1), shape), train_episodes=np.ones(shape),
-                   module_loss=np.ones(shape + (num_modules,)), weights=np.full(shape + (num_modules,), 0.5))
-    return GridResult(metrics=metrics, learners=None, diverged_at=np.full((num_settings, num_seeds), -1),
-                      compile_s=0.0, run_s=1.0)
+    metrics = {
+        name: rng.normal(size=shape)
+        for name in ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")
+    }
+    metrics.update(
+        env_steps=np.broadcast_to(np.arange(1.0, num_epochs + 1), shape),
+        train_episodes=np.ones(shape),
+        module_loss=np.ones(shape + (num_modules,)),
+        weights=np.full(shape + (num_modules,), 0.5),
+    )
+    return GridResult(
+        metrics=metrics, learners=None, diverged_at=np.full((num_settings, num_seeds), -1), compile_s=0.0, run_s=1.0
+    )
 
 
 class Killed(BaseException):
@@ -86,5 +116,7 @@ def metrics_rows(out: str) -> list[dict[str, Any]]:
     from experiments import report
 
     table = report.read_csv(os.path.join(out, "metrics.csv"))
-    return [{c: str(v[i]) if c == "agent" else v[i].item() for c, v in table.items()}
-            for i in range(len(table.get("agent", ())))]
+    return [
+        {c: str(v[i]) if c == "agent" else v[i].item() for c, v in table.items()}
+        for i in range(len(table.get("agent", ())))
+    ]

@@ -33,6 +33,7 @@ from tests.hop_env import Hop, HopParams
 # "learning" counts its updates, splits a PRNG key it keeps in its state (as TD3 and SAC do: the sweep's
 # checkpoints must carry it) and keeps a draw from the key the seam hands its update ----------------------
 
+
 @dataclass(frozen=True)
 class FirstFeatureFields:
     scale: float = bounded(1.0, lo=0, hi=1)
@@ -61,8 +62,12 @@ def make_first_feature(config, num_modules, obs_dim, nets, obs_shape):
     return FirstFeature(num_modules, config.fields_of("first_feature").scale, tuple(sorted(nets)))
 
 
-arbitrators.register("first_feature", make_first_feature, fields=FirstFeatureFields,
-                     pixel_networks=lambda cnn, config, num_modules: dict(reader=cnn.q(num_modules)))
+arbitrators.register(
+    "first_feature",
+    make_first_feature,
+    fields=FirstFeatureFields,
+    pixel_networks=lambda cnn, config, num_modules: dict(reader=cnn.q(num_modules)),
+)
 
 
 def test_an_unknown_arbitrator_is_refused_in_one_line_that_lists_the_known_ones():
@@ -74,8 +79,17 @@ def test_an_unknown_arbitrator_is_refused_in_one_line_that_lists_the_known_ones(
 
 def test_an_arbitrator_defined_in_a_test_trains_through_make_trainer():
     env = Chain()
-    config = gj.make_config(agent="gracias", arbitrator="first_feature", num_epochs=2, train_steps_per_epoch=40,
-                            learning_starts=10, batch_size=4, buffer_size=64, test_episodes=2, module_hidden=(8,))
+    config = gj.make_config(
+        agent="gracias",
+        arbitrator="first_feature",
+        num_epochs=2,
+        train_steps_per_epoch=40,
+        learning_starts=10,
+        batch_size=4,
+        buffer_size=64,
+        test_episodes=2,
+        module_hidden=(8,),
+    )
     learners, metrics = jax.jit(gj.make_trainer(config, env).train)(jax.random.PRNGKey(0), env.default_params)
     assert int(learners.arbitrator["updates"]) == 80 - 10  # one update per step from learning_starts on
     w = np.asarray(metrics["weights"])  # both w_i are the position / 10, which starts at 0.5
@@ -88,23 +102,44 @@ def test_an_arbitrator_defined_in_a_test_runs_through_the_sweep(tmp_path):
     from experiments import sweep
 
     out = tmp_path / "own"
-    flags = TINY_SWEEP + ["--agents", "gracias", "--seeds", "1", "--settings", "1", "--episodes", "10",
-                    "--set", "arbitrator=first_feature", "--set", "first_feature.scale=0.5", "--out", str(out)]
+    flags = TINY_SWEEP + [
+        "--agents",
+        "gracias",
+        "--seeds",
+        "1",
+        "--settings",
+        "1",
+        "--episodes",
+        "10",
+        "--set",
+        "arbitrator=first_feature",
+        "--set",
+        "first_feature.scale=0.5",
+        "--out",
+        str(out),
+    ]
     assert sweep.main(flags) == 0
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["agent"] for r in rows] == ["gracias"] and float(rows[0]["w_finish_race"]) == float(rows[0]["w_avoid_collision"])
+    assert [r["agent"] for r in rows] == ["gracias"] and float(rows[0]["w_finish_race"]) == float(
+        rows[0]["w_avoid_collision"]
+    )
     assert 0 < float(rows[0]["w_finish_race"]) <= 0.5  # w = 0.5 * a feature in [0, 1]
     record = json.loads((out / "config.json").read_text())
     assert record["spec"]["set"]["first_feature.scale"] == 0.5
     assert record["agents"]["gracias"]["arbitrators"]["first_feature"] == {"scale": 0.5}
     assert (out / "figures" / "rollout_gracias.gif").exists() and (out / "figures" / "weight_map_gracias.png").exists()
     assert "first feature arbitrator's weights w" == __import__("experiments.rollout").rollout.bars_title(
-        gj.agent.make_agent(gj.make_config(arbitrator="first_feature"), Chain(), Chain().reset(
-            jax.random.PRNGKey(0), Chain().default_params)[0]))
+        gj.agent.make_agent(
+            gj.make_config(arbitrator="first_feature"),
+            Chain(),
+            Chain().reset(jax.random.PRNGKey(0), Chain().default_params)[0],
+        )
+    )
 
 
 # --- a plug-in's own settings, its update key and its pixel networks ------------------------------------
+
 
 def test_an_arbitrators_own_settings_are_named_checked_and_recorded_as_every_field_is():
     config = gj.make_config(agent="gracias", arbitrator="first_feature", **{"first_feature.scale": 0.5})
@@ -115,11 +150,17 @@ def test_an_arbitrators_own_settings_are_named_checked_and_recorded_as_every_fie
     assert record["arbitrators"]["first_feature"] == {"scale": 0.5} and gj.make_config(**record) == config
     assert config.replace(module_lr=0.5).fields_of("first_feature").scale == 0.5
     assert gj.make_config().fields_of("first_feature").scale == 1.0  # its default
-    with pytest.raises(ValueError, match=r"^Invalid config: first_feature.scale must be a finite number in \[0, 1\], "
-                                         r"got 2.0.$"):
+    with pytest.raises(
+        ValueError,
+        match=r"^Invalid config: first_feature.scale must be a finite number in \[0, 1\], "
+        r"got 2.0.$",
+    ):
         gj.make_config(**{"first_feature.scale": 2.0})
-    with pytest.raises(ValueError, match=r"Unknown config key\(s\) \['first_feature.size'\]; valid keys: .*"
-                                         r"first_feature.scale"):
+    with pytest.raises(
+        ValueError,
+        match=r"Unknown config key\(s\) \['first_feature.size'\]; valid keys: .*"
+        r"first_feature.scale",
+    ):
         gj.make_config(**{"first_feature.size": 2.0})
 
 
@@ -150,8 +191,10 @@ def test_set_takes_an_arbitrators_own_setting_through_the_sweeps_parser(capsys):
     assert dict(spec.set)["first_feature.scale"] == 0.25
     assert from_record(json.loads(json.dumps(spec.record()))) == spec
     assert gj.make_config(**P.agent_config("gracias", spec.overrides)).fields_of("first_feature").scale == 0.25
-    for text, message in (("2", "first_feature.scale must be a finite number in [0, 1], got 2.0"),
-                          ("big", "first_feature.scale=big: not a float")):
+    for text, message in (
+        ("2", "first_feature.scale must be a finite number in [0, 1], got 2.0"),
+        ("big", "first_feature.scale=big: not a float"),
+    ):
         with pytest.raises(SystemExit) as exit_info:
             parse_args(flags + ["--set", f"first_feature.scale={text}"])
         assert exit_info.value.code == 2 and message in capsys.readouterr().err
@@ -161,8 +204,9 @@ def test_update_is_handed_the_steps_update_key_folded_never_a_sampling_key():
     """`loop.update` hands the arbitrator fold_in(k_update, ARBITRATOR_KEY), k_update being the train step's fourth
     key (the one its minibatch is sampled with): the test arbitrator keeps a uniform draw from the key it is given."""
     env, params = Chain(), Chain().default_params
-    config = gj.make_config(agent="gracias", arbitrator="first_feature", learning_starts=4, batch_size=4,
-                            buffer_size=16, module_hidden=(8,))
+    config = gj.make_config(
+        agent="gracias", arbitrator="first_feature", learning_starts=4, batch_size=4, buffer_size=16, module_hidden=(8,)
+    )
     trainer = gj.make_trainer(config, env)
     runner, step = jax.jit(trainer.init)(jax.random.PRNGKey(0), params), jax.jit(trainer.train_step)
     for t in range(6):
@@ -203,25 +247,36 @@ def greedy_choice(agent: Any, learners: Any, data: dict[str, jax.Array]) -> tupl
     or the action (GM-Q, DDQN), recomputed from the stored inputs at epsilon 0."""
     q = jax.vmap(jax.vmap(agent.modules.q_values, (None, 0)), (0, 0))(learners.modules.params, data["module_obs"])
     if not agent.arbitrator.learns:
-        return np.asarray(data["action"]), np.asarray(jax.vmap(jax.vmap(joint_action, (None, 0)), (None, 0))(
-            jnp.ones(agent.num_modules), q))
+        return np.asarray(data["action"]), np.asarray(
+            jax.vmap(jax.vmap(joint_action, (None, 0)), (None, 0))(jnp.ones(agent.num_modules), q)
+        )
     greedy_w = jax.vmap(jax.vmap(agent.arbitrator.act, (None, 0, None, None)), (0, 0, None, None))(
-        learners.arbitrator, data["arb_obs"], jax.random.PRNGKey(0), 0.0)
+        learners.arbitrator, data["arb_obs"], jax.random.PRNGKey(0), 0.0
+    )
     if agent.arbitrator.one_hot:
         return np.asarray(data["weights"]).argmax(-1), np.asarray(greedy_w).argmax(-1)
     return np.asarray(data["weights"]), np.asarray(greedy_w)
 
 
-@pytest.mark.parametrize("name, share_if_exploring", [("gracias", 1.0), ("arbiq", 1 / 2), ("gmq", 2 / 3),
-                                                      ("ddqn", 2 / 3)])
+@pytest.mark.parametrize(
+    "name, share_if_exploring", [("gracias", 1.0), ("arbiq", 1 / 2), ("gmq", 2 / 3), ("ddqn", 2 / 3)]
+)
 def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exploring):
     """Nothing learns (learning_starts > STEPS), so step t's executed choice differs from the greedy one
     exactly when it explored and the random pick is not the greedy one: GRACIAS's noisy w always
     differs, Arbi-Q's random index is the greedy one with probability 1/2, GM-Q's and DDQN's random
     action with probability 1/3. Over RUNS runs the share per step follows epsilon(t)."""
     env = Chain()
-    config = gj.make_config(agent=name, epsilon_start=1.0, epsilon_end=0.25, epsilon_decay_steps=DECAY,
-                            learning_starts=10 * STEPS, buffer_size=STEPS, module_hidden=(8,), arbitrator_hidden=(8,))
+    config = gj.make_config(
+        agent=name,
+        epsilon_start=1.0,
+        epsilon_end=0.25,
+        epsilon_decay_steps=DECAY,
+        learning_starts=10 * STEPS,
+        buffer_size=STEPS,
+        module_hidden=(8,),
+        arbitrator_hidden=(8,),
+    )
     trainer = gj.make_trainer(config, env)
     agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     runners = jax.vmap(init, (0, None))(jax.random.split(jax.random.PRNGKey(1), RUNS), env.default_params)
@@ -230,8 +285,9 @@ def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exp
     executed, greedy = greedy_choice(agent, runners.learners, runners.memory.data)
     # GRACIAS's w: "differs" means more than 1e-5, far below its exploration noise (width 0.1+) and far above
     # the float32 ulps by which the scan's w and the w recomputed here (two compiled programs) may differ
-    differs = (np.any(np.abs(executed - greedy) > 1e-5, axis=-1) if executed.ndim == 3
-               else executed != greedy)  # [RUNS, STEPS]
+    differs = (
+        np.any(np.abs(executed - greedy) > 1e-5, axis=-1) if executed.ndim == 3 else executed != greedy
+    )  # [RUNS, STEPS]
     epsilon = np.asarray(optax.linear_schedule(1.0, 0.25, DECAY)(np.arange(STEPS)))
     expected = epsilon * share_if_exploring
     if name == "gracias":
@@ -239,15 +295,27 @@ def test_exploration_follows_the_epsilon_schedule_as_executed(name, share_if_exp
     for window in (slice(0, 8), slice(12, 20), slice(24, 32), slice(32, 48)):  # a 4-sigma band per window
         got, want = differs[:, window].mean(), expected[window].mean()
         sigma = np.sqrt(want * (1 - want) / (RUNS * (window.stop - window.start))) + 1e-9
-        assert abs(got - want) < 4 * sigma + 0.01, f"{name}, steps {window}: explored {got:.3f}, epsilon says {want:.3f}"
+        assert abs(got - want) < 4 * sigma + 0.01, (
+            f"{name}, steps {window}: explored {got:.3f}, epsilon says {want:.3f}"
+        )
 
 
 # --- when learning starts, and Arbi-Q's update on the index that acted -------------------------------
 
+
 def hop_runner(agent: str, learning_starts: int, batch_size: int):
-    config = gj.make_config(agent=agent, module_hidden=(8,), arbitrator_hidden=(8,), batch_size=batch_size,
-                            buffer_size=64, learning_starts=learning_starts, epsilon_start=0.0, epsilon_end=0.0,
-                            module_gamma=GAMMA, arbitrator_gamma=GAMMA)
+    config = gj.make_config(
+        agent=agent,
+        module_hidden=(8,),
+        arbitrator_hidden=(8,),
+        batch_size=batch_size,
+        buffer_size=64,
+        learning_starts=learning_starts,
+        epsilon_start=0.0,
+        epsilon_end=0.0,
+        module_gamma=GAMMA,
+        arbitrator_gamma=GAMMA,
+    )
     trainer = gj.make_trainer(config, Hop())
     agent_, init, train_step = trainer.agent, trainer.init, trainer.train_step
     params = HopParams(terminal=0.0)  # truncated: the targets bootstrap
@@ -288,6 +356,7 @@ def test_arbiq_learns_on_the_index_of_the_module_that_acted():
 
 # --- the corner metrics (w_corner, w0_<module>, w1_<module>) by hand, on a scripted w ------------------
 
+
 @struct.dataclass
 class TimedState:
     time: jax.Array
@@ -316,17 +385,27 @@ class Timed(ModularEnvironment):
 
     def step_env(self, key, state, action, params):
         state = state.replace(time=state.time + 1)
-        return (self._obs(state), state, jnp.float32(0.0), state.time >= state.length,
-                {"module_rewards": jnp.zeros(2, jnp.float32)})
+        return (
+            self._obs(state),
+            state,
+            jnp.float32(0.0),
+            state.time >= state.length,
+            {"module_rewards": jnp.zeros(2, jnp.float32)},
+        )
 
 
 # w at step t (rows t = 0..4; then 0.3 everywhere): the corner band is 0.01 (gracias_jax.loop.CORNER)
-SCRIPT = np.array([[0.0, 1.0],  # exactly at 0 and at 1: a corner
-                   [0.995, 0.005],  # just inside the band at 1 and at 0: a corner
-                   [0.985, 0.0],  # 0.985 just outside the band: no corner, though w_b is at 0
-                   [0.5, 1.0],  # mixed: no corner, w_b at 1
-                   [1.0, 1.0],  # both at 1: a corner
-                   [0.3, 0.3]], np.float32)
+SCRIPT = np.array(
+    [
+        [0.0, 1.0],  # exactly at 0 and at 1: a corner
+        [0.995, 0.005],  # just inside the band at 1 and at 0: a corner
+        [0.985, 0.0],  # 0.985 just outside the band: no corner, though w_b is at 0
+        [0.5, 1.0],  # mixed: no corner, w_b at 1
+        [1.0, 1.0],  # both at 1: a corner
+        [0.3, 0.3],
+    ],
+    np.float32,
+)
 
 
 @dataclass(frozen=True)
@@ -354,8 +433,9 @@ def test_the_corner_metrics_count_the_scripted_w_of_live_test_steps_only():
     from experiments.report import saturation_columns
 
     n, env = 8, Timed()
-    config = gj.make_config(agent="gracias", arbitrator="scripted_w", test_episodes=n, module_hidden=(4,),
-                            batch_size=4, buffer_size=8)
+    config = gj.make_config(
+        agent="gracias", arbitrator="scripted_w", test_episodes=n, module_hidden=(4,), batch_size=4, buffer_size=8
+    )
     trainer = gj.make_trainer(config, env)
     learners = trainer.init(jax.random.PRNGKey(0), env.default_params).learners
     metrics = jax.device_get(jax.jit(trainer.evaluate)(learners, env.default_params, jax.random.PRNGKey(3)))
@@ -366,7 +446,13 @@ def test_the_corner_metrics_count_the_scripted_w_of_live_test_steps_only():
     np.testing.assert_allclose(metrics["w_corner"], (2 * n2 + 3 * n5) / steps, rtol=1e-6)
     np.testing.assert_allclose(metrics["w_at0"], [(n2 + n5) / steps, (n2 + 2 * n5) / steps], rtol=1e-6)
     np.testing.assert_allclose(metrics["w_at1"], [(n2 + 2 * n5) / steps, (n2 + 3 * n5) / steps], rtol=1e-6)
-    columns = saturation_columns({k: np.asarray(v)[None] for k, v in metrics.items()}, env.module_names, False,
-                                 lambda x: np.asarray(x).reshape(-1))  # the metrics.csv columns
-    np.testing.assert_allclose([columns[c][0] for c in ("w_corner", "w0_a", "w0_b", "w1_a", "w1_b")],
-                               [metrics["w_corner"], *metrics["w_at0"], *metrics["w_at1"]])
+    columns = saturation_columns(
+        {k: np.asarray(v)[None] for k, v in metrics.items()},
+        env.module_names,
+        False,
+        lambda x: np.asarray(x).reshape(-1),
+    )  # the metrics.csv columns
+    np.testing.assert_allclose(
+        [columns[c][0] for c in ("w_corner", "w0_a", "w0_b", "w1_a", "w1_b")],
+        [metrics["w_corner"], *metrics["w_at0"], *metrics["w_at1"]],
+    )

@@ -95,8 +95,9 @@ def test_td3_smoothed_clipped_double_q_target_and_critic_loss_match_numpy(td3):
     expected = np.mean(np.sum((y[:, None] - q) ** 2, axis=1))
     np.testing.assert_allclose(loss, expected, rtol=1e-5)
     # the per-example loss on its own
-    one = losses.td3_critic_loss(jnp.asarray(q[0], jnp.float32), batch.reward[0], discount[0],
-                                 jnp.asarray(q_next[0], jnp.float32))
+    one = losses.td3_critic_loss(
+        jnp.asarray(q[0], jnp.float32), batch.reward[0], discount[0], jnp.asarray(q_next[0], jnp.float32)
+    )
     np.testing.assert_allclose(one, np.sum((y[0] - q[0]) ** 2), rtol=1e-5)
 
 
@@ -111,8 +112,11 @@ def test_td3_delays_the_actor_and_targets_to_every_second_critic_update(td3):
     assert not trees_equal(second.critics, first.critics)
     assert not trees_equal(second.actor, state.actor)
     for online, target in (("actor", "target_actor"), ("critics", "target_critics")):
-        expected = jax.tree.map(lambda n, o: TAU * np.asarray(n) + (1 - TAU) * np.asarray(o),
-                                getattr(second, online), getattr(state, target))
+        expected = jax.tree.map(
+            lambda n, o: TAU * np.asarray(n) + (1 - TAU) * np.asarray(o),
+            getattr(second, online),
+            getattr(state, target),
+        )
         assert_trees_close(getattr(second, target), expected, rtol=1e-5, atol=1e-7)
     # the actor's step is Adam's first (its state was kept): lr * sign of the gradient of Q1, not of Q2
     base = arb.learner
@@ -155,8 +159,7 @@ ALPHA = 0.5
 def sac():
     arb = arbitrators.make("sac", config("sac"), K, D)
     state = arb.init(jax.random.PRNGKey(0))
-    state = state.replace(target_critics=arb.init(jax.random.PRNGKey(1)).critics,
-                          log_alpha=jnp.log(jnp.float32(ALPHA)))
+    state = state.replace(target_critics=arb.init(jax.random.PRNGKey(1)).critics, log_alpha=jnp.log(jnp.float32(ALPHA)))
     batch, discount = batch_and_discount(2)
     new_state, loss = jax.jit(arb.update)(state, batch, discount, SEAM_KEY)
     return arb, state, batch, discount, new_state, loss
@@ -188,9 +191,14 @@ def test_sac_density_on_the_unit_interval_integrates_to_one_and_matches_samples(
     edges = np.linspace(0.0, 1.0, 400_001)
     w = (edges[1:] + edges[:-1]) / 2
     u = np.arctanh(2.0 * w - 1.0)
-    density = np.exp(np.asarray(jax.vmap(losses.squashed_log_prob, (0, None, None))(
-        jnp.asarray(u[:, None], jnp.float32), jnp.full(1, mean, jnp.float32), jnp.full(1, log_std, jnp.float32)),
-        np.float64))
+    density = np.exp(
+        np.asarray(
+            jax.vmap(losses.squashed_log_prob, (0, None, None))(
+                jnp.asarray(u[:, None], jnp.float32), jnp.full(1, mean, jnp.float32), jnp.full(1, log_std, jnp.float32)
+            ),
+            np.float64,
+        )
+    )
     mass = density * np.diff(edges)
     np.testing.assert_allclose(mass.sum(), 1.0, atol=2e-3)
     draws = squash(mean + np.exp(log_std) * np.random.default_rng(4).normal(size=200_000))
@@ -211,8 +219,9 @@ def test_sac_critic_target_has_the_entropy_term_and_critics_soft_update(sac):
     y = np.asarray(batch.reward) + np.asarray(discount) * (q_next.min(1) - ALPHA * log_prob_next)
     q = twin_q(state.critics, x, np.asarray(batch.weights))
     np.testing.assert_allclose(loss, np.mean(np.sum((y[:, None] - q) ** 2, axis=1)), rtol=1e-4)
-    expected = jax.tree.map(lambda n, o: TAU * np.asarray(n) + (1 - TAU) * np.asarray(o),
-                            new_state.critics, state.target_critics)
+    expected = jax.tree.map(
+        lambda n, o: TAU * np.asarray(n) + (1 - TAU) * np.asarray(o), new_state.critics, state.target_critics
+    )
     assert_trees_close(new_state.target_critics, expected, rtol=1e-5, atol=1e-7)
     assert not trees_equal(new_state.critics, state.critics)
 
@@ -224,7 +233,8 @@ def test_sac_actor_loss_matches_numpy_and_the_update_descends_it(sac):
     w, log_prob, _ = np_policy(state.actor, x, np.asarray(jax.random.normal(k_actor, (B, K))))
     q = twin_q(new_state.critics, x, w)  # the critics after their step: SAC's order
     (loss, got_log_prob), grads = jax.jit(jax.value_and_grad(arb.actor_loss, has_aux=True))(
-        state.actor, new_state.critics, jnp.float32(ALPHA), batch.obs, k_actor)
+        state.actor, new_state.critics, jnp.float32(ALPHA), batch.obs, k_actor
+    )
     np.testing.assert_allclose(got_log_prob, log_prob, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(loss, np.mean(ALPHA * log_prob - q.min(1)), rtol=1e-4, atol=1e-5)
     # the update took Adam's first step down this very loss: -lr * sign(gradient)
@@ -243,8 +253,9 @@ def test_sac_alpha_loss_matches_numpy_and_alpha_steps_towards_the_target_entropy
     _, _, k_actor = jax.random.split(state.key, 3)
     _, log_prob, _ = np_policy(state.actor, np.asarray(batch.obs), np.asarray(jax.random.normal(k_actor, (B, K))))
     log_alpha = np.log(ALPHA)
-    got = jax.vmap(losses.sac_alpha_loss, (None, 0, None))(jnp.float32(log_alpha), jnp.asarray(log_prob, jnp.float32),
-                                                          -K)
+    got = jax.vmap(losses.sac_alpha_loss, (None, 0, None))(
+        jnp.float32(log_alpha), jnp.asarray(log_prob, jnp.float32), -K
+    )
     np.testing.assert_allclose(got, -log_alpha * (log_prob - K), rtol=1e-4)
     # d/dlog_alpha of the mean loss is -mean(log pi + target entropy); Adam's first step is -lr * its sign
     gradient = -np.mean(log_prob - K)
@@ -289,6 +300,7 @@ def test_sac_w_stays_in_the_unit_box_with_finite_log_prob_at_the_clipped_extreme
 
 # --- every arbitrator that carries a PRNG key advances it ---------------------------------------
 
+
 def _is_key(path: tuple, leaf: Any) -> bool:
     """A carried key: a leaf named `key` (a field or a dict entry), or a typed PRNG key array."""
     name = getattr(path[-1], "name", getattr(path[-1], "key", None)) if path else None
@@ -301,8 +313,11 @@ def _key_data(leaf: jax.Array) -> np.ndarray:
 
 def carried_keys(state: Any) -> list[Any]:
     """The key leaves' data (or, on an abstract state from `jax.eval_shape`, their shapes)."""
-    return [x if isinstance(x, jax.ShapeDtypeStruct) else _key_data(x)
-            for p, x in jax.tree_util.tree_leaves_with_path(state) if _is_key(p, x)]
+    return [
+        x if isinstance(x, jax.ShapeDtypeStruct) else _key_data(x)
+        for p, x in jax.tree_util.tree_leaves_with_path(state)
+        if _is_key(p, x)
+    ]
 
 
 def with_keys(state: Any, like: Any) -> Any:
@@ -340,6 +355,7 @@ def test_an_arbitrator_that_carries_a_key_draws_each_update_from_a_new_one(name)
 
 # --- the seam's checks and one compiled run each ---------------------------------------------
 
+
 def test_sac_and_td3_refuse_what_they_cannot_do():
     with pytest.raises(ValueError, match="cannot normalize_weights"):
         arbitrators.make("sac", config("sac", normalize_weights=True), K, D)
@@ -353,8 +369,18 @@ def test_sac_and_td3_refuse_what_they_cannot_do():
 @pytest.mark.parametrize("name", ["td3", "sac"])
 def test_gracias_trains_with_the_arbitrator_under_jit(name):
     env = Chain()
-    c = gj.make_config(agent="gracias", arbitrator=name, num_epochs=1, train_steps_per_epoch=16, learning_starts=8,
-                       batch_size=8, buffer_size=64, test_episodes=1, module_hidden=(8,), arbitrator_hidden=(8,))
+    c = gj.make_config(
+        agent="gracias",
+        arbitrator=name,
+        num_epochs=1,
+        train_steps_per_epoch=16,
+        learning_starts=8,
+        batch_size=8,
+        buffer_size=64,
+        test_episodes=1,
+        module_hidden=(8,),
+        arbitrator_hidden=(8,),
+    )
     learners, metrics = jax.jit(gj.make_trainer(c, env).train)(jax.random.PRNGKey(0), env.default_params)
     assert type(learners.arbitrator).__name__ == f"{name.upper()}State"
     for key, value in metrics.items():

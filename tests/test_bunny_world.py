@@ -16,8 +16,14 @@ UP, DOWN, LEFT, RIGHT, STAY = range(5)
 
 ENV, PARAMS = envs.make("bunny_world")
 # Deterministic dynamics: the chosen action always executes, no Gaussian noise, greedy predator.
-DET = PARAMS.replace(action_success_prob=1.0, stay_slip_prob=0.0, opposite_slip_prob=0.0, other_slip_prob=0.0,
-                     noise_variance=0.0, predator_chase_prob=1.0)
+DET = PARAMS.replace(
+    action_success_prob=1.0,
+    stay_slip_prob=0.0,
+    opposite_slip_prob=0.0,
+    other_slip_prob=0.0,
+    noise_variance=0.0,
+    predator_chase_prob=1.0,
+)
 KEY = jax.random.PRNGKey(0)
 FAR_PREDATOR = (45.0, 5.0)
 
@@ -135,8 +141,9 @@ def test_predator_chases_at_its_own_speed_and_respects_walls():
     _, state, _, _, _ = one_step(make_state((10.0, 20.0), (4.0, 21.0), [(45.0, 45.0)]), STAY)
     np.testing.assert_allclose(state.predator_pos, (4.5, 21.0))
     # The step is a field: at 1.0 the predator is as fast as the bunny.
-    _, state, _, _, _ = one_step(make_state((5.0, 45.0), (5.0, 47.5), [(45.0, 45.0)]), STAY,
-                                 DET.replace(predator_step_size=1.0))
+    _, state, _, _, _ = one_step(
+        make_state((5.0, 45.0), (5.0, 47.5), [(45.0, 45.0)]), STAY, DET.replace(predator_step_size=1.0)
+    )
     np.testing.assert_allclose(state.predator_pos, (5.0, 46.5))
     # Behind the bar (8, 36)-(22, 37), the predator's direct move is blocked: it stays put.
     _, state, _, _, _ = one_step(make_state((15.0, 30.0), (15.0, 37.5), [(45.0, 45.0)]), STAY)
@@ -191,8 +198,7 @@ def test_is_free_matches_a_numpy_loop_over_the_walls():
     want = []
     for x, y in points:
         inside = c <= x <= size - c and c <= y <= size - c
-        hit = any(x0 - c <= x <= x1 + c and y0 - c <= y <= y1 + c
-                  for x0, y0, x1, y1 in walls if x0 <= x1 and y0 <= y1)
+        hit = any(x0 - c <= x <= x1 + c and y0 - c <= y <= y1 + c for x0, y0, x1, y1 in walls if x0 <= x1 and y0 <= y1)
         want.append(inside and not hit)
     got = np.asarray(jax.jit(bw.is_free)(jnp.asarray(points), PARAMS))
     np.testing.assert_array_equal(got, want)
@@ -242,13 +248,15 @@ def test_action_execution_distribution():
         u, jnp.arange(5), PARAMS
     )
     counts = np.stack([np.bincount(np.asarray(row), minlength=5) for row in executed])
-    expected = np.array([
-        [0.80, 0.02, 0.06, 0.06, 0.06],  # up: down is opposite
-        [0.02, 0.80, 0.06, 0.06, 0.06],
-        [0.06, 0.06, 0.80, 0.02, 0.06],
-        [0.06, 0.06, 0.02, 0.80, 0.06],
-        [0.05, 0.05, 0.05, 0.05, 0.80],  # stay
-    ])
+    expected = np.array(
+        [
+            [0.80, 0.02, 0.06, 0.06, 0.06],  # up: down is opposite
+            [0.02, 0.80, 0.06, 0.06, 0.06],
+            [0.06, 0.06, 0.80, 0.02, 0.06],
+            [0.06, 0.06, 0.02, 0.80, 0.06],
+            [0.05, 0.05, 0.05, 0.05, 0.80],  # stay
+        ]
+    )
     table = jax.vmap(bw.action_probabilities, (0, None))(jnp.arange(5), PARAMS)
     np.testing.assert_allclose(np.asarray(table), expected)
     for row, probs in zip(counts, expected):
@@ -277,13 +285,16 @@ def test_displacement_noise_through_step():
 # Registry, jit/vmap agreement
 
 
-TABLE_2 = np.array([
-    [10, -10, -20, 1],
-    [10, -10, -5, 0.25],
-    [10, -10, -2, 0.1],
-    [2.5, -2.5, -20, 1],
-    [1, -1, -20, 1],
-], np.float32)
+TABLE_2 = np.array(
+    [
+        [10, -10, -20, 1],
+        [10, -10, -5, 0.25],
+        [10, -10, -2, 0.1],
+        [2.5, -2.5, -20, 1],
+        [1, -1, -20, 1],
+    ],
+    np.float32,
+)
 MODULE_FIELDS = (
     "food_module_food_reward",
     "food_module_time_penalty",

@@ -14,9 +14,14 @@ from experiments.diagnostics import claims as published
 
 def _table(finals: dict[tuple[str, int], list[float]], epochs: int = 2) -> report.Table:
     """Rows whose every epoch's test return is the seed's final value (final = mean over the run)."""
-    return report.table_from_rows([
-        dict(agent=a, setting=k, seed=r, epoch=e, test_return=v, diverged=0)
-        for (a, k), values in finals.items() for r, v in enumerate(values) for e in range(1, epochs + 1)])
+    return report.table_from_rows(
+        [
+            dict(agent=a, setting=k, seed=r, epoch=e, test_return=v, diverged=0)
+            for (a, k), values in finals.items()
+            for r, v in enumerate(values)
+            for e in range(1, epochs + 1)
+        ]
+    )
 
 
 def _claim(table: report.Table, key: str, agent: str = "gracias") -> report.Claim:
@@ -60,15 +65,18 @@ def test_a_uniformly_poor_agent_with_the_smallest_spread_is_not_good_in_every_se
 
 
 def test_a_claim_over_settings_says_which_settings_say_what():
-    finals = {("gracias", 1): [0.0, 1.0, 2.0], ("arbiq", 1): [0.5, 1.0, 1.5],  # within noise
-              ("gracias", 2): [10.0, 11.0, 12.0], ("arbiq", 2): [0.0, 1.0, 2.0]}  # far above
+    finals = {
+        ("gracias", 1): [0.0, 1.0, 2.0],
+        ("arbiq", 1): [0.5, 1.0, 1.5],  # within noise
+        ("gracias", 2): [10.0, 11.0, 12.0],
+        ("arbiq", 2): [0.0, 1.0, 2.0],
+    }  # far above
     assert _claim(_table(finals), "arbiq_suboptimal").verdict == "unclear in 1; confirmed in 2"
     assert report.tally((1, 2), ("confirmed", "confirmed")) == "confirmed"
 
 
 def test_ddqn_is_judged_against_gracias_from_scratch_when_a_run_has_it():
-    finals = {("gracias", 5): [90.0, 91.0, 92.0], ("gracias_lfs", 5): [0.0, 1.0, 2.0],
-              ("ddqn", 5): [40.0, 41.0, 42.0]}
+    finals = {("gracias", 5): [90.0, 91.0, 92.0], ("gracias_lfs", 5): [0.0, 1.0, 2.0], ("ddqn", 5): [40.0, 41.0, 42.0]}
     slower = _claim(_table(finals), "ddqn_slower")
     assert "DDQN vs GRACIAS-LFS" in slower.measured and slower.verdict == "not confirmed"
 
@@ -97,7 +105,9 @@ def test_every_published_summary_states_the_rules_verdicts(tmp_path):
         for f in ("summary.md", "metrics.csv", "config.json"):
             if os.path.isfile(os.path.join(published.RESULTS, name, f)):
                 shutil.copy(os.path.join(published.RESULTS, name, f), copy / f)
-        assert not published.rewrite_claims(str(copy)), f"{name}: python -m experiments.diagnostics.claims --write-summaries"
+        assert not published.rewrite_claims(str(copy)), (
+            f"{name}: python -m experiments.diagnostics.claims --write-summaries"
+        )
 
 
 def test_a_domain_names_its_own_claims_in_its_protocol():

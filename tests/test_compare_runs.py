@@ -10,9 +10,22 @@ from experiments.diagnostics import compare_runs
 
 def write_folder(path: str, agent: str, returns: dict[int, list[list[float]]], corner: float) -> str:
     os.makedirs(path, exist_ok=True)
-    rows = [dict(agent=agent, setting=s, seed=seed, epoch=e + 1, test_return=r, env_steps=100.0 * (e + 1),
-                 train_episodes=1.0, diverged=0, w_corner=corner)
-            for s, seeds in returns.items() for seed, curve in enumerate(seeds) for e, r in enumerate(curve)]
+    rows = [
+        dict(
+            agent=agent,
+            setting=s,
+            seed=seed,
+            epoch=e + 1,
+            test_return=r,
+            env_steps=100.0 * (e + 1),
+            train_episodes=1.0,
+            diverged=0,
+            w_corner=corner,
+        )
+        for s, seeds in returns.items()
+        for seed, curve in enumerate(seeds)
+        for e, r in enumerate(curve)
+    ]
     report.write_csv(report.table_from_rows(rows), os.path.join(path, "metrics.csv"))
     return path
 

@@ -57,9 +57,17 @@ def port_run(params: dst.EnvParams, actions: jax.Array, key: jax.Array) -> tuple
     def step(state, xs):
         a, k = xs
         obs, state, r, term, trunc, info = jax.vmap(env.step, (0, 0, 0, 0))(
-            jax.random.split(k, a.shape[0]), state, a, params)
-        return state, (obs.full, info["final_observation"].full, info["reward_vector"], r, info["module_rewards"],
-                       term, trunc)
+            jax.random.split(k, a.shape[0]), state, a, params
+        )
+        return state, (
+            obs.full,
+            info["final_observation"].full,
+            info["reward_vector"],
+            r,
+            info["module_rewards"],
+            term,
+            trunc,
+        )
 
     return jax.lax.scan(step, state, (actions, jax.random.split(key, actions.shape[0])))[1]
 
@@ -71,8 +79,9 @@ def test_port_steps_as_mo_gymnasium_on_both_maps():
     weights, scales = (0.5, 2.0), (10.0, 1.0)
     base = dst.EnvParams(weights=weights, module_scales=scales)
     params = jax.tree.map(lambda *x: jnp.asarray(np.array(x)), *([base] * GAMES + [base.replace(concave=True)] * GAMES))
-    got = jax.device_get(port_run(params, jnp.asarray(np.concatenate([actions[i] for i in ids], axis=1)),
-                                  jax.random.PRNGKey(0)))
+    got = jax.device_get(
+        port_run(params, jnp.asarray(np.concatenate([actions[i] for i in ids], axis=1)), jax.random.PRNGKey(0))
+    )
     obs, final, vector, reward, module, term, trunc = got
     for m, env_id in enumerate(ids):
         ref, g = reference(env_id, actions[env_id]), slice(m * GAMES, (m + 1) * GAMES)
@@ -91,22 +100,34 @@ def test_port_steps_as_mo_gymnasium_on_both_maps():
 def test_port_is_a_registered_domain_with_the_adapters_settings():
     env, params = envs.make("deep_sea_treasure", concave=True)
     assert isinstance(env, dst.DeepSeaTreasure) and params.concave and env.num_modules == 2
-    assert [row["module_scales"] for row in envs.domain("deep_sea_treasure").REWARD_SETTINGS] == \
-        [(1.0, 1.0), (10.0, 1.0), (1.0, 10.0)]
+    assert [row["module_scales"] for row in envs.domain("deep_sea_treasure").REWARD_SETTINGS] == [
+        (1.0, 1.0),
+        (10.0, 1.0),
+        (1.0, 10.0),
+    ]
     envs.check_env(env, params)
 
 
-@pytest.mark.parametrize("concave, weights, best", [(False, (1, 1), 7.1), (True, (1, 1), 105.0),
-                                                    (False, (1, 0), 23.7), (False, (0, 1), -1.0),
-                                                    (True, (0.1, 1), 0.1 - 1), (False, (1, -1), None)])
+@pytest.mark.parametrize(
+    "concave, weights, best",
+    [
+        (False, (1, 1), 7.1),
+        (True, (1, 1), 105.0),
+        (False, (1, 0), 23.7),
+        (False, (0, 1), -1.0),
+        (True, (0.1, 1), 0.1 - 1),
+        (False, (1, -1), None),
+    ],
+)
 def test_optimum_is_the_best_point_of_the_true_front(concave, weights, best):
     params = dst.EnvParams(concave=concave, weights=tuple(map(float, weights)))
     assert dst.optimum(params) == (None if best is None else pytest.approx(best))
     mo = require("mo_gymnasium", 'pip install -e ".[mo]"')
     env_id = "deep-sea-treasure-concave-v0" if concave else "deep-sea-treasure-v0"
     adapter = envs.domain(f"mo:{env_id}")
-    assert adapter.optimum(envs.mo_gymnasium.MOParams(weights=params.weights, module_scales=(1.0, 1.0))) == \
-        (None if best is None else pytest.approx(best))
+    assert adapter.optimum(envs.mo_gymnasium.MOParams(weights=params.weights, module_scales=(1.0, 1.0))) == (
+        None if best is None else pytest.approx(best)
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         true = sorted(tuple(map(float, p)) for p in mo.make(env_id).unwrapped.pareto_front(gamma=1.0))

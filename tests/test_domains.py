@@ -30,6 +30,7 @@ def fresh_registry(monkeypatch):
 
 # --- the registry ----------------------------------------------------------------------------------------------
 
+
 def test_a_module_path_and_a_registered_name_resolve_to_the_same_domain(fresh_registry):
     assert envs.domain(EXAMPLE) is treasure_grid
     envs.register("treasure", EXAMPLE)
@@ -43,12 +44,15 @@ def test_a_module_path_and_a_registered_name_resolve_to_the_same_domain(fresh_re
         envs.register("mo:x", EXAMPLE)
 
 
-@pytest.mark.parametrize("name, message", [
-    ("mars", "Unknown environment 'mars'; registered: bunny_world, racetrack, qbert"),
-    ("examples.no_such_domain", "no module 'examples.no_such_domain' can be imported"),
-    ("envs.protocol", "a domain must export ENV_CLASS"),
-    ("mo:deep-sea-treasure-v0", "MO-Gymnasium domains \\(mo:<gym id>\\) need the module envs.mo_gymnasium"),
-])
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("mars", "Unknown environment 'mars'; registered: bunny_world, racetrack, qbert"),
+        ("examples.no_such_domain", "no module 'examples.no_such_domain' can be imported"),
+        ("envs.protocol", "a domain must export ENV_CLASS"),
+        ("mo:deep-sea-treasure-v0", "MO-Gymnasium domains \\(mo:<gym id>\\) need the module envs.mo_gymnasium"),
+    ],
+)
 def test_a_name_that_is_no_domain_is_refused_in_one_line(name, message, fresh_registry, monkeypatch):
     if name.startswith("mo:"):
         monkeypatch.setitem(sys.modules, "envs.mo_gymnasium", None)  # as if the module were missing
@@ -69,10 +73,20 @@ def test_mo_names_resolve_through_envs_mo_gymnasium(fresh_registry, monkeypatch)
 def test_the_domains_protocols_are_what_the_presets_read():
     assert EPISODES_PER_EPOCH == P.EPISODES_PER_EPOCH
     race, bunny = envs.protocol("racetrack"), envs.protocol("bunny_world")
-    assert (race.episodes, race.quick_episodes, race.steps_per_epoch, race.incomparable, race.pretrain_module) \
-        == (2000, 400, 1000, 5, 1)
-    assert (bunny.episodes, bunny.quick_episodes, bunny.steps_per_epoch, bunny.incomparable, bunny.config) \
-        == (4000, 100, 3000, 2, {"module_lr": 3e-4})
+    assert (race.episodes, race.quick_episodes, race.steps_per_epoch, race.incomparable, race.pretrain_module) == (
+        2000,
+        400,
+        1000,
+        5,
+        1,
+    )
+    assert (bunny.episodes, bunny.quick_episodes, bunny.steps_per_epoch, bunny.incomparable, bunny.config) == (
+        4000,
+        100,
+        3000,
+        2,
+        {"module_lr": 3e-4},
+    )
     assert Protocol().quick_episodes == 100 and Protocol().steps_per_epoch == 1000  # a new domain's defaults
     assert Protocol().incomparable_setting(3) == 3  # the last setting
     with pytest.raises(ValueError, match="Protocol.episodes must be a multiple of 10"):
@@ -91,11 +105,15 @@ def test_presets_and_settings_follow_the_domains_own_count():
 
 
 def test_plain_struct_params_are_checked_by_their_defaults_types():
-    assert envs.parse_overrides(EXAMPLE, {"trap_penalty": "-2", "max_steps_in_episode": "30"}) \
-        == {"trap_penalty": -2.0, "max_steps_in_episode": 30}
-    for overrides, message in ((dict(trap_penalty=float("nan")), "trap_penalty must be a finite number, got nan"),
-                               (dict(max_steps_in_episode=2.5), "max_steps_in_episode must be an integer, got 2.5"),
-                               (dict(step_cost=True), "step_cost must be a finite number, got True")):
+    assert envs.parse_overrides(EXAMPLE, {"trap_penalty": "-2", "max_steps_in_episode": "30"}) == {
+        "trap_penalty": -2.0,
+        "max_steps_in_episode": 30,
+    }
+    for overrides, message in (
+        (dict(trap_penalty=float("nan")), "trap_penalty must be a finite number, got nan"),
+        (dict(max_steps_in_episode=2.5), "max_steps_in_episode must be an integer, got 2.5"),
+        (dict(step_cost=True), "step_cost must be a finite number, got True"),
+    ):
         with pytest.raises(ValueError, match=message):
             envs.make(EXAMPLE, **overrides)
     with pytest.raises(ValueError, match="trap_penalty=x: not a float"):
@@ -134,13 +152,15 @@ def test_a_domain_without_draw_or_agent_position_gets_a_note_not_a_failure():
     assert views.notes == [
         "No arbitrator weight maps: examples.treasure_grid's environment has no agent_position(state) "
         "(envs.core.ModularEnvironment), so positions are unknown.",
-        "No rollout GIFs: examples.treasure_grid exports no draw(ax, state, params) (envs/registry.py)."]
+        "No rollout GIFs: examples.treasure_grid exports no draw(ax, state, params) (envs/registry.py).",
+    ]
     views.weight_map("gracias", None, None, set())  # returns before touching the agent or the results
     views.rollout_gif("gracias", None, None, set())
     assert views.figures == [] and views.rollouts == []
 
 
 # --- check_env -------------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", ["racetrack", "bunny_world"])
 def test_the_built_in_domains_keep_every_rule(name):
@@ -239,17 +259,20 @@ class TruncatedEarly(TreasureGrid):
         return state.time >= 3  # a natural end reported as truncated
 
 
-@pytest.mark.parametrize("env, rule, fix", [
-    (OneRewardTooFew(), "module_rewards", "expected shape (2,) float"),
-    (ModulesMissing(), "observation", "Observation.modules has 0 entries for 2 modules"),
-    (AcceptsAnyAction(), "action range", "step accepted the action 4 (valid: 0..3)"),
-    (HostRandom(), "jit equals eager", "use jnp.where / lax.cond and the key you are given"),
-    (NeverTruncated(), "terminated vs truncated", "reached its time limit max_steps_in_episode=12 without ending"),
-    (TruncatedEarly(), "terminated vs truncated", "step 3 of an episode is truncated, before the time limit"),
-    (NumpyOfTraced(), "no Python `if` on a traced value", "TracerArrayConversionError under jax.jit"),
-    (ListIndexedByAction(), "no Python `if` on a traced value", "jnp.asarray(table)[i]"),
-    (StringInState(), "array state", "a <class 'str'> at [1].label"),
-])
+@pytest.mark.parametrize(
+    "env, rule, fix",
+    [
+        (OneRewardTooFew(), "module_rewards", "expected shape (2,) float"),
+        (ModulesMissing(), "observation", "Observation.modules has 0 entries for 2 modules"),
+        (AcceptsAnyAction(), "action range", "step accepted the action 4 (valid: 0..3)"),
+        (HostRandom(), "jit equals eager", "use jnp.where / lax.cond and the key you are given"),
+        (NeverTruncated(), "terminated vs truncated", "reached its time limit max_steps_in_episode=12 without ending"),
+        (TruncatedEarly(), "terminated vs truncated", "step 3 of an episode is truncated, before the time limit"),
+        (NumpyOfTraced(), "no Python `if` on a traced value", "TracerArrayConversionError under jax.jit"),
+        (ListIndexedByAction(), "no Python `if` on a traced value", "jnp.asarray(table)[i]"),
+        (StringInState(), "array state", "a <class 'str'> at [1].label"),
+    ],
+)
 def test_a_broken_env_is_told_the_rule_it_breaks_and_the_fix(env, rule, fix):
     with pytest.raises(envs.EnvCheckError) as e:
         envs.check_env(env)
@@ -257,6 +280,7 @@ def test_a_broken_env_is_told_the_rule_it_breaks_and_the_fix(env, rule, fix):
 
 
 # --- the worked example through the sweep (docs/own_domain.md) --------------------------------------------------
+
 
 def test_the_example_runs_through_the_sweep_and_writes_its_run_folder(tmp_path, monkeypatch):
     import json
@@ -267,12 +291,45 @@ def test_the_example_runs_through_the_sweep_and_writes_its_run_folder(tmp_path, 
 
     monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))  # the sweep's device count stays in it
     out = tmp_path / "run"
-    assert sweep.main(["--env", EXAMPLE, "--agents", "gracias", "--episodes", "20", "--seeds", "1",
-                       "--settings", "1,2", "--steps-per-epoch", "50", "--test-episodes", "2", "--map-episodes", "2",
-                       "--set", "learning_starts=32", "--quiet", "--fast-compile", "--cache-dir", "",
-                       "--out", str(out)]) == 0
-    for name in ("config.json", "metrics.csv", "summary.md", "figures/learning_curves.png",
-                 "figures/sensitivity.png", "figures/weight_map_gracias.png"):
+    assert (
+        sweep.main(
+            [
+                "--env",
+                EXAMPLE,
+                "--agents",
+                "gracias",
+                "--episodes",
+                "20",
+                "--seeds",
+                "1",
+                "--settings",
+                "1,2",
+                "--steps-per-epoch",
+                "50",
+                "--test-episodes",
+                "2",
+                "--map-episodes",
+                "2",
+                "--set",
+                "learning_starts=32",
+                "--quiet",
+                "--fast-compile",
+                "--cache-dir",
+                "",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    for name in (
+        "config.json",
+        "metrics.csv",
+        "summary.md",
+        "figures/learning_curves.png",
+        "figures/sensitivity.png",
+        "figures/weight_map_gracias.png",
+    ):
         assert (out / name).is_file(), name
     assert all(is_png(str(p)) for p in (out / "figures").glob("*.png"))
     assert not list((out / "figures").glob("*.gif"))  # the example has no draw

@@ -37,6 +37,8 @@ def test_bad_actions_and_params_are_refused_in_words(name):
 @pytest.mark.parametrize("name", ["bunny_world", "racetrack"])
 def test_default_params_and_action_space(name):
     env, params = envs.make(name)
-    for a, b, c in zip(*(jax.tree.leaves(p) for p in (env.default_params, type(env).params_class(), params)), strict=True):
+    for a, b, c in zip(
+        *(jax.tree.leaves(p) for p in (env.default_params, type(env).params_class(), params)), strict=True
+    ):
         assert np.array_equal(a, b) and np.array_equal(b, c)
     assert env.action_space(params).n == env.num_actions == {"bunny_world": 5, "racetrack": 9}[name]

@@ -18,8 +18,18 @@ def test_preferences_span_the_simplex_and_hypervolume_is_exact():
     assert len(two) == 11 and two[0] == (1.0, 0.0) and two[5] == (0.5, 0.5) and two[-1] == (0.0, 1.0)
     three = front.preferences(3)
     assert len(three) == 21 and all(abs(sum(w) - 1) < 1e-9 for w in three) and len(set(three)) == 21
-    true = [(0.7, -1), (8.2, -3), (11.5, -5), (14.0, -7), (15.1, -8), (16.1, -9), (19.6, -13), (20.3, -14),
-            (22.4, -17), (23.7, -19)]  # Deep Sea Treasure's convex front: 401.8 above (0, -25), summed by hand
+    true = [
+        (0.7, -1),
+        (8.2, -3),
+        (11.5, -5),
+        (14.0, -7),
+        (15.1, -8),
+        (16.1, -9),
+        (19.6, -13),
+        (20.3, -14),
+        (22.4, -17),
+        (23.7, -19),
+    ]  # Deep Sea Treasure's convex front: 401.8 above (0, -25), summed by hand
     assert front.hypervolume(np.array(true), np.array([0.0, -25.0])) == pytest.approx(401.8)
     # a dominated point and one below the reference add nothing
     assert front.hypervolume(np.array(true + [(5, -20), (30, -30)]), np.array([0.0, -25.0])) == pytest.approx(401.8)
@@ -30,9 +40,32 @@ def test_preferences_span_the_simplex_and_hypervolume_is_exact():
 
 def test_front_sweep_records_vector_returns_that_score_the_test_return(tmp_path):
     out = str(tmp_path / "front")
-    argv = ["--preset", "front", "--env", "deep_sea_treasure", "--agents", "gmq", "--settings", "1,6,11", "--seeds",
-            "1", "--episodes", "10", "--steps-per-epoch", "100", "--test-episodes", "1", "--set", "batch_size=8",
-            "--fast-compile", "--quiet", "--checkpoint-every", "0", "--out", out]
+    argv = [
+        "--preset",
+        "front",
+        "--env",
+        "deep_sea_treasure",
+        "--agents",
+        "gmq",
+        "--settings",
+        "1,6,11",
+        "--seeds",
+        "1",
+        "--episodes",
+        "10",
+        "--steps-per-epoch",
+        "100",
+        "--test-episodes",
+        "1",
+        "--set",
+        "batch_size=8",
+        "--fast-compile",
+        "--quiet",
+        "--checkpoint-every",
+        "0",
+        "--out",
+        out,
+    ]
     assert sweep.main(argv) == 0
     with open(os.path.join(out, "config.json")) as f:
         record = json.load(f)["summary"]["front"]
@@ -50,8 +83,9 @@ def test_front_sweep_records_vector_returns_that_score_the_test_return(tmp_path)
         assert np.dot(w, dvector) == pytest.approx(discounted[int(k)], abs=1e-4), (k, dvector)
         assert weights[int(k)] == pytest.approx(w)  # GM-Q weighs its modules by the preference
     numbers = record["numbers"]
-    assert numbers["true"]["discounted"]["mul"] == 0 and numbers["true"]["undiscounted"]["hypervolume"] == \
-        pytest.approx(401.8)
+    assert numbers["true"]["discounted"]["mul"] == 0 and numbers["true"]["undiscounted"][
+        "hypervolume"
+    ] == pytest.approx(401.8)
     assert set(numbers["discounted"]["gmq"][0]) == {"hypervolume", "eum", "mul"}
     with open(os.path.join(out, "summary.md")) as f:
         summary = f.read()
@@ -62,11 +96,17 @@ def test_front_sweep_records_vector_returns_that_score_the_test_return(tmp_path)
     assert figures.is_png(os.path.join(out, "figures", "front_discounted.png"))
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--env", "racetrack"], "needs a domain whose global reward is weights @ r"),
-    (["--env", "deep_sea_treasure", "--env-set", "weights=(1, 1)"], "drop --env-set weights"),
-    (["--env", "deep_sea_treasure", "--settings", "12"], "has settings 1..11 (preference vectors of --preset front)"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--env", "racetrack"], "needs a domain whose global reward is weights @ r"),
+        (["--env", "deep_sea_treasure", "--env-set", "weights=(1, 1)"], "drop --env-set weights"),
+        (
+            ["--env", "deep_sea_treasure", "--settings", "12"],
+            "has settings 1..11 (preference vectors of --preset front)",
+        ),
+    ],
+)
 def test_front_refusals_exit_2_in_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_:
         sweep.main(["--preset", "front"] + argv + ["--out", "/nonexistent/never-written"])

@@ -33,8 +33,13 @@ class Countdown(HostSimulator):
     def step(self, actions):
         self.left = self.left - 1
         end = self.left == 0
-        return self.observe(), actions * 1.0, np.stack([np.ones(2), actions], axis=1), end & [True, False], \
-            end & [False, True]
+        return (
+            self.observe(),
+            actions * 1.0,
+            np.stack([np.ones(2), actions], axis=1),
+            end & [True, False],
+            end & [False, True],
+        )
 
     def restart(self, done):
         self.left = np.where(done, self.START, self.left)
@@ -62,13 +67,23 @@ def test_the_host_call_restarts_the_games_that_ended_and_keeps_their_last_observ
 
         def step(state, _):
             obs, state, r, term, trunc, info = env.step(key, state, jnp.array([1, 2]), params)
-            return state, (obs.full, info["final_observation"].full, r, info["module_rewards"], term, trunc,
-                           info["episode_return"], state.episode_return, state.episode_length)
+            return state, (
+                obs.full,
+                info["final_observation"].full,
+                r,
+                info["module_rewards"],
+                term,
+                trunc,
+                info["episode_return"],
+                state.episode_return,
+                state.episode_length,
+            )
 
         return jax.lax.scan(step, state, None, 3)[1]  # three host calls in one compiled loop, in order
 
-    obs, final, r, module, term, trunc, ret, kept, length = (np.asarray(x) for x in jax.jit(play)(
-        jax.random.PRNGKey(0)))
+    obs, final, r, module, term, trunc, ret, kept, length = (
+        np.asarray(x) for x in jax.jit(play)(jax.random.PRNGKey(0))
+    )
     # game 0 ends (terminated) on step 2 and restarts at once; game 1 ends (truncated) on step 3
     np.testing.assert_array_equal(final, [[[1, 0], [2, 0]], [[0, 0], [1, 0]], [[1, 1], [0, 0]]])
     np.testing.assert_array_equal(obs, [[[1, 0], [2, 0]], [[2, 1], [1, 0]], [[1, 1], [3, 1]]])
@@ -85,16 +100,18 @@ def test_the_host_call_restarts_the_games_that_ended_and_keeps_their_last_observ
     sim.left, sim.episode = np.array([1, 2]), np.zeros(2, np.int64)
     token, packed = env.calls.step(np.uint32(7), np.array([2, 0]))
     assert token == 8 and packed.dtype == np.float32
-    np.testing.assert_array_equal(packed, [[2, 1, 0, 0, 2, 1, 2, 1, 0, 0, 20],
-                                           [1, 0, 1, 0, 0, 1, 0, 0, 0, 10, 10]])
+    np.testing.assert_array_equal(packed, [[2, 1, 0, 0, 2, 1, 2, 1, 0, 0, 20], [1, 0, 1, 0, 0, 1, 0, 0, 0, 10, 10]])
 
 
 def test_a_wrong_output_and_a_missing_count_are_refused_in_one_line():
     class TooWide(Countdown):
         observation_size = 3
 
-    with pytest.raises(envs.EnvCheckError, match=r"rule 'host outputs': .*TooWide.reset returned observations of "
-                                                  r"shape \(2, 2\).*expected shape \(2, 3\)"):
+    with pytest.raises(
+        envs.EnvCheckError,
+        match=r"rule 'host outputs': .*TooWide.reset returned observations of "
+        r"shape \(2, 2\).*expected shape \(2, 3\)",
+    ):
         envs.check_env(type("TooWideEnv", (HostEnv,), dict(simulator_class=TooWide))(num_envs=2))
     with pytest.raises(ValueError, match="module_scales has 3 entries; CountdownEnv has 2 modules"):
         CountdownEnv.check_relations(CountdownEnv(num_envs=1).default_params.replace(module_scales=(1.0,) * 3))
@@ -125,9 +142,10 @@ class Endless(Forage):
         return obs, reward, module_rewards, np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool)
 
 
-@pytest.mark.parametrize("simulator, rule", [(Unseeded, "reset seeds the games"),
-                                             (ForgetfulSnapshot, "snapshot restores the games"),
-                                             (Endless, "episode cap")])
+@pytest.mark.parametrize(
+    "simulator, rule",
+    [(Unseeded, "reset seeds the games"), (ForgetfulSnapshot, "snapshot restores the games"), (Endless, "episode cap")],
+)
 def test_a_broken_simulator_is_named_by_the_rule_it_breaks(simulator, rule):
     env = type(f"{simulator.__name__}Env", (ForageEnv,), dict(simulator_class=simulator))(num_envs=2, fox_speed=0.0)
     with pytest.raises(envs.EnvCheckError, match=f"breaks the rule '{rule}'"):
@@ -149,10 +167,36 @@ def test_qbert_on_ram_keeps_every_rule():
     envs.check_env(env, params)
 
 
-FORAGE_SWEEP = ["--env", "examples.forage", "--agents", "gracias", "--settings", "2", "--seeds", "1", "--episodes",
-                "30", "--num-envs", "2", "--steps-per-epoch", "100", "--test-episodes", "2", "--set", "buffer_size=300",
-                "--set", "batch_size=8", "--set", "learning_starts=20", "--quiet", "--gif-frames", "0",
-                "--checkpoint-every", "1", "--fast-compile"]
+FORAGE_SWEEP = [
+    "--env",
+    "examples.forage",
+    "--agents",
+    "gracias",
+    "--settings",
+    "2",
+    "--seeds",
+    "1",
+    "--episodes",
+    "30",
+    "--num-envs",
+    "2",
+    "--steps-per-epoch",
+    "100",
+    "--test-episodes",
+    "2",
+    "--set",
+    "buffer_size=300",
+    "--set",
+    "batch_size=8",
+    "--set",
+    "learning_starts=20",
+    "--quiet",
+    "--gif-frames",
+    "0",
+    "--checkpoint-every",
+    "1",
+    "--fast-compile",
+]
 
 
 @pytest.mark.slow  # three short sweeps, one compile each

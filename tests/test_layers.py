@@ -36,8 +36,14 @@ print("trainer", rolled(4))
 
 
 def _probe(**env: str) -> list[str]:
-    done = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "JAX_PLATFORMS": "cpu", **env})
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "JAX_PLATFORMS": "cpu", **env},
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout.splitlines()
 
@@ -77,8 +83,16 @@ def test_no_module_of_gracias_jax_imports_envs():
             with open(path) as f:
                 tree = ast.parse(f.read(), path)
             for node in ast.walk(tree):
-                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                         else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
-                offenders += [f"{os.path.relpath(path, ROOT)}:{node.lineno} imports {n}"
-                              for n in names if n == "envs" or n.startswith("envs.")]
+                names = (
+                    [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else [node.module or ""]
+                    if isinstance(node, ast.ImportFrom) and not node.level
+                    else []
+                )
+                offenders += [
+                    f"{os.path.relpath(path, ROOT)}:{node.lineno} imports {n}"
+                    for n in names
+                    if n == "envs" or n.startswith("envs.")
+                ]
     assert offenders == []

@@ -20,12 +20,14 @@ from tests.hop_env import Hop, HopParams
 
 # --- numpy forward passes of the flax MLPs (the rest in tests/helpers.py) ---------------------
 
+
 def module_q(params: dict, net: int, x: np.ndarray) -> np.ndarray:
     """Q of stacked module `net` (QLearner parameters, every leaf [K, ...])."""
     return mlp(jax.tree.map(lambda p: np.asarray(p)[net], params["params"]), x)
 
 
 # --- Double-DQN ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def dqn():
@@ -141,6 +143,7 @@ def test_ddpg_targets_are_soft_updated_leaf_by_leaf(ddpg):
 
 # --- replay ----------------------------------------------------------------------------------
 
+
 def test_replay_samples_only_stored_items_and_reaches_every_slot():
     memory = replay.init(dict(x=jnp.zeros(())), 64)
     add = jax.jit(replay.add)
@@ -160,6 +163,7 @@ def test_replay_samples_only_stored_items_and_reaches_every_slot():
 
 
 # --- acting ----------------------------------------------------------------------------------
+
 
 def test_all_zero_weights_act_as_equal_weights():
     """The zero-weight rule (docs/deviations.md): w = 0 is GM-Q's joint action, not action 0."""
@@ -182,8 +186,9 @@ def chain_agents():
     agents = {}
     for name in ("gracias", "arbiq"):
         agent = make_agent(gj.make_config(agent=name, module_hidden=(8,), arbitrator_hidden=(8,)), env, obs)
-        learners = jax.jit(lambda k1, k2, agent=agent: gj.agent.Learners(agent.modules.init(k1), agent.arbitrator.init(k2)))(
-            jax.random.PRNGKey(1), jax.random.PRNGKey(2))
+        learners = jax.jit(
+            lambda k1, k2, agent=agent: gj.agent.Learners(agent.modules.init(k1), agent.arbitrator.init(k2))
+        )(jax.random.PRNGKey(1), jax.random.PRNGKey(2))
         agents[name] = agent, learners, jax.jit(jax.vmap(agent.act, (None, None, 0, None)))
     return obs, agents
 
@@ -227,9 +232,18 @@ LEARNING_STARTS = 4
 @pytest.fixture(scope="module")
 def hop():
     env = Hop()
-    config = gj.make_config(agent="gracias", module_hidden=(8,), arbitrator_hidden=(8,), batch_size=4,
-                            buffer_size=64, learning_starts=LEARNING_STARTS, epsilon_start=0.0, epsilon_end=0.0,
-                            module_gamma=GAMMA, arbitrator_gamma=GAMMA)
+    config = gj.make_config(
+        agent="gracias",
+        module_hidden=(8,),
+        arbitrator_hidden=(8,),
+        batch_size=4,
+        buffer_size=64,
+        learning_starts=LEARNING_STARTS,
+        epsilon_start=0.0,
+        epsilon_end=0.0,
+        module_gamma=GAMMA,
+        arbitrator_gamma=GAMMA,
+    )
     trainer = gj.make_trainer(config, env)
     agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     return env, agent, jax.jit(init), jax.jit(train_step)
@@ -250,7 +264,9 @@ def test_train_step_stores_final_obs_learns_from_learning_starts_and_bootstraps_
     np.testing.assert_array_equal(data["next_arb_obs"][:LEARNING_STARTS], np.tile(x1, (LEARNING_STARTS, 1)))
     np.testing.assert_array_equal(data["next_module_obs"][0], [x1, x1[::-1]])  # the final obs, not the reset x0
     np.testing.assert_array_equal(data["terminated"][:LEARNING_STARTS], float(terminal))
-    np.testing.assert_allclose(data["weights"][0], actor_w(first.arbitrator.actor, x0), rtol=1e-6)  # epsilon 0: the actor's w
+    np.testing.assert_allclose(
+        data["weights"][0], actor_w(first.arbitrator.actor, x0), rtol=1e-6
+    )  # epsilon 0: the actor's w
 
     runner, stats = train_step(runner, params, LEARNING_STARTS)  # 5 stored items, capacity 64
     assert not trees_equal(runner.learners.modules.params, first.modules.params)

@@ -43,13 +43,18 @@ def test_gracias_beats_a_car_that_never_moves_on_racetrack():
     # sits at -200 after these 8000 steps (measured) and needs 10k-30k or more to leave that
     # plateau (docs/results.md, sensitivity).
     shaping = 3 * 20.0 / (2 * math.pi)
-    params = params.replace(shaping_scale=shaping, finish_module_shaping_scale=shaping,
-                            collision_penalty=-1.0, collision_module_collision_penalty=-2.0)
+    params = params.replace(
+        shaping_scale=shaping,
+        finish_module_shaping_scale=shaping,
+        collision_penalty=-1.0,
+        collision_module_collision_penalty=-2.0,
+    )
     parked = fixed_action_return(env, params, NO_ACCELERATION)
     np.testing.assert_allclose(parked, params.max_steps_in_episode * params.time_penalty)
 
-    config = gj.make_config(agent="gracias", num_epochs=8, train_steps_per_epoch=1000, learning_starts=500,
-                            epsilon_decay_steps=5000)
+    config = gj.make_config(
+        agent="gracias", num_epochs=8, train_steps_per_epoch=1000, learning_starts=500, epsilon_decay_steps=5000
+    )
     _, metrics = jax.jit(jax.vmap(gj.make_trainer(config, env).train, in_axes=(0, None)))(run_keys(0, 2), params)
     test_return = np.asarray(metrics["test_return"])  # [seed, epoch]
     assert np.all(np.isfinite(test_return))

@@ -40,14 +40,21 @@ def reference_run(env_id: str, seeds: np.ndarray, actions: np.ndarray, weights: 
             truncs.append(trunc)
             obs[i] = scale(g.reset()[0]) if term or trunc else scale(o)
         vectors = np.stack(vectors)
-        for name, value in (("obs", np.stack(obs)), ("final", np.stack(final)), ("reward", vectors @ weights),
-                            ("module", vectors * scales), ("terminated", terms), ("truncated", truncs)):
+        for name, value in (
+            ("obs", np.stack(obs)),
+            ("final", np.stack(final)),
+            ("reward", vectors @ weights),
+            ("module", vectors * scales),
+            ("terminated", terms),
+            ("truncated", truncs),
+        ):
             out[name].append(np.asarray(value))
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-@pytest.mark.parametrize("env_id, weights", [("deep-sea-treasure-v0", (0.5, 2.0)),
-                                             ("resource-gathering-v0", (1.0, 0.25, 3.0))])
+@pytest.mark.parametrize(
+    "env_id, weights", [("deep-sea-treasure-v0", (0.5, 2.0)), ("resource-gathering-v0", (1.0, 0.25, 3.0))]
+)
 def test_adapter_steps_as_mo_gymnasium_itself(env_id, weights):
     name = f"mo:{env_id}"
     env, _ = envs.make(name, num_envs=3)
@@ -69,7 +76,9 @@ def test_adapter_steps_as_mo_gymnasium_itself(env_id, weights):
         return obs.full, jax.lax.scan(step, state, actions)[1]
 
     first, (obs, final, reward, module, term, trunc) = jax.jit(run)(key, jnp.asarray(actions))
-    ref = reference_run(env_id, np.asarray(env.reset_seeds(key)), actions, np.asarray(weights), np.asarray(params.module_scales))
+    ref = reference_run(
+        env_id, np.asarray(env.reset_seeds(key)), actions, np.asarray(weights), np.asarray(params.module_scales)
+    )
     np.testing.assert_allclose(first, ref["first"], rtol=1e-6)
     np.testing.assert_allclose(obs, ref["obs"], rtol=1e-6)
     np.testing.assert_allclose(final, ref["final"], rtol=1e-6)
@@ -87,9 +96,17 @@ def test_observations_flatten_as_gymnasium_and_scale_by_finite_bounds():
 
     from envs.mo_gymnasium import MOGames
 
-    info = lambda space, low, high: dict(env_id="none", observation=space, low=low, high=high,  # noqa: E731
-                                         obs_dim=gym.spaces.flatdim(space), num_objectives=2, num_actions=2,
-                                         time_limit=None, episode_cap=10)
+    info = lambda space, low, high: dict(
+        env_id="none",
+        observation=space,
+        low=low,
+        high=high,  # noqa: E731
+        obs_dim=gym.spaces.flatdim(space),
+        num_objectives=2,
+        num_actions=2,
+        time_limit=None,
+        episode_cap=10,
+    )
     discrete = gym.spaces.Discrete(5, start=2)
     games = MOGames(info(discrete, None, None), 0)  # no games: only the observation transform
     np.testing.assert_array_equal(games.flat(4), gym.spaces.flatten(discrete, 4))  # one-hot at 4 - start
@@ -101,8 +118,12 @@ def test_observations_flatten_as_gymnasium_and_scale_by_finite_bounds():
 
 
 def test_reward_settings_scale_one_objective_at_a_time():
-    assert reward_settings(3) == (dict(module_scales=(1.0, 1.0, 1.0)), dict(module_scales=(10.0, 1.0, 1.0)),
-                                  dict(module_scales=(1.0, 10.0, 1.0)), dict(module_scales=(1.0, 1.0, 10.0)))
+    assert reward_settings(3) == (
+        dict(module_scales=(1.0, 1.0, 1.0)),
+        dict(module_scales=(10.0, 1.0, 1.0)),
+        dict(module_scales=(1.0, 10.0, 1.0)),
+        dict(module_scales=(1.0, 1.0, 10.0)),
+    )
     with pytest.raises(ValueError, match=r"weights has 3 entries; deep-sea-treasure-v0 has 2 objectives"):
         envs.make("mo:deep-sea-treasure-v0", weights=(1.0, 1.0, 1.0))
     assert envs.parse_overrides("mo:deep-sea-treasure-v0", {"weights": "(1, 0.5)"}) == {"weights": (1, 0.5)}
@@ -124,13 +145,16 @@ def test_no_own_time_limit_gets_the_episode_cap():
     env.close()
 
 
-@pytest.mark.parametrize("env_id, why", [
-    ("mo-mountaincarcontinuous-v0", r"has continuous \(Box\) actions"),
-    ("minecart-rgb-v0", r"has image observations"),
-    ("breakable-bottles-v0", r"has non-flat observations \(Dict\)"),
-    ("MountainCar-v0", r"is not a multi-objective environment"),
-    ("no-such-env-v0", r"no such registered environment"),
-])
+@pytest.mark.parametrize(
+    "env_id, why",
+    [
+        ("mo-mountaincarcontinuous-v0", r"has continuous \(Box\) actions"),
+        ("minecart-rgb-v0", r"has image observations"),
+        ("breakable-bottles-v0", r"has non-flat observations \(Dict\)"),
+        ("MountainCar-v0", r"is not a multi-objective environment"),
+        ("no-such-env-v0", r"no such registered environment"),
+    ],
+)
 def test_unsupported_ids_are_refused_in_one_line(env_id, why):
     with pytest.raises(UnsupportedEnv, match=why) as error:
         envs.make(f"mo:{env_id}")

@@ -19,6 +19,7 @@ from experiments.sweep.plan import make_plan
 
 # --------------------------------------------------------------------------------------------- the protocol
 
+
 def _plan(argv):
     return make_plan(parse_args(argv + ["--seeds", "1", "--out", "/nonexistent/never-written"]))
 
@@ -30,10 +31,23 @@ def test_mo_domains_train_at_0_99_and_explore_over_a_tenth_of_the_run():
     plan = _plan(["--env", "deep_sea_treasure", "--preset", "comparable", "--episodes", "1000"])
     for c in plan.configs.values():  # 100 epochs of 1,000 env steps: epsilon falls over 10,000
         assert (c.module_gamma, c.arbitrator_gamma, c.epsilon_decay_steps) == (0.99, 0.99, 10_000)
-    plan = _plan(["--env", "deep_sea_treasure", "--preset", "front", "--episodes", "30", "--set",
-                  "epsilon_decay_steps=77", "--set", "module_gamma=0.5"])
-    assert {(c.module_gamma, c.arbitrator_gamma, c.epsilon_decay_steps) for c in plan.configs.values()} \
-        == {(0.5, 0.99, 77)}  # --set wins
+    plan = _plan(
+        [
+            "--env",
+            "deep_sea_treasure",
+            "--preset",
+            "front",
+            "--episodes",
+            "30",
+            "--set",
+            "epsilon_decay_steps=77",
+            "--set",
+            "module_gamma=0.5",
+        ]
+    )
+    assert {(c.module_gamma, c.arbitrator_gamma, c.epsilon_decay_steps) for c in plan.configs.values()} == {
+        (0.5, 0.99, 77)
+    }  # --set wins
     plan = _plan(["--env", "racetrack", "--preset", "comparable", "--episodes", "20"])
     assert {(c.module_gamma, c.epsilon_decay_steps) for c in plan.configs.values()} == {(0.9, 10_000)}  # unchanged
     assert Protocol(exploration_fraction=0.1).epsilon_decay_steps(20_000) == 2_000
@@ -54,14 +68,14 @@ def test_the_discounted_deep_sea_treasure_front_is_worked_by_hand_and_is_mo_gymn
     # treasure 0.7 one step away: (0.7, -1); 8.2 three steps: 8.2 g^2, -(1 + g + g^2); 11.5 five steps: 11.5 g^4, ...
     assert convex[0] == pytest.approx((0.7, -1.0))
     assert convex[1] == pytest.approx((8.2 * 0.9801, -(1 + 0.99 + 0.9801)))
-    assert convex[2] == pytest.approx((11.5 * 0.99 ** 4, -(1 - 0.99 ** 5) / 0.01))
-    assert convex[-1] == pytest.approx((23.7 * 0.99 ** 18, -(1 - 0.99 ** 19) / 0.01))  # 19 steps
+    assert convex[2] == pytest.approx((11.5 * 0.99**4, -(1 - 0.99**5) / 0.01))
+    assert convex[-1] == pytest.approx((23.7 * 0.99**18, -(1 - 0.99**19) / 0.01))  # 19 steps
     assert dst.front(False) == [(v, -n) for v, n in dst.shortest_paths(False)]  # undiscounted, as before
     # the best discounted return of weights (1, 1): 14 at 7 steps (undiscounted it is 23.7 - 19 = 4.7 < 7.1 at 8.2)
     params = dst.EnvParams(weights=(1.0, 1.0))
-    assert dst.optimum(params, G) == pytest.approx(14 * 0.99 ** 6 - sum(0.99 ** t for t in range(7)))
+    assert dst.optimum(params, G) == pytest.approx(14 * 0.99**6 - sum(0.99**t for t in range(7)))
     assert dst.optimum(params) == pytest.approx(7.1)
-    assert dst.optimum(dst.EnvParams(weights=(1.0, 0.0)), G) == pytest.approx(23.7 * 0.99 ** 18)
+    assert dst.optimum(dst.EnvParams(weights=(1.0, 0.0)), G) == pytest.approx(23.7 * 0.99**18)
     mo = pytest.importorskip("mo_gymnasium")
     import warnings
 
@@ -77,7 +91,7 @@ def test_the_discounted_deep_sea_treasure_front_is_worked_by_hand_and_is_mo_gymn
     # minecart's and resource-gathering's fronts are known discounted only (the undiscounted optimum stays unknown)
     rg = envs.domain("mo:resource-gathering-v0")
     params = mo_gymnasium.MOParams(weights=(0.0, 0.0, 1.0), module_scales=(1.0, 1.0, 1.0))
-    assert rg.optimum(params) is None and rg.optimum(params, G) == pytest.approx(0.99 ** 9)  # the gem, 10 steps
+    assert rg.optimum(params) is None and rg.optimum(params, G) == pytest.approx(0.99**9)  # the gem, 10 steps
     assert rg.true_front(params) is None and len(rg.true_front(params, G)) == 3
 
 
@@ -101,6 +115,7 @@ def test_hypervolume_expected_utility_and_maximum_utility_loss_of_a_tiny_front_b
 
 # --------------------------------------------------------------------------------------------- the test games
 
+
 def _evaluate(config, env, params, test_env=None, key=0):
     import gracias_jax as gj
 
@@ -122,12 +137,13 @@ def test_test_games_record_vector_returns_undiscounted_and_at_the_training_disco
     else:
         (env, params), test_env = envs.make(name, weights=(1.0, 0.5)), None
     for key in range(4):  # untrained policies: some wander the whole time limit, some find a treasure
-        config = gj.make_config(agent="gmq", test_episodes=1, module_gamma=G, batch_size=4, buffer_size=8,
-                                module_hidden=(8,))
+        config = gj.make_config(
+            agent="gmq", test_episodes=1, module_gamma=G, batch_size=4, buffer_size=8, module_hidden=(8,)
+        )
         _, _, m = _evaluate(config, env, params, test_env, key)
         length = float(m["test_length"])
         vec, dvec = np.asarray(m["test_vec"], np.float64), np.asarray(m["test_dvec"], np.float64)
-        assert vec[1] == -length and dvec[1] == pytest.approx(-(1 - G ** length) / (1 - G), rel=1e-5)
+        assert vec[1] == -length and dvec[1] == pytest.approx(-(1 - G**length) / (1 - G), rel=1e-5)
         assert dvec[0] == pytest.approx(vec[0] * G ** (length - 1), rel=1e-5)
         assert float(m["test_return"]) == pytest.approx(vec @ [1.0, 0.5], abs=1e-4)
         assert float(m["test_dreturn"]) == pytest.approx(dvec @ [1.0, 0.5], abs=1e-4)
@@ -166,8 +182,13 @@ class Ticks(ModularEnvironment):
     def step_env(self, key, state, action, params):
         vector = jnp.stack([1.0, state.time.astype(jnp.float32)])
         state = state.replace(time=state.time + 1)
-        return (self._obs(state), state, vector @ jnp.asarray([1.0, 0.5]), state.time >= params.length,
-                {"module_rewards": vector, "reward_vector": vector})
+        return (
+            self._obs(state),
+            state,
+            vector @ jnp.asarray([1.0, 0.5]),
+            state.time >= params.length,
+            {"module_rewards": vector, "reward_vector": vector},
+        )
 
 
 def test_the_discounted_test_returns_of_a_three_step_game_by_hand():
@@ -176,8 +197,15 @@ def test_the_discounted_test_returns_of_a_three_step_game_by_hand():
     import gracias_jax as gj
 
     env = Ticks()
-    config = gj.make_config(agent="gracias", test_episodes=3, module_gamma=0.5, batch_size=4, buffer_size=8,
-                            module_hidden=(4,), arbitrator_hidden=(4,))
+    config = gj.make_config(
+        agent="gracias",
+        test_episodes=3,
+        module_gamma=0.5,
+        batch_size=4,
+        buffer_size=8,
+        module_hidden=(4,),
+        arbitrator_hidden=(4,),
+    )
     _, _, m = _evaluate(config, env, env.default_params)
     np.testing.assert_allclose(m["test_vec"], (3.0, 3.0))
     np.testing.assert_allclose(m["test_dvec"], (1.75, 1.0))
@@ -185,12 +213,23 @@ def test_the_discounted_test_returns_of_a_three_step_game_by_hand():
     from experiments import report
 
     metrics = {k: np.asarray(v)[None, None, None] for k, v in m.items()}  # [S, R, E, ...] of one run and epoch
-    metrics.update(env_steps=np.zeros((1, 1, 1)), train_episodes=np.zeros((1, 1, 1)), train_return=np.zeros((1, 1, 1)),
-                   train_length=np.zeros((1, 1, 1)), epsilon=np.zeros((1, 1, 1)), arbitrator_loss=np.zeros((1, 1, 1)),
-                   module_loss=np.zeros((1, 1, 1, 2)))
+    metrics.update(
+        env_steps=np.zeros((1, 1, 1)),
+        train_episodes=np.zeros((1, 1, 1)),
+        train_return=np.zeros((1, 1, 1)),
+        train_length=np.zeros((1, 1, 1)),
+        epsilon=np.zeros((1, 1, 1)),
+        arbitrator_loss=np.zeros((1, 1, 1)),
+        module_loss=np.zeros((1, 1, 1, 2)),
+    )
     table = report.metrics_table("gracias", [1], metrics, env.module_names)
-    assert {c: float(table[c][0]) for c in table if c.startswith(("test_vec", "test_dvec", "test_dreturn"))} == \
-        {"test_dreturn": 2.25, "test_vec_one": 3.0, "test_vec_tick": 3.0, "test_dvec_one": 1.75, "test_dvec_tick": 1.0}
+    assert {c: float(table[c][0]) for c in table if c.startswith(("test_vec", "test_dvec", "test_dreturn"))} == {
+        "test_dreturn": 2.25,
+        "test_vec_one": 3.0,
+        "test_vec_tick": 3.0,
+        "test_dvec_one": 1.75,
+        "test_dvec_tick": 1.0,
+    }
 
 
 def test_domains_without_a_vector_reward_report_no_vector_columns():
@@ -203,24 +242,41 @@ def test_domains_without_a_vector_reward_report_no_vector_columns():
 
 # --------------------------------------------------------------------------------------------- GM-Q's preference
 
+
 def test_front_gmq_acts_with_the_preference_and_its_modules_never_see_it():
     import gracias_jax as gj
 
     plan = _plan(["--env", "deep_sea_treasure", "--preset", "front", "--episodes", "10"])
     assert plan.configs["gmq"].gmq_weights == "preference"
-    assert {n: c.gmq_weights for n, c in plan.configs.items() if n != "gmq"} == \
-        {"gracias": "ones", "arbiq": "ones", "ddqn": "ones"}
+    assert {n: c.gmq_weights for n, c in plan.configs.items() if n != "gmq"} == {
+        "gracias": "ones",
+        "arbiq": "ones",
+        "ddqn": "ones",
+    }
     env, _ = envs.make("deep_sea_treasure")
     params = env.default_params.replace(weights=(0.3, 0.7))
     # epsilon 1 throughout: random actions, drawn alike whatever w is, so both runs see the same experience
-    fields = dict(agent="gmq", num_epochs=1, train_steps_per_epoch=60, learning_starts=20, batch_size=4, buffer_size=64,
-                  test_episodes=2, module_hidden=(8,), epsilon_start=1.0, epsilon_end=1.0)
+    fields = dict(
+        agent="gmq",
+        num_epochs=1,
+        train_steps_per_epoch=60,
+        learning_starts=20,
+        batch_size=4,
+        buffer_size=64,
+        test_episodes=2,
+        module_hidden=(8,),
+        epsilon_start=1.0,
+        epsilon_end=1.0,
+    )
     runs = {}
     for weights in ("ones", "preference"):
         trainer = gj.make_trainer(gj.make_config(**fields, gmq_weights=weights), env)
         runs[weights] = jax.device_get(jax.jit(trainer.train)(jax.random.PRNGKey(0), params))
-        assert trainer.agent.preference(params) is None if weights == "ones" else \
-            np.allclose(trainer.agent.preference(params), (0.3, 0.7))
+        assert (
+            trainer.agent.preference(params) is None
+            if weights == "ones"
+            else np.allclose(trainer.agent.preference(params), (0.3, 0.7))
+        )
     (ones, m1), (pref, m2) = runs["ones"], runs["preference"]
     np.testing.assert_allclose(m1["weights"][0], (1.0, 1.0))
     np.testing.assert_allclose(m2["weights"][0], (0.3, 0.7), rtol=1e-6)  # GM-Q's acting weights: the preference
@@ -232,5 +288,8 @@ def test_front_gmq_acts_with_the_preference_and_its_modules_never_see_it():
     assert ddqn.agent.preference(params) is None
     race, race_params = envs.make("racetrack", max_steps_in_episode=5)
     with pytest.raises(ValueError, match="needs an env that declares one"):
-        jax.eval_shape(gj.make_trainer(gj.make_config(**fields, gmq_weights="preference"), race).train,
-                       jax.random.PRNGKey(0), race_params)
+        jax.eval_shape(
+            gj.make_trainer(gj.make_config(**fields, gmq_weights="preference"), race).train,
+            jax.random.PRNGKey(0),
+            race_params,
+        )

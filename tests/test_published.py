@@ -19,7 +19,7 @@ def test_a_marker_is_regenerated_and_a_typed_number_is_caught():
     text = 'ends at <!-- gen: final("dst-convex-1000x3", "gracias", how="mean") -->0.0<!-- /gen --> after 12 epochs'
     rendered = core.render(text)
     assert "-->5.3<!--" in rendered  # the committed folder's final return
-    (line, snippet), = bare_numbers(rendered)  # the typed 12 alone, shown in its context
+    ((line, snippet),) = bare_numbers(rendered)  # the typed 12 alone, shown in its context
     assert line == 1 and snippet.endswith("<!-- /gen --> after 12 epochs")
     assert not bare_numbers("issue 36, settings 2-5, Table 2, paper 5.4, 2026-12-22, TD3, `lr=3e-4`, [0,1]^N")
 

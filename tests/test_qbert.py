@@ -61,11 +61,13 @@ def _scan_stream(scores, lives, terminated, truncated, params):
 
     def body(state, x):
         score, live, term, trunc = (v[None] for v in x)
-        _, state, reward, _, _, info = qbert.transition(
-            state, state.frames, score, term, trunc, live, params
+        _, state, reward, _, _, info = qbert.transition(state, state.frames, score, term, trunc, live, params)
+        return state, (
+            reward[0],
+            info["module_rewards"][0],
+            jax.tree.map(lambda e: e[0], info["events"]),
+            info["is_reset_step"][0],
         )
-        return state, (reward[0], info["module_rewards"][0], jax.tree.map(lambda e: e[0], info["events"]),
-                       info["is_reset_step"][0])
 
     state, out = jax.lax.scan(body, state, (scores, lives, terminated, truncated))
     return out, state.event_totals
@@ -147,7 +149,7 @@ def test_fifty_seventy_five_and_other_amounts_are_unexplained_not_cubes():
 def test_green_ball_1_to_3_steps_after_a_cube_is_held_then_paid_never_a_level():
     # a 100 one, two and three steps after a cube: the green ball or a level's first bonus tick? It is held
     # and, no second 100 coming within 3 steps, paid as the green ball 3 steps after the catch
-    scores = [25, 100, 0, 0, 0, 0, 0,  25, 0, 100, 0, 0, 0, 0, 0,  25, 0, 0, 100, 0, 0, 0, 0, 0]
+    scores = [25, 100, 0, 0, 0, 0, 0, 25, 0, 100, 0, 0, 0, 0, 0, 25, 0, 0, 100, 0, 0, 0, 0, 0]
     _, mods, events, _, totals = run_stream(scores, totals=True)
     assert events.level_complete.sum() == 0 and events.bonus_tick.sum() == 0
     np.testing.assert_array_equal(np.nonzero(events.green_ball)[0], [4, 12, 21])
@@ -199,9 +201,15 @@ def test_sam_or_coily_with_a_cube_count_the_cube():
 
 
 def test_event_counts_sum_every_game():
-    events, _ = decompose(jnp.array([25, 525, 50, 0]), jnp.zeros((4, BONUS_LOOKBACK), jnp.int32),
-                          jnp.zeros(4, jnp.int32), jnp.full(4, 4), jnp.array([4, 4, 4, 3]), jnp.zeros(4, bool),
-                          jnp.zeros(4, bool))
+    events, _ = decompose(
+        jnp.array([25, 525, 50, 0]),
+        jnp.zeros((4, BONUS_LOOKBACK), jnp.int32),
+        jnp.zeros(4, jnp.int32),
+        jnp.full(4, 4),
+        jnp.array([4, 4, 4, 3]),
+        jnp.zeros(4, bool),
+        jnp.zeros(4, bool),
+    )
     np.testing.assert_array_equal(event_counts(events), [2, 0, 0, 1, 0, 0, 1, 50])
     assert [c for c, _ in EVENT_COLUMNS] == list(qbert.Qbert.event_columns)
 
@@ -242,8 +250,15 @@ def test_reset_step_is_masked_and_history_cleared():
 def test_module_rewards_follow_each_reward_setting():
     settings = envs.reward_settings("qbert")
     assert settings.death_penalty.shape == (5,)
-    events, _ = decompose(jnp.array([525, 0]), jnp.zeros((2, BONUS_LOOKBACK), jnp.int32), jnp.zeros(2, jnp.int32),
-                          jnp.array([4, 4]), jnp.array([4, 3]), jnp.array([False, False]), jnp.array([False, False]))
+    events, _ = decompose(
+        jnp.array([525, 0]),
+        jnp.zeros((2, BONUS_LOOKBACK), jnp.int32),
+        jnp.zeros(2, jnp.int32),
+        jnp.array([4, 4]),
+        jnp.array([4, 3]),
+        jnp.array([False, False]),
+        jnp.array([False, False]),
+    )
     from envs.qbert_rewards import module_rewards
 
     mods = np.asarray(jax.vmap(module_rewards, in_axes=(None, 0))(events, settings))
@@ -335,8 +350,14 @@ def test_jitted_scan_matches_python_ale_loop(sticky, steps):
 
         def body(state, action):
             obs, state, reward, terminated, truncated, info = env.step(key, state, action, params)
-            return state, (obs.full, reward, info["lives"], terminated | truncated, info["is_reset_step"],
-                           info["module_rewards"])
+            return state, (
+                obs.full,
+                reward,
+                info["lives"],
+                terminated | truncated,
+                info["is_reset_step"],
+                info["module_rewards"],
+            )
 
         return obs.full, jax.lax.scan(body, state, actions)[1]
 

@@ -104,10 +104,39 @@ def test_snapshot_restores_the_same_games():
     np.testing.assert_array_equal(play(other, saved_state), first)
 
 
-RAM_SWEEP = ["--env", "qbert_ram", "--steps", "1200", "--steps-per-epoch", "400", "--num-envs", "2",
-             "--test-episodes", "2", "--env-set", "max_episode_frames=1200", "--agents", "ddqn", "--settings", "1",
-             "--seeds", "1", "--set", "buffer_size=1000", "--set", "batch_size=8", "--set", "learning_starts=200",
-             "--set", "epsilon_decay_steps=1200", "--quiet", "--gif-frames", "0", "--checkpoint-every", "1"]
+RAM_SWEEP = [
+    "--env",
+    "qbert_ram",
+    "--steps",
+    "1200",
+    "--steps-per-epoch",
+    "400",
+    "--num-envs",
+    "2",
+    "--test-episodes",
+    "2",
+    "--env-set",
+    "max_episode_frames=1200",
+    "--agents",
+    "ddqn",
+    "--settings",
+    "1",
+    "--seeds",
+    "1",
+    "--set",
+    "buffer_size=1000",
+    "--set",
+    "batch_size=8",
+    "--set",
+    "learning_starts=200",
+    "--set",
+    "epsilon_decay_steps=1200",
+    "--quiet",
+    "--gif-frames",
+    "0",
+    "--checkpoint-every",
+    "1",
+]
 
 
 @pytest.mark.slow  # three short sweeps (one compile each)
@@ -144,8 +173,9 @@ def test_a_greedy_game_is_recorded_from_the_consoles_screen(tmp_path):
 
     env, params = envs.make("qbert_ram", num_envs=2, max_episode_frames=400)  # 100 steps at most
     test_env, _ = envs.make("qbert_ram", num_envs=1, max_episode_frames=400)
-    trainer = gj.make_trainer(gj.make_config(agent="gmq", buffer_size=100, train_steps_per_epoch=2), env,
-                              test_env=test_env)
+    trainer = gj.make_trainer(
+        gj.make_config(agent="gmq", buffer_size=100, train_steps_per_epoch=2), env, test_env=test_env
+    )
     learners = jax.jit(trainer.init)(jax.random.PRNGKey(0), params).learners
     episode = rollout.record_host_episode(trainer.agent, env, learners, params, jax.random.PRNGKey(1), max_frames=5)
     length = episode["length"]
@@ -153,7 +183,8 @@ def test_a_greedy_game_is_recorded_from_the_consoles_screen(tmp_path):
     screens = {id(episode["state_at"](t)) for t in range(length + 1)}
     assert len(screens) <= 2 * 5 + 1  # sparse: not one screen per step
     assert episode["state_at"](length).shape == (210, 160, 3)
-    path = rollout.draw_rollout_gif("qbert_ram", env, params, trainer.agent, episode, str(tmp_path / "g.gif"),
-                                    "GM-Q", max_frames=5)
+    path = rollout.draw_rollout_gif(
+        "qbert_ram", env, params, trainer.agent, episode, str(tmp_path / "g.gif"), "GM-Q", max_frames=5
+    )
     with Image.open(path) as gif:
         assert gif.n_frames <= 5 and gif.size[0] > 160

@@ -26,11 +26,43 @@ from gracias_jax import ale, families, frame_replay, networks  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4
-SMOKE = ["--env", "qbert", "--steps", "3000", "--epoch-steps", "1000", "--num-envs", str(SMOKE_GAMES),
-         "--test-episodes", "2", "--max-test-steps", "30", "--buffer-size", "2000", "--batch-size", "8",
-         "--learning-starts", "2900", "--agents", "gracias", "--settings", "1", "--seeds", "1", "--num-threads", "1",
-         "--set", "epsilon_decay_steps=3000", "--set", "target_update_period=50", "--quiet", "--map-episodes", "0",
-         "--gif-frames", "0"]
+SMOKE = [
+    "--env",
+    "qbert",
+    "--steps",
+    "3000",
+    "--epoch-steps",
+    "1000",
+    "--num-envs",
+    str(SMOKE_GAMES),
+    "--test-episodes",
+    "2",
+    "--max-test-steps",
+    "30",
+    "--buffer-size",
+    "2000",
+    "--batch-size",
+    "8",
+    "--learning-starts",
+    "2900",
+    "--agents",
+    "gracias",
+    "--settings",
+    "1",
+    "--seeds",
+    "1",
+    "--num-threads",
+    "1",
+    "--set",
+    "epsilon_decay_steps=3000",
+    "--set",
+    "target_update_period=50",
+    "--quiet",
+    "--map-episodes",
+    "0",
+    "--gif-frames",
+    "0",
+]
 
 
 def _saved(state_dir: str) -> dict:
@@ -42,8 +74,10 @@ def _saved(state_dir: str) -> dict:
         state = manager.restore(manager.latest_step(), args=ocp.args.Composite(state=ocp.args.StandardRestore()))
     ring = state["state"]["carry"]["runners"]["memory"]
     ring = {k: jnp.asarray(v[0]) for k, v in ring.items()}  # the batch of one run
-    return dict(memory=frame_replay.FrameRing(**ring),
-                metrics={k: np.asarray(v[0]) for k, v in state["state"]["metrics"].items()})
+    return dict(
+        memory=frame_replay.FrameRing(**ring),
+        metrics={k: np.asarray(v[0]) for k, v in state["state"]["metrics"].items()},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +93,11 @@ def smoke(tmp_path_factory):
         patch.setattr(os, "kill", raise_killed)
         with pytest.raises(Killed):
             sweep.run(SMOKE + ["--out", out, "--checkpoint-every", "1", "--debug-kill-after-checkpoints", "2"])
-    killed = dict(_saved(state_dir), checkpoint_steps=sorted(os.listdir(state_dir)),
-                  csv=os.path.exists(os.path.join(out, "metrics.csv")))
+    killed = dict(
+        _saved(state_dir),
+        checkpoint_steps=sorted(os.listdir(state_dir)),
+        csv=os.path.exists(os.path.join(out, "metrics.csv")),
+    )
     restarts = []
     with pytest.MonkeyPatch.context() as patch:
         counted = dataclasses.replace(ale.FAMILY, restart=lambda *a: restarts.append(1) or ale.restart_games(*a))
@@ -78,12 +115,24 @@ def test_smoke_training_writes_finite_metrics(smoke):
     assert [float(r["env_steps"]) for r in rows] == [1000.0, 2000.0, 3000.0]
     last = rows[-1]
     assert float(last["updates"]) == 25  # (3000 - 2900) env steps / 4 games: one update per vector step
-    for name in ("test_return", "test_length", "loss_arbitrator", "loss_life", "loss_color_transition",
-                 "loss_disc", "loss_green", "w_life", "w_green", "epsilon"):
+    for name in (
+        "test_return",
+        "test_length",
+        "loss_arbitrator",
+        "loss_life",
+        "loss_color_transition",
+        "loss_disc",
+        "loss_green",
+        "w_life",
+        "w_green",
+        "epsilon",
+    ):
         assert math.isfinite(float(last[name])), name
     assert float(rows[0]["loss_life"]) == 0.0  # no update before learning_starts
     assert float(last["loss_life"]) > 0.0
-    assert sum(float(r["train_episodes"]) for r in rows) >= 1  # mostly random play (epsilon 1 -> 0.1 over the run) loses its lives
+    assert (
+        sum(float(r["train_episodes"]) for r in rows) >= 1
+    )  # mostly random play (epsilon 1 -> 0.1 over the run) loses its lives
     weights = [float(last[f"w_{m}"]) for m in qbert.Qbert.module_names]
     assert all(0.0 <= w <= 1.0 for w in weights)
     for r in rows:  # what the epoch's training games paid each module for (envs.qbert_rewards.EVENT_COLUMNS)
@@ -91,7 +140,9 @@ def test_smoke_training_writes_finite_metrics(smoke):
         assert float(r["events_lives_lost"]) >= float(r["train_episodes"])  # every game over is a life lost
     with open(os.path.join(smoke.out, "config.json")) as f:
         config = json.load(f)
-    assert config["agents"]["gracias"]["buffer_size"] == 2000 and config["spec"]["domain_set"]["num_envs"] == SMOKE_GAMES
+    assert (
+        config["agents"]["gracias"]["buffer_size"] == 2000 and config["spec"]["domain_set"]["num_envs"] == SMOKE_GAMES
+    )
 
 
 @pytest.mark.slow  # the module's `smoke` fixture: a killed and resumed Qbert sweep
@@ -136,8 +187,10 @@ def test_killed_sweep_resumes_with_new_games_and_finishes(smoke):
 def test_resume_refuses_other_flags(smoke, capsys):
     from experiments import qbert as alias, sweep
 
-    for main, argv in ((sweep.main, ["--resume", smoke.out, "--steps", "4000"]),
-                       (alias.main, ["--resume", smoke.out, "--num-envs", "2"])):
+    for main, argv in (
+        (sweep.main, ["--resume", smoke.out, "--steps", "4000"]),
+        (alias.main, ["--resume", smoke.out, "--num-envs", "2"]),
+    ):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2
@@ -152,14 +205,46 @@ def test_resume_refuses_other_flags(smoke, capsys):
 def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path):
     from experiments import sweep
 
-    result = sweep.run(["--env", "qbert", "--steps", "300", "--epoch-steps", "100", "--num-envs", "2",
-                        "--test-episodes", "1", "--max-test-steps", "5", "--buffer-size", "200", "--batch-size", "4",
-                        "--learning-starts", "100", "--agents", "arbiq", "--settings", "1", "--seeds", "2",
-                        "--num-threads", "1", "--set", "arbitrator_lr=1e38", "--quiet", "--out", str(tmp_path)])
+    result = sweep.run(
+        [
+            "--env",
+            "qbert",
+            "--steps",
+            "300",
+            "--epoch-steps",
+            "100",
+            "--num-envs",
+            "2",
+            "--test-episodes",
+            "1",
+            "--max-test-steps",
+            "5",
+            "--buffer-size",
+            "200",
+            "--batch-size",
+            "4",
+            "--learning-starts",
+            "100",
+            "--agents",
+            "arbiq",
+            "--settings",
+            "1",
+            "--seeds",
+            "2",
+            "--num-threads",
+            "1",
+            "--set",
+            "arbitrator_lr=1e38",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert result.exit_code == 0
     rows = metrics_rows(str(tmp_path))
-    assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, e, 1) for e in (1, 2, 3)] + \
-        [(1, e, 1) for e in (1, 2, 3)]  # a diverged run: every row diverged=1, NaN from its epoch on
+    assert [(r["seed"], r["epoch"], r["diverged"]) for r in rows] == [(0, e, 1) for e in (1, 2, 3)] + [
+        (1, e, 1) for e in (1, 2, 3)
+    ]  # a diverged run: every row diverged=1, NaN from its epoch on
     assert [math.isnan(r["test_return"]) for r in rows[:3]] == [False, True, True]
     assert len(result.problems) == 2 and "setting 1, seed 0" in result.problems[0]
     assert "NaN/Inf in epoch 1" in result.problems[0]  # 0-based: the second epoch
@@ -176,8 +261,11 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     if os.environ.get("GRACIAS_WRITE_REFERENCES") == "1":
         os.makedirs(os.path.dirname(refs.SMOKE_PATH), exist_ok=True)
         with open(refs.SMOKE_PATH, "w") as f:
-            json.dump(dict(cpu=refs.cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(), argv=SMOKE,
-                           run=got), f, indent=1)
+            json.dump(
+                dict(cpu=refs.cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(), argv=SMOKE, run=got),
+                f,
+                indent=1,
+            )
         pytest.fail(f"rewrote {refs.SMOKE_PATH}; unset GRACIAS_WRITE_REFERENCES")
     refs.require(refs.SMOKE_PATH)
     with open(refs.SMOKE_PATH) as f:
@@ -213,8 +301,11 @@ def test_sampler_is_uniform_over_real_transitions():
     frames = jnp.zeros((games, 84, 84, 4), jnp.uint8)
     ring = frame_replay.ring_init(steps, frames, num_env_modules=4, num_weights=None)
     zeros = jnp.zeros((games,))
-    add = jax.jit(lambda ring, reset: frame_replay.ring_add(ring, frames, reset, jnp.zeros(games, jnp.int32), zeros,
-                                                     jnp.zeros((games, 4)), jnp.zeros(games, bool), None))
+    add = jax.jit(
+        lambda ring, reset: frame_replay.ring_add(
+            ring, frames, reset, jnp.zeros(games, jnp.int32), zeros, jnp.zeros((games, 4)), jnp.zeros(games, bool), None
+        )
+    )
     for t in range(40):  # wraps around the ring
         ring = add(ring, jnp.array([t % 2 == 1, False]))  # game 0's obs t+1 starts an episode when t is odd
     tau, env = jax.jit(lambda ring, key: frame_replay.sample(ring, key, (20_000,)))(ring, jax.random.PRNGKey(0))
@@ -241,8 +332,9 @@ def test_ring_rebuilds_exactly_the_stacks_ale_returned():
             state, ring = carry
             action = jax.random.randint(key, (GAMES,), 0, env.num_actions)
             _, state, r, term, _, info = env.step(key, state, action, params)
-            ring = frame_replay.ring_add(ring, state.frames, info["is_reset_step"], action, r, info["module_rewards"],
-                                  term, None)
+            ring = frame_replay.ring_add(
+                ring, state.frames, info["is_reset_step"], action, r, info["module_rewards"], term, None
+            )
             return (state, ring), (state.frames, info["is_reset_step"])
 
         ring = frame_replay.ring_init(capacity, first, env.num_modules, None)
@@ -255,7 +347,7 @@ def test_ring_rebuilds_exactly_the_stacks_ale_returned():
     assert n == capacity - frame_replay.STACK
     tau = jnp.asarray(steps - 1 - np.arange(n))[:, None].repeat(GAMES, 1)
     game = jnp.broadcast_to(jnp.arange(GAMES), tau.shape)
-    assert int(reset[steps - n:].sum()) >= 2  # resets inside the window (and ALE zero-pads after them)
+    assert int(reset[steps - n :].sum()) >= 2  # resets inside the window (and ALE zero-pads after them)
     o, o_next = jax.jit(frame_replay.stacks)(ring, tau, game)
     np.testing.assert_array_equal(o, obs[tau, game])
     np.testing.assert_array_equal(o_next, obs[tau + 1, game])
@@ -318,8 +410,15 @@ def test_gmq_and_arbiq_trace_with_the_right_shapes(agent, num_nets, arbitrator):
     """(GRACIAS and DDQN are compiled and run by the smoke and fused tests.)"""
     env, params = envs.make("qbert", num_envs=GAMES, num_threads=1)
     test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
-    config = gj.make_config(agent=agent, num_epochs=3, train_steps_per_epoch=8, test_episodes=2,
-                            buffer_size=32, batch_size=4, learning_starts=4)
+    config = gj.make_config(
+        agent=agent,
+        num_epochs=3,
+        train_steps_per_epoch=8,
+        test_episodes=2,
+        buffer_size=32,
+        batch_size=4,
+        learning_starts=4,
+    )
     train = gj.make_trainer(config, env, test_env=test_env, max_test_steps=5, verbose=False).train
     learners, metrics = jax.eval_shape(train, jax.random.PRNGKey(0), params)
     env.close()
@@ -356,11 +455,13 @@ def test_fused_train_runs_in_one_jit():
 def test_cli_refuses_bad_flags_before_compiling(capsys):
     from experiments import qbert as alias, sweep
 
-    for argv, message in ((["--epoch-steps", "1001", "--num-envs", "4"], "multiple of --num-envs"),
-                          (["--steps", "500", "--epoch-steps", "1000"], "less than one epoch"),
-                          (["--steps", "5000", "--episodes", "10"], "give one"),
-                          (["--sticky-actions", "2"], "--sticky-actions"),
-                          (["--agents", "gracias,solo"], "--agents")):
+    for argv, message in (
+        (["--epoch-steps", "1001", "--num-envs", "4"], "multiple of --num-envs"),
+        (["--steps", "500", "--epoch-steps", "1000"], "less than one epoch"),
+        (["--steps", "5000", "--episodes", "10"], "give one"),
+        (["--sticky-actions", "2"], "--sticky-actions"),
+        (["--agents", "gracias,solo"], "--agents"),
+    ):
         with pytest.raises(SystemExit) as exit_info:
             alias.main(argv + ["--out", "/nonexistent/never-written"])
         assert exit_info.value.code == 2

@@ -14,8 +14,14 @@ from envs.racetrack import REWARD_SETTINGS, EnvState, render
 
 ENV, DEFAULT = envs.make("racetrack")
 # Noise switched off: every action is executed as chosen.
-DET = DEFAULT.replace(noise_p_chosen=1.0, noise_p_left45=0.0, noise_p_right45=0.0, noise_p_left90=0.0,
-                      noise_p_right90=0.0, noise_p_none=0.0)
+DET = DEFAULT.replace(
+    noise_p_chosen=1.0,
+    noise_p_left45=0.0,
+    noise_p_right45=0.0,
+    noise_p_left90=0.0,
+    noise_p_right90=0.0,
+    noise_p_none=0.0,
+)
 KEY = jax.random.PRNGKey(0)
 SCALE = 20.0 / (2.0 * math.pi)
 R = math.sqrt(0.5)
@@ -106,8 +112,9 @@ def test_collision_projects_onto_wall_and_slides_along_it():
     assert bool(info["collided"]) and not term
     assert r == pytest.approx(-1.0 - 5.0 + SCALE * swept(p0, (0.0, 23.0)), abs=1e-4)
     # FinishRace gets the lap shaping too (finish_module_shaping_scale, a documented deviation).
-    np.testing.assert_allclose(np.asarray(info["module_rewards"]),
-                               [-1.0 + SCALE * swept(p0, (0.0, 23.0)), -8.0], atol=1e-4)
+    np.testing.assert_allclose(
+        np.asarray(info["module_rewards"]), [-1.0 + SCALE * swept(p0, (0.0, 23.0)), -8.0], atol=1e-4
+    )
     assert info["module_rewards"].dtype == jnp.float32
     # Not steering away: it collides again and keeps slipping up the wall ...
     _, s, _, _, _, info = step(s, action(0, 0))
@@ -117,8 +124,9 @@ def test_collision_projects_onto_wall_and_slides_along_it():
     _, s, r, _, _, info = step(s, action(0, 0))
     assert_state(s, (0.0, 26.0), (0.0, 1.0))
     assert not bool(info["collided"])
-    np.testing.assert_allclose(np.asarray(info["module_rewards"]),
-                               [-1.0 + SCALE * swept((0.0, 25.0), (0.0, 26.0)), -1.0], atol=1e-4)
+    np.testing.assert_allclose(
+        np.asarray(info["module_rewards"]), [-1.0 + SCALE * swept((0.0, 25.0), (0.0, 26.0)), -1.0], atol=1e-4
+    )
     assert r == pytest.approx(-1.0 + SCALE * swept((0.0, 25.0), (0.0, 26.0)), abs=1e-4)
 
 
@@ -196,9 +204,7 @@ def test_execution_noise_distribution():
     at_rest = make_state((20.0, 45.0), (0.0, 0.0))
     state = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (N,) + x.shape), at_rest)
     acts = np.full(N, int(action(1, 0)), np.int32)
-    v = np.concatenate(
-        [np.asarray(VSTEP(random_keys(rng), state, acts, DEFAULT)[1].velocity) for _ in range(calls)]
-    )
+    v = np.concatenate([np.asarray(VSTEP(random_keys(rng), state, acts, DEFAULT)[1].velocity) for _ in range(calls)])
     n = len(v)
     outcomes = {  # intended (1, 0): chosen, +-45 degrees, +-90 degrees, nothing
         (1.0, 0.0): 0.90,

@@ -24,9 +24,10 @@ def test_a_changed_number_is_a_difference():
     """`differences` sees a change in the last bit of one metric, and in the learners."""
     refs.require()
     run = refs.load()["runs"]["racetrack/gracias"]
-    changed = dict(metrics={**run["metrics"], "test_return": [x + 1e-6 * abs(x) + 1e-30
-                                                             for x in run["metrics"]["test_return"]]},
-                   learners=run["learners"][::-1])
+    changed = dict(
+        metrics={**run["metrics"], "test_return": [x + 1e-6 * abs(x) + 1e-30 for x in run["metrics"]["test_return"]]},
+        learners=run["learners"][::-1],
+    )
     problems = refs.differences(run, changed)
     assert [p.split(":")[0] for p in problems] == ["test_return", "final learners differ (checksum)"]
     assert refs.differences(run, run) == []

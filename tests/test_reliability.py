@@ -26,9 +26,34 @@ from tests.chain_env import Chain
 from tests.helpers import fake_grid_result
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMALL = ["--env", "racetrack", "--episodes", "30", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
-         "--settings", "1,5", "--agents", "gracias", "--map-episodes", "0", "--gif-frames", "0",
-         "--set", "learning_starts=32", "--quiet", "--fast-compile", "--devices", "2", "--checkpoint-every", "1"]
+SMALL = [
+    "--env",
+    "racetrack",
+    "--episodes",
+    "30",
+    "--steps-per-epoch",
+    "50",
+    "--test-episodes",
+    "2",
+    "--seeds",
+    "2",
+    "--settings",
+    "1,5",
+    "--agents",
+    "gracias",
+    "--map-episodes",
+    "0",
+    "--gif-frames",
+    "0",
+    "--set",
+    "learning_starts=32",
+    "--quiet",
+    "--fast-compile",
+    "--devices",
+    "2",
+    "--checkpoint-every",
+    "1",
+]
 
 
 @pytest.fixture(autouse=True)
@@ -38,8 +63,14 @@ def _keep_xla_flags(monkeypatch):
 
 def _sweep(*flags: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, XLA_FLAGS="")
-    return subprocess.run([sys.executable, "-m", "experiments.sweep", *flags], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=900)
+    return subprocess.run(
+        [sys.executable, "-m", "experiments.sweep", *flags],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
 
 
 @pytest.mark.slow
@@ -83,8 +114,9 @@ def test_resume_refuses_other_flags_and_a_folder_without_a_sweep(tmp_path, capsy
 # --- the NaN guard and the memory check, on the tiny chain environment --------------------------------
 
 # Learning starts in epoch 1, so that a run whose every update overflows diverges there, after a finite epoch 0.
-CHAIN = dict(agent="gracias", num_epochs=4, train_steps_per_epoch=100, test_episodes=2, learning_starts=150,
-             buffer_size=300)
+CHAIN = dict(
+    agent="gracias", num_epochs=4, train_steps_per_epoch=100, test_episodes=2, learning_starts=150, buffer_size=300
+)
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +128,10 @@ def chain_runs():
 @pytest.mark.slow
 def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_path):
     env, runs = chain_runs
-    good, absurd = env.default_params, env.default_params.replace(time_penalty=-1e20)  # finite returns, but every squared TD error overflows
+    good, absurd = (
+        env.default_params,
+        env.default_params.replace(time_penalty=-1e20),
+    )  # finite returns, but every squared TD error overflows
     result = run_grid(runs, flat_inputs(0, 2, stack_settings([good, absurd])), 2, 2, jax.devices()[:1])
 
     assert np.all(result.diverged_at[0] == -1)  # the sane setting: never
@@ -115,11 +150,20 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_
         np.testing.assert_allclose(result.metrics[name][0], value[0], rtol=1e-5, atol=1e-6, err_msg=name)
 
     saved = []  # a grid whose every run has stopped runs no further chunk: epochs 3-4 are not played
-    stopped = run_grid(runs, flat_inputs(0, 1, stack_settings([absurd])), 1, 1, jax.devices()[:1],
-                       checkpoint_dir=str(tmp_path / "absurd"), checkpoint_every=1, on_checkpoint=saved.append)
+    stopped = run_grid(
+        runs,
+        flat_inputs(0, 1, stack_settings([absurd])),
+        1,
+        1,
+        jax.devices()[:1],
+        checkpoint_dir=str(tmp_path / "absurd"),
+        checkpoint_every=1,
+        on_checkpoint=saved.append,
+    )
     assert saved == [1, 4] and stopped.diverged_at[0, 0] == 1  # after epoch 2 (index 1) it saves as finished
-    np.testing.assert_allclose(stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0],
-                               rtol=1e-5, atol=1e-6)  # NaN where NaN; a grid of 1 run vs one of 4: two programs
+    np.testing.assert_allclose(
+        stopped.metrics["test_return"][0, 0], result.metrics["test_return"][1, 0], rtol=1e-5, atol=1e-6
+    )  # NaN where NaN; a grid of 1 run vs one of 4: two programs
 
 
 def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
@@ -133,8 +177,7 @@ def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
 
     monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", one_run_diverges)
     out = tmp_path / "nan"
-    assert sweep.main([*SMALL, "--devices", "1", "--checkpoint-every", "0", "--cache-dir", "",
-                       "--out", str(out)]) == 0
+    assert sweep.main([*SMALL, "--devices", "1", "--checkpoint-every", "0", "--cache-dir", "", "--out", str(out)]) == 0
     summary = (out / "summary.md").read_text()
     assert "gracias, setting 5, seed 0: a loss, parameter or test metric became NaN/Inf in epoch 1" in summary
     table = report.read_csv(str(out / "metrics.csv"))
@@ -161,8 +204,10 @@ class _Runners:
 
 
 def test_memory_estimate_counts_the_replay_and_splits_over_accelerators():
-    carry = dict(runners=_Runners({"obs": jax.ShapeDtypeStruct((8, 1000, 10), jnp.float32)}),
-                 diverged_at=jax.ShapeDtypeStruct((8,), jnp.int32))
+    carry = dict(
+        runners=_Runners({"obs": jax.ShapeDtypeStruct((8, 1000, 10), jnp.float32)}),
+        diverged_at=jax.ShapeDtypeStruct((8,), jnp.int32),
+    )
     metrics = {"test_return": jax.ShapeDtypeStruct((8, 5), jnp.float32)}
     with pytest.raises(GridMemoryError, match="8 runs need"):  # CPU devices share the host's RAM
         check_memory(carry, metrics, 4, temp_per_device=10**8, available=(10**8, "host RAM"))
@@ -190,23 +235,33 @@ GRID = textwrap.dedent("""
 ONE_HOST = GRID + textwrap.dedent("""
     json.dump({n: grid(jax.devices()[:n]) for n in (1, 2, 4)}, sys.stdout)
 """)
-TWO_HOSTS = textwrap.dedent("""
+TWO_HOSTS = (
+    textwrap.dedent("""
     import sys
     import jax
     process, port = int(sys.argv[1]), sys.argv[2]
     jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU collectives between processes
     jax.distributed.initialize(coordinator_address=f"localhost:{port}", num_processes=2, process_id=process)
-""") + GRID + textwrap.dedent("""
+""")
+    + GRID
+    + textwrap.dedent("""
     assert len(jax.devices()) == 4 and len(jax.local_devices()) == 2
     metrics = grid(jax.devices())
     print("RESULT" + json.dumps(metrics))
 """)
+)
 
 
 def _python(code: str, *args: str, devices: int) -> subprocess.Popen:
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
-    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, *args],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _arrays(metrics: dict) -> dict[str, np.ndarray]:

@@ -34,7 +34,7 @@ def fresh(name: str, agent_name: str):
     agent = make_agent(make_config(agent=agent_name), env, example)
     shapes = jax.eval_shape(lambda k: Learners(agent.modules.init(k), agent.arbitrator.init(k)), jax.random.key(0))
     rng = np.random.default_rng(0)
-    fill = lambda x: (rng.normal(0.0, 0.5, x.shape) if np.issubdtype(x.dtype, np.floating) else np.zeros(x.shape))
+    fill = lambda x: rng.normal(0.0, 0.5, x.shape) if np.issubdtype(x.dtype, np.floating) else np.zeros(x.shape)
     return env, params, agent, jax.tree.map(lambda x: fill(x).astype(x.dtype), shapes)
 
 
@@ -118,8 +118,9 @@ def check_gif(path: str, frames: int) -> None:
 
 def test_gifs_of_both_domains(racetrack, bunny, tmp_path):
     env, params, agent, _, episode = racetrack
-    path = rollout.draw_rollout_gif("racetrack", env, params, agent, episode, str(tmp_path / "r.gif"), "GRACIAS",
-                                    max_frames=6)
+    path = rollout.draw_rollout_gif(
+        "racetrack", env, params, agent, episode, str(tmp_path / "r.gif"), "GRACIAS", max_frames=6
+    )
     check_gif(path, len(rollout.frame_indices(HORIZON + 1, 6)))  # stride 3: 0, 3, 6, 9, 12
     assert len(rollout.frame_indices(HORIZON + 1, 6)) == 5
 
@@ -170,10 +171,22 @@ def test_draw_puts_the_state_on_the_axes():
 
 
 def test_summary_links_the_gifs(tmp_path):
-    meta = dict(preset="default", env="racetrack", command="c", started="s", devices=1, episodes=20, num_epochs=2,
-                train_steps_per_epoch=50, test_episodes=2, seeds=1, settings=[1],
-                rollouts=["figures/rollout_gracias.gif", "figures/rollout_ddqn.gif"],
-                rollout_note="seed 0, setting 1", rollout_s=1.5)
+    meta = dict(
+        preset="default",
+        env="racetrack",
+        command="c",
+        started="s",
+        devices=1,
+        episodes=20,
+        num_epochs=2,
+        train_steps_per_epoch=50,
+        test_episodes=2,
+        seeds=1,
+        settings=[1],
+        rollouts=["figures/rollout_gracias.gif", "figures/rollout_ddqn.gif"],
+        rollout_note="seed 0, setting 1",
+        rollout_s=1.5,
+    )
     text = open(report.write_summary(str(tmp_path / "summary.md"), {}, meta)).read()
     assert "## Watch a trained agent" in text and "(seed 0, setting 1)" in text
     assert "![rollout_gracias.gif](figures/rollout_gracias.gif)" in text

@@ -30,18 +30,21 @@ def _keep_xla_flags(monkeypatch):
     monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--agents", "gracias,sarsa"], "unknown agent(s) sarsa"),
-    (["--settings", "1,0"], "out of range"),
-    (["--seeds", "0"], "--seeds must be >= 1"),
-    (["--preset", "everything"], "invalid choice: 'everything'"),
-    (["--episodes", "15"], "multiple of 10"),
-    (["--set", "not_a_field=1"], "Unknown config key"),
-    (["--set", "module_lr=-1"], "module_lr must be positive"),
-    (["--set", "agent=ddqn"], "decided by the sweep"),
-    (["--agents", "gracias_lfs"], "pretrained-one and pretrained-all"),
-    (["--pretrain-module", "0"], "pretrained-one only"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--agents", "gracias,sarsa"], "unknown agent(s) sarsa"),
+        (["--settings", "1,0"], "out of range"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+        (["--preset", "everything"], "invalid choice: 'everything'"),
+        (["--episodes", "15"], "multiple of 10"),
+        (["--set", "not_a_field=1"], "Unknown config key"),
+        (["--set", "module_lr=-1"], "module_lr must be positive"),
+        (["--set", "agent=ddqn"], "decided by the sweep"),
+        (["--agents", "gracias_lfs"], "pretrained-one and pretrained-all"),
+        (["--pretrain-module", "0"], "pretrained-one only"),
+    ],
+)
 def test_bad_flags_fail_fast_with_a_clear_message(flags, message, capsys, monkeypatch):
     import gracias_jax.grid
 
@@ -71,15 +74,20 @@ def test_a_bad_module_name_fails_before_any_compile(capsys, monkeypatch):
     assert "'wings' is not a module of racetrack: 0=finish_race, 1=avoid_collision" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--settings", "7"], "reward setting(s) [7] out of range: racetrack has settings 1..5"),
-    (["--env", "mars"], "--env mars: Unknown environment 'mars'"),
-    (["--env", "no_such_package.domain"], "no module 'no_such_package.domain' can be imported"),
-    (["--env-set", "num_pellets=3"], "--env-set: Unknown racetrack override(s) ['num_pellets']"),
-    (["--env", "bunny_world", "--env-set", "food_module_time_penalty=0"],
-     "--env-set: bunny_world: food_module_time_penalty is fixed by the paper's reward settings"),
-    (["--preset", "pretrained-one", "--pretrain-module", "7"], "pretrain module 7 (--pretrain-module, or the"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--settings", "7"], "reward setting(s) [7] out of range: racetrack has settings 1..5"),
+        (["--env", "mars"], "--env mars: Unknown environment 'mars'"),
+        (["--env", "no_such_package.domain"], "no module 'no_such_package.domain' can be imported"),
+        (["--env-set", "num_pellets=3"], "--env-set: Unknown racetrack override(s) ['num_pellets']"),
+        (
+            ["--env", "bunny_world", "--env-set", "food_module_time_penalty=0"],
+            "--env-set: bunny_world: food_module_time_penalty is fixed by the paper's reward settings",
+        ),
+        (["--preset", "pretrained-one", "--pretrain-module", "7"], "pretrain module 7 (--pretrain-module, or the"),
+    ],
+)
 def test_bad_env_overrides_fail_before_any_compile(flags, message, capsys, monkeypatch):
     import jax.stages
 
@@ -97,7 +105,9 @@ def test_parse_and_plan_type_env_set_once_and_build_each_setting_once(monkeypatc
     made, typed = [], []
     make, parse_overrides = envs.make, envs.parse_overrides
     monkeypatch.setattr(envs, "make", lambda name, **kw: made.append(name) or make(name, **kw))
-    monkeypatch.setattr(envs, "parse_overrides", lambda name, texts: typed.append(texts) or parse_overrides(name, texts))
+    monkeypatch.setattr(
+        envs, "parse_overrides", lambda name, texts: typed.append(texts) or parse_overrides(name, texts)
+    )
     plan = make_plan(sweep.parse_args(TINY + ["--env-set", "max_steps_in_episode=150", "--out", "/nonexistent/x"]))
     assert typed == [{"max_steps_in_episode": "150"}]
     assert made == ["racetrack"] * (1 + 2)  # the env, and each of the two settings' params
@@ -107,10 +117,20 @@ def test_parse_and_plan_type_env_set_once_and_build_each_setting_once(monkeypatc
 @pytest.mark.slow
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
-    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out), "--env-set", "max_steps_in_episode=150"]) == 0
+    assert (
+        sweep.main(TINY + ["--agents", "gracias,ddqn", "--out", str(out), "--env-set", "max_steps_in_episode=150"]) == 0
+    )
 
-    for name in ("config.json", "metrics.csv", "summary.md", "weight_maps.npz", "figures/learning_curves.png",
-                 "figures/final_returns.png", "figures/sensitivity.png", "figures/weight_map_gracias.png"):
+    for name in (
+        "config.json",
+        "metrics.csv",
+        "summary.md",
+        "weight_maps.npz",
+        "figures/learning_curves.png",
+        "figures/final_returns.png",
+        "figures/sensitivity.png",
+        "figures/weight_map_gracias.png",
+    ):
         assert (out / name).is_file(), name
     for png in (out / "figures").glob("*.png"):
         assert is_png(str(png)), png
@@ -176,10 +196,16 @@ def jax_leaves(tree):
 
 def test_metrics_table_csv_round_trip_and_final_returns(tmp_path):
     s, r, e = 2, 3, 4
-    metrics = {k: np.random.default_rng(0).normal(size=(s, r, e)) for k in
-               ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")}
-    metrics.update(env_steps=np.broadcast_to(np.arange(1, e + 1) * 10.0, (s, r, e)), train_episodes=np.ones((s, r, e)),
-                   module_loss=np.ones((s, r, e, 2)), weights=np.full((s, r, e, 2), 0.5))
+    metrics = {
+        k: np.random.default_rng(0).normal(size=(s, r, e))
+        for k in ("test_return", "test_length", "train_return", "train_length", "epsilon", "arbitrator_loss")
+    }
+    metrics.update(
+        env_steps=np.broadcast_to(np.arange(1, e + 1) * 10.0, (s, r, e)),
+        train_episodes=np.ones((s, r, e)),
+        module_loss=np.ones((s, r, e, 2)),
+        weights=np.full((s, r, e, 2), 0.5),
+    )
     metrics["test_return"][1, 2, 3] = np.nan
     table = report.metrics_table("gmq", (1, 5), metrics, ("a", "b"), diverged={(1, 2)})
     path = report.write_csv(table, str(tmp_path / "m.csv"))
@@ -195,9 +221,23 @@ def test_metrics_table_csv_round_trip_and_final_returns(tmp_path):
 
 def _qbert_rows(finals: dict[tuple[str, int], list[float]]) -> list[dict]:
     """Rows as a Qbert run writes them: one per epoch, 2 epochs, one test return per (agent, setting) and seed."""
-    return [dict(agent=a, setting=k, seed=r, epoch=e, env_steps=1000.0 * e, train_episodes=1.0,
-                 train_episodes_total=float(e), test_return=value, w_life=0.5, diverged=0)
-            for (a, k), values in finals.items() for r, value in enumerate(values) for e in (1, 2)]
+    return [
+        dict(
+            agent=a,
+            setting=k,
+            seed=r,
+            epoch=e,
+            env_steps=1000.0 * e,
+            train_episodes=1.0,
+            train_episodes_total=float(e),
+            test_return=value,
+            w_life=0.5,
+            diverged=0,
+        )
+        for (a, k), values in finals.items()
+        for r, value in enumerate(values)
+        for e in (1, 2)
+    ]
 
 
 def test_qbert_rows_become_a_table_and_a_diverged_run_is_left_out_whole():
@@ -215,15 +255,20 @@ def test_qbert_rows_become_a_table_and_a_diverged_run_is_left_out_whole():
 
 def test_qbert_summary_tests_the_papers_qbert_claims():
     """Paper 5.2/5.3 on Qbert: GM-Q fails even with comparable rewards (setting 1) and degrades in setting 2."""
-    finals = {("gracias", 1): [100.0, 110.0, 120.0], ("gracias", 2): [100.0, 110.0, 120.0],
-              ("gmq", 1): [50.0, 55.0, 60.0], ("gmq", 2): [10.0, 12.0, 14.0]}
+    finals = {
+        ("gracias", 1): [100.0, 110.0, 120.0],
+        ("gracias", 2): [100.0, 110.0, 120.0],
+        ("gmq", 1): [50.0, 55.0, 60.0],
+        ("gmq", 2): [10.0, 12.0, 14.0],
+    }
     claims = report.claims_markdown(report.table_from_rows(_qbert_rows(finals)), "qbert")
     gmq_fails = next(line for line in claims.splitlines() if "GM-Q does not learn a good policy on Qbert" in line)
     assert gmq_fails.endswith("| confirmed |") and "1: 55.0 vs 110.0 (+8.5 SE); 2: 12.0 vs 110.0" in gmq_fails
     degrades = next(line for line in claims.splitlines() if "incomparable scales" in line)
     assert "(final return below its setting 1's)" in degrades and degrades.endswith("| confirmed |")
     assert "GM-Q does not learn a good policy on Qbert" not in report.claims_markdown(
-        report.table_from_rows(_qbert_rows(finals)), "racetrack")
+        report.table_from_rows(_qbert_rows(finals)), "racetrack"
+    )
 
 
 def test_running_average_is_a_trailing_mean_of_15():
@@ -281,8 +326,24 @@ def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
     from tests.optional import require
 
     require("ale_py", "pip install '.[atari]'")
-    spec = sweep.parse_args(["--env", "qbert", "--steps", "2000", "--epoch-steps", "1000", "--agents", "gracias",
-                             "--buffer-size", "500", "--settings", "1", "--out", "/nonexistent/never-written"])
+    spec = sweep.parse_args(
+        [
+            "--env",
+            "qbert",
+            "--steps",
+            "2000",
+            "--epoch-steps",
+            "1000",
+            "--agents",
+            "gracias",
+            "--buffer-size",
+            "500",
+            "--settings",
+            "1",
+            "--out",
+            "/nonexistent/never-written",
+        ]
+    )
     assert (spec.env, spec.num_epochs, spec.steps_per_epoch, spec.test_episodes) == ("qbert", 2, 1000, 20)
     assert dict(spec.set)["buffer_size"] == 500 and spec.domain_flags["num_envs"] == 4
     assert spec.overrides["learning_starts"] == 50_000  # the domain's defaults (its PROTOCOL.config)
@@ -294,11 +355,27 @@ def test_env_qbert_is_a_domain_of_the_sweep_with_its_own_flags_in_its_record():
 def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
     from experiments import presets
 
-    timing = {"gracias": dict(runs=15, compile_s=10.0, run_s=60.0, steps_per_s=1.0),
-              "gmq": dict(runs=15, compile_s=5.0, run_s=36.0, steps_per_s=1.0)}
-    meta = dict(preset="default", env="racetrack", command="c", started="s", devices=2, episodes=400, num_epochs=40,
-                train_steps_per_epoch=1000, test_episodes=10, seeds=3, settings=[1, 5], timing=timing,
-                budget_episodes=2000, budget_from_paper=True, budget_note=presets.protocol("racetrack").budget_note)
+    timing = {
+        "gracias": dict(runs=15, compile_s=10.0, run_s=60.0, steps_per_s=1.0),
+        "gmq": dict(runs=15, compile_s=5.0, run_s=36.0, steps_per_s=1.0),
+    }
+    meta = dict(
+        preset="default",
+        env="racetrack",
+        command="c",
+        started="s",
+        devices=2,
+        episodes=400,
+        num_epochs=40,
+        train_steps_per_epoch=1000,
+        test_episodes=10,
+        seeds=3,
+        settings=[1, 5],
+        timing=timing,
+        budget_episodes=2000,
+        budget_from_paper=True,
+        budget_note=presets.protocol("racetrack").budget_note,
+    )
     text = open(report.write_summary(str(tmp_path / "summary.md"), {}, meta)).read()
     old = {k: v for k, v in meta.items() if not k.startswith("budget_e") and k != "budget_from_paper"}
     old_folder = open(report.write_summary(str(tmp_path / "old.md"), {}, dict(old, paper_episodes=2000))).read()
@@ -322,8 +399,12 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
     monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", record)
     out, logs = tmp_path / "once", tmp_path / "tensorboard"
     tb = ["--tensorboard", str(logs)] if tensorboard_events.available() else []  # test_tensorboard.py requires it
-    assert sweep.main(TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0",
-                              "--out", str(out), *tb]) == 0
+    assert (
+        sweep.main(
+            TINY + ["--agents", "gracias,ddqn", "--map-episodes", "0", "--gif-frames", "0", "--out", str(out), *tb]
+        )
+        == 0
+    )
     assert grids == [("gracias", 2, 4), ("ddqn", 1, 2)]  # settings, runs: DDQN's 2 seeds stand for both settings
     table = report.read_csv(str(out / "metrics.csv"))
     ddqn = table["agent"] == "ddqn"
@@ -376,11 +457,24 @@ def test_recorded_commands_name_paths_relative_to_the_repository_root():
     from experiments import cli
 
     root = cli.REPO_ROOT
-    line = cli.command_line("python -m experiments.sweep", [
-        "--out", os.path.join(root, "runs", "a b"), f"--resume={os.path.join(root, 'runs', 'x')}",
-        "--cache-dir", "", "--set", "module_lr=1e-3", "--env", "racetrack"])
-    assert line == ("python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
-                    "--set module_lr=1e-3 --env racetrack")
+    line = cli.command_line(
+        "python -m experiments.sweep",
+        [
+            "--out",
+            os.path.join(root, "runs", "a b"),
+            f"--resume={os.path.join(root, 'runs', 'x')}",
+            "--cache-dir",
+            "",
+            "--set",
+            "module_lr=1e-3",
+            "--env",
+            "racetrack",
+        ],
+    )
+    assert line == (
+        "python -m experiments.sweep --out 'runs/a b' --resume=runs/x --cache-dir '' "
+        "--set module_lr=1e-3 --env racetrack"
+    )
     # outside the repository: as the user typed it, not ../elsewhere/r (nor ../../x/run1 from a user's own folder)
     assert cli.command_line("p", ["--out", "/elsewhere/r"], root="/repo") == "p --out /elsewhere/r"
     assert cli.command_line("p", ["--out=/elsewhere/r"], root="/repo") == "p --out=/elsewhere/r"
@@ -395,15 +489,43 @@ def test_summary_describes_its_own_run_on_a_users_domain(tmp_path):
     averaged when the run is shorter than 15 epochs, '1 seed', and the description from the run's own grid."""
     from experiments import presets
 
-    rows = [dict(agent=a, setting=1, seed=0, epoch=e, env_steps=50.0 * e, train_episodes=1.0,
-                 train_episodes_total=float(e), test_return=float(e), diverged=0)
-            for a in ("gracias", "ddqn") for e in (1, 2, 3)]
+    rows = [
+        dict(
+            agent=a,
+            setting=1,
+            seed=0,
+            epoch=e,
+            env_steps=50.0 * e,
+            train_episodes=1.0,
+            train_episodes_total=float(e),
+            test_return=float(e),
+            diverged=0,
+        )
+        for a in ("gracias", "ddqn")
+        for e in (1, 2, 3)
+    ]
     table = report.table_from_rows(rows)
     for preset, env in (("default", "examples.treasure_grid"), ("comparable", "mo:deep-sea-treasure-v0")):
         description = presets.run_description(preset, env, ["gracias", "ddqn"], [1], 1, 3, 50)
-        meta = dict(preset=preset, env=env, description=description, command="c", started="s", devices=1,
-                    episodes=30, num_epochs=3, train_steps_per_epoch=50, test_episodes=2, seeds=1, settings=[1],
-                    comparable=1, incomparable=1, budget_episodes=30, budget_from_paper=False, budget_note="")
+        meta = dict(
+            preset=preset,
+            env=env,
+            description=description,
+            command="c",
+            started="s",
+            devices=1,
+            episodes=30,
+            num_epochs=3,
+            train_steps_per_epoch=50,
+            test_episodes=2,
+            seeds=1,
+            settings=[1],
+            comparable=1,
+            incomparable=1,
+            budget_episodes=30,
+            budget_from_paper=False,
+            budget_note="",
+        )
         text = open(report.write_summary(str(tmp_path / "summary.md"), table, meta)).read()
         assert "racetrack" not in text.lower() and "380 s" not in text
         assert f"on setting 1 of {env}, 1 seed, 3 epochs of 50 training env steps per run." in text

@@ -21,9 +21,32 @@ from experiments import sweep
 from experiments.sweep.spec import SweepSpec, differences, from_record
 from gracias_jax.config import FLAT_NAMES, make_config
 
-TINY = ["--env", "racetrack", "--episodes", "20", "--steps-per-epoch", "50", "--test-episodes", "2", "--seeds", "2",
-        "--settings", "1,5", "--agents", "gmq", "--map-episodes", "0", "--gif-frames", "0",
-        "--set", "learning_starts=32", "--quiet", "--fast-compile", "--cache-dir", ""]
+TINY = [
+    "--env",
+    "racetrack",
+    "--episodes",
+    "20",
+    "--steps-per-epoch",
+    "50",
+    "--test-episodes",
+    "2",
+    "--seeds",
+    "2",
+    "--settings",
+    "1,5",
+    "--agents",
+    "gmq",
+    "--map-episodes",
+    "0",
+    "--gif-frames",
+    "0",
+    "--set",
+    "learning_starts=32",
+    "--quiet",
+    "--fast-compile",
+    "--cache-dir",
+    "",
+]
 
 
 @pytest.fixture(autouse=True)
@@ -65,8 +88,19 @@ def _refused(argv: list[str], capsys) -> str:
 
 
 def test_the_spec_is_frozen_and_its_record_round_trips():
-    spec = sweep.parse_args([*TINY, "--set", "module_hidden=(8,)", "--set", "module_lr=1e-3", "--env-set",
-                             "max_steps_in_episode=150", "--out", "/nonexistent/x"])
+    spec = sweep.parse_args(
+        [
+            *TINY,
+            "--set",
+            "module_hidden=(8,)",
+            "--set",
+            "module_lr=1e-3",
+            "--env-set",
+            "max_steps_in_episode=150",
+            "--out",
+            "/nonexistent/x",
+        ]
+    )
     assert isinstance(spec, SweepSpec)
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seeds = 3  # type: ignore[misc]
@@ -75,8 +109,21 @@ def test_the_spec_is_frozen_and_its_record_round_trips():
     assert record["env_set"] == {"max_steps_in_episode": "150"} and record["settings"] == [1, 5]
     assert from_record(record) == spec
     assert spec.env_overrides == {"max_steps_in_episode": 150} and spec.num_epochs == 2
-    same = sweep.parse_args([*TINY, "--set", "module_lr=0.001", "--set", "module_hidden=(8,)", "--env-set",
-                             "max_steps_in_episode=150", "--out", "/elsewhere", "--devices", "1"])
+    same = sweep.parse_args(
+        [
+            *TINY,
+            "--set",
+            "module_lr=0.001",
+            "--set",
+            "module_hidden=(8,)",
+            "--env-set",
+            "max_steps_in_episode=150",
+            "--out",
+            "/elsewhere",
+            "--devices",
+            "1",
+        ]
+    )
     assert differences(spec, same) == []  # the same numbers, however spelt; out and devices may differ
 
 
@@ -90,13 +137,18 @@ def test_the_same_command_into_its_own_folder_resumes(tiny, capsys):
         assert f.read() == metrics
 
 
-@pytest.mark.parametrize("flags, named", [
-    (["--set", "module_lr=0.001"], "set.module_lr (unset there, 0.001 here)"),  # same grid shape: once "resumed"
-    (["--seeds", "1"], "seeds (2 there, 1 here)"),  # another grid shape: once refused after rewriting config.json
-    (["--episodes", "30", "--agents", "gmq,ddqn"],
-     "agents (gmq there, gmq,ddqn here); episodes (20 there, 30 here); pretrain_episodes (20 there, 30 here)"),
-    (["--env-set", "max_steps_in_episode=150"], "env_set.max_steps_in_episode (unset there, 150 here)"),
-])
+@pytest.mark.parametrize(
+    "flags, named",
+    [
+        (["--set", "module_lr=0.001"], "set.module_lr (unset there, 0.001 here)"),  # same grid shape: once "resumed"
+        (["--seeds", "1"], "seeds (2 there, 1 here)"),  # another grid shape: once refused after rewriting config.json
+        (
+            ["--episodes", "30", "--agents", "gmq,ddqn"],
+            "agents (gmq there, gmq,ddqn here); episodes (20 there, 30 here); pretrain_episodes (20 there, 30 here)",
+        ),
+        (["--env-set", "max_steps_in_episode=150"], "env_set.max_steps_in_episode (unset there, 150 here)"),
+    ],
+)
 def test_another_sweep_into_the_folder_is_refused_and_writes_nothing(tiny, flags, named, capsys, monkeypatch):
     import jax.stages
 
@@ -119,13 +171,19 @@ def _copy_record(tiny: str, tmp_path, change) -> str:
     return folder
 
 
-@pytest.mark.parametrize("change, named", [
-    (lambda s: s.update(episodes="twenty"), "spec.episodes must be an integer >= 10, got 'twenty' (str)."),
-    (lambda s: s.update(episodes=25), "spec.episodes: --episodes must be a positive multiple of 10"),
-    (lambda s: s.pop("seeds"), "spec.seeds is missing."),
-    (lambda s: s.update(agents=["gmq", "sarsa"]), "spec.agents must be a non-empty tuple of names"),
-    (lambda s: s["set"].update(module_lr=-1), "spec.set.module_lr must be positive and finite, got -1 (paper: 0.01)."),
-])
+@pytest.mark.parametrize(
+    "change, named",
+    [
+        (lambda s: s.update(episodes="twenty"), "spec.episodes must be an integer >= 10, got 'twenty' (str)."),
+        (lambda s: s.update(episodes=25), "spec.episodes: --episodes must be a positive multiple of 10"),
+        (lambda s: s.pop("seeds"), "spec.seeds is missing."),
+        (lambda s: s.update(agents=["gmq", "sarsa"]), "spec.agents must be a non-empty tuple of names"),
+        (
+            lambda s: s["set"].update(module_lr=-1),
+            "spec.set.module_lr must be positive and finite, got -1 (paper: 0.01).",
+        ),
+    ],
+)
 def test_resume_refuses_a_record_that_does_not_parse_naming_the_field(tiny, tmp_path, change, named, capsys):
     folder = _copy_record(tiny, tmp_path, change)
     before = _hashes(folder)
@@ -228,8 +286,9 @@ def _as_before_issue_37(record: dict) -> dict:
     flat_name = {dotted: flat for flat, dotted in FLAT_NAMES.items()}
     for config in _recorded_configs(record):
         for name, own in config.pop("arbitrators").items():
-            config.update({flat_name[f"{name}.{field}"]: value for field, value in own.items()
-                           if f"{name}.{field}" in flat_name})
+            config.update(
+                {flat_name[f"{name}.{field}"]: value for field, value in own.items() if f"{name}.{field}" in flat_name}
+            )
     return record
 
 

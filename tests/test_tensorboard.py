@@ -28,11 +28,11 @@ def read_scalars(folder: str) -> dict[str, list[tuple[int, float]]]:
     out: dict[str, list[tuple[int, float]]] = {}
     i = 0
     while i < len(data):
-        header = data[i:i + 8]
+        header = data[i : i + 8]
         (length,) = struct.unpack("<Q", header)
-        assert struct.unpack("<I", data[i + 8:i + 12])[0] == masked_crc32c(header)
-        body = data[i + 12:i + 12 + length]
-        assert struct.unpack("<I", data[i + 12 + length:i + 16 + length])[0] == masked_crc32c(body)
+        assert struct.unpack("<I", data[i + 8 : i + 12])[0] == masked_crc32c(header)
+        body = data[i + 12 : i + 12 + length]
+        assert struct.unpack("<I", data[i + 12 + length : i + 16 + length])[0] == masked_crc32c(body)
         i += 16 + length
         event = Event.FromString(body)
         for value in event.summary.value:  # the first record is the file's version, with no summary
@@ -46,10 +46,14 @@ def metrics(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int
     s, r, e = np.meshgrid(np.arange(num_settings), np.arange(num_seeds), np.arange(num_epochs), indexing="ij")
     shape = s.shape
     out = {name: np.full(shape, 1.0) for name in ("test_length", "train_return", "train_length", "epsilon")}
-    out.update(test_return=100.0 * s + 10.0 * r + e, arbitrator_loss=np.full(shape, -2.5),
-               env_steps=50.0 * (e + 1), train_episodes=np.full(shape, 3.0),
-               module_loss=np.broadcast_to(np.array([0.5, 0.25][:num_modules]), shape + (num_modules,)),
-               weights=np.broadcast_to(np.array([0.75, 0.125][:num_modules]), shape + (num_modules,)))
+    out.update(
+        test_return=100.0 * s + 10.0 * r + e,
+        arbitrator_loss=np.full(shape, -2.5),
+        env_steps=50.0 * (e + 1),
+        train_episodes=np.full(shape, 3.0),
+        module_loss=np.broadcast_to(np.array([0.5, 0.25][:num_modules]), shape + (num_modules,)),
+        weights=np.broadcast_to(np.array([0.75, 0.125][:num_modules]), shape + (num_modules,)),
+    )
     return out
 
 
@@ -82,8 +86,11 @@ def test_host_stepped_columns_go_the_same_way_and_a_rewrite_replaces_the_run(tmp
     """The MO domains' vector returns and Qbert's event counts are columns of the same table (the runs stepped
     on the host fill it as the compiled grids do); a resumed sweep writes each run again, not twice."""
     grid = metrics(1, 1, 2, 2)
-    grid.update(test_vec=np.broadcast_to(np.array([4.0, -1.0]), (1, 1, 2, 2)),
-                test_dvec=np.broadcast_to(np.array([2.0, -0.5]), (1, 1, 2, 2)), test_dreturn=np.full((1, 1, 2), 1.5))
+    grid.update(
+        test_vec=np.broadcast_to(np.array([4.0, -1.0]), (1, 1, 2, 2)),
+        test_dvec=np.broadcast_to(np.array([2.0, -0.5]), (1, 1, 2, 2)),
+        test_dreturn=np.full((1, 1, 2), 1.5),
+    )
     table = report.metrics_table("gracias", [3], grid, ("treasure", "time"))
     table["events_cubes"] = np.array([7.0, 9.0])  # as the sweep adds Qbert's (train.Sweep._events)
     folder = str(tmp_path / "gracias" / "setting3" / "seed0")
@@ -97,14 +104,22 @@ def test_host_stepped_columns_go_the_same_way_and_a_rewrite_replaces_the_run(tmp
     assert tb.THROUGHPUT_TAG not in run  # no timing given
 
 
-@pytest.mark.parametrize("column, tag", [("test_return", "test/return"), ("w0_finish_race", "w0/finish_race"),
-                                         ("epsilon", "epsilon"), ("events_bonus_ticks", "events/bonus_ticks")])
+@pytest.mark.parametrize(
+    "column, tag",
+    [
+        ("test_return", "test/return"),
+        ("w0_finish_race", "w0/finish_race"),
+        ("epsilon", "epsilon"),
+        ("events_bonus_ticks", "events/bonus_ticks"),
+    ],
+)
 def test_a_column_is_tagged_by_its_name_with_the_first_underscore_as_tensorboards_group(column, tag):
     assert tb.tag(column) == tag
 
 
-def test_the_flag_changes_no_number_so_resume_may_name_another_dir_and_older_records_have_none(tmp_path, capsys,
-                                                                                               monkeypatch):
+def test_the_flag_changes_no_number_so_resume_may_name_another_dir_and_older_records_have_none(
+    tmp_path, capsys, monkeypatch
+):
     import json
 
     from experiments.sweep.flags import parse_args

@@ -19,11 +19,20 @@ from gracias_jax.checkpoint import load_module, save_module
 from gracias_jax.grid import make_grid, run_keys
 from tests.chain_env import Chain
 
-TINY = dict(num_epochs=2, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64,
-            test_episodes=2, epsilon_decay_steps=50, target_update_period=10)
+TINY = dict(
+    num_epochs=2,
+    train_steps_per_epoch=40,
+    learning_starts=8,
+    batch_size=8,
+    buffer_size=64,
+    test_episodes=2,
+    epsilon_decay_steps=50,
+    target_update_period=10,
+)
 
 
 # --- losses, by hand -------------------------------------------------------------------------
+
 
 def test_double_q_target_uses_online_argmax_and_target_value():
     # online net prefers action 2 at s'; the target net values it at 4.0 (its own max is 7.0 at 0).
@@ -41,7 +50,8 @@ def test_double_q_target_uses_online_argmax_and_target_value():
 def test_double_q_loss_gradient_flows_only_through_q_of_s():
     q_next = jnp.array([1.0, 2.0])
     grad = jax.grad(losses.double_q_loss, argnums=(0, 4, 5))(
-        jnp.array([0.0, 1.0]), 0, jnp.float32(1.0), jnp.float32(0.5), q_next, q_next)
+        jnp.array([0.0, 1.0]), 0, jnp.float32(1.0), jnp.float32(0.5), q_next, q_next
+    )
     np.testing.assert_allclose(grad[0], [-(1.0 + 0.5 * 2.0), 0.0])  # d/dq0 of 0.5 (2 - q0)^2 at q0 = 0
     np.testing.assert_allclose(grad[1], [0.0, 0.0])
     np.testing.assert_allclose(grad[2], [0.0, 0.0])
@@ -70,7 +80,9 @@ def test_replay_indices_are_uniform_over_the_stored_slots():
 
 def test_ddpg_losses():
     # y = 2 + 0.9 * 5 = 6.5; (6.5 - 4)^2 = 6.25
-    assert losses.ddpg_critic_loss(jnp.float32(4.0), jnp.float32(2.0), jnp.float32(0.9), jnp.float32(5.0)) == pytest.approx(6.25)
+    assert losses.ddpg_critic_loss(
+        jnp.float32(4.0), jnp.float32(2.0), jnp.float32(0.9), jnp.float32(5.0)
+    ) == pytest.approx(6.25)
     assert jax.grad(losses.ddpg_critic_loss, argnums=3)(4.0, 2.0, 0.9, 5.0) == 0.0  # target held fixed
     assert losses.ddpg_actor_loss(jnp.float32(3.0)) == -3.0
     # -3 + 0.5 * (1^2 + (-2)^2) = -0.5; the penalty's gradient in z is 2 * 0.5 * z
@@ -103,8 +115,10 @@ def test_preactivation_penalty_keeps_the_weights_off_the_corners():
     plain = gj.learners.DDPGLearner(**common)
     penalised = gj.learners.DDPGLearner(**common, preactivation_l2=0.2)
     obs = jnp.ones((16, 3))
-    batches = [gj.learners.DDPGBatch(obs, w, w[:, 0], jnp.zeros(16), obs)
-               for w in jax.random.uniform(jax.random.PRNGKey(1), (300, 16, 2))]
+    batches = [
+        gj.learners.DDPGBatch(obs, w, w[:, 0], jnp.zeros(16), obs)
+        for w in jax.random.uniform(jax.random.PRNGKey(1), (300, 16, 2))
+    ]
     final = {}
     for name, learner in (("plain", plain), ("penalised", penalised)):
         state, update = learner.init(jax.random.PRNGKey(0)), jax.jit(learner.update)
@@ -144,6 +158,7 @@ def test_ddpg_actor_learning_rate_is_the_actors_own():
 
 # --- the paper's propositions ----------------------------------------------------------------
 
+
 def test_proposition_1_one_hot_weights_select_arbiq_choice():
     q = jax.random.normal(jax.random.PRNGKey(0), (3, 7))  # 3 modules, 7 actions
     for i in range(3):
@@ -158,14 +173,18 @@ def test_proposition_2_constant_weights_select_gm_choice():
 
 # --- config ----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("bad, message", [
-    (dict(agent="sarsa"), "agent"),
-    (dict(bogus=1), "Unknown config key"),
-    (dict(module_lr=-1e-3), "module_lr"),
-    (dict(batch_size=128, buffer_size=64), "larger than buffer_size"),
-    (dict(weight_noise=2.0), "weight_noise"),
-    (dict(lr_schedule="two_timescale", module_lr_exponent=1.0, arbitrator_lr_exponent=0.6), "Assumption 1"),
-])
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(agent="sarsa"), "agent"),
+        (dict(bogus=1), "Unknown config key"),
+        (dict(module_lr=-1e-3), "module_lr"),
+        (dict(batch_size=128, buffer_size=64), "larger than buffer_size"),
+        (dict(weight_noise=2.0), "weight_noise"),
+        (dict(lr_schedule="two_timescale", module_lr_exponent=1.0, arbitrator_lr_exponent=0.6), "Assumption 1"),
+    ],
+)
 def test_bad_config_is_refused_before_compiling(bad, message):
     with pytest.raises(ValueError, match=message):
         gj.make_config(**bad)
@@ -177,6 +196,7 @@ def test_frozen_modules_need_parameters():
 
 
 # --- the compiled run ------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def chain():
@@ -193,14 +213,17 @@ def test_jit_equals_eager(chain, agent):
     jitted = jax.jit(train)(key, params)
     with jax.disable_jit():
         eager = train(key, params)
-    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5), jitted, eager)  # float rounding differs between XLA fusions and op-by-op
+    jax.tree.map(
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5), jitted, eager
+    )  # float rounding differs between XLA fusions and op-by-op
 
 
 def test_grid_equals_runs_one_by_one(chain):
     env, params = chain
     train = gj.make_trainer(gj.make_config(agent="gracias", **TINY), env).train
-    settings = jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]),
-                            params, params.replace(finish_reward=2.0))
+    settings = jax.tree.map(
+        lambda *x: jnp.stack([jnp.asarray(v) for v in x]), params, params.replace(finish_reward=2.0)
+    )
     keys = run_keys(0, 2)
     _, grid_metrics = make_grid(train)(keys, settings)
     single = jax.jit(train)
@@ -208,8 +231,13 @@ def test_grid_equals_runs_one_by_one(chain):
         for r in range(2):
             _, metrics = single(keys[r], setting)
             for name in metrics:
-                np.testing.assert_allclose(grid_metrics[name][s, r], metrics[name], rtol=1e-5, atol=1e-6,
-                                           err_msg=f"{name} of setting {s}, seed {r}")
+                np.testing.assert_allclose(
+                    grid_metrics[name][s, r],
+                    metrics[name],
+                    rtol=1e-5,
+                    atol=1e-6,
+                    err_msg=f"{name} of setting {s}, seed {r}",
+                )
     # different seeds and settings are different runs
     assert not np.allclose(grid_metrics["module_loss"][0, 0], grid_metrics["module_loss"][0, 1])
 
@@ -219,10 +247,15 @@ def test_seeds_give_distinct_initial_parameters(chain):
     config = gj.make_config(agent="gracias", **TINY)
     init = gj.make_trainer(config, env).init
     a, b = (jax.jit(init)(k, params) for k in run_keys(0, 2))
-    for name, x, y in [("modules", a.learners.modules.params, b.learners.modules.params),
-                       ("actor", a.learners.arbitrator.actor, b.learners.arbitrator.actor)]:
-        kernels = [(a, b) for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(x), jax.tree.leaves(y))
-                   if "kernel" in jax.tree_util.keystr(path)]  # biases start at zero
+    for name, x, y in [
+        ("modules", a.learners.modules.params, b.learners.modules.params),
+        ("actor", a.learners.arbitrator.actor, b.learners.arbitrator.actor),
+    ]:
+        kernels = [
+            (a, b)
+            for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(x), jax.tree.leaves(y))
+            if "kernel" in jax.tree_util.keystr(path)
+        ]  # biases start at zero
         assert kernels and all(not np.allclose(a, b) for a, b in kernels), name
     # and the N stacked modules of one run are not copies of each other
     kernel = a.learners.modules.params["params"]["Dense_1"]["kernel"]
@@ -237,7 +270,9 @@ def test_one_trainer_for_every_env_family(chain):
     trainer = gj.make_trainer(config, env)
     assert isinstance(trainer, gj.Trainer) and type(trainer.agent.modules).__name__ == "QLearner"
     runner, metrics = jax.jit(trainer.epoch)(jax.jit(trainer.init)(jax.random.PRNGKey(0), params), params, 0)
-    assert float(metrics["updates"]) == TINY["train_steps_per_epoch"] - TINY["learning_starts"]  # one per step from 8 on
+    assert (
+        float(metrics["updates"]) == TINY["train_steps_per_epoch"] - TINY["learning_starts"]
+    )  # one per step from 8 on
     schedule = optax.linear_schedule(config.epsilon_start, config.epsilon_end, config.epsilon_decay_steps)
     assert float(metrics["epsilon"]) == pytest.approx(float(schedule(TINY["train_steps_per_epoch"] - 1)), rel=1e-6)
     assert set(trainer.evaluate(runner.learners, params, jax.random.PRNGKey(1))) <= set(metrics)
@@ -255,8 +290,10 @@ def test_pretrained_frozen_module_is_loaded_and_never_changes(chain, tmp_path):
     for saved, final in zip(jax.tree.leaves(solo_learners.modules.params), jax.tree.leaves(learners.modules.params)):
         np.testing.assert_array_equal(final[0], saved[0])  # frozen module: bit-identical
     untouched = gj.make_trainer(config, env, pretrained={0: loaded}).init(jax.random.PRNGKey(1), params)
-    moved = [not np.allclose(a[1], b[1]) for a, b in zip(jax.tree.leaves(learners.modules.params),
-                                                         jax.tree.leaves(untouched.learners.modules.params))]
+    moved = [
+        not np.allclose(a[1], b[1])
+        for a, b in zip(jax.tree.leaves(learners.modules.params), jax.tree.leaves(untouched.learners.modules.params))
+    ]
     assert any(moved)  # the other module learned
 
 
@@ -265,14 +302,21 @@ def test_a_runs_own_pretrained_module_replaces_the_trainers(chain):
     pretrained presets), over the one `make_trainer` was given; the other modules are the key's own."""
     env, params = chain
     config = gj.make_config(agent="gracias", frozen_modules=(True, False), **TINY)
-    ones, twos = (jax.tree.map(lambda x, v=v: jnp.full(x.shape[1:], v, x.dtype),
-                               gj.make_trainer(gj.make_config(agent="gracias", **TINY), env)
-                               .init(jax.random.PRNGKey(0), params).learners.modules.params) for v in (1.0, 2.0))
+    ones, twos = (
+        jax.tree.map(
+            lambda x, v=v: jnp.full(x.shape[1:], v, x.dtype),
+            gj.make_trainer(gj.make_config(agent="gracias", **TINY), env)
+            .init(jax.random.PRNGKey(0), params)
+            .learners.modules.params,
+        )
+        for v in (1.0, 2.0)
+    )
     trainer = gj.make_trainer(config, env, pretrained={0: ones})
     modules = trainer.init(jax.random.PRNGKey(1), params, {0: twos}).learners.modules
     plain = trainer.init(jax.random.PRNGKey(1), params).learners.modules
-    for own, target, template, other in zip(*(jax.tree.leaves(t) for t in (
-            modules.params, modules.target_params, plain.params, plain.params))):
+    for own, target, template, other in zip(
+        *(jax.tree.leaves(t) for t in (modules.params, modules.target_params, plain.params, plain.params))
+    ):
         assert np.all(own[0] == 2.0) and np.all(target[0] == 2.0) and np.all(template[0] == 1.0)
         np.testing.assert_array_equal(own[1], other[1])
 

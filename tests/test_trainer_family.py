@@ -18,8 +18,16 @@ from gracias_jax.flat_replay import FlatReplay
 from gracias_jax.loop import TrainerFamily
 from tests.chain_env import Chain
 
-TINY = dict(num_epochs=1, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64,
-            test_episodes=2, epsilon_decay_steps=50, target_update_period=10)
+TINY = dict(
+    num_epochs=1,
+    train_steps_per_epoch=40,
+    learning_starts=8,
+    batch_size=8,
+    buffer_size=64,
+    test_episodes=2,
+    epsilon_decay_steps=50,
+    target_update_period=10,
+)
 
 
 @dataclasses.dataclass(frozen=True)

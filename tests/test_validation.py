@@ -29,6 +29,7 @@ NAN, INF = float("nan"), float("inf")
 @pytest.fixture
 def no_compile(monkeypatch):
     """Fail the test if anything is jitted or compiled while it runs."""
+
     def compiled(*args, **kwargs):
         raise AssertionError("compiled before the bad value was refused")
 
@@ -39,6 +40,7 @@ def no_compile(monkeypatch):
 @pytest.fixture
 def no_jax(monkeypatch):
     """Fail the test if JAX compiles anything at all, even one eager op (make_config is pure Python)."""
+
     def compiled(*args, **kwargs):
         raise AssertionError("JAX compiled something")
 
@@ -59,28 +61,51 @@ def _refused(call, field: str, value_text: str | None = None) -> str:
 
 BAD_CONFIG = [
     # float: NaN, Inf, out of range, a bool, a string
-    ("module_lr", NAN, "got nan"), ("module_lr", INF, "got inf"), ("module_lr", -1e-3, "positive"),
-    ("module_lr", True, "(bool)"), ("module_lr", "1e-3", "'1e-3'"), ("arbitrator_lr", 0.0, "positive"),
-    ("module_gamma", 1.0, "[0, 1)"), ("tau", -0.1, "[0, 1]"), ("weight_noise", 2.0, "[0, 1]"),
-    ("epsilon_end", NAN, "nan"), ("actor_preactivation_l2", -1.0, ">= 0"), ("module_lr_exponent", INF, "inf"),
+    ("module_lr", NAN, "got nan"),
+    ("module_lr", INF, "got inf"),
+    ("module_lr", -1e-3, "positive"),
+    ("module_lr", True, "(bool)"),
+    ("module_lr", "1e-3", "'1e-3'"),
+    ("arbitrator_lr", 0.0, "positive"),
+    ("module_gamma", 1.0, "[0, 1)"),
+    ("tau", -0.1, "[0, 1]"),
+    ("weight_noise", 2.0, "[0, 1]"),
+    ("epsilon_end", NAN, "nan"),
+    ("actor_preactivation_l2", -1.0, ">= 0"),
+    ("module_lr_exponent", INF, "inf"),
     # int: a float (even a whole one), a bool, a string, below its minimum
-    ("num_epochs", 2.5, "got 2.5"), ("num_epochs", 3.0, "got 3.0"), ("buffer_size", True, "(bool)"),
-    ("batch_size", "32", "'32'"), ("train_steps_per_epoch", 0, ">= 1"), ("learning_starts", -1, ">= 0"),
-    ("solo_module", -1, ">= 0"), ("target_update_period", NAN, "nan"),
+    ("num_epochs", 2.5, "got 2.5"),
+    ("num_epochs", 3.0, "got 3.0"),
+    ("buffer_size", True, "(bool)"),
+    ("batch_size", "32", "'32'"),
+    ("train_steps_per_epoch", 0, ">= 1"),
+    ("learning_starts", -1, ">= 0"),
+    ("solo_module", -1, ">= 0"),
+    ("target_update_period", NAN, "nan"),
     # bool: a string, an int
-    ("normalize_weights", "maybe", "'maybe'"), ("normalize_weights", 1, "True or False"),
+    ("normalize_weights", "maybe", "'maybe'"),
+    ("normalize_weights", 1, "True or False"),
     # str with choices
-    ("agent", "sarsa", "'sarsa'"), ("lr_schedule", "cosine", "'cosine'"),
+    ("agent", "sarsa", "'sarsa'"),
+    ("lr_schedule", "cosine", "'cosine'"),
     # tuple of ints: a bare int, a zero, a float, a bool
-    ("module_hidden", 64, "got 64"), ("module_hidden", (64, 0), "module_hidden[1]"),
-    ("arbitrator_hidden", (64.5,), "arbitrator_hidden[0]"), ("module_hidden", (True,), "module_hidden[0]"),
+    ("module_hidden", 64, "got 64"),
+    ("module_hidden", (64, 0), "module_hidden[1]"),
+    ("arbitrator_hidden", (64.5,), "arbitrator_hidden[0]"),
+    ("module_hidden", (True,), "module_hidden[0]"),
     # tuple of bools: ints, a bare bool
-    ("frozen_modules", (1, 0), "frozen_modules[0]"), ("frozen_modules", True, "got True"),
+    ("frozen_modules", (1, 0), "frozen_modules[0]"),
+    ("frozen_modules", True, "got True"),
     # optional float
-    ("actor_lr", 0.0, "or None"), ("actor_lr", "none", "'none'"),
+    ("actor_lr", 0.0, "or None"),
+    ("actor_lr", "none", "'none'"),
     # an arbitrator's own settings, by '<arbitrator>.<field>' or by the flat name of before
-    ("td3.policy_delay", 0, ">= 1"), ("td3_policy_delay", 1.5, "got 1.5"), ("sac.initial_alpha", 0.0, "positive"),
-    ("sac.target_entropy", INF, "or None"), ("equal.weights", "twice", "'twice'"), ("gmq_weights", 1, "got 1"),
+    ("td3.policy_delay", 0, ">= 1"),
+    ("td3_policy_delay", 1.5, "got 1.5"),
+    ("sac.initial_alpha", 0.0, "positive"),
+    ("sac.target_entropy", INF, "or None"),
+    ("equal.weights", "twice", "'twice'"),
+    ("gmq_weights", 1, "got 1"),
 ]
 
 
@@ -95,11 +120,14 @@ def test_config_refusals_quote_the_papers_value():
     assert "(paper: 50000)" in _refused(lambda: gj.make_config(buffer_size=0), "buffer_size")
 
 
-@pytest.mark.parametrize("bad, message", [
-    (dict(batch_size=128, buffer_size=64), "batch_size 128 is larger than buffer_size 64"),
-    (dict(lr_schedule="two_timescale", module_lr_exponent=0.4), "Assumption 1"),
-    (dict(agent="ddqn", frozen_modules=(True,)), "single learner"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(batch_size=128, buffer_size=64), "batch_size 128 is larger than buffer_size 64"),
+        (dict(lr_schedule="two_timescale", module_lr_exponent=0.4), "Assumption 1"),
+        (dict(agent="ddqn", frozen_modules=(True,)), "single learner"),
+    ],
+)
 def test_config_relations_are_checked_after_the_fields(bad, message, no_jax):
     with pytest.raises(ValueError, match=message):
         gj.make_config(**bad)
@@ -115,8 +143,11 @@ def test_accepted_values_are_normalised():
 def test_every_field_of_every_checked_dataclass_declares_its_check():
     own = tuple(arbitrators.with_fields().values())  # every arbitrator's settings (`arbitrators.register` checks them)
     for cls in (TrainConfig, *own, bunny_world.EnvParams, racetrack.EnvParams, qbert.EnvParams):
-        undeclared = [f.name for f in dataclasses.fields(cls) if "check" not in f.metadata
-                      and not (cls is TrainConfig and f.name == "arbitrators")]  # the settings above
+        undeclared = [
+            f.name
+            for f in dataclasses.fields(cls)
+            if "check" not in f.metadata and not (cls is TrainConfig and f.name == "arbitrators")
+        ]  # the settings above
         assert not undeclared, f"{cls.__module__}.{cls.__name__}: declare {undeclared} with fields.bounded"
         for name, c in fields.checks(cls).items():  # the defaults pass their own checks
             fields.check_value(name, c, getattr(cls(), name))
@@ -124,23 +155,41 @@ def test_every_field_of_every_checked_dataclass_declares_its_check():
 
 # --- command-line text, converted by the field's type -----------------------------------------------------------
 
-@pytest.mark.parametrize("field, text, want", [
-    ("module_lr", "5e-4", 5e-4), ("buffer_size", "3e4", 30_000), ("buffer_size", "64", 64),
-    ("normalize_weights", "True", True), ("normalize_weights", "false", False), ("agent", "gmq", "gmq"),
-    ("module_hidden", "(32, 32)", (32, 32)), ("module_hidden", "16,", (16,)), ("actor_lr", "None", None),
-    ("actor_lr", "1e-4", 1e-4), ("td3.policy_delay", "3", 3), ("td3_policy_delay", "3e0", 3),
-    ("sac.target_entropy", "None", None), ("equal.weights", "preference", "preference"),
-])
+
+@pytest.mark.parametrize(
+    "field, text, want",
+    [
+        ("module_lr", "5e-4", 5e-4),
+        ("buffer_size", "3e4", 30_000),
+        ("buffer_size", "64", 64),
+        ("normalize_weights", "True", True),
+        ("normalize_weights", "false", False),
+        ("agent", "gmq", "gmq"),
+        ("module_hidden", "(32, 32)", (32, 32)),
+        ("module_hidden", "16,", (16,)),
+        ("actor_lr", "None", None),
+        ("actor_lr", "1e-4", 1e-4),
+        ("td3.policy_delay", "3", 3),
+        ("td3_policy_delay", "3e0", 3),
+        ("sac.target_entropy", "None", None),
+        ("equal.weights", "preference", "preference"),
+    ],
+)
 def test_override_text_is_converted_by_the_fields_type(field, text, want):
     assert parse_overrides({field: text}) == {field: want}
 
 
-@pytest.mark.parametrize("field, text, message", [
-    ("module_lr", "abc", "module_lr=abc: not a float"), ("buffer_size", "2.5", "buffer_size=2.5: not an integer"),
-    ("buffer_size", "True", "not an integer"), ("normalize_weights", "maybe", "normalize_weights=maybe: not a bool"),
-    ("module_hidden", "(32,", "module_hidden=(32,: not a Python literal"),
-    ("td3.policy_delay", "two", "td3.policy_delay=two: not an integer"),
-])
+@pytest.mark.parametrize(
+    "field, text, message",
+    [
+        ("module_lr", "abc", "module_lr=abc: not a float"),
+        ("buffer_size", "2.5", "buffer_size=2.5: not an integer"),
+        ("buffer_size", "True", "not an integer"),
+        ("normalize_weights", "maybe", "normalize_weights=maybe: not a bool"),
+        ("module_hidden", "(32,", "module_hidden=(32,: not a Python literal"),
+        ("td3.policy_delay", "two", "td3.policy_delay=two: not an integer"),
+    ],
+)
 def test_override_text_that_is_not_of_the_fields_type_is_refused_by_name(field, text, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(")):
         parse_overrides({field: text})
@@ -190,8 +239,11 @@ BAD_ENV = [
 ]
 
 
-@pytest.mark.parametrize("name, overrides, field, shown", BAD_ENV,
-                         ids=[f"{n}-{next(iter(o))}={next(iter(o.values()))!r}" for n, o, _, _ in BAD_ENV])
+@pytest.mark.parametrize(
+    "name, overrides, field, shown",
+    BAD_ENV,
+    ids=[f"{n}-{next(iter(o))}={next(iter(o.values()))!r}" for n, o, _, _ in BAD_ENV],
+)
 def test_every_bad_env_parameter_is_refused_before_compiling(name, overrides, field, shown, no_compile):
     message = _refused(lambda: envs.make(name, **overrides), field, shown)
     assert message.startswith(f"{name}: ")
@@ -204,8 +256,14 @@ def test_a_padding_wall_empty_in_both_axes_is_accepted():
 
 def test_qbert_params_and_constructor_arguments_are_checked_without_building_games(no_compile):
     _refused(lambda: envs.check("qbert", qbert.EnvParams(death_penalty=INF)), "death_penalty", "inf")
-    for bad in (dict(num_envs=0), dict(num_envs=2.5), dict(sticky_actions=True), dict(sticky_actions=1.5),
-                dict(noop_max=-1), dict(max_episode_frames=0)):
+    for bad in (
+        dict(num_envs=0),
+        dict(num_envs=2.5),
+        dict(sticky_actions=True),
+        dict(sticky_actions=1.5),
+        dict(noop_max=-1),
+        dict(max_episode_frames=0),
+    ):
         _refused(lambda bad=bad: qbert.Qbert(**bad), next(iter(bad)))
 
 
@@ -220,14 +278,16 @@ def test_reward_settings_are_checked_row_by_row(monkeypatch, no_compile):
 
 
 def test_env_override_text_is_converted_by_the_params_fields_type():
-    assert envs.parse_overrides("bunny_world", {"num_food": "3", "capture_radius": "0.5", "walls": "[[1, 1, 2, 2]]"}) \
-        == {"num_food": 3, "capture_radius": 0.5, "walls": [[1, 1, 2, 2]]}
+    assert envs.parse_overrides(
+        "bunny_world", {"num_food": "3", "capture_radius": "0.5", "walls": "[[1, 1, 2, 2]]"}
+    ) == {"num_food": 3, "capture_radius": 0.5, "walls": [[1, 1, 2, 2]]}
     assert envs.parse_overrides("qbert", {"num_envs": "2"}) == {"num_envs": 2}  # a constructor argument
     with pytest.raises(ValueError, match="num_food=2.5: not an integer"):
         envs.parse_overrides("bunny_world", {"num_food": "2.5"})
 
 
 # --- the good defaults ------------------------------------------------------------------------------------------
+
 
 def test_every_domains_and_presets_defaults_are_accepted():
     for name in ("bunny_world", "racetrack"):
@@ -244,8 +304,12 @@ def test_every_domains_and_presets_defaults_are_accepted():
                 continue  # the front preset needs an MO domain (tests/test_front.py: the others are refused)
             args = sweep.parse_args(["--preset", preset, "--env", env, "--out", "/nonexistent/x"])
             for agent in args.agents:
-                gj.make_config(**P.agent_config(agent, args.overrides), num_epochs=args.num_epochs,
-                               train_steps_per_epoch=args.steps_per_epoch, test_episodes=args.test_episodes)
+                gj.make_config(
+                    **P.agent_config(agent, args.overrides),
+                    num_epochs=args.num_epochs,
+                    train_steps_per_epoch=args.steps_per_epoch,
+                    test_episodes=args.test_episodes,
+                )
 
 
 # --- the command line: exit 2, one line, no traceback, nothing compiled -----------------------------------------
@@ -284,12 +348,15 @@ def test_the_sweep_refuses_bad_values_in_one_line_with_exit_2(flags, message, ca
     assert not os.path.exists("/nonexistent/x")
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--set", "module_lr=abc"], "--set: module_lr=abc: not a float"),
-    (["--set", "batch_size=0"], "batch_size must be an integer >= 1"),
-    (["--sticky-actions", "nan"], "--sticky-actions must be a finite number in [0, 1], got nan"),
-    (["--global-reward-scale", "-1"], "--global-reward-scale must be positive and finite"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--set", "module_lr=abc"], "--set: module_lr=abc: not a float"),
+        (["--set", "batch_size=0"], "batch_size must be an integer >= 1"),
+        (["--sticky-actions", "nan"], "--sticky-actions must be a finite number in [0, 1], got nan"),
+        (["--global-reward-scale", "-1"], "--global-reward-scale must be positive and finite"),
+    ],
+)
 def test_the_qbert_command_refuses_bad_values_with_exit_2(flags, message, capsys):
     with pytest.raises(SystemExit) as exit_info:
         qbert_experiment.main(["--steps", "1000", "--epoch-steps", "1000", *flags, "--out", "/nonexistent/x"])
@@ -338,11 +405,14 @@ def test_an_intact_checkpoint_restores_exactly(tmp_path):
         np.testing.assert_array_equal(state[k], STATE[k])
 
 
-@pytest.mark.parametrize("damage, what", [
-    (_truncate, "is unreadable or corrupt"),
-    (_replace_by_random_bytes, "is unreadable or corrupt"),
-    (_overwrite_in_place, "is corrupt (its data no longer matches the checksums"),  # orbax alone reads it fine
-])
+@pytest.mark.parametrize(
+    "damage, what",
+    [
+        (_truncate, "is unreadable or corrupt"),
+        (_replace_by_random_bytes, "is unreadable or corrupt"),
+        (_overwrite_in_place, "is corrupt (its data no longer matches the checksums"),  # orbax alone reads it fine
+    ],
+)
 def test_a_damaged_checkpoint_is_refused_in_one_line_naming_the_run(tmp_path, damage, what, capfd):
     directory = _saved(tmp_path)
     damage(_files(directory)[0])  # the largest file: the array data
@@ -351,8 +421,11 @@ def test_a_damaged_checkpoint_is_refused_in_one_line_naming_the_run(tmp_path, da
         checkpoint.restore_latest_state(directory, STATE, name="run gracias")
     message = str(info.value)
     assert message.startswith(f"run gracias: the checkpoint {directory} (step 2) {what}"), message
-    assert message.endswith(f"delete {directory} to restart run gracias from its first epoch (nothing else is "
-                            "touched)") and "\n" not in message and len(message) < 600
+    assert (
+        message.endswith(f"delete {directory} to restart run gracias from its first epoch (nothing else is touched)")
+        and "\n" not in message
+        and len(message) < 600
+    )
     out = capfd.readouterr()
     assert "Traceback" not in out.err and "ERROR" not in out.err, out.err
 
@@ -360,8 +433,11 @@ def test_a_damaged_checkpoint_is_refused_in_one_line_naming_the_run(tmp_path, da
 def test_a_checkpoint_of_another_grid_shape_is_refused_as_foreign(tmp_path):
     directory = _saved(tmp_path)
     other = {"w": np.zeros(30_000, np.float32), "step": np.zeros(1, np.int32)}  # fewer runs, say
-    with pytest.raises(checkpoint.CheckpointError, match=r"was written by another configuration \(\['w'\] is "
-                                                         r"float32\[40000\] there, float32\[30000\] here\)"):
+    with pytest.raises(
+        checkpoint.CheckpointError,
+        match=r"was written by another configuration \(\['w'\] is "
+        r"float32\[40000\] there, float32\[30000\] here\)",
+    ):
         checkpoint.restore_latest_state(directory, other, name="run gracias")
 
 
@@ -369,8 +445,21 @@ def _resumable_folder(tmp_path) -> str:
     """A sweep folder as a killed sweep leaves it: its record and results so far (as text here)."""
     out = tmp_path / "sweep"
     out.mkdir()
-    argv = [*FLAGS, "--set", "module_hidden=(8,)", "--set", "learning_starts=8", "--steps-per-epoch", "16",
-            "--test-episodes", "1", "--map-episodes", "0", "--out", str(out)]
+    argv = [
+        *FLAGS,
+        "--set",
+        "module_hidden=(8,)",
+        "--set",
+        "learning_starts=8",
+        "--steps-per-epoch",
+        "16",
+        "--test-episodes",
+        "1",
+        "--map-episodes",
+        "0",
+        "--out",
+        str(out),
+    ]
     spec = sweep.parse_args(argv)  # the record the sweep writes (experiments.sweep.spec)
     (out / "config.json").write_text(json.dumps({"env": "racetrack", "spec": spec.record()}))
     for name in ("metrics.csv", "summary.md"):
@@ -378,10 +467,10 @@ def _resumable_folder(tmp_path) -> str:
     return str(out)
 
 
-@pytest.mark.parametrize("damage, what", [("truncate", "is unreadable or corrupt"),
-                                          ("foreign", "was written by another configuration")])
-def test_resume_refuses_a_bad_checkpoint_with_exit_2_and_touches_nothing(tmp_path, damage, what, capsys,
-                                                                          monkeypatch):
+@pytest.mark.parametrize(
+    "damage, what", [("truncate", "is unreadable or corrupt"), ("foreign", "was written by another configuration")]
+)
+def test_resume_refuses_a_bad_checkpoint_with_exit_2_and_touches_nothing(tmp_path, damage, what, capsys, monkeypatch):
     out = _resumable_folder(tmp_path)
     directory = os.path.join(out, "checkpoints", "ddqn")
     checkpoint.save_state(directory, 1, STATE, {"epoch": 1})  # not the layout of this sweep's grid

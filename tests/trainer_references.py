@@ -60,33 +60,91 @@ PATH = os.path.join(_DIR, f"{_SLUG}.json")  # this CPU's trainer references
 VECTOR_AGENTS = ("gracias", "gmq", "arbiq", "ddqn", "solo")
 VECTOR_DOMAINS = ("racetrack", "bunny_world")
 # 2 epochs of 200 steps, learning from step 50, test episodes cut at 50 steps by the env itself.
-VECTOR_CONFIG = dict(num_epochs=2, train_steps_per_epoch=200, learning_starts=50, buffer_size=500,
-                     test_episodes=2, epsilon_decay_steps=300, target_update_period=20)
+VECTOR_CONFIG = dict(
+    num_epochs=2,
+    train_steps_per_epoch=200,
+    learning_starts=50,
+    buffer_size=500,
+    test_episodes=2,
+    epsilon_decay_steps=300,
+    target_update_period=20,
+)
 VECTOR_ENV = dict(max_steps_in_episode=50)
 # tests/test_qbert_train.py's fused DDQN run and the smoke run's sizes (without the kill and resume).
 QBERT_RUNS = {
-    "ddqn": dict(num_envs=2, max_test_steps=20, test_games=2,
-                 config=dict(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2,
-                             buffer_size=64, batch_size=4, learning_starts=90, target_update_period=5)),
-    "gracias": dict(num_envs=4, max_test_steps=30, test_games=2,
-                    config=dict(agent="gracias", num_epochs=3, train_steps_per_epoch=1000, test_episodes=2,
-                                buffer_size=2000, batch_size=8, learning_starts=2900, epsilon_decay_steps=1000,
-                                target_update_period=50)),
+    "ddqn": dict(
+        num_envs=2,
+        max_test_steps=20,
+        test_games=2,
+        config=dict(
+            agent="ddqn",
+            num_epochs=2,
+            train_steps_per_epoch=60,
+            test_episodes=2,
+            buffer_size=64,
+            batch_size=4,
+            learning_starts=90,
+            target_update_period=5,
+        ),
+    ),
+    "gracias": dict(
+        num_envs=4,
+        max_test_steps=30,
+        test_games=2,
+        config=dict(
+            agent="gracias",
+            num_epochs=3,
+            train_steps_per_epoch=1000,
+            test_episodes=2,
+            buffer_size=2000,
+            batch_size=8,
+            learning_starts=2900,
+            epsilon_decay_steps=1000,
+            target_update_period=50,
+        ),
+    ),
 }
 # The host family (games stepped by an io_callback, `gracias_jax.host_games`): one tiny run per domain, on
 # setting 2 (one module's reward scaled) so that the module rewards' plumbing is pinned too. resource-gathering's
 # enemies draw from each game's RNG, so the reset seeds are pinned as well; Qbert's agent is GM-Q, whose
 # epsilon-greedy actions score cubes in so short a run (GRACIAS's near-constant untrained w hops off the pyramid).
 HOST_RUNS = {
-    "mo/gracias": dict(env="mo:resource-gathering-v0", setting=2, num_envs=2, test_games=2, env_kwargs={},
-                       config=dict(agent="gracias", num_epochs=2, train_steps_per_epoch=200, learning_starts=40,
-                                   buffer_size=400, batch_size=8, test_episodes=2, epsilon_decay_steps=300,
-                                   target_update_period=20)),
-    "qbert_ram/gmq": dict(env="qbert_ram", setting=2, num_envs=2, test_games=2,
-                          env_kwargs=dict(max_episode_frames=800),
-                          config=dict(agent="gmq", num_epochs=2, train_steps_per_epoch=400, learning_starts=40,
-                                      buffer_size=800, batch_size=8, test_episodes=2, epsilon_decay_steps=2000,
-                                      target_update_period=20)),
+    "mo/gracias": dict(
+        env="mo:resource-gathering-v0",
+        setting=2,
+        num_envs=2,
+        test_games=2,
+        env_kwargs={},
+        config=dict(
+            agent="gracias",
+            num_epochs=2,
+            train_steps_per_epoch=200,
+            learning_starts=40,
+            buffer_size=400,
+            batch_size=8,
+            test_episodes=2,
+            epsilon_decay_steps=300,
+            target_update_period=20,
+        ),
+    ),
+    "qbert_ram/gmq": dict(
+        env="qbert_ram",
+        setting=2,
+        num_envs=2,
+        test_games=2,
+        env_kwargs=dict(max_episode_frames=800),
+        config=dict(
+            agent="gmq",
+            num_epochs=2,
+            train_steps_per_epoch=400,
+            learning_starts=40,
+            buffer_size=800,
+            batch_size=8,
+            test_episodes=2,
+            epsilon_decay_steps=2000,
+            target_update_period=20,
+        ),
+    ),
 }
 
 
@@ -103,8 +161,9 @@ def checksum(tree: Any) -> str:
 def record(learners: Any, metrics: dict[str, Any]) -> dict[str, Any]:
     """The JSON form of one run: metrics as nested lists of floats (float32 values are exact in float64)."""
     metrics = jax.device_get(metrics)
-    return dict(metrics={k: np.asarray(v, np.float64).tolist() for k, v in sorted(metrics.items())},
-                learners=checksum(learners))
+    return dict(
+        metrics={k: np.asarray(v, np.float64).tolist() for k, v in sorted(metrics.items())}, learners=checksum(learners)
+    )
 
 
 SMOKE_PATH = os.path.join(_DIR, f"{_SLUG}-qbert_smoke.json")
@@ -115,8 +174,12 @@ def require(path: str = PATH) -> None:
     import pytest
 
     if not os.path.exists(path):
-        pytest.skip(f"no reference recorded on this CPU ({cpu_fingerprint()}): {os.path.relpath(path)}; "
-                    "record one with `python -m tests.trainer_references --write` at a trusted commit")
+        pytest.skip(
+            f"no reference recorded on this CPU ({cpu_fingerprint()}): {os.path.relpath(path)}; "
+            "record one with `python -m tests.trainer_references --write` at a trusted commit"
+        )
+
+
 NOT_PINNED = ("agent", "wall_s")  # the smoke rows' columns that are not numbers of the run
 
 
@@ -145,10 +208,12 @@ def qbert_run(name: str) -> dict[str, Any]:
     spec = QBERT_RUNS[name]
     env, params = envs.make("qbert", num_envs=spec["num_envs"], num_threads=1)
     test_env, _ = envs.make("qbert", num_envs=spec["test_games"], num_threads=1)
-    config = gj.make_config(**{**QBERT_CONFIG, **spec["config"]}) if name == "gracias" else \
-        gj.make_config(**spec["config"])
-    train = jax.jit(gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"],
-                                    verbose=False).train)
+    config = (
+        gj.make_config(**{**QBERT_CONFIG, **spec["config"]}) if name == "gracias" else gj.make_config(**spec["config"])
+    )
+    train = jax.jit(
+        gj.make_trainer(config, env, test_env=test_env, max_test_steps=spec["max_test_steps"], verbose=False).train
+    )
     learners, metrics = train(jax.random.PRNGKey(0), params)
     env.close()
     test_env.close()
@@ -172,8 +237,11 @@ def host_run(name: str) -> dict[str, Any]:
     return record(learners, metrics)
 
 
-RUNS = [f"{d}/{a}" for d in VECTOR_DOMAINS for a in VECTOR_AGENTS] + [f"qbert/{name}" for name in QBERT_RUNS] + \
-    list(HOST_RUNS)
+RUNS = (
+    [f"{d}/{a}" for d in VECTOR_DOMAINS for a in VECTOR_AGENTS]
+    + [f"qbert/{name}" for name in QBERT_RUNS]
+    + list(HOST_RUNS)
+)
 
 
 def run(name: str) -> dict[str, Any]:
@@ -215,11 +283,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         os.makedirs(os.path.dirname(PATH), exist_ok=True)
         with open(PATH, "w") as f:
-            json.dump(dict(cpu=cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(),
-                           platform=jax.devices()[0].platform,
-                           vector_config=VECTOR_CONFIG, vector_env=VECTOR_ENV, qbert_runs=QBERT_RUNS,
-                           host_runs=HOST_RUNS, runs=runs),
-                      f, indent=1)
+            json.dump(
+                dict(
+                    cpu=cpu_fingerprint(),
+                    jax=jax.__version__,
+                    devices=jax.device_count(),
+                    platform=jax.devices()[0].platform,
+                    vector_config=VECTOR_CONFIG,
+                    vector_env=VECTOR_ENV,
+                    qbert_runs=QBERT_RUNS,
+                    host_runs=HOST_RUNS,
+                    runs=runs,
+                ),
+                f,
+                indent=1,
+            )
         print(f"wrote {len(runs)} runs to {PATH}")
         return 0
     failed = 0

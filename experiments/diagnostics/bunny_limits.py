@@ -32,8 +32,9 @@ CORNER = 0.01
 
 
 def parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.bunny_limits",
-                                     description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.bunny_limits", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("run_dir", help="a finished Bunny World sweep folder (with its checkpoints/)")
     parser.add_argument("--episodes", type=int, default=256, help="greedy episodes per row and seed (default 256)")
     parser.add_argument("--ratios", type=int, default=9, help="log-spaced ratios from 0.01 to 100 (default 9)")
@@ -51,8 +52,11 @@ def finished_agents(run_dir: str, num_epochs: int) -> list[str]:
     done = [a for a in agents if np.all(table["epoch"][table["agent"] == a].max() == num_epochs)]
     missing = sorted(set(agents) - set(done))
     if missing:
-        print(f"note: {', '.join(missing)} did not finish all {num_epochs} epochs; left out "
-              f"(python -m experiments.sweep --resume {run_dir} finishes them)", file=sys.stderr)
+        print(
+            f"note: {', '.join(missing)} did not finish all {num_epochs} epochs; left out "
+            f"(python -m experiments.sweep --resume {run_dir} finishes them)",
+            file=sys.stderr,
+        )
     return done
 
 
@@ -98,8 +102,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     flags = sweep.parse_flags(["--resume", a.run_dir, "--quiet"])
     if flags.resumed_spec.env != "bunny_world":
-        flags._parser.error(f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny "
-                            "World's state")
+        flags._parser.error(
+            f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny World's state"
+        )
     from gracias_jax.grid import use_host_devices
 
     use_host_devices(flags.devices)
@@ -129,8 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         agent, result = grids.run(name, plan.configs[name], {})  # restored from its final checkpoint
         seeds = range(args.seeds)  # setting 1 of the folder: runs [0, seeds)
         learnt, corner = [], []
-        own = jax.jit(lambda learners, agent=agent: play(env, params, lambda o, s, k: agent.act(learners, o, k, 0.0), keys,
-                                                         horizon))
+        own = jax.jit(
+            lambda learners, agent=agent: play(
+                env, params, lambda o, s, k: agent.act(learners, o, k, 0.0), keys, horizon
+            )
+        )
         modular = agent.arbitrator.learns or agent.num_modules > 1
         for r in seeds:
             learners = jax.tree.map(lambda x, r=r: x[r], result.learners)
@@ -149,11 +157,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 near = jnp.linalg.norm(state.agent_pos - state.predator_pos) < row[4]
                 w = jnp.where(near, row[2:4], row[0:2])
                 return w, joint_action(w, q)
+
             return play(env, params, act, keys, horizon)["ret"].mean()
 
         table = jax.jit(jax.vmap(fixed, (None, 0)))
-        per_seed = np.stack([np.asarray(table(jax.tree.map(lambda x, r=r: x[r], result.learners), jnp.asarray(rows)))
-                             for r in seeds])  # [seeds, rows]
+        per_seed = np.stack(
+            [np.asarray(table(jax.tree.map(lambda x, r=r: x[r], result.learners), jnp.asarray(rows))) for r in seeds]
+        )  # [seeds, rows]
         for i, row_name in enumerate(names):
             add(f"{label_of(name)} modules: {row_name}", list(per_seed[:, i]))
         print(f"{name}: done ({len(names) + 1} rows x {args.seeds} seeds x {a.episodes} episodes)", flush=True)
@@ -162,19 +172,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def write(a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndarray]], ratios: np.ndarray,
-          names: list[str]) -> None:
-    lines = [f"# What limits the modular agents (Bunny World, setting {args.settings[0]})", "",
-             f"`python -m experiments.diagnostics.bunny_limits {os.path.relpath(a.run_dir)}`: {a.episodes} greedy "
-             f"episodes per row and seed from the same start states (key {a.seed}), each agent's final learners "
-             f"after {args.episodes} training episodes, {args.seeds} seeds. Return: mean over the episodes, then "
-             "mean +- std over seeds (per seed in brackets).", "",
-             "| policy | return | per seed | w at a corner |", "|---|---|---|---|"]
+def write(
+    a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndarray]], ratios: np.ndarray, names: list[str]
+) -> None:
+    lines = [
+        f"# What limits the modular agents (Bunny World, setting {args.settings[0]})",
+        "",
+        f"`python -m experiments.diagnostics.bunny_limits {os.path.relpath(a.run_dir)}`: {a.episodes} greedy "
+        f"episodes per row and seed from the same start states (key {a.seed}), each agent's final learners "
+        f"after {args.episodes} training episodes, {args.seeds} seeds. Return: mean over the episodes, then "
+        "mean +- std over seeds (per seed in brackets).",
+        "",
+        "| policy | return | per seed | w at a corner |",
+        "|---|---|---|---|",
+    ]
     for label, v in results.items():
         ret = v["return"]
         corner = " / ".join(f"{100 * c:.0f}%" for c in v["corner"]) if "corner" in v else ""
-        lines.append(f"| {label} | {ret.mean():.0f} +- {ret.std(ddof=1) if ret.size > 1 else 0:.0f} | "
-                     f"{' / '.join(f'{x:.0f}' for x in ret)} | {corner} |")
+        lines.append(
+            f"| {label} | {ret.mean():.0f} +- {ret.std(ddof=1) if ret.size > 1 else 0:.0f} | "
+            f"{' / '.join(f'{x:.0f}' for x in ret)} | {corner} |"
+        )
     path = os.path.join(a.run_dir, "limits.md")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -191,8 +209,15 @@ def write(a: argparse.Namespace, args: Any, results: dict[str, dict[str, np.ndar
             ax.axhline(results[label]["return"].mean(), ls="--", lw=1.2, label=label, color=next(colours))
     for prefix in dict.fromkeys(key.split(" modules: ")[0] for key in results if " modules: " in key):
         values = np.array([results[f"{prefix} modules: constant w_pred/w_food = {r:g}"]["return"] for r in ratios])
-        ax.errorbar(ratios, values.mean(1), yerr=values.std(1, ddof=1), marker="o", capsize=3, color=next(colours),
-                    label=f"{prefix} modules, constant w")
+        ax.errorbar(
+            ratios,
+            values.mean(1),
+            yerr=values.std(1, ddof=1),
+            marker="o",
+            capsize=3,
+            color=next(colours),
+            label=f"{prefix} modules, constant w",
+        )
     ax.set_xscale("log")
     ax.set_xlabel("w_avoid_predator / w_collect_food (constant)")
     ax.set_ylabel("mean greedy test return")

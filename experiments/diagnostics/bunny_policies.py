@@ -51,8 +51,13 @@ def heuristic_policies(params: EnvParams) -> dict[str, Callable[[jax.Array, EnvS
     }
 
 
-def episode_stats(env: BunnyWorld, params: EnvParams, policy: Callable[[jax.Array, EnvState], jax.Array],
-                  key: jax.Array, episodes: int) -> dict[str, jax.Array]:
+def episode_stats(
+    env: BunnyWorld,
+    params: EnvParams,
+    policy: Callable[[jax.Array, EnvState], jax.Array],
+    key: jax.Array,
+    episodes: int,
+) -> dict[str, jax.Array]:
     """caught, won, length, food eaten and return [episodes] of vmapped episodes of `policy(key, state) -> action`."""
 
     def episode(key: jax.Array) -> dict[str, jax.Array]:
@@ -83,24 +88,39 @@ def measure_policies(episodes: int, seed: int = 0, **overrides: Any) -> list[dic
     env = BunnyWorld()
     params = env.default_params.replace(**overrides)
     rows = []
-    print(f"{episodes} episodes of up to {params.max_steps_in_episode} steps; {params.num_food} food, eat radius "
-          f"{params.eat_radius}, predator step {params.predator_step_size} (bunny {params.step_size})")
+    print(
+        f"{episodes} episodes of up to {params.max_steps_in_episode} steps; {params.num_food} food, eat radius "
+        f"{params.eat_radius}, predator step {params.predator_step_size} (bunny {params.step_size})"
+    )
     print("| policy | won | caught | truncated | food eaten | return | length |\n|---|---|---|---|---|---|---|")
     for name in heuristic_policies(params):
-        run = jax.jit(lambda key, name=name: episode_stats(env, params, heuristic_policies(params)[name], key, episodes))
+        run = jax.jit(
+            lambda key, name=name: episode_stats(env, params, heuristic_policies(params)[name], key, episodes)
+        )
         stats = jax.device_get(run(jax.random.PRNGKey(seed)))
         won, caught = float(stats["won"].mean()), float(stats["caught"].mean())
-        row = dict(policy=name, won=won, caught=caught, truncated=1.0 - won - caught, food=float(stats["food"].mean()),
-                   episode_return=float(stats["episode_return"].mean()), length=float(stats["length"].mean()))
+        row = dict(
+            policy=name,
+            won=won,
+            caught=caught,
+            truncated=1.0 - won - caught,
+            food=float(stats["food"].mean()),
+            episode_return=float(stats["episode_return"].mean()),
+            length=float(stats["length"].mean()),
+        )
         rows.append(row)
-        print(f"| {name} | {won:.1%} | {caught:.1%} | {row['truncated']:.1%} | {row['food']:.1f} | "
-              f"{row['episode_return']:.0f} | {row['length']:.0f} |", flush=True)
+        print(
+            f"| {name} | {won:.1%} | {caught:.1%} | {row['truncated']:.1%} | {row['food']:.1f} | "
+            f"{row['episode_return']:.0f} | {row['length']:.0f} |",
+            flush=True,
+        )
     return rows
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.bunny_policies",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.bunny_policies", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--episodes", type=int, default=2048, help="episodes per policy (default 2048)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--render", metavar="PATH", help="instead: draw one reset state (seed --seed) to PATH")

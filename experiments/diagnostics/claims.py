@@ -20,25 +20,31 @@ from collections.abc import Sequence
 from experiments import report
 from experiments.presets import EPISODES_PER_EPOCH
 
-RESULTS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "docs",
-                       "results")
+RESULTS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "docs", "results")
 DOMAINS = ("Racetrack", "Bunny World")
 # The README's rows: (the paper's claim, the claim key of `report.claims`, the folder that tests it per domain).
 # The sensitivity grids test the claims across settings; DDQN against GRACIAS from scratch (GRACIAS-LFS in the
 # pre-trained run, at Racetrack's full budget; the 4000-episode comparable run on Bunny World).
 ROWS: tuple[tuple[str, str, tuple[str, str]], ...] = (
-    ("GRACIAS is good in all five reward settings", "good",
-     ("sensitivity-racetrack", "sensitivity-bunny_world-500x3")),
-    ("GM-Q degrades when module rewards are incomparable", "gmq_degrades",
-     ("sensitivity-racetrack", "sensitivity-bunny_world-500x3")),
+    ("GRACIAS is good in all five reward settings", "good", ("sensitivity-racetrack", "sensitivity-bunny_world-500x3")),
+    (
+        "GM-Q degrades when module rewards are incomparable",
+        "gmq_degrades",
+        ("sensitivity-racetrack", "sensitivity-bunny_world-500x3"),
+    ),
     ("Arbi-Q is suboptimal", "arbiq_suboptimal", ("sensitivity-racetrack", "sensitivity-bunny_world-500x3")),
     ("Arbi-Q is slower", "arbiq_slower", ("sensitivity-racetrack", "sensitivity-bunny_world-500x3")),
-    ("DDQN is slower (than GRACIAS from scratch)", "ddqn_slower",
-     ("pretrained-one-racetrack", "comparable-bunny_world-4000x3")),
-    ("DDQN is eventually comparable", "ddqn_comparable",
-     ("pretrained-one-racetrack", "comparable-bunny_world-4000x3")),
-    ("Pre-trained modules speed GRACIAS up", "pretrained_faster",
-     ("pretrained-one-racetrack", "pretrained-one-bunny_world-500x3")),
+    (
+        "DDQN is slower (than GRACIAS from scratch)",
+        "ddqn_slower",
+        ("pretrained-one-racetrack", "comparable-bunny_world-4000x3"),
+    ),
+    ("DDQN is eventually comparable", "ddqn_comparable", ("pretrained-one-racetrack", "comparable-bunny_world-4000x3")),
+    (
+        "Pre-trained modules speed GRACIAS up",
+        "pretrained_faster",
+        ("pretrained-one-racetrack", "pretrained-one-bunny_world-500x3"),
+    ),
 )
 
 
@@ -52,8 +58,11 @@ def folder_meta(folder: str) -> dict:
     with open(os.path.join(folder, "summary.md")) as f:
         title = f.readline()  # "# Sweep `sensitivity` on racetrack"
     table = report.read_csv(os.path.join(folder, "metrics.csv"))
-    return dict(env=title.split(" on ")[-1].strip(), seeds=len(set(table["seed"])),
-                episodes=int(table["epoch"].max()) * EPISODES_PER_EPOCH)
+    return dict(
+        env=title.split(" on ")[-1].strip(),
+        seeds=len(set(table["seed"])),
+        episodes=int(table["epoch"].max()) * EPISODES_PER_EPOCH,
+    )
 
 
 def rewrite_claims(folder: str) -> bool:
@@ -106,12 +115,16 @@ def readme_table(results: str = RESULTS) -> str:
     for name in used:
         meta = folder_meta(os.path.join(results, name))
         sources.append(f"`{name}` ({meta['episodes']} episodes x {meta['seeds']} seeds)")
-    lines += ["", "In brackets: per reward setting, the difference the verdict judged, in standard errors of the "
-              "difference (ddof=1; positive: the claim's direction; 'best': GRACIAS is the best agent there); for an "
-              "'as good as' claim also the bound it is judged by: the rival's lead plus two standard errors, "
-              "against the equivalence margin (a tenth of the setting's return range). "
-              "Computed by `python -m experiments.diagnostics.claims --readme` from docs/results/: "
-              + ", ".join(sources) + "."]
+    lines += [
+        "",
+        "In brackets: per reward setting, the difference the verdict judged, in standard errors of the "
+        "difference (ddof=1; positive: the claim's direction; 'best': GRACIAS is the best agent there); for an "
+        "'as good as' claim also the bound it is judged by: the rival's lead plus two standard errors, "
+        "against the equivalence margin (a tenth of the setting's return range). "
+        "Computed by `python -m experiments.diagnostics.claims --readme` from docs/results/: "
+        + ", ".join(sources)
+        + ".",
+    ]
     return "\n".join(lines)
 
 
@@ -120,11 +133,16 @@ def all_folders(results: str = RESULTS) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.claims", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.claims", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--readme", action="store_true", help="the README's claims table only")
     parser.add_argument("--results", default=RESULTS, help="the folder of run folders (default docs/results)")
-    parser.add_argument("--write-summaries", action="store_true",
-                        help="rewrite each folder's summary.md claims section by the rule (nothing else changes)")
+    parser.add_argument(
+        "--write-summaries",
+        action="store_true",
+        help="rewrite each folder's summary.md claims section by the rule (nothing else changes)",
+    )
     args = parser.parse_args(argv)
     if args.write_summaries:
         for name in all_folders(args.results):

@@ -39,7 +39,7 @@ def mean_weights(table: report.Table, agent: str, setting: int) -> np.ndarray:
         _, w = report.curves(table, agent, setting, c)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            out.append(np.nanmean(w[:, -report.FINAL_WINDOW:]) if w.size else np.nan)
+            out.append(np.nanmean(w[:, -report.FINAL_WINDOW :]) if w.size else np.nan)
     return np.asarray(out)
 
 
@@ -83,9 +83,14 @@ def table_rows(specs: Sequence[str]) -> tuple[list[int], dict[str, dict[int, tup
                     _, c = report.curves(table, agent, s, "w_corner")
                     with warnings.catch_warnings():  # all-NaN for DDQN: no modules to weigh
                         warnings.simplefilter("ignore", RuntimeWarning)
-                        corner = np.nanmean(c[:, -report.FINAL_WINDOW:], axis=1) if c.size else corner
-                rows.setdefault(name, {})[s] = (final, mean, corner, mean_weights(table, agent, s),
-                                                map_distance(path, agent, s))
+                        corner = np.nanmean(c[:, -report.FINAL_WINDOW :], axis=1) if c.size else corner
+                rows.setdefault(name, {})[s] = (
+                    final,
+                    mean,
+                    corner,
+                    mean_weights(table, agent, s),
+                    map_distance(path, agent, s),
+                )
     return sorted({s for v in rows.values() for s in v}), rows
 
 
@@ -93,10 +98,16 @@ def markdown(specs: Sequence[str], se: bool = False) -> str:
     settings, rows = table_rows(specs)
     spread = plus_minus_se if se else report.plus_minus
     extra = [" | setting {s}: mean w", " | setting {s}: map abs(w - 0.5)"] if se else []
-    lines = ["| agent | " + " | ".join(f"setting {s}: final | setting {s}: mean over the run | setting {s}: "
-                                       "w at a corner" + "".join(e.format(s=s) for e in extra)
-                                       for s in settings) + " |",
-             "|---" * (1 + (3 + len(extra)) * len(settings)) + "|"]
+    lines = [
+        "| agent | "
+        + " | ".join(
+            f"setting {s}: final | setting {s}: mean over the run | setting {s}: "
+            "w at a corner" + "".join(e.format(s=s) for e in extra)
+            for s in settings
+        )
+        + " |",
+        "|---" * (1 + (3 + len(extra)) * len(settings)) + "|",
+    ]
     for name, v in rows.items():
         cells = []
         for s in settings:

@@ -19,7 +19,9 @@ from collections.abc import Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.overhead", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.overhead", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--env", default="racetrack", choices=("racetrack", "bunny_world"))
     parser.add_argument("--agent", default="gmq", choices=("gracias", "gmq", "arbiq", "ddqn"))
     parser.add_argument("--settings", type=int, default=2, help="reward settings 1..N")
@@ -44,11 +46,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     env, _ = envs.make(args.env)
     params = stack_settings([envs.reward_settings(args.env, k) for k in range(1, args.settings + 1)])
-    config = make_config(agent=args.agent, num_epochs=args.epochs, train_steps_per_epoch=args.steps_per_epoch,
-                         learning_starts=min(500, args.steps_per_epoch))
+    config = make_config(
+        agent=args.agent,
+        num_epochs=args.epochs,
+        train_steps_per_epoch=args.steps_per_epoch,
+        learning_starts=min(500, args.steps_per_epoch),
+    )
     runs = args.settings * args.seeds
     inputs = flat_inputs(0, args.seeds, params)
-    devices = jax.devices()[: runs]
+    devices = jax.devices()[:runs]
     assert runs % len(devices) == 0, "choose settings x seeds divisible by the device count"
     progress = Progress(args.agent, runs, args.epochs, args.steps_per_epoch, stream=io.StringIO(), interval=0.5)
 
@@ -73,11 +79,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     base = statistics.median(times["without callback"])
     for name, ts in times.items():
         med = statistics.median(ts)
-        print(f"{name:17s} median {med:7.2f} s  ({steps / med:,.0f} env-steps/s)  runs: "
-              + ", ".join(f"{t:.2f}" for t in ts))
+        print(
+            f"{name:17s} median {med:7.2f} s  ({steps / med:,.0f} env-steps/s)  runs: "
+            + ", ".join(f"{t:.2f}" for t in ts)
+        )
     delta = statistics.median(times["with callback"]) - base
-    print(f"overhead: {delta:+.2f} s = {100 * delta / base:+.1f}% over {args.epochs} epochs x {runs} runs "
-          f"({progress.calls} callbacks in the last run), on {len(devices)} device(s)")
+    print(
+        f"overhead: {delta:+.2f} s = {100 * delta / base:+.1f}% over {args.epochs} epochs x {runs} runs "
+        f"({progress.calls} callbacks in the last run), on {len(devices)} device(s)"
+    )
     return 0
 
 

@@ -36,7 +36,7 @@ def flat_from(curve: np.ndarray, band: float, window: int = report.FINAL_WINDOW)
 
 def last_half_slope(curves: np.ndarray) -> tuple[float, float]:
     """Mean and standard error over seeds of each seed's slope over the second half, per 100 epochs."""
-    half = curves[:, curves.shape[1] // 2:]
+    half = curves[:, curves.shape[1] // 2 :]
     x = np.arange(half.shape[1])
     slopes = np.array([np.polyfit(x, y, 1)[0] * 100 for y in half])
     se = slopes.std(ddof=1) / np.sqrt(len(slopes)) if len(slopes) > 1 else float("nan")
@@ -54,17 +54,22 @@ def markdown(run_dir: str, band: float | None) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
     band_of = bands(run_dir, report.settings_of(table), band)
     shown = ", ".join(f"setting {k}: {'none' if b is None else f'{b:.3g}'}" for k, b in band_of.items())
-    lines = [f"{run_dir}: bands {shown}", "",
-             "| agent | setting | epochs | final | flat from epoch | slope, last half (per 100 epochs) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        f"{run_dir}: bands {shown}",
+        "",
+        "| agent | setting | epochs | final | flat from epoch | slope, last half (per 100 epochs) |",
+        "|---|---|---|---|---|---|",
+    ]
     for agent in report.agents_of(table):
         for k in report.settings_of(table):
             _, curves = report.curves(table, agent, k)  # [seeds, epochs]
             mean = np.nanmean(curves, axis=0)
             slope, se = last_half_slope(curves)
-            lines.append(f"| {label_of(agent)} | {k} | {curves.shape[1]} | "
-                         f"{report.plus_minus(report.final_returns(table, agent, k))} | "
-                         f"{'-' if band_of[k] is None else flat_from(mean, band_of[k])} | {slope:+.2f} ± {se:.2f} |")
+            lines.append(
+                f"| {label_of(agent)} | {k} | {curves.shape[1]} | "
+                f"{report.plus_minus(report.final_returns(table, agent, k))} | "
+                f"{'-' if band_of[k] is None else flat_from(mean, band_of[k])} | {slope:+.2f} ± {se:.2f} |"
+            )
     return "\n".join(lines)
 
 

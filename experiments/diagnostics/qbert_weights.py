@@ -39,7 +39,9 @@ VARIANTS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.qbert_weights", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.qbert_weights", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--updates", type=cli.positive("--updates"), default=300)
     parser.add_argument("--every", type=cli.positive("--every"), default=25)
     parser.add_argument("--fill", type=cli.positive("--fill"), default=500, help="vector steps of random play")
@@ -63,8 +65,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)
     fill_steps = args.fill * games
-    config = make_config(**{**QBERT_CONFIG, "agent": "gracias", "buffer_size": fill_steps,
-                            "learning_starts": 10 * fill_steps, "batch_size": args.batch_size})
+    config = make_config(
+        **{
+            **QBERT_CONFIG,
+            "agent": "gracias",
+            "buffer_size": fill_steps,
+            "learning_starts": 10 * fill_steps,
+            "batch_size": args.batch_size,
+        }
+    )
     trainer = make_trainer(config, env, verbose=False)
     agent, init, train_step = trainer.agent, trainer.init, trainer.train_step
     runner = jax.jit(init)(jax.random.PRNGKey(args.seed), params)
@@ -72,43 +81,72 @@ def main(argv: Sequence[str] | None = None) -> int:
     memory = runner.memory
     probe_tau, probe_env = frame_replay.sample(memory, jax.random.PRNGKey(10_000), (64,))
     probe, _ = frame_replay.stacks(memory, probe_tau, probe_env)
-    print(f"replay: {args.fill} vector steps x {games} games of random play, global reward total "
-          f"{float(memory.reward.sum()):.0f}; probe: 64 states", flush=True)
+    print(
+        f"replay: {args.fill} vector steps x {games} games of random play, global reward total "
+        f"{float(memory.reward.sum()):.0f}; probe: 64 states",
+        flush=True,
+    )
 
     base = agent.arbitrator.learner  # the DDPG learner itself (gracias_jax.arbitrators.ddpg.DDPG)
     for name in args.variants:
         critic_lr, actor_lr, critic_first, normalize, l2 = VARIANTS[name]
         actor = dataclasses.replace(base.actor, normalize=normalize)
-        learner = dataclasses.replace(base, learning_rate=critic_lr, actor_learning_rate=actor_lr,
-                                      normalize=normalize, actor_network=actor, preactivation_l2=l2)
+        learner = dataclasses.replace(
+            base,
+            learning_rate=critic_lr,
+            actor_learning_rate=actor_lr,
+            normalize=normalize,
+            actor_network=actor,
+            preactivation_l2=l2,
+        )
         warmup = dataclasses.replace(learner, actor_learning_rate=0.0)  # Adam at rate 0: the actor stays put
 
         def step(state, key, learner=learner, warmup=warmup, use_actor=True):
             tau, game = frame_replay.sample(memory, key, (args.batch_size,))
             obs, next_obs = frame_replay.stacks(memory, tau, game)
             slot = tau % memory.steps
-            batch = DDPGBatch(obs, memory.weights[slot, game], memory.reward[slot, game],
-                              config.arbitrator_gamma * (1.0 - memory.terminated[slot, game]), next_obs)
+            batch = DDPGBatch(
+                obs,
+                memory.weights[slot, game],
+                memory.reward[slot, game],
+                config.arbitrator_gamma * (1.0 - memory.terminated[slot, game]),
+                next_obs,
+            )
             return (learner if use_actor else warmup).update(state, batch)[0]
 
         update = jax.jit(step)
         critic_update = jax.jit(lambda s, k: step(s, k, use_actor=False))
         weights = jax.jit(lambda s, frames, learner=learner: learner.actor.apply(s.actor, frames))
-        slope = jax.jit(lambda s, frames, learner=learner: jnp.abs(jax.grad(
-            lambda w_: learner.critic.apply(s.critic, frames, w_).sum())(learner.actor.apply(s.actor, frames))).mean())
+        slope = jax.jit(
+            lambda s, frames, learner=learner: jnp.abs(
+                jax.grad(lambda w_: learner.critic.apply(s.critic, frames, w_).sum())(
+                    learner.actor.apply(s.actor, frames)
+                )
+            ).mean()
+        )
         state = learner.init(jax.random.PRNGKey(args.seed + 1))
-        print(f"\n{name}: critic lr {critic_lr:g}, actor lr {actor_lr:g}, critic alone for the first "
-              f"{critic_first} updates" + (", w / sum(w)" if normalize else "")
-              + (f", pre-tanh penalty {l2:g}" if l2 else ""), flush=True)
-        print("  updates | mean w (life, color_transition, disc, green) | spread over states | saturated | "
-              "critic |dQ/dw|", flush=True)
+        print(
+            f"\n{name}: critic lr {critic_lr:g}, actor lr {actor_lr:g}, critic alone for the first "
+            f"{critic_first} updates"
+            + (", w / sum(w)" if normalize else "")
+            + (f", pre-tanh penalty {l2:g}" if l2 else ""),
+            flush=True,
+        )
+        print(
+            "  updates | mean w (life, color_transition, disc, green) | spread over states | saturated | "
+            "critic |dQ/dw|",
+            flush=True,
+        )
         start = time.perf_counter()
         for i in range(args.updates + 1):
             if i % args.every == 0:
                 w = np.asarray(weights(state, probe))
                 saturated = float(np.mean((w < 0.02) | (w > 0.98)))
-                print(f"  {i:7d} | {np.array2string(w.mean(0), precision=3)} | {w.std(0).mean():.3f} | "
-                      f"{saturated:.0%} | {float(slope(state, probe)):.2g}", flush=True)
+                print(
+                    f"  {i:7d} | {np.array2string(w.mean(0), precision=3)} | {w.std(0).mean():.3f} | "
+                    f"{saturated:.0%} | {float(slope(state, probe)):.2g}",
+                    flush=True,
+                )
             if i < args.updates:
                 key = jax.random.fold_in(jax.random.PRNGKey(args.seed + 2), i)
                 state = (critic_update if i < critic_first else update)(state, key)

@@ -61,13 +61,21 @@ def main() -> None:
     args = parser.parse_args()
     returns = random_test_returns(args.env, args.epochs, args.seed)
     games = envs.protocol(args.env).test_episodes
-    result = dict(env=args.env, policy="uniform random", epochs=args.epochs, games_per_epoch=games,
-                  test_return_mean=float(returns.mean()),
-                  test_return_se=float(returns.std(ddof=1) / np.sqrt(len(returns))) if len(returns) > 1 else None,
-                  per_epoch=returns.round(2).tolist(), command=f"python -m experiments.diagnostics.random_policy "
-                  f"--env {args.env} --epochs {args.epochs} --seed {args.seed}")
-    print(f"{args.env}: uniform random policy, {args.epochs} test epochs x {games} games: test return "
-          f"{result['test_return_mean']:.1f} +- {result['test_return_se']:.1f} (SE over epochs, ddof=1)")
+    result = dict(
+        env=args.env,
+        policy="uniform random",
+        epochs=args.epochs,
+        games_per_epoch=games,
+        test_return_mean=float(returns.mean()),
+        test_return_se=float(returns.std(ddof=1) / np.sqrt(len(returns))) if len(returns) > 1 else None,
+        per_epoch=returns.round(2).tolist(),
+        command=f"python -m experiments.diagnostics.random_policy "
+        f"--env {args.env} --epochs {args.epochs} --seed {args.seed}",
+    )
+    print(
+        f"{args.env}: uniform random policy, {args.epochs} test epochs x {games} games: test return "
+        f"{result['test_return_mean']:.1f} +- {result['test_return_se']:.1f} (SE over epochs, ddof=1)"
+    )
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)

@@ -52,13 +52,19 @@ def dead_units(net: Any, module_params: Any, inputs: Any) -> list[float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.diagnostics.solo_modules", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.diagnostics.solo_modules", description=__doc__.split("\n\n")[0]
+    )
     parser.add_argument("--epochs", type=cli.positive("--epochs"), default=100, help="epochs of 1000 env steps")
     parser.add_argument("--seeds", type=cli.positive("--seeds"), default=3)
     parser.add_argument("--variants", type=cli.agent_list(tuple(VARIANTS)), default=tuple(VARIANTS))
     parser.add_argument("--episodes", type=cli.positive("--episodes"), default=256, help="greedy test episodes")
-    parser.add_argument("--modules", type=cli.agent_list(("collect_food", "avoid_predator")),
-                        default=("collect_food", "avoid_predator"), help="which modules to train (default: both)")
+    parser.add_argument(
+        "--modules",
+        type=cli.agent_list(("collect_food", "avoid_predator")),
+        default=("collect_food", "avoid_predator"),
+        help="which modules to train (default: both)",
+    )
     args = parser.parse_args(argv)
 
     import jax
@@ -72,22 +78,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     from gracias_jax.families import make_trainer
     from gracias_jax.grid import run_keys
 
-    print("variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "
-          "food / step | length")
+    print(
+        "variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "
+        "food / step | length"
+    )
     for name in args.variants:
         config_over, env_over = VARIANTS[name]
         env, params = envs.make("bunny_world", **env_over)
         probe = jax.vmap(lambda key, env=env, params=params: env.reset_env(key, params)[1])(
-            jax.random.split(jax.random.PRNGKey(99), 2048))
+            jax.random.split(jax.random.PRNGKey(99), 2048)
+        )
         toward = jax.vmap(lambda s, params=params: greedy_move(s, params, closest_food(s), 1.0))(probe)
         for policy in ("random", "closest_food", "flee"):
-            play = jax.jit(lambda key, policy=policy, env=env, params=params: episode_stats(
-                env, params, heuristic_policies(params)[policy], key, args.episodes))(jax.random.PRNGKey(7))
-            print(f"{name} | ({policy} policy) | | | | | {float(play['food'].sum() / play['length'].sum()):.3f} | "
-                  f"{float(play['length'].mean()):.0f}", flush=True)
+            play = jax.jit(
+                lambda key, policy=policy, env=env, params=params: episode_stats(
+                    env, params, heuristic_policies(params)[policy], key, args.episodes
+                )
+            )(jax.random.PRNGKey(7))
+            print(
+                f"{name} | ({policy} policy) | | | | | {float(play['food'].sum() / play['length'].sum()):.3f} | "
+                f"{float(play['length'].mean()):.0f}",
+                flush=True,
+            )
         for module in (env.module_names.index(m) for m in args.modules):
-            config = make_config(agent="solo", solo_module=module, num_epochs=args.epochs,
-                                 train_steps_per_epoch=1000, **config_over)
+            config = make_config(
+                agent="solo", solo_module=module, num_epochs=args.epochs, train_steps_per_epoch=1000, **config_over
+            )
             trainer = make_trainer(config, env)
             agent = trainer.agent
             start = time.perf_counter()
@@ -101,23 +117,34 @@ def main(argv: Sequence[str] | None = None) -> int:
             @jax.jit  # states as arguments: closed over, XLA would constant-fold their 2048-state program
             def evaluate(module_params, probe, toward, module_q=module_q, env=env, params=params):
                 greedy = jnp.argmax(jax.vmap(lambda s: module_q(module_params, s))(probe), axis=-1)
-                play = episode_stats(env, params, lambda key, s: jnp.argmax(module_q(module_params, s)),
-                                     jax.random.PRNGKey(7), args.episodes)
+                play = episode_stats(
+                    env,
+                    params,
+                    lambda key, s: jnp.argmax(module_q(module_params, s)),
+                    jax.random.PRNGKey(7),
+                    args.episodes,
+                )
                 return greedy, jnp.mean(greedy == toward), play
 
-            probe_inputs = jax.vmap(lambda s, agent=agent, env=env, params=params: agent.module_obs(env.get_obs(s, params))[0])(
-                probe)
+            probe_inputs = jax.vmap(
+                lambda s, agent=agent, env=env, params=params: agent.module_obs(env.get_obs(s, params))[0]
+            )(probe)
             for seed in range(args.seeds):
                 module_params = jax.tree.map(lambda x, seed=seed: x[seed], learners.modules.params)
                 greedy, agree, play = evaluate(module_params, probe, toward)
                 one_net = jax.tree.map(lambda x: x[0], module_params)  # the stack of K = 1 module
                 dead = "/".join(f"{d:.0%}" for d in dead_units(agent.modules.net, one_net, probe_inputs))
-                print(f"{name} | {env.module_names[module]} | {seed} | {float(agree):.2f} | "
-                      f"{len(np.unique(np.asarray(greedy)))} | {dead} | "
-                      f"{float(play['food'].sum() / play['length'].sum()):.3f} | {float(play['length'].mean()):.0f}",
-                      flush=True)
-            print(f"({name}, {env.module_names[module]}: {args.seeds} seeds x {args.epochs}k steps trained in "
-                  f"{seconds:.0f} s)", flush=True)
+                print(
+                    f"{name} | {env.module_names[module]} | {seed} | {float(agree):.2f} | "
+                    f"{len(np.unique(np.asarray(greedy)))} | {dead} | "
+                    f"{float(play['food'].sum() / play['length'].sum()):.3f} | {float(play['length'].mean()):.0f}",
+                    flush=True,
+                )
+            print(
+                f"({name}, {env.module_names[module]}: {args.seeds} seeds x {args.epochs}k steps trained in "
+                f"{seconds:.0f} s)",
+                flush=True,
+            )
     return 0
 
 

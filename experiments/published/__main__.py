@@ -9,12 +9,16 @@ from experiments.published.core import DOCS, check
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m experiments.published",
-                                     description="Regenerate every measured number of " + ", ".join(DOCS) + ".")
-    parser.add_argument("files", nargs="*", help="these markdown files instead (paths from the repository root "
-                        "or absolute)")
-    parser.add_argument("--check", action="store_true", help="write nothing; exit 1 on any difference or "
-                        "hand-typed number")
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.published",
+        description="Regenerate every measured number of " + ", ".join(DOCS) + ".",
+    )
+    parser.add_argument(
+        "files", nargs="*", help="these markdown files instead (paths from the repository root or absolute)"
+    )
+    parser.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 on any difference or hand-typed number"
+    )
     args = parser.parse_args(argv)
     docs = tuple(args.files) or DOCS
     problems = check(docs=docs, write=not args.check)

@@ -84,7 +84,9 @@ def check(root: str = ROOT, docs: tuple[str, ...] = DOCS, write: bool = False) -
                     problems.append(f"{doc}:{i}: generated text differs: has {a!r}, code writes {b!r}")
                     break
             if len(old_lines) != len(new_lines):
-                problems.append(f"{doc}: generated text differs in length ({len(old_lines)} vs {len(new_lines)} "
-                                "lines): run python -m experiments.published")
+                problems.append(
+                    f"{doc}: generated text differs in length ({len(old_lines)} vs {len(new_lines)} "
+                    "lines): run python -m experiments.published"
+                )
         problems += [f"{doc}:{line}: hand-typed number {snippet!r}" for line, snippet in bare_numbers(new)]
     return problems

@@ -23,17 +23,22 @@ _STRIP = (  # code first: a span blanked before it must not turn into indentatio
     re.compile(r"https?://\S+"),
 )
 # References that contain digits but state no measurement (each a name of something).
-NAMES = re.compile("|".join((
-    r"\b(?:[Ii]ssues?|[Ii]tems?|[Tt]ables?|[Ff]igures?|[Ss]ections?|[Pp]aper|[Aa]ppendix|[Ss]tops?)"
-    r" \d+(?:\.\d+)?(?:(?:, | and | or |-)\d+(?:\.\d+)?)*",  # issue 36, Table 2, paper 5.4, figures 4 and 5
-    r"\b[Ss]ettings? \d+(?:(?:, | and | or | to |-)\d+)*",  # setting 1, settings 2-5, settings 1 and 5
-    r"\b\d{4}-\d{2}-\d{2}\b",  # a date
-    r"\b(?:AAMAS|et al\.,?|Ng|Schaul) (?:19|20)\d\d\b",  # a citation's year
-    r"\b[A-Za-z_]+[A-Za-z_]*\d[\w.]*",  # a name with digits: TD3, phi_1, v0, H100, avx2
-    r"\[0, ?1\](?:\^N)?",  # the arbitrator's range [0,1]^N
-    r"\b[01]-based\b",
-    r"^\s*\d+\. ",  # an ordered list's numbering
-)), re.MULTILINE)
+NAMES = re.compile(
+    "|".join(
+        (
+            r"\b(?:[Ii]ssues?|[Ii]tems?|[Tt]ables?|[Ff]igures?|[Ss]ections?|[Pp]aper|[Aa]ppendix|[Ss]tops?)"
+            r" \d+(?:\.\d+)?(?:(?:, | and | or |-)\d+(?:\.\d+)?)*",  # issue 36, Table 2, paper 5.4, figures 4 and 5
+            r"\b[Ss]ettings? \d+(?:(?:, | and | or | to |-)\d+)*",  # setting 1, settings 2-5, settings 1 and 5
+            r"\b\d{4}-\d{2}-\d{2}\b",  # a date
+            r"\b(?:AAMAS|et al\.,?|Ng|Schaul) (?:19|20)\d\d\b",  # a citation's year
+            r"\b[A-Za-z_]+[A-Za-z_]*\d[\w.]*",  # a name with digits: TD3, phi_1, v0, H100, avx2
+            r"\[0, ?1\](?:\^N)?",  # the arbitrator's range [0,1]^N
+            r"\b[01]-based\b",
+            r"^\s*\d+\. ",  # an ordered list's numbering
+        )
+    ),
+    re.MULTILINE,
+)
 
 
 def bare_numbers(text: str) -> list[tuple[int, str]]:
@@ -50,5 +55,5 @@ def bare_numbers(text: str) -> list[tuple[int, str]]:
     for i, line in enumerate(text.split("\n"), start=1):
         m = re.search(r"\d", line)
         if m:
-            found.append((i, original[i - 1][max(0, m.start() - 30): m.start() + 30].strip()))  # same columns
+            found.append((i, original[i - 1][max(0, m.start() - 30) : m.start() + 30].strip()))  # same columns
     return found

@@ -31,7 +31,8 @@ RULE_WORDS = (
     "span of every agent's seed-mean test-return curve in that setting), so the difference is shown to be small; "
     "not confirmed when A is below B by more than two standard errors; unclear otherwise (few seeds give wide "
     "errors, and then the verdict says so). A claim over several settings is confirmed when every setting "
-    "confirms it; otherwise the verdict says which settings say what.")
+    "confirms it; otherwise the verdict says which settings say what."
+)
 
 
 def in_ses(a: np.ndarray, b: np.ndarray) -> str:
@@ -56,7 +57,6 @@ def verdict(higher: np.ndarray, lower: np.ndarray) -> str:
     if not higher.size or not lower.size:
         return "-"
     return above(higher, lower)
-
 
 
 def _mean(values: np.ndarray) -> float:
@@ -96,8 +96,12 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
     agents, settings = set(agents_of(table)), settings_of(table)
     fin = lambda a, k: final_returns(table, a, k)
     auc = lambda a, k: mean_returns(table, a, k)
-    margin = {k: equivalence_margin([np.nanmean(curves(table, a, k)[1], axis=0) for a in agents
-                                     if (table["agent"] == a).any()]) for k in settings}
+    margin = {
+        k: equivalence_margin(
+            [np.nanmean(curves(table, a, k)[1], axis=0) for a in agents if (table["agent"] == a).any()]
+        )
+        for k in settings
+    }
     out: list[Claim] = []
     variants = [a for a in GRACIAS_VARIANTS if a in agents]  # each GRACIAS present is judged on its own
     for g in variants:  # GRACIAS is good in every setting: as good as the best modular agent there
@@ -113,13 +117,23 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
                 margins.append("best")
             else:
                 margins.append(in_ses(fin(g, k), fin(best, k)) + equivalence_bound(fin(g, k), fin(best, k), margin[k]))
-                texts.append(f"{k}: {_mean(fin(g, k)):.1f} vs {label_of(best)} {_mean(fin(best, k)):.1f} "
-                             f"({margins[-1]})")
+                texts.append(
+                    f"{k}: {_mean(fin(g, k)):.1f} vs {label_of(best)} {_mean(fin(best, k)):.1f} ({margins[-1]})"
+                )
                 verdicts.append(as_good_as(fin(g, k), fin(best, k), margin[k]))
-        out.append(Claim("good", g, f"{label_of(g)} is good in every reward setting (final return as good as the best "
-                         f"of {', '.join(label_of(a) for a in [g] + rivals)} in each)",
-                         "setting: " + "; ".join(texts), tally(settings, verdicts), tuple(settings), tuple(verdicts),
-                         tuple(margins)))
+        out.append(
+            Claim(
+                "good",
+                g,
+                f"{label_of(g)} is good in every reward setting (final return as good as the best "
+                f"of {', '.join(label_of(a) for a in [g] + rivals)} in each)",
+                "setting: " + "; ".join(texts),
+                tally(settings, verdicts),
+                tuple(settings),
+                tuple(verdicts),
+                tuple(margins),
+            )
+        )
     comp = comparable
     if comp is None and "gmq" in agents:
         comp = _protocol(env).comparable
@@ -129,21 +143,47 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
         texts += [f"{k}: {_mean(fin('gmq', k)):.1f} ({in_ses(fin('gmq', comp), fin('gmq', k))})" for k in others]
         verdicts = [above(fin("gmq", comp), fin("gmq", k)) for k in others]
         margins = [in_ses(fin("gmq", comp), fin("gmq", k)) for k in others]
-        out.append(Claim("gmq_degrades", "gmq", f"GM-Q degrades under incomparable scales (final return below its "
-                         f"setting {comp}'s)", "final GM-Q, setting " + "; ".join(texts), tally(others, verdicts),
-                         tuple(others), tuple(verdicts), tuple(margins)))
+        out.append(
+            Claim(
+                "gmq_degrades",
+                "gmq",
+                f"GM-Q degrades under incomparable scales (final return below its setting {comp}'s)",
+                "final GM-Q, setting " + "; ".join(texts),
+                tally(others, verdicts),
+                tuple(others),
+                tuple(verdicts),
+                tuple(margins),
+            )
+        )
     # (key, rival, words, measure, kind): kind "above": GRACIAS above the rival; "as_good": the rival as good.
-    pairs = [("arbiq_suboptimal", "arbiq", "Arbi-Q is suboptimal (final return below {g}'s)", fin, "above"),
-             ("arbiq_slower", "arbiq", "Arbi-Q is slower (mean return over the run below {g}'s)", auc, "above"),
-             ("ddqn_slower", "ddqn", "DDQN is slower (mean return over the run below {g}'s)", auc, "above"),
-             ("ddqn_comparable", "ddqn", "DDQN is eventually comparable (final return as good as {g}'s)", fin,
-              "as_good")]
+    pairs = [
+        ("arbiq_suboptimal", "arbiq", "Arbi-Q is suboptimal (final return below {g}'s)", fin, "above"),
+        ("arbiq_slower", "arbiq", "Arbi-Q is slower (mean return over the run below {g}'s)", auc, "above"),
+        ("ddqn_slower", "ddqn", "DDQN is slower (mean return over the run below {g}'s)", auc, "above"),
+        ("ddqn_comparable", "ddqn", "DDQN is eventually comparable (final return as good as {g}'s)", fin, "as_good"),
+    ]
     if "gmq" in agents and variants and "gmq_qbert" in _protocol(env).paper_claims:  # the domain says it is Qbert
-        pairs.append(("gmq_qbert", "gmq", "GM-Q does not learn a good policy on Qbert, even with comparable rewards "
-                      "(final return below {g}'s; paper 5.3)", fin, "above"))
+        pairs.append(
+            (
+                "gmq_qbert",
+                "gmq",
+                "GM-Q does not learn a good policy on Qbert, even with comparable rewards "
+                "(final return below {g}'s; paper 5.3)",
+                fin,
+                "above",
+            )
+        )
     checks = [(key, g, other, words, measure, kind) for g in variants for key, other, words, measure, kind in pairs]
-    checks.append(("pretrained_faster", "gracias", "gracias_lfs", "Pre-trained modules speed GRACIAS up (mean return "
-                   "over the run above GRACIAS-LFS's)", auc, "above"))
+    checks.append(
+        (
+            "pretrained_faster",
+            "gracias",
+            "gracias_lfs",
+            "Pre-trained modules speed GRACIAS up (mean return over the run above GRACIAS-LFS's)",
+            auc,
+            "above",
+        )
+    )
     for key, variant, other, words, measure, kind in checks:
         g = variant
         if key.startswith("ddqn") and g == "gracias" and "gracias_lfs" in agents:
@@ -160,9 +200,18 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
                 margins.append(in_ses(theirs, mine) + equivalence_bound(theirs, mine, margin[k]))
                 verdicts.append(as_good_as(theirs, mine, margin[k]))
             texts.append(f"{k}: {_mean(theirs):.1f} vs {_mean(mine):.1f} ({margins[-1]})")
-        out.append(Claim(key, variant, words.format(g=label_of(g)),
-                         f"setting: {label_of(other)} vs {label_of(g)}: " + "; ".join(texts), tally(settings, verdicts),
-                         tuple(settings), tuple(verdicts), tuple(margins)))
+        out.append(
+            Claim(
+                key,
+                variant,
+                words.format(g=label_of(g)),
+                f"setting: {label_of(other)} vs {label_of(g)}: " + "; ".join(texts),
+                tally(settings, verdicts),
+                tuple(settings),
+                tuple(verdicts),
+                tuple(margins),
+            )
+        )
     return out
 
 
@@ -182,8 +231,9 @@ def tally(settings: Sequence[int], verdicts: Sequence[str]) -> str:
         return "-"
     if len(set(verdicts)) == 1:
         return verdicts[0]
-    return "; ".join(f"{w} in {', '.join(str(k) for k, x in zip(settings, verdicts) if x == w)}"
-                     for w in dict.fromkeys(verdicts))
+    return "; ".join(
+        f"{w} in {', '.join(str(k) for k, x in zip(settings, verdicts) if x == w)}" for w in dict.fromkeys(verdicts)
+    )
 
 
 CLAIMS_HEADING = "## The paper's claims at this budget"
@@ -191,5 +241,11 @@ CLAIMS_HEADING = "## The paper's claims at this budget"
 
 def claims_section(table: Table, meta: dict[str, Any]) -> list[str]:
     """summary.md's claims section (also rewritten into published folders by experiments.diagnostics.claims)."""
-    return [CLAIMS_HEADING, "", RULE_WORDS + " At small budgets and few seeds these say little.", "",
-            claims_markdown(table, meta["env"], meta.get("comparable")), ""]
+    return [
+        CLAIMS_HEADING,
+        "",
+        RULE_WORDS + " At small budgets and few seeds these say little.",
+        "",
+        claims_markdown(table, meta["env"], meta.get("comparable")),
+        "",
+    ]

@@ -24,8 +24,7 @@ def plus_minus(values: np.ndarray) -> str:
 
 def final_table_markdown(table: Table) -> str:
     agents, settings = agents_of(table), settings_of(table)
-    lines = ["| agent | " + " | ".join(f"setting {s}" for s in settings) + " |",
-             "|---|" + "---|" * len(settings)]
+    lines = ["| agent | " + " | ".join(f"setting {s}" for s in settings) + " |", "|---|" + "---|" * len(settings)]
     for a in agents:
         cells = [plus_minus(final_returns(table, a, s)) for s in settings]
         lines.append(f"| {label_of(a)} | " + " | ".join(cells) + " |")
@@ -44,8 +43,10 @@ def budget_markdown(meta: dict[str, Any]) -> list[str]:
     text = f"This sweep trained {episodes} of {whose} {paper} episodes per run ({episodes / paper:.0%})."
     run_s = sum(t["run_s"] for t in meta.get("timing", {}).values())
     if run_s > 0:
-        text += (f" At its measured speed {whose} budget for the same grid would take about "
-                 f"{run_s * paper / episodes / 60:.0f} min of training here ({plural(meta['devices'], 'device')}).")
+        text += (
+            f" At its measured speed {whose} budget for the same grid would take about "
+            f"{run_s * paper / episodes / 60:.0f} min of training here ({plural(meta['devices'], 'device')})."
+        )
     return ["## Budget", "", " ".join(filter(None, [text, meta.get("budget_note", "")])), ""]
 
 
@@ -55,12 +56,17 @@ def optimum_markdown(table: Table, optimum: dict[str, float]) -> list[str]:
     settings = [s for s in settings_of(table) if str(s) in optimum]
     if not settings:
         return []
-    lines = ["## Against the optimum", "",
-             "The best undiscounted return of the global reward any policy reaches (from the env's known Pareto "
-             "front), and each agent's final test return as a share of it (shown where the optimum is above 0). "
-             "A test return above the optimum would be a bug.", "",
-             "| agent | " + " | ".join(f"setting {s}" for s in settings) + " |", "|---|" + "---|" * len(settings),
-             "| optimum | " + " | ".join(f"{optimum[str(s)]:.4g}" for s in settings) + " |"]
+    lines = [
+        "## Against the optimum",
+        "",
+        "The best undiscounted return of the global reward any policy reaches (from the env's known Pareto "
+        "front), and each agent's final test return as a share of it (shown where the optimum is above 0). "
+        "A test return above the optimum would be a bug.",
+        "",
+        "| agent | " + " | ".join(f"setting {s}" for s in settings) + " |",
+        "|---|" + "---|" * len(settings),
+        "| optimum | " + " | ".join(f"{optimum[str(s)]:.4g}" for s in settings) + " |",
+    ]
     for a in agents_of(table):
         cells = []
         for s in settings:
@@ -88,14 +94,19 @@ def discounted_optimum_markdown(table: Table, meta: dict[str, Any]) -> list[str]
     vec = lambda x: "(" + ", ".join("-" if v is None else f"{v:.3g}" for v in x) + ")"  # noqa: E731
     undiscounted = meta.get("optimum") or {}
     lines = [] if any(str(s) in undiscounted for s in settings_of(table)) else ["## Against the optimum", ""]
-    lines += [f"At the training discount, gamma {meta['discount']:g}: the best return of the global reward "
-             "discounted so (sum_t gamma^t r_t; from the env's known front at that discount), each agent's final "
-             "discounted test return and its share of it (where the optimum is above 0), then its final "
-             f"discounted vector return over ({', '.join(record['objectives'])}), mean over seeds. This is the "
-             "objective the agents were trained on.", "",
-             "| agent | " + " | ".join(f"setting {k}" for k in settings) + " |", "|---|" + "---|" * len(settings),
-             "| optimum (discounted) | " + " | ".join(f"{record['settings'][k]['optimum_discounted']:.4g}"
-                                                     for k in settings) + " |"]
+    lines += [
+        f"At the training discount, gamma {meta['discount']:g}: the best return of the global reward "
+        "discounted so (sum_t gamma^t r_t; from the env's known front at that discount), each agent's final "
+        "discounted test return and its share of it (where the optimum is above 0), then its final "
+        f"discounted vector return over ({', '.join(record['objectives'])}), mean over seeds. This is the "
+        "objective the agents were trained on.",
+        "",
+        "| agent | " + " | ".join(f"setting {k}" for k in settings) + " |",
+        "|---|" + "---|" * len(settings),
+        "| optimum (discounted) | "
+        + " | ".join(f"{record['settings'][k]['optimum_discounted']:.4g}" for k in settings)
+        + " |",
+    ]
     for a in agents_of(table):
         cells = []
         for k in settings:
@@ -103,11 +114,17 @@ def discounted_optimum_markdown(table: Table, meta: dict[str, Any]) -> list[str]
             share = "" if entry["share_discounted"] is None else f" ({entry['share_discounted']:.0%})"
             cells.append(plus_minus(np.asarray(entry["final_discounted"])) + share)
         lines.append(f"| {label_of(a)} | " + " | ".join(cells) + " |")
-    lines += ["", "| agent | " + " | ".join(f"setting {k}: discounted vector return" for k in settings) + " |",
-              "|---|" + "---|" * len(settings)]
+    lines += [
+        "",
+        "| agent | " + " | ".join(f"setting {k}: discounted vector return" for k in settings) + " |",
+        "|---|" + "---|" * len(settings),
+    ]
     for a in agents_of(table):
-        lines.append(f"| {label_of(a)} | " + " | ".join(
-            vec(record["settings"][k]["agents"][a]["final_vector_discounted"]) for k in settings) + " |")
+        lines.append(
+            f"| {label_of(a)} | "
+            + " | ".join(vec(record["settings"][k]["agents"][a]["final_vector_discounted"]) for k in settings)
+            + " |"
+        )
     return lines + [""]
 
 
@@ -116,7 +133,9 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     lines = [meta.get("title") or f"# Sweep `{meta['preset']}` on {meta['env']}", ""]
     if meta.get("description"):
         lines += [meta["description"], ""]
-    budget = meta.get("budget") or f"{meta['episodes']} training episodes"  # folders of the former Qbert command: in env steps
+    budget = (
+        meta.get("budget") or f"{meta['episodes']} training episodes"
+    )  # folders of the former Qbert command: in env steps
     lines += [
         f"- command: `{meta['command']}`",
         f"- started: {meta['started']}; devices: {meta['devices']}",
@@ -137,7 +156,8 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             final_table_markdown(table),
             "",
             "Training episodes finished per run (mean over runs): "
-            + ", ".join(f"{label_of(a)} {_episodes(table, a):.0f}" for a in agents_of(table)) + ".",
+            + ", ".join(f"{label_of(a)} {_episodes(table, a):.0f}" for a in agents_of(table))
+            + ".",
             "",
         ]
         lines += optimum_markdown(table, meta.get("optimum") or {})
@@ -148,15 +168,23 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             lines += front.markdown(meta["front"])
         if "ddqn" in agents_of(table) and len(settings_of(table)) > 1 and not meta.get("front"):
             if "ddqn" in meta.get("once_per_seed", ()):
-                lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
-                          "setting gets the same seed keys: so it was trained once per seed and those runs are "
-                          "reported on every setting (its rows, figures and table entries repeat them).", ""]
+                lines += [
+                    "DDQN learns from the global reward only, which no reward setting changes, and every "
+                    "setting gets the same seed keys: so it was trained once per seed and those runs are "
+                    "reported on every setting (its rows, figures and table entries repeat them).",
+                    "",
+                ]
             elif "once_per_seed" in meta:  # this domain's settings differ beyond the module rewards
-                lines += ["DDQN trained on each setting: this domain's reward settings differ beyond the module "
-                          "rewards.", ""]
+                lines += [
+                    "DDQN trained on each setting: this domain's reward settings differ beyond the module rewards.",
+                    "",
+                ]
             else:  # folders written before once_per_seed was recorded (the paper's domains)
-                lines += ["DDQN learns from the global reward only, which no reward setting changes, and every "
-                          "setting gets the same seed keys: its runs are the same on every setting.", ""]
+                lines += [
+                    "DDQN learns from the global reward only, which no reward setting changes, and every "
+                    "setting gets the same seed keys: its runs are the same on every setting.",
+                    "",
+                ]
         lines += [] if meta.get("front") else claims_section(table, meta)
     lines += budget_markdown(meta)
     if meta.get("pretrain_table"):
@@ -165,8 +193,10 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     if timing:
         lines += ["## Time", "", "| agent | runs | compile (s) | run (s) | env-steps/s |", "|---|---|---|---|---|"]
         for a, t in timing.items():
-            lines.append(f"| {label_of(a)} | {t['runs']} | {_seconds(t.get('compile_s'))} | {t['run_s']:.1f} | "
-                         f"{t['steps_per_s']:,.0f} |")
+            lines.append(
+                f"| {label_of(a)} | {t['runs']} | {_seconds(t.get('compile_s'))} | {t['run_s']:.1f} | "
+                f"{t['steps_per_s']:,.0f} |"
+            )
         if meta.get("rollouts"):
             lines.append(f"| rollout GIFs | {len(meta['rollouts'])} | | {meta.get('rollout_s', float('nan')):.1f} | |")
         lines += ["", f"Total wall time: {meta.get('wall_s', float('nan')):.0f} s.", ""]
@@ -183,10 +213,14 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
         lines.append("")
     rollouts = meta.get("rollouts", [])
     if rollouts:
-        lines += ["## Watch a trained agent", "",
-                  f"One greedy test episode per agent ({meta.get('rollout_note', '')}): the world, and beside it "
-                  "the weights w that chose each action (GRACIAS: the arbitrator's weights; Arbi-Q: the module it "
-                  "picked, one-hot; GM-Q and DDQN have no arbitrator: w = 1).", ""]
+        lines += [
+            "## Watch a trained agent",
+            "",
+            f"One greedy test episode per agent ({meta.get('rollout_note', '')}): the world, and beside it "
+            "the weights w that chose each action (GRACIAS: the arbitrator's weights; Arbi-Q: the module it "
+            "picked, one-hot; GM-Q and DDQN have no arbitrator: w = 1).",
+            "",
+        ]
         lines += [f"![{os.path.basename(f)}]({f})" for f in rollouts]
         lines.append("")
     with open(path, "w") as f:
@@ -195,7 +229,7 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
 
 
 def _episodes(table: Table, agent: str) -> float:
-    sel = (table["agent"] == agent)
+    sel = table["agent"] == agent
     last = sel & (table["epoch"] == table["epoch"][sel].max())
     return float(table["train_episodes_total"][last].mean())
 

@@ -27,9 +27,14 @@ FINAL_WINDOW = 15  # final return = mean test return of the last 15 epochs (the 
 OPTIONAL_COLUMNS = ("test_finished", "updates")
 
 
-def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.ndarray],
-                  module_names: Sequence[str], diverged: set[tuple[int, int]] = frozenset(),
-                  solo_module: int | None = None) -> Table:
+def metrics_table(
+    agent: str,
+    settings: Sequence[int],
+    metrics: dict[str, np.ndarray],
+    module_names: Sequence[str],
+    diverged: set[tuple[int, int]] = frozenset(),
+    solo_module: int | None = None,
+) -> Table:
     """Rows for one agent from its metrics (leaves [S, R, E, ...]); setting numbers are the paper's."""
     num_settings, num_seeds, num_epochs = metrics["test_return"].shape
     s, r, e = np.meshgrid(np.arange(num_settings), np.arange(num_seeds), np.arange(num_epochs), indexing="ij")
@@ -67,8 +72,7 @@ def metrics_table(agent: str, settings: Sequence[int], metrics: dict[str, np.nda
     return table
 
 
-def saturation_columns(metrics: dict[str, np.ndarray], module_names: Sequence[str], single: bool,
-                       flat: Any) -> Table:
+def saturation_columns(metrics: dict[str, np.ndarray], module_names: Sequence[str], single: bool, flat: Any) -> Table:
     """w_corner (share of greedy test steps whose w has every w_i within 0.01 of 0 or 1), w0_<module> and
     w1_<module> (w_i at 0, at 1); NaN for agents without modules to weigh (DDQN, a solo module)."""
     nan = np.full(flat(metrics["test_return"]).size, np.nan)
@@ -165,8 +169,9 @@ def settings_of(table: Table) -> list[int]:
     return sorted(set(int(s) for s in table["setting"])) if table else []
 
 
-def curves(table: Table, agent: str, setting: int, column: str = "test_return",
-           include_diverged: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def curves(
+    table: Table, agent: str, setting: int, column: str = "test_return", include_diverged: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """(epochs [E], values [R, E]) of one (agent, setting), one row per seed."""
     sel = (table["agent"] == agent) & (table["setting"] == setting)
     if not include_diverged:  # the whole run: the sweep marks all its rows, the former Qbert command only its last one
@@ -189,14 +194,15 @@ def final_window_words(table: Table) -> str:
     return f"all its {plural(epochs, 'epoch')} (the run is shorter than the {FINAL_WINDOW}-epoch window)"
 
 
-def final_returns(table: Table, agent: str, setting: int, window: int = FINAL_WINDOW,
-                  column: str = "test_return") -> np.ndarray:
+def final_returns(
+    table: Table, agent: str, setting: int, window: int = FINAL_WINDOW, column: str = "test_return"
+) -> np.ndarray:
     """Per seed: the mean test return (or another column's value) over the last `window` epochs (fewer if the
     run is shorter)."""
     _, values = curves(table, agent, setting, column)
     if values.size == 0:
         return values.reshape(0)
-    return values[:, -min(window, values.shape[1]):].mean(axis=1)
+    return values[:, -min(window, values.shape[1]) :].mean(axis=1)
 
 
 def mean_returns(table: Table, agent: str, setting: int) -> np.ndarray:

@@ -61,9 +61,11 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     preset = P.PRESETS[spec.preset]
     num_settings = P.num_settings(spec.env, spec.preset)
     if max(spec.settings) > num_settings:
-        raise PlanError(f"reward setting(s) {[s for s in spec.settings if s > num_settings]} out of range: "
-                        f"{spec.env} has settings 1..{num_settings}"
-                        + (" (preference vectors of --preset front)" if preset.settings == "front" else ""))
+        raise PlanError(
+            f"reward setting(s) {[s for s in spec.settings if s > num_settings]} out of range: "
+            f"{spec.env} has settings 1..{num_settings}"
+            + (" (preference vectors of --preset front)" if preset.settings == "front" else "")
+        )
     try:
         overrides = spec.env_overrides
         setting_params = [P.setting_params(spec.preset, spec.env, k, overrides) for k in spec.settings]
@@ -76,8 +78,11 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     else:  # games outside JAX: the runs go one after another on one device
         host = host_domains.command_line(family)
         env, test_env = host.make_envs(spec.env, spec.domain_flags, dict(overrides), spec.test_episodes)
-        runs_options = dict(test_env=test_env, trainer_options=host.trainer_options(spec.domain_flags),
-                            restart=lambda runner, params, key: family.restart(runner, env, params, key))
+        runs_options = dict(
+            test_env=test_env,
+            trainer_options=host.trainer_options(spec.domain_flags),
+            restart=lambda runner, params, key: family.restart(runner, env, params, key),
+        )
         seam, host_envs = functools.partial(run_host_grid, games=env), (env, test_env)
     try:
         pretrain_modules, configs, pretrain_configs = _configs(spec, preset, tuple(env.module_names))
@@ -88,23 +93,43 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     # One process: the first --devices devices. Several (--distributed): every device of every host.
     devices = jax.devices() if jax.process_count() > 1 else jax.devices()[: spec.devices]
     if jax.process_count() == 1 and len(devices) < spec.devices:
-        print(f"note: {spec.devices} devices asked for, JAX has {len(devices)} (it was started before "
-              "the sweep could set the count); using those", file=sys.stderr)
+        print(
+            f"note: {spec.devices} devices asked for, JAX has {len(devices)} (it was started before "
+            "the sweep could set the count); using those",
+            file=sys.stderr,
+        )
     if not family.vmapped:
         devices = devices[:1]
-    return SweepPlan(spec, preset, env, tuple(env.module_names), pretrain_modules, setting_params,
-                     stack_settings(setting_params), devices, jax.process_index() == 0, configs, pretrain_configs,
-                     FAST_COMPILE if spec.fast_compile else None,
-                     datetime.datetime.now().isoformat(timespec="seconds"), runs_options, seam, host_envs)
+    return SweepPlan(
+        spec,
+        preset,
+        env,
+        tuple(env.module_names),
+        pretrain_modules,
+        setting_params,
+        stack_settings(setting_params),
+        devices,
+        jax.process_index() == 0,
+        configs,
+        pretrain_configs,
+        FAST_COMPILE if spec.fast_compile else None,
+        datetime.datetime.now().isoformat(timespec="seconds"),
+        runs_options,
+        seam,
+        host_envs,
+    )
 
 
-def _configs(spec: SweepSpec, preset: P.Preset, module_names: tuple[str, ...]
-             ) -> tuple[tuple[int, ...], dict[str, TrainConfig], dict[int, TrainConfig]]:
+def _configs(
+    spec: SweepSpec, preset: P.Preset, module_names: tuple[str, ...]
+) -> tuple[tuple[int, ...], dict[str, TrainConfig], dict[int, TrainConfig]]:
     """(the pre-trained modules, every agent's config, each pre-trained module's solo config)."""
     if spec.pretrain_module >= len(module_names):
-        raise PlanError(f"pretrain module {spec.pretrain_module} (--pretrain-module, or the domain's "
-                        f"PROTOCOL.pretrain_module) is not a module of {spec.env}: "
-                        f"{', '.join(f'{i}={n}' for i, n in enumerate(module_names))}")
+        raise PlanError(
+            f"pretrain module {spec.pretrain_module} (--pretrain-module, or the domain's "
+            f"PROTOCOL.pretrain_module) is not a module of {spec.env}: "
+            f"{', '.join(f'{i}={n}' for i, n in enumerate(module_names))}"
+        )
     pretrain_modules: tuple[int, ...] = ()
     if preset.pretrain == "one":
         pretrain_modules = (spec.pretrain_module,)
@@ -126,8 +151,9 @@ def vector_seam(*args: Any, **kwargs: Any) -> Any:
     return chunked_grid.run_grid(*args, **kwargs)
 
 
-def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_modules: int,
-            solo_module: int | None = None) -> TrainConfig:
+def _config(
+    spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_modules: int, solo_module: int | None = None
+) -> TrainConfig:
     fields = dict(spec.overrides, train_steps_per_epoch=spec.steps_per_epoch, test_episodes=spec.test_episodes)
     epochs = spec.pretrain_epochs if agent == "solo" else spec.num_epochs
     decay = P.protocol(spec.env).epsilon_decay_steps(epochs * spec.steps_per_epoch)  # scaled to the run's budget
@@ -136,8 +162,9 @@ def _config(spec: SweepSpec, agent: str, pretrain_modules: tuple[int, ...], num_
     if agent == "solo":
         return make_config(**fields, agent="solo", solo_module=solo_module, num_epochs=epochs)
     fields = P.agent_config(agent, fields)
-    fields.update({k: v for k, v in P.PRESETS[spec.preset].agent_config.get(agent, {}).items()
-                   if k not in dict(spec.set)})  # the preset's own for this agent (the front's GM-Q); --set wins
+    fields.update(
+        {k: v for k, v in P.PRESETS[spec.preset].agent_config.get(agent, {}).items() if k not in dict(spec.set)}
+    )  # the preset's own for this agent (the front's GM-Q); --set wins
     fields.update(num_epochs=epochs)
     if AGENTS[agent].takes_pretrained and pretrain_modules:
         fields["frozen_modules"] = tuple(i in pretrain_modules for i in range(num_modules))

@@ -87,23 +87,29 @@ class SweepSpec:
         if not self.settings:
             raise SpecError("settings must name at least one reward setting, got ().")
         names = self.agents
-        if not isinstance(names, tuple) or not names or not all(isinstance(a, str) and a in SWEEP_AGENTS
-                                                                for a in names):
+        if (
+            not isinstance(names, tuple)
+            or not names
+            or not all(isinstance(a, str) and a in SWEEP_AGENTS for a in names)
+        ):
             raise SpecError(f"agents must be a non-empty tuple of names from {', '.join(SWEEP_AGENTS)}, got {names!r}.")
         for name in PAIRS:
             pairs = getattr(self, name)
-            if not isinstance(pairs, tuple) or not all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str)
-                                                       for p in pairs):
+            if not isinstance(pairs, tuple) or not all(
+                isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) for p in pairs
+            ):
                 raise SpecError(f"{name} must be KEY -> value pairs, got {pairs!r}.")
         if not all(isinstance(v, str) for _, v in self.env_set):
             raise SpecError(f"env_set must map keys to the texts given to --env-set, got {dict(self.env_set)!r}.")
-        problem = cross_check(self.preset, self.agents, self.episodes, self.pretrain_episodes, self.gif_frames,
-                              [k for k, _ in self.set])
+        problem = cross_check(
+            self.preset, self.agents, self.episodes, self.pretrain_episodes, self.gif_frames, [k for k, _ in self.set]
+        )
         if problem:
             raise SpecError(f"{problem[0]}: {problem[1]}")
         if typed_set(self.set) != self.set:
-            raise SpecError(f"set must be sorted KEY -> value pairs typed by TrainConfig (typed_set), "
-                            f"got {self.set!r}.")
+            raise SpecError(
+                f"set must be sorted KEY -> value pairs typed by TrainConfig (typed_set), got {self.set!r}."
+            )
 
     # -------------------------------------------------------------------------------- what follows
 
@@ -163,8 +169,9 @@ def from_record(record: Any, **runtime: Any) -> SweepSpec:
     names = [f.name for f in dataclasses.fields(SweepSpec) if f.name not in _PROCESS]
     unknown = sorted(set(record) - set(names))
     if unknown:
-        raise SpecError(f"spec.{unknown[0]} is not a field of this version's sweep record "
-                        f"(fields: {', '.join(names)}).")
+        raise SpecError(
+            f"spec.{unknown[0]} is not a field of this version's sweep record (fields: {', '.join(names)})."
+        )
     values: dict[str, Any] = {}
     for name in names:
         if name in runtime:
@@ -217,8 +224,14 @@ def typed_set(pairs: Any) -> tuple[tuple[str, Any], ...]:
     return tuple(sorted(values.items()))
 
 
-def cross_check(preset: str, agents: tuple[str, ...], episodes: int | None, pretrain_episodes: int | None,
-                gif_frames: int, set_keys: list[str]) -> tuple[str, str] | None:
+def cross_check(
+    preset: str,
+    agents: tuple[str, ...],
+    episodes: int | None,
+    pretrain_episodes: int | None,
+    gif_frames: int,
+    set_keys: list[str],
+) -> tuple[str, str] | None:
     """(field, why) for what no single field's range says (the command line and a record both go through
     here); None if fine."""
     for name, n in (("episodes", episodes), ("pretrain_episodes", pretrain_episodes)):
@@ -230,8 +243,10 @@ def cross_check(preset: str, agents: tuple[str, ...], episodes: int | None, pret
     if gif_frames == 1:
         return "gif_frames", "--gif-frames must be 0 (no GIFs) or at least 2 (the first and the last state)"
     if any(AGENTS[a].from_scratch for a in agents) and P.PRESETS[preset].pretrain == "none":
-        return "agents", ("gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
-                          "pretrained-one and pretrained-all presets")
+        return "agents", (
+            "gracias_lfs (GRACIAS learning from scratch) only differs from gracias in the "
+            "pretrained-one and pretrained-all presets"
+        )
     reserved = sorted(set(set_keys) & set(RESERVED_KEYS))
     if reserved:
         return "set", f"--set {', '.join(reserved)}: decided by the sweep (use --agents / --episodes / the preset)"

@@ -87,9 +87,11 @@ class Sweep:
             for games in self.plan.host_envs:
                 games.close()
         write.results(self)
-        print(f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
-              f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),
-              file=sys.stderr)
+        print(
+            f"wrote {self.out}/ (summary.md, metrics.csv, config.json, figures/) in "
+            f"{time.perf_counter() - self.t0:.0f} s" + (f"; problems: {len(self.problems)}" if self.problems else ""),
+            file=sys.stderr,
+        )
         self.exit_code = 1 if failed else 0
         return self.exit_code
 
@@ -103,8 +105,12 @@ class Sweep:
         try:
             agent, result = self.grids.run(name, config, uses)
             diverged = self.grids.diverged(name, result)
-            self.tables.append(self._events(report.metrics_table(name, self.spec.settings, result.metrics,
-                                                                 self.plan.module_names, diverged), result.metrics))
+            self.tables.append(
+                self._events(
+                    report.metrics_table(name, self.spec.settings, result.metrics, self.plan.module_names, diverged),
+                    result.metrics,
+                )
+            )
             write.tensorboard(self, name, self.tables[-1])
             self.views.weight_map(name, agent, result, diverged)
             self.views.rollout_gif(name, agent, result, diverged)
@@ -139,16 +145,29 @@ class Sweep:
                 self.fail(label, e)
                 continue
             diverged = self.grids.diverged(label, result)
-            self.pretrain_tables.append(self._events(report.metrics_table(label, a.settings, result.metrics,
-                                                                          self.plan.module_names, diverged,
-                                                                          solo_module=m), result.metrics))
+            self.pretrain_tables.append(
+                self._events(
+                    report.metrics_table(
+                        label, a.settings, result.metrics, self.plan.module_names, diverged, solo_module=m
+                    ),
+                    result.metrics,
+                )
+            )
             write.tensorboard(self, label, self.pretrain_tables[-1])
             params = result.learners.modules.params  # leaves [runs, 1, ...]
             for i, (k, r) in enumerate((k, r) for k in a.settings for r in range(a.seeds) if self.plan.primary):
                 checkpoint.save_module(
                     os.path.join(self.out, "modules", name, f"setting{k}_seed{r}"),
-                    jax.tree.map(lambda x, i=i: x[i], params), env=a.env, module=name, module_index=m, setting=k,
-                    seed=r, base_seed=a.seed, episodes=a.pretrain_episodes, config=dataclasses.asdict(config))
+                    jax.tree.map(lambda x, i=i: x[i], params),
+                    env=a.env,
+                    module=name,
+                    module_index=m,
+                    setting=k,
+                    seed=r,
+                    base_seed=a.seed,
+                    episodes=a.pretrain_episodes,
+                    config=dataclasses.asdict(config),
+                )
             out[m] = params
         if self.pretrain_tables:
             report.write_csv(report.concat(self.pretrain_tables), os.path.join(self.out, "pretrain_metrics.csv"))
@@ -177,42 +196,66 @@ class GridRunner:
         settings = 1 if once else len(a.settings)
         runs = settings * a.seeds
         progress = None if a.quiet else Progress(label, runs, config.num_epochs, config.train_steps_per_epoch)
-        batch = make_runs(config, plan.env, template or None, progress.on_epoch if progress else None,
-                          **plan.runs_options)
+        batch = make_runs(
+            config, plan.env, template or None, progress.on_epoch if progress else None, **plan.runs_options
+        )
         params = jax.tree.map(lambda x: x[:1], plan.params) if once else plan.params
         inputs = flat_inputs(a.seed, a.seeds, params, pretrained)
         if not a.quiet:
-            what = (f"{a.seeds} seeds, once for all {len(a.settings)} settings: no setting changes the global reward"
-                    if once else f"{len(a.settings)} settings x {a.seeds} seeds")
-            print(f"[{label}] compiling {runs} runs ({what}) on {min(len(plan.devices), runs)} device(s) ...",
-                  file=sys.stderr, flush=True)
+            what = (
+                f"{a.seeds} seeds, once for all {len(a.settings)} settings: no setting changes the global reward"
+                if once
+                else f"{len(a.settings)} settings x {a.seeds} seeds"
+            )
+            print(
+                f"[{label}] compiling {runs} runs ({what}) on {min(len(plan.devices), runs)} device(s) ...",
+                file=sys.stderr,
+                flush=True,
+            )
 
         def on_start(first_epoch: int) -> None:
             if first_epoch:
-                print(f"[{label}] resuming at epoch {first_epoch}/{config.num_epochs} from its checkpoint",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"[{label}] resuming at epoch {first_epoch}/{config.num_epochs} from its checkpoint",
+                    file=sys.stderr,
+                    flush=True,
+                )
             if progress:
                 progress.reset(first_epoch)
 
         checkpoints = os.path.join(a.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
-        result = plan.seam(batch, inputs, settings, a.seeds, plan.devices, on_start=on_start,
-                           compiler_options=plan.compiler_options, checkpoint_dir=checkpoints,
-                           checkpoint_every=a.checkpoint_every, on_checkpoint=self._on_checkpoint, label=label)
+        result = plan.seam(
+            batch,
+            inputs,
+            settings,
+            a.seeds,
+            plan.devices,
+            on_start=on_start,
+            compiler_options=plan.compiler_options,
+            checkpoint_dir=checkpoints,
+            checkpoint_every=a.checkpoint_every,
+            on_checkpoint=self._on_checkpoint,
+            label=label,
+        )
         if progress and result.resumed_at < config.num_epochs:
             progress.finish()
         steps = runs * config.num_epochs * config.train_steps_per_epoch
         if once:
             result = on_every_setting(result, len(a.settings))
         self.results[label] = result
-        self.timing[label] = dict(runs=runs, compile_s=result.compile_s, run_s=result.run_s,
-                                  steps_per_s=steps / max(result.run_s, 1e-9))
+        self.timing[label] = dict(
+            runs=runs, compile_s=result.compile_s, run_s=result.run_s, steps_per_s=steps / max(result.run_s, 1e-9)
+        )
         return batch.agent, result
 
     def once_per_seed(self, config: TrainConfig) -> bool:
         """Whether `config`'s runs train once per seed and stand for every setting of this sweep: DDQN
         (`trains_once_per_seed`), when the settings differ in module-reward fields only."""
-        return (trains_once_per_seed(config) and len(self.plan.setting_params) > 1
-                and module_rewards_only_differ(self.plan.setting_params))
+        return (
+            trains_once_per_seed(config)
+            and len(self.plan.setting_params) > 1
+            and module_rewards_only_differ(self.plan.setting_params)
+        )
 
     def diverged(self, label: str, result: GridResult) -> set[tuple[int, int]]:
         """The (setting index, seed) runs the guard stopped, each named in `problems`."""
@@ -222,7 +265,8 @@ class GridRunner:
             self.problems.append(
                 f"{label}, setting {self.plan.spec.settings[s]}, seed {r}: a loss, parameter or test metric became "
                 f"NaN/Inf in epoch {epoch}; that run was stopped there (its epochs before {epoch} are kept, later "
-                "rows are NaN with diverged=1; left out of the summary and figures), the other runs finished")
+                "rows are NaN with diverged=1; left out of the summary and figures), the other runs finished"
+            )
         return bad
 
     def _on_checkpoint(self, epoch: int) -> None:
@@ -241,8 +285,12 @@ def on_every_setting(result: GridResult, num_settings: int) -> GridResult:
     """A one-setting `result` ([1, R, ...]) as the same runs on each of `num_settings` settings."""
     tile = lambda x: np.repeat(np.asarray(x), num_settings, axis=0)  # noqa: E731 - [1, R] -> [S, R]
     flat = lambda x: np.tile(np.asarray(x), (num_settings,) + (1,) * (np.ndim(x) - 1))  # [R] -> [S * R], setting-major  # noqa: E731
-    return dataclasses.replace(result, metrics={k: tile(v) for k, v in result.metrics.items()},
-                               learners=jax.tree.map(flat, result.learners), diverged_at=tile(result.diverged_at))
+    return dataclasses.replace(
+        result,
+        metrics={k: tile(v) for k, v in result.metrics.items()},
+        learners=jax.tree.map(flat, result.learners),
+        diverged_at=tile(result.diverged_at),
+    )
 
 
 def module_rewards_only_differ(params: list[Any]) -> bool:
@@ -255,6 +303,10 @@ def module_rewards_only_differ(params: list[Any]) -> bool:
 def differing_fields(params: list[Any]) -> list[str]:
     """The env params fields whose values differ between the reward settings `params`."""
     first = params[0]
-    return [f.name for f in dataclasses.fields(first)
-            if any(not np.array_equal(np.asarray(getattr(first, f.name)), np.asarray(getattr(p, f.name)))
-                   for p in params[1:])]
+    return [
+        f.name
+        for f in dataclasses.fields(first)
+        if any(
+            not np.array_equal(np.asarray(getattr(first, f.name)), np.asarray(getattr(p, f.name))) for p in params[1:]
+        )
+    ]

@@ -40,30 +40,52 @@ def summary_meta(sweep: Sweep) -> dict[str, Any]:
     pretrain = ""
     if plan.pretrain_modules:
         names = ", ".join(plan.module_names[m] for m in plan.pretrain_modules)
-        pretrain = (f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
-                    f"(setting, seed), saved under modules/, frozen in "
-                    f"{', '.join(x for x in a.agents if AGENTS[x].takes_pretrained)}")
+        pretrain = (
+            f"{names} pre-trained alone (agent solo, its own reward, {a.pretrain_episodes} episodes) per "
+            f"(setting, seed), saved under modules/, frozen in "
+            f"{', '.join(x for x in a.agents if AGENTS[x].takes_pretrained)}"
+        )
     # The run's own grid, not the preset's --help text (which speaks of the default domain and budget).
-    description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs,
-                                    a.steps_per_epoch)
-    meta = dict(preset=a.preset, env=a.env, description=description, command=a.command,
-                started=plan.started, devices=len(plan.devices), episodes=a.episodes, num_epochs=a.num_epochs,
-                train_steps_per_epoch=a.steps_per_epoch, test_episodes=a.test_episodes, seeds=a.seeds,
-                settings=list(a.settings), pretrain=pretrain, timing=sweep.grids.timing, problems=sweep.problems,
-                figures=sweep.table_figures + sweep.views.figures, rollouts=sweep.views.rollouts,
-                rollout_note=sweep.views.rollout_note(), rollout_s=sweep.views.rollout_s,
-                wall_s=time.perf_counter() - sweep.t0, pretrain_table=_pretrain_markdown(sweep),
-                budget_episodes=protocol.episodes, budget_from_paper=protocol.from_paper,
-                budget_note=protocol.budget_note, comparable=protocol.comparable,
-                incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
-                views_notes=sweep.views.notes, optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
-                front=None if sweep.front is None else sweep.front.record,
-                once_per_seed=[n for n, c in plan.configs.items() if sweep.grids.once_per_seed(c)])
+    description = P.run_description(a.preset, a.env, a.agents, a.settings, a.seeds, a.num_epochs, a.steps_per_epoch)
+    meta = dict(
+        preset=a.preset,
+        env=a.env,
+        description=description,
+        command=a.command,
+        started=plan.started,
+        devices=len(plan.devices),
+        episodes=a.episodes,
+        num_epochs=a.num_epochs,
+        train_steps_per_epoch=a.steps_per_epoch,
+        test_episodes=a.test_episodes,
+        seeds=a.seeds,
+        settings=list(a.settings),
+        pretrain=pretrain,
+        timing=sweep.grids.timing,
+        problems=sweep.problems,
+        figures=sweep.table_figures + sweep.views.figures,
+        rollouts=sweep.views.rollouts,
+        rollout_note=sweep.views.rollout_note(),
+        rollout_s=sweep.views.rollout_s,
+        wall_s=time.perf_counter() - sweep.t0,
+        pretrain_table=_pretrain_markdown(sweep),
+        budget_episodes=protocol.episodes,
+        budget_from_paper=protocol.from_paper,
+        budget_note=protocol.budget_note,
+        comparable=protocol.comparable,
+        incomparable=protocol.incomparable_setting(P.num_settings(a.env)),
+        views_notes=sweep.views.notes,
+        optimum=optimum_by_setting(a.env, a.settings, plan.setting_params),
+        front=None if sweep.front is None else sweep.front.record,
+        once_per_seed=[n for n, c in plan.configs.items() if sweep.grids.once_per_seed(c)],
+    )
     # At the training discount (the MO domains' PROTOCOL: 0.99): the optimum, and each agent's final discounted
     # return and its share (experiments/mo_metrics.py), recorded here so that docs can be generated from them.
     gamma = discount(plan)
-    meta.update(discount=gamma, optimum_discounted={} if gamma is None else
-                optimum_by_setting(a.env, a.settings, plan.setting_params, gamma))
+    meta.update(
+        discount=gamma,
+        optimum_discounted={} if gamma is None else optimum_by_setting(a.env, a.settings, plan.setting_params, gamma),
+    )
     if meta["optimum"] or meta["optimum_discounted"]:
         meta["against_optimum"] = mo_metrics.against_optimum(report.concat(sweep.tables), meta)
     return meta
@@ -79,8 +101,10 @@ def _pretrain_markdown(sweep: Sweep) -> str:
     if not sweep.pretrain_tables:
         return ""
     table = report.concat(sweep.pretrain_tables)
-    return ("Each module alone, acting greedily on its own Q (global test return, last epochs):\n\n"
-            + report.final_table_markdown(table))
+    return (
+        "Each module alone, acting greedily on its own Q (global test return, last epochs):\n\n"
+        + report.final_table_markdown(table)
+    )
 
 
 def progress(sweep: Sweep) -> None:
@@ -99,11 +123,13 @@ def results(sweep: Sweep) -> None:
     try:
         if sweep.plan.primary:
             meta = summary_meta(sweep)
-            sweep.table_figures[:] = draw_figures(sweep.out, report.concat(sweep.tables), sweep.spec.env,
-                                                  figure_title(meta))
+            sweep.table_figures[:] = draw_figures(
+                sweep.out, report.concat(sweep.tables), sweep.spec.env, figure_title(meta)
+            )
             for name, discounted in (("front.png", False), ("front_discounted.png", True)):
-                if sweep.front is not None and front.plot(os.path.join(sweep.out, "figures", name),
-                                                          sweep.front.record, figure_title(meta), discounted):
+                if sweep.front is not None and front.plot(
+                    os.path.join(sweep.out, "figures", name), sweep.front.record, figure_title(meta), discounted
+                ):
                     sweep.table_figures.append(os.path.join("figures", name))
     except Exception as e:  # noqa: BLE001
         sweep.fail("figures", e)
@@ -142,24 +168,31 @@ def optimum_by_setting(env: str, settings: Any, setting_params: Any, gamma: floa
 def config_record(plan: SweepPlan, summary: dict[str, Any]) -> dict[str, Any]:
     """config.json: the plan, as plain JSON (`summary` is what summary.md is redrawn from)."""
     a = plan.spec
-    return jsonable(dict(
-        command=a.command,
-        started=plan.started,
-        spec=a.record(),  # what `--resume` rebuilds the sweep from, and what a sweep into this folder must match
-        preset=dataclasses.asdict(plan.preset),
-        env=a.env,
-        module_names=plan.module_names,
-        protocol=P.protocol_record(a.env, a.episodes, a.steps_per_epoch, a.test_episodes),
-        seeds={"base_seed": a.seed, "num_seeds": a.seeds,
-               "keys": "jax.random.fold_in(PRNGKey(base_seed), seed); the same key on every setting"},
-        env_params={f"setting {k}": jsonable(p) for k, p in zip(a.settings, plan.setting_params)},
-        agents={name: dataclasses.asdict(c) for name, c in plan.configs.items()},
-        pretrain={plan.module_names[m]: dict(config=dataclasses.asdict(c), episodes=a.pretrain_episodes)
-                  for m, c in plan.pretrain_configs.items()},
-        devices=[str(d) for d in plan.devices],
-        versions={"jax": jax.__version__, "python": sys.version.split()[0]},
-        summary=summary,
-    ))
+    return jsonable(
+        dict(
+            command=a.command,
+            started=plan.started,
+            spec=a.record(),  # what `--resume` rebuilds the sweep from, and what a sweep into this folder must match
+            preset=dataclasses.asdict(plan.preset),
+            env=a.env,
+            module_names=plan.module_names,
+            protocol=P.protocol_record(a.env, a.episodes, a.steps_per_epoch, a.test_episodes),
+            seeds={
+                "base_seed": a.seed,
+                "num_seeds": a.seeds,
+                "keys": "jax.random.fold_in(PRNGKey(base_seed), seed); the same key on every setting",
+            },
+            env_params={f"setting {k}": jsonable(p) for k, p in zip(a.settings, plan.setting_params)},
+            agents={name: dataclasses.asdict(c) for name, c in plan.configs.items()},
+            pretrain={
+                plan.module_names[m]: dict(config=dataclasses.asdict(c), episodes=a.pretrain_episodes)
+                for m, c in plan.pretrain_configs.items()
+            },
+            devices=[str(d) for d in plan.devices],
+            versions={"jax": jax.__version__, "python": sys.version.split()[0]},
+            summary=summary,
+        )
+    )
 
 
 def jsonable(x: Any) -> Any:
@@ -212,8 +245,11 @@ def redraw(run_dir: str) -> str:
     table = report.read_csv(os.path.join(run_dir, "metrics.csv"))
     with open(os.path.join(run_dir, "config.json")) as f:
         meta = json.load(f)["summary"]
-    kept = [f for f in meta.get("figures", [])  # not from the table
-            if "weight_map" in f or os.path.basename(f) in ("front.png", "front_discounted.png")]
+    kept = [
+        f
+        for f in meta.get("figures", [])  # not from the table
+        if "weight_map" in f or os.path.basename(f) in ("front.png", "front_discounted.png")
+    ]
     meta["figures"] = draw_figures(run_dir, table, meta["env"], figure_title(meta)) + kept
     return write_summary(run_dir, table, meta)
 
@@ -221,8 +257,10 @@ def redraw(run_dir: str) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) != 1 or not os.path.isfile(os.path.join(argv[0], "metrics.csv")):
-        print("usage: python -m experiments.sweep.write RUN_DIR (a folder with metrics.csv and config.json)",
-              file=sys.stderr)
+        print(
+            "usage: python -m experiments.sweep.write RUN_DIR (a folder with metrics.csv and config.json)",
+            file=sys.stderr,
+        )
         return 2
     print(redraw(argv[0]))
     return 0

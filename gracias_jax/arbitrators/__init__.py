@@ -56,8 +56,9 @@ _TABLE: dict[str, Plugin] = {
 }
 
 
-def register(name: str, builder: Builder, fields: type | None = None,
-             pixel_networks: PixelNetworks | None = None) -> None:
+def register(
+    name: str, builder: Builder, fields: type | None = None, pixel_networks: PixelNetworks | None = None
+) -> None:
     """Add an arbitrator: `make_config(agent="gracias", arbitrator=name)` then trains with it.
 
     `fields`: its own settings, a frozen dataclass whose every field is `gracias_jax.fields.bounded` (checked
@@ -75,8 +76,9 @@ def names() -> tuple[str, ...]:
 
 def check_name(name: str) -> None:
     if name not in _TABLE:
-        raise ValueError(f"unknown arbitrator {name!r}; known: {', '.join(_TABLE)} "
-                         "(add one with gracias_jax.arbitrators.register).")
+        raise ValueError(
+            f"unknown arbitrator {name!r}; known: {', '.join(_TABLE)} (add one with gracias_jax.arbitrators.register)."
+        )
 
 
 def with_fields() -> dict[str, type]:
@@ -84,8 +86,14 @@ def with_fields() -> dict[str, type]:
     return {name: p.fields for name, p in _TABLE.items() if p.fields is not None}
 
 
-def make(name: str, config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any] | None = None,
-         obs_shape: tuple[int, ...] = ()) -> Arbitrator:
+def make(
+    name: str,
+    config: Any,
+    num_modules: int,
+    obs_dim: int,
+    nets: dict[str, Any] | None = None,
+    obs_shape: tuple[int, ...] = (),
+) -> Arbitrator:
     check_name(name)
     return _TABLE[name].builder(config, num_modules, obs_dim, dict(nets or {}), tuple(obs_shape))
 
@@ -95,11 +103,23 @@ def pixel_networks(name: str, cnn: PixelNets, config: Any, num_modules: int) -> 
     check_name(name)
     build = _TABLE[name].pixel_networks
     if build is None:
-        raise ValueError(f"arbitrator {name!r} has no networks for a pixel domain: register it with "
-                         "pixel_networks=f, f(cnn, config, num_modules) -> {name: flax module} "
-                         "(e.g. gracias_jax.arbitrators.ddpg.pixel_networks).")
+        raise ValueError(
+            f"arbitrator {name!r} has no networks for a pixel domain: register it with "
+            "pixel_networks=f, f(cnn, config, num_modules) -> {name: flax module} "
+            "(e.g. gracias_jax.arbitrators.ddpg.pixel_networks)."
+        )
     return build(cnn, config, num_modules)
 
 
-__all__ = ["Arbitrator", "ArbitratorMinibatch", "PixelNets", "Plugin", "register", "names", "check_name",
-           "with_fields", "make", "pixel_networks"]
+__all__ = [
+    "Arbitrator",
+    "ArbitratorMinibatch",
+    "PixelNets",
+    "Plugin",
+    "register",
+    "names",
+    "check_name",
+    "with_fields",
+    "make",
+    "pixel_networks",
+]

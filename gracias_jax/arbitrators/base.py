@@ -66,8 +66,9 @@ class Arbitrator(Protocol):
 
     def init(self, key: jax.Array) -> Any: ...
     def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array: ...
-    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[Any, jax.Array] | tuple[Any, jax.Array, jax.Array]: ...  # + td [B] when weighted
+    def update(
+        self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[Any, jax.Array] | tuple[Any, jax.Array, jax.Array]: ...  # + td [B] when weighted
 
 
 class Traits:

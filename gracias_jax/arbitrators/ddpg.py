@@ -28,7 +28,7 @@ class DDPGFields:
 def noisy_weights(w: jax.Array, key: jax.Array, epsilon: jax.Array, weight_noise: float, normalize: bool) -> jax.Array:
     """w, or w.p. epsilon w + U(-weight_noise, weight_noise)^K clipped to [0, 1] (then / sum if `normalize`)."""
     coin, u = exploration_draws(key, w.shape[-1])
-    noisy = jnp.clip(w + (2.0 * u[:w.shape[-1]] - 1.0) * weight_noise, 0.0, 1.0)
+    noisy = jnp.clip(w + (2.0 * u[: w.shape[-1]] - 1.0) * weight_noise, 0.0, 1.0)
     if normalize:
         noisy = normalize_weights(noisy)
     return jnp.where(coin < epsilon, noisy, w)
@@ -47,8 +47,9 @@ class DDPG(Traits):
         w = self.learner.weights(state.actor, obs)
         return noisy_weights(w, key, epsilon, self.weight_noise, self.learner.normalize)
 
-    def update(self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[DDPGState, jax.Array] | tuple[DDPGState, jax.Array, jax.Array]:
+    def update(
+        self, state: DDPGState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[DDPGState, jax.Array] | tuple[DDPGState, jax.Array, jax.Array]:
         """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critic's loss
         weighted and (state, loss, td [B] = y - Q(s, w))."""
         b = batch  # DDPG draws nothing when it learns
@@ -61,9 +62,19 @@ class DDPG(Traits):
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> DDPG:
     _, critic_lr, actor_lr = learning_rates(config)
     hidden = () if nets else config.arbitrator_hidden
-    learner = DDPGLearner(obs_dim, num_modules, hidden, critic_lr, config.tau, config.normalize_weights,
-                          actor_network=nets.get("actor"), critic_network=nets.get("critic"), obs_shape=obs_shape,
-                          actor_learning_rate=actor_lr, preactivation_l2=config.fields_of("ddpg").preactivation_l2)
+    learner = DDPGLearner(
+        obs_dim,
+        num_modules,
+        hidden,
+        critic_lr,
+        config.tau,
+        config.normalize_weights,
+        actor_network=nets.get("actor"),
+        critic_network=nets.get("critic"),
+        obs_shape=obs_shape,
+        actor_learning_rate=actor_lr,
+        preactivation_l2=config.fields_of("ddpg").preactivation_l2,
+    )
     return DDPG(learner, config.weight_noise)
 
 

@@ -39,19 +39,23 @@ class EqualWeights(Traits):
     def init(self, key: jax.Array) -> None:
         return None
 
-    def act(self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array,
-            preference: jax.Array | None = None) -> jax.Array:
+    def act(
+        self, state: Any, obs: jax.Array, key: jax.Array, epsilon: jax.Array, preference: jax.Array | None = None
+    ) -> jax.Array:
         if not self.uses_preference:
             return jnp.ones((self.num_modules,), jnp.float32)
         if preference is None or jnp.shape(preference) != (self.num_modules,):
             got = None if preference is None else jnp.shape(preference)
-            raise ValueError(f"equal.weights='preference' (gmq_weights) weighs the {self.num_modules} modules by the "
-                             f"env's preference (its params' weights), got {got}; "
-                             "it needs an env that declares one (deep_sea_treasure, mo:<id>).")
+            raise ValueError(
+                f"equal.weights='preference' (gmq_weights) weighs the {self.num_modules} modules by the "
+                f"env's preference (its params' weights), got {got}; "
+                "it needs an env that declares one (deep_sea_treasure, mo:<id>)."
+            )
         return jnp.asarray(preference, jnp.float32)
 
-    def update(self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[Any, jax.Array]:
+    def update(
+        self, state: Any, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[Any, jax.Array]:
         return state, jnp.zeros(())
 
 

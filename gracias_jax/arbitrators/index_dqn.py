@@ -35,8 +35,9 @@ class IndexDQN(Traits):
         random_index = jnp.floor(u[0] * k).astype(jnp.int32)
         return jax.nn.one_hot(jnp.where(coin < epsilon, random_index, jnp.argmax(q_index)), k)
 
-    def update(self, state: QState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[QState, jax.Array] | tuple[QState, jax.Array, jax.Array]:
+    def update(
+        self, state: QState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[QState, jax.Array] | tuple[QState, jax.Array, jax.Array]:
         """(state, loss); under prioritised replay (`batch.importance_weights` [B]) the loss weighted and
         (state, loss, td [B]), the index net's Double-DQN TD error on the index that acted."""
         b = batch  # Double-DQN draws nothing when it learns
@@ -50,8 +51,18 @@ class IndexDQN(Traits):
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> IndexDQN:
     hidden = () if nets else config.arbitrator_hidden
-    return IndexDQN(QLearner(1, obs_dim, num_modules, hidden, learning_rates(config)[1], config.target_update_period,
-                             network=nets.get("index"), obs_shape=obs_shape))
+    return IndexDQN(
+        QLearner(
+            1,
+            obs_dim,
+            num_modules,
+            hidden,
+            learning_rates(config)[1],
+            config.target_update_period,
+            network=nets.get("index"),
+            obs_shape=obs_shape,
+        )
+    )
 
 
 def pixel_networks(cnn: PixelNets, config: Any, num_modules: int) -> dict[str, Any]:

@@ -79,9 +79,16 @@ class SAC(Traits):
         base = self.learner
         actor, critics, k_update = init_actor_and_twins(base, key)
         log_alpha = jnp.asarray(np.log(self.initial_alpha), jnp.float32)
-        return SACState(actor, critics, critics, log_alpha, base.actor_optimizer.init(actor),
-                        base.optimizer.init(critics), base.optimizer.init(log_alpha),
-                        k_update)
+        return SACState(
+            actor,
+            critics,
+            critics,
+            log_alpha,
+            base.actor_optimizer.init(actor),
+            base.optimizer.init(critics),
+            base.optimizer.init(log_alpha),
+            k_update,
+        )
 
     def distribution(self, actor: Any, obs: Any) -> tuple[jax.Array, jax.Array]:
         """(mean, log-std clipped to [-20, 2]) of u, each [..., K]."""
@@ -100,15 +107,17 @@ class SAC(Traits):
         sampled = squash(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape))
         return jnp.where(epsilon > 0, sampled, squash(mean))
 
-    def actor_loss(self, actor: Any, critics: Any, alpha: jax.Array, obs: Any, key: jax.Array
-                   ) -> tuple[jax.Array, jax.Array]:
+    def actor_loss(
+        self, actor: Any, critics: Any, alpha: jax.Array, obs: Any, key: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
         """(mean of alpha * log pi(w | s) - min Q(s, w), log pi [B]) with w ~ pi(. | s) drawn with `key`."""
         w, log_prob = self.sample(actor, obs, key)
         q = twin_q(self.learner.critic, critics, obs, w)
         return jax.vmap(losses.sac_actor_loss, (0, 0, None))(log_prob, q, alpha).mean(), log_prob
 
-    def update(self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[SACState, jax.Array] | tuple[SACState, jax.Array, jax.Array]:
+    def update(
+        self, state: SACState, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[SACState, jax.Array] | tuple[SACState, jax.Array, jax.Array]:
         """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critics' loss
         weighted (the actor's and alpha's are not) and (state, loss, td [B]): (|y - Q_1| + |y - Q_2|) / 2
         (`losses.twin_priority_td`)."""
@@ -122,13 +131,14 @@ class SAC(Traits):
         def critic_loss(critics):
             q = twin_q(base.critic, critics, b.obs, b.weights)
             return jax.vmap(losses.sac_critic_loss, (0, 0, 0, 0, 0, None))(
-                q, b.reward, discount, q_next, next_log_prob, alpha).mean()
+                q, b.reward, discount, q_next, next_log_prob, alpha
+            ).mean()
 
         def weighted_critic_loss(critics):
             q = twin_q(base.critic, critics, b.obs, b.weights)
             target = jax.vmap(losses.sac_target, (0, 0, 0, 0, None))(b.reward, discount, q_next, next_log_prob, alpha)
             td = jax.vmap(losses.twin_critic_td)(q, target)
-            per_example = jnp.sum(td ** 2, axis=-1)  # twin_critic_loss, per example
+            per_example = jnp.sum(td**2, axis=-1)  # twin_critic_loss, per example
             return (b.importance_weights * per_example).mean(), jax.vmap(losses.twin_priority_td)(td)
 
         with jax.named_scope("sac_critic"):
@@ -159,17 +169,30 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
     if config.normalize_weights:
         raise ValueError("arbitrator 'sac' cannot normalize_weights: w / sum(w) has no density for its log pi.")
     if config.fields_of("ddpg").preactivation_l2:
-        raise ValueError("ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'sac' does "
-                         "not take it (set it to 0).")
+        raise ValueError(
+            "ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'sac' does "
+            "not take it (set it to 0)."
+        )
     if nets and "gaussian_actor" not in nets:
-        raise ValueError(f"arbitrator 'sac' with networks {sorted(nets)} also needs nets['gaussian_actor'] "
-                         "(one input -> [2K]: mean, then log-std).")
+        raise ValueError(
+            f"arbitrator 'sac' with networks {sorted(nets)} also needs nets['gaussian_actor'] "
+            "(one input -> [2K]: mean, then log-std)."
+        )
     _, critic_lr, actor_lr = learning_rates(config)
     own = config.fields_of("sac")
     target_entropy = -float(num_modules) if own.target_entropy is None else own.target_entropy
     actor = nets["gaussian_actor"] if nets else MLP(tuple(config.arbitrator_hidden), 2 * num_modules)  # mean, log-std
-    learner = DDPGLearner(obs_dim, num_modules, config.arbitrator_hidden, critic_lr, config.tau, actor_network=actor,
-                          critic_network=nets.get("critic"), obs_shape=obs_shape, actor_learning_rate=actor_lr)
+    learner = DDPGLearner(
+        obs_dim,
+        num_modules,
+        config.arbitrator_hidden,
+        critic_lr,
+        config.tau,
+        actor_network=actor,
+        critic_network=nets.get("critic"),
+        obs_shape=obs_shape,
+        actor_learning_rate=actor_lr,
+    )
     return SAC(learner, own.initial_alpha, target_entropy)
 
 

@@ -90,8 +90,16 @@ class TD3(Traits):
     def init(self, key: jax.Array) -> TD3State:
         base = self.learner
         actor, critics, k_noise = init_actor_and_twins(base, key)
-        return TD3State(actor, critics, actor, critics, base.actor_optimizer.init(actor), base.optimizer.init(critics),
-                        jnp.zeros((), jnp.int32), k_noise)
+        return TD3State(
+            actor,
+            critics,
+            actor,
+            critics,
+            base.actor_optimizer.init(actor),
+            base.optimizer.init(critics),
+            jnp.zeros((), jnp.int32),
+            k_noise,
+        )
 
     def act(self, state: TD3State, obs: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
         w = self.learner.weights(state.actor, obs)
@@ -103,16 +111,21 @@ class TD3(Traits):
         noise = self.target_noise * jax.random.normal(key, w.shape)
         return smoothed_weights(w, noise, self.noise_clip, self.learner.normalize)
 
-    def update(self, state: TD3State, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
-               ) -> tuple[TD3State, jax.Array] | tuple[TD3State, jax.Array, jax.Array]:
+    def update(
+        self, state: TD3State, batch: ArbitratorMinibatch, discount: jax.Array, key: jax.Array
+    ) -> tuple[TD3State, jax.Array] | tuple[TD3State, jax.Array, jax.Array]:
         """(state, critic loss); under prioritised replay (`batch.importance_weights` [B]) the critics' loss
         weighted (the actor's is not) and (state, loss, td [B]): (|y - Q_1| + |y - Q_2|) / 2
         (`losses.twin_priority_td`)."""
         base, b = self.learner, batch
         key, k_noise = jax.random.split(state.key)  # the carried key, not the seam's (the module docstring)
         with jax.named_scope("td3_targets"):
-            q_next = twin_q(base.critic, state.target_critics, b.next_obs,
-                            self.target_weights(state.target_actor, b.next_obs, k_noise))
+            q_next = twin_q(
+                base.critic,
+                state.target_critics,
+                b.next_obs,
+                self.target_weights(state.target_actor, b.next_obs, k_noise),
+            )
 
         def critic_loss(critics):
             q = twin_q(base.critic, critics, b.obs, b.weights)
@@ -121,7 +134,7 @@ class TD3(Traits):
         def weighted_critic_loss(critics):
             q = twin_q(base.critic, critics, b.obs, b.weights)
             td = jax.vmap(losses.twin_critic_td)(q, jax.vmap(losses.td3_target)(b.reward, discount, q_next))
-            per_example = jnp.sum(td ** 2, axis=-1)  # twin_critic_loss, per example
+            per_example = jnp.sum(td**2, axis=-1)  # twin_critic_loss, per example
             return (b.importance_weights * per_example).mean(), jax.vmap(losses.twin_priority_td)(td)
 
         with jax.named_scope("td3_critic"):
@@ -157,12 +170,23 @@ class TD3(Traits):
 
 def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> TD3:
     if config.fields_of("ddpg").preactivation_l2:
-        raise ValueError("ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'td3' does "
-                         "not take it (set it to 0).")
+        raise ValueError(
+            "ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'td3' does "
+            "not take it (set it to 0)."
+        )
     _, critic_lr, actor_lr = learning_rates(config)
     hidden = () if nets else config.arbitrator_hidden
-    learner = DDPGLearner(obs_dim, num_modules, hidden, critic_lr, config.tau, config.normalize_weights,
-                          actor_network=nets.get("actor"), critic_network=nets.get("critic"), obs_shape=obs_shape,
-                          actor_learning_rate=actor_lr)
+    learner = DDPGLearner(
+        obs_dim,
+        num_modules,
+        hidden,
+        critic_lr,
+        config.tau,
+        config.normalize_weights,
+        actor_network=nets.get("actor"),
+        critic_network=nets.get("critic"),
+        obs_shape=obs_shape,
+        actor_learning_rate=actor_lr,
+    )
     own = config.fields_of("td3")
     return TD3(learner, config.weight_noise, own.target_noise, own.noise_clip, own.policy_delay)

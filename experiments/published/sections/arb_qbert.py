@@ -129,8 +129,11 @@ def arb_qbert_table(rows: Sequence[Sequence], settings: Sequence[int], se: bool 
                 cells += [""] * len(cols)
                 continue
             spread = _mean_se if se else (lambda v: stat(v))
-            cells += [spread(finals(folder, agent, s)), spread(over_runs(folder, agent, s)),
-                      _pct(_corner(folder, agent, s))]
+            cells += [
+                spread(finals(folder, agent, s)),
+                spread(over_runs(folder, agent, s)),
+                _pct(_corner(folder, agent, s)),
+            ]
             if se:
                 for x in (_mean_w(folder, agent, s), _map_w(folder, agent, s)):
                     cells.append("" if np.all(np.isnan(x)) else " / ".join(f"{y:.2f}" for y in x))
@@ -139,8 +142,9 @@ def arb_qbert_table(rows: Sequence[Sequence], settings: Sequence[int], se: bool 
 
 
 @generator
-def arb_qbert_diff_table(rows: Sequence[Sequence], settings: Sequence[int],
-                         measures: Sequence[str] = ("final", "over_run")) -> str:
+def arb_qbert_diff_table(
+    rows: Sequence[Sequence], settings: Sequence[int], measures: Sequence[str] = ("final", "over_run")
+) -> str:
     """Rows of [label, folder_a, agent_a, folder_b, agent_b] ('{seeds}': folder_a's seed count): per measure and
     setting, a minus b, in SE of the difference, and the verdict word (above / below / within noise)."""
     names = {"final": "final", "over_run": "mean over the run"}
@@ -160,19 +164,33 @@ def arb_qbert_diff_table(rows: Sequence[Sequence], settings: Sequence[int],
 
 
 @generator
-def arb_qbert_side(folder: str, agent: str, other: str, setting: int | None = None, other_folder: str | None = None,
-                   measure: str = "final") -> str:
+def arb_qbert_side(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    other_folder: str | None = None,
+    measure: str = "final",
+) -> str:
     """'above', 'below' or 'within noise of': agent against other by the two-SE rule (experiments.verdicts)."""
-    return _compare(_values(folder, agent, setting, measure), _values(other_folder or folder, other, setting,
-                                                                      measure))[2]
+    return _compare(_values(folder, agent, setting, measure), _values(other_folder or folder, other, setting, measure))[
+        2
+    ]
 
 
 @generator
-def arb_qbert_gap(folder: str, agent: str, other: str, setting: int | None = None, other_folder: str | None = None,
-                  measure: str = "final") -> str:
+def arb_qbert_gap(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    other_folder: str | None = None,
+    measure: str = "final",
+) -> str:
     """'+7.1 (+0.6 SE)': agent's seed mean minus other's, and that in standard errors of the difference."""
-    d, ses, _ = _compare(_values(folder, agent, setting, measure),
-                         _values(other_folder or folder, other, setting, measure))
+    d, ses, _ = _compare(
+        _values(folder, agent, setting, measure), _values(other_folder or folder, other, setting, measure)
+    )
     return f"{d:+.1f} ({ses})"
 
 
@@ -190,8 +208,9 @@ def arb_qbert_repeat(folder: str, other_folder: str, setting: int | None = None,
 
 
 @generator
-def arb_qbert_against(rows: Sequence[Sequence], other: Sequence, setting: int | None = None,
-                      measure: str = "final") -> str:
+def arb_qbert_against(
+    rows: Sequence[Sequence], other: Sequence, setting: int | None = None, measure: str = "final"
+) -> str:
     """Each row ([folder, agent, label]) against one other row: 'DDPG below (-3.2 SE), TD3 below (-5.0 SE), ...'."""
     of, oa, _ = _row(other)
     b = _values(of, oa, setting, measure)
@@ -284,8 +303,10 @@ def arb_qbert_capped(folders: Sequence[str], agent: str, share: float = 0.95) ->
             at = lengths >= share * cap
             hit += int(at.sum())
             ends += list(fin[at])
-    return (f"{hit} of the {n} runs end with a mean test length of at least {share:.0%} of the {cap}-step cap "
-            f"over their last {W} epochs (their finals {num(min(ends))} to {num(max(ends))})")
+    return (
+        f"{hit} of the {n} runs end with a mean test length of at least {share:.0%} of the {cap}-step cap "
+        f"over their last {W} epochs (their finals {num(min(ends))} to {num(max(ends))})"
+    )
 
 
 @generator
@@ -381,8 +402,10 @@ def arb_qbert_steps(folder: str) -> str:
     t = table(folder)
     total = int(t["env_steps"].max())
     epochs = int(t["epoch"].max())
-    return (f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), {len(set(t['seed']))} seeds, "
-            f"{meta(folder)['test_episodes']} greedy test games per epoch")
+    return (
+        f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), {len(set(t['seed']))} seeds, "
+        f"{meta(folder)['test_episodes']} greedy test games per epoch"
+    )
 
 
 @generator
@@ -407,18 +430,22 @@ def arb_qbert_qbert_table(folder: str, random_folder: str) -> str:
     and env-steps/s; then the random policy's return (mean ± SE over its epochs)."""
     m = meta(folder)
     modules = [c[2:] for c in compare_runs.weight_columns(table(folder))]
-    lines = [f"| agent | final return | per seed | mean over the run | w over the last {W} epochs "
-             f"({', '.join(modules)}) | w at a corner | test game length | training time per run | env-steps/s |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| agent | final return | per seed | mean over the run | w over the last {W} epochs "
+        f"({', '.join(modules)}) | w at a corner | test game length | training time per run | env-steps/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for a in report.agents_of(table(folder)):
         w = _mean_w(folder, a)
         wcell = "-" if np.all(np.isnan(w)) else ", ".join(f"{x:.2f}" for x in w)
         corner = _pct(_corner(folder, a)) or "-"
         length = float(np.mean(curve(folder, a, None, "test_length")[:, -W:]))
         t = m["timing"][a]
-        lines.append(f"| {label_of(a)} | {stat(finals(folder, a))} | {stat(finals(folder, a), 'seeds')} | "
-                     f"{stat(over_runs(folder, a), 'mean')} | {wcell} | {corner} | {length:.0f} | "
-                     f"{num(t['run_s'] / t['runs'])} s | {t['steps_per_s']:,.0f} |")
+        lines.append(
+            f"| {label_of(a)} | {stat(finals(folder, a))} | {stat(finals(folder, a), 'seeds')} | "
+            f"{stat(over_runs(folder, a), 'mean')} | {wcell} | {corner} | {length:.0f} | "
+            f"{num(t['run_s'] / t['runs'])} s | {t['steps_per_s']:,.0f} |"
+        )
     lines.append(f"| random policy | {arb_qbert_random(random_folder)} (SE) | | | | | | | |")
     return "\n".join(lines)
 
@@ -439,8 +466,7 @@ def arb_qbert_learners(folder: str, random_folder: str) -> str:
 def arb_qbert_learn_margins(folder: str, random_folder: str) -> str:
     """Each agent's final return minus the random policy's, in SE of the difference: 'GRACIAS +2.3 SE, ...'."""
     rand = np.asarray(_random(random_folder)["per_epoch"], float)
-    return ", ".join(f"{label_of(a)} {report.in_ses(finals(folder, a), rand)}"
-                     for a in report.agents_of(table(folder)))
+    return ", ".join(f"{label_of(a)} {report.in_ses(finals(folder, a), rand)}" for a in report.agents_of(table(folder)))
 
 
 @generator
@@ -458,8 +484,10 @@ def arb_qbert_seeds_above(folder: str, random_folder: str) -> str:
             if not fine:
                 se = row.std(ddof=1) / np.sqrt(row.size)
                 z = (row.mean() - threshold) / se
-                bad.append(f"{label_of(a)}'s seed {seed} ({num(row.mean())} ± {num(se)}, mean ± SE of its window: "
-                           f"{abs(z):.1f} SE {'above' if z >= 0 else 'below'} {num(threshold)})")
+                bad.append(
+                    f"{label_of(a)}'s seed {seed} ({num(row.mean())} ± {num(se)}, mean ± SE of its window: "
+                    f"{abs(z):.1f} SE {'above' if z >= 0 else 'below'} {num(threshold)})"
+                )
     if not bad:
         return "every seed of every agent is above it"
     return (f"every seed of {_and(good)} is above it; " if good else "") + _and(bad) + " is not"
@@ -475,8 +503,9 @@ def arb_qbert_low_epochs(folder: str, agent: str, seed: int, at_most: float) -> 
 @generator
 def arb_qbert_trends(folder: str, setting: int | None = None) -> str:
     """Each agent's trend word (verdicts.trend): 'GRACIAS still rising, GM-Q flat, ...'."""
-    return ", ".join(f"{label_of(a)} {verdicts.trend(curve(folder, a, setting))}"
-                     for a in report.agents_of(table(folder)))
+    return ", ".join(
+        f"{label_of(a)} {verdicts.trend(curve(folder, a, setting))}" for a in report.agents_of(table(folder))
+    )
 
 
 @generator
@@ -511,8 +540,10 @@ def arb_qbert_w_range(folder: str, agent: str, setting: int | None = None) -> st
 def arb_qbert_train_total(folder: str) -> str:
     """'12 runs, 16,978 s of training in all': the runs and the sum of their training times (config.json)."""
     timing = meta(folder)["timing"]
-    return (f"{sum(t['runs'] for t in timing.values())} runs, "
-            f"{sum(t['run_s'] for t in timing.values()):,.0f} s of training in all")
+    return (
+        f"{sum(t['runs'] for t in timing.values())} runs, "
+        f"{sum(t['run_s'] for t in timing.values()):,.0f} s of training in all"
+    )
 
 
 @generator

@@ -131,8 +131,14 @@ def over_run(folder: str, agent: str, setting: int | None = None, how: str = "pm
 
 
 @generator
-def se_apart(folder: str, agent: str, other: str, setting: int | None = None, measure: str = "final",
-             other_folder: str | None = None) -> str:
+def se_apart(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+) -> str:
     """'+4.1 SE': agent minus other, in standard errors of the difference (ddof=1), as the claims' rule."""
     pick = finals if measure == "final" else over_runs
     return report.in_ses(pick(folder, agent, setting), pick(other_folder or folder, other, setting))
@@ -203,8 +209,13 @@ def started(folder: str) -> str:
 
 
 @generator
-def final_table(folder: str, agents: Sequence[str] | None = None, settings: Sequence[int] | None = None,
-                measure: str = "final", bold_best: bool = False) -> str:
+def final_table(
+    folder: str,
+    agents: Sequence[str] | None = None,
+    settings: Sequence[int] | None = None,
+    measure: str = "final",
+    bold_best: bool = False,
+) -> str:
     """Agents x settings: mean ± sd (ddof=1) over seeds of the final return ('final') or of the mean over the
     run ('over_run'); `bold_best` marks each setting's highest mean."""
     t = table(folder)
@@ -234,9 +245,13 @@ def run_facts(folder: str) -> str:
         parts.append(f"{wall_s(folder)} s wall")
     timing = m.get("timing") or {}
     if timing:
-        parts.append("training " + ", ".join(
-            f"{label_of(a)} {t['run_s']:,.0f} s ({t['runs']} runs, {t['steps_per_s']:,.0f} env-steps/s)"
-            for a, t in timing.items()))
+        parts.append(
+            "training "
+            + ", ".join(
+                f"{label_of(a)} {t['run_s']:,.0f} s ({t['runs']} runs, {t['steps_per_s']:,.0f} env-steps/s)"
+                for a, t in timing.items()
+            )
+        )
     return f"`{folder}`: " + "; ".join(parts) + "."
 
 

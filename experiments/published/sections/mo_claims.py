@@ -72,7 +72,7 @@ def _discounted_front(gamma: float) -> np.ndarray:
     objective's -1 a step sums to -(1 - gamma^t) / (1 - gamma)."""
     front = _true_front()
     steps = -front[:, 1]
-    vectors = np.stack([gamma ** (steps - 1) * front[:, 0], -(1 - gamma ** steps) / (1 - gamma)], axis=1)
+    vectors = np.stack([gamma ** (steps - 1) * front[:, 0], -(1 - gamma**steps) / (1 - gamma)], axis=1)
     keep = set()
     for w in np.linspace(0.0, 1.0, 10_001):  # every preference (w, 1 - w), finely
         keep.add(int(np.argmax(vectors @ np.array([w, 1 - w]))))
@@ -87,8 +87,11 @@ def _point_label(point: Sequence[float] | None, folder: str) -> str:
     hit = np.nonzero(np.all(np.abs(front - np.asarray(point)) < TOL, axis=1))[0]
     if len(hit):
         return num(front[hit[0], 0])
-    return "none" if abs(point[0]) < TOL and point[1] <= -config(folder)["env_params"]["setting 1"][
-        "max_steps_in_episode"] + TOL else "off"
+    return (
+        "none"
+        if abs(point[0]) < TOL and point[1] <= -config(folder)["env_params"]["setting 1"]["max_steps_in_episode"] + TOL
+        else "off"
+    )
 
 
 def _points(folder: str, agent: str) -> list[list[Any]]:
@@ -129,7 +132,7 @@ def mo_claims_discounted(what: str, folders: Sequence[str] = (FRONT,), weights: 
     if what == "hypervolume":
         return num(hypervolume(kept, np.asarray(_front()["reference_point"], float)))
     steps = -front[:, 1]
-    discounted = (gamma ** (steps - 1) * front[:, 0]) * weights[0] - (1 - gamma ** steps) / (1 - gamma) * weights[1]
+    discounted = (gamma ** (steps - 1) * front[:, 0]) * weights[0] - (1 - gamma**steps) / (1 - gamma) * weights[1]
     best = front[int(np.argmax(discounted))]
     if what == "best":
         return num(best[0])
@@ -200,7 +203,7 @@ def _column(folder: str, agent: str, spec: str) -> tuple[str, str]:
         lengths = curve(folder, agent, column="test_length")
         if np.all(lengths == lengths.flat[0]):
             return "test game length", f"{lengths.flat[0]:.0f} in every epoch"
-        return "test game length (final window, per seed)", _range(lengths[:, -report.FINAL_WINDOW:].mean(axis=1), 0)
+        return "test game length (final window, per seed)", _range(lengths[:, -report.FINAL_WINDOW :].mean(axis=1), 0)
     if key == "train_last":
         return "training return, last epoch", _range(curve(folder, agent, column="train_return")[:, -1])
     if key == "train_length_last":
@@ -247,8 +250,12 @@ def mo_claims_at_optimum(folder: str, setting: int = 1) -> str:
 def mo_claims_kept_optimum(folder: str, setting: int = 1) -> str:
     """How many runs hold the optimum in every epoch of their final window."""
     opt = _optimum(folder, setting)
-    return str(sum(int(np.sum(np.all(np.abs(curve(folder, a, setting)[:, -report.FINAL_WINDOW:] - opt) < TOL, axis=1)))
-                   for a in _agents(folder)))
+    return str(
+        sum(
+            int(np.sum(np.all(np.abs(curve(folder, a, setting)[:, -report.FINAL_WINDOW :] - opt) < TOL, axis=1)))
+            for a in _agents(folder)
+        )
+    )
 
 
 @generator
@@ -279,20 +286,20 @@ def mo_claims_epochs_equal(folder: str, agent: str, column: str, value: float, l
 @generator
 def mo_claims_window_range(folder: str, agent: str, column: str, digits: int = 0, setting: int | None = None) -> str:
     """The range over seeds of a column's mean over the final window (e.g. the greedy games' lengths)."""
-    values = curve(folder, agent, setting, column=column)[:, -report.FINAL_WINDOW:].mean(axis=1)
+    values = curve(folder, agent, setting, column=column)[:, -report.FINAL_WINDOW :].mean(axis=1)
     return _range(values, digits)
 
 
 @generator
 def mo_claims_window_max(folder: str, agents: Sequence[str], column: str, digits: int = 0) -> str:
     """The highest epoch value of a column over the final window, over the named agents and their seeds."""
-    return num(max(float(curve(folder, a, column=column)[:, -report.FINAL_WINDOW:].max()) for a in agents), digits)
+    return num(max(float(curve(folder, a, column=column)[:, -report.FINAL_WINDOW :].max()) for a in agents), digits)
 
 
 @generator
 def mo_claims_window_mean(folder: str, agent: str, column: str, setting: int | None = None, digits: int = 0) -> str:
     """A column's mean over the final window and the seeds (e.g. GM-Q's test episode length)."""
-    return num(float(curve(folder, agent, setting, column=column)[:, -report.FINAL_WINDOW:].mean()), digits)
+    return num(float(curve(folder, agent, setting, column=column)[:, -report.FINAL_WINDOW :].mean()), digits)
 
 
 @generator
@@ -313,7 +320,8 @@ def mo_claims_off_mode(folder: str, column: str = "test_return") -> str:
     shown = ", ".join(f"{label_of(a)} {n}" for a, n in per.items())
     where = {bool(x) for x in values[off] < mode}
     side = {frozenset([True]): ", every one below it", frozenset([False]): ", every one above it"}.get(
-        frozenset(where), ", on both sides of it" if where else "")
+        frozenset(where), ", on both sides of it" if where else ""
+    )
     return f"{int(off.sum())} of {len(values)}" + (f" ({shown}{side})" if shown else "")
 
 
@@ -325,8 +333,14 @@ def mo_claims_last_epoch_range(folder: str, column: str = "train_return", digits
 
 
 @generator
-def mo_claims_side(folder: str, agent: str, other: str, setting: int | None = None, measure: str = "final",
-                   other_folder: str | None = None) -> str:
+def mo_claims_side(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+) -> str:
     """'above', 'below' or 'within noise of' (experiments.verdicts.side) for agent against other."""
     pick = finals if measure == "final" else over_runs
     s = verdicts.side(pick(folder, agent, setting), pick(other_folder or folder, other, setting))
@@ -358,8 +372,11 @@ def mo_claims_front_reference(folder: str = FRONT) -> str:
 def mo_claims_front_table(rows: Sequence[Any]) -> str:
     """Per [folder, agent, label]: hypervolume mean ± sd over seeds, share of the true front's, the treasures
     its final policies take, those off the discounted front of its training discount, and runs with none."""
-    lines = ["| agent | hypervolume (mean ± sd over seeds) | share of the true front's | treasures its policies take "
-             "| of them, off the discounted front | runs that take none |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| agent | hypervolume (mean ± sd over seeds) | share of the true front's | treasures its policies take "
+        "| of them, off the discounted front | runs that take none |",
+        "|---|---|---|---|---|---|",
+    ]
     for folder, agent, label in rows:
         hv = _hypervolumes(folder, agent)
         true = hypervolume(_true_front(folder), np.asarray(_front(folder)["reference_point"], float))
@@ -369,9 +386,11 @@ def mo_claims_front_table(rows: Sequence[Any]) -> str:
         taken = sorted({float(x) for x in labels if x != "none"})
         kept = set(_discounted_front(_gamma([folder]))[:, 0].round(1))
         beyond = [t for t in taken if round(t, 1) not in kept]
-        lines.append(f"| {label or label_of(agent)} | {stat(hv)} | {hv.mean() / true:.0%} | "
-                     f"{_treasures(taken) or 'none'} | {_treasures(beyond) or 'none'} | "
-                     f"{labels.count('none')} of {len(labels)} |")
+        lines.append(
+            f"| {label or label_of(agent)} | {stat(hv)} | {hv.mean() / true:.0%} | "
+            f"{_treasures(taken) or 'none'} | {_treasures(beyond) or 'none'} | "
+            f"{labels.count('none')} of {len(labels)} |"
+        )
     return "\n".join(lines)
 
 
@@ -389,7 +408,8 @@ def mo_claims_front_rising(folder: str) -> str:
     counts = {a: sum(_trend(curve(folder, a, k)) == "still rising" for k in settings) for a in _agents(folder)}
     order = sorted(counts, key=lambda a: -counts[a])
     return f"{label_of(order[0])} {counts[order[0]]} of {len(settings)}, " + ", ".join(
-        f"{label_of(a)} {counts[a]}" for a in order[1:])
+        f"{label_of(a)} {counts[a]}" for a in order[1:]
+    )
 
 
 @generator
@@ -430,8 +450,11 @@ def mo_claims_setting_verdicts(folder: str, key: str, agent: str = "gracias") ->
 def mo_claims_ses(folder: str, key: str, agent: str = "gracias", settings: Sequence[int] | None = None) -> str:
     """The range of a claim's margins in SE over the named settings ('+2.2 to +6.4 SE'; one: '+1.2 SE')."""
     c = _claim(folder, key, agent)
-    values = [float(m.split(" SE")[0]) for k, m in zip(c.settings, c.margins)
-              if (settings is None or k in settings) and m != "best"]
+    values = [
+        float(m.split(" SE")[0])
+        for k, m in zip(c.settings, c.margins)
+        if (settings is None or k in settings) and m != "best"
+    ]
     lo, hi = min(values), max(values)
     return f"{lo:+.1f} SE" if lo == hi else f"{lo:+.1f} to {hi:+.1f} SE"
 

@@ -38,16 +38,18 @@ def mo_d_protocol(folder: str) -> str:
     agent = next(iter(c["agents"].values()))
     total = c["protocol"]["num_epochs"] * c["protocol"]["train_steps_per_epoch"]
     share = agent["epsilon_decay_steps"] / total
-    return (f"discount {domain['module_gamma']:g} (`module_gamma`) and {domain['arbitrator_gamma']:g} "
-            f"(`arbitrator_gamma`); epsilon from {agent['epsilon_start']:g} to {agent['epsilon_end']:g} over the first "
-            f"{agent['epsilon_decay_steps']:,} of {total:,} training env steps per run ({share:.0%})")
+    return (
+        f"discount {domain['module_gamma']:g} (`module_gamma`) and {domain['arbitrator_gamma']:g} "
+        f"(`arbitrator_gamma`); epsilon from {agent['epsilon_start']:g} to {agent['epsilon_end']:g} over the first "
+        f"{agent['epsilon_decay_steps']:,} of {total:,} training env steps per run ({share:.0%})"
+    )
 
 
 @generator
 def mo_d_optimum(folder: str, discounted: bool = True) -> str:
     """The optimum of the global reward the run records, at its training discount or undiscounted."""
     m = meta(folder)
-    value = (m["optimum_discounted"] if discounted else m["optimum"])
+    value = m["optimum_discounted"] if discounted else m["optimum"]
     (only,) = value.values()
     return f"{only:.4g}"
 
@@ -59,19 +61,23 @@ def mo_d_optimum_table(folder: str) -> str:
     m = meta(folder)
     (best_d,) = m["optimum_discounted"].values()
     best = next(iter((m.get("optimum") or {}).values()), None)  # None: no undiscounted front known (MO-Gymnasium's)
-    objectives = [c[len("test_dvec_"):] for c in table(folder) if c.startswith("test_dvec_")]
+    objectives = [c[len("test_dvec_") :] for c in table(folder) if c.startswith("test_dvec_")]
     gamma = m["discount"]
     shown = f"share of {best:.4g}" if best is not None else "no undiscounted optimum known"
-    lines = [f"| agent | final, discounted (share of {best_d:.4g}) | final, undiscounted ({shown}) | "
-             f"discounted vector return ({', '.join(objectives)}) | discounted curve, last half | seeds diverged |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        f"| agent | final, discounted (share of {best_d:.4g}) | final, undiscounted ({shown}) | "
+        f"discounted vector return ({', '.join(objectives)}) | discounted curve, last half | seeds diverged |",
+        "|---|---|---|---|---|---|",
+    ]
     for a in report.agents_of(table(folder)):
         d, u = _final(folder, a, "test_dreturn"), _final(folder, a, "test_return")
         share = lambda x, b: f" ({x.mean() / b:.0%})" if x.size and b and b > 0 and x.mean() > 0 else ""  # noqa: E731
         vec = ", ".join(num(float(_final(folder, a, f"test_dvec_{o}").mean()), 2) for o in objectives)
         curves = report.curves(table(folder), a, _setting(folder, None), "test_dreturn")[1]
-        lines.append(f"| {label_of(a)} | {stat(d, 'pm', 2)}{share(d, best_d)} | {stat(u)}{share(u, best)} | ({vec}) | "
-                     f"{verdicts.trend(curves)} | {_diverged(folder, a)} |")
+        lines.append(
+            f"| {label_of(a)} | {stat(d, 'pm', 2)}{share(d, best_d)} | {stat(u)}{share(u, best)} | ({vec}) | "
+            f"{verdicts.trend(curves)} | {_diverged(folder, a)} |"
+        )
     return "\n".join(lines) + f"\n\n(gamma {gamma:g}; mean ± sd over the seeds that did not diverge.)"
 
 
@@ -85,7 +91,9 @@ def mo_d_ranking(folder: str, column: str = "test_dreturn") -> str:
     for a, v in samples.items():
         if a == top:
             continue
-        where = {1: "above", -1: "below", 0: "within noise of", None: "(one seed) beside"}[verdicts.side(v, samples[top])]
+        where = {1: "above", -1: "below", 0: "within noise of", None: "(one seed) beside"}[
+            verdicts.side(v, samples[top])
+        ]
         others.append(f"{label_of(a)} {where} it")
     return f"{label_of(top)} {word}; " + ", ".join(others)
 
@@ -133,19 +141,30 @@ def _cell(values: list, digits: int = 2, share_of: float | None = None) -> str:
 def mo_d_front_table(folders: Sequence[str], labels: Sequence[str]) -> str:
     """Per folder and agent: hypervolume (share of the true front's), EUM and MUL of each seed's points over the
     preferences, at the training discount and undiscounted, mean ± sd over seeds; first the true front's own."""
-    lines = ["| agent | HV, discounted | EUM, discounted | MUL, discounted | HV, undiscounted | EUM, undiscounted | "
-             "MUL, undiscounted |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| agent | HV, discounted | EUM, discounted | MUL, discounted | HV, undiscounted | EUM, undiscounted | "
+        "MUL, undiscounted |",
+        "|---|---|---|---|---|---|---|",
+    ]
     true = _scores(folders[0])["true"]
-    lines.append("| the true front | " + " | ".join(
-        num(true[kind][m], 2) for kind in ("discounted", "undiscounted") for m in ("hypervolume", "eum", "mul")) + " |")
+    lines.append(
+        "| the true front | "
+        + " | ".join(
+            num(true[kind][m], 2) for kind in ("discounted", "undiscounted") for m in ("hypervolume", "eum", "mul")
+        )
+        + " |"
+    )
     for folder, label in zip(folders, labels):
         numbers = _scores(folder)
         for a in numbers["discounted"]:
             cells = []
             for kind in ("discounted", "undiscounted"):
                 per_seed = numbers[kind][a]
-                cells += [_cell([s["hypervolume"] for s in per_seed], share_of=numbers["true"][kind]["hypervolume"]),
-                          _cell([s["eum"] for s in per_seed]), _cell([s["mul"] for s in per_seed])]
+                cells += [
+                    _cell([s["hypervolume"] for s in per_seed], share_of=numbers["true"][kind]["hypervolume"]),
+                    _cell([s["eum"] for s in per_seed]),
+                    _cell([s["mul"] for s in per_seed]),
+                ]
             lines.append(f"| {label_of(a)}{label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -156,8 +175,10 @@ def mo_d_front_facts(folder: str) -> str:
     f = meta(folder)["front"]
     prefs = list(f["preferences"].values())
     show = lambda p: "(" + ", ".join(f"{x:g}" for x in p) + ")"  # noqa: E731
-    return (f"{len(prefs)} preferences from {show(prefs[0])} to {show(prefs[-1])}; hypervolume reference point "
-            f"{show(f['reference_point'])}; EUM and MUL over {f['numbers']['weights']}")
+    return (
+        f"{len(prefs)} preferences from {show(prefs[0])} to {show(prefs[-1])}; hypervolume reference point "
+        f"{show(f['reference_point'])}; EUM and MUL over {f['numbers']['weights']}"
+    )
 
 
 @generator
@@ -180,15 +201,22 @@ def mo_d_protocol_all(folders: Sequence[str]) -> str:
         c = config(folder)
         agent = next(iter(c["agents"].values()))
         total = c["protocol"]["num_epochs"] * c["protocol"]["train_steps_per_epoch"]
-        seen[folder] = (c["protocol"]["domain_config"]["module_gamma"], c["protocol"]["domain_config"]["arbitrator_gamma"],
-                        agent["epsilon_start"], agent["epsilon_end"], round(agent["epsilon_decay_steps"] / total, 6))
+        seen[folder] = (
+            c["protocol"]["domain_config"]["module_gamma"],
+            c["protocol"]["domain_config"]["arbitrator_gamma"],
+            agent["epsilon_start"],
+            agent["epsilon_end"],
+            round(agent["epsilon_decay_steps"] / total, 6),
+        )
     first = next(iter(seen.values()))
     for folder, value in seen.items():
         if value != first:
             raise ValueError(f"{folder} trained with {value}, {folders[0]} with {first}: say them apart")
     module, arbitrator, start, end, share = first
-    return (f"discount {module:g} (`module_gamma`) and {arbitrator:g} (`arbitrator_gamma`); epsilon from {start:g} "
-            f"to {end:g} over the first {share:.0%} of each run's training env steps")
+    return (
+        f"discount {module:g} (`module_gamma`) and {arbitrator:g} (`arbitrator_gamma`); epsilon from {start:g} "
+        f"to {end:g} over the first {share:.0%} of each run's training env steps"
+    )
 
 
 @generator

@@ -50,8 +50,11 @@ def readme_deviations_default_episodes(env: str = "racetrack") -> str:
     protocol = presets.protocol(env)
     quick, full = protocol.quick_episodes, protocol.episodes
     share = Fraction(quick, full)
-    words = (f"a {_FRACTION_WORDS[share.denominator]}" if share.numerator == 1 and share.denominator in _FRACTION_WORDS
-             else f"{share.numerator}/{share.denominator}")
+    words = (
+        f"a {_FRACTION_WORDS[share.denominator]}"
+        if share.numerator == 1 and share.denominator in _FRACTION_WORDS
+        else f"{share.numerator}/{share.denominator}"
+    )
     whose = "the paper's" if protocol.from_paper else "the domain's full"
     return f"{quick} episodes each: {words} of {whose} budget"
 
@@ -92,9 +95,18 @@ def _solo() -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
         if policy:
             heuristics.setdefault(policy.group(1), dict(food=float(cells[6]), length=float(cells[7])))
             continue
-        pending.append(dict(variant=cells[0], module=cells[1], seed=int(cells[2]), toward=float(cells[3]),
-                            actions=int(cells[4]), dead=tuple(int(x) for x in cells[5].rstrip("%").split("%/")),
-                            food=float(cells[6]), length=float(cells[7])))
+        pending.append(
+            dict(
+                variant=cells[0],
+                module=cells[1],
+                seed=int(cells[2]),
+                toward=float(cells[3]),
+                actions=int(cells[4]),
+                dead=tuple(int(x) for x in cells[5].rstrip("%").split("%/")),
+                food=float(cells[6]),
+                length=float(cells[7]),
+            )
+        )
     return runs, heuristics
 
 
@@ -105,8 +117,9 @@ def _solo_run(variant: str, module: str, steps: str = "100k", nth: int = 0) -> d
     return found[nth]
 
 
-def _values(variant: str, module: str, column: str, steps: str = "100k", layers: Sequence[int] | None = None,
-            nth: int = 0) -> np.ndarray:
+def _values(
+    variant: str, module: str, column: str, steps: str = "100k", layers: Sequence[int] | None = None, nth: int = 0
+) -> np.ndarray:
     rows = _solo_run(variant, module, steps, nth)["rows"]
     if column == "dead":
         return np.array([r["dead"][i - 1] for r in rows for i in (layers or (1, 2, 3))], float)
@@ -133,14 +146,23 @@ def _fmt(values: np.ndarray, column: str, how: str) -> str:
 def _fails(variant: str, module: str, steps: str = "100k") -> dict[str, np.ndarray]:
     """Per column of the bar: which seeds fall short of it."""
     if module == "collect_food":
-        return dict(toward=_values(variant, module, "toward", steps) < TOWARD_BAR,
-                    food=_values(variant, module, "food", steps) < HEURISTIC_SHARE * _heuristic("closest_food", "food"))
+        return dict(
+            toward=_values(variant, module, "toward", steps) < TOWARD_BAR,
+            food=_values(variant, module, "food", steps) < HEURISTIC_SHARE * _heuristic("closest_food", "food"),
+        )
     return dict(length=_values(variant, module, "length", steps) < HEURISTIC_SHARE * _heuristic("flee", "length"))
 
 
 @generator
-def readme_deviations_solo(variant: str, module: str, column: str, how: str = "seeds", steps: str = "100k",
-                           layers: Sequence[int] | None = None, nth: int = 0) -> str:
+def readme_deviations_solo(
+    variant: str,
+    module: str,
+    column: str,
+    how: str = "seeds",
+    steps: str = "100k",
+    layers: Sequence[int] | None = None,
+    nth: int = 0,
+) -> str:
     """One column of a solo-module run, per seed ('seeds'), or its 'range' / 'min' / 'max' / 'mean'."""
     if column not in _COLUMNS:
         raise ValueError(f"column {column!r}: one of {_COLUMNS}")
@@ -172,13 +194,18 @@ def readme_deviations_solo_table(variants: Sequence[str] = _VARIANTS, steps: str
         shown = [num(v, _DIGITS[column]) for v in values]
         return ", ".join(f"**{v}**" if s else v for v, s in zip(shown, short))
 
-    lines = ["| module rate | CollectFood: greedy = toward food | CollectFood: food per step | AvoidPredator: mean "
-             "episode length | dead ReLUs (CollectFood), layers 1 / 2 / 3 |", "|---|---|---|---|---|"]
+    lines = [
+        "| module rate | CollectFood: greedy = toward food | CollectFood: food per step | AvoidPredator: mean "
+        "episode length | dead ReLUs (CollectFood), layers 1 / 2 / 3 |",
+        "|---|---|---|---|---|",
+    ]
     for v in variants:
         dead = " / ".join(_fmt(_values(v, "collect_food", "dead", steps, [i]), "dead", "range") for i in (1, 2, 3))
-        lines.append(f"| {_LABELS.get(v, v)} | {cells(v, 'collect_food', 'toward')} "
-                     f"| {cells(v, 'collect_food', 'food')} "
-                     f"| {cells(v, 'avoid_predator', 'length')} | {dead} |")
+        lines.append(
+            f"| {_LABELS.get(v, v)} | {cells(v, 'collect_food', 'toward')} "
+            f"| {cells(v, 'collect_food', 'food')} "
+            f"| {cells(v, 'avoid_predator', 'length')} | {dead} |"
+        )
     return "\n".join(lines)
 
 
@@ -218,8 +245,11 @@ def readme_deviations_solo_rerun(variant: str, module: str, steps: str = "100k")
 @generator
 def readme_deviations_heuristic_table() -> str:
     """The solo-module file's heuristic policies: food per step and mean episode length."""
-    names = {"random": "random", "flee": "flee (greedy away from the predator)",
-             "closest_food": "closest food (greedy)"}
+    names = {
+        "random": "random",
+        "flee": "flee (greedy away from the predator)",
+        "closest_food": "closest food (greedy)",
+    }
     lines = ["| policy | food per step | mean episode length |", "|---|---|---|"]
     for key, name in names.items():
         lines.append(f"| {name} | {num(_heuristic(key, 'food'), 3)} | {num(_heuristic(key, 'length'), 0)} |")
@@ -259,7 +289,7 @@ def readme_deviations_pairs(pairs: Sequence[Sequence[str]], agent: str = "gracia
 
 def _corner(folder: str, agent: str, setting: int) -> float:
     _, c = report.curves(table(folder), agent, setting, "w_corner")
-    return float(np.nanmean(np.nanmean(c[:, -report.FINAL_WINDOW:], axis=1)))
+    return float(np.nanmean(np.nanmean(c[:, -report.FINAL_WINDOW :], axis=1)))
 
 
 @generator
@@ -272,16 +302,24 @@ def readme_deviations_corner_range(folders: Sequence[str], agent: str = "gracias
 @generator
 def readme_deviations_mean_w_off(folders: Sequence[str], agent: str = "gracias_sac") -> str:
     """The largest |mean greedy w - 0.5| over modules, settings and folders (last 15 epochs, mean over seeds)."""
-    off = [np.nanmax(np.abs(compare_runs.mean_weights(table(f), agent, s) - 0.5))
-           for f in folders for s in report.settings_of(table(f))]
+    off = [
+        np.nanmax(np.abs(compare_runs.mean_weights(table(f), agent, s) - 0.5))
+        for f in folders
+        for s in report.settings_of(table(f))
+    ]
     return f"{max(off):.2f}"
 
 
 @generator
 def readme_deviations_map_range(folders: Sequence[str], agent: str = "gracias_sac") -> str:
     """'0.13-0.25': the weight maps' visit-weighted |w - 0.5| per module, over settings and folders."""
-    values = np.concatenate([compare_runs.map_distance(os.path.join(RESULTS, f), agent, s)
-                             for f in folders for s in report.settings_of(table(f))])
+    values = np.concatenate(
+        [
+            compare_runs.map_distance(os.path.join(RESULTS, f), agent, s)
+            for f in folders
+            for s in report.settings_of(table(f))
+        ]
+    )
     return f"{np.nanmin(values):.2f}-{np.nanmax(values):.2f}"
 
 
@@ -351,8 +389,13 @@ def readme_deviations_random_return(folder: str = "qbert-ram-random") -> str:
 def _gammas(folder: str) -> set[float]:
     c = config(folder)
     per_agent = c.get("agents") if isinstance(c.get("agents"), dict) else c.get("config") or {}
-    return {float(v[k]) for v in per_agent.values() if isinstance(v, dict)
-            for k in ("module_gamma", "arbitrator_gamma") if k in v}
+    return {
+        float(v[k])
+        for v in per_agent.values()
+        if isinstance(v, dict)
+        for k in ("module_gamma", "arbitrator_gamma")
+        if k in v
+    }
 
 
 @generator

@@ -81,15 +81,16 @@ def _one_setting(folder: str, setting: int | None) -> int:
     return settings[0]
 
 
-def _values(folder: str, agent: str, setting: int | None = None, measure: str = "final",
-            epochs: int | None = None) -> np.ndarray:
+def _values(
+    folder: str, agent: str, setting: int | None = None, measure: str = "final", epochs: int | None = None
+) -> np.ndarray:
     """Per seed: 'final' (mean over the last FINAL_WINDOW epochs) or 'over_run' (mean over all), of the first
     `epochs` epochs when given."""
     c = curve(folder, agent, _one_setting(folder, setting))
     if epochs is not None:
         c = c[:, :epochs]
     if measure == "final":
-        return c[:, -min(report.FINAL_WINDOW, c.shape[1]):].mean(axis=1)
+        return c[:, -min(report.FINAL_WINDOW, c.shape[1]) :].mean(axis=1)
     if measure == "over_run":
         return c.mean(axis=1)
     raise ValueError(f"measure {measure!r}: final or over_run")
@@ -184,8 +185,12 @@ def vector_a_learns_all(folder: str, random_folder: str) -> str:
     ok = [a for a in agents if verdicts.learns(_values(folder, a), random)]
     if len(ok) == len(agents):
         return "every agent learns (its final return above the random policy's)"
-    return ("learns: " + (", ".join(label_of(a) for a in ok) or "none") + "; not shown to learn: "
-            + ", ".join(label_of(a) for a in agents if a not in ok))
+    return (
+        "learns: "
+        + (", ".join(label_of(a) for a in ok) or "none")
+        + "; not shown to learn: "
+        + ", ".join(label_of(a) for a in agents if a not in ok)
+    )
 
 
 @generator
@@ -221,8 +226,15 @@ def vector_a_pair_folders(folders_a: Sequence[str], folders_b: Sequence[str], ag
 
 
 @generator
-def vector_a_side(folder: str, agent: str, other: str, setting: int | None = None, measure: str = "final",
-                  other_folder: str | None = None, epochs: int | None = None) -> str:
+def vector_a_side(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+    epochs: int | None = None,
+) -> str:
     """'above', 'below' or 'within noise of': agent against other by the two-SE rule (experiments.verdicts)."""
     a = _values(folder, agent, setting, measure, epochs)
     b = _values(other_folder or folder, other, setting, measure, epochs)
@@ -244,8 +256,16 @@ def vector_a_side_all(folders: Sequence[str], agent: str, measures: Sequence[str
 
 
 @generator
-def vector_a_diff(folder: str, agent: str, other: str, setting: int | None = None, measure: str = "final",
-                  other_folder: str | None = None, epochs: int | None = None, digits: int = 0) -> str:
+def vector_a_diff(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+    epochs: int | None = None,
+    digits: int = 0,
+) -> str:
     """The difference of the seed means, agent minus other."""
     a = _values(folder, agent, setting, measure, epochs)
     b = _values(other_folder or folder, other, setting, measure, epochs)
@@ -253,8 +273,15 @@ def vector_a_diff(folder: str, agent: str, other: str, setting: int | None = Non
 
 
 @generator
-def vector_a_se(folder: str, agent: str, other: str, setting: int | None = None, measure: str = "final",
-                other_folder: str | None = None, epochs: int | None = None) -> str:
+def vector_a_se(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+    epochs: int | None = None,
+) -> str:
     """'+4.1 SE': the difference in standard errors of the difference."""
     a = _values(folder, agent, setting, measure, epochs)
     b = _values(other_folder or folder, other, setting, measure, epochs)
@@ -299,8 +326,12 @@ def vector_a_first_pass(folder: str, threshold: float, agents: Sequence[str] | N
     agents = list(agents or _agents(folder))
     settings = _settings(folder)
     w = report.FINAL_WINDOW
-    lines = [f"| first epoch the {w}-epoch running mean passes {threshold:g} | "
-             + " | ".join(f"setting {s}" for s in settings) + " |", "|---|" + "---|" * len(settings)]
+    lines = [
+        f"| first epoch the {w}-epoch running mean passes {threshold:g} | "
+        + " | ".join(f"setting {s}" for s in settings)
+        + " |",
+        "|---|" + "---|" * len(settings),
+    ]
     for a in agents:
         cells = []
         for s in settings:
@@ -320,8 +351,10 @@ def vector_a_worst_seed(folder: str, agent: str, setting: int | None = None) -> 
     final = c[:, -w:].mean(axis=1)
     i = int(np.argmin(final))
     seed = int(np.unique(table(folder)["seed"])[i])
-    return (f"seed {seed}: {num(float(final[i]))} over the last {w} epochs, "
-            f"{num(float(c[i, -2 * w:-w].mean()))} over the {w} before them")
+    return (
+        f"seed {seed}: {num(float(final[i]))} over the last {w} epochs, "
+        f"{num(float(c[i, -2 * w : -w].mean()))} over the {w} before them"
+    )
 
 
 @generator
@@ -346,7 +379,7 @@ def _blocks(folder: str, agent: str, block: int, setting: int | None = None, epo
 def _corner(folder: str, agent: str, first: int | None = None) -> np.ndarray:
     """Per seed: the mean of w_corner over the last FINAL_WINDOW epochs, or over the first `first` epochs."""
     c = curve(folder, agent, _one_setting(folder, None), "w_corner")
-    return c[:, :first].mean(axis=1) if first else c[:, -report.FINAL_WINDOW:].mean(axis=1)
+    return c[:, :first].mean(axis=1) if first else c[:, -report.FINAL_WINDOW :].mean(axis=1)
 
 
 @generator
@@ -359,8 +392,11 @@ def vector_a_long_table(folder: str, block: int = 50, agents: Sequence[str] | No
     best_f = max(agents, key=lambda a: finals[a].mean())
     best_r = max(agents, key=lambda a: runs[a].mean())
     n = _blocks(folder, agents[0], block).shape[1]
-    lines = [f"| agent | final (last {report.FINAL_WINDOW} epochs) | mean over the run | {block}-epoch means, "
-             f"epochs 1-{block} ... {(n - 1) * block + 1}-{n * block} | w at a corner |", "|---|---|---|---|---|"]
+    lines = [
+        f"| agent | final (last {report.FINAL_WINDOW} epochs) | mean over the run | {block}-epoch means, "
+        f"epochs 1-{block} ... {(n - 1) * block + 1}-{n * block} | w at a corner |",
+        "|---|---|---|---|---|",
+    ]
     for a in agents:
         f, r = stat(finals[a]), stat(runs[a])
         f = f"**{f}**" if a == best_f else f
@@ -369,8 +405,11 @@ def vector_a_long_table(folder: str, block: int = 50, agents: Sequence[str] | No
         corner = ""
         if not np.all(np.isnan(curve(folder, a, _one_setting(folder, None), "w_corner"))):
             last, early = _corner(folder, a), _corner(folder, a, block)
-            corner = (f"{100 * last.mean():.0f}% (per seed " + " / ".join(f"{100 * v:.0f}%" for v in last)
-                      + f"; {100 * early.mean():.0f}% over epochs 1-{block})")
+            corner = (
+                f"{100 * last.mean():.0f}% (per seed "
+                + " / ".join(f"{100 * v:.0f}%" for v in last)
+                + f"; {100 * early.mean():.0f}% over epochs 1-{block})"
+            )
         lines.append(f"| {label_of(a)} | {f} | {r} | {blocks} | {corner} |")
     return "\n".join(lines)
 
@@ -380,8 +419,10 @@ def vector_a_block_range(folder: str, agent: str, block: int = 50, start: int = 
     """The range of an agent's `block`-epoch means from block `start` (0-based) on: seed means, then per seed."""
     b = _blocks(folder, agent, block)[:, start:]
     first, last = start * block + 1, (start + b.shape[1]) * block
-    return (f"epochs {first}-{last}: {b.mean(axis=0).min():.0f}-{b.mean(axis=0).max():.0f} over seeds, "
-            f"{b.min():.0f}-{b.max():.0f} per seed")
+    return (
+        f"epochs {first}-{last}: {b.mean(axis=0).min():.0f}-{b.mean(axis=0).max():.0f} over seeds, "
+        f"{b.min():.0f}-{b.max():.0f} per seed"
+    )
 
 
 @generator
@@ -401,8 +442,11 @@ def vector_a_window_table(rows: Sequence[Sequence[str]], epochs: int, block: int
     vals = [(_values(f, a, epochs=epochs), _values(f, a, measure="over_run", epochs=epochs)) for f, a, _ in rows]
     best_f = int(np.argmax([v[0].mean() for v in vals]))
     best_r = int(np.argmax([v[1].mean() for v in vals]))
-    lines = [f"| agent (epochs 1-{epochs}) | final (epochs {epochs - w + 1}-{epochs}) | mean over epochs 1-{epochs} "
-             f"| {block}-epoch means |", "|---|---|---|---|"]
+    lines = [
+        f"| agent (epochs 1-{epochs}) | final (epochs {epochs - w + 1}-{epochs}) | mean over epochs 1-{epochs} "
+        f"| {block}-epoch means |",
+        "|---|---|---|---|",
+    ]
     for i, ((f, a, label), (fin, run)) in enumerate(zip(rows, vals)):
         fc, rc = stat(fin), stat(run)
         fc = f"**{fc}**" if i == best_f else fc
@@ -423,15 +467,16 @@ def vector_a_corner(folder: str, agent: str = "gracias", first: int | None = Non
 @generator
 def vector_a_test_sd(folder: str, agent: str) -> str:
     """The range over seeds of the epoch-to-epoch sd (ddof=1) of the test return over the last FINAL_WINDOW epochs."""
-    sd = curve(folder, agent, _one_setting(folder, None))[:, -report.FINAL_WINDOW:].std(axis=1, ddof=1)
+    sd = curve(folder, agent, _one_setting(folder, None))[:, -report.FINAL_WINDOW :].std(axis=1, ddof=1)
     return f"{sd.min():.0f}-{sd.max():.0f}"
 
 
 @generator
 def vector_a_episodes_range(folder: str) -> str:
     """Training episodes finished per run over every run of the folder: 'min-max'."""
-    ends = np.concatenate([curve(folder, a, s, "train_episodes_total")[:, -1]
-                           for a in _agents(folder) for s in _settings(folder)])
+    ends = np.concatenate(
+        [curve(folder, a, s, "train_episodes_total")[:, -1] for a in _agents(folder) for s in _settings(folder)]
+    )
     return f"{ends.min():.0f}-{ends.max():.0f}"
 
 
@@ -447,8 +492,10 @@ def vector_a_episodes_means(folder: str) -> str:
 
 # ---- limits.md ------------------------------------------------------------------------------------------------
 
-_LIMIT_ROW = re.compile(r"^\| (?P<label>[^|]+?) \| (?P<mean>-?[\d.]+) \+- (?P<sd>[\d.]+) \| (?P<seeds>[^|]+?) \| "
-                        r"(?P<corner>[^|]*?) ?\|$")
+_LIMIT_ROW = re.compile(
+    r"^\| (?P<label>[^|]+?) \| (?P<mean>-?[\d.]+) \+- (?P<sd>[\d.]+) \| (?P<seeds>[^|]+?) \| "
+    r"(?P<corner>[^|]*?) ?\|$"
+)
 
 
 @functools.cache
@@ -478,9 +525,12 @@ def _limits(folder: str) -> dict[str, dict]:
                     key = f"{owner}:rule:{rest.split('within ')[1].split(',')[0]}"
                 else:
                     raise ValueError(f"{folder}/limits.md: unknown row {label!r}")
-            rows[key] = dict(mean=float(m.group("mean")), sd=float(m.group("sd")),
-                             seeds=np.asarray([float(v) for v in m.group("seeds").split(" / ")]),
-                             corner=[c.strip() for c in m.group("corner").split(" / ") if c.strip()])
+            rows[key] = dict(
+                mean=float(m.group("mean")),
+                sd=float(m.group("sd")),
+                seeds=np.asarray([float(v) for v in m.group("seeds").split(" / ")]),
+                corner=[c.strip() for c in m.group("corner").split(" / ") if c.strip()],
+            )
     if not rows:
         raise ValueError(f"{folder}/limits.md: no rows")
     return rows
@@ -554,8 +604,10 @@ def vector_a_limits_table(folder: str, owner: str = "gracias") -> str:
     """The limits table on `owner`'s learnt modules: DDQN, the learnt arbitrator, every constant weighting, the
     distance rules and each module alone (mean ± sd over seeds, per seed)."""
     rows = _limits(folder)
-    lines = [f"| policy on {label_of(owner)}'s learnt modules | return (mean ± sd over seeds) | per seed |",
-             "|---|---|---|"]
+    lines = [
+        f"| policy on {label_of(owner)}'s learnt modules | return (mean ± sd over seeds) | per seed |",
+        "|---|---|---|",
+    ]
     best = _limit_key(folder, f"{owner}:constant:best")
     top = max(rows[k]["mean"] for k in rows)
 
@@ -568,8 +620,11 @@ def vector_a_limits_table(folder: str, owner: str = "gracias") -> str:
     if "ddqn" in rows:
         add("DDQN (its own network)", "ddqn")
     corner = rows[owner]["corner"]
-    add(f"{label_of(owner)}'s learnt arbitrator", owner,
-        f" (w at a corner in {' / '.join(corner)} of the steps, per seed)" if corner else "")
+    add(
+        f"{label_of(owner)}'s learnt arbitrator",
+        owner,
+        f" (w at a corner in {' / '.join(corner)} of the steps, per seed)" if corner else "",
+    )
     for k in sorted((k for k in rows if k.startswith(f"{owner}:constant:")), key=lambda k: float(k.split(":")[-1])):
         add(f"constant weighting, w_pred / w_food = {_ratio(k)}" + (" (the highest mean)" if k == best else ""), k)
     for k in sorted((k for k in rows if k.startswith(f"{owner}:rule:")), key=lambda k: float(k.split(":")[-1])):
@@ -588,8 +643,9 @@ def vector_a_sens_table(folder: str, measure: str = "final", spread: bool = True
     agents, settings = _agents(folder), _settings(folder)
     vals = {(a, s): _values(folder, a, s, measure) for a in agents for s in settings}
     best = {s: max(agents, key=lambda a: vals[(a, s)].mean()) for s in settings}
-    head = ("| agent | " + " | ".join(f"setting {s}" for s in settings)
-            + (" | spread over settings |" if spread else " |"))
+    head = (
+        "| agent | " + " | ".join(f"setting {s}" for s in settings) + (" | spread over settings |" if spread else " |")
+    )
     lines = [head, "|---|" + "---|" * (len(settings) + bool(spread))]
     for a in agents:
         cells = [stat(vals[(a, s)]) for s in settings]
@@ -607,20 +663,28 @@ def vector_a_behaviour_table(folder: str) -> str:
     arbitrator's mean weights (collect_food / avoid_predator; Arbi-Q's: the share of steps it picks each)."""
     settings = _settings(folder)
     w = report.FINAL_WINDOW
-    lines = [f"| last {w} epochs, seed means | " + " | ".join(f"setting {s}" for s in settings) + " |",
-             "|---|" + "---|" * len(settings)]
+    lines = [
+        f"| last {w} epochs, seed means | " + " | ".join(f"setting {s}" for s in settings) + " |",
+        "|---|" + "---|" * len(settings),
+    ]
 
     def last(a: str, s: int, col: str) -> float:
         return float(np.nanmean(curve(folder, a, s, col)[:, -w:]))
 
     for a in _agents(folder):
-        lines.append(f"| {label_of(a)}: test episode length | "
-                     + " | ".join(f"{last(a, s, 'test_length'):.0f}" for s in settings) + " |")
+        lines.append(
+            f"| {label_of(a)}: test episode length | "
+            + " | ".join(f"{last(a, s, 'test_length'):.0f}" for s in settings)
+            + " |"
+        )
     for a in _agents(folder):
         if a == "gmq":  # every weight fixed
             continue
-        lines.append(f"| {label_of(a)}: w collect_food / avoid_predator | " + " | ".join(
-            f"{last(a, s, 'w_collect_food'):.2f} / {last(a, s, 'w_avoid_predator'):.2f}" for s in settings) + " |")
+        lines.append(
+            f"| {label_of(a)}: w collect_food / avoid_predator | "
+            + " | ".join(f"{last(a, s, 'w_collect_food'):.2f} / {last(a, s, 'w_avoid_predator'):.2f}" for s in settings)
+            + " |"
+        )
     return "\n".join(lines)
 
 
@@ -632,7 +696,7 @@ def vector_a_top_settings(folder: str, agent: str, k: int = 2, column: str = "fi
     if column == "final":
         score = {s: float(_values(folder, agent, s).mean()) for s in settings}
     else:
-        score = {s: float(np.nanmean(curve(folder, agent, s, column)[:, -report.FINAL_WINDOW:])) for s in settings}
+        score = {s: float(np.nanmean(curve(folder, agent, s, column)[:, -report.FINAL_WINDOW :])) for s in settings}
     order = sorted(settings, key=lambda s: score[s] if lowest else -score[s])
     return _settings_words(order[:k])
 
@@ -640,7 +704,7 @@ def vector_a_top_settings(folder: str, agent: str, k: int = 2, column: str = "fi
 @generator
 def vector_a_column_range(folder: str, agent: str, column: str, digits: int = 2) -> str:
     """The range over settings of the seed mean of a metrics column over the last FINAL_WINDOW epochs."""
-    vals = [float(np.nanmean(curve(folder, agent, s, column)[:, -report.FINAL_WINDOW:])) for s in _settings(folder)]
+    vals = [float(np.nanmean(curve(folder, agent, s, column)[:, -report.FINAL_WINDOW :])) for s in _settings(folder)]
     return f"{num(min(vals), digits)}-{num(max(vals), digits)}"
 
 
@@ -694,8 +758,11 @@ def vector_a_two_settings_table(folder: str, other: str) -> str:
     cols = [(folder, "final"), (folder, "over_run"), (other, "final"), (other, "over_run")]
     vals = {(a, i): _values(f, a, None, m) for a in agents for i, (f, m) in enumerate(cols)}
     best = {i: max(agents, key=lambda a: vals[(a, i)].mean()) for i in range(len(cols))}
-    lines = [f"| agent | setting {sa}: final (last {report.FINAL_WINDOW} epochs) | setting {sa}: mean over the run "
-             f"| setting {sb}: final | setting {sb}: mean over the run |", "|---|---|---|---|---|"]
+    lines = [
+        f"| agent | setting {sa}: final (last {report.FINAL_WINDOW} epochs) | setting {sa}: mean over the run "
+        f"| setting {sb}: final | setting {sb}: mean over the run |",
+        "|---|---|---|---|---|",
+    ]
     for a in agents:
         cells = [stat(vals[(a, i)]) for i in range(len(cols))]
         cells = [f"**{c}**" if best[i] == a else c for i, c in enumerate(cells)]
@@ -731,13 +798,16 @@ def vector_a_final_range(folders: Sequence[str], agents: Sequence[str]) -> str:
 @generator
 def vector_a_trends_folders(folders: Sequence[str], agents: Sequence[str]) -> str:
     """Per agent, the last-half trend rule in each single-setting folder: 'GRACIAS flat / still rising, ...'."""
-    return ", ".join(label_of(a) + " " + " / ".join(verdicts.trend(curve(f, a, _one_setting(f, None))) for f in folders)
-                     for a in agents)
+    return ", ".join(
+        label_of(a) + " " + " / ".join(verdicts.trend(curve(f, a, _one_setting(f, None))) for f in folders)
+        for a in agents
+    )
 
 
 @generator
-def vector_a_sides(rows: Sequence[Sequence[str]], other: Sequence[str], epochs: int | None = None,
-                   measure: str = "final") -> str:
+def vector_a_sides(
+    rows: Sequence[Sequence[str]], other: Sequence[str], epochs: int | None = None, measure: str = "final"
+) -> str:
     """The one verdict word every (folder, agent) row gets against `other` (folder, agent), or each row's."""
     ref = _values(other[0], other[1], None, measure, epochs)
     words = [_SIDE_WORDS[verdicts.side(_values(f, a, None, measure, epochs), ref)] for f, a in rows]

@@ -71,9 +71,11 @@ def vector_b_bw1_table(folder: str) -> str:
     """First Bunny World: per agent, ranges over the settings (seed means) of epoch 1 and the last 15 epochs."""
     t = table(folder)
     settings = report.settings_of(t)
-    lines = [f"| agent | test return, epoch 1 | final test return (last {WINDOW} epochs) | test episode length, "
-             f"epoch 1 / last {WINDOW} epochs | food per test episode, epoch 1 / last {WINDOW} epochs |",
-             "|---|---|---|---|---|"]
+    lines = [
+        f"| agent | test return, epoch 1 | final test return (last {WINDOW} epochs) | test episode length, "
+        f"epoch 1 / last {WINDOW} epochs | food per test episode, epoch 1 / last {WINDOW} epochs |",
+        "|---|---|---|---|---|",
+    ]
     for a in report.agents_of(t):
         ret = [curve(folder, a, s) for s in settings]
         length = [curve(folder, a, s, "test_length") for s in settings]
@@ -94,7 +96,7 @@ def vector_b_pairs_apart(folder: str, measure: str = "final") -> str:
     pairs = apart = 0
     for s in settings:
         for i, a in enumerate(agents):
-            for b in agents[i + 1:]:
+            for b in agents[i + 1 :]:
                 pairs += 1
                 apart += verdicts.side(pick(folder, a, s), pick(folder, b, s)) not in (0, None)
     if apart == 0:
@@ -115,8 +117,9 @@ def vector_b_summary_wall(folder: str) -> str:
 def vector_b_episodes_range(folder: str) -> str:
     """Training episodes finished per run, min to max over every run of the folder."""
     t = table(folder)
-    ends = [curve(folder, a, s, "train_episodes_total")[:, -1]
-            for a in report.agents_of(t) for s in report.settings_of(t)]
+    ends = [
+        curve(folder, a, s, "train_episodes_total")[:, -1] for a in report.agents_of(t) for s in report.settings_of(t)
+    ]
     return _range(np.concatenate(ends), 0)
 
 
@@ -124,14 +127,18 @@ def vector_b_episodes_range(folder: str) -> str:
 
 
 @generator
-def vector_b_pretrained_table(folder: str, threshold: float | None = None, se: bool = False,
-                              corner: bool = False, notes: dict | None = None) -> str:
+def vector_b_pretrained_table(
+    folder: str, threshold: float | None = None, se: bool = False, corner: bool = False, notes: dict | None = None
+) -> str:
     """Per agent: final mean ± sd (optionally SE), mean over the run ± sd, optionally the first epoch whose
     running mean passes `threshold` and the share of greedy test steps with w at a corner."""
     t = table(folder)
     epochs = int(t["epoch"].max())
-    head = ["agent", f"final (last {WINDOW} epochs), mean ± sd" + (" (SE)" if se else ""),
-            f"mean over the run ({epochs} epochs) ± sd"]
+    head = [
+        "agent",
+        f"final (last {WINDOW} epochs), mean ± sd" + (" (SE)" if se else ""),
+        f"mean over the run ({epochs} epochs) ± sd",
+    ]
     if threshold is not None:
         head.append(f"first epoch whose {WINDOW}-epoch running mean > {threshold:g}")
     if corner:
@@ -139,8 +146,11 @@ def vector_b_pretrained_table(folder: str, threshold: float | None = None, se: b
     lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
     for a in report.agents_of(t):
         f = finals(folder, a)
-        cells = [label_of(a) + (f" ({notes[a]})" if notes and a in notes else ""),
-                 stat(f) + (f" ({stat(f, 'se')})" if se else ""), stat(over_runs(folder, a))]
+        cells = [
+            label_of(a) + (f" ({notes[a]})" if notes and a in notes else ""),
+            stat(f) + (f" ({stat(f, 'se')})" if se else ""),
+            stat(over_runs(folder, a)),
+        ]
         if threshold is not None:
             e = _pass_epoch(folder, a, threshold)
             cells.append("never" if e is None else str(e))
@@ -163,16 +173,23 @@ def vector_b_pass_gap(folder: str, agent: str, other: str, threshold: float) -> 
     """'passes 250 10 epochs earlier (22 vs 32)': when agent's running mean passes `threshold` against other's."""
     a, b = _pass_epoch(folder, agent, threshold), _pass_epoch(folder, other, threshold)
     if a is None or b is None:
-        return (f"passes {threshold:g} at epoch {a if a is not None else 'never'} against "
-                f"{b if b is not None else 'never'}")
+        return (
+            f"passes {threshold:g} at epoch {a if a is not None else 'never'} against {b if b is not None else 'never'}"
+        )
     if a == b:
         return f"passes {threshold:g} at the same epoch ({a})"
     return f"passes {threshold:g} {abs(b - a)} epochs {'earlier' if a < b else 'later'} ({a} vs {b})"
 
 
 @generator
-def vector_b_side(folder: str, agent: str, other: str, measure: str = "final", other_folder: str | None = None,
-                  setting: int | None = None) -> str:
+def vector_b_side(
+    folder: str,
+    agent: str,
+    other: str,
+    measure: str = "final",
+    other_folder: str | None = None,
+    setting: int | None = None,
+) -> str:
     """'above', 'below' or 'within noise of': agent against other by the 2-SE rule (verdicts.side)."""
     pick = _pick(measure)
     s = verdicts.side(pick(folder, agent, setting), pick(other_folder or folder, other, setting))
@@ -210,11 +227,19 @@ def vector_b_best(folder: str, agent: str, measure: str = "final") -> str:
 
 
 @generator
-def vector_b_same_runs(folder: str, other_folder: str, agents: Sequence[str], other_agents: Sequence[str] | None = None,
-                       setting: int | None = None) -> str:
+def vector_b_same_runs(
+    folder: str,
+    other_folder: str,
+    agents: Sequence[str],
+    other_agents: Sequence[str] | None = None,
+    setting: int | None = None,
+) -> str:
     """'to the last digit' when each agent's per-epoch test and train returns equal other_folder's other agent's."""
-    same = all(np.array_equal(curve(folder, a, setting, c), curve(other_folder, b, setting, c), equal_nan=True)
-               for a, b in zip(agents, other_agents or agents) for c in ("test_return", "train_return"))
+    same = all(
+        np.array_equal(curve(folder, a, setting, c), curve(other_folder, b, setting, c), equal_nan=True)
+        for a, b in zip(agents, other_agents or agents)
+        for c in ("test_return", "train_return")
+    )
     return "to the last digit" if same else "not to the last digit"
 
 
@@ -278,5 +303,7 @@ def vector_b_bw1_shorter(folder: str) -> str:
 def vector_b_bw1_food_max(folder: str) -> str:
     """The most food per test episode (seed mean over the final window) of any agent in any setting."""
     t = table(folder)
-    return num(max(float(_food(folder, a, s)[:, -WINDOW:].mean())
-                   for a in report.agents_of(t) for s in report.settings_of(t)), 2)
+    return num(
+        max(float(_food(folder, a, s)[:, -WINDOW:].mean()) for a in report.agents_of(t) for s in report.settings_of(t)),
+        2,
+    )
