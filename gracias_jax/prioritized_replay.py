@@ -31,10 +31,10 @@ The rule, per row (Schaul et al., proportional variant):
   minibatch (as Schaul et al.'s Alg. 1 and Dopamine: the largest weight is 1, so weights only scale
   updates down); beta goes linearly from `priority_beta_start` to 1 over the run's vector steps.
 
-Sampling is an inverse-CDF draw: a cumulative sum of p^alpha over every slot of each row (made exactly flat
-over the slots without mass, `draw`), then one binary search per minibatch entry (`jnp.searchsorted`):
-O(slots) per step where a sum-tree is O(B log slots), but it has no tree to keep consistent, and what it
-costs at these sizes is measured in docs/results.md ("Prioritised replay against uniform").
+Sampling is an inverse-CDF draw in two levels (`draw`): a block of `BLOCK` slots by its sum, then a slot in
+it, each by a cumulative sum made exactly flat over entries without mass and a binary search
+(`jnp.searchsorted`). One reduction over the store per step where a sum-tree is O(B log slots), but no tree
+to keep consistent; what it costs is measured in docs/results.md ("Prioritised replay against uniform").
 
 A learner's update must return its TD errors: the modules' `QLearner.update_weighted` does; an arbitrator
 given `batch.importance_weights` returns (state, loss, td [B]) (`arbitrators.base`). One that returns only
@@ -83,16 +83,28 @@ class Prioritized:
         """`inner` prioritised by `config`'s priority_* fields, beta annealed over `vector_steps`."""
         for name in ("num_slots", "valid", "added_slots", "index_of", "minibatch"):
             if not hasattr(inner, name):
-                raise ValueError(f"replay='prioritized' needs a replay seam with a slot view (num_slots, valid, "
-                                 f"added_slots, index_of, minibatch); {type(inner).__name__} has no {name}.")
-        return cls(inner, rows, config.priority_alpha, config.priority_beta_start, max(int(vector_steps), 1),
-                   config.priority_epsilon)
+                raise ValueError(
+                    f"replay='prioritized' needs a replay seam with a slot view (num_slots, valid, "
+                    f"added_slots, index_of, minibatch); {type(inner).__name__} has no {name}."
+                )
+        return cls(
+            inner,
+            rows,
+            config.priority_alpha,
+            config.priority_beta_start,
+            max(int(vector_steps), 1),
+            config.priority_epsilon,
+        )
 
     def init(self, first_obs: Any) -> PrioritizedMemory:
         inner = self.inner.init(first_obs)
         slots = self.inner.num_slots(inner)
-        return PrioritizedMemory(inner, jnp.zeros((self.rows, slots), jnp.float32),
-                                 jnp.ones((self.rows,), jnp.float32), jnp.zeros((), jnp.int32))
+        return PrioritizedMemory(
+            inner,
+            jnp.zeros((self.rows, slots), jnp.float32),
+            jnp.ones((self.rows,), jnp.float32),
+            jnp.zeros((), jnp.int32),
+        )
 
     def add(self, memory: PrioritizedMemory, step: Step) -> PrioritizedMemory:
         """The inner add; the slots it wrote take every row's largest priority so far."""
@@ -105,23 +117,35 @@ class Prioritized:
         progress = jnp.minimum(adds.astype(jnp.float32) / self.beta_steps, 1.0)
         return self.beta_start + (1.0 - self.beta_start) * progress
 
-    def draw(self, memory: PrioritizedMemory, key: jax.Array, shape: tuple[int, int]
-             ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    def draw(
+        self, memory: PrioritizedMemory, key: jax.Array, shape: tuple[int, int]
+    ) -> tuple[jax.Array, jax.Array, jax.Array]:
         """(slots [rows, B], P(slot) [rows, B], N): row r drawn proportionally to row r's p^alpha over the valid
-        slots (with replacement), N the number of valid slots."""
+        slots (with replacement), N the number of valid slots.
+
+        Two levels: the slots in blocks of `BLOCK`, a block drawn by its sum, then a slot inside it by its own
+        mass. A cumulative sum over every slot each step was most of a prioritised step (measured: 1.6 ms of a
+        2 ms Racetrack step at 50k slots); block sums are one reduction, and the two cumulative sums are over
+        S / BLOCK blocks and B x BLOCK slots. Either sum is a parallel scan in XLA, whose rounding differs from
+        entry to entry, so it can rise by a few ulps over an entry without mass; `_flat_cdf` makes it exactly
+        flat there, so the draw never picks a slot without mass (one that did had P = 0, an infinite weight)."""
+        rows, b = shape
         valid = self.inner.valid(memory.inner)
-        mass = memory.priorities[: shape[0]] * valid[None]
-        # XLA's cumsum is a parallel scan: its rounding differs from slot to slot, so it can rise by a few ulps over
-        # a slot without mass (or dip). The running max of the sums at the slots with mass is exactly flat over
-        # every massless slot and monotone, so the search below never picks a slot without mass (one did, its
-        # P(i) = 0 made its weight infinite: measured on Racetrack, docs/results.md).
-        cdf = jax.lax.cummax(jnp.where(mass > 0, jnp.cumsum(mass, axis=1), 0.0), axis=1)
-        total = cdf[:, -1:]
-        # u in [0, total): the first slot whose cdf exceeds u has mass > 0 (nextafter: u * total never rounds up
-        # onto total itself, past the last valid slot)
-        u = jnp.minimum(jax.random.uniform(key, shape) * total, jnp.nextafter(total, 0.0))
-        slots = jax.vmap(lambda c, x: jnp.searchsorted(c, x, side="right"))(cdf, u).astype(jnp.int32)
-        slots = jnp.minimum(slots, mass.shape[1] - 1)
+        mass = memory.priorities[:rows] * valid[None]  # [rows, S]
+        slots_total = mass.shape[1]
+        blocks = -(-slots_total // BLOCK)
+        padded = jnp.pad(mass, ((0, 0), (0, blocks * BLOCK - slots_total))).reshape(rows, blocks, BLOCK)
+        block_cdf = _flat_cdf(padded.sum(-1))  # [rows, blocks]
+        total = block_cdf[:, -1:]
+        u = _below(jax.random.uniform(key, shape) * total, total)  # [rows, B], in [0, total)
+        block = jax.vmap(lambda c, x: jnp.searchsorted(c, x, side="right"))(block_cdf, u).astype(jnp.int32)
+        block = jnp.minimum(block, blocks - 1)
+        before = jnp.where(block > 0, jnp.take_along_axis(block_cdf, jnp.maximum(block - 1, 0), axis=1), 0.0)
+        inner = jnp.take_along_axis(padded, block[..., None], axis=1)  # [rows, B, BLOCK]: the drawn blocks' masses
+        inner_cdf = _flat_cdf(inner)
+        v = _below(jnp.maximum(u - before, 0.0), inner_cdf[..., -1])
+        offset = jax.vmap(jax.vmap(lambda c, x: jnp.searchsorted(c, x, side="right")))(inner_cdf, v)
+        slots = jnp.minimum(block * BLOCK + jnp.minimum(offset.astype(jnp.int32), BLOCK - 1), slots_total - 1)
         probabilities = jnp.take_along_axis(mass, slots, axis=1) / jnp.maximum(total, jnp.finfo(jnp.float32).tiny)
         return slots, probabilities, valid.sum()
 
@@ -137,15 +161,32 @@ class Prioritized:
         arbitrator = batch.arbitrator
         if arbitrator is not None:  # the arbitrator's row is the last
             arbitrator = arbitrator.replace(importance_weights=weights[-1])
-        return batch.replace(arbitrator=arbitrator, indices=slots, probabilities=probabilities,
-                             importance_weights=weights)
+        return batch.replace(
+            arbitrator=arbitrator, indices=slots, probabilities=probabilities, importance_weights=weights
+        )
 
     def set_priorities(self, memory: PrioritizedMemory, batch: Minibatch, td: jax.Array) -> PrioritizedMemory:
         """Row r's slots `batch.indices[r]` take (|td[r]| + epsilon)^alpha; td [rows, B], each learner's own."""
         p = (jnp.abs(td) + self.epsilon) ** self.alpha
         rows = jnp.arange(self.rows)[:, None]
-        return memory.replace(priorities=memory.priorities.at[rows, batch.indices].set(p),
-                              max_priority=jnp.maximum(memory.max_priority, jnp.max(p, axis=1)))
+        return memory.replace(
+            priorities=memory.priorities.at[rows, batch.indices].set(p),
+            max_priority=jnp.maximum(memory.max_priority, jnp.max(p, axis=1)),
+        )
+
+
+BLOCK = 256  # slots per block of the two-level draw (about the square root of a 50k-slot store)
+
+
+def _flat_cdf(mass: jax.Array) -> jax.Array:
+    """The cumulative sum over the last axis, exactly flat over every entry without mass and never decreasing: the
+    running max of the sums at the entries with mass."""
+    return jax.lax.cummax(jnp.where(mass > 0, jnp.cumsum(mass, axis=-1), 0.0), axis=mass.ndim - 1)
+
+
+def _below(u: jax.Array, total: jax.Array) -> jax.Array:
+    """u kept below `total` (u * total can round up onto it, past the last entry with mass)."""
+    return jnp.minimum(u, jnp.nextafter(total, 0.0))
 
 
 def rows_of(agent: Any) -> int:
@@ -162,5 +203,6 @@ def check_update(arbitrator: Any, out: tuple) -> tuple[Any, jax.Array, jax.Array
             f"{len(out) if isinstance(out, tuple) else type(out).__name__} values from update; given "
             "batch.importance_weights [B] it must weigh its per-example loss by them and return (state, loss, td), "
             "td [B] the TD error whose magnitude sets each sample's priority (gracias_jax.arbitrators.base). "
-            "Train it with replay='uniform' otherwise.")
+            "Train it with replay='uniform' otherwise."
+        )
     return out

@@ -23,6 +23,7 @@ from tests.helpers import GAMMA, critic_q, mlp
 
 # --- a store of 4 slots whose minibatch is the slots themselves ---------------------------------
 
+
 @dataclass(frozen=True)
 class FourSlots:
     """The slot view alone: `size` valid slots of 4; `minibatch` hands back the indices as observations."""
@@ -47,8 +48,14 @@ class FourSlots:
 
     def minibatch(self, memory, index):
         zeros = jnp.zeros(index.shape, jnp.float32)
-        return Minibatch(index, index, zeros, zeros, index, ArbitratorMinibatch(index[-1], zeros[-1], zeros[-1],
-                                                                                 zeros[-1], index[-1]))
+        return Minibatch(
+            index,
+            index,
+            zeros,
+            zeros,
+            index,
+            ArbitratorMinibatch(index[-1], zeros[-1], zeros[-1], zeros[-1], index[-1]),
+        )
 
 
 def four(alpha=0.5, beta_start=0.4, beta_steps=10, rows=2):
@@ -66,8 +73,9 @@ def test_sampling_probabilities_and_importance_weights_by_hand():
     assert int(n) == 3
     want = np.array([1.0, 2.0, 5.0]) / 8.0
     np.testing.assert_allclose(np.bincount(np.asarray(slots[0]), minlength=4) / 40_000, [*want, 0.0], atol=0.01)
-    np.testing.assert_allclose(np.bincount(np.asarray(slots[1]), minlength=4) / 40_000, [1 / 3, 1 / 3, 1 / 3, 0.0],
-                               atol=0.01)
+    np.testing.assert_allclose(
+        np.bincount(np.asarray(slots[1]), minlength=4) / 40_000, [1 / 3, 1 / 3, 1 / 3, 0.0], atol=0.01
+    )
     np.testing.assert_allclose(probabilities[0], want[np.asarray(slots[0])], rtol=1e-6)
     np.testing.assert_allclose(probabilities[1], 1 / 3, rtol=1e-6)
     # (N P(i))^-beta / max, beta = 0.4 + 0.6 * 3 / 10 after 3 adds of a 10-step run
@@ -84,8 +92,9 @@ def test_sampling_probabilities_and_importance_weights_by_hand():
 
 def test_beta_anneals_linearly_to_one_and_stays():
     seam, _ = four(beta_start=0.4, beta_steps=10)
-    np.testing.assert_allclose([float(seam.beta(jnp.asarray(t))) for t in (0, 5, 10, 25)], [0.4, 0.7, 1.0, 1.0],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        [float(seam.beta(jnp.asarray(t))) for t in (0, 5, 10, 25)], [0.4, 0.7, 1.0, 1.0], rtol=1e-6
+    )
 
 
 def test_new_transitions_at_each_rows_max_and_priorities_per_learner_row():
@@ -139,6 +148,35 @@ def test_a_large_store_never_draws_a_slot_without_mass():
     assert np.isfinite(np.asarray(seam.importance_weights(probabilities, n, memory.adds))).all()
 
 
+def test_the_two_level_draw_across_blocks_is_proportional():
+    """700 slots (three blocks of `BLOCK`, the last one short), masses 1, 2, 3 by block and a massless stretch
+    inside the second: each slot's frequency is its mass over the total, and its P(i) exactly that."""
+    from gracias_jax.prioritized_replay import BLOCK
+
+    mass = np.repeat(np.array([1.0, 2.0, 3.0], np.float32), BLOCK)[:700]
+    mass[300:400] = 0.0
+
+    @dataclass(frozen=True)
+    class Seven(FourSlots):
+        def num_slots(self, memory):
+            return 700
+
+        def valid(self, memory):
+            return jnp.ones((700,), bool)
+
+    seam = Prioritized(Seven(), rows=1)
+    memory = seam.init(None).replace(priorities=jnp.asarray(mass[None]))
+    slots, probabilities, _ = jax.jit(seam.draw, static_argnums=2)(memory, jax.random.PRNGKey(2), (1, 400_000))
+    want = mass / mass.sum()
+    np.testing.assert_allclose(probabilities[0], want[np.asarray(slots[0])], rtol=1e-5)
+    by_block = np.bincount(np.asarray(slots[0]) // BLOCK, minlength=3) / 400_000
+    np.testing.assert_allclose(
+        by_block, [want[:BLOCK].sum(), want[BLOCK : 2 * BLOCK].sum(), want[2 * BLOCK :].sum()], atol=0.003
+    )
+    counts = np.bincount(np.asarray(slots[0]), minlength=700)
+    assert counts[300:400].sum() == 0 and (counts[mass > 0] > 0).all()
+
+
 def test_check_update_names_an_arbitrator_that_returns_no_td():
     class Mine:
         label = "mine"
@@ -150,29 +188,37 @@ def test_check_update_names_an_arbitrator_that_returns_no_td():
 
 # --- the weighted losses, by hand -------------------------------------------------------------------
 
+
 def test_weighted_double_dqn_loss_and_td_by_hand():
     learner = QLearner(num_nets=2, obs_dim=3, num_actions=4, hidden=(5,), learning_rate=1e-2, target_update_period=3)
     state = learner.init(jax.random.PRNGKey(0)).replace(target_params=learner.init(jax.random.PRNGKey(1)).params)
     rng = np.random.default_rng(0)
     k, b = 2, 6
-    batch = QBatch(jnp.asarray(rng.normal(size=(k, b, 3)), jnp.float32), jnp.asarray(rng.integers(0, 4, (k, b))),
-                   jnp.asarray(rng.normal(size=(k, b)), jnp.float32),
-                   jnp.asarray(GAMMA * (rng.random((k, b)) > 0.3), jnp.float32),
-                   jnp.asarray(rng.normal(size=(k, b)) * 2, jnp.float32)[..., None].repeat(3, -1))
+    batch = QBatch(
+        jnp.asarray(rng.normal(size=(k, b, 3)), jnp.float32),
+        jnp.asarray(rng.integers(0, 4, (k, b))),
+        jnp.asarray(rng.normal(size=(k, b)), jnp.float32),
+        jnp.asarray(GAMMA * (rng.random((k, b)) > 0.3), jnp.float32),
+        jnp.asarray(rng.normal(size=(k, b)) * 2, jnp.float32)[..., None].repeat(3, -1),
+    )
     w = jnp.asarray(rng.random((k, b)), jnp.float32)
     _, (per_net, td) = learner.weighted_loss(state.params, state.target_params, batch, w)
     for i in range(k):
         net = lambda params, x, i=i: mlp(jax.tree.map(lambda p: np.asarray(p)[i], params["params"]), x)  # noqa: E731
-        q, q_online, q_target = (net(state.params, batch.obs[i]), net(state.params, batch.next_obs[i]),
-                                 net(state.target_params, batch.next_obs[i]))
+        q, q_online, q_target = (
+            net(state.params, batch.obs[i]),
+            net(state.params, batch.next_obs[i]),
+            net(state.target_params, batch.next_obs[i]),
+        )
         y = np.asarray(batch.reward[i]) + np.asarray(batch.discount[i]) * q_target[np.arange(b), q_online.argmax(1)]
         delta = y - q[np.arange(b), np.asarray(batch.action[i])]
         np.testing.assert_allclose(td[i], delta, rtol=1e-4, atol=1e-6)
-        np.testing.assert_allclose(per_net[i], np.mean(np.asarray(w[i]) * 0.5 * delta ** 2), rtol=1e-4)
+        np.testing.assert_allclose(per_net[i], np.mean(np.asarray(w[i]) * 0.5 * delta**2), rtol=1e-4)
     # weights of 1: the unweighted loss; and the update takes the same step as `update` then
     _, unweighted = learner.loss(state.params, state.target_params, batch)
-    np.testing.assert_allclose(learner.weighted_loss(state.params, state.target_params, batch, jnp.ones((k, b)))[1][0],
-                               unweighted, rtol=1e-6)
+    np.testing.assert_allclose(
+        learner.weighted_loss(state.params, state.target_params, batch, jnp.ones((k, b)))[1][0], unweighted, rtol=1e-6
+    )
     a, loss_a = learner.update(state, batch)
     c, loss_c, td_c = learner.update_weighted(state, batch, jnp.ones((k, b)))
     np.testing.assert_allclose(loss_a, loss_c, rtol=1e-6)
@@ -186,16 +232,20 @@ def test_weighted_ddpg_critic_loss_and_td_by_hand():
     state = learner.init(jax.random.PRNGKey(2))
     rng = np.random.default_rng(1)
     b = 6
-    batch = DDPGBatch(jnp.asarray(rng.normal(size=(b, 3)), jnp.float32), jnp.asarray(rng.random((b, 2)), jnp.float32),
-                      jnp.asarray(rng.normal(size=b), jnp.float32), jnp.full((b,), GAMMA, jnp.float32),
-                      jnp.asarray(rng.normal(size=(b, 3)), jnp.float32))
+    batch = DDPGBatch(
+        jnp.asarray(rng.normal(size=(b, 3)), jnp.float32),
+        jnp.asarray(rng.random((b, 2)), jnp.float32),
+        jnp.asarray(rng.normal(size=b), jnp.float32),
+        jnp.full((b,), GAMMA, jnp.float32),
+        jnp.asarray(rng.normal(size=(b, 3)), jnp.float32),
+    )
     w = jnp.asarray(rng.random(b), jnp.float32)
     _, loss, td = learner.update_weighted(state, batch, w)
     next_w = np.asarray(learner.weights(state.target_actor, batch.next_obs))
     y = np.asarray(batch.reward) + GAMMA * critic_q(state.target_critic, batch.next_obs, next_w)
     delta = y - critic_q(state.critic, batch.obs, batch.weights)
     np.testing.assert_allclose(td, delta, rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(loss, np.mean(np.asarray(w) * delta ** 2), rtol=1e-4)
+    np.testing.assert_allclose(loss, np.mean(np.asarray(w) * delta**2), rtol=1e-4)
     _, unweighted = learner.update(state, batch)
     np.testing.assert_allclose(learner.update_weighted(state, batch, jnp.ones((b,)))[1], unweighted, rtol=1e-6)
 
@@ -204,21 +254,28 @@ def test_twin_critics_priority_is_the_mean_size_of_both_errors():
     td = losses.twin_critic_td(jnp.asarray([1.0, 4.0]), jnp.asarray(2.0))
     np.testing.assert_allclose(td, [1.0, -2.0])
     assert float(losses.twin_priority_td(td)) == 1.5
-    np.testing.assert_allclose(jnp.sum(td ** 2), losses.twin_critic_loss(jnp.asarray([1.0, 4.0]), jnp.asarray(2.0)))
+    np.testing.assert_allclose(jnp.sum(td**2), losses.twin_critic_loss(jnp.asarray([1.0, 4.0]), jnp.asarray(2.0)))
 
 
 @pytest.mark.parametrize("name", ["ddpg", "td3", "sac", "arbiq"])
 def test_each_arbitrator_returns_its_td_when_given_weights_and_a_pair_without(name):
-    config = gj.make_config(agent="arbiq" if name == "arbiq" else "gracias",
-                            **({} if name == "arbiq" else {"arbitrator": name}), arbitrator_hidden=(4,))
+    config = gj.make_config(
+        agent="arbiq" if name == "arbiq" else "gracias",
+        **({} if name == "arbiq" else {"arbitrator": name}),
+        arbitrator_hidden=(4,),
+    )
     arb = gj.arbitrators.make("arbiq" if name == "arbiq" else name, config, 2, 3)
     state = arb.init(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     b = 5
     weights = jax.nn.one_hot(rng.integers(0, 2, b), 2) if name == "arbiq" else jnp.asarray(rng.random((b, 2)))
-    batch = ArbitratorMinibatch(jnp.asarray(rng.normal(size=(b, 3)), jnp.float32), jnp.asarray(weights, jnp.float32),
-                                jnp.asarray(rng.normal(size=b), jnp.float32), jnp.zeros((b,)),
-                                jnp.asarray(rng.normal(size=(b, 3)), jnp.float32))
+    batch = ArbitratorMinibatch(
+        jnp.asarray(rng.normal(size=(b, 3)), jnp.float32),
+        jnp.asarray(weights, jnp.float32),
+        jnp.asarray(rng.normal(size=b), jnp.float32),
+        jnp.zeros((b,)),
+        jnp.asarray(rng.normal(size=(b, 3)), jnp.float32),
+    )
     discount = jnp.full((b,), GAMMA)
     plain = arb.update(state, batch, discount, jax.random.PRNGKey(1))
     weighted = arb.update(state, batch.replace(importance_weights=jnp.ones((b,))), discount, jax.random.PRNGKey(1))
@@ -233,6 +290,7 @@ def test_each_arbitrator_returns_its_td_when_given_weights_and_a_pair_without(na
 
 # --- the slot views -------------------------------------------------------------------------------
 
+
 def test_frame_ring_slot_view_is_what_the_uniform_sampler_can_draw():
     """Slots valid exactly where `frame_replay.sample` can land: the newest `available` transitions of each game,
     not a reset step; `index_of` gives each slot's (tau, game), `added_slots` the cells the next add writes."""
@@ -243,8 +301,9 @@ def test_frame_ring_slot_view_is_what_the_uniform_sampler_can_draw():
     for t in range(9):
         np.testing.assert_array_equal(seam.added_slots(ring, None), (t % steps) * e + np.arange(e))
         reset = jnp.asarray([t == 4, False])  # game 0's step 4 only reset it
-        ring = ring_add(ring, frames, reset, jnp.zeros((e,)), jnp.zeros((e,)), jnp.zeros((e, 1)),
-                        jnp.zeros((e,), bool), None)
+        ring = ring_add(
+            ring, frames, reset, jnp.zeros((e,)), jnp.zeros((e,)), jnp.zeros((e, 1)), jnp.zeros((e,), bool), None
+        )
     valid = np.asarray(seam.valid(ring))
     tau, game = (np.asarray(x) for x in seam.index_of(ring, jnp.arange(steps * e)))
     drawable = {(8 - i, g) for i in range(steps - 4) for g in range(e)} - {(4, 0)}  # the last 3: 8, 7, 6
@@ -265,9 +324,19 @@ def test_flat_store_slot_view():
 
 # --- through the trainer: every family, the plug-in rule, the command line ------------------------------
 
-TINY = dict(num_epochs=2, train_steps_per_epoch=40, learning_starts=8, batch_size=8, buffer_size=64, test_episodes=2,
-            epsilon_decay_steps=50, target_update_period=10, module_hidden=(8,), arbitrator_hidden=(8,),
-            replay="prioritized")
+TINY = dict(
+    num_epochs=2,
+    train_steps_per_epoch=40,
+    learning_starts=8,
+    batch_size=8,
+    buffer_size=64,
+    test_episodes=2,
+    epsilon_decay_steps=50,
+    target_update_period=10,
+    module_hidden=(8,),
+    arbitrator_hidden=(8,),
+    replay="prioritized",
+)
 
 
 def _learnt_priorities(memory, rows):
@@ -316,8 +385,17 @@ def test_a_prioritised_ale_run_trains_and_never_draws_a_reset_step():
 
     env, params = envs.make("qbert", num_envs=2, num_threads=1)
     test_env, _ = envs.make("qbert", num_envs=2, num_threads=1)
-    config = gj.make_config(agent="ddqn", num_epochs=2, train_steps_per_epoch=60, test_episodes=2, buffer_size=64,
-                            batch_size=4, learning_starts=90, target_update_period=5, replay="prioritized")
+    config = gj.make_config(
+        agent="ddqn",
+        num_epochs=2,
+        train_steps_per_epoch=60,
+        test_episodes=2,
+        buffer_size=64,
+        batch_size=4,
+        learning_starts=90,
+        target_update_period=5,
+        replay="prioritized",
+    )
     trainer = gj.make_trainer(config, env, test_env=test_env, max_test_steps=20, verbose=False)
     runner = trainer.init(jax.random.PRNGKey(0), params)
     for i in range(2):
@@ -361,8 +439,11 @@ def test_a_plug_in_without_td_errors_trains_uniform_and_prioritised_replay_names
         uniform = gj.make_trainer(gj.make_config(agent="gracias", arbitrator="pairs_only", **plain), env)
         jax.eval_shape(uniform.train, jax.random.PRNGKey(0), env.default_params)  # traces: the seam takes it
         prioritised = gj.make_trainer(gj.make_config(agent="gracias", arbitrator="pairs_only", **TINY), env)
-        with pytest.raises(ValueError, match=r"replay='prioritized': arbitrator 'pairs only' \(_PairsOnly\) returned 2 "
-                                             r"values from update.*\(state, loss, td\)"):
+        with pytest.raises(
+            ValueError,
+            match=r"replay='prioritized': arbitrator 'pairs only' \(_PairsOnly\) returned 2 "
+            r"values from update.*\(state, loss, td\)",
+        ):
             jax.eval_shape(prioritised.train, jax.random.PRNGKey(0), env.default_params)
     finally:
         arbitrators._TABLE.pop("pairs_only")
@@ -371,8 +452,25 @@ def test_a_plug_in_without_td_errors_trains_uniform_and_prioritised_replay_names
 def test_the_sweep_takes_replay_prioritized():
     from experiments import sweep
 
-    spec = sweep.parse_args(["--env", "racetrack", "--episodes", "20", "--seeds", "1", "--agents", "gmq", "--quiet",
-                             "--set", "replay=prioritized", "--set", "priority_alpha=0.7", "--out", "/nonexistent/x"])
+    spec = sweep.parse_args(
+        [
+            "--env",
+            "racetrack",
+            "--episodes",
+            "20",
+            "--seeds",
+            "1",
+            "--agents",
+            "gmq",
+            "--quiet",
+            "--set",
+            "replay=prioritized",
+            "--set",
+            "priority_alpha=0.7",
+            "--out",
+            "/nonexistent/x",
+        ]
+    )
     assert dict(spec.set)["replay"] == "prioritized" and dict(spec.set)["priority_alpha"] == 0.7
     with pytest.raises(ValueError, match="replay must be one of"):
         gj.make_config(replay="ranked")
