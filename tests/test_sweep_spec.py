@@ -243,6 +243,11 @@ def _recorded_configs(record: dict) -> list[dict]:
 
 
 def _plain(x):
+    """A config value as config.json records it: tuples as lists, an arbitrator's settings (a dataclass) as a dict."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
     return [_plain(v) for v in x] if isinstance(x, (tuple, list)) else x
 
 
