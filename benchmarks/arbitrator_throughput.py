@@ -32,7 +32,7 @@ def main() -> None:
     parser.add_argument("--devices", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
 
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(args.devices)
     import jax
@@ -40,7 +40,7 @@ def main() -> None:
 
     import envs
     import gracias_jax as gj
-    from gracias_jax.grid import make_grid, run_keys
+    from gracias_jax.grids.layout import make_grid, run_keys
 
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, {len(jax.devices())} "

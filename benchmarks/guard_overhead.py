@@ -23,8 +23,8 @@ import time
 import jax
 
 import envs
-from gracias_jax.chunked_grid import flat_inputs, make_runs, run_grid
 from gracias_jax.config import make_config
+from gracias_jax.grids.chunked import flat_inputs, make_runs, run_grid
 
 
 def main() -> None:

@@ -9,7 +9,7 @@ rewards included) in one compiled `lax.scan`; the raw side calls
 are timed alternately, `repeats` times each, and the medians are reported, so
 a noisy shared machine hurts both alike. Prints a markdown table.
 
-With `--train`, the same for full learning instead (`gracias_jax.ale`):
+With `--train`, the same for full learning instead (`gracias_jax.families.ale`):
 
     python benchmarks/qbert_throughput.py --train --num-envs 1,4,16 --steps 20 --repeats 3
 
@@ -258,7 +258,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--num-threads", type=int, default=0, help="ALE worker threads (0: ALE default)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--train", action="store_true", help="time full learning (gracias_jax.ale) instead")
+    parser.add_argument("--train", action="store_true", help="time full learning (gracias_jax.families.ale) instead")
     parser.add_argument(
         "--agent",
         default="gracias",

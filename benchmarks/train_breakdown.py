@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 import envs
 import gracias_jax as gj
-from gracias_jax.grid import make_grid, run_keys
+from gracias_jax.grids.layout import make_grid, run_keys
 
 STEPS = 1000
 

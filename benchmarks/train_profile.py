@@ -109,7 +109,7 @@ def main() -> None:
     import envs
     import gracias_jax as gj
     from experiments.cli import override
-    from gracias_jax.grid import run_keys
+    from gracias_jax.grids.layout import run_keys
 
     env_overrides = dict(override(text) for text in args.env_set)
     env, _ = envs.make(args.env, **env_overrides)

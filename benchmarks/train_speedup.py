@@ -30,7 +30,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def worker(args: argparse.Namespace) -> None:
     """Compile one grid call from `args.root`'s packages, then time one call per line read from stdin."""
     sys.path.insert(0, args.root)
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(args.devices)
     import jax
@@ -38,7 +38,7 @@ def worker(args: argparse.Namespace) -> None:
 
     import envs
     import gracias_jax as gj
-    from gracias_jax.grid import make_grid, run_keys
+    from gracias_jax.grids.layout import make_grid, run_keys
 
     assert len(jax.devices()) == args.devices and gj.__file__.startswith(args.root), (jax.devices(), gj.__file__)
     env_set = json.loads(args.env_json)

@@ -31,7 +31,7 @@ import time
 
 
 def worker(args: argparse.Namespace) -> list[dict]:
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(args.devices)
     import jax
@@ -39,7 +39,7 @@ def worker(args: argparse.Namespace) -> list[dict]:
 
     import envs
     import gracias_jax as gj
-    from gracias_jax.grid import make_grid, run_keys
+    from gracias_jax.grids.layout import make_grid, run_keys
 
     assert len(jax.devices()) == args.devices, jax.devices()
     device = f"{jax.devices()[0].platform.upper()} {jax.devices()[0].device_kind}"

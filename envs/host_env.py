@@ -10,7 +10,7 @@
     class ForageEnv(HostEnv):                   # the domain's ENV_CLASS
         simulator_class = Forage
 
-`HostEnv` is an `envs.core.ModularEnvironment` of the "host" trainer family (`gracias_jax.host_games`): the
+`HostEnv` is an `envs.core.ModularEnvironment` of the "host" trainer family (`gracias_jax.families.host`): the
 trainer's `jit`/`lax.scan` reach the simulator through one `jax.experimental.io_callback(ordered=False)` per
 reset and per vector step, all E games in it, ordered by a token that `HostState` threads reset -> step ->
 step (an unordered call with a data dependency: `ordered=True` cannot be vmapped, and `pure_callback` must
@@ -31,7 +31,7 @@ What the simulator promises (`envs.check_env` checks each):
   the auto-reset of every domain here, written once in `HostCalls.step`;
 * optionally `snapshot() -> bytes` and `restore(blob)`: everything the games hold (positions, random
   generators), so that a run resumed from a checkpoint continues on the very same games
-  (`gracias_jax.host_grid`); without them a resumed run gets new games;
+  (`gracias_jax.grids.one_by_one`); without them a resumed run gets new games;
 * optionally `extras()`: per-game numbers read beside every observation (`extra_columns`, e.g. Qbert's
   lives), and `close()`.
 
@@ -221,7 +221,7 @@ class HostEnv(ModularEnvironment):
 
     simulator_class: type[HostSimulator] = HostSimulator
     params_class: type = HostParams
-    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run, MLP learners (gracias_jax.host_games)
+    trainer_family = "host"  # gracias_jax.make_trainer: E host games per run, MLP learners (gracias_jax.families.host)
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -345,7 +345,7 @@ class HostEnv(ModularEnvironment):
         return callable(getattr(sim, "snapshot", None)) and callable(getattr(sim, "restore", None))
 
     def snapshot(self) -> bytes:
-        """Everything the games hold (`simulator.snapshot()`), for `gracias_jax.host_grid`'s checkpoints."""
+        """Everything the games hold (`simulator.snapshot()`), for `gracias_jax.grids.one_by_one`'s checkpoints."""
         if not self.resumable:
             raise NotImplementedError(f"{self.name}: {type(self.simulator).__name__} has no snapshot() / restore().")
         return self.simulator.snapshot()

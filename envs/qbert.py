@@ -226,7 +226,7 @@ class Qbert(ModularEnvironment):
     params_class = EnvParams
     # per-epoch metrics: `state.event_totals`, cleared at each epoch's start (gracias_jax.families.counting_events)
     event_columns = tuple(column for column, _ in EVENT_COLUMNS)
-    trainer_family = "ale"  # gracias_jax.make_trainer: pixel frame ring, E games per run (gracias_jax.ale)
+    trainer_family = "ale"  # gracias_jax.make_trainer: pixel frame ring, E games per run (gracias_jax.families.ale)
 
     def __init__(
         self,

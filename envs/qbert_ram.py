@@ -15,7 +15,7 @@ the whole screen to every module, either
 * ``observation="bytes"`` (default): the 128 bytes scaled to [0, 1] (x / 255), or
 * ``observation="bits"``: the 1024 bits of the 128 bytes, each 0 or 1.
 
-**Host games, like MO-Gymnasium's** (the "host" trainer family, `gracias_jax.host_games`): a plain-Python
+**Host games, like MO-Gymnasium's** (the "host" trainer family, `gracias_jax.families.host`): a plain-Python
 simulator (`envs.host_env`, whose `HostEnv` holds the io_callback, the token and the packed outputs): one
 env owns `num_envs` `ale_py.ALEInterface` games (`RamGames`), stepped one after another in one host call
 per vector step; the MLP learners of the vector domains. The consoles are saved with each checkpoint
@@ -201,7 +201,7 @@ class RamGames(HostSimulator):
 
     def snapshot(self) -> bytes:
         """Everything the games hold (consoles with their RNGs, no-op generators, frame clocks), so that a
-        checkpointed run resumes on the very same games (`gracias_jax.host_grid`)."""
+        checkpointed run resumes on the very same games (`gracias_jax.grids.one_by_one`)."""
         return pickle.dumps(
             dict(
                 consoles=[ale.cloneState(include_rng=True) for ale in self.games],

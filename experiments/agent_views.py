@@ -15,8 +15,8 @@ import envs
 from envs.core import ModularEnvironment
 from experiments import presets as P, rollout, weight_map
 from gracias_jax.agents import label_of
-from gracias_jax.chunked_grid import GridResult, flat_inputs
-from gracias_jax.grid import run_keys
+from gracias_jax.grids.chunked import GridResult, flat_inputs
+from gracias_jax.grids.layout import run_keys
 
 
 class AgentViews:

@@ -141,7 +141,7 @@ def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> 
     import jax
     import jax.numpy as jnp
 
-    from gracias_jax.chunked_grid import flat_inputs
+    from gracias_jax.grids.chunked import flat_inputs
 
     a = plan.spec
     inputs = flat_inputs(a.seed + 3_000_017, a.seeds, plan.params)  # fresh keys, not the training ones

@@ -1,7 +1,7 @@
 """The command line of a domain whose games live outside JAX (ALE's, a plain-Python simulator's such as
 MO-Gymnasium's, `envs.host_env`): its own flags, its games and its trainer's options. Every other part of
 its sweep (grid runner, metric rows, checkpoints, NaN/Inf guard, summary) is the vector domains'; only the
-grid's runs go one after another (`gracias_jax.host_grid`), and a resumed run gets new games (its
+grid's runs go one after another (`gracias_jax.grids.one_by_one`), and a resumed run gets new games (its
 `TrainerFamily.restart`) unless the simulator saves them with each checkpoint (`snapshot` / `restore`).
 
 The domain's trainer family (`gracias_jax.families`, named by its env class's `trainer_family`) says
@@ -76,7 +76,7 @@ def _epoch_steps(args: argparse.Namespace, default: int) -> str | None:
 
 def _qbert_flags(parser: argparse.ArgumentParser) -> None:
     from envs.qbert import QBERT_NUM_ENVS
-    from gracias_jax.ale import MAX_TEST_STEPS
+    from gracias_jax.families.ale import MAX_TEST_STEPS
 
     g = parser.add_argument_group("Qbert (--env qbert; docs/qbert.md)")
     _steps_flag(g, "the paper's 30,000,000 for the paper's presets")

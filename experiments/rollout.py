@@ -25,7 +25,7 @@ import numpy as np
 import envs
 from gracias_jax.agent import Agent
 from gracias_jax.agents import label_of
-from gracias_jax.chunked_grid import FAST_COMPILE
+from gracias_jax.grids.chunked import FAST_COMPILE
 
 MAX_FRAMES = 100  # at FPS frames per second: at most 5 s
 FPS = 20

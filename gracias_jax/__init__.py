@@ -3,7 +3,7 @@
 `make_trainer(config, env) -> Trainer` (`gracias_jax.families`) is the one trainer of every domain.
 
 Importing the package imports nothing else: the names below and the submodules
-(`gracias_jax.train`, `gracias_jax.ale`, ...) load on first use, so `envs` can import
+(`gracias_jax.families.vector`, `gracias_jax.families.ale`, ...) load on first use, so `envs` can import
 `gracias_jax.fields` without the trainer, and no import changes JAX (the CPU Threefry lowering
 is switched on when a trainer is built: `gracias_jax/cpu_rng.py`).
 """
@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # the public names' types, for a type checker; at run time th
 
 
 def __getattr__(name: str) -> Any:
-    """`gracias_jax.make_trainer` and `gracias_jax.train` alike, imported on first access."""
+    """`gracias_jax.make_trainer` and `gracias_jax.families.vector` alike, imported on first access."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
     elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:

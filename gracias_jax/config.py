@@ -71,7 +71,7 @@ class _Shared:
     batch_size: int = bounded(32, kind=int, lo=1, paper=32)
     # How the learners sample it: "uniform" (the paper's) or "prioritized", proportional prioritised replay
     # (Schaul et al. 2016; not in the paper: docs/deviations.md), every learner with its own priorities
-    # (`gracias_jax.prioritized_replay`). P(i) = p_i^alpha / sum_k p_k^alpha, p_i = |td_i| + priority_epsilon,
+    # (`gracias_jax.replay.prioritized`). P(i) = p_i^alpha / sum_k p_k^alpha, p_i = |td_i| + priority_epsilon,
     # new transitions at the largest priority so far, importance weights (N P(i))^-beta / max with beta
     # going linearly from priority_beta_start to 1 over the run.
     replay: str = bounded("uniform", kind=str, choices=REPLAYS)

@@ -1,7 +1,7 @@
 """Learners as pure functions over pytrees: `init(key) -> state`, `update(state, batch) -> (state, loss)`.
 
 Each also has `update_weighted(state, batch, importance_weights) -> (state, loss, td)` for prioritised
-replay (`gracias_jax.prioritized_replay`): the per-example losses weighed by the minibatch's importance
+replay (`gracias_jax.replay.prioritized`): the per-example losses weighed by the minibatch's importance
 weights, and each example's TD error returned beside the loss. `update` is what it always was.
 
 * `QLearner`: K Double-DQN networks with stacked parameters (the modules; with

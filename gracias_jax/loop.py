@@ -22,15 +22,15 @@ Two seams hold what differs between the domains, each a small protocol with one 
 family of domains (`gracias_jax.families` names which an env gets):
 
 * **the replay seam** (`gracias_jax.replay.ReplaySeam`: `init`, `add(memory, Step)`, `sample(memory,
-  key, batch_size) -> Minibatch`): `flat_replay.FlatReplay`, a flat store of every transition's module
-  inputs, rewards and arbitrator fields (one or E per step); `frame_replay.FrameReplay`, a ring of
+  key, batch_size) -> Minibatch`): `replay.flat.FlatReplay`, a flat store of every transition's module
+  inputs, rewards and arbitrator fields (one or E per step); `replay.frames.FrameReplay`, a ring of
   single frames whose stacks are rebuilt at sampling time; either wrapped by
-  `prioritized_replay.Prioritized` (proportional prioritised replay, one row of priorities per learner; the
+  `replay.prioritized.Prioritized` (proportional prioritised replay, one row of priorities per learner; the
   one seam with `set_priorities`) when `config.replay == "prioritized"` (`families.make_trainer` wraps it);
-* **the batching seam** (`BatchingSeam` below: reset, act-and-step, test games): `train.VmapRuns`, one
-  game per run (a grid vmaps whole runs from outside); `batched_games.BatchedGames`, E games of one
+* **the batching seam** (`BatchingSeam` below: reset, act-and-step, test games): `families.vector.VmapRuns`, one
+  game per run (a grid vmaps whole runs from outside); `families.batched_games.BatchedGames`, E games of one
   batched ALE env per run (one update per vector step of E env steps), test games on a second env;
-  `host_games.HostBatchedGames`, the same for E games stepped on the host (MO-Gymnasium, Qbert's RAM).
+  `families.host.HostBatchedGames`, the same for E games stepped on the host (MO-Gymnasium, Qbert's RAM).
 
 A "runner" is one run's whole state (learners, replay, games, key), the carry of its scans.
 
@@ -61,8 +61,8 @@ from flax import struct
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
-from gracias_jax.prioritized_replay import check_update
 from gracias_jax.replay import Minibatch, ReplaySeam, Step
+from gracias_jax.replay.prioritized import check_update
 
 # --------------------------------------------------------------------------------------------
 # The learning rule, once for every domain
@@ -80,7 +80,7 @@ def update(
     """One gradient step of every learner, each on its own minibatch: (learners, module losses [K], arbitrator
     loss, TD errors). `key`: the step's update key (the one its minibatch was sampled with).
 
-    A minibatch with importance weights (prioritised replay, `gracias_jax.prioritized_replay`) gives each learner
+    A minibatch with importance weights (prioritised replay, `gracias_jax.replay.prioritized`) gives each learner
     its own row of them and returns every learner's TD errors [rows, B] (the modules', then the arbitrator's if it
     learns: what sets each row's priorities); a uniform one (weights None) computes what it always did, TD errors
     None."""
@@ -123,9 +123,9 @@ def update(
 
 
 class BatchingSeam(Protocol):
-    """How acting is batched: `train.VmapRuns` (vector domains), `batched_games.BatchedGames` (one ALE
-    env, E games), `host_games.HostBatchedGames` (E host games). The keys are the trainer's, the same
-    for every domain."""
+    """How acting is batched: `families.vector.VmapRuns` (vector domains), `families.batched_games.BatchedGames`
+    (one ALE env, E games), `families.host.HostBatchedGames` (E host games). The keys are the trainer's, the
+    same for every domain."""
 
     @property
     def num_games(self) -> int: ...  # games stepped per train step (one "vector step"); config counts are env steps
@@ -183,7 +183,7 @@ def run_epochs(
     epoch: Callable[[Any, jax.Array], tuple[Any, Any]], carry: Any, first_epoch: Any, length: int
 ) -> tuple[Any, Any]:
     """The one epoch driver: `epoch(carry, i)` for i = first_epoch .. first_epoch + length - 1, one scan; metrics
-    leaves [length, ...]. `Trainer.train` drives one run's epochs with it, `chunked_grid` a grid's (each chunk of
+    leaves [length, ...]. `Trainer.train` drives one run's epochs with it, `grids.chunked` a grid's (each chunk of
     epochs of every run of the grid, guarded)."""
     return jax.lax.scan(epoch, carry, first_epoch + jnp.arange(length))
 

@@ -1,7 +1,7 @@
 """Losses for one example (the rlax style); callers vmap them over a minibatch.
 
 Each critic's TD error has its function beside its loss (`double_q_td`, `ddpg_critic_td`, `twin_critic_td`):
-prioritised replay (`gracias_jax.prioritized_replay`) sets a sample's priority from its magnitude, and the
+prioritised replay (`gracias_jax.replay.prioritized`) sets a sample's priority from its magnitude, and the
 weighted learners (`QLearner.update_weighted`, the arbitrators given `importance_weights`) weigh the per-example
 losses those errors make. The unweighted losses are untouched: uniform replay computes exactly what it did."""
 

@@ -82,7 +82,7 @@ TINY_SWEEP = [
 
 def fake_grid_result(num_settings: int, num_seeds: int, num_epochs: int, num_modules: int) -> Any:
     """A `GridResult` with finite metrics of the right shapes, for tests of what the sweep writes."""
-    from gracias_jax.chunked_grid import GridResult
+    from gracias_jax.grids.chunked import GridResult
 
     rng = np.random.default_rng(0)
     shape = (num_settings, num_seeds, num_epochs)

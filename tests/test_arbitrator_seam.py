@@ -221,13 +221,13 @@ def test_update_is_handed_the_steps_update_key_folded_never_a_sampling_key():
 
 
 class PixelShaped:
-    """What `gracias_jax.ale.make_cnn_agent` reads of a pixel env (no emulator: nothing is stepped)."""
+    """What `gracias_jax.families.ale.make_cnn_agent` reads of a pixel env (no emulator: nothing is stepped)."""
 
     name, num_modules, num_actions = "pixels", 2, 3
 
 
 def test_a_pixel_domain_asks_the_plugin_for_its_networks():
-    from gracias_jax import ale
+    from gracias_jax.families import ale
 
     agent = ale.make_cnn_agent(gj.make_config(arbitrator="first_feature"), PixelShaped())
     assert agent.arbitrator.networks == ("module", "reader")  # the modules' CNN and the plug-in's own

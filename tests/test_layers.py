@@ -26,7 +26,7 @@ def rolled(n):  # a fresh function and shape each time: no cached lowering
     lowered = jax.jit(lambda c: jax.extend.random.threefry_2x32(key, c)).lower(jnp.zeros(n, jnp.uint32))
     return "while" in lowered.as_text()
 import jax.extend
-loaded = sorted(m for m in ("gracias_jax.loop", "gracias_jax.train", "gracias_jax.agent") if m in sys.modules)
+loaded = sorted(m for m in ("gracias_jax.loop", "gracias_jax.families.vector", "gracias_jax.agent") if m in sys.modules)
 print("imports", rolled(2), loaded)
 from tests.chain_env import Chain
 gracias_jax.make_trainer(gracias_jax.make_config(num_epochs=1, train_steps_per_epoch=8, learning_starts=4,

@@ -11,7 +11,7 @@ import pytest
 
 import envs
 import gracias_jax as gj
-from gracias_jax.grid import run_keys
+from gracias_jax.grids.layout import run_keys
 
 NO_ACCELERATION = 4  # (ax, ay) = (0, 0): a car at rest stays at rest under every noise outcome
 

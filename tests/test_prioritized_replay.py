@@ -1,4 +1,4 @@
-"""Prioritised replay (`gracias_jax.prioritized_replay`): the sampling rule, the importance weights, the
+"""Prioritised replay (`gracias_jax.replay.prioritized`): the sampling rule, the importance weights, the
 priorities per learner and the weighted losses against hand computations on tiny cases; the slot views of
 both stores; and short prioritised runs of the trainer families."""
 
@@ -14,11 +14,11 @@ import pytest
 import gracias_jax as gj
 from gracias_jax import losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch
-from gracias_jax.flat_replay import FlatReplay
-from gracias_jax.frame_replay import FrameReplay, ring_add, ring_init
 from gracias_jax.learners import DDPGBatch, DDPGLearner, QBatch, QLearner
-from gracias_jax.prioritized_replay import Prioritized, check_update
 from gracias_jax.replay import Minibatch, init
+from gracias_jax.replay.flat import FlatReplay
+from gracias_jax.replay.frames import FrameReplay, ring_add, ring_init
+from gracias_jax.replay.prioritized import Prioritized, check_update
 from tests.helpers import GAMMA, critic_q, mlp
 
 # --- a store of 4 slots whose minibatch is the slots themselves ---------------------------------
@@ -151,7 +151,7 @@ def test_a_large_store_never_draws_a_slot_without_mass():
 def test_the_two_level_draw_across_blocks_is_proportional():
     """700 slots (three blocks of `BLOCK`, the last one short), masses 1, 2, 3 by block and a massless stretch
     inside the second: each slot's frequency is its mass over the total, and its P(i) exactly that."""
-    from gracias_jax.prioritized_replay import BLOCK
+    from gracias_jax.replay.prioritized import BLOCK
 
     mass = np.repeat(np.array([1.0, 2.0, 3.0], np.float32), BLOCK)[:700]
     mass[300:400] = 0.0

@@ -1,4 +1,4 @@
-"""The Qbert trainer (gracias_jax.ale, `experiments.sweep --env qbert`): a smoke sweep, the frame ring
+"""The Qbert trainer (gracias_jax.families.ale, `experiments.sweep --env qbert`): a smoke sweep, the frame ring
 (exact stacks, reset steps never sampled, frames stored once), the CNNs and every agent's shapes."""
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ import numpy as np  # noqa: E402
 import envs  # noqa: E402
 import gracias_jax as gj  # noqa: E402
 from envs import qbert  # noqa: E402
-from gracias_jax import ale, families, frame_replay, networks  # noqa: E402
+from gracias_jax import families, networks  # noqa: E402
+from gracias_jax.families import ale  # noqa: E402
+from gracias_jax.replay import frames as frame_replay  # noqa: E402
 
 GAMES = 2
 SMOKE_GAMES = 4

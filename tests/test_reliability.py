@@ -20,8 +20,8 @@ import pytest
 from flax import struct
 
 from experiments import report, sweep
-from gracias_jax.chunked_grid import GridMemoryError, check_memory, flat_inputs, make_runs, run_grid, stack_settings
 from gracias_jax.config import make_config
+from gracias_jax.grids.chunked import GridMemoryError, check_memory, flat_inputs, make_runs, run_grid, stack_settings
 from tests.chain_env import Chain
 from tests.helpers import fake_grid_result
 
@@ -167,7 +167,7 @@ def test_a_diverging_run_is_stopped_alone_and_the_others_finish(chain_runs, tmp_
 
 
 def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
-    import gracias_jax.chunked_grid
+    import gracias_jax.grids.chunked
 
     def one_run_diverges(runs, inputs, num_settings, num_seeds, *args, **kwargs):  # nothing compiles
         result = fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
@@ -175,7 +175,7 @@ def test_the_sweep_names_the_diverged_run_and_epoch(tmp_path, monkeypatch):
         result.metrics["test_return"][1, 0, 1:] = np.nan
         return result
 
-    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", one_run_diverges)
+    monkeypatch.setattr(gracias_jax.grids.chunked, "run_grid", one_run_diverges)
     out = tmp_path / "nan"
     assert sweep.main([*SMALL, "--devices", "1", "--checkpoint-every", "0", "--cache-dir", "", "--out", str(out)]) == 0
     summary = (out / "summary.md").read_text()
@@ -220,7 +220,7 @@ def test_memory_estimate_counts_the_replay_and_splits_over_accelerators():
 GRID = textwrap.dedent("""
     import json, sys
     import jax, numpy as np
-    from gracias_jax.chunked_grid import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
+    from gracias_jax.grids.chunked import FAST_COMPILE, flat_inputs, make_runs, run_grid, stack_settings
     from gracias_jax.config import make_config
     from tests.chain_env import Chain
 

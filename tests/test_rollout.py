@@ -16,8 +16,8 @@ from PIL import Image
 import envs
 from experiments import report, rollout, sweep
 from gracias_jax.agent import Learners, make_agent
-from gracias_jax.chunked_grid import FAST_COMPILE
 from gracias_jax.config import make_config
+from gracias_jax.grids.chunked import FAST_COMPILE
 
 HORIZON = 12
 

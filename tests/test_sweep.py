@@ -46,12 +46,12 @@ def _keep_xla_flags(monkeypatch):
     ],
 )
 def test_bad_flags_fail_fast_with_a_clear_message(flags, message, capsys, monkeypatch):
-    import gracias_jax.grid
+    import gracias_jax.grids.layout
 
     def started(*args, **kwargs):
         raise AssertionError("the sweep got past its flag checks and started JAX")
 
-    monkeypatch.setattr(gracias_jax.grid, "use_host_devices", started)
+    monkeypatch.setattr(gracias_jax.grids.layout, "use_host_devices", started)
     start = time.perf_counter()
     with pytest.raises(SystemExit) as exit_info:
         sweep.main(flags + ["--out", "/nonexistent/never-written"])
@@ -307,12 +307,12 @@ def test_progress_of_runs_one_after_another_shows_the_run_in_progress():
 
 
 def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
-    import gracias_jax.chunked_grid
+    import gracias_jax.grids.chunked
 
     def boom(*args, **kwargs):
         raise RuntimeError("out of memory (simulated)")
 
-    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", boom)  # nothing compiles
+    monkeypatch.setattr(gracias_jax.grids.chunked, "run_grid", boom)  # nothing compiles
     out = tmp_path / "fail"
     assert sweep.main(TINY + ["--agents", "gmq,ddqn", "--out", str(out)]) == 1
     summary = (out / "summary.md").read_text()
@@ -388,7 +388,7 @@ def test_summary_says_what_a_budget_below_the_papers_cannot_show(tmp_path):
 
 
 def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, monkeypatch):
-    import gracias_jax.chunked_grid
+    import gracias_jax.grids.chunked
 
     grids = []
 
@@ -396,7 +396,7 @@ def test_ddqn_trains_once_per_seed_and_is_reported_on_every_setting(tmp_path, mo
         grids.append((label, num_settings, len(inputs["run_id"])))
         return fake_grid_result(num_settings, num_seeds, runs.num_epochs, 2)
 
-    monkeypatch.setattr(gracias_jax.chunked_grid, "run_grid", record)
+    monkeypatch.setattr(gracias_jax.grids.chunked, "run_grid", record)
     out, logs = tmp_path / "once", tmp_path / "tensorboard"
     tb = ["--tensorboard", str(logs)] if tensorboard_events.available() else []  # test_tensorboard.py requires it
     assert (

@@ -16,7 +16,7 @@ import gracias_jax as gj
 from gracias_jax import losses, replay
 from gracias_jax.agent import joint_action
 from gracias_jax.checkpoint import load_module, save_module
-from gracias_jax.grid import make_grid, run_keys
+from gracias_jax.grids.layout import make_grid, run_keys
 from tests.chain_env import Chain
 
 TINY = dict(

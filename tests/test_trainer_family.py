@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 import gracias_jax as gj
-from gracias_jax import families, replay, train
-from gracias_jax.flat_replay import FlatReplay
+from gracias_jax import families, replay
+from gracias_jax.families import vector as train
 from gracias_jax.loop import TrainerFamily
+from gracias_jax.replay.flat import FlatReplay
 from tests.chain_env import Chain
 
 TINY = dict(

@@ -104,7 +104,7 @@ QBERT_RUNS = {
         ),
     ),
 }
-# The host family (games stepped by an io_callback, `gracias_jax.host_games`): one tiny run per domain, on
+# The host family (games stepped by an io_callback, `gracias_jax.families.host`): one tiny run per domain, on
 # setting 2 (one module's reward scaled) so that the module rewards' plumbing is pinned too. resource-gathering's
 # enemies draw from each game's RNG, so the reset seeds are pinned as well; Qbert's agent is GM-Q, whose
 # epsilon-greedy actions score cubes in so short a run (GRACIAS's near-constant untrained w hops off the pyramid).

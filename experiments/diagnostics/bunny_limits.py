@@ -105,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flags._parser.error(
             f"{a.run_dir} is a {flags.resumed_spec.env} sweep; this diagnostic reads Bunny World's state"
         )
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(flags.devices)
     import jax

@@ -32,7 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--devices", type=int, default=None)
     args = parser.parse_args(argv)
 
-    from gracias_jax.grid import shard_runs, use_host_devices
+    from gracias_jax.grids.layout import shard_runs, use_host_devices
 
     use_host_devices(args.devices)
     import jax
@@ -41,8 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import envs
     from experiments.progress import Progress
-    from gracias_jax.chunked_grid import flat_inputs, make_runs, stack_settings
     from gracias_jax.config import make_config
+    from gracias_jax.grids.chunked import flat_inputs, make_runs, stack_settings
 
     env, _ = envs.make(args.env)
     params = stack_settings([envs.reward_settings(args.env, k) for k in range(1, args.settings + 1)])

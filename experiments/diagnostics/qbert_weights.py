@@ -56,11 +56,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import envs
     from envs.qbert import QBERT_CONFIG
-    from gracias_jax import frame_replay
     from gracias_jax.config import make_config
     from gracias_jax.families import make_trainer
     from gracias_jax.learners import DDPGBatch
     from gracias_jax.loop import run_steps
+    from gracias_jax.replay import frames
 
     games = 4
     env, params = envs.make("qbert", num_envs=games, num_threads=1)
@@ -79,8 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     runner = jax.jit(init)(jax.random.PRNGKey(args.seed), params)
     runner, _ = jax.jit(lambda r: run_steps(train_step, r, params, jnp.arange(args.fill)))(runner)
     memory = runner.memory
-    probe_tau, probe_env = frame_replay.sample(memory, jax.random.PRNGKey(10_000), (64,))
-    probe, _ = frame_replay.stacks(memory, probe_tau, probe_env)
+    probe_tau, probe_env = frames.sample(memory, jax.random.PRNGKey(10_000), (64,))
+    probe, _ = frames.stacks(memory, probe_tau, probe_env)
     print(
         f"replay: {args.fill} vector steps x {games} games of random play, global reward total "
         f"{float(memory.reward.sum()):.0f}; probe: 64 states",
@@ -102,8 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         warmup = dataclasses.replace(learner, actor_learning_rate=0.0)  # Adam at rate 0: the actor stays put
 
         def step(state, key, learner=learner, warmup=warmup, use_actor=True):
-            tau, game = frame_replay.sample(memory, key, (args.batch_size,))
-            obs, next_obs = frame_replay.stacks(memory, tau, game)
+            tau, game = frames.sample(memory, key, (args.batch_size,))
+            obs, next_obs = frames.stacks(memory, tau, game)
             slot = tau % memory.steps
             batch = DDPGBatch(
                 obs,

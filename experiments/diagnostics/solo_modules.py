@@ -76,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from experiments.diagnostics.bunny_policies import episode_stats, greedy_move, heuristic_policies
     from gracias_jax.config import make_config
     from gracias_jax.families import make_trainer
-    from gracias_jax.grid import run_keys
+    from gracias_jax.grids.layout import run_keys
 
     print(
         "variant | module | seed | greedy = toward food | distinct greedy actions | dead units per layer | "

@@ -19,8 +19,8 @@ They consult tables and tools, not stages: `experiments.presets` (the paper's ex
 `experiments.host_domains` (the flags of a domain whose games live outside JAX), `experiments.cli` (flag
 types), `experiments.progress`, `experiments.agent_views` (weight maps, GIFs), `experiments.report`,
 `experiments.figures`, `experiments.front`. Each agent's grid is one compiled call per chunk of epochs, split
-over one CPU device per core (`gracias_jax.chunked_grid`); where the games live on the host (Qbert's ALE games,
-MO-Gymnasium's) the runs go one after another (`gracias_jax.host_grid`), through the same code.
+over one CPU device per core (`gracias_jax.grids.chunked`); where the games live on the host (Qbert's ALE games,
+MO-Gymnasium's) the runs go one after another (`gracias_jax.grids.one_by_one`), through the same code.
 
 A bad flag exits with code 2 before anything compiles or is written; an agent that fails is named in
 summary.md and the others go on (exit code 1). `--env` takes a built-in name, a name added by
@@ -42,7 +42,7 @@ def run(argv: Sequence[str] | None = None) -> Any:
     """The four stages; returns the finished `experiments.sweep.train.Sweep`."""
     args = parse_flags(argv)  # pure Python: nothing has started JAX yet
     parser = args._parser
-    from gracias_jax.grid import use_host_devices
+    from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(args.devices)  # before anything starts JAX (importing envs does)
     if args.distributed:

@@ -22,11 +22,11 @@ import jax
 import envs
 from experiments import host_domains, presets as P
 from experiments.sweep.spec import SweepSpec
-from gracias_jax import chunked_grid
 from gracias_jax.agents import AGENTS
-from gracias_jax.chunked_grid import FAST_COMPILE, stack_settings
 from gracias_jax.config import TrainConfig, make_config
-from gracias_jax.host_grid import run_host_grid
+from gracias_jax.grids import chunked
+from gracias_jax.grids.chunked import FAST_COMPILE, stack_settings
+from gracias_jax.grids.one_by_one import run_one_by_one
 
 
 class PlanError(ValueError):
@@ -48,10 +48,10 @@ class SweepPlan:
     pretrain_configs: dict[int, TrainConfig]  # module index -> its solo config
     compiler_options: dict[str, Any] | None
     started: str
-    # How the grids' runs execute: `chunked_grid.make_runs` options and the seam that runs them (the vector one, or,
-    # for a trainer family whose games live outside JAX, one run after another: `gracias_jax.host_grid`).
+    # How the grids' runs execute: `chunked.make_runs` options and what runs them (every run of a grid at once, or,
+    # for a trainer family whose games live outside JAX, one run after another: `gracias_jax.grids.one_by_one`).
     runs_options: dict[str, Any]
-    seam: Callable[..., Any]
+    run_grid: Callable[..., Any]
     host_envs: tuple[Any, ...]  # the host games to close at the end
 
 
@@ -74,7 +74,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
     family = host_domains.family(spec.env)
     if family.vmapped:
         env, _ = envs.make(spec.env, **overrides)
-        runs_options, seam, host_envs = {}, vector_seam, ()
+        runs_options, run_grid, host_envs = {}, run_all_at_once, ()
     else:  # games outside JAX: the runs go one after another on one device
         host = host_domains.command_line(family)
         env, test_env = host.make_envs(spec.env, spec.domain_flags, dict(overrides), spec.test_episodes)
@@ -83,7 +83,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
             trainer_options=host.trainer_options(spec.domain_flags),
             restart=lambda runner, params, key: family.restart(runner, env, params, key),
         )
-        seam, host_envs = functools.partial(run_host_grid, games=env), (env, test_env)
+        run_grid, host_envs = functools.partial(run_one_by_one, games=env), (env, test_env)
     try:
         pretrain_modules, configs, pretrain_configs = _configs(spec, preset, tuple(env.module_names))
     except PlanError:
@@ -115,7 +115,7 @@ def make_plan(spec: SweepSpec) -> SweepPlan:
         FAST_COMPILE if spec.fast_compile else None,
         datetime.datetime.now().isoformat(timespec="seconds"),
         runs_options,
-        seam,
+        run_grid,
         host_envs,
     )
 
@@ -145,10 +145,10 @@ def _configs(
     return pretrain_modules, configs, solo
 
 
-def vector_seam(*args: Any, **kwargs: Any) -> Any:
-    """The vector domains' seam: every run of the grid in one compiled call per chunk (`chunked_grid.run_grid`, looked
+def run_all_at_once(*args: Any, **kwargs: Any) -> Any:
+    """The vector domains' grids: every run of the grid in one compiled call per chunk (`chunked.run_grid`, looked
     up when called: tests replace it)."""
-    return chunked_grid.run_grid(*args, **kwargs)
+    return chunked.run_grid(*args, **kwargs)
 
 
 def _config(

@@ -5,8 +5,8 @@ OUT/checkpoints/<label>/, time per grid, the runs the NaN/Inf guard stopped), dr
 GIF and front (`experiments.agent_views`, `experiments.front`), and hands what has finished to the write stage
 (`experiments.sweep.write`) after every agent. One agent that fails is named in summary.md and the others go
 on; a checkpoint that cannot be resumed (`CheckpointError`) stops the sweep writing nothing. The grids run
-in `gracias_jax.chunked_grid` (vmapped, in compiled chunks of epochs) or, for games outside JAX, one run after
-another (`gracias_jax.host_grid`): the plan's `seam`.
+in `gracias_jax.grids.chunked` (vmapped, in compiled chunks of epochs) or, for games outside JAX, one run after
+another (`gracias_jax.grids.one_by_one`): the plan's `run_grid`.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ from experiments.sweep import write
 from experiments.sweep.plan import SweepPlan
 from gracias_jax import checkpoint
 from gracias_jax.agents import AGENTS
-from gracias_jax.chunked_grid import GridResult, flat_inputs, make_runs
 from gracias_jax.config import TrainConfig
+from gracias_jax.grids.chunked import GridResult, flat_inputs, make_runs
 
 
 class Sweep:
@@ -224,7 +224,7 @@ class GridRunner:
                 progress.reset(first_epoch)
 
         checkpoints = os.path.join(a.out, "checkpoints", label.replace(":", "-")) if a.checkpoint_every else None
-        result = plan.seam(
+        result = plan.run_grid(
             batch,
             inputs,
             settings,

@@ -12,7 +12,7 @@ An arbitrator's own settings are a frozen dataclass of `gracias_jax.fields.bound
 default) given to `register` beside its builder (`ddpg.DDPGFields`, `td3.TD3Fields`, ...): `make_config`
 and the sweep's `--set` take them as `<name>.<field>`, check them as every field is, and config.json records
 them under the config's `arbitrators`; the builder reads them as `config.fields_of("mine")`. A plug-in that
-trains on a pixel domain (`gracias_jax.ale`) also gives `pixel_networks(cnn, config, num_modules) -> {name:
+trains on a pixel domain (`gracias_jax.families.ale`) also gives `pixel_networks(cnn, config, num_modules) -> {name:
 flax module}`, built from `base.PixelNets`' CNNs. Which agent has which arbitrator: `gracias_jax.agents`.
 
 | name  | w                     | learns with                                 | its settings                           |

@@ -18,14 +18,14 @@ Under prioritised replay (`TrainConfig.replay = "prioritized"`) `batch.importanc
 `update` returns (state, loss, td [B]): its loss weighted per example by them, and the TD error of each
 example, whose magnitude sets that sample's priority in the arbitrator's row of the store. An arbitrator
 that returns only (state, loss) trains with uniform replay alone; prioritised replay refuses it, naming it
-(`gracias_jax.prioritized_replay.check_update`). The built-ins: DDPG's critic's y - Q(s, w); TD3's and SAC's
+(`gracias_jax.replay.prioritized.check_update`). The built-ins: DDPG's critic's y - Q(s, w); TD3's and SAC's
 twin critics the mean of |y - Q_1| and |y - Q_2| (both critics regress on the sample); Arbi-Q's index net
 its Double-DQN TD error.
 
 `update`'s key is new on every update, folded from the trainer's update key (`gracias_jax.loop.update`), so an
 arbitrator that draws (noise, samples) needs no key of its own. TD3 and SAC ignore it: they draw from the key
 their state carried before the seam gave one, which keeps their pinned numbers and their checkpoints.
-On a pixel domain (`gracias_jax.ale`) an arbitrator's networks are its plug-in's `pixel_networks(cnn, config,
+On a pixel domain (`gracias_jax.families.ale`) an arbitrator's networks are its plug-in's `pixel_networks(cnn, config,
 num_modules)`, built from the Nature CNNs `PixelNets` offers.
 """
 
@@ -49,7 +49,7 @@ class ArbitratorMinibatch:
     reward: jax.Array  # the global reward
     terminated: jax.Array  # float 0/1
     next_obs: Any
-    # [B] under prioritised replay (`gracias_jax.prioritized_replay`), else None. Given them, an arbitrator
+    # [B] under prioritised replay (`gracias_jax.replay.prioritized`), else None. Given them, an arbitrator
     # weighs its critic's per-example loss by them and returns (state, loss, td [B]): the TD error whose
     # magnitude becomes each sample's new priority. Given None, it returns (state, loss), as always.
     importance_weights: Any = None

@@ -1,7 +1,7 @@
-"""The host seam of a grid: its runs one after another, for the domains whose games live on the host.
+"""A grid's runs one after another, for the domains whose games live outside JAX (ALE's, the host's).
 
 ALE's and MO-Gymnasium's games are stepped by host callbacks, which `jax.vmap` cannot batch, so each
-(setting, seed) run is `chunked_grid.run_grid` on a batch of one (`chunked_grid.make_runs(..., restart=...)`):
+(setting, seed) run is `chunked.run_grid` on a batch of one (`chunked.make_runs(..., restart=...)`):
 the same chunks of `checkpoint_every` epochs (one compiled call each, a scan over epochs, reused by every
 run), the same NaN/Inf guard inside it, the same checkpoints, under OUT/checkpoints/<label>/run<i>/.
 A resumed run gets new games (`Runs.restart`): the games' own state is not in its checkpoint, unless the
@@ -12,7 +12,7 @@ games (the same numbers as an uninterrupted run).
 
 A finished run keeps only what the sweep reads (learners, metrics, diverged_at) in
 OUT/checkpoints/<label>/run<i>/final/, not its replay, and drops its resumable state.
-The runs come back as one `GridResult`, [S, R, ...], as the vector seam's.
+The runs come back as one `GridResult`, [S, R, ...], as `chunked.run_grid`'s for a vmapped grid.
 """
 
 from __future__ import annotations
@@ -26,12 +26,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gracias_jax import checkpoint, chunked_grid
-from gracias_jax.chunked_grid import GridResult, Runs
-from gracias_jax.grid import unflatten_runs
+from gracias_jax import checkpoint
+from gracias_jax.grids import chunked
+from gracias_jax.grids.chunked import GridResult, Runs
+from gracias_jax.grids.layout import unflatten_runs
 
 
-def run_host_grid(
+def run_one_by_one(
     runs: Runs,
     inputs: dict[str, Any],
     num_settings: int,
@@ -62,7 +63,7 @@ def run_host_grid(
         result = _finished(runs, one, where, label) if where else None
         if result is None:
             saved = GameSnapshots(games, os.path.join(where, "state", "games")) if where and resumable(games) else None
-            result = chunked_grid.run_grid(
+            result = chunked.run_grid(
                 runs,
                 one,
                 1,
@@ -159,7 +160,7 @@ def _finished(runs: Runs, one: dict[str, Any], where: str, label: str) -> GridRe
 def _final_shape(runs: Runs, one: dict[str, Any]) -> dict[str, Any]:
     carry = jax.eval_shape(runs.init, one)
     _, metrics = jax.eval_shape(runs.chunk(1), carry, one, jax.ShapeDtypeStruct((), jnp.int32))
-    learners = jax.eval_shape(chunked_grid.raw_keys, carry["runners"].learners)  # as `run_grid` returns them
+    learners = jax.eval_shape(chunked.raw_keys, carry["runners"].learners)  # as `run_grid` returns them
     return dict(
         learners=learners,
         diverged_at=jax.ShapeDtypeStruct((1, 1), jnp.int32),

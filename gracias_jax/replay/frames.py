@@ -228,7 +228,7 @@ class FrameReplay:
         """(tau, game) [rows, B], uniform over the stored transitions: one row per module, then the arbitrator's."""
         return sample(ring, key, shape)
 
-    # The slot view prioritised replay samples through (`gracias_jax.prioritized_replay`): slot s is ring
+    # The slot view prioritised replay samples through (`gracias_jax.replay.prioritized`): slot s is ring
     # step s // E of game s % E, i.e. the newest transition tau with tau % steps == s // E.
 
     def num_slots(self, ring: FrameRing) -> int:

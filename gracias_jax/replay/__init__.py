@@ -2,10 +2,10 @@
 
 `ReplaySeam` is what the trainer (`gracias_jax.loop`) asks of a memory: `init(first_obs)`, `add(memory,
 Step)` (one vector step's ring write) and `sample(memory, key, batch_size) -> Minibatch` (one
-independent minibatch per learner). Two implement it: `gracias_jax.flat_replay.FlatReplay` (the vector
+independent minibatch per learner). Two implement it: `gracias_jax.replay.flat.FlatReplay` (the vector
 and host families: every transition's module inputs on this file's ring) and
-`gracias_jax.frame_replay.FrameReplay` (pixels: a ring of single frames). Another sampling rule wraps them:
-`gracias_jax.prioritized_replay.Prioritized` (proportional prioritised replay) samples their slots by
+`gracias_jax.replay.frames.FrameReplay` (pixels: a ring of single frames). Another sampling rule wraps them:
+`gracias_jax.replay.prioritized.Prioritized` (proportional prioritised replay) samples their slots by
 priority through their slot view (`num_slots`, `valid`, `added_slots`, `index_of`, `minibatch`), hands the
 learners a `Minibatch` that also carries the slots drawn, their probabilities and importance weights, and
 takes the learners' TD errors back (`set_priorities`). A seam without `set_priorities` takes none.
@@ -52,7 +52,7 @@ class Minibatch:
     terminated: jax.Array  # float 0/1
     next_obs: jax.Array
     arbitrator: ArbitratorMinibatch | None  # None for agents without an arbitrator
-    # Prioritised replay only (`gracias_jax.prioritized_replay`); None on a uniform seam, whose minibatch is
+    # Prioritised replay only (`gracias_jax.replay.prioritized`); None on a uniform seam, whose minibatch is
     # then exactly what it was. Each [L, B], one row per learner that samples (the K modules, then the
     # arbitrator if it learns): the slots drawn, their sampling probabilities P(i), and the importance
     # weights (N P(i))^-beta / max (the arbitrator's row is also `arbitrator.importance_weights`).
@@ -62,7 +62,8 @@ class Minibatch:
 
 
 class ReplaySeam(Protocol):
-    """Where transitions live: `flat_replay.FlatReplay` (vector and host games), `frame_replay.FrameReplay` (pixels)."""
+    """Where transitions live: `replay.flat.FlatReplay` (vector and host games), `replay.frames.FrameReplay`
+    (pixels)."""
 
     def init(self, first_obs: Any) -> Any: ...  # an empty memory; `first_obs` is the observation after reset
     def add(self, memory: Any, step: Step) -> Any: ...

@@ -8,9 +8,9 @@ The same `Trainer` as every domain's (`gracias_jax.loop`), for agents gracias, g
 (and solo): acting, ALE stepping (XLA FFI, inside the compiled program), replay writes, updates
 and the test games all run in one `lax.scan`. `ale_seams` plugs in
 
-* `FrameReplay` (the replay seam, `gracias_jax.frame_replay`): a ring of single frames, every frame
+* `FrameReplay` (the replay seam, `gracias_jax.replay.frames`): a ring of single frames, every frame
   stored once; ALE's reset steps are stored but never sampled;
-* `BatchedGames` (the env-batching seam, `gracias_jax.batched_games`): one batched ALE env, E games
+* `BatchedGames` (the env-batching seam, `gracias_jax.families.batched_games`): one batched ALE env, E games
   per run and one update of every learner per vector step, test games on a second env;
 
 and the agent of `make_cnn_agent`: every learner is one of `gracias_jax.networks`' Nature CNNs
@@ -36,11 +36,11 @@ from gracias_jax import arbitrators
 from gracias_jax.agent import Agent, arbitrator_name, make_learners, module_rewards_for
 from gracias_jax.agents import AGENTS
 from gracias_jax.arbitrators.base import PixelNets
-from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.frame_replay import FRAME, STACK, FrameReplay, describe_replay, ring_steps
+from gracias_jax.families.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.loop import TrainerFamily
 from gracias_jax.networks import NATURE_CONV, NATURE_DENSE
+from gracias_jax.replay.frames import FRAME, STACK, FrameReplay, describe_replay, ring_steps
 
 MAX_TEST_STEPS = 27_000  # ALE's own episode cap (108k frames)
 

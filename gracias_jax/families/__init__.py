@@ -24,13 +24,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from gracias_jax import ale, host_games, train
-from gracias_jax.batched_games import BatchedGames
 from gracias_jax.config import TrainConfig
+from gracias_jax.families import ale, host, vector
+from gracias_jax.families.batched_games import BatchedGames
 from gracias_jax.loop import Trainer, TrainerFamily, make_loop
-from gracias_jax.prioritized_replay import Prioritized, rows_of
+from gracias_jax.replay.prioritized import Prioritized, rows_of
 
-_TABLE: dict[str, TrainerFamily] = {family.name: family for family in (train.FAMILY, ale.FAMILY, host_games.FAMILY)}
+_TABLE: dict[str, TrainerFamily] = {family.name: family for family in (vector.FAMILY, ale.FAMILY, host.FAMILY)}
 
 
 def register(family: TrainerFamily) -> None:
@@ -65,7 +65,7 @@ def make_trainer(
     by `gracias_jax.checkpoint.save_module`); they replace the random initialisation. `options` are
     the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
     With `config.replay == "prioritized"` the family's replay is wrapped here, for every family alike
-    (`gracias_jax.prioritized_replay.Prioritized`: beta reaches 1 at the run's last vector step).
+    (`gracias_jax.replay.prioritized.Prioritized`: beta reaches 1 at the run's last vector step).
     """
     family = of(env)
     agent, memory, batching = family.seams(config, env, test_env, **options)

@@ -72,7 +72,7 @@ class FlatReplay:
         """Slots [K + 1, B], uniform: one row per module, the last the arbitrator's (one draw for every learner)."""
         return replay.sample_indices(memory, key, shape)
 
-    # The slot view prioritised replay samples through (`gracias_jax.prioritized_replay`): a slot is a ring index.
+    # The slot view prioritised replay samples through (`gracias_jax.replay.prioritized`): a slot is a ring index.
 
     def num_slots(self, memory: replay.Replay) -> int:
         return self.capacity

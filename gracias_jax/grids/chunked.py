@@ -1,7 +1,7 @@
 """One agent's grid of (reward setting x seed) runs, compiled in chunks of epochs, checkpointed, guarded: what
 `python -m experiments.sweep` runs each agent's grid with (`make_runs`, then `run_grid`).
 
-The runs are laid out as `gracias_jax.grid` lays out `make_grid`'s (`flatten_runs`: one run axis,
+The runs are laid out as `gracias_jax.grids.layout` lays out `make_grid`'s (`flatten_runs`: one run axis,
 setting-major; `pad_runs`: equal slices per device; `shard_runs`: each device on its own slice, one CPU
 device per core, or several GPUs; with `jax.distributed.initialize`, the devices of every host). A sweep
 also needs per-run data beyond (keys, params) (the pre-trained module of *that* run's setting and seed,
@@ -37,7 +37,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from gracias_jax import checkpoint
 from gracias_jax.config import TrainConfig
 from gracias_jax.families import make_trainer
-from gracias_jax.grid import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
+from gracias_jax.grids.layout import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
 from gracias_jax.loop import is_healthy, run_epochs
 
 # Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
@@ -84,7 +84,7 @@ def stack_settings(settings: list[Any]) -> Any:
 
 def flat_inputs(seed: int, num_seeds: int, params: Any, pretrained: dict[int, Any] | None = None) -> dict[str, Any]:
     """Per-run inputs for S settings x R seeds, flattened setting-major to [S * R, ...] by
-    `gracias_jax.grid.flatten_runs` (seed r gets the same key on every setting).
+    `gracias_jax.grids.layout.flatten_runs` (seed r gets the same key on every setting).
 
     Keys are raw key data (uint32), so that they cross hosts and checkpoints as
     plain arrays. `pretrained` maps module index -> params already flat [S * R, ...].
@@ -302,7 +302,7 @@ def run_grid(
     never stopped). `on_start(first_epoch)` is called between compiling and
     running (to start a progress clock); `on_checkpoint(epoch)` after each save.
     `compiled` keeps the compiled programs for the next call with the same shapes
-    (the host seam's runs, one call each). A resumed run of `runs.restart` gets new games, unless
+    (`one_by_one`'s runs, one call each). A resumed run of `runs.restart` gets new games, unless
     `restore_games(epoch)` put back the games of that epoch's checkpoint (and returned True).
     Raises `GridMemoryError` before allocating when the grid will not fit.
     """

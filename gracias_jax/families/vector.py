@@ -5,7 +5,7 @@
     grid = jax.jit(jax.vmap(jax.vmap(trainer.train, in_axes=(0, None)), in_axes=(None, 0)))
 
 A pure-JAX env (no `trainer_family`) trains on this family's seams (`gracias_jax.loop` says what a
-seam is): the replay seam `FlatReplay` (`gracias_jax.flat_replay`) and the batching seam `VmapRuns`, one
+seam is): the replay seam `FlatReplay` (`gracias_jax.replay.flat`) and the batching seam `VmapRuns`, one
 game per run (runs are vmapped from outside); its test games are `test_episodes` vmapped copies of the env.
 """
 
@@ -21,9 +21,9 @@ from flax import struct
 from gracias_jax import replay
 from gracias_jax.agent import Agent, Learners, make_agent
 from gracias_jax.config import TrainConfig
-from gracias_jax.flat_replay import FlatReplay
 from gracias_jax.loop import TrainerFamily
 from gracias_jax.replay import Step
+from gracias_jax.replay.flat import FlatReplay
 
 
 @struct.dataclass

@@ -6,8 +6,8 @@
 
 Not in the paper (docs/deviations.md): the paper samples uniformly. `Prioritized` wraps any replay seam
 that offers a slot view: `num_slots`, `valid` (bool per slot), `added_slots` (the slots an `add` writes),
-`index_of` (slots -> what its `minibatch` takes) and `minibatch` (`flat_replay.FlatReplay`: a slot is a ring
-index; `frame_replay.FrameReplay`: a (ring step, game) cell). The inner seam stores the transitions; this
+`index_of` (slots -> what its `minibatch` takes) and `minibatch` (`replay.flat.FlatReplay`: a slot is a ring
+index; `replay.frames.FrameReplay`: a (ring step, game) cell). The inner seam stores the transitions; this
 one keeps their priorities beside them and picks which slots each learner learns from.
 
 **Whose TD error sets a priority: each learner its own.** The paper's Alg. 1 gives every learner (the K

@@ -10,9 +10,9 @@ the ALE games, but its observations are small flat vectors and it auto-resets in
 true last observation in `info["final_observation"]`), like the pure-JAX domains. So the trainer
 (`gracias_jax.make_trainer`, on an env whose `trainer_family` is "host") gets:
 
-* `FlatReplay` (the replay seam, `gracias_jax.flat_replay`) with `batched=True`: the vector domains'
+* `FlatReplay` (the replay seam, `gracias_jax.replay.flat`) with `batched=True`: the vector domains'
   store, written E transitions per vector step;
-* `HostBatchedGames` (the env-batching seam): `batched_games.BatchedGames` (E games per run, one
+* `HostBatchedGames` (the env-batching seam): `families.batched_games.BatchedGames` (E games per run, one
   update of every learner per vector step, test games on a second env), acting on the flat
   observation held in the env state and storing the final observation as each transition's next one;
 
@@ -29,11 +29,11 @@ import jax
 import jax.numpy as jnp
 
 from gracias_jax.agent import Agent, make_agent
-from gracias_jax.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.config import TrainConfig
-from gracias_jax.flat_replay import FlatReplay
+from gracias_jax.families.batched_games import BatchedGames, GamesRunner, check_vector_steps
 from gracias_jax.loop import TrainerFamily
 from gracias_jax.replay import Step
+from gracias_jax.replay.flat import FlatReplay
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, Fla
 
 def restart_games(runner: GamesRunner, env: Any, env_params: Any, key: jax.Array) -> GamesRunner:
     """`runner` (e.g. restored from a checkpoint) with new games: the games live on the host and are not in the
-    checkpoint (a simulator that saves them, `gracias_jax.host_grid.resumable`, is restored instead, and this
+    checkpoint (a simulator that saves them, `gracias_jax.grids.one_by_one.resumable`, is restored instead, and this
     is not called). The replay needs no mending: each transition stores its own next observation."""
     _, env_state = env.reset(key, env_params)
     return runner.replace(env_state=env_state)
