@@ -46,7 +46,7 @@ def main() -> None:
                 jax.block_until_ready(metrics)
                 timed[replay] = [epoch, runner, []]
             for i in range(1, args.epochs + 1):
-                for replay, entry in timed.items():
+                for entry in timed.values():
                     epoch, runner, times = entry
                     start = time.perf_counter()
                     runner, metrics = epoch(runner, params, i)
@@ -54,17 +54,36 @@ def main() -> None:
                     times.append(time.perf_counter() - start)
                     entry[1] = runner
             medians = {replay: statistics.median(entry[2]) for replay, entry in timed.items()}
-            rows.append(dict(env=env_name, agent=agent, env_steps_per_epoch=steps, epochs=args.epochs,
-                             uniform_s=medians["uniform"], prioritized_s=medians["prioritized"],
-                             ratio=medians["prioritized"] / medians["uniform"]))
-            print(f"{env_name} {agent}: epoch of {steps:,} env steps, median over {args.epochs}: uniform "
-                  f"{medians['uniform']:.3f} s, prioritised {medians['prioritized']:.3f} s "
-                  f"({medians['prioritized'] / medians['uniform']:.2f}x)", flush=True)
+            rows.append(
+                dict(
+                    env=env_name,
+                    agent=agent,
+                    env_steps_per_epoch=steps,
+                    epochs=args.epochs,
+                    uniform_s=medians["uniform"],
+                    prioritized_s=medians["prioritized"],
+                    ratio=medians["prioritized"] / medians["uniform"],
+                )
+            )
+            print(
+                f"{env_name} {agent}: epoch of {steps:,} env steps, median over {args.epochs}: uniform "
+                f"{medians['uniform']:.3f} s, prioritised {medians['prioritized']:.3f} s "
+                f"({medians['prioritized'] / medians['uniform']:.2f}x)",
+                flush=True,
+            )
     if args.out:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         with open(args.out, "w") as f:
-            json.dump(dict(machine=platform.processor() or platform.machine(), cpus=os.cpu_count(),
-                           jax=jax.__version__, rows=rows), f, indent=1)
+            json.dump(
+                dict(
+                    machine=platform.processor() or platform.machine(),
+                    cpus=os.cpu_count(),
+                    jax=jax.__version__,
+                    rows=rows,
+                ),
+                f,
+                indent=1,
+            )
         print(f"wrote {args.out}")
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 from experiments import report, verdicts
 from experiments.published.core import generator
@@ -45,14 +45,19 @@ def per_table(prioritized: str, uniform: str, measure: str = "final") -> str:
     _pair(prioritized, uniform)
     pick = finals if measure == "final" else over_runs
     head = "final return" if measure == "final" else "mean return over the run"
-    lines = [f"| agent | setting | {head}, prioritised | uniform | prioritised - uniform | prioritised is | "
-             "runs diverged, prioritised / uniform |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| agent | setting | {head}, prioritised | uniform | prioritised - uniform | prioritised is | "
+        "runs diverged, prioritised / uniform |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for agent in report.agents_of(table(prioritized)):
         for s in report.settings_of(table(prioritized)):
             p, u = pick(prioritized, agent, s), pick(uniform, agent, s)
-            lines.append(f"| {label_of(agent)} | {s} | {stat(p)} | {stat(u)} | {report.in_ses(p, u)} | "
-                         f"{_WORDS[verdicts.side(p, u)]} uniform | {_diverged(prioritized, agent, s)} / "
-                         f"{_diverged(uniform, agent, s)} |")
+            lines.append(
+                f"| {label_of(agent)} | {s} | {stat(p)} | {stat(u)} | {report.in_ses(p, u)} | "
+                f"{_WORDS[verdicts.side(p, u)]} uniform | {_diverged(prioritized, agent, s)} / "
+                f"{_diverged(uniform, agent, s)} |"
+            )
     return "\n".join(lines) + "\n\n(mean ± sd over the seeds that did not diverge.)"
 
 
@@ -115,6 +120,9 @@ def per_cost(folder: str = "per-step-cost") -> str:
     with open(os.path.join(RESULTS, folder, "cost.json")) as f:
         rows = json.load(f)["rows"]
     names = {"racetrack": "Racetrack", "bunny_world": "Bunny World"}
-    return "; ".join(f"{names.get(r['env'], r['env'])}, {label_of(r['agent'])}: {r['uniform_s']:.2f} s uniform, "
-                     f"{r['prioritized_s']:.2f} s prioritised ({r['ratio']:.1f}x) per epoch of "
-                     f"{r['env_steps_per_epoch']:,} env steps" for r in rows)
+    return "; ".join(
+        f"{names.get(r['env'], r['env'])}, {label_of(r['agent'])}: {r['uniform_s']:.2f} s uniform, "
+        f"{r['prioritized_s']:.2f} s prioritised ({r['ratio']:.1f}x) per epoch of "
+        f"{r['env_steps_per_epoch']:,} env steps"
+        for r in rows
+    )
