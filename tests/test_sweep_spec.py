@@ -267,7 +267,10 @@ def test_every_committed_run_folders_record_still_loads_as_resume_reads_it():
         for recorded in _recorded_configs(record):
             config = make_config(**recorded)
             for name, value in recorded.items():  # the flat names read through `FLAT_NAMES`
-                assert _plain(getattr(config, name)) == value, f"{path}: {name}"
+                got = _plain(getattr(config, name))
+                if isinstance(value, dict):  # `arbitrators`: the record's; this process may have registered more
+                    got = {k: v for k, v in got.items() if k in value}
+                assert got == value, f"{path}: {name}"
             configs += 1
     assert specs > 10 and configs > 50
 
