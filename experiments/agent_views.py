@@ -48,7 +48,7 @@ class AgentViews:
         inputs = flat_inputs(a.seed + 1_000_003, a.seeds, plan.params)  # fresh keys, not the training ones
         positions, weights, alive = weight_map.rollout_runs(
             agent,
-            plan.env,
+            agent.env.fixed() if agent.conditioned else plan.env,  # a conditioned agent at the params' preference
             result.learners,
             inputs["params"],
             inputs["key"],
@@ -86,6 +86,9 @@ class AgentViews:
         """figures/rollout_<name>.gif: one greedy episode of seed 0 on the rollout setting."""
         plan, a = self.plan, self.plan.spec
         if a.gif_frames == 0 or not self.can_gif:
+            return
+        if agent.conditioned:  # the domain's draw(ax, state, params) knows its own state, not the conditioned one
+            self.notes.append(f"No rollout GIF of {label_of(name)}: the GIFs draw unconditioned agents only.")
             return
         start = time.perf_counter()
         s = rollout.rollout_setting(a.settings)

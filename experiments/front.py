@@ -48,19 +48,17 @@ def num_objectives(env: str) -> int | None:
     return None if weights is None else len(weights)
 
 
-def problem(env: str, env_set: dict[str, Any]) -> str | None:
-    """Why `--preset front` cannot run on `env` with these `--env-set` keys, or None."""
+def problem(env: str, env_set: dict[str, Any], preset: str = "--preset front") -> str | None:
+    """Why `--preset front` (or `preset`, the conditioned one) cannot run on `env` with these `--env-set` keys, or
+    None."""
     m = num_objectives(env)
     if m is None:
         return (
-            f"--preset front needs a domain whose global reward is weights @ r (a 'weights' params field: "
+            f"{preset} needs a domain whose global reward is weights @ r (a 'weights' params field: "
             f"mo:<id>, deep_sea_treasure); {env} has none"
         )
     if "weights" in env_set:
-        return (
-            "--preset front sets the global reward's weights itself (one preference per setting); "
-            "drop --env-set weights"
-        )
+        return f"{preset} sets the global reward's weights itself (the preferences); drop --env-set weights"
     return None
 
 
@@ -134,27 +132,33 @@ def discount_of(plan: Any) -> float:
     return float(gammas[0])
 
 
-def vector_returns(plan: Any, agent: Any, learners: Any, gamma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def vector_returns(
+    plan: Any, agent: Any, learners: Any, gamma: float = 1.0, params: Any = None, wrap: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
     """([runs, M], [runs, M]): each run's mean vector return (`info["reward_vector"]` summed over an episode),
     undiscounted and discounted at `gamma` (sum_t gamma^t r_t), over `test_episodes` greedy games from fresh
-    keys, to the episode's end or its time limit."""
+    keys, to the episode's end or its time limit. `params`: the settings' params stacked [S, ...] (default the
+    plan's; `learners` then [S * R, ...], setting-major); `wrap(env)`: the games the agent plays (a conditioned
+    agent's `Conditioned`), default the plan's own."""
     import jax
     import jax.numpy as jnp
 
     from gracias_jax.grids.chunked import flat_inputs
 
     a = plan.spec
-    inputs = flat_inputs(a.seed + 3_000_017, a.seeds, plan.params)  # fresh keys, not the training ones
+    # fresh keys, not the training ones
+    inputs = flat_inputs(a.seed + 3_000_017, a.seeds, plan.params if params is None else params)
     test_env = plan.runs_options.get("test_env")
+    wrap = wrap or (lambda env: env)
     if test_env is None:  # a vector domain: every run at once, its games vmapped
-        env, games = plan.env, a.test_episodes
+        env, games = wrap(plan.env), a.test_episodes
         horizon = int(max(np.max(np.asarray(p.max_steps_in_episode)) for p in plan.setting_params))
         reset = lambda key, params: jax.vmap(env.reset, (0, None))(jax.random.split(key, games), params)  # noqa: E731
         step = lambda key, s, act, params: jax.vmap(env.step, (0, 0, 0, None))(  # noqa: E731
             jax.random.split(key, games), s, act, params
         )
     else:  # host games: the test env's games, one run after another
-        env, games, horizon = test_env, test_env.num_envs, test_env.episode_cap
+        env, games, horizon = wrap(test_env), test_env.num_envs, test_env.episode_cap
         reset, step = env.reset, env.step
 
     def play(learners: Any, params: Any, key: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -205,8 +209,16 @@ def markdown(record: dict[str, Any]) -> list[str]:
     lines = [
         "## Preference front",
         "",
-        f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every module "
-        "learns its own objective at scale 1 in every setting. Per agent: the mean vector return of the final "
+        (
+            "Each agent trained once per seed, on a preference drawn from Dirichlet(1) for every training episode "
+            "(the conditioned preset); setting k below is its final learners playing preference k, the global "
+            f"reward's weights over ({', '.join(names)}); every module learns its own objective at scale 1. "
+            "'<agent>:w=omega' is the same agent's final modules weighed by the preference (w = omega). "
+            if record.get("conditioned")
+            else f"Each setting is a preference: the global reward's weights over ({', '.join(names)}); every "
+            "module learns its own objective at scale 1 in every setting. "
+        )
+        + "Per agent: the mean vector return of the final "
         f"greedy policies ({record['test_episodes']} test game(s) per run, fresh keys), mean over seeds "
         "(diverged runs left out)"
         + (

@@ -64,6 +64,10 @@ def setting_params(preset: str, env: str, k: int, overrides: dict[str, Any]) -> 
         from experiments import front
 
         return front.setting_params(env, k, overrides)
+    if PRESETS[preset].settings == "conditioned":
+        from experiments import conditioned
+
+        return conditioned.setting_params(env, k, overrides)
     return envs.reward_settings(env, k, **overrides)
 
 
@@ -74,7 +78,9 @@ class Preset:
     name: str
     description: str
     agents: tuple[str, ...]
-    settings: str  # "all" | "comparable" | "incomparable" (the domain's protocol) | "front" (preference vectors)
+    # "all" | "comparable" | "incomparable" (the domain's protocol) | "front" (preference vectors) | "conditioned"
+    # (setting 1 alone, its agents conditioned on a preference drawn per episode: experiments/conditioned.py)
+    settings: str
     seeds: int = 5
     quick: bool = False  # the domain's small budget (Protocol.quick_episodes) instead of its full one
     pretrain: str = "none"  # none | one (one module pre-trained, frozen) | all (every module)
@@ -85,14 +91,28 @@ class Preset:
     agent_config: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
 
     def budget(self, env: str) -> int:
+        """Its default `--episodes` on `env`."""
         p = protocol(env)
-        return p.quick_episodes if self.quick else p.episodes
+        return self.scaled(env, p.quick_episodes if self.quick else p.episodes)
+
+    def full_budget(self, env: str) -> int:
+        """The domain's full budget as this preset spends it (summary.md's "## Budget" compares a run with it)."""
+        return self.scaled(env, protocol(env).episodes)
+
+    def scaled(self, env: str, episodes: int) -> int:
+        if self.settings == "conditioned":  # what the front preset spends on all its preferences together
+            from experiments import conditioned
+
+            return conditioned.budget_episodes(env, episodes)
+        return episodes
 
     def settings_of(self, env: str) -> tuple[int, ...]:
         """This preset's reward settings on `env`, 1-based."""
         n = num_settings(env, self.name)
         if self.settings in ("all", "front"):
             return tuple(range(1, n + 1))
+        if self.settings == "conditioned":
+            return (1,)
         p = protocol(env)
         return (p.comparable,) if self.settings == "comparable" else (p.incomparable_setting(n),)
 
@@ -189,6 +209,19 @@ PRESETS: dict[str, Preset] = {
             "preset): each setting is a preference vector, the global reward's weights; only the "
             "arbitrator learns it",
             agent_config=_PREFERENCE_GMQ,
+        ),
+        Preset(
+            "conditioned",
+            "One training for every preference (MO domains): the preference-conditioned agents (GRACIAS-PC, "
+            "Arbi-Q-PC, DDQN-PC: omega drawn per episode, seen by the arbitrator and DDQN, never a module) train "
+            "once per seed for the env steps of the whole front preset, then play every preference of its grid; "
+            "the front's measures as --preset front's, beside GRACIAS-PC's modules weighed by w = omega "
+            "(experiments/conditioned.py).",
+            ("gracias_pc", "arbiq_pc", "ddqn_pc"),
+            "conditioned",
+            seeds=3,
+            lead="One training for every preference (the conditioned preset): each agent conditioned on a "
+            "preference drawn per training episode, then played at every preference of the front preset's grid",
         ),
     )
 }

@@ -54,6 +54,11 @@ class Agent:
     def num_modules(self) -> int:
         return self.modules.num_nets
 
+    @property
+    def conditioned(self) -> bool:
+        """Conditioned on a preference drawn per episode (`gracias_jax.preference`): its env is `Conditioned`."""
+        return AGENTS[self.config.agent].conditioned
+
     def preference(self, env_params: Any) -> jax.Array | None:
         """What `act` is given as the preference: the env's (`env.preference(env_params)`) for an arbitrator that
         `uses_preference`, None for every other (so their programs are what they were)."""

@@ -15,6 +15,13 @@ Pure Python (it imports nothing of JAX), so the sweep reads it before JAX starts
 | ddqn        | one net (full obs, global r)  | equal: w = 1, epsilon-greedy                       |
 | gracias_lfs | env modules                   | as gracias, learning from scratch (paper 5.4)      |
 | solo        | module i alone (phi_i, r_i)   | equal: w = 1, epsilon-greedy (pre-training)        |
+| gracias_pc  | env modules                   | as gracias, on (s, omega): one for every preference |
+| arbiq_pc    | env modules                   | arbiq on (s, omega)                                |
+| ddqn_pc     | one net on (full obs, omega)  | equal: w = 1, epsilon-greedy                       |
+
+The `_pc` agents are conditioned on the preference (`gracias_jax.preference`): on an MO domain omega is drawn
+per training episode and the global reward is omega . r; omega reaches the arbitrator and DDQN's net, never a
+module. One training serves every preference (the sweep's `--preset conditioned`).
 
 `make_config(agent=...)` takes the library's own agents (those with no `base`); a sweep variant is its
 base's config with its arbitrator set (`config_fields`).
@@ -41,6 +48,7 @@ class AgentSpec:
     base: str | None = None  # the library agent this sweep variant trains as; None: it is one
     from_scratch: bool = False  # a pre-trained preset's frozen modules do not apply (GRACIAS-LFS)
     in_sweep: bool = True  # False: the sweep runs it only to pre-train modules (solo)
+    conditioned: bool = False  # on the preference, drawn per episode (`gracias_jax.preference`): MO domains only
 
     @property
     def trains_as(self) -> str:
@@ -76,6 +84,9 @@ AGENTS: dict[str, AgentSpec] = {
         # GRACIAS "learning from scratch" beside the pre-trained variants (paper 5.4, appendix D).
         AgentSpec("gracias_lfs", "GRACIAS-LFS", "env", None, "tab:orange", base="gracias", from_scratch=True),
         AgentSpec("solo", "solo", "one", "equal", "k", in_sweep=False),
+        AgentSpec("gracias_pc", "GRACIAS-PC", "env", None, "tab:olive", conditioned=True),
+        AgentSpec("arbiq_pc", "Arbi-Q-PC", "env", "arbiq", "tab:cyan", conditioned=True),
+        AgentSpec("ddqn_pc", "DDQN-PC", "full", "equal", "tab:gray", conditioned=True),
     )
 }
 
@@ -84,5 +95,9 @@ SWEEP_AGENTS = tuple(n for n, a in AGENTS.items() if a.in_sweep)  # what the swe
 
 
 def label_of(name: str) -> str:
-    """The agent's label; an unknown name (a run folder's own) as it is."""
+    """The agent's label; "<agent>:<variant>" (a view of an agent's learners, e.g. the conditioned preset's
+    "gracias_pc:w=omega") as "<its label> (<variant>)"; an unknown name (a run folder's own) as it is."""
+    base, _, variant = name.partition(":")
+    if variant and base in AGENTS:
+        return f"{AGENTS[base].label} ({variant})"
     return AGENTS[name].label if name in AGENTS else name

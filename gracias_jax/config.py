@@ -78,6 +78,10 @@ class _Shared:
     priority_alpha: float = bounded(0.6, lo=0)
     priority_beta_start: float = bounded(0.4, lo=0, hi=1)
     priority_epsilon: float = bounded(1e-6, lo=0, lo_open=True)
+    # A preference-conditioned agent (`gracias_jax.preference`): each transition the arbitrator (and DDQN-PC's net)
+    # samples is also learnt under this many other preferences, drawn from Dirichlet(1) (Envelope-style
+    # relabelling; 3: four preferences per transition, as Envelope Q-learning's num_sample_w = 4). 0: none.
+    preference_relabel: int = bounded(3, kind=int, lo=0)
 
     # Exploration: epsilon-greedy (GM-Q, Arbi-Q, DDQN) / probability of noise on w (GRACIAS).
     epsilon_start: float = bounded(1.0, lo=0, hi=1)
@@ -305,6 +309,12 @@ def _check_relations(c: TrainConfig) -> None:
     if agent.arbitrator is not None and c.arbitrator != "ddpg":
         choosers = ", ".join(repr(a) for a in LIBRARY_AGENTS if AGENTS[a].arbitrator is None)
         fail(f"arbitrator {c.arbitrator!r} applies to agent {choosers}; agent {c.agent!r} has its own.")
+    if agent.conditioned and c.replay == "prioritized" and c.preference_relabel:
+        fail(
+            f"agent {c.agent!r} relabels its minibatches with other preferences (preference_relabel "
+            f"{c.preference_relabel}), which prioritised replay's one priority per sample cannot follow: "
+            "set preference_relabel=0 or replay=uniform."
+        )
     if agent.modules != "env" and any(c.frozen_modules):
         modular = [a for a in LIBRARY_AGENTS if AGENTS[a].modules == "env"]
         fail(

@@ -16,7 +16,9 @@ One training step (`train_step` below), top to bottom, the same on every domain:
    learner, and `update` takes one gradient step of the K modules (`QLearner`, Double-DQN on each
    module's own reward) and then of the arbitrator (its own `update`, on the global reward and the
    executed w); under prioritised replay (`config.replay`) each learner weighs its loss by its row of the
-   minibatch's importance weights, and `memory.set_priorities` takes every learner's TD errors back.
+   minibatch's importance weights, and `memory.set_priorities` takes every learner's TD errors back; a
+   preference-conditioned agent (`gracias_jax.preference`) first relabels the minibatch of each learner that
+   reads the preference (the arbitrator, DDQN-PC's net) with `preference_relabel` more preferences each.
 
 Two seams hold what differs between the domains, each a small protocol with one implementation per
 family of domains (`gracias_jax.families` names which an env gets):
@@ -58,7 +60,9 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from gracias_jax import preference
 from gracias_jax.agent import Agent, Learners, check_pretrained, init_learners
+from gracias_jax.agents import AGENTS
 from gracias_jax.cpu_rng import unroll_threefry_on_cpu
 from gracias_jax.learners import QBatch
 from gracias_jax.replay import Minibatch, ReplaySeam, Step
@@ -72,6 +76,7 @@ from gracias_jax.replay.prioritized import check_update
 # draw of n values reads k's counters 0..n-1 (jax_threefry_partitionable): the largest uint32 is a counter no
 # minibatch draw reaches: the arbitrator's key is none of the sampling's, and deriving it moves no draw.
 ARBITRATOR_KEY = 0xFFFFFFFF
+RELABEL_KEY = 0xFFFFFFFE  # the relabelling's preferences (a conditioned agent's): likewise no minibatch draw's
 
 
 def update(
@@ -270,10 +275,16 @@ def make_loop(
     # A seam that takes TD errors back (prioritised replay) has `set_priorities`; the others' memories do not
     # change when the learners learn, so they stay out of the learning branch (and their programs as they were).
     set_priorities = getattr(memory, "set_priorities", None)
+    relabel_copies = c.preference_relabel if agent.conditioned else 0
+    net_reads_preference = AGENTS[c.agent].modules == "full"  # DDQN-PC's one net sees omega; modules never do
 
     def learn(learners: Learners, replay_memory: Any, key: jax.Array) -> tuple[Learners, jax.Array, jax.Array, Any]:
         with jax.named_scope("replay_sample"):
             batch = memory.sample(replay_memory, key, c.batch_size)
+        if relabel_copies:
+            with jax.named_scope("relabel"):
+                k_relabel = jax.random.fold_in(key, RELABEL_KEY)
+                batch = preference.relabel(batch, k_relabel, relabel_copies, net_reads_preference)
         learners, module_loss, arbitrator_loss, td = update(agent, learners, batch, key)
         if set_priorities is not None:
             with jax.named_scope("replay_priorities"):

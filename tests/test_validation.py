@@ -300,8 +300,8 @@ def test_every_domains_and_presets_defaults_are_accepted():
     gj.make_config(**qbert.QBERT_CONFIG)
     for env in ("racetrack", "bunny_world", "deep_sea_treasure"):
         for preset in P.PRESETS:
-            if (P.PRESETS[preset].settings == "front") != (env == "deep_sea_treasure"):
-                continue  # the front preset needs an MO domain (tests/test_front.py: the others are refused)
+            if (P.PRESETS[preset].settings in ("front", "conditioned")) != (env == "deep_sea_treasure"):
+                continue  # the front and conditioned presets need an MO domain (tests/test_front.py: others refused)
             args = sweep.parse_args(["--preset", preset, "--env", env, "--out", "/nonexistent/x"])
             for agent in args.agents:
                 gj.make_config(

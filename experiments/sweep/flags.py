@@ -327,10 +327,10 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
     preset = P.PRESETS[args.preset]
     try:
         protocol = P.protocol(args.env)
-        if preset.settings == "front":
+        if preset.settings in ("front", "conditioned"):  # both need a preference: the global reward's weights
             from experiments import front
 
-            problem = front.problem(args.env, dict(args.env_set))
+            problem = front.problem(args.env, dict(args.env_set), f"--preset {args.preset}")
             if problem:
                 parser.error(problem)
         num_settings = P.num_settings(args.env, args.preset)

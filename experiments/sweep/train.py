@@ -23,7 +23,7 @@ import jax
 import numpy as np
 
 from envs.core import module_reward_fields
-from experiments import front, report
+from experiments import conditioned, front, report
 from experiments.agent_views import AgentViews
 from experiments.progress import Progress
 from experiments.sweep import write
@@ -48,7 +48,14 @@ class Sweep:
         self.plan = plan
         self.grids = GridRunner(self.plan, self.problems)
         self.views = AgentViews(self.plan)
-        self.front = front.FrontRecorder(self.plan) if self.plan.preset.settings == front.FRONT else None
+        kind = self.plan.preset.settings
+        self.front = (
+            front.FrontRecorder(self.plan)
+            if kind == front.FRONT
+            else conditioned.ConditionedRecorder(self.plan)
+            if kind == conditioned.CONDITIONED
+            else None
+        )
         self.tables: list[report.Table] = []
         self.pretrain_tables: list[report.Table] = []
         self.table_figures: list[str] = []  # drawn from metrics.csv at the end

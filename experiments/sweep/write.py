@@ -69,7 +69,7 @@ def summary_meta(sweep: Sweep) -> dict[str, Any]:
         rollout_s=sweep.views.rollout_s,
         wall_s=time.perf_counter() - sweep.t0,
         pretrain_table=_pretrain_markdown(sweep),
-        budget_episodes=protocol.episodes,
+        budget_episodes=sweep.plan.preset.full_budget(a.env),
         budget_from_paper=protocol.from_paper,
         budget_note=protocol.budget_note,
         comparable=protocol.comparable,

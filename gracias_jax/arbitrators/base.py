@@ -53,6 +53,9 @@ class ArbitratorMinibatch:
     # weighs its critic's per-example loss by them and returns (state, loss, td [B]): the TD error whose
     # magnitude becomes each sample's new priority. Given None, it returns (state, loss), as always.
     importance_weights: Any = None
+    # A preference-conditioned agent's vector rewards [B, M] (`gracias_jax.preference.relabel` consumes them before
+    # the arbitrator's update, which never sees them); None otherwise.
+    reward_vector: Any = None
 
 
 class Arbitrator(Protocol):

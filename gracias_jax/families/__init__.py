@@ -24,6 +24,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from gracias_jax import preference
+from gracias_jax.agents import AGENTS
 from gracias_jax.config import TrainConfig
 from gracias_jax.families import ale, host, vector
 from gracias_jax.families.batched_games import BatchedGames
@@ -66,8 +68,12 @@ def make_trainer(
     the family's own (ALE: `max_test_steps`, `global_reward_scale`, `conv`, `dense`, `lax_conv`, `verbose`).
     With `config.replay == "prioritized"` the family's replay is wrapped here, for every family alike
     (`gracias_jax.replay.prioritized.Prioritized`: beta reaches 1 at the run's last vector step).
+    A preference-conditioned agent (`gracias_jax.preference`) trains on `env` wrapped in `Conditioned` (omega
+    drawn per episode) and tests with omega = the params' `weights`.
     """
     family = of(env)
+    if AGENTS[config.agent].conditioned:  # omega drawn per training episode; the test games' at params.weights
+        env, test_env = preference.conditioned(env, test_env)
     agent, memory, batching = family.seams(config, env, test_env, **options)
     if config.replay == "prioritized":  # the one place a family's replay is wrapped, whatever the family
         vector_steps = config.num_epochs * (config.train_steps_per_epoch // batching.num_games)

@@ -51,7 +51,16 @@ class HostBatchedGames(BatchedGames):
         info: dict[str, jax.Array],
     ) -> Step:
         """The game's true last observation is each transition's next one (`next_obs` is after the auto-reset)."""
-        return Step(obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
+        return Step(
+            obs,
+            w,
+            action,
+            r,
+            info["module_rewards"],
+            terminated,
+            info["final_observation"],
+            reward_vector=info.get("reward_vector"),
+        )
 
 
 def host_seams(config: TrainConfig, env: Any, test_env: Any) -> tuple[Agent, FlatReplay, HostBatchedGames]:

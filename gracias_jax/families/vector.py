@@ -46,12 +46,18 @@ class Runner:
 @dataclass(frozen=True)
 class VmapRuns:
     """Vector domains: one env per run, one game per env; a grid vmaps whole runs from outside.
-    Test episodes are `test_episodes` copies of the env, vmapped, each run to its end."""
+    Test episodes are `test_episodes` copies of the env (or of `test_env`: a conditioned agent's tests at a fixed
+    preference, `gracias_jax.preference`), vmapped, each run to its end."""
 
     env: Any
     test_episodes: int
     num_games: int = 1
     max_test_steps: int | None = None
+    test_env: Any = None  # None: the env itself
+
+    @property
+    def test_games(self) -> Any:
+        return self.env if self.test_env is None else self.test_env
 
     def reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
         return self.env.reset(key, env_params)
@@ -67,7 +73,16 @@ class VmapRuns:
             w, action = agent.act(runner.learners, runner.obs, k_act, epsilon, agent.preference(env_params))
         with jax.named_scope("env_step"):
             obs, env_state, r, terminated, truncated, info = self.env.step(k_env, runner.env_state, action, env_params)
-        step = Step(runner.obs, w, action, r, info["module_rewards"], terminated, info["final_observation"])
+        step = Step(
+            runner.obs,
+            w,
+            action,
+            r,
+            info["module_rewards"],
+            terminated,
+            info["final_observation"],
+            reward_vector=info.get("reward_vector"),
+        )
         episode_return = runner.episode_return + r
         episode_length = runner.episode_length + 1
         done = jnp.logical_or(terminated, truncated)
@@ -85,12 +100,12 @@ class VmapRuns:
         return runner, step, stats
 
     def test_reset(self, key: jax.Array, env_params: Any) -> tuple[Any, Any]:
-        return jax.vmap(self.env.reset, (0, None))(jax.random.split(key, self.test_episodes), env_params)
+        return jax.vmap(self.test_games.reset, (0, None))(jax.random.split(key, self.test_episodes), env_params)
 
     def test_step(
         self, key: jax.Array, state: Any, action: jax.Array, env_params: Any
     ) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, jax.Array | None]:
-        env = self.env
+        env = self.test_games
 
         def step_without_reset(key, state, action, params):
             """gymnax's `step` (the same `step_env` call and key) without its auto-reset: a test episode
@@ -107,12 +122,11 @@ class VmapRuns:
 
 
 def vector_seams(config: TrainConfig, env: Any, test_env: Any = None) -> tuple[Agent, FlatReplay, VmapRuns]:
-    """The "vector" family's seams: MLP learners, `FlatReplay`, `VmapRuns`."""
-    if test_env is not None:
-        raise ValueError(f"{env.name} tests on vmapped copies of itself: give no test_env.")
+    """The "vector" family's seams: MLP learners, `FlatReplay`, `VmapRuns`; test games on vmapped copies of the
+    env, or of `test_env` (the same game: a conditioned agent's at a fixed preference)."""
     example_obs, _ = env.reset(jax.random.PRNGKey(0), env.default_params)
     agent = make_agent(config, env, example_obs)
-    return agent, FlatReplay(agent, config.buffer_size), VmapRuns(env, config.test_episodes)
+    return agent, FlatReplay(agent, config.buffer_size), VmapRuns(env, config.test_episodes, test_env=test_env)
 
 
 FAMILY = TrainerFamily("vector", vector_seams)  # pure-JAX games: a grid's runs are vmapped

@@ -40,6 +40,7 @@ class Step:
     terminated: jax.Array
     next_obs: Any  # the observation the step led to, before any auto-reset
     is_reset_step: Any = None  # batched ALE games: the step only reset a finished game (no transition)
+    reward_vector: Any = None  # an MO env's vector reward [M] (info["reward_vector"]); stored for conditioned agents
 
 
 @struct.dataclass
@@ -59,6 +60,9 @@ class Minibatch:
     indices: Any = None
     probabilities: Any = None
     importance_weights: Any = None
+    # A preference-conditioned agent's (`gracias_jax.preference`): each row's vector rewards [K, B, M], which
+    # relabelling scalarises under other preferences; None for every other agent.
+    reward_vector: Any = None
 
 
 class ReplaySeam(Protocol):

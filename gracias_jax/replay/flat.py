@@ -37,6 +37,8 @@ class FlatReplay:
             module_rewards=agent.module_rewards(step.reward, step.module_rewards),
             terminated=step.terminated.astype(jnp.float32),
         )
+        if agent.conditioned:  # relabelling rescalarises it (`gracias_jax.preference.relabel`)
+            item["reward_vector"] = step.reward_vector
         if agent.arbitrator.learns:
             item.update(
                 arb_obs=step.obs.arbitrator,
@@ -57,6 +59,7 @@ class FlatReplay:
             module_rewards=jnp.zeros((self.agent.env.num_modules,)),
             terminated=jnp.zeros((), bool),
             next_obs=first_obs,
+            reward_vector=jnp.zeros((self.agent.env.num_modules,)) if self.agent.conditioned else None,
         )
         return replay.init(self.item(example), self.capacity)
 
@@ -98,7 +101,12 @@ class FlatReplay:
         if self.agent.arbitrator.learns:
             b = replay.gather(memory, index[k])
             arbitrator = ArbitratorMinibatch(
-                b["arb_obs"], b["weights"], b["reward"], b["terminated"], b["next_arb_obs"]
+                b["arb_obs"],
+                b["weights"],
+                b["reward"],
+                b["terminated"],
+                b["next_arb_obs"],
+                reward_vector=b.get("reward_vector"),
             )
         return Minibatch(  # module i reads its own phi_i and r_i from its own minibatch
             obs=data["module_obs"][rows, module],
@@ -107,4 +115,5 @@ class FlatReplay:
             terminated=data["terminated"][rows],
             next_obs=data["next_module_obs"][rows, module],
             arbitrator=arbitrator,
+            reward_vector=data["reward_vector"][rows] if self.agent.conditioned else None,
         )
