@@ -26,6 +26,7 @@ DDPG, TD3 or SAC, Arbi-Q's index net Q(s, omega, i) are their own networks on th
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import chex
@@ -129,7 +130,7 @@ class Conditioned:
     def step_env(self, key: jax.Array, state: PreferenceState, action: Any, params: Any) -> tuple:
         obs, env_state, _, terminated, info = self.env.step_env(key, state.env, action, params)
         reward = self.scalarised(info, state.omega)
-        new = state.replace(env=env_state, episode_return=state.episode_return + reward)
+        new = dataclasses.replace(state, env=env_state, episode_return=state.episode_return + reward)
         return with_preference(obs, state.omega), new, reward, terminated, info
 
     def is_truncated(self, state: PreferenceState, params: Any) -> jax.Array:
@@ -187,21 +188,23 @@ def relabel(batch: Minibatch, key: jax.Array, copies: int, modules_read_preferen
     if batch.arbitrator is not None:
         a = batch.arbitrator
         obs, next_obs, reward = relabelled(a.obs, a.next_obs, a.reward_vector, k_arbitrator, copies)
-        batch = batch.replace(
+        batch = dataclasses.replace(
+            batch,
             arbitrator=ArbitratorMinibatch(
                 obs, repeat(a.weights, copies), reward, repeat(a.terminated, copies), next_obs, reward_vector=None
-            )
+            ),
         )
     if modules_read_preference:
         keys = jax.random.split(k_modules, batch.obs.shape[0])
         obs, next_obs, reward = jax.vmap(relabelled, (0, 0, 0, 0, None))(
             batch.obs, batch.next_obs, batch.reward_vector, keys, copies
         )
-        batch = batch.replace(
+        batch = dataclasses.replace(
+            batch,
             obs=obs,
             next_obs=next_obs,
             reward=reward,
             action=jax.vmap(repeat, (0, None))(batch.action, copies),
             terminated=jax.vmap(repeat, (0, None))(batch.terminated, copies),
         )
-    return batch.replace(reward_vector=None)
+    return dataclasses.replace(batch, reward_vector=None)
