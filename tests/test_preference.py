@@ -18,6 +18,7 @@ from gracias_jax import preference
 from gracias_jax.arbitrators.base import ArbitratorMinibatch
 from gracias_jax.replay import Minibatch, Step
 from gracias_jax.replay.flat import FlatReplay
+from tests.optional import require
 
 SMALL = dict(num_epochs=1, train_steps_per_epoch=200, learning_starts=50, test_episodes=2, batch_size=8)
 
@@ -189,3 +190,20 @@ def test_one_training_is_evaluated_at_every_preference_of_the_grid(tmp_path):
         treasure, time = seeds[0]
         assert 0.0 <= treasure <= 23.7 and -63.4 <= time <= -0.99, seeds
     assert set(result["numbers"]["discounted"]) == {"gracias_pc", "gracias_pc:w=omega"}
+
+
+def test_a_conditioned_agent_trains_on_host_games_and_plays_any_preference():
+    """The host family (MO-Gymnasium's games, batched on the host): omega drawn per game and episode."""
+    require("mo_gymnasium", 'pip install -e ".[mo]"')
+    env, params = envs.make("mo:deep-sea-treasure-v0", num_envs=2)
+    test_env, _ = envs.make("mo:deep-sea-treasure-v0", num_envs=2)
+    config = gj.make_config(agent="gracias_pc", **{**SMALL, "train_steps_per_epoch": 100, "learning_starts": 20})
+    trainer = gj.make_trainer(config, env, test_env=test_env)
+    runner = trainer.init(jax.random.PRNGKey(0), params)
+    assert runner.env_state.omega.shape == (2, 2) and not np.allclose(*runner.env_state.omega)  # one omega per game
+    runner, metrics = jax.jit(trainer.epoch)(runner, params, 0)
+    assert float(metrics["updates"]) > 0 and np.isfinite(float(metrics["arbitrator_loss"]))
+    at = jax.jit(trainer.evaluate)
+    for omega in ((1.0, 0.0), (0.0, 1.0)):
+        out = at(runner.learners, params.replace(weights=omega), jax.random.PRNGKey(1))
+        assert float(out["test_return"]) == pytest.approx(float(np.dot(omega, out["test_vec"])), abs=1e-4)

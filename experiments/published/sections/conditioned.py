@@ -1,0 +1,194 @@
+"""One training for every preference (issue 38): the preference-conditioned agents against the per-preference
+front, the w = omega baseline on their own modules, and MORL-Baselines' Envelope Q-learning.
+
+Every number from the folders: a conditioned sweep's config.json (its front record: every seed's points at every
+preference, and their hypervolume, EUM and MUL at the training discount), the front preset's folder (the
+per-preference trainings), and an Envelope folder of `benchmarks/morl_envelope.py`'s JSON files, one per seed,
+scored here by the same code (`experiments.mo_metrics.front_numbers`) against the conditioned folder's true front
+and reference point.
+"""
+
+from __future__ import annotations
+
+import functools
+import glob
+import json
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from experiments import mo_metrics, verdicts
+from experiments.published.core import generator
+from experiments.published.sections.common import RESULTS, config, meta, num, stat
+from experiments.report.claims import in_ses
+from gracias_jax.agents import label_of
+
+ENVELOPE = "envelope"  # the Envelope rows' agent name in a record built here
+MEASURES = {"hypervolume": "HV", "eum": "EUM", "mul": "MUL"}
+
+
+def _front(folder: str) -> dict[str, Any]:
+    return meta(folder)["front"]
+
+
+@functools.cache
+def envelope_runs(folder: str) -> list[dict[str, Any]]:
+    """The JSON files of docs/results/<folder> (one per seed), by seed."""
+    runs = []
+    for path in sorted(glob.glob(os.path.join(RESULTS, folder, "*.json"))):
+        with open(path) as f:
+            runs.append(json.load(f))
+    if not runs:
+        raise ValueError(f"docs/results/{folder} holds no JSON file of benchmarks/morl_envelope.py")
+    return sorted(runs, key=lambda r: r["seed"])
+
+
+def envelope_record(folder: str, like: str) -> dict[str, Any]:
+    """A front record (the conditioned preset's layout) of the Envelope runs of `folder`, on the grid, discount, true
+    fronts and reference point of the conditioned folder `like`; refuses runs on another grid or discount."""
+    base, runs = _front(like), envelope_runs(folder)
+    grid = [list(p) for p in base["preferences"].values()]
+    for run in runs:
+        if [list(p) for p in run["preferences"]] != grid:
+            raise ValueError(f"{folder} seed {run['seed']}: its preferences are not {like}'s grid")
+        if run["gamma"] != base["discount"]:
+            raise ValueError(f"{folder} seed {run['seed']}: gamma {run['gamma']}, {like} trains at {base['discount']}")
+    record = {k: base[k] for k in ("objectives", "preferences", "discount", "true_front", "true_front_discounted")}
+    record.update(reference_point=base["reference_point"], agents={}, agents_discounted={})
+    for key, field in (("agents", "returns"), ("agents_discounted", "discounted_returns")):
+        record[key][ENVELOPE] = {str(i + 1): [list(map(float, r[field][i])) for r in runs] for i in range(len(grid))}
+    record["numbers"] = mo_metrics.front_numbers(record)
+    return record
+
+
+def _per_seed(numbers: dict[str, Any], agent: str, measure: str, kind: str = "discounted") -> np.ndarray:
+    return np.asarray([s[measure] for s in numbers[kind][agent] if s[measure] is not None], float)
+
+
+def _label(agent: str) -> str:
+    return "Envelope (MORL-Baselines)" if agent == ENVELOPE else label_of(agent)
+
+
+def _steps(folder: str) -> int:
+    """Training env steps per seed: every setting's run (the front preset: one per preference)."""
+    p = config(folder)["protocol"]
+    return p["num_epochs"] * p["train_steps_per_epoch"] * len(meta(folder)["settings"])
+
+
+def _rows(folder: str, suffix: str = "") -> list[tuple[str, dict[str, Any], int, int, float | None]]:
+    """(label, numbers, agent, trainings per seed, env steps per seed, wall s) per agent of a sweep folder."""
+    numbers = _front(folder)["numbers"]
+    timing, trainings = meta(folder)["timing"], len(meta(folder)["settings"])
+    out = []
+    for a in numbers["discounted"]:
+        base = a.split(":")[0]
+        wall = timing[base]["run_s"] if ":" not in a else None  # a view of another agent's learners: no training
+        out.append((_label(a) + suffix, (numbers, a), trainings, _steps(folder), wall))
+    return out
+
+
+@generator
+def pc_table(conditioned: str, per_preference: str, envelope: str, no_relabel: str | None = None) -> str:
+    """Per agent: trainings and env steps per seed, HV (share of the true front's), EUM and MUL at the training
+    discount (mean ± sd over seeds), and its training time summed over seeds."""
+    gamma = _front(conditioned)["discount"]
+    lines = [
+        "| agent | trainings per seed | env steps per seed | seeds scored | HV (share of the true front's) | EUM | "
+        "MUL | training wall s, all seeds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    true = _front(conditioned)["numbers"]["true"]["discounted"]
+    lines.append(
+        f"| the true front (gamma {gamma:g}) | | | | {num(true['hypervolume'], 1)} | {num(true['eum'], 3)} | 0 | |"
+    )
+    rows = _rows(per_preference, " (one training per preference)") + _rows(conditioned)
+    if no_relabel is not None:
+        rows += _rows(no_relabel, ", no relabelling")
+    runs = envelope_runs(envelope)
+    rows.append(
+        (
+            _label(ENVELOPE),
+            (envelope_record(envelope, conditioned)["numbers"], ENVELOPE),
+            1,
+            int(runs[0]["steps"]),
+            float(sum(r["train_seconds"] for r in runs)),
+        )
+    )
+    for label, (numbers, a), trainings, steps, wall in rows:
+        hv = _per_seed(numbers, a, "hypervolume")
+        cells = [
+            f"{stat(hv, 'pm', 1)} ({hv.mean() / true['hypervolume']:.0%})",
+            stat(_per_seed(numbers, a, "eum"), "pm", 3),
+            stat(_per_seed(numbers, a, "mul"), "pm", 3),
+        ]
+        scored = f"{hv.size} of {len(numbers['discounted'][a])}"  # a diverged run's points are left out
+        wall_text = "-" if wall is None else num(wall, 0)
+        lines.append(f"| {label} | {trainings} | {steps:,} | {scored} | " + " | ".join(cells) + f" | {wall_text} |")
+    return "\n".join(lines)
+
+
+def _numbers(folder: str, like: str) -> dict[str, Any]:
+    """A folder's front numbers; an Envelope folder's scored on `like`'s grid."""
+    return (
+        envelope_record(folder, like)["numbers"]
+        if not os.path.isfile(os.path.join(RESULTS, folder, "config.json"))
+        else _front(folder)["numbers"]
+    )
+
+
+@generator
+def pc_side(folder: str, agent: str, other_folder: str, other: str, measure: str = "eum", like: str = "") -> str:
+    """'above (+3.1 SE)': `agent` of `folder` against `other` of `other_folder` on a front measure at the training
+    discount, by the rule (seeds as samples); for MUL, lower is better, and the words say so ('better', 'worse')."""
+    like = like or folder
+    a = _per_seed(_numbers(folder, like), agent, measure)
+    b = _per_seed(_numbers(other_folder, like), other, measure)
+    side = verdicts.side(a, b)
+    if measure == "mul":
+        word = {1: "worse (higher)", -1: "better (lower)", 0: "within noise", None: "no SE"}[side]
+    else:
+        word = {1: "above", -1: "below", 0: "within noise", None: "no SE"}[side]
+    return f"{word} ({in_ses(a, b)})"
+
+
+@generator
+def pc_measure(folder: str, agent: str, measure: str = "eum", digits: int = 3, like: str = "") -> str:
+    """An agent's front measure at the training discount, mean ± sd over seeds."""
+    return stat(_per_seed(_numbers(folder, like or folder), agent, measure), "pm", digits)
+
+
+@generator
+def pc_gap(folder: str, agent: str) -> str:
+    """How much of the EUM gap between the agent's own modules weighed by w = omega and the true front its learnt
+    arbitrator closes: '31% of the gap (EUM 4.10 against 3.54, the true front's 5.56)'; a negative share says it
+    widens it."""
+    numbers = _front(folder)["numbers"]
+    mine = _per_seed(numbers, agent, "eum").mean()
+    base = _per_seed(numbers, agent + ":w=omega", "eum").mean()
+    true = numbers["true"]["discounted"]["eum"]
+    share = (mine - base) / (true - base) if true != base else float("nan")
+    numbers_text = f"EUM {num(mine, 3)} against w = omega's {num(base, 3)}, the true front's {num(true, 3)}"
+    if share >= 0:
+        return f"closes {share:.0%} of the gap between w = omega and the true front ({numbers_text})"
+    return f"closes none of the gap between w = omega and the true front: it falls below w = omega ({numbers_text})"
+
+
+@generator
+def pc_envelope_facts(folder: str) -> str:
+    """'3 seeds of 220,000 env steps, 72 env-steps/s (median), MORL-Baselines 1.3.0 on torch ...'."""
+    runs = envelope_runs(folder)
+    rates = np.median([r["env_steps_per_second"] for r in runs])
+    v = runs[0]["versions"]
+    return (
+        f"{len(runs)} seed{'s' if len(runs) > 1 else ''} of {int(runs[0]['steps']):,} env steps, "
+        f"{num(float(rates), 0)} env-steps/s (median over seeds), morl-baselines {v['morl_baselines']}, "
+        f"torch {v['torch']}, mo-gymnasium {v['mo_gymnasium']}"
+    )
+
+
+@generator
+def pc_wall(folders: Sequence[str]) -> str:
+    """'1,002 + 998 s': the sweeps' wall times."""
+    return " + ".join(f"{meta(f)['wall_s']:,.0f}" for f in folders) + " s"
