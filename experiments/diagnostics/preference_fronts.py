@@ -1,7 +1,7 @@
 """The figure of docs/results.md's "One training for every preference": each agent's points against the true front.
 
     python -m experiments.diagnostics.preference_fronts pc-dst-convex-2200x3 front-dst-g099-200x3 \
-        envelope-dst-convex-220kx3 --out docs/img/pc-front-dst-convex.png
+        envelope-dst-convex-220k --out docs/img/pc-front-dst-convex.png
 
 One panel at the training discount: the true front, every (preference, seed) point of the conditioned agents and
 of GRACIAS-PC's modules weighed by w = omega (the conditioned folder), of the per-preference GRACIAS (the front
@@ -20,7 +20,7 @@ def points(per_setting: dict[str, list]) -> np.ndarray:
     return np.asarray([x for v in per_setting.values() for x in v if x is not None], np.float64).reshape(-1, 2)
 
 
-def draw(conditioned: str, per_preference: str, envelope: str, out: str) -> str:
+def draw(conditioned: str, per_preference: str, envelope: str | None, out: str) -> str:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -36,9 +36,9 @@ def draw(conditioned: str, per_preference: str, envelope: str, out: str) -> str:
             points(meta(per_preference)["front"]["agents_discounted"]["gracias"]),
         )
     )
-    series.append(
-        ("Envelope (MORL-Baselines)", points(envelope_record(envelope, conditioned)["agents_discounted"][ENVELOPE]))
-    )
+    if envelope is not None:
+        enveloped = envelope_record(envelope, conditioned)["agents_discounted"][ENVELOPE]
+        series.append(("Envelope (MORL-Baselines)", points(enveloped)))
     true = np.asarray(sorted(record["true_front_discounted"]))
     names = record["objectives"]
     cols = 4
@@ -71,7 +71,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("conditioned", help="a --preset conditioned folder under docs/results/")
     parser.add_argument("per_preference", help="a --preset front folder under docs/results/ (the same map)")
-    parser.add_argument("envelope", help="a folder of benchmarks/morl_envelope.py JSON files under docs/results/")
+    parser.add_argument(
+        "envelope", nargs="?", help="a folder of benchmarks/morl_envelope.py JSON files under docs/results/"
+    )
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
     print(draw(args.conditioned, args.per_preference, args.envelope, args.out))

@@ -90,7 +90,7 @@ def _rows(folder: str, suffix: str = "") -> list[tuple[str, dict[str, Any], int,
 
 
 @generator
-def pc_table(conditioned: str, per_preference: str, envelope: str, no_relabel: str | None = None) -> str:
+def pc_table(conditioned: str, per_preference: str, envelope: str | None = None, no_relabel: str | None = None) -> str:
     """Per agent: trainings and env steps per seed, HV (share of the true front's), EUM and MUL at the training
     discount (mean ± sd over seeds), and its training time summed over seeds."""
     gamma = _front(conditioned)["discount"]
@@ -106,16 +106,8 @@ def pc_table(conditioned: str, per_preference: str, envelope: str, no_relabel: s
     rows = _rows(per_preference, " (one training per preference)") + _rows(conditioned)
     if no_relabel is not None:
         rows += _rows(no_relabel, ", no relabelling")
-    runs = envelope_runs(envelope)
-    rows.append(
-        (
-            _label(ENVELOPE),
-            (envelope_record(envelope, conditioned)["numbers"], ENVELOPE),
-            1,
-            int(runs[0]["steps"]),
-            float(sum(r["train_seconds"] for r in runs)),
-        )
-    )
+    if envelope is not None:
+        rows.append(_envelope_row(envelope, conditioned))
     for label, (numbers, a), trainings, steps, wall in rows:
         hv = _per_seed(numbers, a, "hypervolume")
         cells = [
@@ -127,6 +119,12 @@ def pc_table(conditioned: str, per_preference: str, envelope: str, no_relabel: s
         wall_text = "-" if wall is None else num(wall, 0)
         lines.append(f"| {label} | {trainings} | {steps:,} | {scored} | " + " | ".join(cells) + f" | {wall_text} |")
     return "\n".join(lines)
+
+
+def _envelope_row(envelope: str, like: str) -> tuple[str, tuple[dict[str, Any], str], int, int, float]:
+    runs = envelope_runs(envelope)
+    numbers = envelope_record(envelope, like)["numbers"]
+    return _label(ENVELOPE), (numbers, ENVELOPE), 1, int(runs[0]["steps"]), float(sum(r["train_seconds"] for r in runs))
 
 
 def _numbers(folder: str, like: str) -> dict[str, Any]:
@@ -168,8 +166,13 @@ def pc_gap(folder: str, agent: str) -> str:
     mine = _per_seed(numbers, agent, "eum").mean()
     base = _per_seed(numbers, agent + ":w=omega", "eum").mean()
     true = numbers["true"]["discounted"]["eum"]
-    share = (mine - base) / (true - base) if true != base else float("nan")
     numbers_text = f"EUM {num(mine, 3)} against w = omega's {num(base, 3)}, the true front's {num(true, 3)}"
+    if true - base <= 1e-6 * max(1.0, abs(true)):  # w = omega already reaches the front: no gap to close
+        where = "reaches it too" if true - mine <= 1e-6 * max(1.0, abs(true)) else "falls below it"
+        return (
+            f"has no gap to close, since w = omega already reaches the true front's EUM, and {where} ({numbers_text})"
+        )
+    share = (mine - base) / (true - base)
     if share >= 0:
         return f"closes {share:.0%} of the gap between w = omega and the true front ({numbers_text})"
     return f"closes none of the gap between w = omega and the true front: it falls below w = omega ({numbers_text})"
