@@ -73,6 +73,9 @@ class Conditioned:
         self.env, self.draw = env, draw
         self.num_objectives = int(jnp.shape(env.preference(env.default_params))[0])
 
+    # omega is appended to the views: the wrapped env's compact observation (`gracias_jax.replay.flat`) would drop it
+    compact_obs = expand_obs = None
+
     def __getattr__(self, name: str) -> Any:
         return getattr(self.env, name)
 

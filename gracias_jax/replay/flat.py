@@ -4,6 +4,14 @@ One flat ring (`gracias_jax.replay`) of every transition's module inputs and rew
 module) and, for arbitrated agents, the arbitrator's fields. A vector run writes one transition per
 step; batched games (`batched=True`, the host family) write their E transitions per vector step, and
 sampling is uniform over all of them.
+
+**Compact observations.** An env whose views are all built from a small array (Qbert's 128 RAM bytes) may
+offer it (`offers_compact`): `compact_obs(obs) -> uint8 [C]` (one game's `Observation` -> the array behind
+it) and `expand_obs(compact [..., C]) -> Observation` (the views again, bit for bit, in JAX). The ring then
+keeps each transition's observation and next observation once, compact (`obs`, `next_obs`), instead of K
+module inputs and the arbitrator's (ten float32 copies of a GRACIAS transition's observation), and builds
+every learner's view from them at sample time: the same minibatches, at a twentieth of the observations'
+memory (docs/qbert.md). Every other env stores what it always did.
 """
 
 from __future__ import annotations
@@ -18,21 +26,40 @@ from gracias_jax import replay
 from gracias_jax.agent import Agent
 from gracias_jax.replay import ArbitratorMinibatch, Minibatch, Step
 
+# The float32 layout's fields of the module inputs and the arbitrator's, for "obs" and "next_obs".
+FLOAT_VIEWS = {"obs": ("module_obs", "arb_obs"), "next_obs": ("next_module_obs", "next_arb_obs")}
+
+
+def offers_compact(env: Any) -> bool:
+    """Whether `env` offers a compact observation (module docstring): both `compact_obs` and `expand_obs`."""
+    return callable(getattr(env, "compact_obs", None)) and callable(getattr(env, "expand_obs", None))
+
 
 @dataclass(frozen=True)
 class FlatReplay:
-    """A flat store of `capacity` transitions; `batched`: every `Step` holds E games' (leading [E] axis)."""
+    """A flat store of `capacity` transitions; `batched`: every `Step` holds E games' (leading [E] axis);
+    `keep_compact`: the env's compact observations where it offers them (the float32 layout otherwise, which
+    the tests and benchmarks/replay_memory.py compare them with)."""
 
     agent: Agent
     capacity: int
     batched: bool = False
+    keep_compact: bool = True  # False: the learners' float views even where the env offers compact ones
+
+    @property
+    def compact(self) -> bool:
+        """Whether the ring keeps the env's compact observations rather than the learners' views."""
+        return self.keep_compact and offers_compact(self.agent.env)
 
     def item(self, step: Step) -> dict[str, jax.Array]:
         """What one transition stores."""
         agent = self.agent
+        if self.compact:  # once per transition: every view is built from it at sample time (`module_view`)
+            obs = dict(obs=agent.env.compact_obs(step.obs), next_obs=agent.env.compact_obs(step.next_obs))
+        else:
+            obs = dict(module_obs=agent.module_obs(step.obs), next_module_obs=agent.module_obs(step.next_obs))
         item = dict(
-            module_obs=agent.module_obs(step.obs),
-            next_module_obs=agent.module_obs(step.next_obs),
+            **obs,
             action=step.action.astype(jnp.int32),
             module_rewards=agent.module_rewards(step.reward, step.module_rewards),
             terminated=step.terminated.astype(jnp.float32),
@@ -40,12 +67,9 @@ class FlatReplay:
         if agent.conditioned:  # relabelling rescalarises it (`gracias_jax.preference.relabel`)
             item["reward_vector"] = step.reward_vector
         if agent.arbitrator.learns:
-            item.update(
-                arb_obs=step.obs.arbitrator,
-                next_arb_obs=step.next_obs.arbitrator,
-                reward=step.reward,
-                weights=step.weights,
-            )
+            if not self.compact:
+                item.update(arb_obs=step.obs.arbitrator, next_arb_obs=step.next_obs.arbitrator)
+            item.update(reward=step.reward, weights=step.weights)
         return item
 
     def init(self, first_obs: Any) -> replay.Replay:
@@ -101,19 +125,40 @@ class FlatReplay:
         if self.agent.arbitrator.learns:
             b = replay.gather(memory, index[k])
             arbitrator = ArbitratorMinibatch(
-                b["arb_obs"],
+                self.arbitrator_view(b, "obs"),
                 b["weights"],
                 b["reward"],
                 b["terminated"],
-                b["next_arb_obs"],
+                self.arbitrator_view(b, "next_obs"),
                 reward_vector=b.get("reward_vector"),
             )
         return Minibatch(  # module i reads its own phi_i and r_i from its own minibatch
-            obs=data["module_obs"][rows, module],
+            obs=self.module_view(data, rows, "obs"),
             action=data["action"][rows],
             reward=data["module_rewards"][rows, module],
             terminated=data["terminated"][rows],
-            next_obs=data["next_module_obs"][rows, module],
+            next_obs=self.module_view(data, rows, "next_obs"),
             arbitrator=arbitrator,
             reward_vector=data["reward_vector"][rows] if self.agent.conditioned else None,
         )
+
+    # A learner's view of a transition's "obs" or "next_obs": stored (the float32 layout), or built from the
+    # compact observation at sample time (module docstring).
+
+    def module_view(self, data: dict[str, jax.Array], rows: jax.Array, which: str) -> jax.Array:
+        """Module i's inputs phi_i [K, B, D] in row i of `rows` [K, B]."""
+        k = jnp.arange(self.agent.num_modules)
+        if not self.compact:
+            return data[FLOAT_VIEWS[which][0]][rows, k[:, None]]
+        every = jax.vmap(jax.vmap(self.agent.module_obs))(self.views(data[which][rows]))  # [K rows, B, K, D]
+        return every[k, :, k]
+
+    def arbitrator_view(self, b: dict[str, jax.Array], which: str) -> jax.Array:
+        """The arbitrator's phi_AR [B, D_AR] of its minibatch `b`."""
+        return self.views(b[which]).arbitrator if self.compact else b[FLOAT_VIEWS[which][1]]
+
+    def views(self, compact: jax.Array) -> Any:
+        """The `Observation` of compact observations [..., C] (every leaf [..., D]). The barrier keeps XLA from
+        folding the decode into the learners' first layer (a dot of scaled bytes rewritten as a scaled dot rounds
+        otherwise): each learner reads the very floats the float32 layout held."""
+        return jax.lax.optimization_barrier(self.agent.env.expand_obs(compact))
