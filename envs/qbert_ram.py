@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from envs.core import check_params
+from envs.core import Observation, check_params
 from envs.host_env import HostEnv, HostSimulator
 from envs.protocol import Protocol
 from envs.qbert import ACTION_NAMES, MINIMAL_ACTION_INDEX, QBERT_CONFIG, REWARD_SETTINGS, EnvParams, require_ale
@@ -190,7 +190,7 @@ class RamGames(HostSimulator):
         return np.asarray([[ale.lives()] for ale in self.games], np.float32)
 
     def encode_many(self, ram: np.ndarray) -> np.ndarray:
-        """uint8 [n, 128] -> float32 [n, D]: bytes / 255, or the bits."""
+        """uint8 [n, 128] -> float32 [n, D]: bytes / 255, or the bits (`encode` in JAX: the same floats)."""
         if self.bits:
             return np.unpackbits(ram, axis=-1).astype(np.float32)
         return ram.astype(np.float32) * np.float32(1 / 255)
@@ -327,9 +327,31 @@ class QbertRAM(HostEnv):
         )
         return self.observation(out.obs), state, reward, terminated, truncated, info
 
+    # The compact observation (`gracias_jax.replay.flat`): the replay keeps each observation's 128 RAM bytes once.
+
+    def compact_obs(self, obs: Observation) -> jax.Array:
+        """The RAM bytes uint8 [..., 128] behind views [..., D]: the host's encoding inverted exactly (x * 255
+        lies within 5e-5 of the byte; the bits are packed again). The host call keeps sending the encoded
+        floats, so acting reads what it always did."""
+        if self.observation_kind == "bits":
+            return jnp.packbits(obs.full > 0.5, axis=-1)
+        return jnp.round(obs.full * 255).astype(jnp.uint8)
+
+    def expand_obs(self, ram: jax.Array) -> Observation:
+        """The views of RAM bytes uint8 [..., 128], bit for bit those of the host's `RamGames.encode_many`."""
+        return self.observation(encode(ram, self.observation_kind == "bits"))
+
     def screen(self, index: int = 0) -> np.ndarray:
         """Game `index`'s current screen, uint8 RGB [210, 160, 3] (what `draw` shows in the rollout GIFs)."""
         return self.games.screen(index)
+
+
+def encode(ram: jax.Array, bits: bool) -> jax.Array:
+    """`RamGames.encode_many` in JAX: uint8 [..., 128] -> float32 [..., D], the same floats (bytes / 255 is one
+    correctly rounded float32 product on either side)."""
+    if bits:
+        return jnp.unpackbits(ram, axis=-1).astype(jnp.float32)
+    return ram.astype(jnp.float32) * jnp.float32(1 / 255)
 
 
 def draw(ax: Any, screen: Any, params: Any) -> None:
@@ -373,5 +395,6 @@ __all__ = [
     "RamGames",
     "RamState",
     "draw",
+    "encode",
     "render",
 ]
