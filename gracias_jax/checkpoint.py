@@ -160,7 +160,7 @@ def restore_latest_state(
             difference = _difference(layout, _layout(wanted))
             raise CheckpointError(
                 f"{where} was written by another configuration ({difference}); "
-                f"resume with the flags it was written with, or {restart}"
+                f"resume with the flags (and the version of the code) it was written with, or {restart}"
             )
         try:
             state = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(wanted)))["state"]
@@ -187,9 +187,25 @@ def _first_line(error: BaseException) -> str:
 
 
 def _difference(saved: list, wanted: list) -> str:
-    if len(saved) != len(wanted):
-        return f"it holds {len(saved)} arrays, this configuration has {len(wanted)}"
-    for (path, shape, dtype), (_, want_shape, want_dtype) in zip(saved, wanted):
+    """The first difference of two layouts, by name: arrays only one side holds (a replay's layout changed,
+    another agent's learners), else the first array of another shape or dtype."""
+    there = {path: (shape, dtype) for path, shape, dtype in saved}
+    here = {path: (shape, dtype) for path, shape, dtype in wanted}
+    only_there, only_here = [p for p in there if p not in here], [p for p in here if p not in there]
+    if only_there or only_here:
+        return "; ".join(
+            f"{_some(paths)} {side}"
+            for paths, side in ((only_there, "there, not here"), (only_here, "here, not there"))
+            if paths
+        )
+    for path, (shape, dtype) in there.items():
+        want_shape, want_dtype = here[path]
         if [shape, dtype] != [want_shape, want_dtype]:
             return f"{path} is {dtype}{shape} there, {want_dtype}{want_shape} here"
-    return "its arrays are named differently"
+    return "its arrays are in another order"
+
+
+def _some(paths: list[str]) -> str:
+    """The first two of `paths` (a message stays one short line)."""
+    more = f" and {len(paths) - 2} more" if len(paths) > 2 else ""
+    return f"{', '.join(paths[:2])}{more} {'are' if len(paths) > 1 else 'is'}"
