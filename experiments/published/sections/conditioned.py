@@ -144,6 +144,8 @@ def pc_side(folder: str, agent: str, other_folder: str, other: str, measure: str
     a = _per_seed(_numbers(folder, like), agent, measure)
     b = _per_seed(_numbers(other_folder, like), other, measure)
     side = verdicts.side(a, b)
+    if side is None:  # a side with one seed: no standard error, no verdict
+        return f"not judged: one seed on a side ({num(float(a.mean()), 3)} against {num(float(b.mean()), 3)})"
     if measure == "mul":
         word = {1: "worse (higher)", -1: "better (lower)", 0: "within noise", None: "no SE"}[side]
     else:
