@@ -23,6 +23,7 @@ from gracias_jax.families.host import host_seams  # noqa: E402
 from gracias_jax.loop import make_loop  # noqa: E402
 from gracias_jax.replay import Step  # noqa: E402
 from gracias_jax.replay.flat import FlatReplay, offers_compact  # noqa: E402
+from tests.helpers import assert_trees_close  # noqa: E402
 from tests.trainer_references import checksum  # noqa: E402
 
 # Episodes of 50 agent steps (truncated), so that a short stream holds several auto-resets.
@@ -122,8 +123,9 @@ def test_a_gracias_run_on_the_compact_replay_trains_the_same_learners():
     key = jax.random.PRNGKey(0)
     trained = [jax.jit(make_loop(agent, memory, batching).train)(key, params) for memory in (compact, views)]
     (learners_a, metrics_a), (learners_b, metrics_b) = trained
-    assert checksum(learners_a) == checksum(learners_b)
-    assert checksum(metrics_a) == checksum(metrics_b)
+    # two compiled programs (the replay layouts differ): equal up to rounding, whatever the CPU
+    assert_trees_close(learners_a, learners_b, rtol=1e-5, atol=1e-6)
+    assert_trees_close(metrics_a, metrics_b, rtol=1e-5, atol=1e-6)
     assert float(metrics_a["updates"].sum()) > 0
     env.close()
     test_env.close()

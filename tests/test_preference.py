@@ -207,3 +207,19 @@ def test_a_conditioned_agent_trains_on_host_games_and_plays_any_preference():
     for omega in ((1.0, 0.0), (0.0, 1.0)):
         out = at(runner.learners, params.replace(weights=omega), jax.random.PRNGKey(1))
         assert float(out["test_return"]) == pytest.approx(float(np.dot(omega, out["test_vec"])), abs=1e-4)
+
+
+@pytest.mark.parametrize("agent, learner", [("gracias_pc", "arbitrator"), ("ddqn_pc", "modules")])
+def test_the_trainer_learns_from_the_relabelled_minibatch(agent, learner):
+    """The same run with and without relabelling: the learner that reads omega (the arbitrator; DDQN-PC's net)
+    learns from other minibatches, so its parameters differ after the first updates."""
+    env, params = envs.make("deep_sea_treasure")
+    config = dict(SMALL, train_steps_per_epoch=60, learning_starts=50)
+    trained = []
+    for copies in (3, 0):
+        trainer = gj.make_trainer(gj.make_config(agent=agent, preference_relabel=copies, **config), env)
+        runner = trainer.init(jax.random.PRNGKey(0), params)
+        runner, metrics = jax.jit(trainer.train_step)(runner, params, jnp.int32(50))  # one step, one update
+        assert float(metrics["updates"]) == 1.0
+        trained.append(getattr(runner.learners, learner))
+    assert not all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(trained[0]), jax.tree.leaves(trained[1])))
