@@ -94,6 +94,11 @@ class Conditioned:
             return draw(key, self.batch, self.num_objectives)
         return jnp.broadcast_to(self.env.preference(params), self.batch + (self.num_objectives,))
 
+    def begin(self, obs: Any, state: Any, key: jax.Array, params: Any) -> tuple[Any, PreferenceState]:
+        """New games' conditioned observation and state: a new omega for each (`omega`), no return yet."""
+        omega = self.omega(key, params)
+        return with_preference(obs, omega), PreferenceState(state, omega, jnp.zeros(omega.shape[:-1], jnp.float32))
+
     def scalarised(self, info: dict[str, Any], omega: jax.Array) -> jax.Array:
         return jnp.sum(info["reward_vector"] * omega, axis=-1)
 
@@ -103,8 +108,7 @@ class Conditioned:
         params = self.env.default_params if params is None else params
         k_env, k_omega = jax.random.split(key)
         obs, state = self.env.reset(k_env, params)
-        omega = self.omega(k_omega, params)
-        return with_preference(obs, omega), PreferenceState(state, omega, jnp.zeros(self.batch, jnp.float32))
+        return self.begin(obs, state, k_omega, params)
 
     def step(self, key: jax.Array, state: PreferenceState, action: Any, params: Any = None) -> tuple:
         params = self.env.default_params if params is None else params
@@ -127,8 +131,7 @@ class Conditioned:
     def reset_env(self, key: jax.Array, params: Any) -> tuple[Any, PreferenceState]:
         k_env, k_omega = jax.random.split(key)
         obs, state = self.env.reset_env(k_env, params)
-        omega = self.omega(k_omega, params)
-        return with_preference(obs, omega), PreferenceState(state, omega, jnp.zeros((), jnp.float32))
+        return self.begin(obs, state, k_omega, params)
 
     def step_env(self, key: jax.Array, state: PreferenceState, action: Any, params: Any) -> tuple:
         obs, env_state, _, terminated, info = self.env.step_env(key, state.env, action, params)

@@ -14,7 +14,6 @@ import functools
 import glob
 import json
 import os
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -77,8 +76,9 @@ def _steps(folder: str) -> int:
     return p["num_epochs"] * p["train_steps_per_epoch"] * len(meta(folder)["settings"])
 
 
-def _rows(folder: str, suffix: str = "") -> list[tuple[str, dict[str, Any], int, int, float | None]]:
-    """(label, numbers, agent, trainings per seed, env steps per seed, wall s) per agent of a sweep folder."""
+def _rows(folder: str, suffix: str = "") -> list[tuple[str, tuple[dict[str, Any], str], int, int, float | None]]:
+    """(label, (front numbers, agent), trainings per seed, env steps per seed, training wall s or None for a view of
+    another agent's learners) per agent of a sweep folder."""
     numbers = _front(folder)["numbers"]
     timing, trainings = meta(folder)["timing"], len(meta(folder)["settings"])
     out = []
@@ -128,12 +128,10 @@ def _envelope_row(envelope: str, like: str) -> tuple[str, tuple[dict[str, Any], 
 
 
 def _numbers(folder: str, like: str) -> dict[str, Any]:
-    """A folder's front numbers; an Envelope folder's scored on `like`'s grid."""
-    return (
-        envelope_record(folder, like)["numbers"]
-        if not os.path.isfile(os.path.join(RESULTS, folder, "config.json"))
-        else _front(folder)["numbers"]
-    )
+    """A sweep folder's front numbers; an Envelope folder's (no config.json) scored on `like`'s grid."""
+    if os.path.isfile(os.path.join(RESULTS, folder, "config.json")):
+        return _front(folder)["numbers"]
+    return envelope_record(folder, like)["numbers"]
 
 
 @generator
@@ -151,12 +149,6 @@ def pc_side(folder: str, agent: str, other_folder: str, other: str, measure: str
     else:
         word = {1: "above", -1: "below", 0: "within noise", None: "no SE"}[side]
     return f"{word} ({in_ses(a, b)})"
-
-
-@generator
-def pc_measure(folder: str, agent: str, measure: str = "eum", digits: int = 3, like: str = "") -> str:
-    """An agent's front measure at the training discount, mean ± sd over seeds."""
-    return stat(_per_seed(_numbers(folder, like or folder), agent, measure), "pm", digits)
 
 
 @generator
@@ -191,9 +183,3 @@ def pc_envelope_facts(folder: str) -> str:
         f"{num(float(rates), 0)} env-steps/s (median over seeds), morl-baselines {v['morl_baselines']}, "
         f"torch {v['torch']}, mo-gymnasium {v['mo_gymnasium']}"
     )
-
-
-@generator
-def pc_wall(folders: Sequence[str]) -> str:
-    """'1,002 + 998 s': the sweeps' wall times."""
-    return " + ".join(f"{meta(f)['wall_s']:,.0f}" for f in folders) + " s"
