@@ -119,3 +119,29 @@ def test_a_domain_names_its_own_claims_in_its_protocol():
         claim = next(c for c in report.claims(table, env, comparable=1) if c.key == "gmq_qbert")
         assert claim.verdict == "confirmed" and "GM-Q does not learn a good policy on Qbert" in claim.claim
     assert not [c for c in report.claims(table, "racetrack", comparable=1) if c.key == "gmq_qbert"]
+
+
+def test_claims_at_a_budget_read_each_runs_epochs_up_to_it_alone():
+    """GRACIAS leads for two epochs, then falls: at 200 env steps it is the best modular agent, over the whole
+    run (400) it is not; a budget inside an epoch or past a run's end is refused."""
+
+    def value(agent: str, seed: int, epoch: int) -> float:
+        if agent == "gracias":
+            return (100.0 if epoch <= 2 else -100.0) + seed
+        return 50.0 + seed
+
+    rows = [
+        dict(agent=a, setting=1, seed=r, epoch=e, env_steps=100 * e, test_return=value(a, r, e), diverged=0)
+        for a in ("gracias", "gmq", "arbiq")
+        for r in range(3)
+        for e in range(1, 5)
+    ]
+    table = report.table_from_rows(rows)
+    early = report.truncated(table, 200)
+    assert sorted(set(early["epoch"])) == [1, 2] and len(early["agent"]) == 18
+    assert _claim(early, "good").verdict == "confirmed"
+    assert _claim(report.truncated(table, 400), "good").verdict != "confirmed"
+    with pytest.raises(ValueError, match="inside an epoch"):
+        report.truncated(table, 250)
+    with pytest.raises(ValueError, match="short of 500"):
+        report.truncated(table, 500)

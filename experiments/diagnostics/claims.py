@@ -84,10 +84,13 @@ def rewrite_claims(folder: str) -> bool:
     return True
 
 
-def folder_claims(folder: str) -> list[report.Claim]:
-    """The claims of one run folder, as its summary.md states them (the same call)."""
+def folder_claims(folder: str, env_steps: int | None = None) -> list[report.Claim]:
+    """The claims of one run folder, as its summary.md states them (the same call); with `env_steps`, as a run of
+    that budget would have stated them (each run's epochs up to there: `report.truncated`)."""
     meta = folder_meta(folder)
     table = report.read_csv(os.path.join(folder, "metrics.csv"))
+    if env_steps is not None:
+        table = report.truncated(table, env_steps)
     return report.claims(table, meta["env"], meta.get("comparable"))
 
 

@@ -43,6 +43,7 @@ from experiments.report.table import (
     saturation_columns,
     settings_of,
     table_from_rows,
+    truncated,
     vector_columns,
     write_csv,
 )
@@ -71,6 +72,7 @@ __all__ = [
     "write_csv",
     "read_csv",
     "table_from_rows",
+    "truncated",
     "agents_of",
     "settings_of",
     "curves",

@@ -112,6 +112,21 @@ def concat(tables: Sequence[Table]) -> Table:
     return out
 
 
+def truncated(table: Table, env_steps: int) -> Table:
+    """The rows a run of `env_steps` training env steps would have written: each run's epochs up to there (so the
+    final window and the claims are that budget's). Refuses a budget some run does not reach or that falls inside
+    an epoch, since the last epoch would then mean something else."""
+    steps = np.asarray(table["env_steps"], np.float64)
+    for run in sorted({(a, k, r) for a, k, r in zip(table["agent"], table["setting"], table["seed"])}):
+        mine = steps[(table["agent"] == run[0]) & (table["setting"] == run[1]) & (table["seed"] == run[2])]
+        if mine.max() < env_steps:
+            raise ValueError(f"run {run} reaches {mine.max():,.0f} env steps, short of {env_steps:,}")
+        if env_steps not in mine:
+            raise ValueError(f"{env_steps:,} env steps fall inside an epoch of run {run} (epochs end at {mine[:3]}...)")
+    keep = steps <= env_steps
+    return {c: v[keep] for c, v in table.items()}
+
+
 def write_csv(table: Table, path: str) -> str:
     columns = list(table)
     with open(path, "w", newline="") as f:

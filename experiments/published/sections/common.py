@@ -268,9 +268,10 @@ def rule_words() -> str:
 
 
 @generator
-def claim(folder: str, key: str, agent: str = "gracias", part: str = "verdict") -> str:
-    """One claim of a folder as its summary.md states it: its 'verdict', or what it 'measured'."""
-    for c in claims_code.folder_claims(os.path.join(RESULTS, folder)):
+def claim(folder: str, key: str, agent: str = "gracias", part: str = "verdict", env_steps: int | None = None) -> str:
+    """One claim of a folder as its summary.md states it: its 'verdict', or what it 'measured'; with `env_steps`,
+    as a run of that budget would state it (each run's epochs up to there)."""
+    for c in claims_code.folder_claims(os.path.join(RESULTS, folder), env_steps):
         if c.key == key and c.agent == agent:
             return getattr(c, part)
     raise ValueError(f"{folder} tests no claim {key!r} for {agent!r}")

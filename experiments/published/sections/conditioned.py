@@ -183,3 +183,32 @@ def pc_envelope_facts(folder: str) -> str:
         f"{num(float(rates), 0)} env-steps/s (median over seeds), morl-baselines {v['morl_baselines']}, "
         f"torch {v['torch']}, mo-gymnasium {v['mo_gymnasium']}"
     )
+
+
+def _conditioned_steps(env: str) -> int:
+    """Training env steps per seed of `--preset conditioned` on `env` (the front preset's sum over its grid)."""
+    from envs.protocol import EPISODES_PER_EPOCH
+    from experiments.presets import PRESETS, protocol
+
+    return PRESETS["conditioned"].budget(env) // EPISODES_PER_EPOCH * protocol(env).steps_per_epoch
+
+
+@generator
+def pc_budget_of(env: str) -> str:
+    """'4,200 episodes (4,200,000 env steps) per seed': the conditioned preset's budget on `env`, run or not."""
+    from experiments.presets import PRESETS
+
+    return f"{PRESETS['conditioned'].budget(env):,} episodes ({_conditioned_steps(env):,} env steps) per seed"
+
+
+@generator
+def pc_envelope_hours(env: str, envelope: str, seeds: int = 3) -> str:
+    """'about 11 hours of one core (3 seeds of 420,000 env steps at 32 env-steps/s)': what Envelope would cost on
+    `env` at the conditioned budget, at the median rate its runs of `envelope` had here (a projection, said so)."""
+    rate = float(np.median([r["env_steps_per_second"] for r in envelope_runs(envelope)]))
+    steps = _conditioned_steps(env)
+    hours = seeds * steps / rate / 3600
+    return (
+        f"about {hours:.0f} hours of one core ({seeds} seeds of {steps:,} env steps at the "
+        f"{num(rate, 0)} env-steps/s it ran at on {envelope}, if its rate there held)"
+    )
