@@ -76,6 +76,17 @@ EVENT_COLUMNS = (
     ("events_unexplained", "unexplained"),
 )
 
+# The module each event pays in `module_rewards` (bonus ticks and unexplained score pay none): the published
+# event tables' column (tests/test_qbert_rewards.py checks it against module_rewards itself).
+PAYS = {
+    "cubes": "color_transition",
+    "level_complete": "color_transition",
+    "coily": "disc",
+    "sam": "green",
+    "green_ball": "green",
+    "life_lost": "life",
+}
+
 
 @struct.dataclass
 class QbertEvents:

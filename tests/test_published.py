@@ -29,3 +29,23 @@ def test_a_marker_naming_no_generator_is_refused():
         core.call("nope(1)")
     with pytest.raises(ValueError, match="literals"):
         core.call("final(open('x'))")
+
+
+def test_event_counts_per_span_are_per_thousand_training_steps_seed_by_seed():
+    """Two seeds, four epochs of 100 env steps: cubes 1, 2, 3, 4 (seed 0) and 10 each (seed 1); spans to 200 and
+    200-400 per 1,000 steps; a span past a run's end is refused."""
+    import numpy as np
+
+    from experiments import report
+    from experiments.published.sections.qbert_long import span_events
+
+    rows = [
+        dict(agent="gracias", setting=1, seed=r, epoch=e, env_steps=100 * e, events_cubes=e if r == 0 else 10)
+        for r in range(2)
+        for e in range(1, 5)
+    ]
+    t = report.table_from_rows(rows)
+    np.testing.assert_allclose(span_events(t, "gracias", "events_cubes", 0, 200), [15.0, 100.0])
+    np.testing.assert_allclose(span_events(t, "gracias", "events_cubes", 200, 400), [35.0, 100.0])
+    with pytest.raises(ValueError, match="does not reach 500"):
+        span_events(t, "gracias", "events_cubes", 400, 500)

@@ -269,6 +269,21 @@ def test_module_rewards_follow_each_reward_setting():
     np.testing.assert_array_equal(mods[:, 0, LIFE], [1, 5, 1, 1, 1])
 
 
+def test_each_event_pays_the_module_the_published_tables_name():
+    """envs.qbert_rewards.PAYS (the event tables' "pays the module" column) against module_rewards itself: one
+    event at a time, with no survival reward, moves exactly the module PAYS names (or none)."""
+    from envs.qbert_rewards import PAYS, QbertEvents, module_rewards
+
+    names = ("life", "color_transition", "disc", "green")  # module_rewards' order
+    fields = [f for _, f in EVENT_COLUMNS]
+    params = PARAMS.replace(time_reward=0.0)
+    for field in fields:
+        events = QbertEvents(**{f: jnp.float32(f == field) for f in fields})
+        paid = [n for n, r in zip(names, np.asarray(module_rewards(events, params))) if r != 0]
+        assert paid == ([PAYS[field]] if field in PAYS else []), field
+    assert set(PAYS) <= set(fields)
+
+
 # A real game: 1200 steps (frameskip 4) of a look-ahead search agent on ALE Qbert (seed 3),
 # which cleared levels 1 and 2 (21 cubes each) and started level 3's bonus without losing a
 # life. Nonzero scores only, as step:score.
