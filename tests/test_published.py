@@ -33,7 +33,7 @@ def test_a_marker_naming_no_generator_is_refused():
 
 def test_event_counts_per_span_are_per_thousand_training_steps_seed_by_seed():
     """Two seeds, four epochs of 100 env steps: cubes 1, 2, 3, 4 (seed 0) and 10 each (seed 1); spans to 200 and
-    200-400 per 1,000 steps; a span past a run's end is refused."""
+    200-400 per 1,000 steps; a span past a run's end or ending inside an epoch is refused."""
     import numpy as np
 
     from experiments import report
@@ -49,3 +49,5 @@ def test_event_counts_per_span_are_per_thousand_training_steps_seed_by_seed():
     np.testing.assert_allclose(span_events(t, "gracias", "events_cubes", 200, 400), [35.0, 100.0])
     with pytest.raises(ValueError, match="does not reach 500"):
         span_events(t, "gracias", "events_cubes", 400, 500)
+    with pytest.raises(ValueError, match="inside an epoch"):
+        span_events(t, "gracias", "events_cubes", 0, 250)

@@ -28,9 +28,12 @@ def span_events(t: report.Table, agent: str, column: str, start: int, end: int) 
     those steps (so spans of different lengths compare)."""
     out = []
     for seed in sorted(set(t["seed"][t["agent"] == agent])):
-        rows = (t["agent"] == agent) & (t["seed"] == seed) & (t["env_steps"] > start) & (t["env_steps"] <= end)
-        if not rows.any() or t["env_steps"][(t["agent"] == agent) & (t["seed"] == seed)].max() < end:
+        mine = (t["agent"] == agent) & (t["seed"] == seed)
+        if t["env_steps"][mine].max() < end:
             raise ValueError(f"{agent} seed {seed} does not reach {end:,} env steps")
+        if any(b and b not in t["env_steps"][mine] for b in (start, end)):
+            raise ValueError(f"{start:,} or {end:,} env steps fall inside an epoch of {agent} seed {seed}")
+        rows = mine & (t["env_steps"] > start) & (t["env_steps"] <= end)
         out.append(1000 * np.nansum(t[column][rows]) / (end - start))
     return np.asarray(out, np.float64)
 
