@@ -212,3 +212,23 @@ def pc_envelope_hours(env: str, envelope: str, seeds: int = 3) -> str:
         f"about {hours:.0f} hours of one core ({seeds} seeds of {steps:,} env steps at the "
         f"{num(rate, 0)} env-steps/s it ran at on {envelope}, if its rate there held)"
     )
+
+
+@generator
+def pc_best(conditioned: str, per_preference: str) -> str:
+    """ "Arbi-Q-PC's, EUM 0.067: 13% of the true front's 0.526": the highest seed-mean EUM (at the training discount)
+    of any agent of the two folders, and its share of the true front's."""
+    rows = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
+    label, best = max(rows, key=lambda r: r[1])
+    true = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
+    return f"{label}'s, EUM {num(best, 3)}: {best / true:.0%} of the true front's {num(true, 3)}"
+
+
+@generator
+def pc_envelope_seeds(folders: list[str]) -> str:
+    """'seeds 0, 1 on envelope-dst-convex-220k; 0 on envelope-dst-concave-220k': which Envelope seeds each folder
+    holds."""
+    return "; ".join(
+        f"seed{'s' if len(runs) > 1 else ''} {', '.join(str(r['seed']) for r in runs)} on {folder}"
+        for folder, runs in ((f, envelope_runs(f)) for f in folders)
+    )
