@@ -31,6 +31,16 @@ training env and its action space are all seeded from `--seed`; torch runs one t
 preference runs on a fresh env reset with seed `seed + 3000017 + e`. Training prints its step count and rate every
 10,000 steps (a wrapper that only counts env steps).
 
+Resuming (long runs): `--chunk-episodes K --checkpoint PATH` trains in calls of `Envelope.train` of at most K
+episodes each and pickles the whole state after each call (the agent with its env, networks, optimiser and replay
+buffer; torch's, numpy's and Python's global RNG states; the env's and its action space's generators, kept apart
+because MO-Gymnasium's envs pickle by their constructor arguments (EzPickle) and come back unseeded; the seconds
+trained so far). A run started again with the
+same arguments resumes from that file, and an interrupted run then ends bit for bit where an uninterrupted one with
+the same K does (`q_net_sha256` in the JSON; `--stop-after-chunks` stops a run on purpose to check it). Chunks are
+not free of effect: each new `train` call resets the env and draws a new weight, as the library does at every
+call, so K is part of the protocol and is recorded; K = 0 (the default) is one call, as the runs before this option.
+
 Preference grid: 2 objectives: the 11 weights (1, 0), (0.9, 0.1), ..., (0, 1); 3 or more: every simplex point whose
 entries are multiples of 1/5, in descending lexicographic order (first weight falling).
 """
@@ -39,10 +49,13 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import hashlib
 import inspect
 import json
 import os
+import pickle
 import platform
+import random
 import shlex
 import sys
 import time
@@ -84,7 +97,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     parser.add_argument("--test-episodes", type=int, default=10, help="greedy episodes per preference")
     parser.add_argument("--gamma", type=float, default=0.99)
-    return parser.parse_args(argv)
+    parser.add_argument(
+        "--chunk-episodes", type=int, default=0, help="train in calls of at most this many episodes (0: one call)"
+    )
+    parser.add_argument("--checkpoint", type=Path, help="state file written after each chunk; resumed from if present")
+    parser.add_argument("--stop-after-chunks", type=int, default=0, help="exit after this many chunks (resume check)")
+    args = parser.parse_args(argv)
+    if args.chunk_episodes < 0:
+        parser.error("--chunk-episodes must be 0 (one train call) or positive")
+    if args.checkpoint is not None and args.chunk_episodes == 0:
+        parser.error(
+            "--checkpoint needs --chunk-episodes K > 0: with one train call there is nothing to resume between"
+        )
+    if args.stop_after_chunks and args.checkpoint is None:
+        parser.error("--stop-after-chunks needs --checkpoint (a stopped run resumes from it)")
+    return args
 
 
 def example_hyperparameters(steps: int, gamma: float) -> dict[str, Any]:
@@ -141,13 +168,18 @@ class ProgressPrinter(gym.Wrapper):
     def __init__(self, env: gym.Env, total: int, every: int = 10_000) -> None:
         super().__init__(env)
         self.total, self.every, self.count = total, every, 0
-        self.start = time.perf_counter()
+        self.restart_clock()
+
+    def restart_clock(self) -> None:
+        """Rates count from here (a resumed run's clock starts in its own process)."""
+        self.start, self.start_count = time.perf_counter(), self.count
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         self.count += 1
         if self.count % self.every == 0:
             elapsed = time.perf_counter() - self.start
-            print(f"step {self.count}/{self.total}, {elapsed:.0f} s, {self.count / elapsed:.1f} steps/s", flush=True)
+            rate = (self.count - self.start_count) / elapsed
+            print(f"step {self.count}/{self.total}, {elapsed:.0f} s, {rate:.1f} steps/s", flush=True)
         return self.env.step(action)
 
 
@@ -159,18 +191,85 @@ def make_train_env(env_id: str, seed: int, steps: int) -> gym.Env:
     return env
 
 
-def train(agent: Envelope, steps: int) -> tuple[int, float]:
-    """(env steps trained, seconds): one `train` call, weights sampled per episode, no evaluation during training."""
+def train(agent: Envelope, steps: int, episodes: int | None = None) -> float:
+    """Seconds of one `train` call up to `steps` env steps in all (or `episodes` more episodes, if given first).
+
+    Weights are sampled per episode; no evaluation during training."""
     start = time.perf_counter()
     agent.train(
-        total_timesteps=steps,
-        total_episodes=None,
+        total_timesteps=steps - int(agent.global_step),
+        total_episodes=episodes,
         weight=None,
         eval_env=None,
         reset_num_timesteps=False,
         reset_learning_starts=False,
     )
-    return int(agent.global_step), time.perf_counter() - start
+    return time.perf_counter() - start
+
+
+RESUME_KEYS = ("env", "seed", "steps", "gamma", "chunk_episodes")
+
+
+def env_generators(env: gym.Env) -> dict[str, Any]:
+    """The bit-generator states of the env's and its action space's RNGs (pickling the env drops them)."""
+    return {
+        "env": env.unwrapped.np_random.bit_generator.state,
+        "action_space": env.action_space.np_random.bit_generator.state,
+    }
+
+
+def restore_env_generators(env: gym.Env, states: dict[str, Any]) -> None:
+    for owner, name in ((env.unwrapped, "env"), (env.action_space, "action_space")):
+        generator = np.random.Generator(np.random.PCG64())
+        generator.bit_generator.state = states[name]  # refuses a state of another bit generator
+        owner._np_random = generator
+
+
+def save_state(
+    path: Path, agent: Envelope, args: argparse.Namespace, train_s: float, chunks: int, started: str
+) -> None:
+    """Everything a resumed run needs to go on bit for bit, written atomically."""
+    state = {
+        "args": {key: getattr(args, key) for key in RESUME_KEYS},
+        "agent": agent,
+        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+        "env_rng": env_generators(agent.env),
+        "train_seconds": train_s,
+        "chunks": chunks,
+        "started": started,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("wb") as f:
+        pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def load_state(path: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """The saved state, refused if it was written by a run with other arguments."""
+    with path.open("rb") as f:
+        state = pickle.load(f)
+    wanted = {key: getattr(args, key) for key in RESUME_KEYS}
+    if state["args"] != wanted:
+        raise SystemExit(
+            f"{path} was written by a run with {state['args']}, not {wanted}: "
+            "resume with the same arguments, or pass another --checkpoint to start afresh"
+        )
+    torch.set_rng_state(state["rng"]["torch"])
+    np.random.set_state(state["rng"]["numpy"])
+    random.setstate(state["rng"]["python"])
+    restore_env_generators(state["agent"].env, state["env_rng"])
+    state["agent"].env.restart_clock()
+    return state
+
+
+def q_net_sha256(agent: Envelope) -> str:
+    """A fingerprint of the trained network's weights (resumed and uninterrupted runs must agree)."""
+    digest = hashlib.sha256()
+    for name, tensor in agent.q_net.state_dict().items():
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().numpy().tobytes())
+    return digest.hexdigest()
 
 
 def play_episode(agent: Envelope, env_id: str, w: np.ndarray, seed: int, gamma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -239,16 +338,33 @@ def write_json_atomically(path: Path, record: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    started = datetime.datetime.now(datetime.UTC)
+    started = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     seed_everything(args.seed)
-    env = make_train_env(args.env, args.seed, args.steps)
     hyperparameters = example_hyperparameters(args.steps, args.gamma)
-    agent = Envelope(env, **hyperparameters, log=False, seed=args.seed)
     defaults = library_defaults(hyperparameters)
+    train_s, chunks, resumed_at = 0.0, 0, []
+    if args.checkpoint is not None and args.checkpoint.exists():
+        state = load_state(args.checkpoint, args)
+        agent, train_s, chunks, started = state["agent"], state["train_seconds"], state["chunks"], state["started"]
+        resumed_at.append(int(agent.global_step))
+        print(f"resumed from {args.checkpoint} at step {agent.global_step} (chunk {chunks})", flush=True)
+    else:
+        env = make_train_env(args.env, args.seed, args.steps)
+        agent = Envelope(env, **hyperparameters, log=False, seed=args.seed)
     prefs = preference_grid(agent.reward_dim)
     print(f"Envelope on {args.env}, seed {args.seed}, {args.steps} steps, device {agent.device}", flush=True)
 
-    steps, train_s = train(agent, args.steps)
+    if args.chunk_episodes == 0:
+        train_s = train(agent, args.steps)
+    while agent.global_step < args.steps:
+        train_s += train(agent, args.steps, args.chunk_episodes)
+        chunks += 1
+        if args.checkpoint is not None:
+            save_state(args.checkpoint, agent, args, train_s, chunks, started)
+        if chunks == args.stop_after_chunks and agent.global_step < args.steps:
+            print(f"stopped after chunk {chunks} at step {agent.global_step} (--stop-after-chunks)", flush=True)
+            return
+    steps = int(agent.global_step)
     print(f"trained {steps} steps in {train_s:.1f} s ({steps / train_s:.1f} steps/s)", flush=True)
     returns, discounted, eval_s = evaluate(agent, args.env, prefs, args.seed, args.test_episodes, args.gamma)
     print(f"evaluated {len(prefs)} preferences x {args.test_episodes} episodes in {eval_s:.1f} s", flush=True)
@@ -267,13 +383,16 @@ def main(argv: list[str] | None = None) -> None:
         "train_seconds": train_s,
         "eval_seconds": eval_s,
         "env_steps_per_second": steps / train_s,
+        "chunk_episodes": args.chunk_episodes,
+        "resumed_at_steps": resumed_at,
+        "q_net_sha256": q_net_sha256(agent),
         "hyperparameters": {**hyperparameters, **defaults, "log": False, "seed": args.seed},
         "hyperparameters_library_defaults": sorted(defaults),
         "hyperparameters_source": HYPERPARAMETERS_SOURCE,
         "device": str(agent.device),
         "versions": environment_info(),
         "command": shlex.join([sys.executable, *sys.argv]),
-        "date_utc": started.isoformat(timespec="seconds"),
+        "date_utc": started,
     }
     write_json_atomically(args.out, record)
     print(f"wrote {args.out}", flush=True)
