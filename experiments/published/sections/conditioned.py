@@ -202,15 +202,50 @@ def pc_budget_of(env: str) -> str:
 
 
 @generator
-def pc_envelope_hours(env: str, envelope: str, seeds: int = 3) -> str:
+def pc_envelope_hours(env: str, envelope: str, seeds: int = 3, like: str | None = None) -> str:
     """'about 11 hours of one core (3 seeds of 420,000 env steps at 32 env-steps/s)': what Envelope would cost on
-    `env` at the conditioned budget, at the median rate its runs of `envelope` had here (a projection, said so)."""
+    `env` at the conditioned preset's budget (or at the env steps per seed of the conditioned folder `like`), at the
+    median rate its runs of `envelope` had here (a projection, said so)."""
     rate = float(np.median([r["env_steps_per_second"] for r in envelope_runs(envelope)]))
-    steps = _conditioned_steps(env)
+    steps = _conditioned_steps(env) if like is None else _steps(like)
     hours = seeds * steps / rate / 3600
     return (
         f"about {hours:.0f} hours of one core ({seeds} seeds of {steps:,} env steps at the "
         f"{num(rate, 0)} env-steps/s it ran at on {envelope}, if its rate there held)"
+    )
+
+
+@generator
+def pc_budget_share(folder: str) -> str:
+    """'a tenth of the conditioned preset's default of 4,200 episodes (4,200,000 env steps) per seed': a conditioned
+    folder's env steps per seed against the preset's budget on its env."""
+    env = config(folder)["env"]
+    share = _steps(folder) / _conditioned_steps(env)
+    words = {1.0: "the whole", 0.5: "half", 0.25: "a quarter", 0.2: "a fifth", 0.1: "a tenth", 0.05: "a twentieth"}
+    text = next((w for v, w in words.items() if abs(share - v) < 1e-9), f"{share:.1%}")
+    return f"{text} of the conditioned preset's default of {pc_budget_of(env)}"
+
+
+@generator
+def pc_objective_reached(folders: list[str], objectives: list[int]) -> str:
+    """'no final policy of any agent reaches a nonzero discounted return on objective_0 or objective_1', or the most
+    each of `objectives` reaches among the final greedy policies of `folders` (discounted, seed by seed) and whose
+    it is."""
+    best: dict[int, tuple[float, str]] = {k: (0.0, "") for k in objectives}
+    names = _front(folders[0])["objectives"]
+    for folder in folders:
+        for agent, per_setting in _front(folder)["agents_discounted"].items():
+            for per_seed in per_setting.values():
+                for v in (v for v in per_seed if v is not None):
+                    for k in objectives:
+                        if abs(v[k]) > abs(best[k][0]):
+                            best[k] = (float(v[k]), _label(agent))
+    if all(value == 0.0 for value, _ in best.values()):
+        listed = " or ".join(f"`{names[k]}`" for k in objectives)
+        return f"no final policy of any agent reaches a nonzero discounted return on {listed}"
+    return "; ".join(
+        f"`{names[k]}`: {num(value, 3)} ({who})" if who else f"`{names[k]}`: 0 (every policy)"
+        for k, (value, who) in best.items()
     )
 
 
@@ -221,6 +256,8 @@ def pc_best(conditioned: str, per_preference: str) -> str:
     rows = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
     label, best = max(rows, key=lambda r: r[1])
     true = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
+    if best < 0 < true:  # a share of a positive EUM means nothing for a negative one
+        return f"{label}'s, EUM {num(best, 3)}: below zero, where the true front's is {num(true, 3)}"
     return f"{label}'s, EUM {num(best, 3)}: {best / true:.0%} of the true front's {num(true, 3)}"
 
 
