@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from typing import TextIO
 
 import numpy as np
@@ -41,10 +42,17 @@ class Progress:
         self.lock = threading.Lock()
         self.reset()
 
-    def reset(self, first_epoch: int = 0) -> None:
-        """Start the clock; `first_epoch` > 0 when a checkpoint resumes the runs there."""
-        self.done = np.full(self.num_runs, first_epoch, np.int64)  # epochs finished per run
-        self.first = first_epoch * self.num_runs  # runs x epochs done before this clock started
+    def reset(self, first_epoch: int | Sequence[int] = 0) -> None:
+        """Start the clock; `first_epoch` > 0 when a checkpoint resumes the runs there: one epoch for every run
+        (a vmapped grid's runs resume together), or one per run (runs one after another: those before the
+        resumed one finished, those after it not begun)."""
+        if isinstance(first_epoch, int):
+            self.done = np.full(self.num_runs, first_epoch, np.int64)  # epochs finished per run
+        else:
+            self.done = np.asarray(first_epoch, np.int64).copy()
+            if self.done.shape != (self.num_runs,):
+                raise ValueError(f"reset: {self.done.shape[0]} runs' epochs given for a grid of {self.num_runs}")
+        self.first = int(self.done.sum())  # runs x epochs done before this clock started
         self.returns = np.full((self.num_runs, self.num_epochs), np.nan)
         self.start = time.perf_counter()
         self.last_print = self.start

@@ -200,7 +200,7 @@ FORAGE_SWEEP = [
 
 
 @pytest.mark.slow  # three short sweeps, one compile each
-def test_the_example_runs_through_the_sweep_and_resumes_on_the_same_games(tmp_path):
+def test_the_example_runs_through_the_sweep_and_resumes_on_the_same_games(tmp_path, capsys):
     """Killed after its first checkpoint and resumed, the sweep writes the very metrics.csv of an
     uninterrupted one: the games (positions and generator) were saved with the checkpoint and restored."""
     from experiments import sweep
@@ -213,7 +213,11 @@ def test_the_example_runs_through_the_sweep_and_resumes_on_the_same_games(tmp_pa
         with pytest.raises(Killed):
             sweep.run(FORAGE_SWEEP + ["--out", cut, "--debug-kill-after-checkpoints", "1"])
     assert os.listdir(os.path.join(cut, "checkpoints", "gracias", "run0", "state", "games")) == ["epoch-1.pkl"]
+    capsys.readouterr()
     assert sweep.run(["--resume", cut, "--quiet"]).exit_code == 0
+    # runs go one after another here: the resume names the run it resumes and the runs already finished
+    said = capsys.readouterr().err
+    assert "[gracias] resuming with 0 of 1 runs finished, run 1 at epoch 1/3 from its checkpoint" in said, said
     with open(os.path.join(whole, "metrics.csv")) as a, open(os.path.join(cut, "metrics.csv")) as b:
         whole_rows, cut_rows = a.read(), b.read()
     assert whole_rows.count("\n") == 4  # a header and 3 epochs

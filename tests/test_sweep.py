@@ -306,6 +306,19 @@ def test_progress_of_runs_one_after_another_shows_the_run_in_progress():
     assert "test return 32.5" in line, line  # epochs 0-1 of runs 0 and 1: (0 + 10 + 50 + 70) / 4
 
 
+def test_progress_resumed_one_after_another_counts_each_runs_own_epochs():
+    """A host-stepped grid resumes run 1 at its checkpoint with run 0 finished and run 2 not begun: the count is
+    theirs (4 + 2 + 0), not every run at run 1's epoch (which once showed a 5M Qbert sweep at 94% for 31%)."""
+    stream = io.StringIO()
+    progress = Progress("gracias", num_runs=3, num_epochs=4, steps_per_epoch=100, stream=stream, interval=0.0)
+    progress.reset([4, 2, 0])
+    progress.on_epoch(np.array([1]), np.int32(2), np.array([5.0]))
+    line = stream.getvalue().strip().splitlines()[-1]
+    assert "epoch 3/4" in line and "runs x epochs 7/12" in line, line
+    with pytest.raises(ValueError, match="2 runs' epochs given for a grid of 3"):
+        progress.reset([4, 2])
+
+
 def test_a_failing_agent_is_reported_and_the_rest_still_written(tmp_path, monkeypatch):
     import gracias_jax.grids.chunked
 

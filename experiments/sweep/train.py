@@ -220,13 +220,21 @@ class GridRunner:
                 flush=True,
             )
 
-        def on_start(first_epoch: int) -> None:
-            if first_epoch:
-                print(
-                    f"[{label}] resuming at epoch {first_epoch}/{config.num_epochs} from its checkpoint",
-                    file=sys.stderr,
-                    flush=True,
+        def on_start(first_epoch: int | list[int]) -> None:
+            """A vmapped grid resumes every run at one epoch; runs one after another pass each run's epochs."""
+            if isinstance(first_epoch, int):
+                where = f"at epoch {first_epoch}/{config.num_epochs}" if first_epoch else ""
+            else:
+                finished = sum(e == config.num_epochs for e in first_epoch)
+                resumed = first_epoch[finished] if finished < len(first_epoch) else 0
+                where = (
+                    f"with {finished} of {len(first_epoch)} runs finished, run {finished + 1} at epoch "
+                    f"{resumed}/{config.num_epochs}"
+                    if sum(first_epoch)
+                    else ""
                 )
+            if where:
+                print(f"[{label}] resuming {where} from its checkpoint", file=sys.stderr, flush=True)
             if progress:
                 progress.reset(first_epoch)
 

@@ -17,6 +17,7 @@ The runs come back as one `GridResult`, [S, R, ...], as `chunked.run_grid`'s for
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 from collections.abc import Callable
@@ -42,22 +43,24 @@ def run_one_by_one(
     label: str = "grid",
     games: Any = None,
     on_checkpoint: Callable[[int], None] | None = None,
-    on_start: Callable[[int], None] | None = None,
+    on_start: Callable[[list[int]], None] | None = None,
     **options: Any,
 ) -> GridResult:
     """Every run of `inputs` ([S * R, ...]) one after another on the first device; `options` as `run_grid`'s.
     `games`: the training env, whose games each checkpoint also saves if it can (`snapshot`). `on_start`
-    (the progress clock) is called once, by the first run that trains: the grid's clock, not each run's."""
+    (the progress clock) is called once, by the first run that trains: the grid's clock, not each run's, with
+    the epochs every run has done (the runs before it finished, itself at its checkpoint's epoch, the rest 0)."""
     compiled: dict[Any, Any] = {}  # one compile for every run of the grid
     started: list[int] = []
+    total = num_settings * num_seeds
 
-    def start_once(first_epoch: int) -> None:
+    def start_once(i: int, first_epoch: int) -> None:
         if on_start is not None and not started:
-            on_start(first_epoch)
+            on_start([runs.num_epochs] * i + [first_epoch] + [0] * (total - 1 - i))
         started.append(first_epoch)
 
     done: list[GridResult] = []
-    for i in range(num_settings * num_seeds):
+    for i in range(total):
         one = jax.tree.map(lambda x, i=i: x[i : i + 1], inputs)
         where = os.path.join(checkpoint_dir, f"run{i}") if checkpoint_dir else None
         result = _finished(runs, one, where, label) if where else None
@@ -74,7 +77,7 @@ def run_one_by_one(
                 compiled=compiled,
                 on_checkpoint=_after(saved, on_checkpoint),
                 restore_games=saved.restore if saved else None,
-                on_start=start_once,
+                on_start=functools.partial(start_once, i),
                 **options,
             )
             if where:
