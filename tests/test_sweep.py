@@ -308,7 +308,7 @@ def test_progress_of_runs_one_after_another_shows_the_run_in_progress():
 
 def test_progress_resumed_one_after_another_counts_each_runs_own_epochs():
     """A host-stepped grid resumes run 1 at its checkpoint with run 0 finished and run 2 not begun: the count is
-    theirs (4 + 2 + 0), not every run at run 1's epoch (which once showed a 5M Qbert sweep at 94% for 31%)."""
+    theirs (4 + 2 + 0), not every run at run 1's epoch (which once showed a 5M Qbert sweep at 94% for 33%)."""
     stream = io.StringIO()
     progress = Progress("gracias", num_runs=3, num_epochs=4, steps_per_epoch=100, stream=stream, interval=0.0)
     progress.reset([4, 2, 0])
