@@ -9,13 +9,17 @@ from __future__ import annotations
 import numpy as np
 
 NOISE_SE = 2.0  # a difference counts when it exceeds this many standard errors
+# Two seed means closer than this, relative, are one number computed two ways in float32 (the same greedy path's
+# discounted return summed by JAX and by PyTorch differs in its seventh digit): no difference, even at zero SE.
+ROUNDING = 1e-5
 EQUIVALENCE_SHARE = 0.1  # "as good as": shown to be smaller than a tenth of the setting's return range
 
 CONFIRMED, NOT_CONFIRMED, UNCLEAR = "confirmed", "not confirmed", "unclear"
 
 WORDS = {
     "above / below": "the difference of the seed means exceeds two standard errors of the difference "
-    "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd); 'within noise' otherwise",
+    "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd); 'within noise' otherwise, and always where the means "
+    "differ by less than float32 rounding (a relative 1e-5)",
     "as good as": "A is below B by less than the equivalence margin, shown: (mean B - mean A) plus two standard "
     "errors is below the margin, a tenth of the setting's return range (the span of every "
     "agent's seed-mean test-return curve in that setting); 'not as good' when A is below B by more "
@@ -39,12 +43,19 @@ def difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(a.mean() - b.mean()), float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
 
 
+def same_number(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the seed means of a and b differ by no more than float32 rounding (`ROUNDING`, relative)."""
+    ma, mb = float(np.mean(a)), float(np.mean(b))
+    return abs(ma - mb) <= ROUNDING * max(abs(ma), abs(mb))
+
+
 def side(a: np.ndarray, b: np.ndarray) -> int | None:
-    """+1: a above b by more than NOISE_SE standard errors; -1: below by more; 0: within; None: no SE."""
+    """+1: a above b by more than NOISE_SE standard errors; -1: below by more; 0: within (or the same number up
+    to rounding); None: no SE."""
     d, se = difference(a, b)
     if not np.isfinite(se):
         return None
-    if abs(d) <= NOISE_SE * se:
+    if abs(d) <= NOISE_SE * se or same_number(a, b):
         return 0
     return 1 if d > 0 else -1
 

@@ -41,3 +41,13 @@ def test_the_best_must_be_above_every_other_beyond_noise():
 def test_a_constant_curve_is_flat_not_its_float_noise():
     constant = np.full((3, 20), 5.2, dtype=np.float32).astype(float) + np.array([[0.0], [1e-12], [0.0]])
     assert verdicts.trend(constant) == "flat"
+
+
+def test_means_apart_by_float32_rounding_alone_are_within_noise_even_at_zero_se():
+    """The same greedy path's discounted EUM from JAX (3 seeds) and from PyTorch (2 seeds): every seed alike on
+    each side, so the SE is 0, and the means differ in their seventh digit; a real gap at zero SE still counts."""
+    from experiments.report.claims import in_ses
+
+    ours, theirs = np.full(3, 44.24828105), np.full(2, 44.24827191)
+    assert verdicts.side(ours, theirs) == 0 and in_ses(ours, theirs) == "0.0 SE"
+    assert verdicts.side(ours, theirs - 0.01) == 1 and in_ses(ours, theirs - 0.01) == "+inf SE"

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from experiments.report.table import Table, agents_of, curves, final_returns, mean_returns, settings_of
-from experiments.verdicts import CONFIRMED, NOISE_SE, above, as_good_as, difference, equivalence_margin
+from experiments.verdicts import CONFIRMED, NOISE_SE, above, as_good_as, difference, equivalence_margin, same_number
 from gracias_jax.agents import AGENTS, label_of
 
 RULE_WORDS = (
@@ -40,7 +40,9 @@ def in_ses(a: np.ndarray, b: np.ndarray) -> str:
     d, se = difference(a, b)
     if not np.isfinite(se):
         return "no SE"
-    return "0.0 SE" if se == 0 and d == 0 else f"{d / se:+.1f} SE" if se > 0 else ("+inf SE" if d > 0 else "-inf SE")
+    if se == 0:  # every seed alike on both sides: equal up to rounding, or apart by infinitely many SEs
+        return "0.0 SE" if same_number(a, b) else ("+inf SE" if d > 0 else "-inf SE")
+    return f"{d / se:+.1f} SE"
 
 
 def equivalence_bound(a: np.ndarray, b: np.ndarray, margin: float) -> str:
