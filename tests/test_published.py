@@ -51,3 +51,12 @@ def test_event_counts_per_span_are_per_thousand_training_steps_seed_by_seed():
         span_events(t, "gracias", "events_cubes", 400, 500)
     with pytest.raises(ValueError, match="inside an epoch"):
         span_events(t, "gracias", "events_cubes", 0, 250)
+
+
+def test_the_most_an_objective_reaches_is_the_largest_in_size_of_any_seed_and_keeps_its_sign():
+    """On the committed resource-gathering folders: death (objective_0) is reached most by a per-preference Arbi-Q
+    seed, at a negative return, gold by a conditioned one; no policy brings gems home."""
+    from experiments.published.sections.conditioned import pc_objective_reached
+
+    found = pc_objective_reached(["pc-resource-gathering-4200x3", "front-resource-gathering-g099-200x3"], [0, 1, 2])
+    assert found == "`objective_0`: -0.925 (Arbi-Q); `objective_1`: 0.746 (Arbi-Q-PC); `objective_2`: 0 (every policy)"

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from experiments import mo_metrics, verdicts
+from experiments.diagnostics.preference_fronts import points
 from experiments.published.core import generator
 from experiments.published.sections.common import RESULTS, config, meta, num, stat
 from experiments.report.claims import in_ses
@@ -231,15 +232,17 @@ def pc_objective_reached(folders: list[str], objectives: list[int]) -> str:
     """'no final policy of any agent reaches a nonzero discounted return on objective_0 or objective_1', or the most
     each of `objectives` reaches among the final greedy policies of `folders` (discounted, seed by seed) and whose
     it is."""
-    best: dict[int, tuple[float, str]] = {k: (0.0, "") for k in objectives}
     names = _front(folders[0])["objectives"]
-    for folder in folders:
-        for agent, per_setting in _front(folder)["agents_discounted"].items():
-            for per_seed in per_setting.values():
-                for v in (v for v in per_seed if v is not None):
-                    for k in objectives:
-                        if abs(v[k]) > abs(best[k][0]):
-                            best[k] = (float(v[k]), _label(agent))
+    returns = [  # (agent, [preferences, seeds, objectives] with NaN for a diverged seed) over every folder
+        (_label(agent), points(per_setting))
+        for folder in folders
+        for agent, per_setting in _front(folder)["agents_discounted"].items()
+    ]
+    best: dict[int, tuple[float, str]] = {}
+    for k in objectives:
+        found = ((float(v), who) for who, xs in returns for v in xs[..., k].ravel() if not np.isnan(v))
+        value, who = max(found, key=lambda t: abs(t[0]), default=(0.0, ""))  # the first of equals, as read
+        best[k] = (value, who if value != 0.0 else "")
     if all(value == 0.0 for value, _ in best.values()):
         listed = " or ".join(f"`{names[k]}`" for k in objectives)
         return f"no final policy of any agent reaches a nonzero discounted return on {listed}"
