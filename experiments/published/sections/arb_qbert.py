@@ -451,9 +451,12 @@ def arb_qbert_qbert_table(folder: str, random_folder: str) -> str:
 
 
 @generator
-def arb_qbert_learners(folder: str, random_folder: str) -> str:
-    """'every agent learns', or which do and which do not (verdicts.learns against the random policy's epochs)."""
+def arb_qbert_learners(folder: str, random_folder: str, agent: str | None = None) -> str:
+    """'every agent learns', or which do and which do not (verdicts.learns against the random policy's epochs);
+    with `agent`, 'GM-Q learns' or 'GM-Q does not learn'."""
     rand = np.asarray(_random(random_folder)["per_epoch"], float)
+    if agent is not None:
+        return f"{label_of(agent)} {'learns' if verdicts.learns(finals(folder, agent), rand) else 'does not learn'}"
     agents = report.agents_of(table(folder))
     yes = [label_of(a) for a in agents if verdicts.learns(finals(folder, a), rand)]
     no = [label_of(a) for a in agents if label_of(a) not in yes]
