@@ -158,19 +158,24 @@ def pc_gap(folder: str, agent: str) -> str:
     arbitrator closes: '31% of the gap (EUM 4.10 against 3.54, the true front's 5.56)'; a negative share says it
     widens it."""
     numbers = _front(folder)["numbers"]
-    mine = _per_seed(numbers, agent, "eum").mean()
-    base = _per_seed(numbers, agent + ":w=omega", "eum").mean()
+    mine_seeds, base_seeds = _per_seed(numbers, agent, "eum"), _per_seed(numbers, agent + ":w=omega", "eum")
+    mine, base = mine_seeds.mean(), base_seeds.mean()
     true = numbers["true"]["discounted"]["eum"]
     numbers_text = f"EUM {num(mine, 3)} against w = omega's {num(base, 3)}, the true front's {num(true, 3)}"
     if true - base <= 1e-6 * max(1.0, abs(true)):  # w = omega already reaches the front: no gap to close
-        where = "reaches it too" if true - mine <= 1e-6 * max(1.0, abs(true)) else "falls below it"
+        where = "reaches it too" if true - mine <= 1e-6 * max(1.0, abs(true)) else "its mean is lower"
         return (
             f"has no gap to close, since w = omega already reaches the true front's EUM, and {where} ({numbers_text})"
         )
     share = (mine - base) / (true - base)
     if share >= 0:
         return f"closes {share:.0%} of the gap between w = omega and the true front ({numbers_text})"
-    return f"closes none of the gap between w = omega and the true front: it falls below w = omega ({numbers_text})"
+    lower = {  # "below" only where the rule says so (mine < base here, so never +1)
+        -1: "it falls below w = omega",
+        0: "its mean is lower than w = omega's, within noise",
+        None: "its mean is lower than w = omega's (no standard error to judge it by)",
+    }[verdicts.side(mine_seeds, base_seeds)]
+    return f"closes none of the gap between w = omega and the true front: {lower} ({numbers_text})"
 
 
 @generator
