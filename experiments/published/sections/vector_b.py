@@ -286,16 +286,20 @@ def vector_b_curve_point(folder: str, agent: str, what: str, setting: int | None
 
 
 @generator
-def vector_b_bw1_shorter(folder: str) -> str:
+def vector_b_bw1_shorter(folder: str, rule: bool = False) -> str:
     """'13 of the 15': (agent, setting) pairs whose final-window test episodes are shorter than epoch 1's and
-    whose final return is higher than epoch 1's (seed means)."""
+    whose final return is higher than epoch 1's (seed means); with `rule`, only those where both differences
+    are beyond noise by verdicts.side (seeds as samples)."""
     t = table(folder)
     cells = [(a, s) for a in report.agents_of(t) for s in report.settings_of(t)]
     both = 0
     for a, s in cells:
-        length, ret = curve(folder, a, s, "test_length"), curve(folder, a, s)
-        shorter = length[:, -WINDOW:].mean() < length[:, 0].mean()
-        both += bool(shorter and finals(folder, a, s).mean() > ret[:, 0].mean())
+        length, ret, final = curve(folder, a, s, "test_length"), curve(folder, a, s), finals(folder, a, s)
+        end_length = length[:, -WINDOW:].mean(axis=1)
+        if rule:
+            both += verdicts.side(end_length, length[:, 0]) == -1 and verdicts.side(final, ret[:, 0]) == 1
+        else:
+            both += bool(end_length.mean() < length[:, 0].mean() and final.mean() > ret[:, 0].mean())
     return f"{both} of the {len(cells)}"
 
 
