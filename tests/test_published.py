@@ -60,3 +60,24 @@ def test_the_most_an_objective_reaches_is_the_largest_in_size_of_any_seed_and_ke
 
     found = pc_objective_reached(["pc-resource-gathering-4200x3", "front-resource-gathering-g099-200x3"], [0, 1, 2])
     assert found == "`objective_0`: -0.925 (Arbi-Q); `objective_1`: 0.746 (Arbi-Q-PC); `objective_2`: 0 (every policy)"
+
+
+def test_the_gap_the_arbitrator_closes_says_below_only_where_the_rule_does(monkeypatch):
+    """pc_gap on hand-made per-seed EUMs (true front 10, w = omega about 5): a mean of 7 closes 40% of the gap;
+    a mean of 1 with a tight spread is below w = omega by the rule; a mean of 2 with a wide one is lower
+    within noise, and the text must not say 'below'."""
+    from experiments.published.sections import conditioned
+
+    def front(mine: list[float]) -> dict:
+        seeds = {"gracias_pc": mine, "gracias_pc:w=omega": [5.0, 5.1, 4.9]}
+        discounted = {a: [{"eum": v} for v in vs] for a, vs in seeds.items()}
+        return {"numbers": {"discounted": discounted, "true": {"discounted": {"eum": 10.0}}}}
+
+    def gap(mine: list[float]) -> str:
+        monkeypatch.setattr(conditioned, "_front", lambda folder: front(mine))
+        return conditioned.pc_gap("any", "gracias_pc")
+
+    assert gap([7.0, 7.0, 7.0]).startswith("closes 40% of the gap")
+    assert "it falls below w = omega" in gap([1.0, 1.1, 0.9])
+    wide = gap([-10.0, 14.0, 2.0])
+    assert "its mean is lower than w = omega's, within noise" in wide and "below" not in wide
