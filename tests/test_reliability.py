@@ -283,8 +283,8 @@ def test_the_run_axis_sharded_over_four_devices_gives_the_single_device_numbers(
         # Any number of devices >= 2 gives the same numbers, whatever the runs per device (3, or 2 with padding):
         # bit-identical on the CPUs measured, but 3 and 2 runs per device are two compiled programs, so to 1e-5.
         np.testing.assert_allclose(two[name], four[name], rtol=1e-5, atol=1e-6, err_msg=name)
-        # XLA compiles the single-device program differently, so its float32 rounding differs (~1e-7
-        # relative after the first updates, growing with training; docs/reliability.md): epoch 1 agrees to 1e-4.
+        # XLA compiles the single-device program differently, so its float32 rounding differs (a rounding error
+        # after the first updates, growing with training; docs/reliability.md): epoch 1 agrees to 1e-4.
         np.testing.assert_allclose(one[name][:, :, 0], four[name][:, :, 0], rtol=1e-4, atol=1e-5, err_msg=name)
 
 

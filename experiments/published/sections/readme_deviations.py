@@ -22,6 +22,18 @@ from experiments.diagnostics import compare_runs
 from experiments.published.core import generator
 from experiments.published.sections.common import RESULTS, config, curve, finals, meta, num, over_runs, table
 
+# ---- README: which docs the check covers --------------------------------------------------------------------
+
+
+@generator
+def checked_docs() -> str:
+    """The docs `python -m experiments.published --check` covers (core.DOCS), as a phrase: 'A, B and C'."""
+    from experiments.published.core import DOCS
+
+    names = ["this README" if d == "README.md" else d for d in DOCS]
+    return ", ".join(names[:-1]) + " and " + names[-1]
+
+
 # ---- README: the default sweep ------------------------------------------------------------------------------
 
 
