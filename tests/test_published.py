@@ -1,4 +1,4 @@
-"""Every measured number of README.md, docs/results.md and docs/deviations.md is what its generator writes
+"""Every measured number of the published docs (experiments.published.core.DOCS) is what its generator writes
 from the committed run folders, and no digit is typed by hand in their prose (experiments/published)."""
 
 from __future__ import annotations

@@ -9,7 +9,15 @@ from collections.abc import Callable
 from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-DOCS = ("README.md", "docs/results.md", "docs/deviations.md", "docs/usage.md", "docs/reliability.md")  # the docs whose numbers are all generated
+# The docs whose numbers are all generated (docs/benchmarks.md and docs/qbert.md still hold typed measurements).
+DOCS = (
+    "README.md",
+    "docs/results.md",
+    "docs/deviations.md",
+    "docs/usage.md",
+    "docs/reliability.md",
+    "docs/own_domain.md",
+)
 
 GENERATORS: dict[str, Callable[..., str]] = {}
 MARKER = re.compile(r"<!-- gen: (?P<call>.*?) -->(?P<body>.*?)<!-- /gen -->", re.DOTALL)
