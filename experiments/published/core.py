@@ -9,7 +9,8 @@ from collections.abc import Callable
 from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# The docs whose numbers are all generated (docs/benchmarks.md and docs/qbert.md still hold typed measurements).
+# The docs whose numbers are all generated (docs/benchmarks.md still holds typed measurements). docs/qbert.md's
+# replay sizes build ALE consoles (ale-py, the `atari` extra the test command installs); nothing trains.
 DOCS = (
     "README.md",
     "docs/results.md",
@@ -17,6 +18,7 @@ DOCS = (
     "docs/usage.md",
     "docs/reliability.md",
     "docs/own_domain.md",
+    "docs/qbert.md",
 )
 
 GENERATORS: dict[str, Callable[..., str]] = {}
