@@ -9,6 +9,10 @@ single-env step (action sampling included in that jitted call).
 
     python benchmarks/env_throughput.py                    # bunny_world and racetrack
     python benchmarks/env_throughput.py --envs racetrack --steps 500
+    python benchmarks/env_throughput.py --record docs/benchmarks/env_throughput-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every repeat's rate) are also written to a JSON record
+(benchmarks/record.py), from which docs/benchmarks.md's table is generated.
 
 The scan length is `--steps`, shortened for a batch where the rate measured at the previous,
 smaller batch predicts a call longer than `--target-seconds` (the table lists the length used).
@@ -23,7 +27,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import platform
 import statistics
 import sys
 import time
@@ -37,6 +40,7 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
 
 import envs  # noqa: E402
+from benchmarks import record  # noqa: E402
 
 DEFAULT_ENVS = ("bunny_world", "racetrack")
 DEFAULT_SIZES = (1, 16, 256, 4096, 65536)
@@ -100,14 +104,13 @@ def time_python_loop(env: Any, params: Any, steps: int, repeats: int) -> list[fl
     return rates
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+COLUMNS = {
+    "env": "domain name (envs.make)",
+    "method": "'python_loop' (one env, a Python loop of a jitted step) or 'jit_scan_vmap' (B envs, one call)",
+    "batch": "envs stepped together (1 for the loop)",
+    "steps_per_call": "steps per timed call (scan length, or loop length)",
+    "rates": "env-steps/s of each timed call, in order (the table shows their median and min-max)",
+}
 
 
 def fmt(rate: float) -> str:
@@ -128,26 +131,29 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per cell (median reported)")
     parser.add_argument("--loop-steps", type=int, default=2000, help="steps per timed Python loop")
-    args = parser.parse_args(argv)
+    record.add_flags(parser)
+    args = record.parse(parser, argv)
     sizes = [int(s) for s in args.sizes.split(",")]
 
     print(
-        f"# machine: {os.cpu_count()} CPUs ({len(os.sched_getaffinity(0))} usable), {cpu_model()}; "
+        f"# machine: {os.cpu_count()} CPUs ({len(os.sched_getaffinity(0))} usable), {record.cpu_model()}; "
         f"jax {jax.__version__} on {jax.devices()[0].platform}; "
         f"{datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}",
         flush=True,
     )
     print("# command: python " + " ".join(["benchmarks/env_throughput.py", *sys.argv[1:]]), flush=True)
-    rows = []
+    rows, raw, skipped = [], [], {}
     for name in args.envs.split(","):
         try:
             env, params = envs.make(name)
             loop = time_python_loop(env, params, args.loop_steps, args.repeats)
         except Exception as exc:  # a domain being written elsewhere may not import yet
             print(f"# {name}: skipped ({type(exc).__name__}: {exc})", flush=True)
+            skipped[name] = f"{type(exc).__name__}: {exc}"
             continue
         base = statistics.median(loop)
         rows.append((name, "Python loop, 1 env", args.loop_steps, loop, 1.0))
+        raw.append({"env": name, "method": "python_loop", "batch": 1, "steps_per_call": args.loop_steps, "rates": loop})
         print(f"# {name}: Python loop {fmt(base)} steps/s", flush=True)
         estimate = base  # throughput grows with the batch, so the last rate bounds the next cost
         for batch in sizes:
@@ -156,6 +162,9 @@ def main(argv: list[str] | None = None) -> None:
             estimate = max(estimate, statistics.median(rates))
             ratio = statistics.median(rates) / base
             rows.append((name, f"jit(scan(vmap)), B={batch}", steps, rates, ratio))
+            raw.append(
+                {"env": name, "method": "jit_scan_vmap", "batch": batch, "steps_per_call": steps, "rates": rates}
+            )
             print(f"# {name}: B={batch} {fmt(statistics.median(rates))} steps/s", flush=True)
 
     print()
@@ -166,6 +175,18 @@ def main(argv: list[str] | None = None) -> None:
             f"| {name} | {how} | {steps} | {fmt(statistics.median(rates))} | "
             f"{fmt(min(rates))} - {fmt(max(rates))} | {ratio:.1f}x |"
         )
+    if args.record:
+        settings = {k: getattr(args, k) for k in ("envs", "sizes", "steps", "target_seconds", "repeats", "loop_steps")}
+        record.write(
+            args.record,
+            name="env_throughput",
+            command=sys.argv,
+            rows=raw,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings, "skipped": skipped},
+        )
+        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

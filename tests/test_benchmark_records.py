@@ -1,0 +1,71 @@
+"""benchmarks/record.py's JSON record round-trips, and docs/benchmarks.md's table is computed from its raw rows."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+
+import pytest
+
+from benchmarks import record
+from experiments.published.sections import benchmark_records as br
+
+COLUMNS = {"env": "", "method": "", "batch": "", "steps_per_call": "", "rates": ""}
+ROWS = [  # two envs, each a loop baseline and two batch sizes; medians 2000, 5000, 30000 and 10000, 2e6, 3e6
+    {"env": "a", "method": "python_loop", "batch": 1, "steps_per_call": 2000, "rates": [1000.0, 3000.0, 2000.0]},
+    {"env": "a", "method": "jit_scan_vmap", "batch": 1, "steps_per_call": 1000, "rates": [4000.0, 6000.0, 5000.0]},
+    {"env": "a", "method": "jit_scan_vmap", "batch": 16, "steps_per_call": 90, "rates": [4e4, 2e4, 3e4]},
+    {"env": "b", "method": "python_loop", "batch": 1, "steps_per_call": 2000, "rates": [1e4, 1e4, 3e4]},
+    {"env": "b", "method": "jit_scan_vmap", "batch": 1, "steps_per_call": 1000, "rates": [1.5e6, 2.5e6, 2e6]},
+    {"env": "b", "method": "jit_scan_vmap", "batch": 16, "steps_per_call": 1000, "rates": [3e6, 3.1e6, 2.9e6]},
+]
+
+
+def test_write_round_trips(tmp_path):
+    rows = [dict(r, rates=[r["rates"][0] / 3, *r["rates"][1:]]) for r in ROWS]  # unrounded floats survive
+    path = tmp_path / "sub" / "bench.json"
+    record.write(path, name="bench", command=["benchmarks/x.py", "--n", "3"], rows=rows, columns=COLUMNS, beside="x")
+    rec = json.loads(path.read_text())
+    assert rec["rows"] == rows
+    assert rec["name"] == "bench" and rec["command"] == ["benchmarks/x.py", "--n", "3"] and rec["beside"] == "x"
+    assert {"cpu_model", "cpu_count", "cpu_flags", "jax", "jaxlib", "python", "devices"} <= set(rec["machine"])
+    assert len(rec["load_before"]) == len(rec["load_after"]) == 3 and rec["started_utc"] <= rec["ended_utc"]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=record.ROOT, capture_output=True, text=True)
+    if head.returncode == 0:
+        assert rec["git"]["commit"] == head.stdout.strip() and isinstance(rec["git"]["dirty"], bool)
+
+
+def test_refuses_an_empty_beside(tmp_path):
+    with pytest.raises(ValueError, match="beside"):
+        record.write(tmp_path / "r.json", name="b", command=[], rows=[], columns={}, beside="  ")
+    with pytest.raises(ValueError, match="columns"):
+        record.write(tmp_path / "r.json", name="b", command=[], rows=[{"x": 1}], columns={"y": ""}, beside="x")
+    parser = argparse.ArgumentParser()
+    record.add_flags(parser)
+    for argv in (["--record", "r.json"], ["--record", "r.json", "--beside", ""], ["--beside", " "]):
+        with pytest.raises(SystemExit):
+            record.parse(parser, argv)
+    assert record.parse(parser, ["--record", "r.json", "--beside", "nothing"]).beside == "nothing"
+    assert record.parse(parser, []).record is None
+
+
+def test_table_from_rows(tmp_path, monkeypatch):
+    record.write(tmp_path / "hand.json", name="env_throughput", command=[], rows=ROWS, columns=COLUMNS, beside="x")
+    monkeypatch.setattr(br, "RECORDS", str(tmp_path))
+    br.record.cache_clear()
+    try:
+        assert br.bench_table("hand").split("\n")[2:] == [
+            "| a | Python loop, 1 env | 2000 | 2.0k | 1.0k - 3.0k | 1.0x |",
+            "| a | jit(scan(vmap)), B=1 | 1000 | 5.0k | 4.0k - 6.0k | 2.5x |",
+            "| a | jit(scan(vmap)), B=16 | 90 | 30.0k | 20.0k - 40.0k | 15.0x |",
+            "| b | Python loop, 1 env | 2000 | 10.0k | 10.0k - 30.0k | 1.0x |",
+            "| b | jit(scan(vmap)), B=1 | 1000 | 2.00M | 1.50M - 2.50M | 200.0x |",
+            "| b | jit(scan(vmap)), B=16 | 1000 | 3.00M | 2.90M - 3.10M | 300.0x |",
+        ]
+        assert br.bench_rate("hand", "b", 16) == "3.00M" and br.bench_rate("hand", "a") == "2.0k"
+        assert br.bench_ratio("hand", "a", 16) == "15x" and br.bench_between("hand", "b", "a", 16) == "100x"
+        assert br.bench_peak("hand", "a") == "16" and br.bench_peak("hand", "b", "ratio") == "300x"
+        assert br.bench_us("hand", "b", 16, digits=2) == "0.33"
+    finally:
+        br.record.cache_clear()
