@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from experiments import report, sweep, tensorboard_events
+from experiments.diagnostics import claims
 from experiments.figures import is_png, running_average
 from experiments.progress import Progress
 from experiments.sweep import write
@@ -163,6 +164,7 @@ def test_tiny_default_sweep_writes_every_output(tmp_path):
     assert "figures/weight_map_gracias.png" in summary and "None: every run finished" in summary
     assert "![rollout_gracias.gif](figures/rollout_gracias.gif)" in summary and "rollout_ddqn.gif" in summary
     assert "![weights.png](figures/weights.png)" in summary  # GRACIAS's w over training; DDQN has none
+    assert not claims.rewrite_claims(str(out))  # its claims are what metrics.csv gives (written from the CSV)
 
     (out / "summary.md").unlink()
     (out / "figures/learning_curves.png").unlink()

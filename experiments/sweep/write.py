@@ -113,8 +113,10 @@ def progress(sweep: Sweep) -> None:
         return
     table = report.concat(sweep.tables)
     meta = summary_meta(sweep)
-    write_metrics(sweep.out, table)
-    write_summary(sweep.out, table, meta)
+    path = write_metrics(sweep.out, table)
+    # summary.md from the CSV just written (its rounded numbers), so that it is what the folder's files give:
+    # `python -m experiments.diagnostics.claims --write-summaries` recomputes its claims from metrics.csv.
+    write_summary(sweep.out, report.read_csv(path) if path else table, meta)
     write_config(sweep.out, config_record(sweep.plan, meta))
 
 
