@@ -7,6 +7,10 @@ its ratio to DDPG's, measured in the same minutes. Runs are split over one host 
 
     python benchmarks/arbitrator_throughput.py                      # Racetrack and Bunny World
     python benchmarks/arbitrator_throughput.py --envs racetrack --arbitrators ddpg td3 --steps 500
+    python benchmarks/arbitrator_throughput.py --record docs/benchmarks/arbitrator-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every timed call's rate) are also written to a JSON record
+(benchmarks/record.py), from which docs/benchmarks.md's table is generated.
 """
 
 from __future__ import annotations
@@ -15,7 +19,23 @@ import argparse
 import os
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
+
+from benchmarks import record  # noqa: E402
+
+RUNS = 25  # 5 seeds x 5 reward settings
+COLUMNS = {
+    "env": "domain name (envs.make)",
+    "arbitrator": "GRACIAS arbitrator (gracias_jax.arbitrators)",
+    "runs": "runs per grid call (5 seeds x 5 reward settings)",
+    "steps_per_run": "env steps per run per timed call",
+    "first_call_s": "seconds of the first call (compile and one grid call)",
+    "rates": "env-steps/s of each timed call, all runs summed, in call order (the table: median, min-max)",
+}
 
 
 def main() -> None:
@@ -30,7 +50,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000, help="env steps per run per timed call")
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per arbitrator")
     parser.add_argument("--devices", type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
+    record.add_flags(parser)
+    args = record.parse(parser)
 
     from gracias_jax.grids.layout import use_host_devices
 
@@ -53,6 +74,7 @@ def main() -> None:
         + " | first call (s) |"
     )
     print("|---|---|---:|---:|---:|---:|")
+    raw = []
     for name in args.envs:
         env, _ = envs.make(name)
         params, keys = envs.reward_settings(name), run_keys(0, 5)
@@ -80,14 +102,37 @@ def main() -> None:
                 start = time.perf_counter()
                 jax.block_until_ready(grids[arbitrator](keys, params))
                 times[arbitrator].append(time.perf_counter() - start)
-        rate = {a: 25 * args.steps / statistics.median(t) for a, t in times.items()}
+        rate = {a: RUNS * args.steps / statistics.median(t) for a, t in times.items()}
         for a, t in times.items():
-            lo, hi = 25 * args.steps / max(t), 25 * args.steps / min(t)
+            raw.append(
+                {
+                    "env": name,
+                    "arbitrator": a,
+                    "runs": RUNS,
+                    "steps_per_run": args.steps,
+                    "first_call_s": first_call[a],
+                    "rates": [RUNS * args.steps / x for x in t],
+                }
+            )
+            lo, hi = RUNS * args.steps / max(t), RUNS * args.steps / min(t)
             print(
                 f"| {name} | {a} | {rate[a]:,.0f} | {lo:,.0f} - {hi:,.0f} | {rate[a] / rate[args.arbitrators[0]]:.2f}x "
                 f"| {first_call[a]:.1f} |",
                 flush=True,
             )
+    if args.record:
+        settings = {k: getattr(args, k) for k in ("envs", "arbitrators", "steps", "repeats", "devices")}
+        settings["devices_used"] = len(jax.devices())
+        record.write(
+            args.record,
+            name="arbitrator_throughput",
+            command=sys.argv,
+            rows=raw,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings},
+        )
+        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ The table gives medians (min-max) and the ratio port / adapter.
 
     python benchmarks/dst_port.py                     # about a minute on 2 cores
     python benchmarks/dst_port.py --steps 4000 --repeats 5 --concave
+    python benchmarks/dst_port.py --record docs/benchmarks/dst_port-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every repeat's rate) are also written to a JSON record
+(benchmarks/record.py), from which docs/benchmarks.md's numbers are generated.
 """
 
 from __future__ import annotations
@@ -29,7 +33,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywher
 
 import envs  # noqa: E402
 import gracias_jax as gj  # noqa: E402
+from benchmarks import record  # noqa: E402
 from gracias_jax.loop import run_steps  # noqa: E402
+
+COLUMNS = {
+    "domain": "envs.make name ('mo:deep-sea-treasure...' the host adapter, 'deep_sea_treasure' the pure-JAX port)",
+    "method": "'host_adapter' (1 game, one io_callback per step) or 'jax_port' (in the scan)",
+    "steps_per_call": "env steps per timed call (one jitted lax.scan of Trainer.train_step)",
+    "first_call_s": "seconds of the first call (compile and the first steps)",
+    "rates": "env-steps/s of each timed call, in order (the table: median, min-max)",
+}
 
 
 def prepare(name: str, steps: int, concave: bool) -> tuple:
@@ -58,7 +71,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000, help="env steps per timed call")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--concave", action="store_true", help="the concave map (deep-sea-treasure-concave-v0)")
-    a = parser.parse_args()
+    record.add_flags(parser)
+    a = record.parse(parser)
     host = "mo:deep-sea-treasure-concave-v0" if a.concave else "mo:deep-sea-treasure-v0"
     names = (host, "deep_sea_treasure")
     load = os.getloadavg()
@@ -89,6 +103,22 @@ def main() -> None:
         print(f"| {name} | {how} | {first_s[name]:.1f} | {fmt(statistics.median(x))} | {fmt(min(x))} - {fmt(max(x))} |")
     ratio = statistics.median(rates[names[1]]) / statistics.median(rates[names[0]])
     print(f"port / adapter: {ratio:.2f}x (medians); load average after: {os.getloadavg()[0]:.2f}")
+    if a.record:
+        raw = [
+            {"domain": n, "method": m, "steps_per_call": a.steps, "first_call_s": first_s[n], "rates": rates[n]}
+            for n, m in zip(names, ("host_adapter", "jax_port"))
+        ]
+        settings = {k: getattr(a, k) for k in ("steps", "repeats", "concave")}
+        record.write(
+            a.record,
+            name="dst_port",
+            command=sys.argv,
+            rows=raw,
+            columns=COLUMNS,
+            beside=a.beside,
+            extra={"settings": settings},
+        )
+        print(f"# record: {a.record}", flush=True)
 
 
 if __name__ == "__main__":

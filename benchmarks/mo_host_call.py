@@ -9,6 +9,10 @@ gives medians (min-max) and the ratio (a) / (b).
 
     python benchmarks/mo_host_call.py                                 # resource-gathering, minecart; E = 1, 8, 32
     python benchmarks/mo_host_call.py --ids deep-sea-treasure-v0 --sizes 4 --steps 500
+    python benchmarks/mo_host_call.py --record docs/benchmarks/mo_host_call-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every repeat's rate) are also written to a JSON record
+(benchmarks/record.py), from which docs/benchmarks.md's table is generated.
 """
 
 from __future__ import annotations
@@ -29,6 +33,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
 
 import envs  # noqa: E402
+from benchmarks import record  # noqa: E402
+
+COLUMNS = {
+    "id": "MO-Gymnasium id",
+    "method": "'adapter' (envs.make('mo:<id>', num_envs=E) in a jitted lax.scan, one io_callback per vector step) "
+    "or 'python_loop' (the same E games stepped from plain Python, no JAX)",
+    "games": "games per env (E), stepped together each vector step",
+    "steps_per_call": "vector steps per timed call",
+    "rates": "env-steps/s (E x vector steps / s) of each timed call, in order (the table: median, min-max)",
+}
 
 
 def adapter_rate(env_id: str, games: int, steps: int, repeats: int) -> list[float]:
@@ -97,22 +111,38 @@ def main() -> None:
     parser.add_argument("--sizes", default="1,8,32", help="games per env (E), comma-separated")
     parser.add_argument("--steps", type=int, default=1000, help="vector steps per timed call")
     parser.add_argument("--repeats", type=int, default=5)
-    a = parser.parse_args()
+    record.add_flags(parser)
+    a = record.parse(parser)
     print(
         f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {platform.node()}, "
         f"jax {jax.__version__}, {jax.devices()[0]}; {a.steps} vector steps x {a.repeats} repeats"
     )
     print("| id | E | adapter (jit scan, one host call per vector step) | Python loop | adapter / loop |")
     print("|---|---:|---:|---:|---:|")
+    raw = []
     for env_id in a.ids.split(","):
         for games in (int(s) for s in a.sizes.split(",")):
             jit, loop = adapter_rate(env_id, games, a.steps, a.repeats), python_rate(env_id, games, a.steps, a.repeats)
             mj, ml = statistics.median(jit), statistics.median(loop)
+            for method, rates in (("adapter", jit), ("python_loop", loop)):
+                raw.append({"id": env_id, "method": method, "games": games, "steps_per_call": a.steps, "rates": rates})
             print(
                 f"| {env_id} | {games} | {fmt(mj)} ({fmt(min(jit))}-{fmt(max(jit))}) | {fmt(ml)} "
                 f"({fmt(min(loop))}-{fmt(max(loop))}) | {mj / ml:.2f} |",
                 flush=True,
             )
+    if a.record:
+        settings = {k: getattr(a, k) for k in ("ids", "sizes", "steps", "repeats")}
+        record.write(
+            a.record,
+            name="mo_host_call",
+            command=sys.argv,
+            rows=raw,
+            columns=COLUMNS,
+            beside=a.beside,
+            extra={"settings": settings},
+        )
+        print(f"# record: {a.record}", flush=True)
 
 
 if __name__ == "__main__":

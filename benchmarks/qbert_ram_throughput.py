@@ -10,12 +10,19 @@ reward decomposition, replay writes and one update of every learner per vector s
 first step, with the domain's own config (`envs.qbert_ram.RAM_CONFIG`). The two sides are timed
 alternately, `repeats` times each after a warm-up, and the medians reported, so load on the shared
 machine hurts both alike. Prints a markdown table (docs/benchmarks.md).
+
+    python -m benchmarks.qbert_ram_throughput --record docs/benchmarks/qbert_ram-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every repeat's rate, both sides) are also written to a JSON record
+(benchmarks/record.py), from which docs/benchmarks.md's table is generated.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
+import sys
 import time
 from collections.abc import Iterator
 
@@ -23,7 +30,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks.qbert_throughput import alternate_medians, machine_line
+from benchmarks import record
+from benchmarks.qbert_throughput import machine_line
+
+COLUMNS = {
+    "agent": "make_config agent",
+    "games": "games per run (E)",
+    "steps_per_call": "vector steps per timed repeat",
+    "ale_rates": "env-steps/s of the host call's body from a Python loop (the ceiling), each repeat in order",
+    "train_rates": "env-steps/s of the compiled training scan, each repeat in order (alternating with ale_rates)",
+}
+
+
+def alternate_runs(a, b, repeats: int) -> tuple[list[float], list[float]]:
+    """Every repeat's first field of what timers `a` and `b` yield, timed alternately `repeats` times after one
+    warm-up each, so load changes hit both sides; then lets each close. (benchmarks.qbert_throughput's
+    `alternate_medians`, keeping the raw repeats for the record.)"""
+    next(a), next(b)
+    a_runs, b_runs = [], []
+    for _ in range(repeats):
+        a_runs.append(next(a)[0])
+        b_runs.append(next(b)[0])
+    for gen in (a, b):
+        next(gen, None)
+    return a_runs, b_runs
 
 
 def time_ale(num_envs: int, steps: int, repeats: int, seed: int, observation: str) -> Iterator[tuple[float]]:
@@ -83,17 +113,28 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--observation", default="bytes", choices=("bytes", "bits"))
-    args = parser.parse_args()
+    record.add_flags(parser)
+    args = record.parse(parser)
     args.num_threads = 0  # machine_line's field (no ALE threads here: the games step one after another)
     load_before = os.getloadavg()[0]
-    rows = []
+    rows, raw = [], []
     for agent in args.agents.split(","):
-        (ale,), (train,) = alternate_medians(
+        ale_runs, train_runs = alternate_runs(
             time_ale(args.num_envs, args.steps, args.repeats, args.seed, args.observation),
             time_training(agent, args.num_envs, args.steps, args.repeats, args.seed, args.observation),
             args.repeats,
         )
+        ale, train = statistics.median(ale_runs), statistics.median(train_runs)
         rows.append((agent, ale, train))
+        raw.append(
+            {
+                "agent": agent,
+                "games": args.num_envs,
+                "steps_per_call": args.steps,
+                "ale_rates": ale_runs,
+                "train_rates": train_runs,
+            }
+        )
         print(
             f"{agent}: ALE alone {ale:,.0f} env-steps/s, training {train:,.0f} ({train / ale:.2f} of ALE)", flush=True
         )
@@ -117,6 +158,20 @@ def main() -> None:
         "Medians over repeats, the two sides timed alternately. Training: one update of every learner per "
         f"vector step of {args.num_envs} games (env-steps/s = {args.num_envs} x updates/s)."
     )
+    if args.record:
+        import ale_py
+
+        settings = {k: getattr(args, k) for k in ("agents", "num_envs", "steps", "repeats", "seed", "observation")}
+        record.write(
+            args.record,
+            name="qbert_ram_throughput",
+            command=["-m", "benchmarks.qbert_ram_throughput", *sys.argv[1:]],
+            rows=raw,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings, "ale_py": ale_py.__version__},
+        )
+        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

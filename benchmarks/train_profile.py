@@ -9,6 +9,11 @@ Runs `--runs` runs (5 seeds x 5 reward settings for 25) of `--agent` on `--env`,
 
     python benchmarks/train_profile.py --env racetrack
     python benchmarks/train_profile.py --env bunny_world --env-set num_food=150
+    python benchmarks/train_profile.py --record docs/benchmarks/train_profile-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every op's own time and calls in the traced call, its op_name and part,
+and the untraced call's time) are also written to a JSON record (benchmarks/record.py), from which
+docs/benchmarks.md's profile tables are generated.
 """
 
 from __future__ import annotations
@@ -19,8 +24,14 @@ import glob
 import gzip
 import json
 import re
+import sys
 import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
+
+from benchmarks import record  # noqa: E402
 
 # The named scopes of a step, most specific first (an op is counted in the first one its op_name contains).
 PARTS = (
@@ -86,7 +97,16 @@ def self_times(events: list[dict]) -> tuple[dict[str, float], dict[str, int]]:
     return totals, calls
 
 
-def main() -> None:
+COLUMNS = {
+    "op": "the XLA op (its instruction name in the compiled HLO)",
+    "op_name": "the JAX source op it lowers (its op_name metadata)",
+    "part": "the part of the step it is counted in (part_of(op_name))",
+    "own_us": "its own time in the traced call, microseconds (its events minus the ops they run inside them)",
+    "calls": "its events in the traced call (runs of the op)",
+}
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="racetrack")
     parser.add_argument(
@@ -101,7 +121,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--test-episodes", type=int, default=0, help="also run this many greedy test episodes")
     parser.add_argument("--top", type=int, default=12)
-    args = parser.parse_args()
+    record.add_flags(parser)
+    args = record.parse(parser, argv)
 
     import jax
     import jax.numpy as jnp
@@ -166,6 +187,22 @@ def main() -> None:
     print("\n| part of the step | own time (% of ops) | ops run per step |\n|---|---:|---:|")
     for part, us in parts.most_common():
         print(f"| {part} | {100 * us / total:.1f}% | {part_calls[part] / args.steps:.0f} |")
+    if args.record:
+        rows = [
+            {"op": name, "op_name": op_names[name], "part": part_of(op_names[name]), "own_us": us, "calls": calls[name]}
+            for name, us in sorted(own.items(), key=lambda kv: -kv[1])
+        ]
+        settings = {k: getattr(args, k) for k in ("env", "env_set", "agent", "runs", "steps", "test_episodes", "top")}
+        record.write(
+            args.record,
+            name="train_profile",
+            command=sys.argv,
+            rows=rows,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings, "untraced_s": [wall]},
+        )
+        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

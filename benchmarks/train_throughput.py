@@ -13,6 +13,10 @@ throughput is summed over the runs of the grid.
     python benchmarks/train_throughput.py                 # both domains, ~10 min on 2 cores
     python benchmarks/train_throughput.py --envs racetrack --steps 1000
     python benchmarks/train_throughput.py --host-devices 1 --runs 1,25   # on one GPU (gpu_check.sh)
+    python benchmarks/train_throughput.py --record docs/benchmarks/train_throughput-DATE.json --beside "nothing"
+
+With `--record PATH` the raw numbers (every timed call's rate, each first call's time) are also written
+to a JSON record (benchmarks/record.py), from which docs/benchmarks.md's table is generated.
 
 On a GPU, `--host-devices 1`: the split over host devices is a CPU measurement (more than one
 device there fails the worker's device-count check).
@@ -28,9 +32,32 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
+
+from benchmarks import record  # noqa: E402  (imports no JAX: the worker sets its device count first)
+
+# The authors' released TF1 code (Python 2.7, TensorFlow 1.9; one run, full learning, driven one env step at a
+# time from Python) on 2 cores of a machine of this kind, measured before this project began: env-steps/s per
+# domain. A fact the project was given, not a measurement any script here makes or can repeat (the code is not
+# in this repository); docs/benchmarks.md's "x the authors' code" ratios divide the record's rates by it.
+AUTHORS_TF1_STEPS_PER_S = {"bunny_world": 78, "racetrack": 84}
+
+COLUMNS = {
+    "env": "domain name (envs.make)",
+    "method": "'fused_scan' (train_step under lax.scan, jit(vmap) over the runs) or 'python_loop' (one run, a "
+    "jitted train_step called per env step from Python)",
+    "devices": "XLA host devices of the worker process (the runs are split over them)",
+    "runs": "runs of the grid (25 = 5 seeds x 5 reward settings; else seeds of setting 1)",
+    "device": "the worker's first device: platform and kind",
+    "steps_per_call": "env steps per run per timed call (scan length, or loop length)",
+    "rates": "env-steps/s of each timed call, summed over the runs, in order (the table shows their median)",
+    "first_call_s": "seconds of the first call (compile + one call); null for the loop (not timed)",
+}
 
 
-def worker(args: argparse.Namespace) -> list[dict]:
+def worker(args: argparse.Namespace) -> dict:
     from gracias_jax.grids.layout import use_host_devices
 
     use_host_devices(args.devices)
@@ -43,12 +70,17 @@ def worker(args: argparse.Namespace) -> list[dict]:
 
     assert len(jax.devices()) == args.devices, jax.devices()
     device = f"{jax.devices()[0].platform.upper()} {jax.devices()[0].device_kind}"
-    rows = []
+    rows, facts = [], {}
     for name in args.envs:
         env, _ = envs.make(name)
         settings = envs.reward_settings(name)
         config = gj.make_config(agent="gracias", learning_starts=32, epsilon_decay_steps=args.steps)
         trainer = gj.make_trainer(config, env)
+        facts[name] = {
+            "num_modules": env.num_modules,
+            "num_settings": int(jax.tree.leaves(settings)[0].shape[0]),
+            "config": {k: getattr(config, k) for k in ("agent", "arbitrator", "batch_size", "learning_starts")},
+        }
 
         def fused(key, params, trainer=trainer):
             runner = trainer.init(key, params)
@@ -73,11 +105,12 @@ def worker(args: argparse.Namespace) -> list[dict]:
             rows.append(
                 dict(
                     env=name,
-                    how=f"fused scan, {args.devices} device(s)",
+                    method="fused_scan",
+                    devices=args.devices,
                     runs=runs,
                     device=device,
-                    steps_per_s=runs * args.steps / statistics.median(times),
-                    spread=[runs * args.steps / t for t in (max(times), min(times))],
+                    steps_per_call=args.steps,
+                    rates=[runs * args.steps / t for t in times],
                     first_call_s=compile_s,
                 )
             )
@@ -98,24 +131,33 @@ def worker(args: argparse.Namespace) -> list[dict]:
             rows.append(
                 dict(
                     env=name,
-                    how="Python loop, jitted train_step per env step",
+                    method="python_loop",
+                    devices=args.devices,
                     runs=1,
                     device=device,
-                    steps_per_s=args.loop_steps / statistics.median(times),
-                    spread=[args.loop_steps / t for t in (max(times), min(times))],
-                    first_call_s=0.0,
+                    steps_per_call=args.loop_steps,
+                    rates=[args.loop_steps / t for t in times],
+                    first_call_s=None,
                 )
             )
             progress(rows[-1])
-    return rows
+    return {"rows": rows, "facts": facts}
+
+
+def how(row: dict) -> str:
+    """The table's 'how' of a row."""
+    if row["method"] == "python_loop":
+        return "Python loop, jitted train_step per env step"
+    return f"fused scan, {row['devices']} device(s)"
 
 
 def progress(row: dict) -> None:
     """One line on stderr as each measurement ends (stdout is the worker's JSON): a run cut short
     by a timeout keeps what it measured."""
+    first = row["first_call_s"] or 0.0
     print(
-        f"{row['env']}, {row['how']}, {row['runs']} runs: {row['steps_per_s']:,.0f} env-steps/s "
-        f"(first call {row['first_call_s']:.1f} s)",
+        f"{row['env']}, {how(row)}, {row['runs']} runs: {statistics.median(row['rates']):,.0f} env-steps/s "
+        f"(first call {first:.1f} s)",
         file=sys.stderr,
         flush=True,
     )
@@ -135,13 +177,14 @@ def main() -> None:
         help="grid sizes on one device, comma-separated (25 = 5 seeds x 5 settings; default 1,5,25)",
     )
     parser.add_argument("--devices", type=int, default=None, help=argparse.SUPPRESS)  # worker mode
-    args = parser.parse_args()
+    record.add_flags(parser)
+    args = record.parse(parser)
     if any(not 1 <= r <= 25 for r in args.runs):
         parser.error("--runs: 1 to 24 (seeds of one setting) or 25 (5 seeds x 5 settings)")
     if args.devices is not None:
         print(json.dumps(worker(args)))
         return
-    rows = []
+    rows, facts = [], {}
     for devices in sorted({1, args.host_devices}):
         cmd = [
             sys.executable,
@@ -161,7 +204,9 @@ def main() -> None:
         ]
         # the worker's stderr passes through, so a failing worker says why (stdout is its JSON)
         out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
-        rows += json.loads(out.strip().splitlines()[-1])
+        result = json.loads(out.strip().splitlines()[-1])
+        rows += result["rows"]
+        facts.update(result["facts"])
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"{' / '.join(sorted({r['device'] for r in rows}))}; "
@@ -172,13 +217,25 @@ def main() -> None:
     )
     print("|---|---|---:|---:|---:|---:|---:|")
     for name in args.envs:
-        base = next(r["steps_per_s"] for r in rows if r["env"] == name and r["how"].startswith("Python"))
+        base = next(statistics.median(r["rates"]) for r in rows if r["env"] == name and r["method"] == "python_loop")
         for r in (r for r in rows if r["env"] == name):
-            lo, hi = r["spread"]
+            rate, first = statistics.median(r["rates"]), r["first_call_s"]
             print(
-                f"| {name} | {r['how']} | {r['runs']} | {r['steps_per_s']:,.0f} | {lo:,.0f} - {hi:,.0f} | "
-                f"{r['steps_per_s'] / base:.1f}x | {r['first_call_s']:.1f} |"
+                f"| {name} | {how(r)} | {r['runs']} | {rate:,.0f} | {min(r['rates']):,.0f} - {max(r['rates']):,.0f} | "
+                f"{rate / base:.1f}x | {'' if first is None else f'{first:.1f}'} |"
             )
+    if args.record:
+        settings = {k: getattr(args, k) for k in ("envs", "steps", "loop_steps", "repeats", "host_devices", "runs")}
+        record.write(
+            args.record,
+            name="train_throughput",
+            command=sys.argv,
+            rows=rows,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings, "envs": facts},
+        )
+        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

@@ -69,3 +69,14 @@ def test_table_from_rows(tmp_path, monkeypatch):
         assert br.bench_us("hand", "b", 16, digits=2) == "0.33"
     finally:
         br.record.cache_clear()
+
+
+def test_suite_time_reads_pytests_last_summary_line():
+    from benchmarks import suite_time
+
+    out = "....\n1 failed, 530 passed, 2 skipped, 3 warnings in 1577.21s (0:26:17)\n"
+    assert suite_time.pytest_summary("== 9 passed in 1.00s ==\n" + out) == (
+        {"failed": 1, "passed": 530, "skipped": 2, "warnings": 3},
+        1577.21,
+    )
+    assert suite_time.pytest_summary("ERROR: no tests ran\n") == ({}, None)
