@@ -132,8 +132,8 @@ PRESETS: dict[str, Preset] = {
         Preset(
             "default",
             "A small grid (every agent on every reward setting, 3 seeds, 400 episodes on Racetrack): "
-            "about six minutes on 2 cores (380 s on a 2-core AMD EPYC), long enough for GM-Q's loss under "
-            "incomparable scales to show.",
+            "minutes on a two-core CPU (docs/results/default-racetrack-400x3's summary.md times one run), long "
+            "enough for GM-Q's loss under incomparable scales to show.",
             _BASELINES,
             "all",
             seeds=3,

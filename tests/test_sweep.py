@@ -542,7 +542,7 @@ def test_summary_describes_its_own_run_on_a_users_domain(tmp_path):
             budget_note="",
         )
         text = open(report.write_summary(str(tmp_path / "summary.md"), table, meta)).read()
-        assert "racetrack" not in text.lower() and "380 s" not in text
+        assert "racetrack" not in text.lower() and "minutes on a two-core" not in text
         assert f"on setting 1 of {env}, 1 seed, 3 epochs of 50 training env steps per run." in text
         assert "; 1 seed; settings 1" in text and "1 seeds" not in text
         assert "over all its 3 epochs (the run is shorter than the 15-epoch window)" in text
