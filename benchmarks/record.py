@@ -10,8 +10,8 @@ A benchmark script adds the two flags and writes one JSON file at its end:
         record.write(args.record, name="env_throughput", command=sys.argv, rows=rows,
                      columns={"env": "domain name", ...}, beside=args.beside)
 
-The record's start (UTC time, load average, git state) is taken when this module is first imported, which in a
-script is when it starts; `start()` takes a fresh one to pass as `write(..., started=...)`. The docs' tables and
+The record's start (UTC time, load average, git state) is taken by `parse`, which a script calls first (importing
+this module runs nothing); `start()` takes one to pass as `write(..., started=...)` instead. The docs' tables and
 inline numbers are generated from the records (experiments/published/sections/benchmark_records.py reads
 docs/benchmarks/<stem>.json), never typed.
 """
@@ -108,7 +108,7 @@ def start() -> dict[str, Any]:
     return {"utc": now_utc(), "load": list(os.getloadavg()), "git": git_state()}
 
 
-STARTED = start()  # the default start of `write`: when the script imported this module
+_started: dict[str, Any] | None = None  # the default start of `write`: taken by `parse`, when a script begins
 
 
 def _beside(text: str) -> str:
@@ -130,6 +130,8 @@ def add_flags(parser: argparse.ArgumentParser) -> None:
 
 def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
     """`parser.parse_args(argv)`, with an argparse error for --record without --beside."""
+    global _started
+    _started = start()
     args = parser.parse_args(argv)
     if args.record and not args.beside:
         parser.error("--record needs --beside TEXT: what else ran on the machine ('nothing' if nothing)")
@@ -152,13 +154,13 @@ def write(
     `command` is the exact command line (`sys.argv`); `rows` one dict per table row with the raw numbers
     (every repeat, unrounded), whose keys are `columns` (name -> what it holds, with its unit); `beside` what
     else ran on the machine; `extra` the script's settings and anything else the docs may need; `started`
-    a `start()` (default: when this module was imported)."""
+    a `start()` (default: the one `parse` took, else now)."""
     if not beside or not beside.strip():
         raise ValueError("a record needs `beside`: what else ran on the machine ('nothing' if nothing)")
     for i, row in enumerate(rows):
         if set(row) != set(columns):
             raise ValueError(f"row {i} has keys {sorted(row)}, the columns are {sorted(columns)}")
-    started = started or STARTED
+    started = started or _started or start()
     record = {
         "schema": SCHEMA,
         "name": name,
