@@ -9,8 +9,8 @@ from collections.abc import Callable
 from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# The docs whose numbers are all generated (docs/benchmarks.md still holds typed measurements). docs/qbert.md's
-# replay sizes build ALE consoles (ale-py, the `atari` extra the test command installs); nothing trains.
+# The docs whose numbers are all generated. docs/qbert.md's replay sizes build ALE consoles (ale-py, the `atari`
+# extra the test command installs); nothing trains. docs/benchmarks.md's come from docs/benchmarks/*.json.
 DOCS = (
     "README.md",
     "docs/results.md",
@@ -19,6 +19,7 @@ DOCS = (
     "docs/reliability.md",
     "docs/own_domain.md",
     "docs/qbert.md",
+    "docs/benchmarks.md",
 )
 
 GENERATORS: dict[str, Callable[..., str]] = {}
