@@ -7,7 +7,11 @@ The jitted side runs `steps` Qbert steps (reward decomposition and module
 rewards included) in one compiled `lax.scan`; the raw side calls
 `AtariVectorEnv.step` from a Python loop with pre-drawn numpy actions. The two
 are timed alternately, `repeats` times each, and the medians are reported, so
-a noisy shared machine hurts both alike. Prints a markdown table.
+a noisy shared machine hurts both alike. Prints a markdown table. With `--record PATH --beside TEXT`
+(benchmarks/record.py) it also writes every timed repeat's rates to a JSON record, from which
+docs/qbert.md's "Throughput" table is generated (experiments/published/sections/bench_qbert.py):
+
+    python benchmarks/qbert_throughput.py --record docs/benchmarks/qbert_throughput-DATE.json --beside "nothing"
 
 With `--train`, the same for full learning instead (`gracias_jax.families.ale`):
 
@@ -30,11 +34,17 @@ import math
 import os
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere in the repo
+
+from benchmarks import record  # noqa: E402
 
 
 def cpu_name() -> str:
@@ -53,9 +63,9 @@ def _rates(env_steps: int, start: float, cpu: float) -> tuple[float, float]:
     return env_steps / (time.perf_counter() - start), env_steps / max(time.process_time() - cpu, 1e-9)
 
 
-def alternate_medians(a, b, repeats: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Medians of each field of what timers `a` and `b` yield, timed alternately `repeats` times
-    after one warm-up each (compilation), so load changes hit both sides; then lets each close."""
+def alternate_runs(a, b, repeats: int) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
+    """What timers `a` and `b` yield, timed alternately `repeats` times after one warm-up each
+    (compilation), so load changes hit both sides; then lets each close. One tuple per repeat."""
     next(a), next(b)
     a_runs, b_runs = [], []
     for _ in range(repeats):
@@ -63,8 +73,17 @@ def alternate_medians(a, b, repeats: int) -> tuple[tuple[float, ...], tuple[floa
         b_runs.append(next(b))
     for gen in (a, b):
         next(gen, None)
-    median = lambda runs: tuple(statistics.median(r[i] for r in runs) for i in range(len(runs[0])))  # noqa: E731
-    return median(a_runs), median(b_runs)
+    return a_runs, b_runs
+
+
+def _medians(runs: list[tuple[float, ...]]) -> tuple[float, ...]:
+    return tuple(statistics.median(r[i] for r in runs) for i in range(len(runs[0])))
+
+
+def alternate_medians(a, b, repeats: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Medians of each field of what `alternate_runs` times."""
+    a_runs, b_runs = alternate_runs(a, b, repeats)
+    return _medians(a_runs), _medians(b_runs)
 
 
 def time_sizes(args: argparse.Namespace, timers, progress) -> list[tuple[int, tuple, tuple]]:
@@ -186,6 +205,17 @@ def time_training(
     env.close()
 
 
+COLUMNS = {
+    "num_envs": "games stepped together (one AtariVectorEnv / one Qbert env of that many games)",
+    "steps": "vector steps per timed repeat (env-steps per repeat: num_envs x steps)",
+    "raw_wall": "raw AtariVectorEnv.step from a Python loop: env-steps per wall second, each timed repeat in order",
+    "raw_cpu": "the same repeats: env-steps per CPU second of the process (all its threads)",
+    "jit_wall": "jitted Qbert.step in one lax.scan: env-steps per wall second, each timed repeat in order "
+    "(alternating with raw_wall's)",
+    "jit_cpu": "the same repeats: env-steps per CPU second of the process (all its threads)",
+}
+
+
 def not_timed():
     """Stands in for the acting-only timer under --no-acting (one compile fewer per size)."""
     while True:
@@ -274,9 +304,12 @@ def main() -> None:
     parser.add_argument(
         "--no-acting", action="store_true", help="--train: skip the acting-only scan (half the compiles)"
     )
-    args = parser.parse_args()
+    record.add_flags(parser)
+    args = record.parse(parser)
     if (args.lax_conv or args.no_acting) and not args.train:
         parser.error("--lax-conv and --no-acting time training: add --train")
+    if args.record and args.train:
+        parser.error("--record writes the raw-environment comparison: drop --train")
     if args.train:
         return train_main(args)
 
@@ -289,7 +322,22 @@ def main() -> None:
         f"num_envs={n}: wall raw {raw[0]:.0f}, jitted {jit[0]:.0f}; per CPU second raw {raw[1]:.0f}, "
         f"jitted {jit[1]:.0f} env-steps/s"
     )
-    rows = [(n, raw[0], jit[0], raw[1], jit[1]) for n, raw, jit in time_sizes(args, timers, progress)]
+    rows, raw_rows = [], []
+    for n in [int(n) for n in args.num_envs.split(",")]:
+        raw_runs, jit_runs = alternate_runs(*timers(n), args.repeats)
+        raw, jit = _medians(raw_runs), _medians(jit_runs)
+        rows.append((n, raw[0], jit[0], raw[1], jit[1]))
+        raw_rows.append(
+            {
+                "num_envs": n,
+                "steps": args.steps,
+                "raw_wall": [r[0] for r in raw_runs],
+                "raw_cpu": [r[1] for r in raw_runs],
+                "jit_wall": [r[0] for r in jit_runs],
+                "jit_cpu": [r[1] for r in jit_runs],
+            }
+        )
+        print(progress(n, raw, jit), flush=True)
     print()
     print(
         machine_line(
@@ -312,6 +360,20 @@ def main() -> None:
         "env-steps/s, medians over repeats: per wall-clock second, and per CPU second of the process "
         "(all its threads; less sensitive to other jobs on the machine)."
     )
+    if args.record:
+        import ale_py
+
+        settings = {k: getattr(args, k) for k in ("num_envs", "steps", "repeats", "num_threads", "seed")}
+        record.write(
+            args.record,
+            name="qbert_throughput",
+            command=sys.argv,
+            rows=raw_rows,
+            columns=COLUMNS,
+            beside=args.beside,
+            extra={"settings": settings, "ale_py": ale_py.__version__},
+        )
+        print(f"record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":
