@@ -260,7 +260,7 @@ def bench_breakdown_table(stem: str) -> str:
         "|---|---:|---:|",
     ]
     for r in rec["rows"]:
-        lines.append(f"| {r['label']} | {rate_text(median(r))} | {_us(r):.0f} |")
+        lines.append(f"| {r['label']} | {rate_text(median(r))} | {_us(r):,.0f} |")
     return "\n".join(lines)
 
 
