@@ -116,6 +116,19 @@ def test_parse_and_plan_type_env_set_once_and_build_each_setting_once(monkeypatc
 
 
 @pytest.mark.slow
+def test_summary_is_written_from_the_metrics_csv_it_follows(tmp_path, monkeypatch):
+    # summary.md must be what the folder's files give: its numbers from metrics.csv's rounded cells, not from
+    # the unrounded float32 metrics (a claim's bound once differed by 0.1 between the two).
+    seen = {}
+    monkeypatch.setattr(write, "write_summary", lambda out, table, meta: seen.setdefault("table", table))
+    table = report.table_from_rows(
+        [dict(agent="gracias", setting=1, seed=0, epoch=1, test_return=-73.7499999, diverged=0)]
+    )
+    write.write_metrics_and_summary(str(tmp_path), table, {})
+    assert seen["table"]["test_return"][0] == report.read_csv(str(tmp_path / "metrics.csv"))["test_return"][0]
+    assert seen["table"]["test_return"][0] == -73.75  # the CSV's six significant digits
+
+
 def test_tiny_default_sweep_writes_every_output(tmp_path):
     out = tmp_path / "run"
     assert (

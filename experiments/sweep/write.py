@@ -113,10 +113,7 @@ def progress(sweep: Sweep) -> None:
         return
     table = report.concat(sweep.tables)
     meta = summary_meta(sweep)
-    path = write_metrics(sweep.out, table)
-    # summary.md from the CSV just written (its rounded numbers), so that it is what the folder's files give:
-    # `python -m experiments.diagnostics.claims --write-summaries` recomputes its claims from metrics.csv.
-    write_summary(sweep.out, report.read_csv(path) if path else table, meta)
+    write_metrics_and_summary(sweep.out, table, meta)
     write_config(sweep.out, config_record(sweep.plan, meta))
 
 
@@ -226,6 +223,14 @@ def write_metrics(out: str, table: Table) -> str | None:
     report.write_csv(table, path + ".tmp")
     os.replace(path + ".tmp", path)
     return path
+
+
+def write_metrics_and_summary(out: str, table: Table, meta: dict[str, Any]) -> None:
+    """metrics.csv, then summary.md from the CSV just written (its rounded numbers), so that summary.md is what
+    the folder's files give: `python -m experiments.diagnostics.claims --write-summaries` recomputes its claims
+    from metrics.csv."""
+    path = write_metrics(out, table)
+    write_summary(out, report.read_csv(path) if path else table, meta)
 
 
 def write_summary(out: str, table: Table, meta: dict[str, Any]) -> str:
