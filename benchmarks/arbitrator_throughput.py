@@ -132,7 +132,6 @@ def main() -> None:
             beside=args.beside,
             extra={"settings": settings},
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

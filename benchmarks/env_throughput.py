@@ -186,7 +186,6 @@ def main(argv: list[str] | None = None) -> None:
             beside=args.beside,
             extra={"settings": settings, "skipped": skipped},
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

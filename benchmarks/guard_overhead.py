@@ -133,7 +133,6 @@ def main(argv: list[str] | None = None) -> None:
                 "devices": 1,
             },
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

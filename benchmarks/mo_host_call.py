@@ -142,7 +142,6 @@ def main() -> None:
             beside=a.beside,
             extra={"settings": settings},
         )
-        print(f"# record: {a.record}", flush=True)
 
 
 if __name__ == "__main__":

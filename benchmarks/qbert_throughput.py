@@ -373,7 +373,6 @@ def main() -> None:
             beside=args.beside,
             extra={"settings": settings, "ale_py": ale_py.__version__},
         )
-        print(f"record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

@@ -149,7 +149,7 @@ def write(
     extra: Mapping[str, Any] | None = None,
     started: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Write the record of one benchmark run to `path` (JSON) and return it.
+    """Write the record of one benchmark run to `path` (JSON), say so on stdout, and return it.
 
     `command` is the exact command line (`sys.argv`); `rows` one dict per table row with the raw numbers
     (every repeat, unrounded), whose keys are `columns` (name -> what it holds, with its unit); `beside` what
@@ -179,4 +179,5 @@ def write(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"# record: {path}", flush=True)
     return record

@@ -103,7 +103,6 @@ def main(argv: list[str] | None = None) -> None:
                 "num_modules": envs.make(ENV)[0].num_modules,
             },
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

@@ -202,7 +202,6 @@ def main(argv: list[str] | None = None) -> None:
             beside=args.beside,
             extra={"settings": settings, "untraced_s": [wall]},
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

@@ -235,7 +235,6 @@ def main() -> None:
             beside=args.beside,
             extra={"settings": settings, "envs": facts},
         )
-        print(f"# record: {args.record}", flush=True)
 
 
 if __name__ == "__main__":

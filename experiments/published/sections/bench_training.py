@@ -270,22 +270,24 @@ def bench_breakdown_rate(stem: str, variant: str = "full") -> str:
     return rate_text(median(_variant(record(stem), variant)))
 
 
+def _part_us(stem: str, part: str) -> float:
+    """One part's microseconds per grid step (`_parts`), naming the parts there are if it is not one."""
+    parts = _parts(stem)
+    if part not in parts:
+        raise ValueError(f"breakdown part {part!r}: one of {sorted(parts)}")
+    return parts[part]
+
+
 @generator
 def bench_breakdown_share(stem: str, part: str) -> str:
     """A part's share of the full step's time, percent ('90%'); parts as in `_parts`."""
-    parts = _parts(stem)
-    if part not in parts:
-        raise ValueError(f"bench_breakdown_share part {part!r}: one of {sorted(parts)}")
-    return f"{100 * parts[part] / parts['step']:.0f}%"
+    return f"{100 * _part_us(stem, part) / _part_us(stem, 'step'):.0f}%"
 
 
 @generator
 def bench_breakdown_us(stem: str, part: str) -> str:
     """A part's microseconds per grid step; parts as in `_parts`."""
-    parts = _parts(stem)
-    if part not in parts:
-        raise ValueError(f"bench_breakdown_us part {part!r}: one of {sorted(parts)}")
-    return f"{parts[part]:.0f}"
+    return f"{_part_us(stem, part):.0f}"
 
 
 @generator
