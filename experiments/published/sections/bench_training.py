@@ -19,7 +19,7 @@ import statistics
 from typing import Any
 
 from experiments.published.core import ROOT, generator
-from experiments.published.sections.benchmark_records import record
+from experiments.published.sections.benchmark_records import envs_of, median, record
 from experiments.published.sections.common import num
 
 LOOP, FUSED = "python_loop", "fused_scan"
@@ -57,15 +57,6 @@ def train_row(rec: dict[str, Any], env: str, runs: int | None = None, devices: i
     raise ValueError(f"record {rec['name']!r} has no {env!r} row of {runs} runs on {devices} devices (has {have})")
 
 
-def median(r: dict[str, Any]) -> float:
-    """The row's median rate (env-steps/s, summed over its runs)."""
-    return statistics.median(r["rates"])
-
-
-def envs_of(rec: dict[str, Any]) -> list[str]:
-    return list(dict.fromkeys(r["env"] for r in rec["rows"]))
-
-
 def _rows_of(rec: dict[str, Any], env: str) -> list[dict[str, Any]]:
     """`env`'s rows in the record's order, as the script prints them (one device's rows and the loop, then more
     devices')."""
@@ -86,8 +77,9 @@ def _device(text: str) -> str:
     return platform if kind.lower() == platform.lower() else text
 
 
-def rate_text(x: float) -> str:
-    """A rate as the script prints it: whole env-steps/s with a thousands separator ('1,612')."""
+def whole_rate(x: float) -> str:
+    """A rate as train_throughput.py prints it: whole env-steps/s with a thousands separator ('1,612'), where
+    benchmark_records.rate_text writes env_throughput's '60.7k'."""
     return f"{x:,.0f}"
 
 
@@ -128,14 +120,14 @@ def bench_train_rate(stem: str, env: str, runs: int | None = 25, devices: int = 
     pick = {"median": statistics.median, "min": min, "max": max}
     if how not in pick:
         raise ValueError(f"bench_train_rate how {how!r}: one of {sorted(pick)}")
-    return rate_text(pick[how](r["rates"]))
+    return whole_rate(pick[how](r["rates"]))
 
 
 @generator
 def bench_train_per_run(stem: str, env: str, runs: int = 25, devices: int = 1) -> str:
     """A fused row's median rate per run (summed rate over its runs)."""
     r = train_row(record(stem), env, runs, devices)
-    return rate_text(median(r) / r["runs"])
+    return whole_rate(median(r) / r["runs"])
 
 
 @generator
@@ -220,8 +212,8 @@ def bench_train_table(stem: str) -> str:
         for r in _rows_of(rec, env):
             first = "" if r["first_call_s"] is None else f"{r['first_call_s']:.1f}"
             lines.append(
-                f"| {env} | {_how(r)} | {r['runs']} | {rate_text(median(r))} | "
-                f"{rate_text(min(r['rates']))} - {rate_text(max(r['rates']))} | {median(r) / base:.1f}x | {first} |"
+                f"| {env} | {_how(r)} | {r['runs']} | {whole_rate(median(r))} | "
+                f"{whole_rate(min(r['rates']))} - {whole_rate(max(r['rates']))} | {median(r) / base:.1f}x | {first} |"
             )
     return "\n".join(lines)
 
@@ -260,14 +252,14 @@ def bench_breakdown_table(stem: str) -> str:
         "|---|---:|---:|",
     ]
     for r in rec["rows"]:
-        lines.append(f"| {r['label']} | {rate_text(median(r))} | {_us(r):,.0f} |")
+        lines.append(f"| {r['label']} | {whole_rate(median(r))} | {_us(r):,.0f} |")
     return "\n".join(lines)
 
 
 @generator
 def bench_breakdown_rate(stem: str, variant: str = "full") -> str:
     """A variant's median rate, summed over the grid's runs."""
-    return rate_text(median(_variant(record(stem), variant)))
+    return whole_rate(median(_variant(record(stem), variant)))
 
 
 def _part_us(stem: str, part: str) -> float:
@@ -380,7 +372,7 @@ def bench_train_grid_table(stem: str, envs: tuple[str, ...] = ("racetrack", "bun
             n = grid_steps(env, agents)
             cells = [f"{ENV_NAMES.get(env, env)}, {label}", _steps_text(n)]
             for rate in rates:
-                cells += [rate_text(rate), _duration(n / rate)]
+                cells += [whole_rate(rate), _duration(n / rate)]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
