@@ -56,26 +56,32 @@ def cpu_flags() -> list[str]:
     return []
 
 
-def machine() -> dict[str, Any]:
-    """What identifies the machine and the software: CPU, cores, flags, jax/jaxlib, python, devices."""
-    import jax
-    import jaxlib
-
+def machine(with_jax: bool = True) -> dict[str, Any]:
+    """What identifies the machine and the software: CPU, cores, flags, python, and (`with_jax`) jax/jaxlib and the
+    devices; a benchmark that runs no JAX (benchmarks/morl_gpils_cost.py, in MORL-Baselines' own venv) passes False
+    and lists its own software in the record's `extra`."""
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         usable = os.cpu_count()
-    return {
+    info = {
         "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "cpus_usable": usable,
         "cpu_flags": cpu_flags(),
         "platform": platform.platform(),
         "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": jaxlib.__version__,
-        "devices": [f"{d.platform}:{d.device_kind}" for d in jax.devices()],
     }
+    if with_jax:
+        import jax
+        import jaxlib
+
+        info.update(
+            jax=jax.__version__,
+            jaxlib=jaxlib.__version__,
+            devices=[f"{d.platform}:{d.device_kind}" for d in jax.devices()],
+        )
+    return info
 
 
 def git_state() -> dict[str, Any]:
@@ -148,13 +154,14 @@ def write(
     beside: str,
     extra: Mapping[str, Any] | None = None,
     started: Mapping[str, Any] | None = None,
+    with_jax: bool = True,
 ) -> dict[str, Any]:
     """Write the record of one benchmark run to `path` (JSON), say so on stdout, and return it.
 
     `command` is the exact command line (`sys.argv`); `rows` one dict per table row with the raw numbers
     (every repeat, unrounded), whose keys are `columns` (name -> what it holds, with its unit); `beside` what
     else ran on the machine; `extra` the script's settings and anything else the docs may need; `started`
-    a `start()` (default: the one `parse` took, else now)."""
+    a `start()` (default: the one `parse` took, else now); `with_jax` as in `machine`."""
     if not beside or not beside.strip():
         raise ValueError("a record needs `beside`: what else ran on the machine ('nothing' if nothing)")
     for i, row in enumerate(rows):
@@ -170,7 +177,7 @@ def write(
         "ended_utc": now_utc(),
         "load_before": list(started["load"]),
         "load_after": list(os.getloadavg()),
-        "machine": machine(),
+        "machine": machine(with_jax),
         "beside": beside.strip(),
         "columns": dict(columns),
         "rows": [dict(r) for r in rows],
