@@ -1,7 +1,8 @@
 """What the NaN/Inf guard and checkpointed chunks cost: the sweep's batched runs with and without them.
 
 Racetrack GRACIAS, 10 runs (5 settings x 2 seeds) on one XLA device, 4 epochs of 1000 env steps,
-compiled once per variant, median of `--repeats` timed calls, all in one process:
+compiled once per variant, median of `--repeats` timed calls, all in one process, the variants' order rotated from
+one repeat to the next (so that none is always the first after compiling):
 
     python benchmarks/guard_overhead.py
     python benchmarks/guard_overhead.py --record docs/benchmarks/guard_overhead-DATE.json --beside "nothing"
@@ -68,8 +69,10 @@ def main(argv: list[str] | None = None) -> None:
     }
     times: dict[str, list[float]] = {name: [] for name in variants}
     loops: dict[str, list[float]] = {name: [] for name in variants}
-    for _ in range(args.repeats):
-        for name, v in variants.items():
+    names = list(variants)
+    for r in range(args.repeats):
+        for name in names[r % len(names) :] + names[: r % len(names)]:  # rotated: no variant always runs first
+            v = variants[name]
             with tempfile.TemporaryDirectory() as folder:
                 every = v.get("checkpoint_every")
                 first_call: list[float] = []
