@@ -94,7 +94,7 @@ def stack_module_obs(module_obs: Sequence[jax.Array]) -> jax.Array:
 
 def conv_init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
     """LeCun normal over fan-in kh*kw*C_in, as flax's default conv init, drawn as a 2-D matrix:
-    the same distribution, but XLA:CPU compiles the 4-D draw 3-5x slower (seconds per layer)."""
+    the same distribution, but XLA:CPU compiles the 4-D draw several times slower (seconds per layer)."""
     fan_in = int(np.prod(shape[:-1]))
     return nn.initializers.lecun_normal()(key, (fan_in, shape[-1]), dtype).reshape(shape)
 

@@ -139,7 +139,7 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument(
         "--fast-compile",
         action="store_true",
-        help="less XLA optimisation: compiles 2-3x faster, runs slower (smoke tests, CI)",
+        help="less XLA optimisation: compiles faster, runs slower (smoke tests, CI)",
     )
     parser.add_argument(
         "--checkpoint-every",

@@ -64,8 +64,8 @@ def make_cnn_agent(
     pixels = int(np.prod(shape))
     modules, arbitrator = make_learners(c, env, k, pixels, pixels, nets, shape)
     every_module_sees_the_screen = lambda obs: jnp.broadcast_to(obs.full[None], (k,) + obs.full.shape)  # noqa: E731
-    # The ~10M CNN parameters are drawn with XLA's RngBitGenerator: threefry over them doubles the
-    # compile time of `init` (12 s vs 6.6 s on the 2-core CPU).
+    # The CNNs' millions of parameters are drawn with XLA's RngBitGenerator: threefry over them makes `init`
+    # much slower to compile on CPU (no benchmark in the repo keeps that timing).
     return Agent(c, env, modules, arbitrator, every_module_sees_the_screen, module_rewards, param_rng="rbg")
 
 

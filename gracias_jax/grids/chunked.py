@@ -40,7 +40,7 @@ from gracias_jax.families import make_trainer
 from gracias_jax.grids.layout import flatten_runs, pad_runs, run_keys, shard_runs, unflatten_runs
 from gracias_jax.loop import is_healthy, run_epochs
 
-# Less XLA optimisation: compiles about 2-3x faster here, runs slower; for smoke tests and CI.
+# Less XLA optimisation: compiles faster, runs slower; for smoke tests and CI.
 FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 OnEpoch = Callable[[np.ndarray, np.ndarray, np.ndarray], None]  # (run_ids [B], epoch, test_returns [B])
