@@ -6,7 +6,8 @@ beside one of Envelope's, so that the docs can say from a measurement, not a gue
 Run it with that venv's python (benchmarks/morl_envelope.py says how to make it):
 
     /tmp/morl/bin/python benchmarks/morl_gpils_cost.py
-    /tmp/morl/bin/python benchmarks/morl_gpils_cost.py --record docs/benchmarks/morl_gpils_cost-DATE.json --beside "nothing"
+    /tmp/morl/bin/python benchmarks/morl_gpils_cost.py \\
+        --record docs/benchmarks/morl_gpils_cost-DATE.json --beside "nothing"
 
 Agents, each built once on its own `--env` (seed 0, one torch thread, no logging):
 - `envelope`: the anchor as it runs, `morl_envelope.example_hyperparameters(--budget, gamma)`;
@@ -166,7 +167,10 @@ def main(argv: list[str] | None = None) -> None:
                 "gamma": args.gamma,
                 "budget": args.budget,
                 "software": {**software, "torch": torch.__version__, "torch_threads": torch.get_num_threads()},
-                "gpi_ls_hyperparameters": gpi_ls_hyperparameters(args.budget, args.gamma, 0) | {"gradient_updates": None},
+                "gpi_ls_hyperparameters": {
+                    **gpi_ls_hyperparameters(args.budget, args.gamma, 0),
+                    "gradient_updates": "each row's",
+                },
                 "gpi_ls_support": "the objectives' corner weights (one-hot)",
             },
         )

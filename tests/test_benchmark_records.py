@@ -36,6 +36,25 @@ def test_write_round_trips(tmp_path):
         assert rec["git"]["commit"] == head.stdout.strip() and isinstance(rec["git"]["dirty"], bool)
 
 
+def test_a_record_without_jax_names_the_software_it_lists(tmp_path, monkeypatch):
+    """A benchmark in another venv (benchmarks/morl_gpils_cost.py) writes no jax fields; the docs' machine phrase
+    names what its `extra` lists instead, and refuses a record that lists nothing."""
+    extra = {"software": {"morl-baselines": "1.3.0", "torch": "2.14.1", "torch_threads": 1}}
+    record.write(
+        tmp_path / "nojax.json", name="b", command=[], rows=[], columns={}, beside="x", extra=extra, with_jax=False
+    )
+    record.write(tmp_path / "bare.json", name="b", command=[], rows=[], columns={}, beside="x", with_jax=False)
+    monkeypatch.setattr(br, "RECORDS", str(tmp_path))
+    br.record.cache_clear()
+    try:
+        assert not {"jax", "jaxlib", "devices"} & set(br.record("nojax")["machine"])
+        assert "morl-baselines 1.3.0, torch 2.14.1 on 1 thread, no JAX;" in br.bench_machine("nojax")
+        with pytest.raises(KeyError, match="software"):
+            br.bench_machine("bare")
+    finally:
+        br.record.cache_clear()
+
+
 def test_refuses_an_empty_beside(tmp_path):
     with pytest.raises(ValueError, match="beside"):
         record.write(tmp_path / "r.json", name="b", command=[], rows=[], columns={}, beside="  ")

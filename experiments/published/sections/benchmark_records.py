@@ -82,6 +82,21 @@ def _hm(utc: str) -> str:
 # ---- inline -----------------------------------------------------------------------------------------------
 
 
+def _software(rec: dict[str, Any]) -> str:
+    """'jax 0.10.2 on 1 cpu device', or for a record of a benchmark that runs no JAX (`record.write(with_jax=False)`)
+    the software its `extra` lists ('morl-baselines 1.3.0, ..., torch 2.14.1 on 1 thread')."""
+    m = rec["machine"]
+    if "jax" not in m:
+        software = dict(rec["extra"]["software"])
+        threads = software.pop("torch_threads")
+        listed = ", ".join(f"{name} {v}" for name, v in software.items())
+        return f"{listed} on {threads} thread{'s' if threads > 1 else ''}, no JAX"
+    kinds = [d.split(":", 1) for d in m["devices"]]  # 'platform:device_kind'
+    names = sorted({k if k.lower() == p.lower() else f"{p} {k}" for p, k in kinds})
+    devices = f"{len(kinds)} {', '.join(names)} device" + ("s" if len(kinds) > 1 else "")
+    return f"jax {m['jax']} on {devices}"
+
+
 @generator
 def bench_machine(stem: str) -> str:
     """One phrase: CPU model, cores, flags, jax, date and UTC times, load before/after, commit, what ran beside."""
@@ -92,11 +107,8 @@ def bench_machine(stem: str) -> str:
     tree = "commit unknown"
     if git and git.get("commit"):
         tree = f"commit `{git['commit'][:7]}`" + (" with uncommitted changes" if git["dirty"] else "")
-    kinds = [d.split(":", 1) for d in m["devices"]]  # 'platform:device_kind'
-    names = sorted({k if k.lower() == p.lower() else f"{p} {k}" for p, k in kinds})
-    devices = f"{len(kinds)} {', '.join(names)} device" + ("s" if len(kinds) > 1 else "")
     return (
-        f"{m['cpu_model']} ({m['cpu_count']} cores; {flags}), jax {m['jax']} on {devices}; "
+        f"{m['cpu_model']} ({m['cpu_count']} cores; {flags}), {_software(rec)}; "
         f"{rec['started_utc'][:10]} {_hm(rec['started_utc'])}-{_hm(rec['ended_utc'])} UTC, "
         f"1-minute load average {load(rec['load_before'])} before and {load(rec['load_after'])} after; "
         f"{tree}; beside it: {rec['beside']}"

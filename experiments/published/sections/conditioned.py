@@ -27,6 +27,7 @@ from gracias_jax.agents import label_of
 
 ENVELOPE = "envelope"  # the Envelope rows' agent name in a record built here
 MEASURES = {"hypervolume": "HV", "eum": "EUM", "mul": "MUL"}
+GPI_DEFAULT_GRADIENT_UPDATES = 20  # GPIPD's default in morl-baselines 1.3.0 (benchmarks/morl_gpils_cost.py)
 
 
 def _front(folder: str) -> dict[str, Any]:
@@ -276,4 +277,33 @@ def pc_envelope_seeds(folders: list[str]) -> str:
     return "; ".join(
         f"seed{'s' if len(runs) > 1 else ''} {', '.join(str(r['seed']) for r in runs)} on {folder}"
         for folder, runs in ((f, envelope_runs(f)) for f in folders)
+    )
+
+
+@generator
+def gpils_cost(stem: str, envelope: str) -> str:
+    """What GPI-LS's training costs against Envelope's, from a record of benchmarks/morl_gpils_cost.py: per variant the
+    ratio of median window seconds to Envelope's in the same process, and what the Envelope runs of `envelope` would
+    have taken at the dearest ratio (a projection, said so)."""
+    from experiments.published.sections.benchmark_records import record
+
+    rec = record(stem)
+    rows = rec["rows"]
+    (base,) = [r for r in rows if r["agent"] == "envelope"]
+    ratios = {
+        r["gradient_updates"]: float(np.median(r["seconds"]) / np.median(base["seconds"]))
+        for r in rows
+        if r["agent"] == "gpi-ls"
+    }
+    runs, g = envelope_runs(envelope), GPI_DEFAULT_GRADIENT_UPDATES
+    hours = sum(r["train_seconds"] for r in runs) / 3600
+    variants = ", ".join(f"{ratios[g]:.1f} times with `gradient_updates={g}`" for g in sorted(ratios, reverse=True))
+    windows = f"{len(base['seconds'])} windows of {base['timed_steps']:,} env steps each"
+    return (
+        f"one env step of GPI-LS's training took {variants} the time of one of Envelope's (medians of {windows}, "
+        f"after {base['warm_steps']:,} env steps of warm-up, all in one process on {rec['extra']['env']}); "
+        f"at the ratio of the library's default, `gradient_updates={g}`, the {len(runs)} Envelope runs of "
+        f"{envelope} ({int(runs[0]['steps']):,} env steps each, {hours:.1f} hours of one core in all) would have "
+        f"taken about {hours * ratios[g]:.0f} hours, "
+        f"if the ratio held over a whole run"
     )
