@@ -37,7 +37,8 @@ buffer; torch's, numpy's and Python's global RNG states; the env's and its actio
 because MO-Gymnasium's envs pickle by their constructor arguments (EzPickle) and come back unseeded; the seconds
 trained so far). A run started again with the
 same arguments resumes from that file, and an interrupted run then ends bit for bit where an uninterrupted one with
-the same K does (`q_net_sha256` in the JSON; `--stop-after-chunks` stops a run on purpose to check it). Chunks are
+the same K does (`q_net_sha256` in the JSON; `--stop-after-chunks` stops a run on purpose to check it). The JSON's
+`resumed_at_steps` lists the step of every resume (the checkpoint carries the list). Chunks are
 not free of effect: each new `train` call resets the env and draws a new weight, as the library does at every
 call, so K is part of the protocol and is recorded; K = 0 (the default) is one call, as the runs before this option.
 
@@ -226,9 +227,15 @@ def restore_env_generators(env: gym.Env, states: dict[str, Any]) -> None:
 
 
 def save_state(
-    path: Path, agent: Envelope, args: argparse.Namespace, train_s: float, chunks: int, started: str
+    path: Path,
+    agent: Envelope,
+    args: argparse.Namespace,
+    train_s: float,
+    chunks: int,
+    started: str,
+    resumed_at: list[int],
 ) -> None:
-    """Everything a resumed run needs to go on bit for bit, written atomically."""
+    """Everything a resumed run needs to go on bit for bit (and the steps it was resumed at), written atomically."""
     state = {
         "args": {key: getattr(args, key) for key in RESUME_KEYS},
         "agent": agent,
@@ -237,6 +244,7 @@ def save_state(
         "train_seconds": train_s,
         "chunks": chunks,
         "started": started,
+        "resumed_at_steps": resumed_at,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -346,7 +354,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.checkpoint is not None and args.checkpoint.exists():
         state = load_state(args.checkpoint, args)
         agent, train_s, chunks, started = state["agent"], state["train_seconds"], state["chunks"], state["started"]
-        resumed_at.append(int(agent.global_step))
+        if "resumed_at_steps" not in state:
+            raise SystemExit(
+                f"{args.checkpoint} was written before checkpoints kept their resume history: finish the run with "
+                "the code that started it (its JSON then lists only its last resume), or start afresh"
+            )
+        resumed_at = [*state["resumed_at_steps"], int(agent.global_step)]
         print(f"resumed from {args.checkpoint} at step {agent.global_step} (chunk {chunks})", flush=True)
     else:
         env = make_train_env(args.env, args.seed, args.steps)
@@ -360,7 +373,7 @@ def main(argv: list[str] | None = None) -> None:
         train_s += train(agent, args.steps, args.chunk_episodes)
         chunks += 1
         if args.checkpoint is not None:
-            save_state(args.checkpoint, agent, args, train_s, chunks, started)
+            save_state(args.checkpoint, agent, args, train_s, chunks, started, resumed_at)
         if chunks == args.stop_after_chunks and agent.global_step < args.steps:
             print(f"stopped after chunk {chunks} at step {agent.global_step} (--stop-after-chunks)", flush=True)
             return
