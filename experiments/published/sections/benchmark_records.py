@@ -106,7 +106,9 @@ def bench_machine(stem: str) -> str:
     load = lambda avg: num(avg[0], 1)  # noqa: E731  (the 1-minute average)
     tree = "commit unknown"
     if git and git.get("commit"):
-        tree = f"commit `{git['commit'][:7]}`" + (" with uncommitted changes" if git["dirty"] else "")
+        changed = git.get("changed") or []
+        named = f" ({', '.join(f'`{c}`' for c in changed)})" if 0 < len(changed) <= 3 else ""
+        tree = f"commit `{git['commit'][:7]}`" + (f" with uncommitted changes{named}" if git["dirty"] else "")
     return (
         f"{m['cpu_model']} ({m['cpu_count']} cores; {flags}), {_software(rec)}; "
         f"{rec['started_utc'][:10]} {_hm(rec['started_utc'])}-{_hm(rec['ended_utc'])} UTC, "

@@ -297,10 +297,13 @@ def gpils_cost(stem: str, envelope: str) -> str:
     }
     runs, g = envelope_runs(envelope), GPI_DEFAULT_GRADIENT_UPDATES
     hours = sum(r["train_seconds"] for r in runs) / 3600
-    variants = ", ".join(f"{ratios[g]:.1f} times with `gradient_updates={g}`" for g in sorted(ratios, reverse=True))
+    first, *rest = sorted(ratios, reverse=True)
+    variants = f"{ratios[first]:.1f} times as long as one of Envelope's with `gradient_updates={first}`" + "".join(
+        f" and {ratios[k]:.1f} times with `gradient_updates={k}`" for k in rest
+    )
     windows = f"{len(base['seconds'])} windows of {base['timed_steps']:,} env steps each"
     return (
-        f"one env step of GPI-LS's training took {variants} the time of one of Envelope's (medians of {windows}, "
+        f"one env step of GPI-LS's training took {variants} (medians of {windows}, "
         f"after {base['warm_steps']:,} env steps of warm-up, all in one process on {rec['extra']['env']}); "
         f"at the ratio of the library's default, `gradient_updates={g}`, the {len(runs)} Envelope runs of "
         f"{envelope} ({int(runs[0]['steps']):,} env steps each, {hours:.1f} hours of one core in all) would have "
