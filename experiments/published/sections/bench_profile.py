@@ -359,3 +359,38 @@ def guard_table(stem: str) -> str:
                 f"{num(_guard_ratio(rec, r['variant'], time), 3)} |"
             )
     return "\n".join(lines)
+
+
+@generator
+def guard_verdict(stem: str, variant: str = "guarded", time: str = "run_s") -> str:
+    """Whether the record resolves a variant's cost against the unguarded calls, and the numbers that decide it.
+
+    Resolved only when every repeat's ratio (variant over unguarded, same repeat) lies on one side of one and the
+    median ratio is further from one than the largest spread of any variant's repeats ((max - min) / median):
+    'resolves no cost of the guard: ...' otherwise."""
+    rec = _guard(stem)
+    x = _guard_ratio(rec, variant, time)
+    pairs = list(zip(_times(rec, variant, time), _times(rec, "unguarded", time), strict=True))
+    ratios = [a / b for a, b in pairs]
+    spread = max((max(t) - min(t)) / statistics.median(t) for t in (r[time] for r in rec["rows"]))
+    one_side = all(r > 1 for r in ratios) or all(r < 1 for r in ratios)
+    what = "the guard" if variant == "guarded" else f"the variant '{GUARD_LABELS.get(variant, variant)}'"
+    facts = (
+        f"its calls took {num(x, 3)} of the unguarded ones' time at the median, repeat by repeat "
+        f"{guard_repeats(stem, variant, time)} (less time in {sum(a < b for a, b in pairs)} of the {len(pairs)} "
+        f"repeats), and the repeats of one variant spread by up to {guard_spread(stem, time)} of its median"
+    )
+    if one_side and abs(x - 1) > spread:
+        direction = "longer" if x > 1 else "shorter"
+        return f"This run resolves {what}'s calls as {direction} than the unguarded ones: {facts}"
+    return f"This run resolves no cost of {what}: {facts}, so a difference of that size is within its noise"
+
+
+@generator
+def guard_saves_show(stem: str, variant: str = "guarded, chunks of 1 + checkpoint") -> str:
+    """'The checkpoint saves show' when every repeat of `variant` spent more time beyond its calls (loop_s - run_s)
+    than any repeat of the unguarded loop did; 'The checkpoint saves do not stand out from the noise' otherwise."""
+    rec = _guard(stem)
+    beyond = lambda r: [loop - run for loop, run in zip(r["loop_s"], r["run_s"], strict=True)]  # noqa: E731
+    shows = min(beyond(_variant(rec, variant))) > max(beyond(_variant(rec, "unguarded")))
+    return "The checkpoint saves show" if shows else "The checkpoint saves do not stand out from the noise"
