@@ -99,3 +99,44 @@ def test_suite_time_reads_pytests_last_summary_line():
         1577.21,
     )
     assert suite_time.pytest_summary("ERROR: no tests ran\n") == ({}, None)
+
+
+def test_guard_verdicts_follow_the_repeats(tmp_path, monkeypatch):
+    """The guard notes' verdict words are computed: a cost on one side in every repeat and beyond the spread is
+    resolved; a median ratio inside the repeats' spread is not; the saves show only above every unguarded copy."""
+    from experiments.published.sections import bench_profile as bp
+
+    cols = {"variant": "", "guard": "", "checkpoint_every": "", "run_s": "", "loop_s": ""}
+
+    def rows(guarded: list[float], saves: float) -> list[dict]:
+        base = [10.0, 10.1, 9.9]
+        return [
+            {"variant": "unguarded", "guard": False, "checkpoint_every": None, "run_s": base, "loop_s": base},
+            {"variant": "guarded", "guard": True, "checkpoint_every": None, "run_s": guarded, "loop_s": guarded},
+            {
+                "variant": "guarded, chunks of 1 + checkpoint",
+                "guard": True,
+                "checkpoint_every": 1,
+                "run_s": base,
+                "loop_s": [t + saves for t in base],
+            },
+        ]
+
+    for stem, guarded, saves in (("clear", [15.0, 15.1, 14.9], 2.0), ("noisy", [8.0, 13.0, 10.5], 0.0)):
+        record.write(
+            tmp_path / f"{stem}.json",
+            name="guard_overhead",
+            command=[],
+            rows=rows(guarded, saves),
+            columns=cols,
+            beside="x",
+        )
+    monkeypatch.setattr(br, "RECORDS", str(tmp_path))
+    br.record.cache_clear()
+    try:
+        assert bp.guard_verdict("clear").startswith("This run resolves the guard's calls as longer")
+        assert bp.guard_verdict("noisy").startswith("This run resolves no cost of the guard")
+        assert bp.guard_saves_show("clear") == "The checkpoint saves show"
+        assert bp.guard_saves_show("noisy") == "The checkpoint saves do not stand out from the noise"
+    finally:
+        br.record.cache_clear()
