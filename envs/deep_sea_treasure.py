@@ -189,6 +189,9 @@ def front(concave: bool = False, gamma: float = 1.0) -> list[tuple[float, float]
     return [discounted_point(value, n, gamma) for value, n in shortest_paths(concave)]
 
 
+FRONT_IS_OPTIMAL = True  # `true_front` is every treasure at its shortest path: no policy's return lies beyond it
+
+
 def true_front(params: EnvParams, gamma: float = 1.0) -> list[tuple[float, float]]:
     """The Pareto front of `params`'s map at discount `gamma` (the front preset draws the agents' returns
     against it)."""

@@ -16,8 +16,9 @@ reset and per vector step, all E games in it, ordered by a token that `HostState
 step (an unordered call with a data dependency: `ordered=True` cannot be vmapped, and `pure_callback` must
 never step a game, since XLA may drop a call whose output is unused or hoist it out of a loop). Each call
 returns the token and ONE packed float32 array (`HostCalls`): every further output array of a host call
-adds its own fixed cost to every call (benchmarks/mo_host_call.py times the call as it is: docs/benchmarks.md). `jax.vmap` of either call raises (`envs.core.no_vmap`): the E games are the
-batch, and a grid's runs go one after another on the same games.
+adds its own fixed cost to every call (benchmarks/mo_host_call.py times the call as it is: docs/benchmarks.md).
+`jax.vmap` of either call raises (`envs.core.no_vmap`): the E games are the batch, and a grid's runs go one after
+another on the same games.
 
 What the simulator promises (`envs.check_env` checks each):
 

@@ -58,7 +58,8 @@ ENV_KWARGS = ("num_envs", "max_episode_steps")
 # not dominated (checked for these; `optimum` says None for every other id).
 KNOWN_FRONTS = ("deep-sea-treasure-v0", "deep-sea-treasure-concave-v0")
 # Ids whose `env.unwrapped.pareto_front(gamma)` gives the discounted front (MO-Gymnasium 1.3; minecart's is its
-# own approximation, resource-gathering's the expected returns of its six candidate policies).
+# own approximation, resource-gathering's the expected returns of its six candidate policies: references a policy
+# may beat, as Envelope does on minecart; only KNOWN_FRONTS' are the optimum, `FRONT_IS_OPTIMAL`).
 DISCOUNTED_FRONTS = KNOWN_FRONTS + ("minecart-v0", "resource-gathering-v0")
 # The MO domains' discount and exploration (their PROTOCOL; the pure-JAX deep_sea_treasure's too). The discount is
 # MORL-Baselines' benchmark default, gamma = 0.99 (Felten et al. 2023, "A Toolkit for Reliable Benchmarking and
@@ -359,6 +360,7 @@ def domain(env_id: str) -> types.SimpleNamespace:
         optimum=functools.partial(optimum, env_id),  # (params, gamma=1) -> the best global return, or None (unknown)
         # (params, gamma=1) -> the front's points, None where unknown at that discount
         true_front=None if env_id not in DISCOUNTED_FRONTS else (lambda params, gamma=1.0: true_front(env_id, gamma)),
+        FRONT_IS_OPTIMAL=env_id in KNOWN_FRONTS,
         # The domain's protocol (envs.protocol.Protocol, as every domain's): epochs of 10 episodes of the time
         # limit (an upper bound on an episode's length), DEFAULT_EPISODES training episodes per run; setting 2
         # (objective 0's module reward x10) is the incomparable one; the MO discount and exploration (MO_CONFIG).

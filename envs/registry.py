@@ -22,7 +22,10 @@ module (or any object, e.g. a `types.SimpleNamespace`) with these attributes:
   policy reaches with these params, or None where unknown; summary.md reports every agent's final return (and
   its discounted return, at the training discount) beside it (Deep Sea Treasure's);
 * `true_front(params, gamma=1.0)` (optional): the Pareto front discounted at gamma, a list of vector returns
-  (None where unknown at that discount); `--preset front` draws the agents' returns against it.
+  (None where unknown at that discount); `--preset front` draws the agents' returns against it;
+* `FRONT_IS_OPTIMAL` (optional, False if absent): True where `true_front` is the optimum (no policy's return
+  lies beyond it: Deep Sea Treasure's), False where it is a reference a policy may beat (MO-Gymnasium's own
+  approximations); the docs call the first "the true front" and the second a reference front.
 
 `mo:<gym id>` resolves to `importlib.import_module("envs.mo_gymnasium").domain(gym_id)`, which
 returns such an object (the MO-Gymnasium adapter).

@@ -48,6 +48,14 @@ def num_objectives(env: str) -> int | None:
     return None if weights is None else len(weights)
 
 
+def front_name(env: str) -> str:
+    """What to call `env`'s front in the docs: 'the true front' where the domain says it is the optimum
+    (`FRONT_IS_OPTIMAL`, envs/registry.py), 'the reference front' where a policy may beat it."""
+    import envs
+
+    return "the true front" if getattr(envs.domain(env), "FRONT_IS_OPTIMAL", False) else "the reference front"
+
+
 def problem(env: str, env_set: dict[str, Any], preset: str = "--preset front") -> str | None:
     """Why `--preset front` (or `preset`, the conditioned one) cannot run on `env` with these `--env-set` keys, or
     None."""

@@ -75,9 +75,21 @@ def test_the_gap_the_arbitrator_closes_says_below_only_where_the_rule_does(monke
 
     def gap(mine: list[float]) -> str:
         monkeypatch.setattr(conditioned, "_front", lambda folder: front(mine))
+        monkeypatch.setattr(conditioned, "_front_name", lambda folder: "the true front")
         return conditioned.pc_gap("any", "gracias_pc")
 
     assert gap([7.0, 7.0, 7.0]).startswith("closes 40% of the gap")
     assert "it falls below w = omega" in gap([1.0, 1.1, 0.9])
     wide = gap([-10.0, 14.0, 2.0])
     assert "its mean is lower than w = omega's, within noise" in wide and "below" not in wide
+
+
+def test_only_a_front_the_domain_calls_optimal_is_called_true():
+    """Deep Sea Treasure's front is every treasure at its shortest path (the optimum); MO-Gymnasium's minecart and
+    resource-gathering fronts are references a policy may beat (Envelope beats minecart's), so the docs must not
+    call them true."""
+    from experiments.front import front_name
+
+    assert front_name("deep_sea_treasure") == "the true front"
+    assert front_name("mo:deep-sea-treasure-v0") == "the true front"
+    assert front_name("mo:minecart-v0") == front_name("mo:resource-gathering-v0") == "the reference front"

@@ -1,4 +1,4 @@
-"""The figure of docs/results.md's "One training for every preference": each agent's points against the true front.
+"""The figure of docs/results.md's "One training for every preference": each agent's points against the front.
 
     python -m experiments.diagnostics.preference_fronts pc-dst-convex-2200x3 front-dst-g099-200x3 \
         envelope-dst-convex-220k --out docs/img/pc-front-dst-convex.png
@@ -26,8 +26,10 @@ def points(per_setting: dict[str, list]) -> np.ndarray:
     return np.asarray([[np.full(m, np.nan) if x is None else x for x in r] for r in rows], np.float64)
 
 
-def _front_panel(ax: Any, xy: np.ndarray, true: np.ndarray, record: dict, color: str, left: bool, bottom: bool) -> str:
-    """Two objectives: every (preference, seed) point against the true front."""
+def _front_panel(
+    ax: Any, xy: np.ndarray, true: np.ndarray, record: dict, color: str, left: bool, bottom: bool, front: str
+) -> str:
+    """Two objectives: every (preference, seed) point against the front (`front` names it)."""
     xy = xy.reshape(-1, 2)
     xy = xy[~np.isnan(xy).any(axis=1)]
     ax.plot(true[:, 0], true[:, 1], "k--", marker="*", markersize=8, zorder=1)
@@ -38,13 +40,14 @@ def _front_panel(ax: Any, xy: np.ndarray, true: np.ndarray, record: dict, color:
     if bottom:
         ax.set_xlabel(f"{names[0]}, discounted (gamma {record['discount']:g})", fontsize=7)
     on_front = sum(bool(np.any(np.all(np.abs(true - p) < 1e-3, axis=1))) for p in xy)
-    return f"{on_front} of {len(xy)} points on the true front"
+    return f"{on_front} of {len(xy)} points on {front}"
 
 
 def _utility_panel(
-    ax: Any, xy: np.ndarray, true: np.ndarray, record: dict, color: str, left: bool, bottom: bool
+    ax: Any, xy: np.ndarray, true: np.ndarray, record: dict, color: str, left: bool, bottom: bool, front: str
 ) -> str:
-    """Any number of objectives: each seed's utility omega . v at each preference, against the true front's best."""
+    """Any number of objectives: each seed's utility omega . v at each preference, against the front's best (a
+    reference front, unlike the true one, can be beaten: those utilities are counted apart)."""
     grid = np.asarray([record["preferences"][k] for k in sorted(record["preferences"], key=int)], np.float64)
     best = (grid @ true.T).max(axis=1)
     mine = np.einsum("pm,psm->ps", grid, xy)
@@ -57,14 +60,17 @@ def _utility_panel(
     if bottom:
         ax.set_xlabel("preference (the front preset's grid, 1-based)", fontsize=7)
     reached = int(np.sum(np.abs(mine - best[:, None]) < 1e-3))
-    return f"{reached} of {int(np.sum(~np.isnan(mine)))} utilities at the true front's"
+    above = int(np.sum(mine - best[:, None] >= 1e-3))
+    text = f"{reached} of {int(np.sum(~np.isnan(mine)))} utilities at {front}'s"
+    return text + (f", {above} above it" if above else "")
 
 
 def draw(conditioned: str, per_preference: str, envelope: str | None, out: str) -> str:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from experiments.published.sections.common import meta
+    from experiments.front import front_name
+    from experiments.published.sections.common import config, meta
     from experiments.published.sections.conditioned import ENVELOPE, envelope_record
     from gracias_jax.agents import label_of
 
@@ -82,6 +88,7 @@ def draw(conditioned: str, per_preference: str, envelope: str | None, out: str) 
     true = np.asarray(sorted(record["true_front_discounted"]))
     names = record["objectives"]
     panel = _front_panel if len(names) == 2 else _utility_panel
+    front = front_name(config(conditioned)["env"])
     cols = 4
     rows = -(-len(series) // cols)
     fig = Figure(figsize=(3.2 * cols, 2.8 * rows), dpi=100)
@@ -90,11 +97,12 @@ def draw(conditioned: str, per_preference: str, envelope: str | None, out: str) 
     for i, (label, xy) in enumerate(series):
         ax = fig.add_subplot(rows, cols, i + 1, sharex=first, sharey=first)  # one scale for every panel
         first = first or ax
-        what = panel(ax, xy, true, record, color=f"C{i}", left=i % cols == 0, bottom=i >= len(series) - cols)
+        last_row = i >= len(series) - cols
+        what = panel(ax, xy, true, record, color=f"C{i}", left=i % cols == 0, bottom=last_row, front=front)
         ax.set_title(f"{label}\n{what}", fontsize=8)
         ax.tick_params(labelsize=7)
     seeds = "every (preference, seed) point" if len(names) == 2 else "every seed's utility at each preference"
-    fig.suptitle(f"{conditioned}: {seeds} of the final learners; the true front dashed", fontsize=9)
+    fig.suptitle(f"{conditioned}: {seeds} of the final learners; {front} dashed", fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     fig.savefig(out)

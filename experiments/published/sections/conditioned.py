@@ -34,6 +34,13 @@ def _front(folder: str) -> dict[str, Any]:
     return meta(folder)["front"]
 
 
+def _front_name(folder: str) -> str:
+    """'the true front' or 'the reference front' (`experiments.front.front_name`) of the folder's env."""
+    from experiments.front import front_name
+
+    return front_name(config(folder)["env"])
+
+
 @functools.cache
 def envelope_runs(folder: str) -> list[dict[str, Any]]:
     """The JSON files of docs/results/<folder> (one per seed), by seed."""
@@ -95,16 +102,14 @@ def _rows(folder: str, suffix: str = "") -> list[tuple[str, tuple[dict[str, Any]
 def pc_table(conditioned: str, per_preference: str, envelope: str | None = None, no_relabel: str | None = None) -> str:
     """Per agent: trainings and env steps per seed, HV (share of the true front's), EUM and MUL at the training
     discount (mean ± sd over seeds), and its training time summed over seeds."""
-    gamma = _front(conditioned)["discount"]
+    gamma, front = _front(conditioned)["discount"], _front_name(conditioned)
     lines = [
-        "| agent | trainings per seed | env steps per seed | seeds scored | HV (share of the true front's) | EUM | "
+        f"| agent | trainings per seed | env steps per seed | seeds scored | HV (share of {front}'s) | EUM | "
         "MUL | training wall s, all seeds |",
         "|---|---|---|---|---|---|---|---|",
     ]
     true = _front(conditioned)["numbers"]["true"]["discounted"]
-    lines.append(
-        f"| the true front (gamma {gamma:g}) | | | | {num(true['hypervolume'], 1)} | {num(true['eum'], 3)} | 0 | |"
-    )
+    lines.append(f"| {front} (gamma {gamma:g}) | | | | {num(true['hypervolume'], 1)} | {num(true['eum'], 3)} | 0 | |")
     rows = _rows(per_preference, " (one training per preference)") + _rows(conditioned)
     if no_relabel is not None:
         rows += _rows(no_relabel, ", no relabelling")
@@ -155,28 +160,26 @@ def pc_side(folder: str, agent: str, other_folder: str, other: str, measure: str
 
 @generator
 def pc_gap(folder: str, agent: str) -> str:
-    """How much of the EUM gap between the agent's own modules weighed by w = omega and the true front its learnt
-    arbitrator closes: '31% of the gap (EUM 4.10 against 3.54, the true front's 5.56)'; a negative share says it
-    widens it."""
+    """How much of the EUM gap between the agent's own modules weighed by w = omega and the front (`_front_name`) its
+    learnt arbitrator closes: '31% of the gap (EUM 4.10 against 3.54, the true front's 5.56)'; a negative share says
+    it widens it."""
     numbers = _front(folder)["numbers"]
     mine_seeds, base_seeds = _per_seed(numbers, agent, "eum"), _per_seed(numbers, agent + ":w=omega", "eum")
     mine, base = mine_seeds.mean(), base_seeds.mean()
-    true = numbers["true"]["discounted"]["eum"]
-    numbers_text = f"EUM {num(mine, 3)} against w = omega's {num(base, 3)}, the true front's {num(true, 3)}"
+    true, front = numbers["true"]["discounted"]["eum"], _front_name(folder)
+    numbers_text = f"EUM {num(mine, 3)} against w = omega's {num(base, 3)}, {front}'s {num(true, 3)}"
     if true - base <= 1e-6 * max(1.0, abs(true)):  # w = omega already reaches the front: no gap to close
         where = "reaches it too" if true - mine <= 1e-6 * max(1.0, abs(true)) else "its mean is lower"
-        return (
-            f"has no gap to close, since w = omega already reaches the true front's EUM, and {where} ({numbers_text})"
-        )
+        return f"has no gap to close, since w = omega already reaches {front}'s EUM, and {where} ({numbers_text})"
     share = (mine - base) / (true - base)
     if share >= 0:
-        return f"closes {share:.0%} of the gap between w = omega and the true front ({numbers_text})"
+        return f"closes {share:.0%} of the gap between w = omega and {front} ({numbers_text})"
     lower = {  # "below" only where the rule says so (mine < base here, so never +1)
         -1: "it falls below w = omega",
         0: "its mean is lower than w = omega's, within noise",
         None: "its mean is lower than w = omega's (no standard error to judge it by)",
     }[verdicts.side(mine_seeds, base_seeds)]
-    return f"closes none of the gap between w = omega and the true front: {lower} ({numbers_text})"
+    return f"closes none of the gap between w = omega and {front}: {lower} ({numbers_text})"
 
 
 @generator
@@ -264,10 +267,10 @@ def pc_best(conditioned: str, per_preference: str) -> str:
     of any agent of the two folders, and its share of the true front's."""
     rows = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
     label, best = max(rows, key=lambda r: r[1])
-    true = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
+    true, front = _front(conditioned)["numbers"]["true"]["discounted"]["eum"], _front_name(conditioned)
     if best < 0 < true:  # a share of a positive EUM means nothing for a negative one
-        return f"{label}'s, EUM {num(best, 3)}: below zero, where the true front's is {num(true, 3)}"
-    return f"{label}'s, EUM {num(best, 3)}: {best / true:.0%} of the true front's {num(true, 3)}"
+        return f"{label}'s, EUM {num(best, 3)}: below zero, where {front}'s is {num(true, 3)}"
+    return f"{label}'s, EUM {num(best, 3)}: {best / true:.0%} of {front}'s {num(true, 3)}"
 
 
 @generator
@@ -309,4 +312,27 @@ def gpils_cost(stem: str, envelope: str) -> str:
         f"{envelope} ({int(runs[0]['steps']):,} env steps each, {hours:.1f} hours of one core in all) would have "
         f"taken about {hours * ratios[g]:.0f} hours, "
         f"if the ratio held over a whole run"
+    )
+
+
+@generator
+def pc_reference_beaten(like: str, envelope: str) -> str:
+    """Whether the Envelope runs of `envelope` beat the reference front of the conditioned folder `like` (a front
+    MO-Gymnasium approximates, as on minecart): per seed, at how many of the metric's weights the best utility of
+    its final points (discounted) is above the best of the front's, and by how much at most."""
+    rec = envelope_record(envelope, like)
+    weights = mo_metrics.weight_grid(len(rec["objectives"]))
+    front = np.asarray(rec["true_front_discounted"], float)
+    best = lambda pts: (weights @ np.asarray(pts, float).T).max(axis=1)  # noqa: E731  (as mo_metrics' _best)
+    ref = best(front)
+    per_seed = []
+    for s, run in enumerate(envelope_runs(envelope)):
+        ours = best(mo_metrics.seed_points(rec["agents_discounted"][ENVELOPE], s))
+        above = ours > ref + 1e-9
+        per_seed.append((run["seed"], int(above.sum()), float((ours - ref).max())))
+    if not any(n for _, n, _ in per_seed):
+        return f"at no weight of the metric's {len(weights)} does any Envelope seed beat the reference front"
+    parts = [f"seed {seed}: {n} of {len(weights)} weights, by up to {num(d, 3)}" for seed, n, d in per_seed]
+    return "the Envelope runs' final points beat the reference front's best utility at some weights (" + (
+        "; ".join(parts) + "), so that front is not the optimum here and shares of it are not shares of an optimum"
     )
