@@ -238,9 +238,9 @@ def pc_budget_share(folder: str) -> str:
 
 @generator
 def pc_objective_reached(folders: list[str], objectives: list[int]) -> str:
-    """'no final policy of any agent reaches a nonzero discounted return on objective_0 or objective_1', or the most
-    each of `objectives` reaches among the final greedy policies of `folders` (discounted, seed by seed) and whose
-    it is."""
+    """'no final policy of any agent of these sweeps reaches a nonzero discounted return on objective_0 or
+    objective_1', or the most each of `objectives` reaches among the final greedy policies of `folders` (discounted,
+    seed by seed) and whose it is."""
     names = _front(folders[0])["objectives"]
     returns = [  # (agent, [preferences, seeds, objectives] with NaN for a diverged seed) over every folder
         (_label(agent), points(per_setting))
@@ -254,7 +254,7 @@ def pc_objective_reached(folders: list[str], objectives: list[int]) -> str:
         best[k] = (value, who if value != 0.0 else "")
     if all(value == 0.0 for value, _ in best.values()):
         listed = " or ".join(f"`{names[k]}`" for k in objectives)
-        return f"no final policy of any agent reaches a nonzero discounted return on {listed}"
+        return f"no final policy of any agent of these sweeps reaches a nonzero discounted return on {listed}"
     return "; ".join(
         f"`{names[k]}`: {num(value, 3)} ({who})" if who else f"`{names[k]}`: 0 (every policy)"
         for k, (value, who) in best.items()
