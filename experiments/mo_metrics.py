@@ -83,20 +83,20 @@ def weight_grid(num_objectives: int) -> np.ndarray:
     return simplex(num_objectives, WEIGHT_DIVISIONS.get(num_objectives, 10))
 
 
-def _best(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def best_utilities(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """max_p w . p for every w [W] (the points' best linear utility)."""
     return (np.asarray(weights, np.float64) @ np.asarray(points, np.float64).T).max(axis=1)
 
 
 def expected_utility(points: np.ndarray, weights: np.ndarray) -> float:
     """EUM (Zintgraf et al. 2015, MORL-Baselines' `expected_utility`): the mean over `weights` of the best w . p."""
-    return float(_best(points, weights).mean())
+    return float(best_utilities(points, weights).mean())
 
 
 def maximum_utility_loss(points: np.ndarray, true_points: np.ndarray, weights: np.ndarray) -> float:
     """MUL (MORL-Baselines' `maximum_utility_loss`): the most utility any w of `weights` loses by the points instead
     of the true front's (>= 0 when the points are reachable returns; 0 when they hold the front's convex hull)."""
-    return float((_best(true_points, weights) - _best(points, weights)).max())
+    return float((best_utilities(true_points, weights) - best_utilities(points, weights)).max())
 
 
 def scores(

@@ -263,6 +263,16 @@ def _times(rec: dict[str, Any], variant: str, time: str) -> list[float]:
     return _variant(rec, variant)[time]
 
 
+def _beyond_calls(r: dict[str, Any]) -> list[float]:
+    """Per repeat, what a variant's loop took beyond its compiled calls (loop_s - run_s: saves and metric copies)."""
+    return [loop - run for loop, run in zip(r["loop_s"], r["run_s"], strict=True)]
+
+
+def _spread(rec: dict[str, Any], time: str) -> float:
+    """The largest spread of one variant's repeats, (max - min) / median, over the variants."""
+    return max((max(t) - min(t)) / statistics.median(t) for t in (r[time] for r in rec["rows"]))
+
+
 def _guard_ratio(rec: dict[str, Any], variant: str, time: str) -> float:
     return statistics.median(_times(rec, variant, time)) / statistics.median(_times(rec, "unguarded", time))
 
@@ -306,7 +316,7 @@ def guard_saves(stem: str, variant: str = "guarded, chunks of 1 + checkpoint", w
     saves) or 'share' (of the loop's time)."""
     rec = _guard(stem)
     r = _variant(rec, variant)
-    extra = [loop - run for loop, run in zip(r["loop_s"], r["run_s"], strict=True)]
+    extra = _beyond_calls(r)
     if what == "total":
         return num(statistics.median(extra), 2)
     if what == "each":
@@ -328,9 +338,7 @@ def guard_seconds(stem: str, variant: str, time: str = "run_s", how: str = "medi
 @generator
 def guard_spread(stem: str, time: str = "run_s") -> str:
     """The largest spread of one variant's repeats, (max - min) / median, over the variants ('12%')."""
-    rec = _guard(stem)
-    spreads = [(max(t) - min(t)) / statistics.median(t) for t in (r[time] for r in rec["rows"])]
-    return f"{num(100 * max(spreads), 0)}%"
+    return f"{num(100 * _spread(_guard(stem), time), 0)}%"
 
 
 @generator
@@ -372,7 +380,7 @@ def guard_verdict(stem: str, variant: str = "guarded", time: str = "run_s") -> s
     x = _guard_ratio(rec, variant, time)
     pairs = list(zip(_times(rec, variant, time), _times(rec, "unguarded", time), strict=True))
     ratios = [a / b for a, b in pairs]
-    spread = max((max(t) - min(t)) / statistics.median(t) for t in (r[time] for r in rec["rows"]))
+    spread = _spread(rec, time)
     one_side = all(r > 1 for r in ratios) or all(r < 1 for r in ratios)
     what = "the guard" if variant == "guarded" else f"the variant '{GUARD_LABELS.get(variant, variant)}'"
     facts = (
@@ -391,6 +399,5 @@ def guard_saves_show(stem: str, variant: str = "guarded, chunks of 1 + checkpoin
     """'The checkpoint saves show' when every repeat of `variant` spent more time beyond its calls (loop_s - run_s)
     than any repeat of the unguarded loop did; 'The checkpoint saves do not stand out from the noise' otherwise."""
     rec = _guard(stem)
-    beyond = lambda r: [loop - run for loop, run in zip(r["loop_s"], r["run_s"], strict=True)]  # noqa: E731
-    shows = min(beyond(_variant(rec, variant))) > max(beyond(_variant(rec, "unguarded")))
+    shows = min(_beyond_calls(_variant(rec, variant))) > max(_beyond_calls(_variant(rec, "unguarded")))
     return "The checkpoint saves show" if shows else "The checkpoint saves do not stand out from the noise"

@@ -322,12 +322,10 @@ def pc_reference_beaten(like: str, envelope: str) -> str:
     its final points (discounted) is above the best of the front's, and by how much at most."""
     rec = envelope_record(envelope, like)
     weights = mo_metrics.weight_grid(len(rec["objectives"]))
-    front = np.asarray(rec["true_front_discounted"], float)
-    best = lambda pts: (weights @ np.asarray(pts, float).T).max(axis=1)  # noqa: E731  (as mo_metrics' _best)
-    ref = best(front)
+    ref = mo_metrics.best_utilities(rec["true_front_discounted"], weights)
     per_seed = []
     for s, run in enumerate(envelope_runs(envelope)):
-        ours = best(mo_metrics.seed_points(rec["agents_discounted"][ENVELOPE], s))
+        ours = mo_metrics.best_utilities(mo_metrics.seed_points(rec["agents_discounted"][ENVELOPE], s), weights)
         above = ours > ref + 1e-9
         per_seed.append((run["seed"], int(above.sum()), float((ours - ref).max())))
     if not any(n for _, n, _ in per_seed):
