@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments import report
+from experiments import report, verdicts
 from experiments.diagnostics import claims as claims_code
 from experiments.published.core import ROOT, generator
 from gracias_jax.agents import label_of
@@ -66,14 +66,29 @@ def _agent(folder: str, agent: str) -> str:
     return agent
 
 
+def values(
+    folder: str, agent: str, setting: int | None = None, measure: str = "final", epochs: int | None = None
+) -> np.ndarray:
+    """Per seed: 'final' (the mean test return over the last FINAL_WINDOW epochs, as summary.md) or 'over_run'
+    (over the whole run: the speed measure of the claims), of the first `epochs` epochs when given."""
+    c = curve(folder, agent, setting)
+    if epochs is not None:
+        c = c[:, :epochs]
+    if measure == "final":
+        return c[:, -min(report.FINAL_WINDOW, c.shape[1]) :].mean(axis=1)
+    if measure == "over_run":
+        return c.mean(axis=1)
+    raise ValueError(f"measure {measure!r}: final or over_run")
+
+
 def finals(folder: str, agent: str, setting: int | None = None) -> np.ndarray:
     """Per seed: the final return (mean test return over the last 15 epochs), as summary.md."""
-    return report.final_returns(table(folder), _agent(folder, agent), _setting(folder, setting))
+    return values(folder, agent, setting)
 
 
 def over_runs(folder: str, agent: str, setting: int | None = None) -> np.ndarray:
     """Per seed: the mean test return over the whole run (the speed measure of the claims)."""
-    return report.mean_returns(table(folder), _agent(folder, agent), _setting(folder, setting))
+    return values(folder, agent, setting, "over_run")
 
 
 def curve(folder: str, agent: str, setting: int | None = None, column: str = "test_return") -> np.ndarray:
@@ -130,6 +145,24 @@ def over_run(folder: str, agent: str, setting: int | None = None, how: str = "pm
     return stat(over_runs(folder, agent, setting), how, digits)
 
 
+SIDE_WORDS = {1: "above", -1: "below", 0: "within noise of", None: "not comparable (one seed) with"}
+
+
+@generator
+def side(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+    epochs: int | None = None,
+) -> str:
+    """'above', 'below' or 'within noise of': agent against other by the claims' rule (experiments.verdicts.side)."""
+    a = values(folder, agent, setting, measure, epochs)
+    return SIDE_WORDS[verdicts.side(a, values(other_folder or folder, other, setting, measure, epochs))]
+
+
 @generator
 def se_apart(
     folder: str,
@@ -138,10 +171,11 @@ def se_apart(
     setting: int | None = None,
     measure: str = "final",
     other_folder: str | None = None,
+    epochs: int | None = None,
 ) -> str:
     """'+4.1 SE': agent minus other, in standard errors of the difference (ddof=1), as the claims' rule."""
-    pick = finals if measure == "final" else over_runs
-    return report.in_ses(pick(folder, agent, setting), pick(other_folder or folder, other, setting))
+    a = values(folder, agent, setting, measure, epochs)
+    return report.in_ses(a, values(other_folder or folder, other, setting, measure, epochs))
 
 
 @generator

@@ -333,21 +333,6 @@ def mo_claims_last_epoch_range(folder: str, column: str = "train_return", digits
 
 
 @generator
-def mo_claims_side(
-    folder: str,
-    agent: str,
-    other: str,
-    setting: int | None = None,
-    measure: str = "final",
-    other_folder: str | None = None,
-) -> str:
-    """'above', 'below' or 'within noise of' (experiments.verdicts.side) for agent against other."""
-    pick = finals if measure == "final" else over_runs
-    s = verdicts.side(pick(folder, agent, setting), pick(other_folder or folder, other, setting))
-    return {1: "above", -1: "below", 0: "within noise of", None: "not comparable with"}[s]
-
-
-@generator
 def mo_claims_wall_s(folder: str) -> str:
     """The folder's recorded wall time in seconds (config.json), whatever its keys' layout."""
     return f"{meta(folder)['wall_s']:,.0f}"

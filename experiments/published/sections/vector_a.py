@@ -18,11 +18,8 @@ import numpy as np
 
 from experiments import report, verdicts
 from experiments.published.core import generator
-from experiments.published.sections.common import RESULTS, config, curve, meta, num, stat, table
+from experiments.published.sections.common import RESULTS, SIDE_WORDS, config, curve, meta, num, stat, table, values
 from gracias_jax.agents import label_of
-
-_SIDE_WORDS = {1: "above", -1: "below", 0: "within noise of", None: "not comparable (one seed) with"}
-
 
 # ---- reading -----------------------------------------------------------------------------------------------
 
@@ -70,30 +67,6 @@ def _settings(folder: str) -> list[int]:
 
 def _agents(folder: str) -> list[str]:
     return report.agents_of(table(folder))
-
-
-def _one_setting(folder: str, setting: int | None) -> int:
-    if setting is not None:
-        return setting
-    settings = _settings(folder)
-    if len(settings) != 1:
-        raise ValueError(f"{folder} has settings {settings}: name one")
-    return settings[0]
-
-
-def _values(
-    folder: str, agent: str, setting: int | None = None, measure: str = "final", epochs: int | None = None
-) -> np.ndarray:
-    """Per seed: 'final' (mean over the last FINAL_WINDOW epochs) or 'over_run' (mean over all), of the first
-    `epochs` epochs when given."""
-    c = curve(folder, agent, _one_setting(folder, setting))
-    if epochs is not None:
-        c = c[:, :epochs]
-    if measure == "final":
-        return c[:, -min(report.FINAL_WINDOW, c.shape[1]) :].mean(axis=1)
-    if measure == "over_run":
-        return c.mean(axis=1)
-    raise ValueError(f"measure {measure!r}: final or over_run")
 
 
 def _settings_words(settings: Sequence[int]) -> str:
@@ -182,7 +155,7 @@ def vector_a_learns_all(folder: str, random_folder: str) -> str:
     with open(os.path.join(RESULTS, random_folder, "random_policy.json")) as f:
         random = np.asarray(json.load(f)["per_epoch"], float)
     agents = _agents(folder)
-    ok = [a for a in agents if verdicts.learns(_values(folder, a), random)]
+    ok = [a for a in agents if verdicts.learns(values(folder, a), random)]
     if len(ok) == len(agents):
         return "every agent learns (its final return above the random policy's)"
     return (
@@ -198,7 +171,7 @@ def vector_a_pairs(folder: str, measure: str = "final", setting: int | None = No
     """Every pair of agents by the above / below rule: the pairs that differ, then 'every other pair within noise'."""
     found = []
     for a, b in itertools.combinations(_agents(folder), 2):
-        s = verdicts.side(_values(folder, a, setting, measure), _values(folder, b, setting, measure))
+        s = verdicts.side(values(folder, a, setting, measure), values(folder, b, setting, measure))
         if s:
             hi, lo = (a, b) if s > 0 else (b, a)
             found.append(f"{label_of(hi)} above {label_of(lo)}")
@@ -214,7 +187,7 @@ def vector_a_pair_folders(folders_a: Sequence[str], folders_b: Sequence[str], ag
     sides, ses = [], []
     for fa, fb in zip(folders_a, folders_b):
         for s in _settings(fa):
-            a, b = _values(fa, agent, s), _values(fb, agent, s)
+            a, b = values(fa, agent, s), values(fb, agent, s)
             d, se = verdicts.difference(a, b)
             sides.append(verdicts.side(a, b))
             ses.append(abs(d / se))
@@ -226,22 +199,6 @@ def vector_a_pair_folders(folders_a: Sequence[str], folders_b: Sequence[str], ag
 
 
 @generator
-def vector_a_side(
-    folder: str,
-    agent: str,
-    other: str,
-    setting: int | None = None,
-    measure: str = "final",
-    other_folder: str | None = None,
-    epochs: int | None = None,
-) -> str:
-    """'above', 'below' or 'within noise of': agent against other by the two-SE rule (experiments.verdicts)."""
-    a = _values(folder, agent, setting, measure, epochs)
-    b = _values(other_folder or folder, other, setting, measure, epochs)
-    return _SIDE_WORDS[verdicts.side(a, b)]
-
-
-@generator
 def vector_a_side_all(folders: Sequence[str], agent: str, measures: Sequence[str] = ("final", "over_run")) -> str:
     """'above' when `agent` is above every other agent of every folder on every measure; else which are not."""
     misses = []
@@ -250,7 +207,7 @@ def vector_a_side_all(folders: Sequence[str], agent: str, measures: Sequence[str
             if other == agent:
                 continue
             for m in measures:
-                if verdicts.side(_values(f, agent, None, m), _values(f, other, None, m)) != 1:
+                if verdicts.side(values(f, agent, None, m), values(f, other, None, m)) != 1:
                     misses.append(f"{label_of(other)} ({f}, {m})")
     return "above" if not misses else "not above " + ", ".join(misses)
 
@@ -267,25 +224,9 @@ def vector_a_diff(
     digits: int = 0,
 ) -> str:
     """The difference of the seed means, agent minus other."""
-    a = _values(folder, agent, setting, measure, epochs)
-    b = _values(other_folder or folder, other, setting, measure, epochs)
+    a = values(folder, agent, setting, measure, epochs)
+    b = values(other_folder or folder, other, setting, measure, epochs)
     return num(float(a.mean() - b.mean()), digits)
-
-
-@generator
-def vector_a_se(
-    folder: str,
-    agent: str,
-    other: str,
-    setting: int | None = None,
-    measure: str = "final",
-    other_folder: str | None = None,
-    epochs: int | None = None,
-) -> str:
-    """'+4.1 SE': the difference in standard errors of the difference."""
-    a = _values(folder, agent, setting, measure, epochs)
-    b = _values(other_folder or folder, other, setting, measure, epochs)
-    return report.in_ses(a, b)
 
 
 @generator
@@ -294,7 +235,7 @@ def vector_a_best(folder: str, agents: Sequence[str] | None = None) -> str:
     agents = list(agents or _agents(folder))
     groups: dict[tuple[str, str], list[int]] = {}
     for s in _settings(folder):
-        top, word = verdicts.best({a: _values(folder, a, s) for a in agents})
+        top, word = verdicts.best({a: values(folder, a, s) for a in agents})
         groups.setdefault((top, word), []).append(s)
     return "; ".join(f"{label_of(a)} {w} in {_settings_words(ss)}" for (a, w), ss in groups.items())
 
@@ -313,7 +254,7 @@ def vector_a_trends(folder: str, agent: str) -> str:
 @generator
 def vector_a_trend(folder: str, agent: str, setting: int | None = None, start: int = 0) -> str:
     """The last-half trend rule ('still rising', 'flat', 'falling'), of epochs from `start` + 1 on."""
-    return verdicts.trend(curve(folder, agent, _one_setting(folder, setting))[:, start:])
+    return verdicts.trend(curve(folder, agent, setting)[:, start:])
 
 
 # ---- Racetrack ----------------------------------------------------------------------------------------------
@@ -346,7 +287,7 @@ def vector_a_first_pass(folder: str, threshold: float, agents: Sequence[str] | N
 @generator
 def vector_a_worst_seed(folder: str, agent: str, setting: int | None = None) -> str:
     """The agent's lowest seed: its final return and its mean over the window of epochs before the final one."""
-    c = curve(folder, agent, _one_setting(folder, setting))
+    c = curve(folder, agent, setting)
     w = report.FINAL_WINDOW
     final = c[:, -w:].mean(axis=1)
     i = int(np.argmin(final))
@@ -360,7 +301,7 @@ def vector_a_worst_seed(folder: str, agent: str, setting: int | None = None) -> 
 @generator
 def vector_a_seeds_except_worst(folder: str, agent: str, setting: int | None = None) -> str:
     """The range of the agent's final returns over every seed but its lowest."""
-    final = np.sort(_values(folder, agent, setting))
+    final = np.sort(values(folder, agent, setting))
     return f"{num(float(final[1]))} to {num(float(final[-1]))}"
 
 
@@ -369,7 +310,7 @@ def vector_a_seeds_except_worst(folder: str, agent: str, setting: int | None = N
 
 def _blocks(folder: str, agent: str, block: int, setting: int | None = None, epochs: int | None = None) -> np.ndarray:
     """[seeds, blocks]: mean test return of consecutive `block`-epoch blocks."""
-    c = curve(folder, agent, _one_setting(folder, setting))
+    c = curve(folder, agent, setting)
     if epochs is not None:
         c = c[:, :epochs]
     n = c.shape[1] // block
@@ -378,7 +319,7 @@ def _blocks(folder: str, agent: str, block: int, setting: int | None = None, epo
 
 def _corner(folder: str, agent: str, first: int | None = None) -> np.ndarray:
     """Per seed: the mean of w_corner over the last FINAL_WINDOW epochs, or over the first `first` epochs."""
-    c = curve(folder, agent, _one_setting(folder, None), "w_corner")
+    c = curve(folder, agent, None, "w_corner")
     return c[:, :first].mean(axis=1) if first else c[:, -report.FINAL_WINDOW :].mean(axis=1)
 
 
@@ -387,8 +328,8 @@ def vector_a_long_table(folder: str, block: int = 50, agents: Sequence[str] | No
     """Table: per agent, final return, mean over the run, the seed-mean of each `block`-epoch block, and (for
     arbitrators that log it) the share of greedy test steps with w at a corner."""
     agents = list(agents or _agents(folder))
-    finals = {a: _values(folder, a) for a in agents}
-    runs = {a: _values(folder, a, measure="over_run") for a in agents}
+    finals = {a: values(folder, a) for a in agents}
+    runs = {a: values(folder, a, measure="over_run") for a in agents}
     best_f = max(agents, key=lambda a: finals[a].mean())
     best_r = max(agents, key=lambda a: runs[a].mean())
     n = _blocks(folder, agents[0], block).shape[1]
@@ -403,7 +344,7 @@ def vector_a_long_table(folder: str, block: int = 50, agents: Sequence[str] | No
         r = f"**{r}**" if a == best_r else r
         blocks = ", ".join(f"{v:.0f}" for v in _blocks(folder, a, block).mean(axis=0))
         corner = ""
-        if not np.all(np.isnan(curve(folder, a, _one_setting(folder, None), "w_corner"))):
+        if not np.all(np.isnan(curve(folder, a, None, "w_corner"))):
             last, early = _corner(folder, a), _corner(folder, a, block)
             corner = (
                 f"{100 * last.mean():.0f}% (per seed "
@@ -439,7 +380,7 @@ def vector_a_window_table(rows: Sequence[Sequence[str]], epochs: int, block: int
     """Table over the first `epochs` epochs of each (folder, agent, label) row: final window, mean over them,
     `block`-epoch means; the highest mean of each column in bold."""
     w = report.FINAL_WINDOW
-    vals = [(_values(f, a, epochs=epochs), _values(f, a, measure="over_run", epochs=epochs)) for f, a, _ in rows]
+    vals = [(values(f, a, epochs=epochs), values(f, a, measure="over_run", epochs=epochs)) for f, a, _ in rows]
     best_f = int(np.argmax([v[0].mean() for v in vals]))
     best_r = int(np.argmax([v[1].mean() for v in vals]))
     lines = [
@@ -467,7 +408,7 @@ def vector_a_corner(folder: str, agent: str = "gracias", first: int | None = Non
 @generator
 def vector_a_test_sd(folder: str, agent: str) -> str:
     """The range over seeds of the epoch-to-epoch sd (ddof=1) of the test return over the last FINAL_WINDOW epochs."""
-    sd = curve(folder, agent, _one_setting(folder, None))[:, -report.FINAL_WINDOW :].std(axis=1, ddof=1)
+    sd = curve(folder, agent, None)[:, -report.FINAL_WINDOW :].std(axis=1, ddof=1)
     return f"{sd.min():.0f}-{sd.max():.0f}"
 
 
@@ -580,7 +521,7 @@ def vector_a_limit_side(folder: str, key: str, other: str, other_folder: str | N
     a = _limits(folder)[_limit_key(folder, key)]["seeds"]
     of = other_folder or folder
     b = _limits(of)[_limit_key(of, other)]["seeds"]
-    return _SIDE_WORDS[verdicts.side(a, b)]
+    return SIDE_WORDS[verdicts.side(a, b)]
 
 
 @generator
@@ -641,7 +582,7 @@ def vector_a_limits_table(folder: str, owner: str = "gracias") -> str:
 def vector_a_sens_table(folder: str, measure: str = "final", spread: bool = True, bold_best: bool = False) -> str:
     """Agents x settings, mean ± sd over seeds; `spread`: the range of the seed means over settings."""
     agents, settings = _agents(folder), _settings(folder)
-    vals = {(a, s): _values(folder, a, s, measure) for a in agents for s in settings}
+    vals = {(a, s): values(folder, a, s, measure) for a in agents for s in settings}
     best = {s: max(agents, key=lambda a: vals[(a, s)].mean()) for s in settings}
     head = (
         "| agent | " + " | ".join(f"setting {s}" for s in settings) + (" | spread over settings |" if spread else " |")
@@ -694,7 +635,7 @@ def vector_a_top_settings(folder: str, agent: str, k: int = 2, column: str = "fi
     metrics column over the last FINAL_WINDOW epochs ('test_length', 'w_avoid_predator', ...)."""
     settings = _settings(folder)
     if column == "final":
-        score = {s: float(_values(folder, agent, s).mean()) for s in settings}
+        score = {s: float(values(folder, agent, s).mean()) for s in settings}
     else:
         score = {s: float(np.nanmean(curve(folder, agent, s, column)[:, -report.FINAL_WINDOW :])) for s in settings}
     order = sorted(settings, key=lambda s: score[s] if lowest else -score[s])
@@ -753,10 +694,10 @@ def vector_a_rows_equal(folder: str, other: str, agents: Sequence[str], setting:
 def vector_a_two_settings_table(folder: str, other: str) -> str:
     """Every agent in two single-setting folders: final and mean over the run in each; each column's highest
     mean in bold."""
-    sa, sb = _one_setting(folder, None), _one_setting(other, None)
+    (sa,), (sb,) = _settings(folder), _settings(other)  # a folder of several settings cannot be a column
     agents = _agents(folder)
     cols = [(folder, "final"), (folder, "over_run"), (other, "final"), (other, "over_run")]
-    vals = {(a, i): _values(f, a, None, m) for a in agents for i, (f, m) in enumerate(cols)}
+    vals = {(a, i): values(f, a, None, m) for a in agents for i, (f, m) in enumerate(cols)}
     best = {i: max(agents, key=lambda a: vals[(a, i)].mean()) for i in range(len(cols))}
     lines = [
         f"| agent | setting {sa}: final (last {report.FINAL_WINDOW} epochs) | setting {sa}: mean over the run "
@@ -773,7 +714,7 @@ def vector_a_two_settings_table(folder: str, other: str) -> str:
 @generator
 def vector_a_stays_over(folder: str, agent: str, threshold: float, setting: int | None = None) -> str:
     """'over 250 from epoch 9 on': the first epoch from which the seed-mean curve stays over `threshold`."""
-    mean = np.nanmean(curve(folder, agent, _one_setting(folder, setting)), axis=0)
+    mean = np.nanmean(curve(folder, agent, setting), axis=0)
     above = mean > threshold
     for i in range(mean.size):
         if above[i:].all():
@@ -791,17 +732,14 @@ def vector_a_block_means(folder: str, agent: str, block: int = 5, n: int = 4, se
 @generator
 def vector_a_final_range(folders: Sequence[str], agents: Sequence[str]) -> str:
     """The range of these agents' final seed means over the folders: 'min-max'."""
-    means = [_values(f, a).mean() for f in folders for a in agents]
+    means = [values(f, a).mean() for f in folders for a in agents]
     return f"{min(means):.0f}-{max(means):.0f}"
 
 
 @generator
 def vector_a_trends_folders(folders: Sequence[str], agents: Sequence[str]) -> str:
     """Per agent, the last-half trend rule in each single-setting folder: 'GRACIAS flat / still rising, ...'."""
-    return ", ".join(
-        label_of(a) + " " + " / ".join(verdicts.trend(curve(f, a, _one_setting(f, None))) for f in folders)
-        for a in agents
-    )
+    return ", ".join(label_of(a) + " " + " / ".join(verdicts.trend(curve(f, a, None)) for f in folders) for a in agents)
 
 
 @generator
@@ -809,8 +747,8 @@ def vector_a_sides(
     rows: Sequence[Sequence[str]], other: Sequence[str], epochs: int | None = None, measure: str = "final"
 ) -> str:
     """The one verdict word every (folder, agent) row gets against `other` (folder, agent), or each row's."""
-    ref = _values(other[0], other[1], None, measure, epochs)
-    words = [_SIDE_WORDS[verdicts.side(_values(f, a, None, measure, epochs), ref)] for f, a in rows]
+    ref = values(other[0], other[1], None, measure, epochs)
+    words = [SIDE_WORDS[verdicts.side(values(f, a, None, measure, epochs), ref)] for f, a in rows]
     if len(set(words)) == 1:
         return words[0]
     return ", ".join(f"{label_of(a)} {w}" for (f, a), w in zip(rows, words))
@@ -859,7 +797,7 @@ def vector_a_limit_sides(folder: str, prefixes: Sequence[str], other: str) -> st
     the rows that differ from the most common word."""
     rows = _limits(folder)
     ref = rows[_limit_key(folder, other)]["seeds"]
-    words = {k: _SIDE_WORDS[verdicts.side(rows[k]["seeds"], ref)] for k in rows if k.startswith(tuple(prefixes))}
+    words = {k: SIDE_WORDS[verdicts.side(rows[k]["seeds"], ref)] for k in rows if k.startswith(tuple(prefixes))}
     common_word = max(set(words.values()), key=list(words.values()).count)
     odd = [k for k, w in words.items() if w != common_word]
     return common_word if not odd else common_word + " (except " + ", ".join(f"{k}: {words[k]}" for k in odd) + ")"
