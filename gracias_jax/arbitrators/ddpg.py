@@ -59,13 +59,15 @@ class DDPG(Traits):
         return self.learner.update_weighted(state, ddpg_batch, b.importance_weights)
 
 
-def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> DDPG:
+def learner_from_config(
+    config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...], **extra: Any
+) -> DDPGLearner:
+    """The actor-critic learner of the config's arbitrator fields (DDPG's and TD3's; `extra` goes to DDPGLearner)."""
     _, critic_lr, actor_lr = learning_rates(config)
-    hidden = () if nets else config.arbitrator_hidden
-    learner = DDPGLearner(
+    return DDPGLearner(
         obs_dim,
         num_modules,
-        hidden,
+        () if nets else config.arbitrator_hidden,  # given networks carry their own layers
         critic_lr,
         config.tau,
         config.normalize_weights,
@@ -73,9 +75,15 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
         critic_network=nets.get("critic"),
         obs_shape=obs_shape,
         actor_learning_rate=actor_lr,
-        preactivation_l2=config.fields_of("ddpg").preactivation_l2,
+        **extra,
     )
-    return DDPG(learner, config.weight_noise)
+
+
+def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_shape: tuple[int, ...]) -> DDPG:
+    l2 = config.fields_of("ddpg").preactivation_l2
+    return DDPG(
+        learner_from_config(config, num_modules, obs_dim, nets, obs_shape, preactivation_l2=l2), config.weight_noise
+    )
 
 
 def pixel_networks(cnn: PixelNets, config: Any, num_modules: int) -> dict[str, Any]:

@@ -27,9 +27,9 @@ from flax import struct
 
 from gracias_jax import losses
 from gracias_jax.arbitrators.base import ArbitratorMinibatch, Traits
-from gracias_jax.arbitrators.ddpg import noisy_weights
+from gracias_jax.arbitrators.ddpg import learner_from_config, noisy_weights
 from gracias_jax.fields import bounded
-from gracias_jax.learners import DDPGLearner, learning_rates
+from gracias_jax.learners import DDPGLearner
 from gracias_jax.networks import normalize_weights
 
 
@@ -174,19 +174,6 @@ def make(config: Any, num_modules: int, obs_dim: int, nets: dict[str, Any], obs_
             "ddpg.preactivation_l2 (actor_preactivation_l2) is DDPG's penalty; arbitrator 'td3' does "
             "not take it (set it to 0)."
         )
-    _, critic_lr, actor_lr = learning_rates(config)
-    hidden = () if nets else config.arbitrator_hidden
-    learner = DDPGLearner(
-        obs_dim,
-        num_modules,
-        hidden,
-        critic_lr,
-        config.tau,
-        config.normalize_weights,
-        actor_network=nets.get("actor"),
-        critic_network=nets.get("critic"),
-        obs_shape=obs_shape,
-        actor_learning_rate=actor_lr,
-    )
+    learner = learner_from_config(config, num_modules, obs_dim, nets, obs_shape)
     own = config.fields_of("td3")
     return TD3(learner, config.weight_noise, own.target_noise, own.noise_clip, own.policy_delay)
