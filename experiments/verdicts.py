@@ -68,11 +68,12 @@ def above(a: np.ndarray, b: np.ndarray) -> str:
 def as_good_as(a: np.ndarray, b: np.ndarray, margin: float) -> str:
     """The verdict on 'a is as good as b' with an equivalence margin (non-inferiority): confirmed when b's
     lead over a, plus NOISE_SE standard errors, is below `margin`; not confirmed when a is below b by more
-    than NOISE_SE standard errors; unclear otherwise."""
+    than NOISE_SE standard errors; unclear otherwise. Every seed alike on both sides, at the same number up to
+    rounding: confirmed, even at margin zero (every agent's curve one constant)."""
     d, se = difference(b, a)  # b's lead
     if not np.isfinite(se):
         return UNCLEAR
-    if d + NOISE_SE * se < margin:
+    if d + NOISE_SE * se < margin or (se == 0 and same_number(a, b)):  # the same number: as good at any margin
         return CONFIRMED
     return NOT_CONFIRMED if d > NOISE_SE * se else UNCLEAR
 

@@ -54,7 +54,9 @@ def test_a_uniformly_poor_agent_with_the_smallest_spread_is_not_good_in_every_se
     spreads = {a: np.ptp([np.mean(finals[(a, k)]) for k in (1, 2, 3)]) for a in ("gracias", "gmq", "arbiq")}
     assert min(spreads, key=spreads.get) == "arbiq"  # what the old rule would have called robust
     good = _claim(table, "good")
-    assert good.verdict == "confirmed" and good.margins == ("best", "best", "best")
+    assert good.verdict == "confirmed"
+    # the highest mean is judged against the runner-up (GM-Q in 1, a tie; Arbi-Q's -200 never), not crowned
+    assert good.margins[0].startswith("+0.0 SE (bound 8.2") and "the highest mean, vs GM-Q" in good.measured
     # the same numbers with the poor agent's under GRACIAS's name: the claim is not confirmed in any setting
     swap = {"gracias": "arbiq", "arbiq": "gracias", "gmq": "gmq"}
     poor = _claim(_table({(swap[a], k): v for (a, k), v in finals.items()}), "good")
@@ -62,6 +64,18 @@ def test_a_uniformly_poor_agent_with_the_smallest_spread_is_not_good_in_every_se
     degrades = _claim(table, "gmq_degrades", "gmq")
     assert degrades.verdict == "confirmed" and degrades.settings == (2, 3)
     assert _claim(table, "arbiq_suboptimal").verdict == "confirmed"
+
+
+def test_the_highest_mean_within_noise_of_the_runner_up_is_a_tie_not_a_confirmation():
+    """GRACIAS's mean is the highest, but its lead over GM-Q is within noise and the seeds too spread to show the
+    gap small: 'good' is unclear (as it would be for GM-Q against GRACIAS), where it used to read 'the best'."""
+    finals = {("gracias", 1): [0.0, 50.0, 100.0], ("gmq", 1): [-20.0, 40.0, 100.0], ("arbiq", 1): [0.0] * 3}
+    good = _claim(_table(finals), "good")
+    assert good.verdict == "unclear" and "50.0, the highest mean, vs GM-Q 40.0" in good.measured
+    # every agent at one constant (margin zero): the same number is as good, not unclear
+    flat = {(a, 1): [3.0] * 3 for a in ("gracias", "gmq", "arbiq")}
+    assert _claim(_table(flat), "good").verdict == "confirmed"
+    assert report.as_good_as(np.array([3.0, 3.0]), np.array([3.0, 3.0]), margin=0.0) == "confirmed"
 
 
 def test_a_claim_over_settings_says_which_settings_say_what():

@@ -121,8 +121,9 @@ def readme_table(results: str = RESULTS) -> str:
     lines += [
         "",
         "In brackets: per reward setting, the difference the verdict judged, in standard errors of the "
-        "difference (ddof=1; positive: the claim's direction; 'best': GRACIAS is the best agent there); for an "
-        "'as good as' claim also the bound it is judged by: the rival's lead plus two standard errors, "
+        "difference (ddof=1; positive: the claim's direction); for an 'as good as' claim also the bound it is "
+        "judged by: the rival's lead plus two standard errors (the rival: the other agent of highest mean, the "
+        "runner-up where GRACIAS's mean is the highest, so a lead within noise is judged as a tie), "
         "against the equivalence margin (a tenth of the setting's return range). "
         "Computed by `python -m experiments.diagnostics.claims --readme` from docs/results/: "
         + ", ".join(sources)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from experiments.report.table import Table, agents_of, curves, final_returns, mean_returns, settings_of
-from experiments.verdicts import CONFIRMED, NOISE_SE, above, as_good_as, difference, equivalence_margin, same_number
+from experiments.verdicts import NOISE_SE, above, as_good_as, difference, equivalence_margin, same_number
 from gracias_jax.agents import AGENTS, label_of
 
 RULE_WORDS = (
@@ -26,7 +26,9 @@ RULE_WORDS = (
     "degrades) is confirmed when the difference of the seed means exceeds two standard errors of the difference "
     "(sqrt(sd_a^2 / n_a + sd_b^2 / n_b), sample sd, ddof=1), not confirmed when A is below by more than two, "
     "unclear in between. 'A as good as B' (GRACIAS is good in every setting: as good as the best modular agent "
-    "there; DDQN eventually comparable) is a test of equivalence, not the absence of a difference: confirmed when "
+    "there, the other agent of highest mean, or the runner-up where GRACIAS's mean is the highest, so that a "
+    "lead within noise is judged as a tie; DDQN eventually comparable) is a test of equivalence, not the absence "
+    "of a difference: confirmed when "
     "B's lead over A plus two standard errors is below the margin, a tenth of the setting's return range (the "
     "span of every agent's seed-mean test-return curve in that setting), so the difference is shown to be small; "
     "not confirmed when A is below B by more than two standard errors; unclear otherwise (few seeds give wide "
@@ -76,7 +78,7 @@ class Claim:
     verdict: str  # confirmed / not confirmed / unclear, or which settings say what
     settings: tuple[int, ...] = ()
     verdicts: tuple[str, ...] = ()  # per setting
-    margins: tuple[str, ...] = ()  # per setting: the difference the verdict judged, in SE ("best": GRACIAS is)
+    margins: tuple[str, ...] = ()  # per setting: the difference the verdict judged, in SE
 
 
 # "good": as good as the best of the agents built from the env's modules (not GRACIAS-LFS, DDQN)
@@ -112,17 +114,16 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
             continue
         texts, verdicts, margins = [], [], []
         for k in settings:
-            best = max([g] + rivals, key=lambda a: _mean(fin(a, k)))
-            if best == g:
-                texts.append(f"{k}: {_mean(fin(g, k)):.1f}, the best")
-                verdicts.append(CONFIRMED)
-                margins.append("best")
-            else:
-                margins.append(in_ses(fin(g, k), fin(best, k)) + equivalence_bound(fin(g, k), fin(best, k), margin[k]))
-                texts.append(
-                    f"{k}: {_mean(fin(g, k)):.1f} vs {label_of(best)} {_mean(fin(best, k)):.1f} ({margins[-1]})"
-                )
-                verdicts.append(as_good_as(fin(g, k), fin(best, k), margin[k]))
+            ranked = sorted([g] + rivals, key=lambda a: _mean(fin(a, k)), reverse=True)
+            # Against the best of the others when GRACIAS has the highest mean: a lead within noise is a tie,
+            # and a tie is judged like any other (as good as the runner-up within the margin, or unclear).
+            ref = ranked[1] if ranked[0] == g else ranked[0]
+            margins.append(in_ses(fin(g, k), fin(ref, k)) + equivalence_bound(fin(g, k), fin(ref, k), margin[k]))
+            top = ", the highest mean," if ref == ranked[1] else ""
+            texts.append(
+                f"{k}: {_mean(fin(g, k)):.1f}{top} vs {label_of(ref)} {_mean(fin(ref, k)):.1f} ({margins[-1]})"
+            )
+            verdicts.append(as_good_as(fin(g, k), fin(ref, k), margin[k]))
         out.append(
             Claim(
                 "good",

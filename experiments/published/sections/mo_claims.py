@@ -435,11 +435,7 @@ def mo_claims_setting_verdicts(folder: str, key: str, agent: str = "gracias") ->
 def mo_claims_ses(folder: str, key: str, agent: str = "gracias", settings: Sequence[int] | None = None) -> str:
     """The range of a claim's margins in SE over the named settings ('+2.2 to +6.4 SE'; one: '+1.2 SE')."""
     c = _claim(folder, key, agent)
-    values = [
-        float(m.split(" SE")[0])
-        for k, m in zip(c.settings, c.margins)
-        if (settings is None or k in settings) and m != "best"
-    ]
+    values = [float(m.split(" SE")[0]) for k, m in zip(c.settings, c.margins) if settings is None or k in settings]
     lo, hi = min(values), max(values)
     return f"{lo:+.1f} SE" if lo == hi else f"{lo:+.1f} to {hi:+.1f} SE"
 
