@@ -140,3 +140,42 @@ def test_guard_verdicts_follow_the_repeats(tmp_path, monkeypatch):
         assert bp.guard_saves_show("noisy") == "The checkpoint saves do not stand out from the noise"
     finally:
         br.record.cache_clear()
+
+
+def test_order_and_overlap_verdicts_follow_the_repeats(tmp_path, monkeypatch):
+    """Qbert's 'no cost stands out' and the RAM agents' order are computed from the repeats: separated ranges
+    are an order, overlapping ones are not."""
+    from experiments.published.sections import bench_hosts as bh
+    from experiments.published.sections import bench_qbert as bq
+
+    def write(stem: str, name: str, rows: list[dict]) -> None:
+        cols = {k: "" for k in rows[0]}
+        record.write(tmp_path / f"{stem}.json", name=name, command=[], rows=rows, columns=cols, beside="x")
+
+    jit_rows = [  # at 1 game the ranges overlap; at 4 every jitted repeat is faster than every raw one
+        {"num_envs": 1, "raw_wall": [10.0, 12.0, 11.0], "jit_wall": [11.5, 9.0, 13.0]},
+        {"num_envs": 4, "raw_wall": [10.0, 12.0, 11.0], "jit_wall": [13.0, 14.0, 12.5]},
+    ]
+    write("sep", "qbert_throughput", jit_rows)
+    write("mixed", "qbert_throughput", jit_rows[:1])
+    ale = [2000.0, 2000.0, 2000.0]
+    write(
+        "ram",
+        "qbert_ram_throughput",
+        [
+            {"agent": "gracias", "train_rates": [900.0, 1100.0, 1000.0], "ale_rates": ale},
+            {"agent": "gmq", "train_rates": [1500.0, 850.0, 800.0], "ale_rates": ale},
+            {"agent": "ddqn", "train_rates": [1600.0, 1700.0, 1650.0], "ale_rates": ale},
+        ],
+    )
+    monkeypatch.setattr(br, "RECORDS", str(tmp_path))
+    br.record.cache_clear()
+    try:
+        assert bq.qbert_bench_verdict("mixed") == "No cost of the jitted path stands out"
+        assert bq.qbert_bench_verdict("sep") == "The two sides' repeats separate at 4 (jitted faster in every repeat)"
+        assert bh.qram_order("ram", "gracias", "gmq").startswith("its training repeats overlap GM-Q's")
+        assert bh.qram_order("ram", "ddqn", "gracias") == "faster than GRACIAS in every repeat"
+        assert bh.qram_order("ram", "gracias", "ddqn") == "slower than DDQN in every repeat"
+        assert bh.qram_added_share("ram", "ddqn") == "18%"  # 1 - 1650 / 2000
+    finally:
+        br.record.cache_clear()

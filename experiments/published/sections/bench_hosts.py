@@ -249,6 +249,12 @@ def qram_ratio(stem: str, agent: str) -> str:
 
 
 @generator
+def qram_added_share(stem: str, agent: str) -> str:
+    """'67%': the share of a training env step beyond ALE alone's (1 - training / ALE, median rates)."""
+    return f"{100 * (1 - _q_ratio(stem, agent)):.0f}%"
+
+
+@generator
 def qram_ratio_range(stem: str) -> str:
     """min-max over the agents of training / ALE ('0.42-0.66')."""
     xs = [_q_ratio(stem, r["agent"]) for r in record(stem)["rows"]]
@@ -288,6 +294,19 @@ def qram_below(stem: str, share: float = 0.5, below: bool = True) -> str:
 def qram_rate(stem: str, agent: str, side: str = "train") -> str:
     """An agent's median env-steps/s of 'train' or 'ale' ('1,535')."""
     return f"{med(_q(stem, agent)[f'{side}_rates']):,.0f}"
+
+
+@generator
+def qram_order(stem: str, agent: str, other: str) -> str:
+    """Whether the training repeats order two agents: 'faster than X in every repeat' only when every repeat of
+    `agent` is faster than every repeat of `other` (slower likewise); otherwise their repeats overlap."""
+    a, b = _q(stem, agent)["train_rates"], _q(stem, other)["train_rates"]
+    name = AGENT_NAMES.get(other, other)
+    if min(a) > max(b):
+        return f"faster than {name} in every repeat"
+    if max(a) < min(b):
+        return f"slower than {name} in every repeat"
+    return f"its training repeats overlap {name}'s, so no order of the two is shown"
 
 
 @generator

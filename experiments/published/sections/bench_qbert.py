@@ -95,6 +95,20 @@ def qbert_bench_widest(stem: str, per: str = "wall", digits: int = 2) -> str:
 
 
 @generator
+def qbert_bench_verdict(stem: str, per: str = "wall") -> str:
+    """'No cost of the jitted path stands out' when at every size the two sides' ranges of repeats overlap;
+    else the sizes (games) where one side is faster in every repeat."""
+    apart = []
+    for r in record(stem)["rows"]:
+        raw, jit = r[_key("raw", per)], r[_key("jit", per)]
+        if min(jit) > max(raw) or max(jit) < min(raw):
+            apart.append(f"{r['num_envs']} ({'jitted' if min(jit) > max(raw) else 'raw'} faster in every repeat)")
+    if not apart:
+        return "No cost of the jitted path stands out"
+    return "The two sides' repeats separate at " + ", ".join(apart)
+
+
+@generator
 def qbert_bench_scaling(stem: str, side: str, per: str = "wall", digits: int = 1) -> str:
     """A side's median rate at the record's largest size over its median at the smallest ('3.1x')."""
     sizes = _sizes(stem)

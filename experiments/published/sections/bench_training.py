@@ -19,7 +19,7 @@ import statistics
 from typing import Any
 
 from experiments.published.core import ROOT, generator
-from experiments.published.sections.benchmark_records import envs_of, median, record
+from experiments.published.sections.benchmark_records import envs_of, median, peak, record, row
 from experiments.published.sections.common import num
 
 LOOP, FUSED = "python_loop", "fused_scan"
@@ -391,3 +391,14 @@ def bench_train_runs(stem: str, what: str = "runs") -> str:
             raise ValueError(f"record {stem!r}: {runs} runs are not whole seeds of {settings} settings")
         return f"{runs // settings:,}"
     raise ValueError(f"bench_train_runs what {what!r}: one of runs, seeds")
+
+
+@generator
+def bench_train_env_share(stem: str, env_stem: str, runs: int = 25, devices: int = 2) -> str:
+    """'Bunny World 1/17, Racetrack 1/991 of its environment's peak': a fused grid's median rate (training record
+    `stem`) against the median rate at the environment's best batch (environment record `env_stem`)."""
+    env_rec, parts = record(env_stem), []
+    for env in envs_of(record(stem)):
+        share = median(row(env_rec, env, peak(env_rec, env))) / median(train_row(record(stem), env, runs, devices))
+        parts.append(f"{ENV_NAMES.get(env, env)} 1/{share:,.0f}")
+    return ", ".join(parts) + " of its environment's peak rate"

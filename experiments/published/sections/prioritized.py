@@ -126,3 +126,14 @@ def per_cost(folder: str = "per-step-cost") -> str:
         f"{r['env_steps_per_epoch']:,} env steps"
         for r in rows
     )
+
+
+@generator
+def per_added_share(folder: str = "per-step-cost") -> str:
+    """'56-76%': the range over cost.json's rows of the time prioritised replay adds to an epoch, as a share of
+    the prioritised epoch ((prioritised - uniform) / prioritised)."""
+    with open(os.path.join(RESULTS, folder, "cost.json")) as f:
+        rows = json.load(f)["rows"]
+    shares = [100 * (r["prioritized_s"] - r["uniform_s"]) / r["prioritized_s"] for r in rows]
+    lo, hi = min(shares), max(shares)
+    return f"{lo:.0f}%" if round(lo) == round(hi) else f"{lo:.0f}-{hi:.0f}%"
