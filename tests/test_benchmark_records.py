@@ -145,8 +145,7 @@ def test_guard_verdicts_follow_the_repeats(tmp_path, monkeypatch):
 def test_order_and_overlap_verdicts_follow_the_repeats(tmp_path, monkeypatch):
     """Qbert's 'no cost stands out' and the RAM agents' order are computed from the repeats: separated ranges
     are an order, overlapping ones are not."""
-    from experiments.published.sections import bench_hosts as bh
-    from experiments.published.sections import bench_qbert as bq
+    from experiments.published.sections import bench_hosts as bh, bench_qbert as bq
 
     def write(stem: str, name: str, rows: list[dict]) -> None:
         cols = {k: "" for k in rows[0]}
