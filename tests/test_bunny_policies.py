@@ -38,8 +38,8 @@ def test_episode_stats_match_a_python_loop_of_steps():
 
 
 def test_default_domain_rewards_eating_while_fleeing():
-    """The property the defaults were chosen for (docs/deviations.md table, 2048 episodes): flee survives, food-greedy
-    is caught, food-or-flee wins and earns far more than either. 128 episodes, one compile."""
+    """The property the defaults were chosen for (docs/deviations.md table, 2048 episodes): flee is caught less
+    than food-greedy, food-or-flee wins and earns far more than either. 128 episodes, one compile."""
     policies = heuristic_policies(PARAMS)
     run = jax.jit(lambda key: {name: episode_stats(ENV, PARAMS, p, key, 128) for name, p in policies.items()})
     stats = jax.device_get(run(jax.random.PRNGKey(11)))
@@ -62,3 +62,32 @@ def test_the_command_renders_a_reset_state_and_refuses_no_episodes(tmp_path, cap
         main(["--episodes", "0"])
     assert exit_info.value.code == 2
     assert "--episodes must be at least 1, got 0" in capsys.readouterr().err
+
+
+def test_out_writes_the_rows_with_the_settings_they_were_measured_at(tmp_path, monkeypatch):
+    """--out: the record docs/deviations.md's table is generated from (the rows as measured, here stubbed, with
+    the domain's defaults and the command)."""
+    import json
+
+    from experiments.diagnostics import bunny_policies
+
+    rows = [dict(policy="flee", won=0.0, caught=0.25, truncated=0.75, food=3.0, episode_return=-9.0, length=8.0)]
+    monkeypatch.setattr(bunny_policies, "measure_policies", lambda episodes, seed: rows)
+    path = tmp_path / "sub" / "policies.json"
+    assert main(["--episodes", "8", "--seed", "2", "--out", str(path)]) == 0
+    record = json.loads(path.read_text())
+    assert record["rows"] == rows and record["episodes"] == 8 and record["seed"] == 2
+    assert record["params"]["num_food"] == PARAMS.num_food and record["command"].endswith(f"--out {path}")
+
+
+def test_the_tradeoff_words_name_the_policy_of_highest_return(monkeypatch):
+    """docs' 'the policy that both eats and flees has the highest mean return' is computed, and says otherwise."""
+    from experiments.published.sections import bunny_policies as section
+
+    def rows(best: str) -> dict:
+        return {"rows": [dict(policy=p, episode_return=10.0 if p == best else 1.0) for p in section.NAMES]}
+
+    monkeypatch.setattr(section, "_record", lambda: rows("food_or_flee"))
+    assert section.bunny_policies_tradeoff().startswith("the policy that both eats and flees has the highest")
+    monkeypatch.setattr(section, "_record", lambda: rows("flee"))
+    assert section.bunny_policies_tradeoff().endswith("10, not the policy that both eats and flees")

@@ -3,6 +3,7 @@
     python -m experiments.diagnostics.bunny_policies                 # 2048 episodes, seed 0
     python -m experiments.diagnostics.bunny_policies --episodes 256 --seed 1
     python -m experiments.diagnostics.bunny_policies --render reset.png   # one reset state, drawn
+    python -m experiments.diagnostics.bunny_policies --out docs/results/bunny-policies/policies.json  # the record
 
 Four fixed policies play vmapped episodes (`episode_stats`): random, flee (greedy away from the
 predator), closest food (greedy) and "seek food, flee while the predator is within 3". The
@@ -12,6 +13,9 @@ environment's defaults were chosen so that they separate (envs/bunny_world.py, "
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -22,6 +26,8 @@ import jax.numpy as jnp
 from envs.bunny_world import MOVES, BunnyWorld, EnvParams, EnvState, closest_food, move, render
 
 FLEE_RADIUS = 3.0  # food_or_flee flees while the predator is closer than this
+# The defaults the table depends on, written with it (--out).
+PARAMS_RECORDED = ("max_steps_in_episode", "num_food", "eat_radius", "predator_step_size", "step_size")
 
 
 def greedy_move(state: EnvState, params: EnvParams, target: jax.Array, sign: float) -> jax.Array:
@@ -124,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=2048, help="episodes per policy (default 2048)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--render", metavar="PATH", help="instead: draw one reset state (seed --seed) to PATH")
+    parser.add_argument("--out", metavar="PATH", help="also write the rows, the settings and the command as JSON")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
@@ -132,7 +139,23 @@ def main(argv: list[str] | None = None) -> int:
         _, state = env.reset(jax.random.PRNGKey(args.seed), env.default_params)
         print(render(state, env.default_params, args.render))
         return 0
-    measure_policies(args.episodes, args.seed)
+    rows = measure_policies(args.episodes, args.seed)
+    if args.out:
+        params = BunnyWorld().default_params
+        record = dict(
+            command="python -m experiments.diagnostics.bunny_policies "
+            + " ".join(sys.argv[1:] if argv is None else argv),
+            date_utc=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            episodes=args.episodes,
+            seed=args.seed,
+            params={k: getattr(params, k) for k in PARAMS_RECORDED},
+            flee_radius=FLEE_RADIUS,
+            rows=rows,
+        )
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(record, f, indent=1, default=float)  # jax scalars among the params
+        print(f"wrote {args.out}")
     return 0
 
 
