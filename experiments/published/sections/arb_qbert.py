@@ -160,6 +160,23 @@ def arb_qbert_diff_table(
     return "\n".join(lines)
 
 
+@generator
+def arb_qbert_diff_count(
+    rows: Sequence[Sequence], settings: Sequence[int], measures: Sequence[str] = ("final", "over_run")
+) -> str:
+    """The verdict words of `arb_qbert_diff_table`'s cells, counted: 'below in 7 of the 8 cells, within noise in 1'."""
+    words = [
+        _compare(_values(fa, aa, s, m), _values(fb, ab, s, m))[2].replace("within noise of", "within noise")
+        for _, fa, aa, fb, ab in rows
+        for m in measures
+        for s in settings
+    ]
+    counts = sorted(((words.count(w), w) for w in set(words)), reverse=True)
+    first_n, first = counts[0]
+    rest = [f"{w} in {n}" for n, w in counts[1:]]
+    return ", ".join([f"{first} in {first_n} of the {len(words)} cells", *rest])
+
+
 # ---- inline comparisons -----------------------------------------------------------------------------------
 
 
