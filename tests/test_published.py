@@ -93,3 +93,15 @@ def test_only_a_front_the_domain_calls_optimal_is_called_true():
     assert front_name("deep_sea_treasure") == "the true front"
     assert front_name("mo:deep-sea-treasure-v0") == "the true front"
     assert front_name("mo:minecart-v0") == front_name("mo:resource-gathering-v0") == "the reference front"
+
+
+def test_a_count_of_verdict_cells_is_the_table_s_cells_counted():
+    """arb_qbert_diff_count says what arb_qbert_diff_table's cells say, counted (on committed folders)."""
+    from experiments.published.sections import arb_qbert
+
+    rows = [["a", "arb-racetrack-td3sac-500x3", "gracias_sac", "arb-racetrack-500x3", "gracias"]]
+    table = arb_qbert.arb_qbert_diff_table(rows, [1, 5], ["final"])
+    cells = [c.split(": ")[-1].strip() for c in table.splitlines()[-1].split("|")[2:-1]]
+    words = arb_qbert.arb_qbert_diff_count(rows, [1, 5], ["final"])
+    assert f"of the {len(cells)} cells" in words and len(cells) == 2
+    assert all(f"{w} in {cells.count(w)}" in words for w in set(cells))
