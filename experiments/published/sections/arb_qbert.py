@@ -19,19 +19,25 @@ import numpy as np
 from experiments import report, verdicts
 from experiments.diagnostics import compare_runs
 from experiments.published.core import generator
-from experiments.published.sections.common import RESULTS, config, curve, finals, meta, num, over_runs, stat, table
+from experiments.published.sections.common import (
+    RESULTS,
+    SIDE_WORDS,
+    config,
+    curve,
+    finals,
+    meta,
+    num,
+    over_runs,
+    stat,
+    table,
+    values,
+)
 from gracias_jax.agents import label_of
 
 W = report.FINAL_WINDOW
 
 
 # ---- helpers ------------------------------------------------------------------------------------------------
-
-
-def _pick(measure: str):
-    if measure not in ("final", "over_run"):
-        raise ValueError(f"measure {measure!r}: 'final' or 'over_run'")
-    return finals if measure == "final" else over_runs
 
 
 def _settings(folder: str, settings: Sequence[int] | None) -> list[int]:
@@ -87,17 +93,10 @@ def _mean_se(values: np.ndarray, digits: int = 1) -> str:
     return f"{num(values.mean(), digits)} ± {num(values.std(ddof=1) / np.sqrt(values.size), digits)}"
 
 
-_WORD = {1: "above", -1: "below", 0: "within noise of", None: "no SE for"}
-
-
 def _compare(a: np.ndarray, b: np.ndarray) -> tuple[float, str, str]:
     """(mean a - mean b, '+0.6 SE', 'above' / 'below' / 'within noise of')."""
     d, _ = verdicts.difference(a, b)
-    return d, report.in_ses(a, b), _WORD[verdicts.side(a, b)]
-
-
-def _values(folder: str, agent: str, setting: int | None, measure: str) -> np.ndarray:
-    return _pick(measure)(folder, agent, setting)
+    return d, report.in_ses(a, b), SIDE_WORDS[verdicts.side(a, b)]
 
 
 def _random(random_folder: str) -> dict:
@@ -154,7 +153,7 @@ def arb_qbert_diff_table(
         cells = []
         for m in measures:
             for s in settings:
-                d, ses, word = _compare(_values(fa, aa, s, m), _values(fb, ab, s, m))
+                d, ses, word = _compare(values(fa, aa, s, m), values(fb, ab, s, m))
                 cells.append(f"{d:+.1f} ({ses}): {'within noise' if word == 'within noise of' else word}")
         lines.append(f"| {_label(label, fa)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -166,7 +165,7 @@ def arb_qbert_diff_count(
 ) -> str:
     """The verdict words of `arb_qbert_diff_table`'s cells, counted: 'below in 7 of the 8 cells, within noise in 1'."""
     words = [
-        _compare(_values(fa, aa, s, m), _values(fb, ab, s, m))[2].replace("within noise of", "within noise")
+        _compare(values(fa, aa, s, m), values(fb, ab, s, m))[2].replace("within noise of", "within noise")
         for _, fa, aa, fb, ab in rows
         for m in measures
         for s in settings
@@ -181,21 +180,6 @@ def arb_qbert_diff_count(
 
 
 @generator
-def arb_qbert_side(
-    folder: str,
-    agent: str,
-    other: str,
-    setting: int | None = None,
-    other_folder: str | None = None,
-    measure: str = "final",
-) -> str:
-    """'above', 'below' or 'within noise of': agent against other by the two-SE rule (experiments.verdicts)."""
-    return _compare(_values(folder, agent, setting, measure), _values(other_folder or folder, other, setting, measure))[
-        2
-    ]
-
-
-@generator
 def arb_qbert_gap(
     folder: str,
     agent: str,
@@ -206,7 +190,7 @@ def arb_qbert_gap(
 ) -> str:
     """'+7.1 (+0.6 SE)': agent's seed mean minus other's, and that in standard errors of the difference."""
     d, ses, _ = _compare(
-        _values(folder, agent, setting, measure), _values(other_folder or folder, other, setting, measure)
+        values(folder, agent, setting, measure), values(other_folder or folder, other, setting, measure)
     )
     return f"{d:+.1f} ({ses})"
 
@@ -218,7 +202,7 @@ def arb_qbert_repeat(folder: str, other_folder: str, setting: int | None = None,
     common = [a for a in report.agents_of(table(folder)) if a in report.agents_of(table(other_folder))]
     parts, beyond = [], 0
     for a in common:
-        d, ses, word = _compare(_values(folder, a, setting, measure), _values(other_folder, a, setting, measure))
+        d, ses, word = _compare(values(folder, a, setting, measure), values(other_folder, a, setting, measure))
         beyond += word != "within noise of"
         parts.append(f"{label_of(a)} {d:+.1f} ({ses}: {'within noise' if word == 'within noise of' else word})")
     return ", ".join(parts) + f"; {beyond} of the {len(common)} beyond noise"
@@ -230,11 +214,11 @@ def arb_qbert_against(
 ) -> str:
     """Each row ([folder, agent, label]) against one other row: 'DDPG below (-3.2 SE), TD3 below (-5.0 SE), ...'."""
     of, oa, _ = _row(other)
-    b = _values(of, oa, setting, measure)
+    b = values(of, oa, setting, measure)
     out = []
     for spec in rows:
         f, a, label = _row(spec)
-        _, ses, word = _compare(_values(f, a, setting, measure), b)
+        _, ses, word = _compare(values(f, a, setting, measure), b)
         out.append(f"{label} {'within noise' if word == 'within noise of' else word} ({ses})")
     return ", ".join(out)
 
@@ -244,7 +228,7 @@ def arb_qbert_pairs(rows: Sequence[Sequence], setting: int | None = None, measur
     """Every pair of the rows ([folder, agent, label]) that differs by the two-SE rule, the higher first, then
     how many pairs are within noise."""
     specs = [_row(r) for r in rows]
-    vals = [(label, _values(f, a, setting, measure)) for f, a, label in specs]
+    vals = [(label, values(f, a, setting, measure)) for f, a, label in specs]
     differ, same = [], 0
     for i in range(len(vals)):
         for j in range(i + 1, len(vals)):
@@ -537,7 +521,7 @@ def arb_qbert_epoch1(folder: str, agent: str, how: str = "mean") -> str:
 @generator
 def arb_qbert_noise(folder: str, agent: str, other: str, measure: str = "final") -> str:
     """Two standard errors of the difference agent - other: how large a difference must be to count."""
-    _, se = verdicts.difference(_values(folder, agent, None, measure), _values(folder, other, None, measure))
+    _, se = verdicts.difference(values(folder, agent, None, measure), values(folder, other, None, measure))
     return f"{verdicts.NOISE_SE * se:.0f}"
 
 
