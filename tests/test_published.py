@@ -105,3 +105,13 @@ def test_a_count_of_verdict_cells_is_the_table_s_cells_counted():
     words = arb_qbert.arb_qbert_diff_count(rows, [1, 5], ["final"])
     assert f"of the {len(cells)} cells" in words and len(cells) == 2
     assert all(f"{w} in {cells.count(w)}" in words for w in set(cells))
+
+
+def test_a_single_seed_is_printed_without_a_spread():
+    """One seed has no sd: 'x (one seed)', never 'x ± 0.0' (a resource-gathering Envelope row had one)."""
+    import numpy as np
+
+    from experiments.published.sections.common import stat
+
+    assert stat(np.array([3.0])) == "3.0 (one seed)" and stat(np.array([3.0]), "se") == "no SE (one seed)"
+    assert stat(np.array([1.0, 3.0])) == "2.0 ± 1.4"

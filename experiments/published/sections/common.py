@@ -110,15 +110,20 @@ def stat(values: np.ndarray, how: str = "pm", digits: int = 1) -> str:
     """'mean', 'sd' (ddof=1), 'pm' (mean ± sd), 'se' (standard error of the mean), 'min', 'max', 'seeds'
     (each seed's value, comma-separated), 'range' ('min-max')."""
     values = np.asarray(values, dtype=float)
-    sd = float(values.std(ddof=1)) if values.size > 1 else 0.0
+    one = values.size == 1  # a sample of one has no spread: say so rather than print 0
+    sd = float(values.std(ddof=1)) if not one else float("nan")
     if how == "mean":
         return num(float(values.mean()), digits)
     if how == "sd":
-        return num(sd, digits)
+        return "no sd (one seed)" if one else num(sd, digits)
     if how == "pm":
-        return f"{num(float(values.mean()), digits)} ± {num(sd, digits)}"
+        return (
+            f"{num(float(values.mean()), digits)} (one seed)"
+            if one
+            else f"{num(float(values.mean()), digits)} ± {num(sd, digits)}"
+        )
     if how == "se":
-        return num(sd / np.sqrt(values.size), digits)
+        return "no SE (one seed)" if one else num(sd / np.sqrt(values.size), digits)
     if how == "min":
         return num(float(values.min()), digits)
     if how == "max":
