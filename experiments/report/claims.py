@@ -117,9 +117,10 @@ def claims(table: Table, env: str, comparable: int | None = None) -> list[Claim]
             ranked = sorted([g] + rivals, key=lambda a: _mean(fin(a, k)), reverse=True)
             # Against the best of the others when GRACIAS has the highest mean: a lead within noise is a tie,
             # and a tie is judged like any other (as good as the runner-up within the margin, or unclear).
-            ref = ranked[1] if ranked[0] == g else ranked[0]
+            on_top = ranked[0] == g
+            ref = ranked[1] if on_top else ranked[0]
             margins.append(in_ses(fin(g, k), fin(ref, k)) + equivalence_bound(fin(g, k), fin(ref, k), margin[k]))
-            top = ", the highest mean," if ref == ranked[1] else ""
+            top = ", the highest mean," if on_top else ""
             texts.append(
                 f"{k}: {_mean(fin(g, k)):.1f}{top} vs {label_of(ref)} {_mean(fin(ref, k)):.1f} ({margins[-1]})"
             )

@@ -153,6 +153,22 @@ def over_run(folder: str, agent: str, setting: int | None = None, how: str = "pm
 SIDE_WORDS = {1: "above", -1: "below", 0: "within noise of", None: "not comparable (one seed) with"}
 
 
+def pair(
+    folder: str,
+    agent: str,
+    other: str,
+    setting: int | None = None,
+    measure: str = "final",
+    other_folder: str | None = None,
+    epochs: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two sides a comparison judges: `agent`'s `values` in `folder`, `other`'s in `other_folder` (default
+    `folder`), same setting, measure and epochs (the arguments of `side`, `se_apart` and `vector_a_diff`)."""
+    return values(folder, agent, setting, measure, epochs), values(
+        other_folder or folder, other, setting, measure, epochs
+    )
+
+
 @generator
 def side(
     folder: str,
@@ -164,8 +180,7 @@ def side(
     epochs: int | None = None,
 ) -> str:
     """'above', 'below' or 'within noise of': agent against other by the claims' rule (experiments.verdicts.side)."""
-    a = values(folder, agent, setting, measure, epochs)
-    return SIDE_WORDS[verdicts.side(a, values(other_folder or folder, other, setting, measure, epochs))]
+    return SIDE_WORDS[verdicts.side(*pair(folder, agent, other, setting, measure, other_folder, epochs))]
 
 
 @generator
@@ -179,8 +194,7 @@ def se_apart(
     epochs: int | None = None,
 ) -> str:
     """'+4.1 SE': agent minus other, in standard errors of the difference (ddof=1), as the claims' rule."""
-    a = values(folder, agent, setting, measure, epochs)
-    return report.in_ses(a, values(other_folder or folder, other, setting, measure, epochs))
+    return report.in_ses(*pair(folder, agent, other, setting, measure, other_folder, epochs))
 
 
 @generator

@@ -325,9 +325,9 @@ def pc_reference_beaten(like: str, envelope: str) -> str:
     ref = mo_metrics.best_utilities(rec["true_front_discounted"], weights)
     per_seed = []
     for s, run in enumerate(envelope_runs(envelope)):
-        ours = mo_metrics.best_utilities(mo_metrics.seed_points(rec["agents_discounted"][ENVELOPE], s), weights)
-        above = ours > ref + 1e-9
-        per_seed.append((run["seed"], int(above.sum()), float((ours - ref).max())))
+        seed_best = mo_metrics.best_utilities(mo_metrics.seed_points(rec["agents_discounted"][ENVELOPE], s), weights)
+        above = seed_best > ref + 1e-9
+        per_seed.append((run["seed"], int(above.sum()), float((seed_best - ref).max())))
     if not any(n for _, n, _ in per_seed):
         return f"at no weight of the metric's {len(weights)} does any Envelope seed beat the reference front"
     parts = [f"seed {seed}: {n} of {len(weights)} weights, by up to {num(d, 3)}" for seed, n, d in per_seed]

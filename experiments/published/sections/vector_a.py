@@ -18,7 +18,18 @@ import numpy as np
 
 from experiments import report, verdicts
 from experiments.published.core import generator
-from experiments.published.sections.common import RESULTS, SIDE_WORDS, config, curve, meta, num, stat, table, values
+from experiments.published.sections.common import (
+    RESULTS,
+    SIDE_WORDS,
+    config,
+    curve,
+    meta,
+    num,
+    pair,
+    stat,
+    table,
+    values,
+)
 from gracias_jax.agents import label_of
 
 # ---- reading -----------------------------------------------------------------------------------------------
@@ -224,8 +235,7 @@ def vector_a_diff(
     digits: int = 0,
 ) -> str:
     """The difference of the seed means, agent minus other."""
-    a = values(folder, agent, setting, measure, epochs)
-    b = values(other_folder or folder, other, setting, measure, epochs)
+    a, b = pair(folder, agent, other, setting, measure, other_folder, epochs)
     return num(float(a.mean() - b.mean()), digits)
 
 
