@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from envs import resource_gathering_exact
 from experiments import mo_metrics, verdicts
 from experiments.diagnostics.preference_fronts import points
 from experiments.published.core import generator
@@ -333,4 +334,28 @@ def pc_reference_beaten(like: str, envelope: str) -> str:
     parts = [f"seed {seed}: {n} of {len(weights)} weights, by up to {num(d, 3)}" for seed, n, d in per_seed]
     return "the Envelope runs' final points beat the reference front's best utility at some weights (" + (
         "; ".join(parts) + "), so that front is not the optimum here and shares of it are not shares of an optimum"
+    )
+
+
+@generator
+def pc_exact_optimum(conditioned: str, per_preference: str, envelope: str) -> str:
+    """For resource-gathering: the EUM of the exact optimum (every weight of the metric's grid at its best utility,
+    by dynamic programming: envs/resource_gathering_exact.py) at the training discount, and what share of it the
+    reference front, the Envelope runs and the best of our agents' rows reach; refuses another env."""
+    c = config(conditioned)
+    if c["env"] != "mo:" + resource_gathering_exact.ENV_ID:
+        raise ValueError(f"{conditioned} is not a run of {resource_gathering_exact.ENV_ID}: no exact optimum")
+    record = _front(conditioned)
+    weights = mo_metrics.weight_grid(len(record["objectives"]))
+    utilities, _ = resource_gathering_exact.solve(weights, record["discount"])
+    exact = float(utilities.mean())
+    reference = record["numbers"]["true"]["discounted"]["eum"]
+    env_eum = _per_seed(envelope_record(envelope, conditioned)["numbers"], ENVELOPE, "eum")
+    ours = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
+    label, best = max(ours, key=lambda r: r[1])
+    return (
+        f"the exact optimum's EUM is {num(exact, 3)} (each of the {len(weights)} weights at its best expected "
+        f"utility, by dynamic programming over the env's states: `envs/resource_gathering_exact.py`); the reference "
+        f"front's {num(reference, 3)} is {reference / exact:.1%} of it, Envelope's {stat(env_eum, 'pm', 3)} is "
+        f"{env_eum.mean() / exact:.1%} of it, and the best of our rows, {label}'s {num(best, 3)}, {best / exact:.1%}"
     )

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from envs import resource_gathering_exact
 from experiments import report, verdicts
 from experiments.published.core import generator
 from experiments.published.sections.common import _agent, _setting, config, meta, num, stat, table
@@ -52,6 +53,23 @@ def mo_d_optimum(folder: str, discounted: bool = True) -> str:
     value = m["optimum_discounted"] if discounted else m["optimum"]
     (only,) = value.values()
     return f"{only:.4g}"
+
+
+@generator
+def mo_d_exact_optimum(folder: str) -> str:
+    """For a resource-gathering run: the exact optimum of its setting-1 global reward at its discount (dynamic
+    programming, envs/resource_gathering_exact.py) against the reference optimum its table is a share of."""
+    c = config(folder)
+    if c["env"] != "mo:" + resource_gathering_exact.ENV_ID:
+        raise ValueError(f"{folder} is not a run of {resource_gathering_exact.ENV_ID}: no exact optimum is computed")
+    weights = np.asarray(c["env_params"]["setting 1"]["weights"])
+    (exact,), _ = resource_gathering_exact.solve(weights[None], meta(folder)["discount"])
+    (reference,) = meta(folder)["optimum_discounted"].values()
+    return (
+        f"the exact optimum of that global reward at the discount, by dynamic programming over the env's states "
+        f"(`envs/resource_gathering_exact.py`), is {exact:.4g}; the table's {reference:.4g} is "
+        f"{reference / exact:.0%} of it"
+    )
 
 
 @generator
