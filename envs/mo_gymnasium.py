@@ -275,7 +275,7 @@ class MOGymnasium(HostEnv):
 
 
 def reward_settings(num_objectives: int) -> tuple[dict[str, tuple[float, ...]], ...]:
-    """Setting 1: every module at its own scale; setting k + 1: objective k's module reward x SCALE_UP."""
+    """Setting 1: every module at its own scale; setting k + 2: objective k's module reward x SCALE_UP (k from 0)."""
     rows = [(1.0,) * num_objectives]
     rows += [tuple(SCALE_UP if j == k else 1.0 for j in range(num_objectives)) for k in range(num_objectives)]
     return tuple(dict(module_scales=row) for row in rows)

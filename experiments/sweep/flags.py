@@ -162,7 +162,7 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
         help="several hosts: call jax.distributed.initialize() first (the cluster is detected on "
         "SLURM, Open MPI and Cloud TPU; elsewhere set JAX_COORDINATOR_ADDRESS, "
         "JAX_NUM_PROCESSES, JAX_PROCESS_ID), shard the runs over every host's devices, and "
-        "write the outputs from process 0 (README: several hosts)",
+        "write the outputs from process 0 (docs/reliability.md: 'Several devices and several hosts')",
     )
     parser.add_argument("--debug-kill-after-checkpoints", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument(
