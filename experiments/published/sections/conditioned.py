@@ -337,25 +337,63 @@ def pc_reference_beaten(like: str, envelope: str) -> str:
     )
 
 
+@functools.cache
+def _exact_utilities(env: str, num_objectives: int, gamma: float) -> np.ndarray:
+    """The exact optimum's utility at every weight of the metric's grid (resource-gathering only)."""
+    if env != "mo:" + resource_gathering_exact.ENV_ID:
+        raise ValueError(f"{env} is not {resource_gathering_exact.ENV_ID}: no exact optimum is computed for it")
+    utilities, _ = resource_gathering_exact.solve(mo_metrics.weight_grid(num_objectives), gamma)
+    return utilities
+
+
+def _exact(conditioned: str) -> np.ndarray:
+    record = _front(conditioned)
+    return _exact_utilities(config(conditioned)["env"], len(record["objectives"]), record["discount"])
+
+
 @generator
 def pc_exact_optimum(conditioned: str, per_preference: str, envelope: str) -> str:
     """For resource-gathering: the EUM of the exact optimum (every weight of the metric's grid at its best utility,
     by dynamic programming: envs/resource_gathering_exact.py) at the training discount, and what share of it the
     reference front, the Envelope runs and the best of our agents' rows reach; refuses another env."""
-    c = config(conditioned)
-    if c["env"] != "mo:" + resource_gathering_exact.ENV_ID:
-        raise ValueError(f"{conditioned} is not a run of {resource_gathering_exact.ENV_ID}: no exact optimum")
-    record = _front(conditioned)
-    weights = mo_metrics.weight_grid(len(record["objectives"]))
-    utilities, _ = resource_gathering_exact.solve(weights, record["discount"])
+    utilities = _exact(conditioned)
     exact = float(utilities.mean())
-    reference = record["numbers"]["true"]["discounted"]["eum"]
+    reference = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
     env_eum = _per_seed(envelope_record(envelope, conditioned)["numbers"], ENVELOPE, "eum")
     ours = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
     label, best = max(ours, key=lambda r: r[1])
     return (
-        f"the exact optimum's EUM is {num(exact, 3)} (each of the {len(weights)} weights at its best expected "
+        f"the exact optimum's EUM is {num(exact, 3)} (each of the {len(utilities)} weights at its best expected "
         f"utility, by dynamic programming over the env's states: `envs/resource_gathering_exact.py`); the reference "
         f"front's {num(reference, 3)} is {reference / exact:.1%} of it, Envelope's {stat(env_eum, 'pm', 3)} is "
         f"{env_eum.mean() / exact:.1%} of it, and the best of our rows, {label}'s {num(best, 3)}, {best / exact:.1%}"
     )
+
+
+@generator
+def pc_exact_table(conditioned: str, per_preference: str, envelope: str) -> str:
+    """For resource-gathering, per agent of the pc_table: EUM as a share of the exact optimum's, and the maximum
+    utility loss against the exact optimum (not against the reference front), mean ± sd over seeds."""
+    utilities = _exact(conditioned)
+    weights = mo_metrics.weight_grid(len(_front(conditioned)["objectives"]))
+    sources = [(per_preference, " (one training per preference)"), (conditioned, "")]
+    records = [(_front(folder), suffix) for folder, suffix in sources]
+    records.append((envelope_record(envelope, conditioned), ""))
+    reference = mo_metrics.best_utilities(_front(conditioned)["true_front_discounted"], weights)
+    lines = [
+        "| agent | EUM, share of the exact optimum's | MUL against the exact optimum |",
+        "|---|---|---|",
+        f"| the reference front | {reference.mean() / utilities.mean():.1%} | "
+        f"{num(float((utilities - reference).max()), 3)} |",
+    ]
+    for record, suffix in records:
+        for agent, per_setting in record["agents_discounted"].items():
+            seeds = [mo_metrics.seed_points(per_setting, s) for s in range(len(next(iter(per_setting.values()))))]
+            best = [mo_metrics.best_utilities(points, weights) for points in seeds if points.size]  # diverged: none
+            share = np.asarray([b.mean() for b in best]) / utilities.mean()
+            loss = np.asarray([(utilities - b).max() for b in best])
+            share_text = (
+                f"{share[0]:.1%} (one seed)" if share.size == 1 else f"{share.mean():.1%} ± {share.std(ddof=1):.1%}"
+            )
+            lines.append(f"| {_label(agent)}{suffix} | {share_text} | {stat(loss, 'pm', 3)} |")
+    return "\n".join(lines)
