@@ -397,3 +397,28 @@ def pc_exact_table(conditioned: str, per_preference: str, envelope: str) -> str:
             )
             lines.append(f"| {_label(agent)}{suffix} | {share_text} | {stat(loss, 'pm', 3)} |")
     return "\n".join(lines)
+
+
+@generator
+def pc_summary_table(domains: list[list[str]]) -> str:
+    """The README's view of issue 38, one row per [name, conditioned folder, per-preference folder, Envelope folder]:
+    EUM at the training discount (mean ± sd over seeds) of the reference front, GRACIAS trained once per preference,
+    GRACIAS-PC, its w = omega baseline, DDQN-PC and Envelope, and GRACIAS-PC against Envelope by the rule."""
+    columns = [
+        ("GRACIAS, one training per preference", "per_preference", "gracias"),
+        ("GRACIAS-PC", "conditioned", "gracias_pc"),
+        ("GRACIAS-PC, w = omega", "conditioned", "gracias_pc:w=omega"),
+        ("DDQN-PC", "conditioned", "ddqn_pc"),
+        ("Envelope (MORL-Baselines)", "envelope", ENVELOPE),
+    ]
+    lines = [
+        "| domain | the known front | " + " | ".join(c[0] for c in columns) + " | GRACIAS-PC against Envelope |",
+        "|---" * (len(columns) + 3) + "|",
+    ]
+    for name, conditioned, per_preference, envelope in domains:
+        folders = dict(conditioned=conditioned, per_preference=per_preference, envelope=envelope)
+        reference = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
+        cells = [stat(_per_seed(_numbers(folders[f], conditioned), a, "eum"), "pm", 3) for _, f, a in columns]
+        verdict = pc_side(conditioned, "gracias_pc", envelope, ENVELOPE)
+        lines.append(f"| {name} | {num(reference, 3)} | " + " | ".join(cells) + f" | {verdict} |")
+    return "\n".join(lines)
