@@ -5,7 +5,8 @@ Every number from the folders: a conditioned sweep's config.json (its front reco
 preference, and their hypervolume, EUM and MUL at the training discount), the front preset's folder (the
 per-preference trainings), and an Envelope folder of `benchmarks/morl_envelope.py`'s JSON files, one per seed,
 scored here by the same code (`experiments.mo_metrics.front_numbers`) against the conditioned folder's true front
-and reference point.
+and reference point. On resource-gathering the exact optimum (envs/resource_gathering_exact.py) is computed here
+too, beside MO-Gymnasium's reference front, which a policy can beat.
 """
 
 from __future__ import annotations
