@@ -256,7 +256,8 @@ def test_a_diverging_run_is_stopped_and_the_next_one_runs(tmp_path):
 def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     """The smoke sweep's every metric and its final learners, bit for bit, as recorded on the one trainer's
     key layout (issue 22; tests/trainer_references.py says how to rerecord; `GRACIAS_WRITE_REFERENCES=1`
-    rewrites the file, then this test fails to say so)."""
+    rewrites the file, then this test fails to say so). The reference holds per CPU and per number of cores the
+    process may use: pinned to one core (`taskset -c 0`) on a two-core machine it differs (measured 2026-12-25)."""
     from tests import trainer_references as refs
 
     got = refs.smoke_record(metrics_rows(smoke.out), smoke.results["gracias"].learners)
