@@ -37,6 +37,12 @@ KILL_PROBABILITY = 0.1
 HORIZON = 100  # the registration's max_episode_steps
 
 
+def check_env(env: str) -> None:
+    """Refuse a sweep env name other than this env's (`mo:resource-gathering-v0`): nothing else is solved here."""
+    if env != "mo:" + ENV_ID:
+        raise ValueError(f"{env} is not mo:{ENV_ID}: no exact optimum is computed for it")
+
+
 def _landing(row: int, col: int, action: int) -> tuple[int, int]:
     r, c = row + MOVES[action][0], col + MOVES[action][1]
     return (r, c) if 0 <= r < len(MAP) and 0 <= c < len(MAP[0]) else (row, col)

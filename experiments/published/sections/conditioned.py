@@ -263,12 +263,17 @@ def pc_objective_reached(folders: list[str], objectives: list[int]) -> str:
     )
 
 
+def _best_row(conditioned: str, per_preference: str) -> tuple[str, float]:
+    """(label, seed-mean EUM) of the row of our agents (both folders) with the highest EUM at the training discount."""
+    rows = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
+    return max(rows, key=lambda r: r[1])
+
+
 @generator
 def pc_best(conditioned: str, per_preference: str) -> str:
     """ "Arbi-Q-PC's, EUM 0.067: 13% of the true front's 0.526": the highest seed-mean EUM (at the training discount)
     of any agent of the two folders, and its share of the true front's."""
-    rows = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
-    label, best = max(rows, key=lambda r: r[1])
+    label, best = _best_row(conditioned, per_preference)
     true, front = _front(conditioned)["numbers"]["true"]["discounted"]["eum"], _front_name(conditioned)
     if best < 0 < true:  # a share of a positive EUM means nothing for a negative one
         return f"{label}'s, EUM {num(best, 3)}: below zero, where {front}'s is {num(true, 3)}"
@@ -341,8 +346,7 @@ def pc_reference_beaten(like: str, envelope: str) -> str:
 @functools.cache
 def _exact_utilities(env: str, num_objectives: int, gamma: float) -> np.ndarray:
     """The exact optimum's utility at every weight of the metric's grid (resource-gathering only)."""
-    if env != "mo:" + resource_gathering_exact.ENV_ID:
-        raise ValueError(f"{env} is not {resource_gathering_exact.ENV_ID}: no exact optimum is computed for it")
+    resource_gathering_exact.check_env(env)
     utilities, _ = resource_gathering_exact.solve(mo_metrics.weight_grid(num_objectives), gamma)
     return utilities
 
@@ -361,8 +365,7 @@ def pc_exact_optimum(conditioned: str, per_preference: str, envelope: str) -> st
     exact = float(utilities.mean())
     reference = _front(conditioned)["numbers"]["true"]["discounted"]["eum"]
     env_eum = _per_seed(envelope_record(envelope, conditioned)["numbers"], ENVELOPE, "eum")
-    ours = [(_label(a), _per_seed(n, a, "eum").mean()) for _, (n, a), *_ in _rows(per_preference) + _rows(conditioned)]
-    label, best = max(ours, key=lambda r: r[1])
+    label, best = _best_row(conditioned, per_preference)
     return (
         f"the exact optimum's EUM is {num(exact, 3)} (each of the {len(utilities)} weights at its best expected "
         f"utility, by dynamic programming over the env's states: `envs/resource_gathering_exact.py`); the reference "

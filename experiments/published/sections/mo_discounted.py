@@ -60,8 +60,7 @@ def mo_d_exact_optimum(folder: str) -> str:
     """For a resource-gathering run: the exact optimum of its setting-1 global reward at its discount (dynamic
     programming, envs/resource_gathering_exact.py) against the reference optimum its table is a share of."""
     c = config(folder)
-    if c["env"] != "mo:" + resource_gathering_exact.ENV_ID:
-        raise ValueError(f"{folder} is not a run of {resource_gathering_exact.ENV_ID}: no exact optimum is computed")
+    resource_gathering_exact.check_env(c["env"])
     weights = np.asarray(c["env_params"]["setting 1"]["weights"])
     (exact,), _ = resource_gathering_exact.solve(weights[None], meta(folder)["discount"])
     (reference,) = meta(folder)["optimum_discounted"].values()
