@@ -1,0 +1,102 @@
+"""experiments.sweep.merge: finished sweep folders as one, checked on a published folder cut into members.
+
+No JAX program runs: the members are the committed Qbert 1M folder's metrics and config, split by agent and by
+seed the way separate sweeps would have written them, so the merged folder must give back the original rows.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+
+import numpy as np
+import pytest
+
+from experiments import report
+from experiments.sweep.merge import MergeError, merge
+
+SOURCE = os.path.join(os.path.dirname(__file__), "..", "docs", "results", "qbert-ram-comparable-1Mx3")
+
+
+def _source() -> tuple[dict, report.Table]:
+    with open(os.path.join(SOURCE, "config.json")) as f:
+        record = json.load(f)
+    return record, report.read_csv(os.path.join(SOURCE, "metrics.csv"))
+
+
+def _member(tmp_path, name: str, agents: list[str], seeds: list[int], base_seed: int = 0, edit=None) -> str:
+    """A sweep folder holding `agents` x `seeds` of the source, its seeds numbered from 0 as a sweep with
+    `--seed base_seed --seeds len(seeds)` would write them."""
+    record, table = _source()
+    record = copy.deepcopy(record)
+    rows = np.isin(table["agent"], agents) & np.isin(table["seed"], seeds)
+    part = {c: v[rows] for c, v in table.items()}
+    part["seed"] = np.searchsorted(np.asarray(seeds), part["seed"])
+    record["spec"].update(agents=agents, seeds=len(seeds), seed=base_seed)
+    record["agents"] = {a: record["agents"][a] for a in agents}
+    record["summary"]["timing"] = {a: record["summary"]["timing"][a] for a in agents}
+    if edit:
+        edit(record, part)
+    folder = tmp_path / name
+    os.makedirs(folder)
+    report.write_csv(part, str(folder / "metrics.csv"))
+    with open(folder / "config.json", "w") as f:
+        json.dump(record, f)
+    return str(folder)
+
+
+def _sorted_rows(table: report.Table) -> report.Table:
+    order = np.lexsort((table["epoch"], table["seed"], table["agent"]))
+    return {c: v[order] for c, v in table.items()}
+
+
+def test_merged_members_give_back_the_sweep_they_were_cut_from(tmp_path):
+    members = [
+        _member(tmp_path, "a", ["gracias", "ddqn"], [0]),
+        _member(tmp_path, "b", ["gmq", "arbiq"], [0, 1, 2]),
+        _member(tmp_path, "c", ["gracias", "ddqn"], [1, 2], base_seed=7),  # other keys: numbered after a's
+    ]
+    out = str(tmp_path / "merged")
+    merge(out, members)
+    merged = _sorted_rows(report.read_csv(os.path.join(out, "metrics.csv")))
+    original = _sorted_rows(_source()[1])
+    assert set(merged) == set(original)
+    for column in original:
+        np.testing.assert_array_equal(merged[column], original[column], err_msg=column)
+    with open(os.path.join(out, "config.json")) as f:
+        record = json.load(f)
+    assert record["spec"]["agents"] == ["gracias", "gmq", "arbiq", "ddqn"]
+    assert record["seeds"]["origin"]["ddqn"] == [
+        dict(member="a", base_seed=0, seed=0),
+        dict(member="c", base_seed=7, seed=0),
+        dict(member="c", base_seed=7, seed=1),
+    ]
+    source_timing = _source()[0]["summary"]["timing"]["gracias"]
+    assert record["summary"]["timing"]["gracias"]["run_s"] == pytest.approx(2 * source_timing["run_s"])
+    assert [m["folder"] for m in record["members"]] == ["a", "b", "c"]
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert "3 seeds" in summary and os.path.isfile(os.path.join(out, "figures", "learning_curves.png"))
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda r, t: r["spec"].update(steps_per_epoch=20000), "spec.steps_per_epoch"),
+        (lambda r, t: r["agents"]["ddqn"].update(module_lr=1.0), r"agent ddqn.s config differs from .*\(module_lr\)"),
+        (lambda r, t: r["summary"].update(problems=["ddqn: failed"]), "reports problems"),
+        (lambda r, t: t.update({c: v[t["epoch"] < 25] for c, v in t.items()}), "ends at epoch 24 of 25"),
+    ],
+    ids=["spec", "agent-config", "problems", "unfinished"],
+)
+def test_members_that_are_not_one_protocol_are_refused_by_name(tmp_path, edit, message):
+    members = [_member(tmp_path, "a", ["ddqn"], [0]), _member(tmp_path, "b", ["ddqn"], [1], edit=edit)]
+    with pytest.raises(MergeError, match=message):
+        merge(str(tmp_path / "merged"), members)
+    assert not os.path.exists(tmp_path / "merged" / "metrics.csv")  # nothing written
+
+
+def test_the_same_run_twice_is_refused(tmp_path):
+    members = [_member(tmp_path, "a", ["ddqn"], [0]), _member(tmp_path, "b", ["ddqn"], [0])]
+    with pytest.raises(MergeError, match="both hold ddqn base seed 0 seed 0"):
+        merge(str(tmp_path / "merged"), members)
