@@ -59,7 +59,9 @@ def test_merged_members_give_back_the_sweep_they_were_cut_from(tmp_path):
     ]
     out = str(tmp_path / "merged")
     merge(out, members)
-    merged = _sorted_rows(report.read_csv(os.path.join(out, "metrics.csv")))
+    rows = report.read_csv(os.path.join(out, "metrics.csv"))
+    assert list(dict.fromkeys(rows["agent"])) == ["gracias", "gmq", "arbiq", "ddqn"]  # the preset's order
+    merged = _sorted_rows(rows)
     original = _sorted_rows(_source()[1])
     assert set(merged) == set(original)
     for column in original:

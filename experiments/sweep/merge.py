@@ -105,8 +105,9 @@ def merge(out: str, members: Sequence[str]) -> str:
         _check_alike(members[0], read[0][1], folder, record)
 
     first = read[0][1]
-    order = [a for a in S.SWEEP_AGENTS if any(a in r["spec"]["agents"] for _, r, _ in read)]
-    tables: list[report.Table] = []
+    ran = {a for _, r, _ in read for a in r["spec"]["agents"]}
+    order = [a for a in dict.fromkeys([*first["preset"]["agents"], *S.SWEEP_AGENTS]) if a in ran]  # the preset's
+    parts: dict[str, list[report.Table]] = {a: [] for a in order}
     origin: dict[str, list[dict[str, Any]]] = {a: [] for a in order}
     seen: dict[tuple[str, int, int], str] = {}
     for folder, record, table in read:
@@ -124,8 +125,8 @@ def merge(out: str, members: Sequence[str]) -> str:
                 part["seed"] = np.full(int(rows.sum()), len(origin[agent]), dtype=table["seed"].dtype)
                 member = os.path.basename(os.path.normpath(folder))
                 origin[agent].append(dict(member=member, base_seed=base, seed=int(seed)))
-                tables.append(part)
-    merged = report.concat(tables)
+                parts[agent].append(part)
+    merged = report.concat([p for a in order for p in parts[a]])  # rows by agent, in the preset's order
 
     os.makedirs(os.path.join(out, "figures"), exist_ok=True)
     rollouts = []
