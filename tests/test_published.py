@@ -115,3 +115,23 @@ def test_a_single_seed_is_printed_without_a_spread():
 
     assert stat(np.array([3.0])) == "3.0 (one seed)" and stat(np.array([3.0]), "se") == "no SE (one seed)"
     assert stat(np.array([1.0, 3.0])) == "2.0 ± 1.4"
+
+
+def test_a_pair_or_an_agent_with_one_seed_is_untested_not_within_noise(monkeypatch):
+    """One seed has no SE: the rule tests nothing there, so it is neither 'within noise' nor 'does not learn'."""
+    import numpy as np
+
+    from experiments.published.sections import arb_qbert
+
+    runs = {"gracias": [300.0, 320.0, 310.0], "ddqn": [100.0, 110.0, 105.0], "gmq": [200.0]}
+    monkeypatch.setattr(arb_qbert, "values", lambda folder, agent, setting=None, measure="final": np.array(runs[agent]))
+    rows = [["f", a] for a in runs]
+    assert arb_qbert.arb_qbert_pairs(rows).startswith("GRACIAS above DDQN (+205.0, +")
+    assert arb_qbert.arb_qbert_pairs(rows).endswith("; 2 pairs untested (one seed)")
+    assert arb_qbert.arb_qbert_pairs([["f", "gmq"], ["f", "gmq"]]) == "no pair tested: one seed, no SE (1 pair)"
+
+    monkeypatch.setattr(arb_qbert, "finals", lambda folder, agent: np.array(runs[agent]))
+    monkeypatch.setattr(arb_qbert, "_random", lambda folder: {"per_epoch": [150.0, 160.0, 155.0]})
+    monkeypatch.setattr(arb_qbert.report, "agents_of", lambda t: list(runs))
+    monkeypatch.setattr(arb_qbert, "table", lambda folder: {})
+    assert arb_qbert.arb_qbert_learners("f", "r") == "GRACIAS learns; DDQN not; GM-Q untested (one seed)"

@@ -18,6 +18,7 @@ import numpy as np
 
 from experiments import report, verdicts
 from experiments.diagnostics import compare_runs
+from experiments.presets import plural
 from experiments.published.core import generator
 from experiments.published.sections.common import (
     RESULTS,
@@ -229,17 +230,25 @@ def arb_qbert_pairs(rows: Sequence[Sequence], setting: int | None = None, measur
     how many pairs are within noise."""
     specs = [_row(r) for r in rows]
     vals = [(label, values(f, a, setting, measure)) for f, a, label in specs]
-    differ, same = [], 0
+    differ, same, untested = [], 0, 0
     for i in range(len(vals)):
         for j in range(i + 1, len(vals)):
             (la, a), (lb, b) = vals[i], vals[j]
             if a.mean() < b.mean():
                 (la, a), (lb, b) = (lb, b), (la, a)
-            d, ses, word = _compare(a, b)
-            if word == "above":
+            d, ses, _ = _compare(a, b)
+            side = verdicts.side(a, b)
+            if side == 1:
                 differ.append(f"{la} above {lb} ({d:+.1f}, {ses})")
+            elif side is None:  # no SE: a pair with one seed is not "within noise", it is not tested
+                untested += 1
             else:
                 same += 1
+    if untested:
+        if untested == len(vals) * (len(vals) - 1) // 2:
+            return f"no pair tested: one seed, no SE ({plural(untested, 'pair')})"
+        same_words = [f"{same} pairs within noise"] if same else []
+        return "; ".join([*differ, *same_words, f"{plural(untested, 'pair')} untested (one seed)"])
     if not differ:
         return f"every pair within noise ({same} pairs)"
     rest = f"; the other {same} pairs within noise" if same else ""
@@ -459,11 +468,16 @@ def arb_qbert_learners(folder: str, random_folder: str, agent: str | None = None
     if agent is not None:
         return f"{label_of(agent)} {'learns' if verdicts.learns(finals(folder, agent), rand) else 'does not learn'}"
     agents = report.agents_of(table(folder))
+    one = [label_of(a) for a in agents if finals(folder, a).size < 2]  # no SE: neither learns nor does not
     yes = [label_of(a) for a in agents if verdicts.learns(finals(folder, a), rand)]
-    no = [label_of(a) for a in agents if label_of(a) not in yes]
-    if not no:
+    no = [label_of(a) for a in agents if label_of(a) not in yes + one]
+    if one == [label_of(a) for a in agents]:
+        return "no agent tested: one seed each, no SE"
+    if not no and not one:
         return "every agent learns"
-    return (f"{_and(yes)} learn" if yes else "none learns") + f"; {_and(no)} not"
+    words = f"{_and(yes)} learn{'s' if len(yes) == 1 else ''}" if yes else "none learns"
+    words += f"; {_and(no)} not" if no else ""
+    return words + (f"; {_and(one)} untested (one seed)" if one else "")
 
 
 @generator
