@@ -135,3 +135,19 @@ def test_a_pair_or_an_agent_with_one_seed_is_untested_not_within_noise(monkeypat
     monkeypatch.setattr(arb_qbert.report, "agents_of", lambda t: list(runs))
     monkeypatch.setattr(arb_qbert, "table", lambda folder: {})
     assert arb_qbert.arb_qbert_learners("f", "r") == "GRACIAS learns; DDQN not; GM-Q untested (one seed)"
+
+
+def test_a_long_run_s_table_and_claims_at_its_full_budget_are_its_summary_s():
+    """qbert_long_table's and qbert_long_claims's last column (the run's own budget) say what the folder's
+    final-return generator and summary claims say; the earlier column is the truncated run's (committed 1M run)."""
+    from experiments.published.sections import common, qbert_long
+
+    folder, budgets = "qbert-ram-comparable-1Mx3", [400_000, 1_000_000]
+    rows = qbert_long.qbert_long_table(folder, "qbert-ram-random", budgets).splitlines()
+    gracias = next(r for r in rows if r.startswith("| GRACIAS |")).split(" | ")
+    assert gracias[3] == f"{common.final(folder, 'gracias')}, learns"
+    assert gracias[2] != gracias[3] and gracias[1] == "3"
+    claims = qbert_long.qbert_long_claims(folder, budgets).splitlines()[2:]
+    ddqn_slower = next(r for r in claims if r.startswith("| DDQN is slower"))
+    assert ddqn_slower.split(" | ")[-1].startswith(common.claim(folder, "ddqn_slower") + " (")
+    assert len(claims) == 6

@@ -8,14 +8,17 @@ env_steps=N)`; the curves with the budgets marked are experiments/diagnostics/lo
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
 from envs.qbert_rewards import EVENT_COLUMNS, PAYS
-from experiments import report
+from experiments import report, verdicts
+from experiments.diagnostics import claims as claims_code
 from experiments.published.core import generator
-from experiments.published.sections.common import stat, table
+from experiments.published.sections.common import RESULTS, config, curve, meta, num, stat, table
 from gracias_jax.agents import label_of
 
 
@@ -58,3 +61,93 @@ def qbert_events(folder: str, budgets: Sequence[int], agents: Sequence[str] | No
             cells = [stat(span_events(t, agent, column, a, b), "pm", 2) for a, b in zip(edges, edges[1:])]
             lines.append(f"| {label_of(agent)} | {field} | {PAYS.get(field, '-')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _at(folder: str, budget: int) -> report.Table:
+    """The folder's rows as a run of `budget` env steps would have written them (`report.truncated`)."""
+    return report.truncated(table(folder), budget)
+
+
+def _final_cell(finals: np.ndarray, random: np.ndarray) -> str:
+    """'412.0 ± 30.1, learns'; one seed has no SE, so nothing is said of it but its number."""
+    if finals.size < 2:
+        return stat(finals)
+    return f"{stat(finals)}, {'learns' if verdicts.learns(finals, random) else 'does not learn'}"
+
+
+@generator
+def qbert_long_table(folder: str, random_folder: str, budgets: Sequence[int]) -> str:
+    """Per agent and budget: the final return as a run of that budget states it (each run's mean test return over
+    its last FINAL_WINDOW epochs up to there; mean ± sd over seeds, `stat`) and whether it learns (verdicts.learns
+    against the random policy's epochs); then the seeds, the trend over the whole run's last half, and the
+    training time per run and rate (config.json's timing)."""
+    with open(os.path.join(RESULTS, random_folder, "random_policy.json")) as fp:
+        random = np.asarray(json.load(fp)["per_epoch"], float)
+    t, timing = table(folder), meta(folder)["timing"]
+    setting = report.settings_of(t)[0]
+    heads = [f"final return at {_steps_words(b)}" for b in budgets]
+    lines = [
+        "| agent | seeds | " + " | ".join(heads) + " | last half of the run | training time per run | env-steps/s |",
+        "|---|---|" + "---|" * len(budgets) + "---|---|---|",
+    ]
+    for agent in report.agents_of(t):
+        cells = []
+        for b in budgets:
+            cells.append(_final_cell(report.final_returns(_at(folder, b), agent, setting), random))
+        time = timing[agent]
+        lines.append(
+            f"| {label_of(agent)} | {len(report.final_returns(t, agent, setting))} | " + " | ".join(cells) + " | "
+            f"{verdicts.trend(curve(folder, agent))} | {time['run_s'] / time['runs']:,.0f} s | "
+            f"{time['steps_per_s']:,.0f} |"
+        )
+    return "\n".join(lines)
+
+
+@generator
+def qbert_long_claims(folder: str, budgets: Sequence[int]) -> str:
+    """The paper's claims the folder tests, one row each, its verdict at each budget (`claim(...,
+    env_steps=budget)`: each run's epochs up to there), with the margin it judged."""
+    by_budget = [claims_code.folder_claims(os.path.join(RESULTS, folder), b) for b in budgets]
+    lines = [
+        "| the paper's claim | " + " | ".join(f"at {_steps_words(b)}" for b in budgets) + " |",
+        "|---|" + "---|" * len(budgets),
+    ]
+    for i, c in enumerate(by_budget[0]):
+        cells = []
+        for claims in by_budget:
+            same = claims[i]
+            assert (same.key, same.agent) == (c.key, c.agent)  # one run's claims, in one order at every budget
+            cells.append(f"{same.verdict} ({', '.join(same.margins)})")
+        lines.append(f"| {c.claim} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+@generator
+def qbert_long_members(folder: str) -> str:
+    """The sweeps merged into the folder (config.json's "members"): one bullet each, its command, start and
+    training time."""
+    lines = []
+    for m in config(folder)["members"]:
+        total = sum(t["run_s"] for t in m["timing"].values())
+        lines.append(
+            f"- `{m['command']}` (started {m['started'].replace('T', ' ')[:16]} UTC, {total:,.0f} s of training)"
+        )
+    return "\n".join(lines)
+
+
+@generator
+def qbert_long_prefix(folder: str, short: str, agent: str) -> str:
+    """Where the long run's seed 0 of `agent` leaves the shorter run's seed 0 (the same key: base seed 0, seed 0),
+    epoch by epoch in test return: 'the same test return in every one of its 25 epochs', or from which epoch on it
+    differs, with that epoch's two numbers."""
+    origin = config(folder)["seeds"]["origin"][agent][0]
+    if (origin["base_seed"], origin["seed"]) != (0, 0):
+        raise ValueError(f"{folder}'s {agent} seed 0 is base seed {origin['base_seed']} seed {origin['seed']}")
+    long_curve, short_curve = curve(folder, agent)[0], curve(short, agent)[0]
+    n = short_curve.size
+    differ = np.flatnonzero(long_curve[:n] != short_curve)
+    if differ.size == 0:
+        return f"the same test return in every one of its {n} epochs"
+    e = int(differ[0])
+    since = "from its first epoch" if e == 0 else f"the same through epoch {e}, then other numbers"
+    return f"{since} (epoch {e + 1}: {num(long_curve[e])} here, {num(short_curve[e])} there)"
