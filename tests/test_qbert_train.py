@@ -257,7 +257,8 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     """The smoke sweep's every metric and its final learners, bit for bit, as recorded on the one trainer's
     key layout (issue 22; tests/trainer_references.py says how to rerecord; `GRACIAS_WRITE_REFERENCES=1`
     rewrites the file, then this test fails to say so). The reference holds per CPU and per number of cores the
-    process may use: pinned to one core (`taskset -c 0`) on a two-core machine it differs (measured 2026-12-25)."""
+    process may use: pinned to one core (`taskset -c 0`) on a two-core machine it differs (measured 2026-12-25),
+    so a record that says its cores skips elsewhere (`trainer_references.require_cores`)."""
     from tests import trainer_references as refs
 
     got = refs.smoke_record(metrics_rows(smoke.out), smoke.results["gracias"].learners)
@@ -265,7 +266,14 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
         os.makedirs(os.path.dirname(refs.SMOKE_PATH), exist_ok=True)
         with open(refs.SMOKE_PATH, "w") as f:
             json.dump(
-                dict(cpu=refs.cpu_fingerprint(), jax=jax.__version__, devices=jax.device_count(), argv=SMOKE, run=got),
+                dict(
+                    cpu=refs.cpu_fingerprint(),
+                    jax=jax.__version__,
+                    devices=jax.device_count(),
+                    cores=refs.usable_cores(),
+                    argv=SMOKE,
+                    run=got,
+                ),
                 f,
                 indent=1,
             )
@@ -273,6 +281,7 @@ def test_smoke_run_is_bit_identical_to_its_reference(smoke):
     refs.require(refs.SMOKE_PATH)
     with open(refs.SMOKE_PATH) as f:
         expected = json.load(f)
+    refs.require_cores(expected)
     assert expected["devices"] == jax.device_count(), "the reference holds for its device count only"
     got["metrics"] = {k: v for k, v in got["metrics"].items() if k in expected["run"]["metrics"]}
     assert refs.differences(expected["run"], got) == []
@@ -452,6 +461,7 @@ def test_fused_train_runs_in_one_jit():
     assert np.isfinite(np.asarray(metrics["module_loss"])).all()
     np.testing.assert_array_equal(metrics["test_length"], [20, 20])  # bounded by max_test_steps
     refs.require()
+    refs.require_cores(refs.load())
     assert refs.differences(refs.load()["runs"]["qbert/ddqn"], refs.record(learners, metrics)) == []
 
 

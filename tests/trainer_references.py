@@ -169,6 +169,26 @@ def record(learners: Any, metrics: dict[str, Any]) -> dict[str, Any]:
 SMOKE_PATH = os.path.join(_DIR, f"{_SLUG}-qbert_smoke.json")
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (a `taskset` or a container's cpuset makes them fewer than the machine's)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def require_cores(record: dict[str, Any]) -> None:
+    """Skip the calling test where the reference was recorded with another number of usable cores. XLA:CPU
+    splits work by the cores it may use, and the Qbert runs' numbers follow: on the two-core AMD EPYC that
+    recorded them they fail pinned to one core (`taskset -c 0`) and pass unpinned (measured 2026-12-25).
+    A record without "cores" (recorded before the field) is compared as before."""
+    import pytest
+
+    cores = record.get("cores")
+    if cores is not None and cores != usable_cores():
+        pytest.skip(
+            f"the reference was recorded with {cores} usable cores, this process may use {usable_cores()} "
+            "(taskset or a cpuset); its numbers hold for that many only"
+        )
+
+
 def require(path: str = PATH) -> None:
     """Skip the calling test when no reference was recorded on this CPU (they hold per CPU)."""
     import pytest
@@ -288,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                     cpu=cpu_fingerprint(),
                     jax=jax.__version__,
                     devices=jax.device_count(),
+                    cores=usable_cores(),
                     platform=jax.devices()[0].platform,
                     vector_config=VECTOR_CONFIG,
                     vector_env=VECTOR_ENV,
