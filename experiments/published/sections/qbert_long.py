@@ -151,3 +151,14 @@ def qbert_long_prefix(folder: str, short: str, agent: str) -> str:
     e = int(differ[0])
     since = "from its first epoch" if e == 0 else f"the same through epoch {e}, then other numbers"
     return f"{since} (epoch {e + 1}: {num(long_curve[e])} here, {num(short_curve[e])} there)"
+
+
+@generator
+def qbert_long_seeds(folder: str) -> str:
+    """'GRACIAS 1 seed, GM-Q 1 seed, DDQN 2 seeds': the finished seeds of each agent (metrics.csv)."""
+    from experiments.presets import plural
+
+    t = table(folder)
+    return ", ".join(
+        f"{label_of(a)} {plural(len(set(t['seed'][t['agent'] == a])), 'seed')}" for a in report.agents_of(t)
+    )
