@@ -1,7 +1,7 @@
 """Learning curves of a long run with its shorter budgets marked, and a shorter run of the same protocol beside.
 
-    python -m experiments.diagnostics.long_curves qbert-ram-comparable-5Mx3 --mark 1000000 2500000 \\
-        --beside qbert-ram-comparable-1Mx3 --out docs/img/qbert-ram-5M-curves.png
+    python -m experiments.diagnostics.long_curves qbert-ram-comparable-5M --mark 1000000 2520000 \\
+        --beside qbert-ram-comparable-1Mx3 --out docs/results/qbert-ram-comparable-5M/figures/long_curves.png
 
 One panel per agent: the mean greedy test return over seeds against training env steps (the band: ± sd), a
 dashed line at each marked budget, and the `--beside` folder's mean curve for the same agent (thin), so a reader
