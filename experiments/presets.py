@@ -232,12 +232,22 @@ def plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
+def seeds_words(seeds: int | Mapping[str, int]) -> str:
+    """'3 seeds'; per agent (a merged folder's, `experiments.sweep.merge`) 'GRACIAS 2 seeds, DDQN 1 seed' where
+    the counts differ."""
+    if not isinstance(seeds, Mapping):
+        return plural(seeds, "seed")
+    if len(set(seeds.values())) == 1:
+        return plural(next(iter(seeds.values())), "seed")
+    return ", ".join(f"{label_of(a)} {plural(n, 'seed')}" for a, n in seeds.items())
+
+
 def run_description(
     preset: str,
     env: str,
     agents: Sequence[str],
     settings: Sequence[int],
-    seeds: int,
+    seeds: int | Mapping[str, int],
     num_epochs: int,
     steps_per_epoch: int,
 ) -> str:
@@ -246,7 +256,7 @@ def run_description(
     who = ", ".join(label_of(a) for a in agents)
     where = f"setting{'s' if len(settings) > 1 else ''} {', '.join(map(str, settings))}"
     return (
-        f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {plural(seeds, 'seed')}, "
+        f"{PRESETS[preset].lead}. This run: {who} on {where} of {env}, {seeds_words(seeds)}, "
         f"{plural(num_epochs, 'epoch')} of {steps_per_epoch:,} training env steps per run."
     )
 

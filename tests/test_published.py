@@ -134,7 +134,9 @@ def test_a_pair_or_an_agent_with_one_seed_is_untested_not_within_noise(monkeypat
     monkeypatch.setattr(arb_qbert, "_random", lambda folder: {"per_epoch": [150.0, 160.0, 155.0]})
     monkeypatch.setattr(arb_qbert.report, "agents_of", lambda t: list(runs))
     monkeypatch.setattr(arb_qbert, "table", lambda folder: {})
-    assert arb_qbert.arb_qbert_learners("f", "r") == "GRACIAS learns; DDQN not; GM-Q untested (one seed)"
+    assert arb_qbert.arb_qbert_learners("f", "r") == "GRACIAS learns; DDQN does not; GM-Q untested (one seed)"
+    assert arb_qbert.arb_qbert_learners("f", "r", agent="gmq") == "GM-Q untested (one seed)"
+    assert arb_qbert.arb_qbert_learners("f", "r", agent="ddqn") == "DDQN does not learn"
 
 
 def test_a_long_run_s_table_and_claims_at_its_full_budget_are_its_summary_s():

@@ -35,7 +35,13 @@ def _member(tmp_path, name: str, agents: list[str], seeds: list[int], base_seed:
     part["seed"] = np.searchsorted(np.asarray(seeds), part["seed"])
     record["spec"].update(agents=agents, seeds=len(seeds), seed=base_seed)
     record["agents"] = {a: record["agents"][a] for a in agents}
-    record["summary"]["timing"] = {a: record["summary"]["timing"][a] for a in agents}
+    per_run = {a: {k: t[k] / t["runs"] for k in ("compile_s", "run_s")} for a, t in record["summary"]["timing"].items()}
+    record["summary"]["timing"] = {  # as a sweep of these runs would time them
+        a: dict(runs=len(seeds), **{k: v * len(seeds) for k, v in per_run[a].items()}) for a in agents
+    }
+    steps = record["summary"]["num_epochs"] * record["summary"]["train_steps_per_epoch"]
+    for t in record["summary"]["timing"].values():
+        t["steps_per_s"] = t["runs"] * steps / t["run_s"]
     if edit:
         edit(record, part)
     folder = tmp_path / name
@@ -74,11 +80,35 @@ def test_merged_members_give_back_the_sweep_they_were_cut_from(tmp_path):
         dict(member="c", base_seed=7, seed=0),
         dict(member="c", base_seed=7, seed=1),
     ]
-    source_timing = _source()[0]["summary"]["timing"]["gracias"]
-    assert record["summary"]["timing"]["gracias"]["run_s"] == pytest.approx(2 * source_timing["run_s"])
+    source_timing = _source()[0]["summary"]["timing"]
+    for agent, t in record["summary"]["timing"].items():  # three runs each, as in the sweep they were cut from
+        assert t["runs"] == 3 and t["run_s"] == pytest.approx(source_timing[agent]["run_s"])
+        assert t["steps_per_s"] == pytest.approx(source_timing[agent]["steps_per_s"])
     assert [m["folder"] for m in record["members"]] == ["a", "b", "c"]
     summary = open(os.path.join(out, "summary.md")).read()
-    assert "3 seeds" in summary and os.path.isfile(os.path.join(out, "figures", "learning_curves.png"))
+    assert "GM-Q, Arbi-Q, DDQN on setting 1 of qbert_ram, 3 seeds," in summary
+    assert os.path.isfile(os.path.join(out, "figures", "learning_curves.png"))
+
+
+def test_agents_with_other_seed_counts_are_said_per_agent_and_the_merged_folder_is_not_resumed(tmp_path, capsys):
+    from experiments.sweep import flags
+
+    members = [
+        _member(tmp_path, "a", ["gracias", "ddqn"], [0, 1]),
+        _member(tmp_path, "b", ["gracias"], [2], base_seed=5),
+    ]
+    out = str(tmp_path / "merged")
+    merge(out, members)
+    summary = open(os.path.join(out, "summary.md")).read()
+    assert "GRACIAS, DDQN on setting 1 of qbert_ram, GRACIAS 3 seeds, DDQN 2 seeds," in summary
+    assert "; GRACIAS 3 seeds, DDQN 2 seeds; settings 1" in summary  # the budget line
+    with pytest.raises(MergeError, match="already holds a metrics.csv"):
+        merge(out, members)
+    with pytest.raises(MergeError, match="is itself a merged folder"):
+        merge(str(tmp_path / "again"), [out, members[0]])
+    with pytest.raises(SystemExit) as exit_info:  # no checkpoints: it would train every run again from zero
+        flags.parse_args(["--resume", out])
+    assert exit_info.value.code == 2 and "is a merged folder" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.presets import plural
+from experiments.presets import plural, seeds_words
 from experiments.report.claims import claims_section
 from experiments.report.table import Table, agents_of, final_returns, final_window_words, settings_of
 from gracias_jax.agents import label_of
@@ -136,11 +136,12 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
     budget = (
         meta.get("budget") or f"{meta['episodes']} training episodes"
     )  # folders of the former Qbert command: in env steps
+    seeds = seeds_words(meta.get("seeds_per_agent") or meta["seeds"])  # per agent in a merged folder
     lines += [
         f"- command: `{meta['command']}`",
         f"- started: {meta['started']}; devices: {meta['devices']}",
         f"- budget: {budget} = {meta['num_epochs']} epochs x {meta['train_steps_per_epoch']} env steps, "
-        f"{meta['test_episodes']} greedy test episodes per epoch; {plural(meta['seeds'], 'seed')}; settings "
+        f"{meta['test_episodes']} greedy test episodes per epoch; {seeds}; settings "
         f"{', '.join(map(str, meta['settings']))}",
     ]
     if meta.get("pretrain"):
@@ -199,7 +200,8 @@ def write_summary(path: str, table: Table, meta: dict[str, Any]) -> str:
             )
         if meta.get("rollouts"):
             lines.append(f"| rollout GIFs | {len(meta['rollouts'])} | | {meta.get('rollout_s', float('nan')):.1f} | |")
-        lines += ["", f"Total wall time: {meta.get('wall_s', float('nan')):.0f} s.", ""]
+        wall = meta.get("wall_words") or f"Total wall time: {meta.get('wall_s', float('nan')):.0f} s."
+        lines += ["", wall, ""]
     problems = meta.get("problems", [])
     lines += ["## Problems", ""]
     lines += [f"- {p}" for p in problems] if problems else ["None: every run finished with finite numbers."]

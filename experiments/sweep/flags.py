@@ -259,6 +259,7 @@ def _resumed_spec(parser: argparse.ArgumentParser, argv: list[str], args: argpar
             f"--resume {args.resume}: no sweep record there ({os.path.join(args.resume, 'config.json')} "
             "is missing or not JSON); give the --out folder of a sweep"
         )
+    refuse_merged(parser, args.resume, record)
     given = {a.split("=")[0] for a in argv}
     there = (record.get("spec") or {}).get("env") if isinstance(record.get("spec"), dict) else None
     if "--env" in given and args.env != there:  # `experiments.qbert --resume DIR` names its domain
@@ -402,12 +403,23 @@ def _pretrain_index(parser: argparse.ArgumentParser, env: str, text: str | None,
     )
 
 
+def refuse_merged(parser: argparse.ArgumentParser, folder: str, record: dict[str, Any]) -> None:
+    """A merged folder (`experiments.sweep.merge`) has no checkpoints and no one sweep's keys: going on with it
+    would train every run again from zero and overwrite the merge."""
+    if "members" in record:
+        parser.error(
+            f"{folder} is a merged folder (python -m experiments.sweep.merge): it holds no checkpoints to go on "
+            "from; resume or rerun its member sweeps, then merge them again into a new folder"
+        )
+
+
 def against_folder(parser: argparse.ArgumentParser, spec: SweepSpec) -> SweepSpec:
     """`spec` as it goes on in its `--out`: resumed when the folder holds the same record, refused (exit 2,
     nothing written) when it holds another, unchanged when it holds none."""
     if spec.resumed or not os.path.exists(os.path.join(spec.out, "config.json")):
         return spec
     record = read_record(spec.out)
+    refuse_merged(parser, spec.out, record or {})
     try:
         there = from_record((record or {}).get("spec"), **{k: getattr(spec, k) for k in RUNTIME})
     except SpecError as e:

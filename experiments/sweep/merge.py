@@ -52,9 +52,12 @@ def _read(folder: str) -> tuple[dict[str, Any], report.Table]:
     missing = [p for p in paths if not os.path.isfile(p)]
     if missing:
         raise MergeError(f"{folder}: no {os.path.basename(missing[0])} (not a finished sweep folder).")
-    with open(paths[0]) as f:
-        record = json.load(f)
-    table = report.read_csv(paths[1])
+    try:
+        with open(paths[0]) as f:
+            record = json.load(f)
+        table = report.read_csv(paths[1])
+    except (OSError, ValueError) as e:
+        raise MergeError(f"{folder}: its config.json or metrics.csv cannot be read ({e}).") from None
     if "members" in record:
         raise MergeError(f"{folder} is itself a merged folder: merge its members instead.")
     return record, table
@@ -64,6 +67,8 @@ def _check_finished(folder: str, record: dict[str, Any], table: report.Table) ->
     summary, spec = record["summary"], record["spec"]
     if summary.get("front") is not None:
         raise MergeError(f"{folder} holds a preference front (--preset front): fronts are not merged.")
+    if record["preset"].get("pretrain", "none") != "none":
+        raise MergeError(f"{folder} pre-trains modules (preset {spec['preset']}): pre-trained modules are not merged.")
     if summary.get("problems"):
         raise MergeError(f"{folder} reports problems ({summary['problems'][0]}): merge only clean runs.")
     epochs = summary["num_epochs"]
@@ -77,9 +82,16 @@ def _check_finished(folder: str, record: dict[str, Any], table: report.Table) ->
                 raise MergeError(f"{folder}: {agent} seed {seed} ends at epoch {last} of {epochs} (unfinished).")
 
 
+def _identity(folder: str, record: dict[str, Any]) -> dict[str, Any]:
+    try:
+        spec = S.from_record(record.get("spec"))
+    except S.SpecError as e:
+        raise MergeError(f"{folder}: its sweep record does not parse ({e}).") from None
+    return {k: v for k, v in S.identity(spec).items() if k not in _COMBINED}
+
+
 def _check_alike(first: str, a: dict[str, Any], folder: str, b: dict[str, Any]) -> None:
-    there = {k: v for k, v in S.identity(S.from_record(a["spec"])).items() if k not in _COMBINED}
-    here = {k: v for k, v in S.identity(S.from_record(b["spec"])).items() if k not in _COMBINED}
+    there, here = _identity(first, a), _identity(folder, b)
     for name in there:
         if there[name] != here[name]:
             raise MergeError(f"{folder}: spec.{name} is {here[name]!r}, {first} has {there[name]!r}.")
@@ -129,42 +141,53 @@ def merge(out: str, members: Sequence[str]) -> str:
     merged = report.concat([p for a in order for p in parts[a]])  # rows by agent, in the preset's order
 
     os.makedirs(os.path.join(out, "figures"), exist_ok=True)
-    rollouts = []
+    rollouts, gif_members = [], set()
     for agent in order:  # the GIF of the agent's first member: merged seed 0, as a sweep's own
-        folder = next(f for f, r, _ in read if agent in r["spec"]["agents"])
-        src = os.path.join(folder, "figures", f"rollout_{agent}.gif")
+        i = next(i for i, (_, r, _) in enumerate(read) if agent in r["spec"]["agents"])
+        src = os.path.join(read[i][0], "figures", f"rollout_{agent}.gif")
         if os.path.isfile(src):
             shutil.copyfile(src, os.path.join(out, "figures", f"rollout_{agent}.gif"))
             rollouts.append(f"figures/rollout_{agent}.gif")
+            gif_members.add(i)
 
     seeds = {a: len(v) for a, v in origin.items()}
-    summary = dict(first["summary"])
+    steps_per_run = first["summary"]["num_epochs"] * first["summary"]["train_steps_per_epoch"]
     timing: dict[str, dict[str, float]] = {}
-    for _, record, _ in read:
-        for agent, t in record["summary"]["timing"].items():
-            total = timing.setdefault(agent, dict(runs=0, compile_s=0.0, run_s=0.0))
-            for k in ("runs", "compile_s", "run_s"):
-                total[k] += t[k]
-    steps_per_run = summary["num_epochs"] * summary["train_steps_per_epoch"]
-    for t in timing.values():
-        t["steps_per_s"] = t["runs"] * steps_per_run / t["run_s"]
+    for agent in order:
+        times = [r["summary"]["timing"][agent] for _, r, _ in read if agent in r["summary"]["timing"]]
+        total = dict(
+            runs=sum(t["runs"] for t in times),
+            compile_s=sum(t.get("compile_s") or 0.0 for t in times),
+            run_s=sum(t["run_s"] for t in times),
+        )
+        total["steps_per_s"] = total["runs"] * steps_per_run / max(total["run_s"], 1e-9)
+        timing[agent] = total
+    wall_s = sum(r["summary"]["wall_s"] for _, r, _ in read)
+    summary = dict(first["summary"])
     summary.update(
         command=f"python -m experiments.sweep.merge --out {out} " + " ".join(members),
         started=min(r["started"] for _, r, _ in read),
+        devices=max(r["summary"]["devices"] for _, r, _ in read),
         seeds=max(seeds.values()),
+        seeds_per_agent=seeds,
         timing=timing,
         rollouts=rollouts,
-        wall_s=sum(r["summary"]["wall_s"] for _, r, _ in read),
-        rollout_s=sum(r["summary"].get("rollout_s") or 0.0 for _, r, _ in read),
+        rollout_s=sum(read[i][1]["summary"].get("rollout_s") or 0.0 for i in gif_members),
+        wall_s=wall_s,
+        wall_words=(
+            f"Wall time of the {len(read)} merged sweeps' last processes, summed: {wall_s:.0f} s (a resumed "
+            "sweep's covers only the process that finished it); the merge itself trains nothing."
+        ),
+        once_per_seed=sorted({a for _, r, _ in read for a in r["summary"].get("once_per_seed", [])}),
         figures=[],
         description=P.run_description(
             first["spec"]["preset"],
             first["env"],
             order,
-            summary["settings"],
-            max(seeds.values()),
-            summary["num_epochs"],
-            summary["train_steps_per_epoch"],
+            first["summary"]["settings"],
+            seeds,
+            first["summary"]["num_epochs"],
+            first["summary"]["train_steps_per_epoch"],
         ),
     )
     if summary.get("optimum") or summary.get("optimum_discounted"):
@@ -191,6 +214,7 @@ def merge(out: str, members: Sequence[str]) -> str:
                 agents=r["spec"]["agents"],
                 base_seed=r["spec"]["seed"],
                 seeds=r["spec"]["seeds"],
+                devices=r["devices"],
                 timing=r["summary"]["timing"],
                 wall_s=r["summary"]["wall_s"],
                 versions=r["versions"],

@@ -201,12 +201,16 @@ def arb_qbert_repeat(folder: str, other_folder: str, setting: int | None = None,
     """Each agent both folders ran, this folder minus the other (a repeat): 'GRACIAS +66.5 (+2.4 SE: above),
     ...', then how many differ beyond noise by the two-SE rule."""
     common = [a for a in report.agents_of(table(folder)) if a in report.agents_of(table(other_folder))]
-    parts, beyond = [], 0
+    parts, beyond, untested = [], 0, 0
     for a in common:
-        d, ses, word = _compare(values(folder, a, setting, measure), values(other_folder, a, setting, measure))
-        beyond += word != "within noise of"
+        x, y = values(folder, a, setting, measure), values(other_folder, a, setting, measure)
+        d, ses, word = _compare(x, y)
+        side = verdicts.side(x, y)
+        beyond += side in (1, -1)
+        untested += side is None  # one seed: no SE, so neither within nor beyond noise
         parts.append(f"{label_of(a)} {d:+.1f} ({ses}: {'within noise' if word == 'within noise of' else word})")
-    return ", ".join(parts) + f"; {beyond} of the {len(common)} beyond noise"
+    tail = f"; {beyond} of the {len(common)} beyond noise"
+    return ", ".join(parts) + tail + (f" ({untested} untested: one seed)" if untested else "")
 
 
 @generator
@@ -247,7 +251,7 @@ def arb_qbert_pairs(rows: Sequence[Sequence], setting: int | None = None, measur
     if untested:
         if untested == len(vals) * (len(vals) - 1) // 2:
             return f"no pair tested: one seed, no SE ({plural(untested, 'pair')})"
-        same_words = [f"{same} pairs within noise"] if same else []
+        same_words = [f"{plural(same, 'pair')} within noise"] if same else []
         return "; ".join([*differ, *same_words, f"{plural(untested, 'pair')} untested (one seed)"])
     if not differ:
         return f"every pair within noise ({same} pairs)"
@@ -466,18 +470,22 @@ def arb_qbert_learners(folder: str, random_folder: str, agent: str | None = None
     with `agent`, 'GM-Q learns' or 'GM-Q does not learn'."""
     rand = np.asarray(_random(random_folder)["per_epoch"], float)
     if agent is not None:
+        if finals(folder, agent).size < 2:  # no SE: it neither learns nor does not, by the rule
+            return f"{label_of(agent)} untested (one seed)"
         return f"{label_of(agent)} {'learns' if verdicts.learns(finals(folder, agent), rand) else 'does not learn'}"
     agents = report.agents_of(table(folder))
-    one = [label_of(a) for a in agents if finals(folder, a).size < 2]  # no SE: neither learns nor does not
+    one = [label_of(a) for a in agents if finals(folder, a).size < 2]
     yes = [label_of(a) for a in agents if verdicts.learns(finals(folder, a), rand)]
     no = [label_of(a) for a in agents if label_of(a) not in yes + one]
     if one == [label_of(a) for a in agents]:
         return "no agent tested: one seed each, no SE"
-    if not no and not one:
-        return "every agent learns"
-    words = f"{_and(yes)} learn{'s' if len(yes) == 1 else ''}" if yes else "none learns"
-    words += f"; {_and(no)} not" if no else ""
-    return words + (f"; {_and(one)} untested (one seed)" if one else "")
+    if not one:
+        if not no:
+            return "every agent learns"
+        return (f"{_and(yes)} learn" if yes else "none learns") + f"; {_and(no)} not"
+    words = [f"{_and(yes)} learn{'s' if len(yes) == 1 else ''}"] if yes else []
+    words += [f"{_and(no)} {'does' if len(no) == 1 else 'do'} not"] if no else []
+    return "; ".join([*words, f"{_and(one)} untested (one seed)"])
 
 
 @generator

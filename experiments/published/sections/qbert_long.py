@@ -140,9 +140,14 @@ def qbert_long_prefix(folder: str, short: str, agent: str) -> str:
     """Where the long run's seed 0 of `agent` leaves the shorter run's seed 0 (the same key: base seed 0, seed 0),
     epoch by epoch in test return: 'the same test return in every one of its 25 epochs', or from which epoch on it
     differs, with that epoch's two numbers."""
-    origin = config(folder)["seeds"]["origin"][agent][0]
-    if (origin["base_seed"], origin["seed"]) != (0, 0):
-        raise ValueError(f"{folder}'s {agent} seed 0 is base seed {origin['base_seed']} seed {origin['seed']}")
+    for f in (folder, short):  # seed 0 of each must be key fold_in(PRNGKey(0), 0), on the same epochs
+        record = config(f)
+        origin = record["seeds"]["origin"][agent][0] if "origin" in record["seeds"] else None
+        key = (origin["base_seed"], origin["seed"]) if origin else (record["seeds"]["base_seed"], 0)
+        if key != (0, 0):
+            raise ValueError(f"{f}'s {agent} seed 0 is base seed {key[0]} seed {key[1]}, not the other's key")
+    if meta(folder)["train_steps_per_epoch"] != meta(short)["train_steps_per_epoch"]:
+        raise ValueError(f"{folder} and {short} have epochs of different lengths")
     long_curve, short_curve = curve(folder, agent)[0], curve(short, agent)[0]
     n = short_curve.size
     differ = np.flatnonzero(long_curve[:n] != short_curve)
