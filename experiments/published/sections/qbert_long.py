@@ -26,8 +26,8 @@ def _steps_words(n: int) -> str:
     return f"{n / 1e6:g}M" if n >= 1_000_000 else f"{n / 1e3:g}k"
 
 
-def span_events(t: report.Table, agent: str, column: str, start: int, end: int) -> np.ndarray:
-    """Per seed: the event summed over the epochs whose training ends in (start, end] env steps, per 1,000 of
+def span_events(t: report.Table, agent: str, column: str, start: int, end: int, per: int = 1000) -> np.ndarray:
+    """Per seed: the event summed over the epochs whose training ends in (start, end] env steps, per `per` of
     those steps (so spans of different lengths compare)."""
     out = []
     for seed in sorted(set(t["seed"][t["agent"] == agent])):
@@ -37,14 +37,15 @@ def span_events(t: report.Table, agent: str, column: str, start: int, end: int) 
         if any(b and b not in t["env_steps"][mine] for b in (start, end)):
             raise ValueError(f"{start:,} or {end:,} env steps fall inside an epoch of {agent} seed {seed}")
         rows = mine & (t["env_steps"] > start) & (t["env_steps"] <= end)
-        out.append(1000 * np.nansum(t[column][rows]) / (end - start))
+        out.append(per * np.nansum(t[column][rows]) / (end - start))
     return np.asarray(out, np.float64)
 
 
 @generator
-def qbert_events(folder: str, budgets: Sequence[int], agents: Sequence[str] | None = None) -> str:
-    """Per agent and event: the module it pays and its count per 1,000 training env steps in each span between
-    the budgets (0 to the first, then each to the next), mean ± sd over seeds."""
+def qbert_events(folder: str, budgets: Sequence[int], agents: Sequence[str] | None = None, per: int = 100_000) -> str:
+    """Per agent and event: the module it pays and its count per `per` training env steps in each span between
+    the budgets (0 to the first, then each to the next), mean ± sd over seeds (one decimal: the rare events,
+    a level completed, still show)."""
     t = table(folder)
     missing = [c for c, _ in EVENT_COLUMNS if c not in t]
     if missing:
@@ -53,12 +54,14 @@ def qbert_events(folder: str, budgets: Sequence[int], agents: Sequence[str] | No
     edges = [0, *budgets]
     spans = [f"{_steps_words(a)}-{_steps_words(b)}" if a else f"to {_steps_words(b)}" for a, b in zip(edges, edges[1:])]
     lines = [
-        "| agent | event | pays the module | " + " | ".join(spans) + " |",
+        "| agent | event | pays the module | "
+        + " | ".join(f"{s}, per {_steps_words(per)} steps" for s in spans)
+        + " |",
         "|---|---|---|" + "---|" * len(spans),
     ]
     for agent in agents:
         for column, field in EVENT_COLUMNS:
-            cells = [stat(span_events(t, agent, column, a, b), "pm", 2) for a, b in zip(edges, edges[1:])]
+            cells = [stat(span_events(t, agent, column, a, b, per), "pm", 1) for a, b in zip(edges, edges[1:])]
             lines.append(f"| {label_of(agent)} | {field} | {PAYS.get(field, '-')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
