@@ -417,7 +417,7 @@ def arb_qbert_steps(folder: str) -> str:
     total = int(t["env_steps"].max())
     epochs = int(t["epoch"].max())
     return (
-        f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), {len(set(t['seed']))} seeds, "
+        f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), {plural(len(set(t['seed'])), 'seed')}, "
         f"{meta(folder)['test_episodes']} greedy test games per epoch"
     )
 

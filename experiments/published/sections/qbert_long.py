@@ -170,3 +170,21 @@ def qbert_long_seeds(folder: str) -> str:
     return ", ".join(
         f"{label_of(a)} {plural(len(set(t['seed'][t['agent'] == a])), 'seed')}" for a in report.agents_of(t)
     )
+
+
+@generator
+def qbert_long_merge(folder: str) -> str:
+    """The command that wrote the merged folder, as an indented code line run from the repository root."""
+    return "    " + config(folder)["command"]
+
+
+@generator
+def qbert_long_budget(folder: str) -> str:
+    """'5,000,000 env steps per run (125 epochs x 40,000), 10 greedy test games per epoch' (no seed count: a
+    merged folder's differ by agent, `qbert_long_seeds`)."""
+    t = table(folder)
+    total, epochs = int(t["env_steps"].max()), int(t["epoch"].max())
+    return (
+        f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), "
+        f"{meta(folder)['test_episodes']} greedy test games per epoch"
+    )
