@@ -188,3 +188,20 @@ def qbert_long_budget(folder: str) -> str:
         f"{total:,} env steps per run ({epochs} epochs x {total // epochs:,}), "
         f"{meta(folder)['test_episodes']} greedy test games per epoch"
     )
+
+
+@generator
+def qbert_long_high_epochs(folder: str, agent: str, threshold: float) -> str:
+    """'6 test epochs of 2,000 or more, the first at 4,080,000 env steps; the highest 4110.0, at 4,520,000': an
+    agent's test epochs (every seed) at or above `threshold`."""
+    t = table(folder)
+    rows = t["agent"] == agent
+    returns, steps = t["test_return"][rows], t["env_steps"][rows]
+    high = returns >= threshold
+    if not high.any():
+        return f"no test epoch of {threshold:,.0f} or more"
+    best = int(np.argmax(returns))
+    return (
+        f"{int(high.sum())} test epochs of {threshold:,.0f} or more, the first at {int(steps[high].min()):,} env "
+        f"steps; the highest {num(returns[best])}, at {int(steps[best]):,}"
+    )
